@@ -23,13 +23,19 @@ pub enum Command {
     CanDevice(commands::can_device::CanDeviceArgs),
     /// Check a configuration file and print what it describes.
     Check(ConfigArg),
-    /// Design the P-LQG controller: augmented model, K_R, L_e, poles and margins per axis.
+    /// Design the P-LQG controller: augmented model, K_R, M, poles, margins, the mismatch
+    /// screen and the predicted reduction per axis. Exits non-zero when a screen point is
+    /// unstable (unless --allow-fragile).
     Design {
         #[command(flatten)]
         config: ConfigArg,
-        /// Print JSON instead of text.
+        /// Print JSON instead of text: the law exactly as the daemon runs it.
         #[arg(long)]
         json: bool,
+        /// Report a design that is unstable somewhere on the mismatch screen without failing
+        /// (for studies; `run` refuses such a design).
+        #[arg(long)]
+        allow_fragile: bool,
     },
     /// Solve one discrete algebraic Riccati equation given as JSON (A, B, Q, R, optional S, each
     /// a list of rows): prints X, K, the closed-loop eigenvalues and the residual.
@@ -143,9 +149,13 @@ pub fn run(cli: Cli) -> Result<u8, Box<dyn std::error::Error>> {
             let loaded = c.load()?;
             print!("{}", commands::check::summary(&loaded));
         }
-        Command::Design { config, json } => {
+        Command::Design {
+            config,
+            json,
+            allow_fragile,
+        } => {
             let loaded = config.load()?;
-            println!("{}", commands::design::run(&loaded, json)?);
+            println!("{}", commands::design::run(&loaded, json, allow_fragile)?);
         }
         Command::Simulate(args) => commands::simulate::run(&args)?,
         Command::Dare { input, json } => println!("{}", commands::dare::run(&input, json)?),

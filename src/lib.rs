@@ -30,3 +30,4 @@ pub mod plot;
 pub mod realtime;
 pub mod study;
 pub mod telemetry;
+pub mod timing;

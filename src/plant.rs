@@ -42,6 +42,7 @@ pub fn sim_plant_spec(config: &Config, seed: u64) -> Result<SimPlantSpec, PlantE
     let tick_s = 1.0 / config.controller.loop_rate_hz;
     let oversample = config.sim.oversample.max(1);
     let substep_s = tick_s / f64::from(oversample);
+    let actuation_delay_s = crate::timing::truth_delay(config).delay_s;
     let [(rn, r), (tn, t)] = config.axes.iter();
     let axes = [
         axis_spec(config, rn, r, substep_s)?,
@@ -51,6 +52,7 @@ pub fn sim_plant_spec(config: &Config, seed: u64) -> Result<SimPlantSpec, PlantE
         tick_s,
         oversample,
         seed,
+        actuation_delay_s,
         axes,
         microhardness: microhardness_spec(config)?,
     })
@@ -100,19 +102,33 @@ fn axis_spec(
         stiffness_n_per_m: model.stiffness_n_per_m * config.sim.stiffness_factor,
         damping_n_s_per_m: model.damping_n_s_per_m,
     };
-    let (a_c, b_c) = truth.continuous();
-    let (a, b) = linalg::zoh(&a_c, &b_c, substep_s)
-        .map_err(numerics("discretizing the truth tool model"))?;
     let force = ForceModel::for_axis(axis, config.controller.loop_rate_hz)
         .map_err(|source| PlantError::Model { axis: name, source })?;
+    // The cutting force's feed-through is a stiffness: when the force acts on the tool, it is
+    // integrated with the tool's own, continuously.
+    let stiffness_in_tool_n_per_m = if config.sim.cutting_force_feedback {
+        force.ss.d[(0, 0)]
+    } else {
+        0.0
+    };
+    let with_cut = ToolActuator {
+        stiffness_n_per_m: truth.stiffness_n_per_m + stiffness_in_tool_n_per_m,
+        ..truth
+    };
+    let (a_c, b_c) = with_cut.continuous();
+    let (a, b) = linalg::zoh(&a_c, &b_c, substep_s)
+        .map_err(numerics("discretizing the truth tool model"))?;
     let modes = axis
         .machine_modes
         .iter()
         .map(|m| mode_spec(m, substep_s).map_err(numerics("discretizing a machine mode")))
         .collect::<Result<Vec<_>, _>>()?;
     Ok(AxisPlantSpec {
+        tool_a_c: [[a_c[(0, 0)], a_c[(0, 1)]], [a_c[(1, 0)], a_c[(1, 1)]]],
+        tool_b_c: [b_c[(0, 0)], b_c[(1, 0)]],
         tool_a: [[a[(0, 0)], a[(0, 1)]], [a[(1, 0)], a[(1, 1)]]],
         tool_b: [b[(0, 0)], b[(1, 0)]],
+        stiffness_in_tool_n_per_m,
         stroke_limit_m: axis.actuator.stroke_limit_m(),
         force_limit_n: axis.actuator.force_limit_n,
         force_model: force_spec(&force),

@@ -88,13 +88,20 @@ fn published_force_model_is_discrete_stable_with_the_known_poles() {
     assert!((k_sim / 1.346e5 - 1.0).abs() < 1e-3, "{k_sim}");
 }
 
+/// configs/sim.toml with `settings`, no actuation delay and no disturbance model: the design
+/// model is then eq. 26 alone, comparable with the plain tool's references.
+fn plain_tool_variant(settings: &[(&str, &str)]) -> lathe_avc::config::LoadedConfig {
+    let text = common::sim_text_with(settings);
+    let text = common::with_line(&text, "[controller]", "actuation_delay_s = 0.0");
+    common::load_text(&common::without_disturbance_model(&text))
+}
+
 #[test]
 fn literal_augmentation_regulator_is_the_plain_tool_dlqr() {
     // Eq. 26 as printed: the force states do not act on the tool, so with no weight on them the
     // LQR gain on the tool states is the tool's own dlqr, and the gain on the force states is 0.
-    let c = common::sim_with(&[
+    let c = plain_tool_variant(&[
         ("augmentation", "\"literal\""),
-        ("disturbance_state", "false"),
         ("velocity_weight_s2_per_m2", "1.0e4"),
     ]);
     let d = design(&c.config).unwrap_or_else(|e| panic!("{e}"));
@@ -117,9 +124,8 @@ fn literal_augmentation_regulator_is_the_plain_tool_dlqr() {
 #[test]
 fn literal_augmentation_estimator_is_the_plain_tool_dlqe() {
     // Noise as in the reference: Qn = 100 N^2 entering like the force, Rn = 1e-14 m^2.
-    let c = common::sim_with(&[
+    let c = plain_tool_variant(&[
         ("augmentation", "\"literal\""),
-        ("disturbance_state", "false"),
         ("process_noise_force_N", "10.0"),
         ("measurement_noise_m", "1.0e-7"),
     ]);
@@ -144,29 +150,74 @@ fn literal_augmentation_estimator_is_the_plain_tool_dlqe() {
 fn coupled_design_uses_the_force_states_and_is_stable() {
     let d = design(&common::default_config().config).unwrap_or_else(|e| panic!("{e}"));
     for axis in &d.axes {
+        let layout = &axis.model.layout;
         assert_eq!(axis.model.augmentation, Augmentation::Coupled);
-        assert_eq!(axis.model.states(), 7, "tool 2 + force 4 + disturbance 1");
+        assert_eq!(layout.force.len(), 4, "eq. 28 has 4 states");
+        assert_eq!(
+            layout.disturbance.len(),
+            axis.disturbance.states(),
+            "the disturbance model's states"
+        );
+        assert!(axis.disturbance.states() >= 3, "resonators, hardness, bias");
+        assert_eq!(
+            layout.past_inputs.len(),
+            axis.delay().past_inputs(),
+            "the delay's past commands"
+        );
         assert!(
-            axis.regulator_gain.columns(2, 4).norm() > 0.0,
+            axis.regulator_gain
+                .columns(layout.force.start, layout.force.len())
+                .norm()
+                > 0.0,
             "the coupled regulator acts on the force states"
         );
         let radius = |p: &[nalgebra::Complex<f64>]| p.iter().map(|z| z.norm()).fold(0.0, f64::max);
         assert!(radius(&axis.regulator_poles) < 1.0);
         assert!(radius(&axis.estimator_poles) < 1.0);
         assert!(radius(&axis.closed_loop_poles) < 1.0);
-        assert_eq!(axis.closed_loop_poles.len(), 14);
+        let physical = layout.n - layout.disturbance.len();
+        assert_eq!(
+            axis.closed_loop_poles.len(),
+            physical + layout.n,
+            "the physical plant's states and the controller's"
+        );
         assert!(axis.regulator_residual < 1e-12 && axis.estimator_residual < 1e-12);
-        // The disturbance state is cancelled: it acts on the tool as +d, the regulator answers
-        // u = -K_d d with K_d close to 1.
-        let k_d = axis.regulator_gain[(0, 6)];
-        assert!((0.5..1.2).contains(&k_d), "K_d = {k_d}");
         let m = margins(axis);
         assert!(
             m.gain_margin_db.is_some_and(|g| g > 0.0)
-                && m.phase_margin_deg.is_some_and(|p| p > 0.0),
+                && m.phase_margin_deg.is_some_and(|p| p > 0.0)
+                && m.delay_margin_s.is_some_and(|t| t > 0.0),
             "{m:?}"
         );
     }
+}
+
+/// The bias state is integral action: against its own model with a constant 1 N force on
+/// the tool (the bias state held at 1 N), the law brings the displacement to zero, where the
+/// passive tool would sit at 1 N over its stiffness.
+#[test]
+fn the_bias_state_takes_the_mean_deflection_to_zero() {
+    let d = design(&common::default_config().config).unwrap_or_else(|e| panic!("{e}"));
+    let axis = &d.axes[0];
+    let layout = &axis.model.layout;
+    let bias = layout.disturbance.end - 1;
+    assert!(axis.model.state_names[bias].starts_with("bias"));
+    let mut law =
+        lathe_avc::control::AxisController::from_design(axis).unwrap_or_else(|e| panic!("{e}"));
+    let (a, b) = (&axis.model.ss.a, &axis.model.ss.b);
+    let mut z = nalgebra::DVector::zeros(layout.n);
+    z[bias] = 1.0;
+    for _ in 0..20_000 {
+        let out = law.tick(Some(z[0]), true);
+        z = a * &z + b * out.force_applied_n;
+        z[bias] = 1.0;
+    }
+    let passive = 1.0 / (14.6e6 + 1.346e5);
+    assert!(
+        z[0].abs() < 1e-3 * passive,
+        "x = {:e} m, passive {passive:e} m",
+        z[0]
+    );
 }
 
 #[test]

@@ -226,7 +226,7 @@ impl Runner {
                         self.sync_intervals_us
                             .push(now.saturating_sub(last) as f64 / 1e3);
                     }
-                    self.emulator.on_frame(&frame, &mut self.actions);
+                    self.emulator.on_frame(&frame, now, &mut self.actions);
                     self.perform((frame.id == self.sync_id).then_some(now));
                 }
                 Ok(Some(Received::Error(_))) => {}

@@ -11,11 +11,8 @@ pub fn summary(loaded: &LoadedConfig) -> String {
     let _ = writeln!(s, "{}: ok", loaded.source_name);
     let _ = writeln!(
         s,
-        "loop {} Hz, {:?} augmentation, disturbance state {}, backend {:?}",
-        c.controller.loop_rate_hz,
-        c.controller.augmentation,
-        c.controller.disturbance_state,
-        c.hal.backend
+        "loop {} Hz, {:?} augmentation, backend {:?}",
+        c.controller.loop_rate_hz, c.controller.augmentation, c.hal.backend
     );
     let k = &c.cutting;
     let _ = writeln!(

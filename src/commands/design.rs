@@ -1,20 +1,39 @@
-//! `lathe-avc design`: the discrete augmented model, K_R, L_e, the poles and margins per axis.
+//! `lathe-avc design`: per axis the discrete augmented model (with the disturbance model and the
+//! actuation delay), K_R, M, the poles, the margins, the mismatch screen and the reduction the
+//! loop should reach; `--json` gives the law exactly as the daemon runs it.
 
 use crate::config::LoadedConfig;
-use crate::design::{AxisDesign, Design, DesignError, Margins, design, margins};
+use crate::design::{
+    AxisDesign, AxisRobustness, Design, DesignError, Margins, Robustness, ScreenResult, design,
+};
+use crate::timing::ActuationDelay;
 use nalgebra::{Complex, DMatrix};
 use serde::Serialize;
 use std::fmt::Write;
 
+/// The law every axis runs, in words (the same text `design --json` carries).
+pub const LAW: &str = "per tick: x_f = x_pred + M (y - C x_pred); u = -K_R x_f - P y (then the force \
+                       limit and the stroke guard); x_pred' = A x_f + B u_applied. y is the probe \
+                       reading (m) at the sampling instant, u the force command (N), which acts \
+                       actuation_delay_s after that instant; the delay's past commands are states \
+                       of A, B, C.";
+
 /// The JSON document `design --json` prints.
 #[derive(Debug, Serialize)]
+#[allow(non_snake_case)]
 pub struct DesignReport {
     /// The configuration file.
     pub config: String,
     /// Loop rate, Hz.
     pub loop_rate_hz: f64,
-    /// Which Kalman form the gains are in.
-    pub kalman_form: &'static str,
+    /// The sample-to-actuation delay the design models, s.
+    pub actuation_delay_s: f64,
+    /// The same in loop periods.
+    pub actuation_delay_ticks: f64,
+    /// Where the delay came from.
+    pub actuation_delay_source: String,
+    /// The law, in words ([`LAW`]).
+    pub law: &'static str,
     /// Per axis.
     pub axes: Vec<AxisReport>,
 }
@@ -27,32 +46,45 @@ pub struct AxisReport {
     pub name: &'static str,
     /// "coupled" or "literal".
     pub augmentation: String,
-    /// State names, in order.
+    /// State names with units, in order.
     pub states: Vec<String>,
-    /// Discrete augmented model (eq. 26) at the loop rate.
+    /// The model's A (n x n).
     pub A: Vec<Vec<f64>>,
-    /// Input matrix (actuator force, N).
+    /// The model's B (n x 1), the force command (N).
     pub B: Vec<Vec<f64>>,
-    /// Outputs: displacement (m), dynamic cutting force (N).
+    /// The measurement row C (1 x n): the displacement the probe reads, m.
     pub C: Vec<Vec<f64>>,
+    /// The dynamic cutting-force row (1 x n, N): the estimate telemetry reports.
+    pub cutting_force_row: Vec<Vec<f64>>,
+    /// The modelled disturbance force row (1 x n, N).
+    pub disturbance_row: Vec<Vec<f64>>,
     /// K_R (1 x n).
     pub regulator_gain: Vec<Vec<f64>>,
-    /// L_e = A M (n x 1), the predictor gain of eq. 27.
-    pub estimator_gain: Vec<Vec<f64>>,
-    /// M = P C' (C P C' + V)^-1 (n x 1), the filter gain the control law uses.
+    /// M = P C' (C P C' + V)^-1 (n x 1), the filter gain the law uses.
     pub filter_gain: Vec<Vec<f64>>,
+    /// L_e = A M (n x 1), the predictor gain of eq. 27 (not used by the law).
+    pub estimator_gain: Vec<Vec<f64>>,
     /// P of figure 7, N/m.
     pub proportional_gain_N_per_m: f64,
-    /// eig(A - B K_R), [re, im].
+    /// The force limit the law clips to, N.
+    pub force_limit_N: f64,
+    /// The stroke guard's half stroke, m.
+    pub stroke_limit_m: f64,
+    /// eig(A_p - B_p K_p) on the physical plant, [re, im].
     pub regulator_poles: Vec<[f64; 2]>,
     /// eig(A - L_e C), [re, im].
     pub estimator_poles: Vec<[f64; 2]>,
-    /// The whole P-LQG loop, [re, im].
+    /// The loop of the physical plant and the controller, [re, im].
     pub closed_loop_poles: Vec<[f64; 2]>,
     /// Largest closed-loop pole modulus.
     pub closed_loop_spectral_radius: f64,
     /// Margins at the plant input.
     pub margins: Margins,
+    /// Predicted displacement RMS (passive, controlled) and reduction against the disturbance
+    /// model's forces, from the loop's covariance.
+    pub predicted: Option<crate::design::Prediction>,
+    /// The mismatch screen, the nominal point first.
+    pub screen: Vec<ScreenResult>,
     /// Relative residuals of the two Riccati equations.
     pub riccati_residuals: [f64; 2],
     /// Tool-actuator natural frequency, Hz.
@@ -67,49 +99,80 @@ pub struct AxisReport {
     pub force_model_resampled_from_hz: Option<f64>,
 }
 
-/// Runs the design and renders it as JSON or text.
-pub fn run(loaded: &LoadedConfig, json: bool) -> Result<String, DesignError> {
-    let d = design(&loaded.config)?;
-    let report = report(loaded, &d);
-    if json {
-        Ok(serde_json::to_string_pretty(&report).unwrap_or_default())
-    } else {
-        Ok(render_text(&report))
-    }
+/// A design, its robustness and the report of both.
+pub struct Assessed {
+    /// The design.
+    pub design: Design,
+    /// Its margins and screen.
+    pub robustness: Robustness,
 }
 
-/// Builds the report of a design.
-pub fn report(loaded: &LoadedConfig, d: &Design) -> DesignReport {
+/// Designs and assesses `loaded`.
+pub fn assess(loaded: &LoadedConfig) -> Result<Assessed, DesignError> {
+    let design = design(&loaded.config)?;
+    let robustness = Robustness::assess(&design, &loaded.config)?;
+    Ok(Assessed { design, robustness })
+}
+
+/// Runs the design and renders it as JSON or text. With `allow_fragile` false, a design that
+/// is unstable at some screen point is an error (after the report, which says where).
+pub fn run(loaded: &LoadedConfig, json: bool, allow_fragile: bool) -> Result<String, DesignError> {
+    let a = assess(loaded)?;
+    let report = report(loaded, &a);
+    let text = if json {
+        serde_json::to_string_pretty(&report).unwrap_or_default()
+    } else {
+        render_text(&report, &a.design.delay)
+    };
+    if !allow_fragile && let Err(e) = a.robustness.require_stable() {
+        println!("{text}");
+        return Err(e);
+    }
+    Ok(text)
+}
+
+/// Builds the report of an assessed design.
+pub fn report(loaded: &LoadedConfig, a: &Assessed) -> DesignReport {
+    let d = &a.design;
     DesignReport {
         config: loaded.source_name.clone(),
         loop_rate_hz: d.loop_rate_hz,
-        kalman_form: "current estimator: x_f = x_pred + M (y - C x_pred), u = -K_R x_f - P y, x_pred+ = A x_f + B u; \
-                      L_e = A M is the equivalent predictor gain (eq. 27, dlqe)",
-        axes: d.axes.iter().map(axis_report).collect(),
+        actuation_delay_s: d.delay.delay_s,
+        actuation_delay_ticks: d.delay.ticks(d.loop_rate_hz),
+        actuation_delay_source: d.delay.source.clone(),
+        law: LAW,
+        axes: d
+            .axes
+            .iter()
+            .zip(a.robustness.axes.iter())
+            .map(|(axis, r)| axis_report(axis, r))
+            .collect(),
     }
 }
 
-fn axis_report(a: &AxisDesign) -> AxisReport {
+fn axis_report(a: &AxisDesign, r: &AxisRobustness) -> AxisReport {
     AxisReport {
         name: a.name,
         augmentation: format!("{:?}", a.model.augmentation).to_lowercase(),
-        states: state_names(a),
+        states: a.model.state_names.clone(),
         A: rows(&a.model.ss.a),
         B: rows(&a.model.ss.b),
-        C: rows(&a.model.ss.c),
+        C: rows(&a.model.measurement_row()),
+        cutting_force_row: rows(&a.model.cutting_force_row()),
+        disturbance_row: rows(&a.model.disturbance_output),
         regulator_gain: rows(&a.regulator_gain),
-        estimator_gain: rows(&a.predictor_gain),
         filter_gain: rows(&a.filter_gain),
+        estimator_gain: rows(&a.predictor_gain),
         proportional_gain_N_per_m: a.proportional_gain_n_per_m,
+        force_limit_N: a.force_limit_n,
+        stroke_limit_m: a.stroke_limit_m,
         regulator_poles: pairs(&a.regulator_poles),
         estimator_poles: pairs(&a.estimator_poles),
         closed_loop_poles: pairs(&a.closed_loop_poles),
-        closed_loop_spectral_radius: a
-            .closed_loop_poles
-            .iter()
-            .map(|z| z.norm())
-            .fold(0.0, f64::max),
-        margins: margins(a),
+        closed_loop_spectral_radius: a.spectral_radius(),
+        margins: r.margins,
+        predicted: r.screen.nominal(),
+        screen: r.screen.results.clone(),
         riccati_residuals: [a.regulator_residual, a.estimator_residual],
         tool_natural_frequency_hz: a.tool.natural_frequency_hz(),
         tool_damping_ratio: a.tool.damping_ratio(),
@@ -117,20 +180,6 @@ fn axis_report(a: &AxisDesign) -> AxisReport {
         force_model_poles: a.force.ss.poles().map(|p| pairs(&p)).unwrap_or_default(),
         force_model_resampled_from_hz: a.force.resampled_from_hz,
     }
-}
-
-fn state_names(a: &AxisDesign) -> Vec<String> {
-    let l = &a.model.layout;
-    let mut names = vec!["x_m".to_string(), "v_m_per_s".to_string()];
-    names.extend(
-        l.force
-            .clone()
-            .map(|i| format!("X_r{}", i - l.force.start + 1)),
-    );
-    if l.disturbance.is_some() {
-        names.push("d_N".into());
-    }
-    names
 }
 
 fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
@@ -143,10 +192,17 @@ fn pairs(v: &[Complex<f64>]) -> Vec<[f64; 2]> {
     v.iter().map(|z| [z.re, z.im]).collect()
 }
 
-fn render_text(r: &DesignReport) -> String {
+fn render_text(r: &DesignReport, delay: &ActuationDelay) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "design of {} at {} Hz", r.config, r.loop_rate_hz);
-    let _ = writeln!(s, "Kalman form: {}", r.kalman_form);
+    let _ = writeln!(
+        s,
+        "actuation delay {:.1} us = {:.3} loop periods ({})",
+        delay.delay_s * 1e6,
+        r.actuation_delay_ticks,
+        delay.source
+    );
+    let _ = writeln!(s, "law: {}", r.law);
     for a in &r.axes {
         let _ = writeln!(
             s,
@@ -169,29 +225,34 @@ fn render_text(r: &DesignReport) -> String {
             );
         }
         let _ = writeln!(s, "K_R  = {}", vector(&a.regulator_gain.concat()));
-        let _ = writeln!(s, "L_e  = {}", vector(&a.estimator_gain.concat()));
         let _ = writeln!(s, "M    = {}", vector(&a.filter_gain.concat()));
         let _ = writeln!(s, "P    = {:.4e} N/m", a.proportional_gain_N_per_m);
         let _ = writeln!(
             s,
-            "pole moduli: regulator {}, estimator {}",
+            "pole moduli: regulator {}, estimator {}, closed loop {:.6}",
             moduli(&a.regulator_poles),
-            moduli(&a.estimator_poles)
-        );
-        let _ = writeln!(
-            s,
-            "closed loop (P-LQG): spectral radius {:.6}",
+            moduli(&a.estimator_poles),
             a.closed_loop_spectral_radius
         );
-        let m = &a.margins;
         let _ = writeln!(
             s,
-            "margins at the plant input: gain {} at {}, phase {} at {}",
-            opt(m.gain_margin_db, "dB"),
-            opt(m.gain_margin_hz, "Hz"),
-            opt(m.phase_margin_deg, "deg"),
-            opt(m.phase_margin_hz, "Hz")
+            "margins at the plant input: {}",
+            margins_line(&a.margins)
         );
+        if let Some(p) = a.predicted {
+            let _ = writeln!(
+                s,
+                "predicted against the disturbance model: RMS {} passive -> {:.1} nm controlled, reduction {:.1} %",
+                p.passive_rms_m
+                    .map_or("unstable".into(), |r| format!("{:.1} nm", r * 1e9)),
+                p.closed_rms_m * 1e9,
+                p.reduction_percent
+            );
+        }
+        let _ = writeln!(s, "mismatch screen (each factor alone):");
+        for p in &a.screen {
+            let _ = writeln!(s, "  {:<16} {}", p.point.label, screen_line(p));
+        }
         let _ = writeln!(
             s,
             "Riccati relative residuals: regulator {:.2e}, estimator {:.2e}",
@@ -199,6 +260,39 @@ fn render_text(r: &DesignReport) -> String {
         );
     }
     s
+}
+
+/// One line of margins: gain, phase, delay, modulus.
+pub fn margins_line(m: &Margins) -> String {
+    format!(
+        "gain {} at {}, phase {} at {}, delay {} ({}), modulus {:.3} (|S| peak {:.1} dB at {:.0} Hz)",
+        opt(m.gain_margin_db, "dB"),
+        opt(m.gain_margin_hz, "Hz"),
+        opt(m.phase_margin_deg, "deg"),
+        opt(m.phase_margin_hz, "Hz"),
+        opt(m.delay_margin_s.map(|s| s * 1e6), "us"),
+        opt(m.delay_margin_ticks, "ticks"),
+        m.modulus_margin,
+        m.sensitivity_peak_db,
+        m.modulus_margin_hz
+    )
+}
+
+fn screen_line(p: &ScreenResult) -> String {
+    match p.prediction {
+        Some(pred) if p.stable => format!(
+            "spectral radius {:.5}, RMS {:.1} nm, reduction {:.1} %{}",
+            p.spectral_radius,
+            pred.closed_rms_m * 1e9,
+            pred.reduction_percent,
+            if pred.passive_rms_m.is_none() {
+                " (the passive tool chatters here: against the nominal passive RMS)"
+            } else {
+                ""
+            }
+        ),
+        _ => format!("spectral radius {:.5}: UNSTABLE", p.spectral_radius),
+    }
 }
 
 fn vector(v: &[f64]) -> String {

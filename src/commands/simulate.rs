@@ -75,12 +75,26 @@ fn render(s: &Summary) -> String {
         s.loop_rate_hz,
         s.seed,
         s.augmentation,
-        if s.disturbance_state {
-            " + disturbance state"
+        if s.disturbance_model {
+            " + disturbance model"
         } else {
             ""
         }
     );
+    let _ = writeln!(
+        out,
+        "actuation delay: designed for {:.1} us ({}), the simulated lathe applies {:.1} us",
+        s.actuation_delay_s * 1e6,
+        s.actuation_delay_source,
+        s.truth_actuation_delay_s * 1e6
+    );
+    if !s.fragile_points.is_empty() {
+        let _ = writeln!(
+            out,
+            "FRAGILE design (run refuses it): unstable at {}",
+            s.fragile_points.join("; ")
+        );
+    }
     let _ = writeln!(
         out,
         "microhardness: sigma_s = {:.3} HV, each sample under the tool for {:.1} us",
@@ -96,6 +110,30 @@ fn render(s: &Summary) -> String {
             a.dynamic_displacement_rms_closed_m * 1e9,
             a.reduction_percent
         );
+        let _ = writeln!(
+            out,
+            "  between samples (RMS)     {:>10.3} nm open  {:>10.3} nm closed   reduction {:.1} %",
+            a.intersample_rms_open_m * 1e9,
+            a.intersample_rms_closed_m * 1e9,
+            a.intersample_reduction_percent
+        );
+        let _ = writeln!(
+            out,
+            "  design: {}",
+            crate::commands::design::margins_line(&a.margins)
+        );
+        if let Some((label, worst)) = &a.screen_worst {
+            let _ = writeln!(
+                out,
+                "  design: predicted {}, mismatch screen worst {} at {label}",
+                a.predicted_reduction_percent
+                    .map_or("n/a".into(), |p| format!("{p:.1} %")),
+                worst.map_or("UNSTABLE".into(), |w| format!("{w:.1} %"))
+            );
+        }
+        for (cycle, code, reason) in &a.faults {
+            let _ = writeln!(out, "  FAULT at cycle {cycle} (code {code}): {reason}");
+        }
         let _ = writeln!(
             out,
             "  peak-to-peak              {:>10.3} nm open  {:>10.3} nm closed",

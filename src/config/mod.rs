@@ -17,4 +17,4 @@ pub use load::{
     load_str,
 };
 pub use schema::*;
-pub use validate::MAX_FORCE_MODEL_STATES;
+pub use validate::{MAX_FORCE_MODEL_STATES, MAX_RESONATORS};

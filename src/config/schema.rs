@@ -55,10 +55,14 @@ pub struct ControllerConfig {
     /// `augmentation`: how the cutting-force model joins the tool-actuator model (eq. 26).
     #[serde(default)]
     pub augmentation: Augmentation,
-    /// `disturbance_state`: add a Gauss-Markov force state the estimator tracks and the
-    /// regulator cancels (a shaping filter for the random cutting force of section 2).
-    #[serde(default = "default_true")]
-    pub disturbance_state: bool,
+    /// `actuation_delay_s`: time from the probe's sampling instant to the force taking effect,
+    /// s. Absent: derived from the backend (see [`crate::timing`]).
+    #[serde(default)]
+    pub actuation_delay_s: Option<f64>,
+    /// Removed key (the disturbance model is now `[axes.<axis>.disturbance_model]`); kept
+    /// only to refuse it with a message that says so.
+    #[serde(default, skip_serializing)]
+    pub disturbance_state: Option<toml::Value>,
 }
 
 /// How the force model is augmented to the tool-actuator model.
@@ -157,9 +161,55 @@ pub struct AxisConfig {
     pub probe: ProbeConfig,
     /// `[axes.<name>.lqg]`
     pub lqg: LqgConfig,
+    /// `[axes.<name>.disturbance_model]`: the controller's model of the forces it cannot
+    /// measure (absent: none, the estimator sees only its white process noise).
+    #[serde(default)]
+    pub disturbance_model: Option<DisturbanceModelConfig>,
     /// `[[axes.<name>.machine_mode]]`: the truth plant's machine-structure modes (figure 8).
+    /// The controller never reads them.
     #[serde(default, rename = "machine_mode")]
     pub machine_modes: Vec<MachineModeConfig>,
+}
+
+/// `[axes.<name>.disturbance_model]`: what the Kalman filter assumes about the forces on the
+/// tool that it cannot measure, as shaping filters whose states it estimates and the regulator
+/// cancels (the internal-model principle). Separate from the truth plant's `machine_mode`
+/// tables: `lathe-avc disturbance-fit` fills it from a recorded passive probe signal.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct DisturbanceModelConfig {
+    /// `source`: where the values came from (free text, for reports).
+    #[serde(default)]
+    pub source: String,
+    /// `[[...resonator]]`: narrow-band forces (machine-structure modes, figure 8).
+    #[serde(default, rename = "resonator")]
+    pub resonators: Vec<ResonatorConfig>,
+    /// `hardness_time_constant_s`: correlation time of the random hardness force (section 2),
+    /// s; with `hardness_force_rms_N`, adds a first-order Gauss-Markov force state.
+    #[serde(default)]
+    pub hardness_time_constant_s: Option<f64>,
+    /// `hardness_force_rms_N`: its stationary RMS, N.
+    #[serde(rename = "hardness_force_rms_N", default)]
+    pub hardness_force_rms_n: Option<f64>,
+    /// `bias_drift_N_per_sqrt_s`: adds an integrating (random-walk) force state that takes up
+    /// the mean force, so the mean deflection goes to zero; its drift intensity, N/sqrt(s).
+    #[serde(rename = "bias_drift_N_per_sqrt_s", default)]
+    pub bias_drift_n_per_sqrt_s: Option<f64>,
+}
+
+/// `[[axes.<name>.disturbance_model.resonator]]`: a force with a narrow-band spectrum, white
+/// noise through s'' + 2 zeta w s' + w^2 s = w^2 e.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResonatorConfig {
+    /// `frequency_hz`: natural frequency, Hz.
+    pub frequency_hz: f64,
+    /// `damping_ratio`: dimensionless (wider than the true mode's keeps the filter robust to a
+    /// frequency error).
+    pub damping_ratio: f64,
+    /// `force_rms_N`: stationary RMS of the force, N.
+    #[serde(rename = "force_rms_N")]
+    pub force_rms_n: f64,
 }
 
 impl AxisConfig {
@@ -271,11 +321,12 @@ pub struct LqgConfig {
     /// `process_noise_force_N`: standard deviation of the white force noise per tick, N.
     #[serde(rename = "process_noise_force_N")]
     pub process_noise_force_n: f64,
-    /// `disturbance_time_constant_s`: correlation time of the disturbance state, s.
-    pub disturbance_time_constant_s: f64,
-    /// `disturbance_sigma_N`: stationary standard deviation of the disturbance force, N.
-    #[serde(rename = "disturbance_sigma_N")]
-    pub disturbance_sigma_n: f64,
+    /// Removed key (now `[axes.<axis>.disturbance_model]`); refused with a message.
+    #[serde(default, skip_serializing)]
+    pub disturbance_time_constant_s: Option<toml::Value>,
+    /// Removed key (now `[axes.<axis>.disturbance_model]`); refused with a message.
+    #[serde(rename = "disturbance_sigma_N", default, skip_serializing)]
+    pub disturbance_sigma_n: Option<toml::Value>,
     /// `measurement_noise_m`: standard deviation of the probe noise the filter assumes, m.
     pub measurement_noise_m: f64,
 }
@@ -334,6 +385,10 @@ pub struct SimConfig {
     /// `mass_factor`: truth mass / model mass, dimensionless.
     #[serde(default = "default_one")]
     pub mass_factor: f64,
+    /// `actuation_delay_s`: the truth's sample-to-actuation delay, s (absent: the
+    /// controller's, so that a mismatch is a deliberate choice).
+    #[serde(default)]
+    pub actuation_delay_s: Option<f64>,
 }
 
 impl Default for SimConfig {
@@ -344,6 +399,7 @@ impl Default for SimConfig {
             cutting_force_feedback: true,
             stiffness_factor: 1.0,
             mass_factor: 1.0,
+            actuation_delay_s: None,
         }
     }
 }

@@ -11,6 +11,13 @@ pub const MIN_SAMPLES_PER_PERIOD: f64 = 3.0;
 /// The largest cutting-force model order the fixed-size controller supports.
 pub const MAX_FORCE_MODEL_STATES: usize = 9;
 
+/// The most resonators a disturbance model may have (two states each).
+pub const MAX_RESONATORS: usize = 6;
+
+/// The longest sample-to-actuation delay, in loop periods (the design carries the past inputs
+/// as states, see `model::delay`; the robustness screen models 1.5 times it).
+pub const MAX_DELAY_TICKS: f64 = 4.0;
+
 /// Every problem in `config`; empty when it is sound.
 pub fn validate(config: &Config) -> Vec<(String, String)> {
     let mut v = Checks::default();
@@ -99,6 +106,29 @@ fn check_controller(v: &mut Checks, config: &Config) {
         1.0e6,
         "a loop rate in Hz",
     );
+    if config.controller.disturbance_state.is_some() {
+        v.fail(
+            "controller.disturbance_state",
+            "removed: each axis has its own [axes.<axis>.disturbance_model] table now (resonators, hardness_*, bias_*; README, configuration reference)".into(),
+        );
+    }
+    for (key, delay) in [
+        (
+            "controller.actuation_delay_s",
+            config.controller.actuation_delay_s,
+        ),
+        ("sim.actuation_delay_s", config.sim.actuation_delay_s),
+    ] {
+        if let Some(d) = delay {
+            v.within(
+                key,
+                d,
+                0.0,
+                MAX_DELAY_TICKS / rate,
+                "a delay in s (0 to 4 loop periods)",
+            );
+        }
+    }
     for (name, axis) in config.axes.iter() {
         let t = &axis.tool;
         if t.mass_kg > 0.0 && t.stiffness_n_per_m > 0.0 && rate.is_finite() {
@@ -199,7 +229,10 @@ fn check_axis(v: &mut Checks, key: &str, axis: &AxisConfig, loop_rate_hz: f64) {
         check_force_model(v, &format!("{key}.force_model"), fm);
     }
     check_probe(v, &format!("{key}.probe"), &axis.probe, &axis.actuator);
-    check_lqg(v, &format!("{key}.lqg"), &axis.lqg, loop_rate_hz);
+    check_lqg(v, &format!("{key}.lqg"), &axis.lqg);
+    if let Some(d) = &axis.disturbance_model {
+        check_disturbance_model(v, &format!("{key}.disturbance_model"), d, loop_rate_hz);
+    }
     for (i, mode) in axis.machine_modes.iter().enumerate() {
         let k = format!("{key}.machine_mode.{i}");
         v.within(
@@ -259,7 +292,7 @@ fn check_probe(v: &mut Checks, key: &str, p: &ProbeConfig, a: &ActuatorConfig) {
     );
 }
 
-fn check_lqg(v: &mut Checks, key: &str, l: &LqgConfig, loop_rate_hz: f64) {
+fn check_lqg(v: &mut Checks, key: &str, l: &LqgConfig) {
     v.non_negative(
         &format!("{key}.displacement_weight_per_m2"),
         l.displacement_weight_per_m2,
@@ -291,26 +324,97 @@ fn check_lqg(v: &mut Checks, key: &str, l: &LqgConfig, loop_rate_hz: f64) {
         l.process_noise_force_n,
         "a force standard deviation in N",
     );
-    v.non_negative(
-        &format!("{key}.disturbance_sigma_N"),
-        l.disturbance_sigma_n,
-        "a force standard deviation in N",
-    );
-    let tick_s = 1.0 / loop_rate_hz;
-    if !(l.disturbance_time_constant_s.is_finite() && l.disturbance_time_constant_s > tick_s) {
-        v.fail(
-            &format!("{key}.disturbance_time_constant_s"),
-            format!(
-                "expected a time constant in s longer than one tick ({tick_s:e} s), got {}",
-                l.disturbance_time_constant_s
-            ),
-        );
+    for (removed, present) in [
+        ("disturbance_sigma_N", l.disturbance_sigma_n.is_some()),
+        (
+            "disturbance_time_constant_s",
+            l.disturbance_time_constant_s.is_some(),
+        ),
+    ] {
+        if present {
+            v.fail(
+                &format!("{key}.{removed}"),
+                format!(
+                    "removed: the disturbance model is now its own table, [{}.disturbance_model] (resonators, hardness_*, bias_*; README, configuration reference)",
+                    key.trim_end_matches(".lqg")
+                ),
+            );
+        }
     }
     v.positive(
         &format!("{key}.measurement_noise_m"),
         l.measurement_noise_m,
         "a noise standard deviation in m (the filter's R must be positive definite)",
     );
+}
+
+fn check_disturbance_model(
+    v: &mut Checks,
+    key: &str,
+    d: &DisturbanceModelConfig,
+    loop_rate_hz: f64,
+) {
+    if d.resonators.len() > MAX_RESONATORS {
+        v.fail(
+            &format!("{key}.resonator"),
+            format!(
+                "{} resonators: the fixed-size controller takes at most {MAX_RESONATORS}",
+                d.resonators.len()
+            ),
+        );
+    }
+    for (i, r) in d.resonators.iter().enumerate() {
+        let k = format!("{key}.resonator.{i}");
+        v.within(
+            &format!("{k}.frequency_hz"),
+            r.frequency_hz,
+            1e-3,
+            0.45 * loop_rate_hz,
+            "a frequency in Hz below 0.9 x Nyquist",
+        );
+        v.within(
+            &format!("{k}.damping_ratio"),
+            r.damping_ratio,
+            1e-4,
+            1.0,
+            "a damping ratio",
+        );
+        v.positive(
+            &format!("{k}.force_rms_N"),
+            r.force_rms_n,
+            "an RMS force in N",
+        );
+    }
+    match (d.hardness_time_constant_s, d.hardness_force_rms_n) {
+        (Some(tau), Some(rms)) => {
+            v.positive(
+                &format!("{key}.hardness_time_constant_s"),
+                tau,
+                "a correlation time in s",
+            );
+            v.positive(
+                &format!("{key}.hardness_force_rms_N"),
+                rms,
+                "an RMS force in N",
+            );
+        }
+        (None, None) => {}
+        (Some(_), None) => v.fail(
+            &format!("{key}.hardness_time_constant_s"),
+            "given without hardness_force_rms_N: give both, or neither".into(),
+        ),
+        (None, Some(_)) => v.fail(
+            &format!("{key}.hardness_force_rms_N"),
+            "given without hardness_time_constant_s: give both, or neither".into(),
+        ),
+    }
+    if let Some(drift) = d.bias_drift_n_per_sqrt_s {
+        v.positive(
+            &format!("{key}.bias_drift_N_per_sqrt_s"),
+            drift,
+            "a drift intensity in N/sqrt(s)",
+        );
+    }
 }
 
 fn check_force_model(v: &mut Checks, key: &str, fm: &ForceModelConfig) {

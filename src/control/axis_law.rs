@@ -2,8 +2,9 @@
 
 use nalgebra::{SMatrix, SVector};
 
-/// The largest augmented state the controller supports (tool 2 + force model 9 + disturbance 1).
-pub const MAX_STATES: usize = 12;
+/// The largest augmented state the controller supports: tool 2 + force model up to 9 +
+/// disturbance (resonators, hardness, bias) + the past commands of the actuation delay.
+pub const MAX_STATES: usize = 24;
 
 /// The gains and model of one axis, for `N` augmented states.
 #[derive(Debug, Clone, PartialEq)]
@@ -18,8 +19,9 @@ pub struct AxisGains<const N: usize> {
     pub m: SVector<f64, N>,
     /// The dynamic cutting-force output row (as a column).
     pub cutting_force_row: SVector<f64, N>,
-    /// Index of the disturbance state, when there is one.
-    pub disturbance_index: Option<usize>,
+    /// The modelled disturbance force on the tool, N, as a row over the states (as a column;
+    /// zero without a disturbance model).
+    pub disturbance_row: SVector<f64, N>,
     /// P of figure 7, N/m.
     pub proportional_gain_n_per_m: f64,
     /// Force limit, N.
@@ -140,11 +142,7 @@ impl<const N: usize> AxisLaw<N> {
             states,
             n_states: N as u8,
             estimated_cutting_force_n: self.gains.cutting_force_row.dot(&x_f),
-            estimated_disturbance_n: self
-                .gains
-                .disturbance_index
-                .and_then(|i| x_f.get(i).copied())
-                .unwrap_or(0.0),
+            estimated_disturbance_n: self.gains.disturbance_row.dot(&x_f),
             force_lqg_n,
             force_p_n,
             force_applied_n,

@@ -67,7 +67,11 @@ macro_rules! axis_controller {
     };
 }
 
-axis_controller!(S3 => 3, S4 => 4, S5 => 5, S6 => 6, S7 => 7, S8 => 8, S9 => 9, S10 => 10, S11 => 11, S12 => 12);
+axis_controller!(
+    S3 => 3, S4 => 4, S5 => 5, S6 => 6, S7 => 7, S8 => 8, S9 => 9, S10 => 10, S11 => 11,
+    S12 => 12, S13 => 13, S14 => 14, S15 => 15, S16 => 16, S17 => 17, S18 => 18, S19 => 19,
+    S20 => 20, S21 => 21, S22 => 22, S23 => 23, S24 => 24,
+);
 
 /// Copies the design's dynamic matrices into fixed-size ones, refusing non-finite entries.
 fn gains<const N: usize>(axis: &AxisDesign) -> Result<AxisGains<N>, ControlError> {
@@ -90,13 +94,14 @@ fn gains<const N: usize>(axis: &AxisDesign) -> Result<AxisGains<N>, ControlError
         axis.filter_gain.iter().all(|x| x.is_finite()),
     )?;
     let cf = m.cutting_force_row();
+    let dist = &m.disturbance_output;
     Ok(AxisGains {
         a: SMatrix::<f64, N, N>::from_fn(|i, j| m.ss.a[(i, j)]),
         b: SVector::<f64, N>::from_fn(|i, _| m.ss.b[(i, 0)]),
         k: SVector::<f64, N>::from_fn(|i, _| axis.regulator_gain[(0, i)]),
         m: SVector::<f64, N>::from_fn(|i, _| axis.filter_gain[(i, 0)]),
         cutting_force_row: SVector::<f64, N>::from_fn(|i, _| cf[(0, i)]),
-        disturbance_index: m.layout.disturbance,
+        disturbance_row: SVector::<f64, N>::from_fn(|i, _| dist[(0, i)]),
         proportional_gain_n_per_m: axis.proportional_gain_n_per_m,
         force_limit_n: axis.force_limit_n,
         stroke_limit_m: axis.stroke_limit_m,

@@ -1,9 +1,12 @@
-//! One axis: LQR on the augmented model, the Kalman filter, and the closed-loop checks.
+//! One axis: the augmented model, the LQR gain with its disturbance feedforward, the Kalman
+//! filter, and the check that the whole P-LQG loop is stable on the physical plant.
 
-use crate::config::{Augmentation, AxisConfig, ControllerConfig};
+use super::law::LawMatrices;
+use crate::config::{AxisConfig, ControllerConfig};
 use crate::linalg::{self, DareSolution, LinalgError};
 use crate::model::{
-    AugmentedModel, DisturbanceModel, ForceModel, ModelError, ToolActuator, coupled_tool,
+    AugmentedModel, AugmentedParts, DisturbanceModel, ForceModel, InputDelay, ModelError,
+    ToolActuator,
 };
 use nalgebra::{Complex, DMatrix};
 
@@ -18,19 +21,19 @@ pub enum DesignError {
         /// The model error.
         source: ModelError,
     },
-    /// A Riccati equation had no acceptable solution.
-    #[error("axis {axis}: the {which} Riccati equation: {source}")]
+    /// A Riccati (or the feedforward's Stein) equation had no acceptable solution.
+    #[error("axis {axis}: the {which}: {source}")]
     Riccati {
         /// Axis name.
         axis: &'static str,
-        /// "regulator (LQR)" or "estimator (Kalman)".
+        /// Which equation.
         which: &'static str,
         /// What the solver said.
         source: LinalgError,
     },
     /// The regulator and estimator are stable but the whole loop with the P gain is not.
     #[error(
-        "axis {axis}: the P-LQG loop with proportional_gain_N_per_m = {p_n_per_m} is unstable (spectral radius {spectral_radius:.6}); lower the P gain"
+        "axis {axis}: the P-LQG loop with proportional_gain_N_per_m = {p_n_per_m} is unstable on the model (spectral radius {spectral_radius:.6}); lower the P gain, or trust the probe less (lqg.measurement_noise_m)"
     )]
     ClosedLoopUnstable {
         /// Axis name.
@@ -39,6 +42,14 @@ pub enum DesignError {
         p_n_per_m: f64,
         /// Largest closed-loop pole modulus.
         spectral_radius: f64,
+    },
+    /// Some point of the mismatch screen is unstable.
+    #[error(
+        "the design is fragile: its loop is unstable at screen points {points}; retune it (README, \"Tuning\"), or for a study pass design --allow-fragile"
+    )]
+    Fragile {
+        /// The unstable points, "axis: point (spectral radius r)".
+        points: String,
     },
     /// An eigenvalue computation failed.
     #[error("axis {axis}: computing the poles of the {what}: {source}")]
@@ -57,13 +68,15 @@ pub enum DesignError {
 pub struct AxisDesign {
     /// "radial" or "tangential".
     pub name: &'static str,
-    /// Eq. 25.
+    /// Eq. 25 as configured (before the coupled augmentation adds the cutting stiffness).
     pub tool: ToolActuator,
     /// Eq. 23/28 at the loop rate.
     pub force: ForceModel,
-    /// Eq. 26.
+    /// The disturbance model the filter assumes.
+    pub disturbance: DisturbanceModel,
+    /// Eq. 26 with the disturbance model and the delay.
     pub model: AugmentedModel,
-    /// K_R (1 x n): u = -K_R x_hat (eq. 27).
+    /// K_R (1 x n): u = -K_R x_f - P y (eq. 27).
     pub regulator_gain: DMatrix<f64>,
     /// Kalman filter (measurement-update) gain M = P C' (C P C' + V)^-1 (n x 1).
     pub filter_gain: DMatrix<f64>,
@@ -77,11 +90,13 @@ pub struct AxisDesign {
     pub force_limit_n: f64,
     /// Half stroke, m.
     pub stroke_limit_m: f64,
-    /// eig(A - B K_R).
+    /// The probe noise the filter assumes, m RMS.
+    pub measurement_noise_m: f64,
+    /// eig(A_p - B_p K_p): the regulator on the physical plant.
     pub regulator_poles: Vec<Complex<f64>>,
     /// eig(A - A M C): the estimator error dynamics.
     pub estimator_poles: Vec<Complex<f64>>,
-    /// The whole loop (plant model + estimator + LQG + P), 2n poles.
+    /// The loop of the physical plant (tool, force model, delay) and the controller.
     pub closed_loop_poles: Vec<Complex<f64>>,
     /// Relative residual of the regulator DARE.
     pub regulator_residual: f64,
@@ -89,42 +104,72 @@ pub struct AxisDesign {
     pub estimator_residual: f64,
 }
 
-/// Designs one axis.
+impl AxisDesign {
+    /// The law as the control loop runs it.
+    pub fn law(&self) -> LawMatrices<'_> {
+        LawMatrices {
+            a: &self.model.ss.a,
+            b: &self.model.ss.b,
+            c: self.model.ss.c.rows(0, 1).into_owned(),
+            k: &self.regulator_gain,
+            m: &self.filter_gain,
+            p: self.proportional_gain_n_per_m,
+        }
+    }
+
+    /// The delay the design models.
+    pub fn delay(&self) -> &InputDelay {
+        &self.model.delay
+    }
+
+    /// Largest pole modulus of the loop on the physical plant.
+    pub fn spectral_radius(&self) -> f64 {
+        max_modulus(&self.closed_loop_poles)
+    }
+}
+
+/// Designs one axis with the sample-to-actuation delay `delay_s`.
 pub fn design_axis(
     name: &'static str,
     axis: &AxisConfig,
     controller: &ControllerConfig,
+    delay_s: f64,
 ) -> Result<AxisDesign, DesignError> {
     let model_err = |source| DesignError::Model { axis: name, source };
-    let ts_s = 1.0 / controller.loop_rate_hz;
+    let tick_s = 1.0 / controller.loop_rate_hz;
     let tool = ToolActuator::from_config(&axis.tool);
     let force = ForceModel::for_axis(axis, controller.loop_rate_hz).map_err(model_err)?;
-    let design_tool = match controller.augmentation {
-        Augmentation::Coupled => coupled_tool(&tool, &force),
-        Augmentation::Literal => tool,
-    };
-    let tool_d = design_tool.discretize(ts_s).map_err(model_err)?;
-    let disturbance = controller.disturbance_state.then_some(DisturbanceModel {
-        time_constant_s: axis.lqg.disturbance_time_constant_s,
-        sigma_n: axis.lqg.disturbance_sigma_n,
-    });
-    let model = AugmentedModel::build(&tool_d, &force, controller.augmentation, disturbance)
-        .map_err(model_err)?;
+    let disturbance = axis
+        .disturbance_model
+        .as_ref()
+        .map(DisturbanceModel::from_config)
+        .unwrap_or_default();
+    let delay = InputDelay::new(delay_s, tick_s).map_err(model_err)?;
+    let discrete = disturbance.discretize(tick_s).map_err(model_err)?;
+    let model = AugmentedModel::build(AugmentedParts {
+        tool: &tool,
+        force: &force,
+        augmentation: controller.augmentation,
+        disturbance: (disturbance.states() > 0).then_some(&discrete),
+        delay: &delay,
+        process_noise_force_n: axis.lqg.process_noise_force_n,
+    })
+    .map_err(model_err)?;
 
-    let regulator = solve_regulator(&model, axis).map_err(|source| DesignError::Riccati {
-        axis: name,
-        which: "regulator (LQR)",
-        source,
-    })?;
-    let estimator = solve_estimator(&model, axis).map_err(|source| DesignError::Riccati {
-        axis: name,
-        which: "estimator (Kalman)",
-        source,
-    })?;
+    let riccati = |which| {
+        move |source| DesignError::Riccati {
+            axis: name,
+            which,
+            source,
+        }
+    };
+    let regulator =
+        solve_regulator(&model, axis).map_err(riccati("regulator (LQR) Riccati equation"))?;
+    let estimator = solve_estimator(&model, axis.lqg.measurement_noise_m)
+        .map_err(riccati("estimator (Kalman) Riccati equation"))?;
     let (filter_gain, predictor_gain) =
-        kalman_gains(&model, &estimator, axis.lqg.measurement_noise_m);
+        kalman_gains(&model, &estimator.x, axis.lqg.measurement_noise_m);
     let p_gain = axis.proportional_gain_n_per_m;
-    let regulator_gain = regulator.k.clone();
 
     let poles = |what: &'static str, m: &DMatrix<f64>| {
         linalg::eigenvalues(m).map_err(|source| DesignError::Poles {
@@ -135,12 +180,17 @@ pub fn design_axis(
     };
     let c = model.measurement_row();
     let estimator_poles = poles("estimator", &(&model.ss.a - &predictor_gain * &c))?;
-    let closed = closed_loop_matrix(&model, &regulator_gain, &filter_gain, p_gain);
-    let closed_loop_poles = poles("closed loop", &closed)?;
-    let spectral_radius = closed_loop_poles
-        .iter()
-        .map(|z| z.norm())
-        .fold(0.0, f64::max);
+    let law = LawMatrices {
+        a: &model.ss.a,
+        b: &model.ss.b,
+        c: c.clone(),
+        k: &regulator.gain,
+        m: &filter_gain,
+        p: p_gain,
+    };
+    let (a_p, b_p, c_p) = model.physical();
+    let closed_loop_poles = poles("closed loop", &law.loop_matrix(&a_p, &b_p, &c_p))?;
+    let spectral_radius = max_modulus(&closed_loop_poles);
     if spectral_radius.is_nan() || spectral_radius >= 1.0 {
         return Err(DesignError::ClosedLoopUnstable {
             axis: name,
@@ -152,91 +202,107 @@ pub fn design_axis(
         name,
         tool,
         force,
-        regulator_gain,
+        disturbance,
+        regulator_gain: regulator.gain,
         filter_gain,
         predictor_gain,
         error_covariance: estimator.x.clone(),
         proportional_gain_n_per_m: p_gain,
         force_limit_n: axis.actuator.force_limit_n,
         stroke_limit_m: axis.actuator.stroke_limit_m(),
-        regulator_poles: regulator.closed_loop_eigenvalues.clone(),
+        measurement_noise_m: axis.lqg.measurement_noise_m,
+        regulator_poles: regulator.poles,
         estimator_poles,
         closed_loop_poles,
-        regulator_residual: regulator.relative_residual,
+        regulator_residual: regulator.residual,
         estimator_residual: estimator.relative_residual,
         model,
     })
 }
 
-/// LQR: Q = q_x x^2 + q_v v^2 + q_f f^2 over the augmented states, R = r.
-fn solve_regulator(model: &AugmentedModel, axis: &AxisConfig) -> Result<DareSolution, LinalgError> {
-    let n = model.states();
+fn max_modulus(poles: &[Complex<f64>]) -> f64 {
+    poles.iter().map(|z| z.norm()).fold(0.0, f64::max)
+}
+
+/// The regulator: LQR on the physical plant, plus the feedforward of the disturbance states.
+struct Regulator {
+    /// K over the whole augmented state (1 x n).
+    gain: DMatrix<f64>,
+    poles: Vec<Complex<f64>>,
+    residual: f64,
+}
+
+/// LQR with Q = q_x x^2 + q_v v^2 + q_f f^2, R = r on the physical plant, and the disturbance
+/// cancelled by output regulation (the internal-model principle).
+///
+/// With the physical states p and the exogenous disturbance states w,
+/// p+ = A_pp p + A_pw w + B_p u, w+ = A_ww w, x = C_x p: the regulator equations
+/// Pi A_ww = A_pp Pi + A_pw + B_p Gamma, C_x Pi = 0 give the trajectory p = Pi w along which
+/// the input u = Gamma w holds the tool exactly at x = 0 whatever the disturbance does (it
+/// predicts the disturbance over the actuation delay through the past-input rows of Pi). The
+/// LQR then acts on the deviation from it, p - Pi w, with the cost on the displacement and
+/// on u - Gamma w, so cancelling the disturbance costs nothing and a constant force (the bias)
+/// leaves no mean deflection: u = -K_p p + (K_p Pi + Gamma) w.
+fn solve_regulator(model: &AugmentedModel, axis: &AxisConfig) -> Result<Regulator, LinalgError> {
+    let phys = model.layout.physical();
+    let exo = model.layout.exogenous();
+    let a = &model.ss.a;
+    let a_pp = a.select_rows(&phys).select_columns(&phys);
+    let b_p = model.ss.b.select_rows(&phys);
     let l = &axis.lqg;
-    let mut q = DMatrix::zeros(n, n);
+    let np = phys.len();
+    let mut q = DMatrix::zeros(np, np);
     q[(0, 0)] = l.displacement_weight_per_m2;
     q[(1, 1)] = l.velocity_weight_s2_per_m2;
     if l.cutting_force_weight_per_n2 > 0.0 {
-        let cf = model.cutting_force_row();
+        let cf = model.cutting_force_row().select_columns(&phys);
         q += cf.transpose() * &cf * l.cutting_force_weight_per_n2;
     }
     let r = DMatrix::from_element(1, 1, l.control_force_weight_per_n2);
-    linalg::solve_dare(&model.ss.a, &model.ss.b, &q, &r, None)
+    let plant: DareSolution = linalg::solve_dare(&a_pp, &b_p, &q, &r, None)?;
+    let mut gain = DMatrix::zeros(1, model.states());
+    for (j, &i) in phys.iter().enumerate() {
+        gain[(0, i)] = plant.k[(0, j)];
+    }
+    if !exo.is_empty() {
+        let a_pw = a.select_rows(&phys).select_columns(&exo);
+        let a_ww = a.select_rows(&exo).select_columns(&exo);
+        let c_x = model.measurement_row().select_columns(&phys);
+        let (pi, gamma) = linalg::solve_regulator_equations(&a_pp, &b_p, &c_x, &a_pw, &a_ww)?;
+        // u = -K_p p + (K_p Pi + Gamma) w, so the gain on w (u = -K w) is -(K_p Pi + Gamma).
+        let k_w = -(&plant.k * &pi + &gamma);
+        for (j, &i) in exo.iter().enumerate() {
+            gain[(0, i)] = k_w[(0, j)];
+        }
+    }
+    Ok(Regulator {
+        gain,
+        poles: plant.closed_loop_eigenvalues,
+        residual: plant.relative_residual,
+    })
 }
 
-/// Kalman: the dual DARE (A', C', G W G', V). Its solution is the a-priori covariance P.
-fn solve_estimator(model: &AugmentedModel, axis: &AxisConfig) -> Result<DareSolution, LinalgError> {
-    let l = &axis.lqg;
-    let driving_var = model
-        .disturbance
-        .map_or(0.0, |(d, phi)| d.sigma_n.powi(2) * (1.0 - phi * phi));
-    let w = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
-        l.process_noise_force_n.powi(2),
-        driving_var,
-    ]));
-    let g = &model.noise_input;
-    let q = g * w * g.transpose();
-    let q = 0.5 * (&q + q.transpose());
+/// Kalman: the dual DARE (A', C', W, V) over the whole model. Its solution is the a-priori
+/// covariance P.
+fn solve_estimator(
+    model: &AugmentedModel,
+    measurement_noise_m: f64,
+) -> Result<DareSolution, LinalgError> {
+    let w = 0.5 * (&model.process_noise + model.process_noise.transpose());
     let c = model.measurement_row();
-    let v = DMatrix::from_element(1, 1, l.measurement_noise_m.powi(2));
-    linalg::solve_dare(&model.ss.a.transpose(), &c.transpose(), &q, &v, None)
+    let v = DMatrix::from_element(1, 1, measurement_noise_m.powi(2));
+    linalg::solve_dare(&model.ss.a.transpose(), &c.transpose(), &w, &v, None)
 }
 
 /// Filter gain M = P C' (C P C' + V)^-1 and predictor gain A M.
 fn kalman_gains(
     model: &AugmentedModel,
-    estimator: &DareSolution,
+    p: &DMatrix<f64>,
     measurement_noise_m: f64,
 ) -> (DMatrix<f64>, DMatrix<f64>) {
     let c = model.measurement_row();
-    let p = &estimator.x;
     let s = (&c * p * c.transpose())[(0, 0)] + measurement_noise_m.powi(2);
     let m = p * c.transpose() / s;
     let l = &model.ss.a * &m;
     (m, l)
-}
-
-/// The closed loop of figure 7 on the design model, states [z; z_hat(k|k-1)], with the
-/// current-estimator form of [`crate::control`]:
-/// x_f = z_hat + M (y - C z_hat), u = -K x_f - P y, z_hat+ = A x_f + B u, y = C z.
-pub fn closed_loop_matrix(
-    model: &AugmentedModel,
-    k: &DMatrix<f64>,
-    m: &DMatrix<f64>,
-    p_gain: f64,
-) -> DMatrix<f64> {
-    let n = model.states();
-    let (a, b) = (&model.ss.a, &model.ss.b);
-    let c = model.measurement_row();
-    let i_mc = DMatrix::identity(n, n) - m * &c;
-    // u = -K (I - M C) z_hat - (K M + P) C z
-    let u_from_z = -(k * m * &c) - &c * p_gain;
-    let u_from_zhat = -(k * &i_mc);
-    let mut cl = DMatrix::zeros(2 * n, 2 * n);
-    cl.view_mut((0, 0), (n, n)).copy_from(&(a + b * &u_from_z));
-    cl.view_mut((0, n), (n, n)).copy_from(&(b * &u_from_zhat));
-    cl.view_mut((n, 0), (n, n))
-        .copy_from(&(a * m * &c + b * &u_from_z));
-    cl.view_mut((n, n), (n, n))
-        .copy_from(&(a * &i_mc + b * &u_from_zhat));
-    cl
 }

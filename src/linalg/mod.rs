@@ -35,4 +35,6 @@ pub use error::LinalgError;
 pub use expm::{expm, zoh};
 pub use logm::{d2c_zoh, logm, resample_zoh};
 pub use nalgebra::Complex;
-pub use stein::solve_stein;
+pub use stein::{
+    solve_regulator_equations, solve_stein, solve_stein_sylvester, stationary_covariance,
+};

@@ -37,6 +37,16 @@ pub enum ModelError {
     /// that first).
     #[error("no force model: give a [force_model] table or force_model_file")]
     MissingForceModel,
+    /// The sample-to-actuation delay cannot be modelled.
+    #[error("actuation delay {delay_s} s at a tick of {tick_s} s: {reason}")]
+    Delay {
+        /// The delay, s.
+        delay_s: f64,
+        /// The tick, s.
+        tick_s: f64,
+        /// What is wrong with it.
+        reason: &'static str,
+    },
     /// The augmented model has more states than the fixed-size controller supports.
     #[error("the augmented model has {states} states; the controller supports at most {max}")]
     TooManyStates {

@@ -1,14 +1,18 @@
 //! The plant models of the paper: the tool-actuator assembly (eq. 25), the linearized
-//! cutting-force model (eqs. 23, 28) and their augmentation (eq. 26), all discrete at the loop
-//! rate.
+//! cutting-force model (eqs. 23, 28), the controller's disturbance model, the actuation delay
+//! and their augmentation (eq. 26), all discrete at the loop rate.
 
 mod augmented;
+mod delay;
+mod disturbance;
 mod error;
 mod force_model;
 mod state_space;
 mod tool_actuator;
 
-pub use augmented::{AugmentedModel, DisturbanceModel, StateLayout, coupled_tool};
+pub use augmented::{AugmentedModel, AugmentedParts, StateLayout, coupled_tool};
+pub use delay::{DelayedZoh, InputDelay, MAX_DELAY_TICKS, discretize_delayed};
+pub use disturbance::{DiscreteDisturbance, DisturbanceModel, GaussMarkov, Resonator};
 pub use error::ModelError;
 pub use force_model::ForceModel;
 pub use state_space::DiscreteStateSpace;

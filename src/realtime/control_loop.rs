@@ -101,6 +101,7 @@ pub struct ControlLoop<H: Hal, T: TelemetrySink> {
     outputs: [AxisOutput; AXES],
     last_compute_ns: u64,
     fault_code: u32,
+    output_enabled: bool,
 }
 
 impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
@@ -138,7 +139,15 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
             outputs: [AxisOutput::default(); AXES],
             last_compute_ns: 0,
             fault_code: 0,
+            output_enabled: true,
         }
+    }
+
+    /// With `false`, the loop observes only: it reads, checks and estimates as usual but
+    /// commands zero force with the amplifiers disabled (the passive tool, for a baseline
+    /// record). The default is `true`.
+    pub fn set_output_enabled(&mut self, enabled: bool) {
+        self.output_enabled = enabled;
     }
 
     /// Runs until `shared.stop` is set or `max_cycles` cycles have run; then writes zero force,
@@ -178,7 +187,7 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
             Err(e) => Some(Fault::HalRead(e)),
         };
         let mut fault = fault.filter(|_| self.supervisor.drives());
-        let enabled = self.supervisor.drives() && fault.is_none();
+        let enabled = self.supervisor.drives() && fault.is_none() && self.output_enabled;
         self.controller
             .tick(&self.reading, enabled, &mut self.outputs);
         if enabled {
@@ -278,6 +287,12 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
             .store(self.supervisor.state() as u32, Ordering::Release);
     }
 
+    /// Ends a loop driven by hand with [`ControlLoop::cycle`] as [`ControlLoop::run`] ends:
+    /// last write zero force, `safe_stop`, state Stopped; returns the HAL and the statistics.
+    pub fn stop(self) -> (H, LoopStats) {
+        self.finish()
+    }
+
     /// The graceful end: last write zero force, `safe_stop`, state Stopped.
     fn finish(mut self) -> (H, LoopStats) {
         let _ = self.hal.write(&Command::ZERO);
@@ -315,8 +330,13 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
         &self.hal
     }
 
-    /// This cycle's law outputs (tests).
+    /// This cycle's law outputs.
     pub fn outputs(&self) -> &[AxisOutput; AXES] {
         &self.outputs
+    }
+
+    /// This cycle's probe readings.
+    pub fn reading(&self) -> &Reading {
+        &self.reading
     }
 }

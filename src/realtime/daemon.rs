@@ -327,7 +327,7 @@ pub fn prepare_with(
     mut hal: Box<dyn Hal + Send>,
 ) -> Result<Prepared, DaemonError> {
     let config = &loaded.config;
-    let controller = Controller::from_design(&design(config)?)?;
+    let controller = robust_controller(config)?;
     let backend = hal.name();
     hal.configure().map_err(|source| DaemonError::Hal {
         backend,
@@ -339,18 +339,34 @@ pub fn prepare_with(
         stage: "activate",
         source,
     })?;
+    Ok(Prepared {
+        hal,
+        controller,
+        supervisor: supervisor_for(config),
+        period_ns: period_ns(config),
+    })
+}
+
+/// The controller the daemon runs: the design of `config`, refused when some point of its
+/// mismatch screen is unstable ([`crate::design::Robustness`]).
+pub fn robust_controller(config: &crate::config::Config) -> Result<Controller, DaemonError> {
+    let d = design(config)?;
+    crate::design::Robustness::assess(&d, config)?.require_stable()?;
+    Ok(Controller::from_design(&d)?)
+}
+
+/// The safety supervisor of `config`.
+pub fn supervisor_for(config: &crate::config::Config) -> Supervisor {
     let limits = [
         AxisLimits::from_config(&config.axes.radial),
         AxisLimits::from_config(&config.axes.tangential),
     ];
-    let supervisor = Supervisor::new(config.supervisor.clone(), limits);
-    let period_ns = (1e9 / config.controller.loop_rate_hz).round() as u64;
-    Ok(Prepared {
-        hal,
-        controller,
-        supervisor,
-        period_ns,
-    })
+    Supervisor::new(config.supervisor.clone(), limits)
+}
+
+/// The loop period of `config`, ns.
+pub fn period_ns(config: &crate::config::Config) -> u64 {
+    (1e9 / config.controller.loop_rate_hz).round() as u64
 }
 
 fn build_hal(

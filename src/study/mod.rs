@@ -11,7 +11,7 @@ pub use run::{AxisTrace, RunTrace, run};
 
 use crate::config::LoadedConfig;
 use crate::control::{ControlError, Controller};
-use crate::design::{Design, DesignError, design};
+use crate::design::{Design, DesignError, Margins, Robustness, design};
 use crate::plant::{PlantError, sim_plant_spec};
 use lathe_hal::{AXES, HalError};
 use serde::Serialize;
@@ -86,10 +86,18 @@ pub struct Summary {
     pub seed: u64,
     /// Loop rate, Hz.
     pub loop_rate_hz: f64,
+    /// The sample-to-actuation delay the controller is designed for, s.
+    pub actuation_delay_s: f64,
+    /// Where it came from.
+    pub actuation_delay_source: String,
+    /// The delay the simulated lathe applies, s.
+    pub truth_actuation_delay_s: f64,
     /// "coupled" or "literal".
     pub augmentation: String,
-    /// Whether a disturbance state was used.
-    pub disturbance_state: bool,
+    /// Whether an axis has a disturbance model.
+    pub disturbance_model: bool,
+    /// The unstable points of the design's mismatch screen (empty for a robust design).
+    pub fragile_points: Vec<String>,
     /// The microhardness process: sigma_s (HV) and hold time (s).
     pub microhardness_sigma_s_hv: f64,
     /// Time one microhardness sample is under the tool, s.
@@ -138,6 +146,21 @@ pub struct AxisSummary {
     pub surface_open: Option<Roughness>,
     /// Surface profile of the controlled tool (radial axis only).
     pub surface_closed: Option<Roughness>,
+    /// RMS of the displacement about its mean over every truth step (between the samples
+    /// too), passive, m.
+    pub intersample_rms_open_m: f64,
+    /// Same, controlled, m.
+    pub intersample_rms_closed_m: f64,
+    /// Reduction of the intersample RMS, percent.
+    pub intersample_reduction_percent: f64,
+    /// The design's margins at the plant input.
+    pub margins: Margins,
+    /// The reduction the design's covariance predicts against its disturbance model, percent.
+    pub predicted_reduction_percent: Option<f64>,
+    /// The worst point of the mismatch screen: label and predicted reduction (None: unstable).
+    pub screen_worst: Option<(String, Option<f64>)>,
+    /// Faults the supervisor latched in the controlled run: (cycle, code, reason).
+    pub faults: Vec<(u64, u32, String)>,
 }
 
 /// Simulation speed.
@@ -163,22 +186,40 @@ pub fn run_study(
         return Err(StudyError::Duration(options.duration_s));
     }
     let design = design(config)?;
+    let robustness = Robustness::assess(&design, config)?;
+    let fragile_points = robustness.unstable_points();
+    if !fragile_points.is_empty() {
+        tracing::warn!(
+            "the design is fragile (run would refuse it): unstable at screen points {}",
+            fragile_points.join("; ")
+        );
+    }
+    let controller = Controller::from_design(&design)?;
     let tick_s = 1.0 / config.controller.loop_rate_hz;
     let ticks = (options.duration_s / tick_s).round().max(1.0) as u64;
     let spec = sim_plant_spec(config, options.seed)?;
     let mut random_spec = spec.clone();
     random_spec.axes.iter_mut().for_each(|a| a.modes.clear());
     let total = 3 * ticks;
-    let open = run(spec.clone(), None, ticks, &mut |k| progress(k, total))?;
+    let open = run(
+        spec.clone(),
+        controller.clone(),
+        config,
+        false,
+        ticks,
+        &mut |k| progress(k, total),
+    )?;
     let started = std::time::Instant::now();
     let closed = run(
         spec.clone(),
-        Some(Controller::from_design(&design)?),
+        controller.clone(),
+        config,
+        true,
         ticks,
         &mut |k| progress(ticks + k, total),
     )?;
     let wall_s = started.elapsed().as_secs_f64();
-    let random_only = run(random_spec, None, ticks, &mut |k| {
+    let random_only = run(random_spec, controller, config, false, ticks, &mut |k| {
         progress(2 * ticks + k, total)
     })?;
     let settle_s = (0.1 * options.duration_s).min(0.1);
@@ -191,14 +232,29 @@ pub fn run_study(
     let ticks_per_rev = (60.0 / config.cutting.spindle_speed_rpm / tick_s).round() as usize;
     let axes = (0..AXES)
         .map(|i| {
-            axis_summary(
+            let mut a = axis_summary(
                 &design.axes[i],
                 &open.axes[i],
                 &closed.axes[i],
                 &random_only.axes[i],
                 skip,
                 (i == 0).then_some(ticks_per_rev),
-            )
+            );
+            let r = &robustness.axes[i];
+            a.margins = r.margins;
+            a.predicted_reduction_percent = r.screen.nominal().map(|p| p.reduction_percent);
+            a.screen_worst = r.screen.worst().map(|w| {
+                (
+                    w.point.label.to_string(),
+                    w.prediction.map(|p| p.reduction_percent),
+                )
+            });
+            a.faults = closed
+                .faults
+                .iter()
+                .map(|(cycle, f)| (*cycle, f.code(), f.to_string()))
+                .collect();
+            a
         })
         .collect();
     let summary = Summary {
@@ -207,8 +263,16 @@ pub fn run_study(
         settle_s,
         seed: options.seed,
         loop_rate_hz: config.controller.loop_rate_hz,
+        actuation_delay_s: design.delay.delay_s,
+        actuation_delay_source: design.delay.source.clone(),
+        truth_actuation_delay_s: spec.actuation_delay_s,
+        fragile_points,
         augmentation: format!("{:?}", config.controller.augmentation).to_lowercase(),
-        disturbance_state: config.controller.disturbance_state,
+        disturbance_model: config
+            .axes
+            .iter()
+            .iter()
+            .any(|(_, a)| a.disturbance_model.is_some()),
         microhardness_sigma_s_hv: spec.microhardness.sigma_s_hv,
         microhardness_hold_s: spec.microhardness.hold_s,
         axes,
@@ -238,17 +302,20 @@ fn axis_summary(
     let rms_open = dynamic_rms(&x_open);
     let rms_closed = dynamic_rms(&x_closed);
     let ticks = closed.displacement_m.len().max(1) as f64;
+    let intersample = |t: &AxisTrace| {
+        intersample_rms(
+            t.substep_mean_m.get(skip..).unwrap_or(&[]),
+            t.substep_mean_square_m2.get(skip..).unwrap_or(&[]),
+        )
+    };
+    let (is_open, is_closed) = (intersample(open), intersample(closed));
     AxisSummary {
         name: design.name,
         dynamic_displacement_rms_open_m: rms_open,
         dynamic_displacement_rms_closed_m: rms_closed,
         dynamic_displacement_pp_open_m: peak_to_peak(&x_open),
         dynamic_displacement_pp_closed_m: peak_to_peak(&x_closed),
-        reduction_percent: if rms_open > 0.0 {
-            100.0 * (1.0 - rms_closed / rms_open)
-        } else {
-            0.0
-        },
+        reduction_percent: reduction(rms_open, rms_closed),
         mean_displacement_open_m: mean(&x_open),
         mean_displacement_closed_m: mean(&x_closed),
         control_force_peak_N: peak_abs(&closed.force_applied_n),
@@ -260,5 +327,33 @@ fn axis_summary(
         random_displacement_rms_m: dynamic_rms(&tail(&random_only.displacement_m)),
         surface_open: ticks_per_rev.and_then(|n| roughness(&x_open, n)),
         surface_closed: ticks_per_rev.and_then(|n| roughness(&x_closed, n)),
+        intersample_rms_open_m: is_open,
+        intersample_rms_closed_m: is_closed,
+        intersample_reduction_percent: reduction(is_open, is_closed),
+        margins: crate::design::margins(design),
+        predicted_reduction_percent: None,
+        screen_worst: None,
+        faults: Vec::new(),
     }
+}
+
+/// 100 (1 - closed / open), 0 when open is 0.
+fn reduction(open: f64, closed: f64) -> f64 {
+    if open > 0.0 {
+        100.0 * (1.0 - closed / open)
+    } else {
+        0.0
+    }
+}
+
+/// The RMS about the mean over every truth step, from each tick's mean and mean square of
+/// its steps (all ticks have the same number of steps).
+fn intersample_rms(means: &[f64], mean_squares: &[f64]) -> f64 {
+    let n = means.len().min(mean_squares.len());
+    if n == 0 {
+        return 0.0;
+    }
+    let mean = means[..n].iter().sum::<f64>() / n as f64;
+    let mean_square = mean_squares[..n].iter().sum::<f64>() / n as f64;
+    (mean_square - mean * mean).max(0.0).sqrt()
 }

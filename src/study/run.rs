@@ -1,22 +1,38 @@
-//! Closed-loop runs on the simulated lathe, faster than real time: the same control law and the
-//! same HAL calls as the daemon, without the clock.
+//! Closed-loop runs on the simulated lathe, faster than real time: the daemon's own control
+//! loop ([`ControlLoop`], supervisor included) over the simulated backend, driven cycle by
+//! cycle on simulated time instead of the clock.
 
-use crate::control::{AxisOutput, Controller};
-use lathe_hal::sim::{SimHal, SimPlantSpec};
-use lathe_hal::{AXES, Command, Hal, HalError, Reading};
+use crate::config::Config;
+use crate::control::Controller;
+use crate::realtime::daemon::{period_ns, supervisor_for};
+use crate::realtime::log_ring::spawn_logger;
+use crate::realtime::{ControlLoop, Fault, LoopShared, NoTelemetry};
+use lathe_hal::sim::{AxisTruth, SimHal, SimPlantSpec};
+use lathe_hal::{AXES, Hal, HalError};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Log events the loop may queue between drains of the logger thread.
+const LOG_CAPACITY: usize = 1024;
+/// Faults a run records at most.
+const MAX_FAULTS: usize = 64;
 
 /// Per-tick traces of one axis in one run.
 #[derive(Debug, Clone, Default)]
 pub struct AxisTrace {
-    /// True tool displacement at the tick, m.
+    /// True tool displacement at the tick (the sampling instant), m.
     pub displacement_m: Vec<f64>,
+    /// Mean of the true displacement over the tick's truth steps, m.
+    pub substep_mean_m: Vec<f64>,
+    /// Mean square of the same, m^2.
+    pub substep_mean_square_m2: Vec<f64>,
     /// The probe reading, m.
     pub measured_m: Vec<f64>,
-    /// Actuator force applied, N.
+    /// Actuator force applied (mean over the tick), N.
     pub force_applied_n: Vec<f64>,
-    /// LQG part, N.
+    /// LQG part of the command, N.
     pub force_lqg_n: Vec<f64>,
-    /// Proportional part, N.
+    /// Proportional part of the command, N.
     pub force_p_n: Vec<f64>,
     /// True cutting force (mean over the tick), N.
     pub cutting_force_n: Vec<f64>,
@@ -33,6 +49,8 @@ impl AxisTrace {
         let v = || Vec::with_capacity(n);
         Self {
             displacement_m: v(),
+            substep_mean_m: v(),
+            substep_mean_square_m2: v(),
             measured_m: v(),
             force_applied_n: v(),
             force_lqg_n: v(),
@@ -45,70 +63,75 @@ impl AxisTrace {
     }
 }
 
-/// Both axes' traces of one run.
+/// Both axes' traces of one run, and what the supervisor latched.
 #[derive(Debug, Clone, Default)]
 pub struct RunTrace {
     /// Radial, tangential.
     pub axes: [AxisTrace; AXES],
+    /// Faults latched, with their cycle.
+    pub faults: Vec<(u64, Fault)>,
 }
 
-/// Runs the plant `spec` for `ticks` ticks, with `controller` closing the loop (None: the
-/// passive tool, actuator at zero force). `progress` is called now and then with the ticks done.
+/// Runs the plant `spec` for `ticks` ticks under the daemon's control loop with `controller`
+/// and `config`'s supervisor. With `controlled` false the loop only observes (zero force, the
+/// passive tool). `progress` is called now and then with the ticks done.
 pub fn run(
     spec: SimPlantSpec,
-    mut controller: Option<Controller>,
+    controller: Controller,
+    config: &Config,
+    controlled: bool,
     ticks: u64,
     progress: &mut dyn FnMut(u64),
 ) -> Result<RunTrace, HalError> {
     let mut hal = SimHal::new(spec, Vec::new());
     hal.configure()?;
     hal.activate()?;
+    let log_stop = Arc::new(AtomicBool::new(false));
+    let (log, log_thread) = spawn_logger(LOG_CAPACITY, Arc::clone(&log_stop))
+        .map_err(|e| HalError::Setup(format!("starting the study's logger thread: {e}")))?;
+    let period = period_ns(config);
+    let mut control = ControlLoop::new(
+        hal,
+        controller,
+        supervisor_for(config),
+        NoTelemetry,
+        log,
+        Arc::new(LoopShared::default()),
+        period,
+        MAX_FAULTS,
+    );
+    control.set_output_enabled(controlled);
     let n = usize::try_from(ticks).unwrap_or(usize::MAX);
     let mut trace = RunTrace {
         axes: std::array::from_fn(|_| AxisTrace::with_capacity(n)),
+        faults: Vec::new(),
     };
-    let mut reading = Reading::default();
-    let mut out = [AxisOutput::default(); AXES];
     for k in 0..ticks {
-        hal.read(&mut reading)?;
-        let command = match controller.as_mut() {
-            Some(c) => {
-                c.tick(&reading, true, &mut out);
-                Command {
-                    force_n: [out[0].force_applied_n, out[1].force_applied_n],
-                    enable: true,
-                }
-            }
-            None => Command::ZERO,
-        };
-        hal.write(&command)?;
-        record(
-            &mut trace,
-            &reading,
-            &out,
-            hal.plant().last_truth(),
-            controller.is_some(),
-        );
+        control.cycle(k.saturating_mul(period), 0);
+        record(&mut trace, &control, controlled);
         if k % 16_384 == 0 {
             progress(k);
         }
     }
     progress(ticks);
-    hal.safe_stop()?;
+    let (mut hal, stats) = control.stop();
     hal.deactivate()?;
+    log_stop.store(true, Ordering::Release);
+    let _ = log_thread.join();
+    trace.faults = stats.faults;
     Ok(trace)
 }
 
-fn record(
-    trace: &mut RunTrace,
-    reading: &Reading,
-    out: &[AxisOutput; AXES],
-    truth: &[lathe_hal::sim::AxisTruth; AXES],
-    controlled: bool,
-) {
+fn record(trace: &mut RunTrace, control: &ControlLoop<SimHal, NoTelemetry>, controlled: bool) {
+    let truth: &[AxisTruth; AXES] = control.hal().plant().last_truth();
+    let out = control.outputs();
+    let reading = control.reading();
     for i in 0..AXES {
         let t = &mut trace.axes[i];
         t.displacement_m.push(truth[i].displacement_m);
+        t.substep_mean_m.push(truth[i].substep_mean_m);
+        t.substep_mean_square_m2
+            .push(truth[i].substep_mean_square_m2);
         t.measured_m.push(reading.axes[i].displacement_m);
         t.force_applied_n.push(truth[i].actuator_force_n);
         t.cutting_force_n.push(truth[i].cutting_force_n);

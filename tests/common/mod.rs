@@ -90,6 +90,36 @@ pub fn sim_text_with(settings: &[(&str, &str)]) -> String {
     text
 }
 
+/// `text` without its `[axes.<axis>.disturbance_model]` tables (and their resonators): the
+/// controller then models no disturbance.
+pub fn without_disturbance_model(text: &str) -> String {
+    let mut out = Vec::new();
+    let mut skipping = false;
+    for line in text.lines() {
+        let trimmed = line.trim_start();
+        if trimmed.starts_with('[') {
+            skipping = trimmed.contains(".disturbance_model");
+        }
+        if !skipping {
+            out.push(line);
+        }
+    }
+    out.join("\n")
+}
+
+/// `text` with `line` added right after the table header `table` (e.g. `[controller]`).
+pub fn with_line(text: &str, table: &str, line: &str) -> String {
+    let header = format!("{table}\n");
+    assert!(text.contains(&header), "no table {table}");
+    text.replacen(&header, &format!("{header}{line}\n"), 1)
+}
+
+/// Loads configuration text as a file in configs/ would be.
+pub fn load_text(text: &str) -> LoadedConfig {
+    lathe_avc::config::load_str(text, "variant.toml", std::path::Path::new("configs"))
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
 /// [`sim_text_with`], loaded and validated.
 pub fn sim_with(settings: &[(&str, &str)]) -> LoadedConfig {
     let text = sim_text_with(settings);
@@ -113,7 +143,7 @@ pub fn can_loop(
     CanLoop,
     Arc<std::sync::Mutex<lathe_hal::can::DeviceEmulator>>,
 ) {
-    use lathe_hal::can::{CanSession, DeviceEmulator, EmulatedBus, MessageKind, SocketCanHal};
+    use lathe_hal::can::{BusTiming, CanSession, DeviceEmulator, EmulatedBus, SocketCanHal};
     let can = config.config.can_config();
     let spec = lathe_avc::plant::sim_plant_spec(&config.config, seed)
         .unwrap_or_else(|e| panic!("plant: {e}"));
@@ -123,9 +153,9 @@ pub fn can_loop(
     let period_ns = (1e9 / config.config.controller.loop_rate_hz).round() as u64;
     let bus = EmulatedBus::new(
         device,
-        session.codec().cob_id(MessageKind::Sync),
+        &can,
         Some(&session.receive_ids()),
-        period_ns,
+        BusTiming::of(&can, period_ns),
     );
     let emulator = bus.device();
     let hal = SocketCanHal::with_io(&can, bus).unwrap_or_else(|e| panic!("backend: {e}"));

@@ -337,7 +337,7 @@ mod tests {
     use crate::BusFault;
     use crate::can::codec::MessageKind;
     use crate::can::device::{DeviceEmulator, DeviceFaults, still_plant_spec};
-    use crate::can::emulated_bus::EmulatedBus;
+    use crate::can::emulated_bus::{BusTiming, EmulatedBus};
 
     /// 2800 Hz in ns.
     const TICK_NS: u64 = 357_143;
@@ -354,8 +354,12 @@ mod tests {
         let device =
             DeviceEmulator::new(&config, still_plant_spec(), faults, false).expect("valid config");
         let session = CanSession::new(&config).expect("valid config");
-        let sync_id = session.codec().cob_id(MessageKind::Sync);
-        let mut bus = EmulatedBus::new(device, sync_id, Some(&session.receive_ids()), TICK_NS);
+        let mut bus = EmulatedBus::new(
+            device,
+            &config,
+            Some(&session.receive_ids()),
+            BusTiming::of(&config, TICK_NS),
+        );
         tweak(&mut bus);
         let mut hal = SocketCanHal::with_io(&config, bus).expect("valid config");
         hal.configure().expect("configure");
@@ -529,12 +533,7 @@ mod tests {
         // Filters that pass only the TPDO: the heartbeats never reach the backend.
         let session = CanSession::new(&config).expect("valid");
         let ids = [session.codec().cob_id(MessageKind::Tpdo)];
-        let bus = EmulatedBus::new(
-            device,
-            session.codec().cob_id(MessageKind::Sync),
-            Some(&ids),
-            TICK_NS,
-        );
+        let bus = EmulatedBus::new(device, &config, Some(&ids), BusTiming::of(&config, TICK_NS));
         let mut hal = SocketCanHal::with_io(&config, bus).expect("valid");
         hal.configure().expect("configure");
         let Err(HalError::Setup(text)) = hal.activate() else {

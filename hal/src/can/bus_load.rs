@@ -189,6 +189,16 @@ impl CycleBudget {
         bits.duration_s(nominal, data)
     }
 
+    /// Bus time of one TPDO, seconds.
+    pub fn tpdo_s(&self) -> f64 {
+        self.duration_s(self.tpdo)
+    }
+
+    /// Bus time of one RPDO, seconds.
+    pub fn rpdo_s(&self) -> f64 {
+        self.duration_s(self.rpdo)
+    }
+
     /// Bus time of SYNC + TPDO + RPDO, seconds.
     pub fn cycle_time_s(&self) -> f64 {
         self.duration_s(self.sync) + self.duration_s(self.tpdo) + self.duration_s(self.rpdo)

@@ -22,6 +22,9 @@ pub const MAX_SYNC_COUNTER_OVERFLOW: u8 = 240;
 const MAX_INTERFACE_NAME_LEN: usize = 15;
 /// Fastest data-phase bit rate accepted (CAN FD transceivers reach 8 to 12 Mbit/s).
 const MAX_DATA_BITRATE_BIT_PER_S: u32 = 16_000_000;
+/// Longest amplifier processing time or compute allowance accepted, us (a delay of that order
+/// is more than the design's four loop periods at any useful rate).
+const MAX_NODE_TIME_US: u32 = 10_000;
 /// Fastest nominal (arbitration) bit rate ISO 11898 allows.
 const MAX_NOMINAL_BITRATE_BIT_PER_S: u32 = 1_000_000;
 
@@ -86,6 +89,27 @@ pub struct CanConfig {
     /// deterministic). Never on a real bus; the daemon refuses it with
     /// `realtime.require_realtime = true`.
     pub emulated_bus: bool,
+    /// When the amplifier applies a force command it received: at the next SYNC (cyclic
+    /// synchronous, as CiA 402 drives do: the delay from sample to force is one period) or on
+    /// arrival.
+    pub amplifier_apply: AmplifierApply,
+    /// The amplifier's own time from taking a command to the force acting (output stage,
+    /// current loop), us.
+    pub amplifier_processing_us: u32,
+    /// The daemon's time from the TPDO's arrival to sending the RPDO (kernel delivery, wake,
+    /// the law), us: the delay model's allowance in `arrival` mode.
+    pub compute_allowance_us: u32,
+}
+
+/// When the amplifier applies a received force command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AmplifierApply {
+    /// Latch the command and apply it at the next SYNC (cyclic synchronous mode).
+    #[default]
+    Sync,
+    /// Apply the command when it arrives (plus the processing time).
+    Arrival,
 }
 
 /// Where the probe's TPDO puts each field.
@@ -213,6 +237,9 @@ impl Default for CanConfig {
             required_displacement_range_m: 1e-3,
             required_force_range_n: 365.0,
             emulated_bus: false,
+            amplifier_apply: AmplifierApply::Sync,
+            amplifier_processing_us: 20,
+            compute_allowance_us: 50,
         }
     }
 }
@@ -416,6 +443,20 @@ impl CanConfig {
                     self.tpdo_timeout_us
                 ),
             );
+        }
+        for (key, us) in [
+            ("amplifier_processing_us", self.amplifier_processing_us),
+            ("compute_allowance_us", self.compute_allowance_us),
+        ] {
+            if us > MAX_NODE_TIME_US {
+                push(
+                    errors,
+                    key,
+                    format!(
+                        "{us} us is beyond {MAX_NODE_TIME_US} us: no usable amplifier or daemon takes that long"
+                    ),
+                );
+            }
         }
         if self.heartbeat_period_ms == 0 {
             push(

@@ -2,13 +2,23 @@
 //! the simulated lathe plant, as a state machine without sockets (the `lathe-avc can-device`
 //! command moves its frames).
 //!
-//! **Lockstep.** The plant advances exactly one control tick per SYNC: on SYNC k (k >= 1) the
-//! amplifier first applies the command that arrived since SYNC k-1 for one tick, then the
-//! probe samples and answers with its TPDO. That is the order of the simulated backend
-//! (`read` samples, `write` steps), and the daemon always sends RPDO k before SYNC k+1 on
-//! the same socket, so the frames arrive in that order: the closed loop over the bus is the
-//! simulated closed loop, whatever the wall-clock timing, up to the RPDO's force
-//! quantization.
+//! **Time.** The plant's clock advances exactly one control tick per SYNC: on SYNC k (k >= 1)
+//! the plant runs from the previous SYNC to this one, then the probe samples and answers with
+//! its TPDO. Within a tick, a command acts when a real amplifier would apply it
+//! (`can.amplifier_apply`), plus its processing time (`can.amplifier_processing_us`):
+//!
+//! - **`sync`** (cyclic synchronous, as CiA 402 drives): the amplifier latches the last RPDO
+//!   received before SYNC k+1 and applies it at that SYNC; the command computed from sample k
+//!   acts one period (plus processing) after its sample, whatever the wall clock does, so a
+//!   run over a bus in a software-emulated machine is as deterministic as the simulated
+//!   backend with the same delay;
+//! - **`arrival`**: the amplifier applies an RPDO when it arrives; its instant within the tick
+//!   is the RPDO's arrival time after the SYNC's, on the clock the frames are handed over
+//!   with (the wall clock of `can-device`, or the simulated clock of
+//!   [`super::EmulatedBus`], which adds each frame's time on the wire).
+//!
+//! Either way the emulator measures each command's sample-to-actuation delay, in plant time
+//! and on the clock ([`DeviceReport::actuation_delay_us`]).
 //!
 //! **Nodes.** Both boot (boot-up heartbeat 0x00), go pre-operational, send heartbeats every
 //! `heartbeat_period_ms`, and follow NMT commands addressed to them or to all (0); after a
@@ -31,7 +41,7 @@ use super::codec::{
     Codec, CounterCheck, CounterProducer, CounterSequence, Emcy, ForceCommand, Message, NmtCommand,
     NmtState, Node, ProbeSample, ProbeStatus,
 };
-use super::config::{CanConfig, ConfigErrors};
+use super::config::{AmplifierApply, CanConfig, ConfigErrors};
 use super::io::ErrorFrame;
 use crate::AXES;
 use crate::sim::{SimPlant, SimPlantSpec};
@@ -123,8 +133,50 @@ pub struct DeviceReport {
     pub truth_dynamic_rms_m: [f64; AXES],
     /// The fault shown, and at which SYNC (0-based) it started.
     pub fault: Option<(&'static str, u64)>,
+    /// How the amplifier applied commands: "sync" or "arrival".
+    pub amplifier_apply: &'static str,
+    /// Sample-to-actuation delay of the commands applied, in plant time, us.
+    pub actuation_delay_us: DelayStats,
+    /// The same on the clock the frames came with (the wall clock in `can-device`), us.
+    pub actuation_delay_clock_us: DelayStats,
     /// How a bus off was signalled: "error frame" or "EMCY (error frame refused)".
     pub bus_off_signalled_by: Option<&'static str>,
+}
+
+/// Smallest, mean and largest of a series of delays, us.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct DelayStats {
+    /// Values recorded.
+    pub count: u64,
+    /// Smallest, us.
+    pub min: f64,
+    /// Mean, us.
+    pub mean: f64,
+    /// Largest, us.
+    pub max: f64,
+}
+
+impl Default for DelayStats {
+    fn default() -> Self {
+        Self {
+            count: 0,
+            min: f64::NAN,
+            mean: f64::NAN,
+            max: f64::NAN,
+        }
+    }
+}
+
+impl DelayStats {
+    fn push(&mut self, us: f64) {
+        if self.count == 0 {
+            (self.min, self.mean, self.max) = (us, 0.0, us);
+        }
+        self.count += 1;
+        self.min = self.min.min(us);
+        self.max = self.max.max(us);
+        self.mean += (us - self.mean) / self.count as f64;
+    }
 }
 
 /// Running mean and variance (Welford), per axis.
@@ -172,6 +224,10 @@ pub struct DeviceEmulator {
     rpdo_check: CounterCheck,
     command: ForceCommand,
     new_command: bool,
+    apply: AmplifierApply,
+    processing_s: f64,
+    /// The clock time of the latest SYNC, and the plant time of its sample.
+    last_sync: Option<(u64, f64)>,
     silent: bool,
     amplifier_heartbeat_stopped: bool,
     heartbeat_period_ns: u64,
@@ -205,13 +261,22 @@ impl DeviceEmulator {
                 counter: 0,
             },
             new_command: false,
+            apply: config.amplifier_apply,
+            processing_s: f64::from(config.amplifier_processing_us) * 1e-6,
+            last_sync: None,
             silent: false,
             amplifier_heartbeat_stopped: false,
             heartbeat_period_ns: u64::from(config.heartbeat_period_ms.max(1)) * 1_000_000,
             next_heartbeat_ns: 0,
             stats: RunningStats::default(),
             trace: record_trace.then(Vec::new),
-            report: DeviceReport::default(),
+            report: DeviceReport {
+                amplifier_apply: match config.amplifier_apply {
+                    AmplifierApply::Sync => "sync",
+                    AmplifierApply::Arrival => "arrival",
+                },
+                ..DeviceReport::default()
+            },
         })
     }
 
@@ -280,14 +345,15 @@ impl DeviceEmulator {
         self.report.bus_off_signalled_by = Some("EMCY (error frame refused)");
     }
 
-    /// Handles one received frame.
-    pub fn on_frame(&mut self, frame: &RawFrame, out: &mut Vec<DeviceAction>) {
+    /// Handles one frame received at `now_ns` (the clock the caller keeps: CLOCK_MONOTONIC in
+    /// `can-device`, the simulated clock of an [`super::EmulatedBus`]).
+    pub fn on_frame(&mut self, frame: &RawFrame, now_ns: u64, out: &mut Vec<DeviceAction>) {
         if self.silent {
             return;
         }
         match self.codec.decode(frame) {
-            Ok(Message::Sync { .. }) => self.on_sync(out),
-            Ok(Message::Rpdo(command)) => self.on_rpdo(command),
+            Ok(Message::Sync { .. }) => self.on_sync(now_ns, out),
+            Ok(Message::Rpdo(command)) => self.on_rpdo(command, now_ns),
             Ok(Message::Nmt {
                 command,
                 target_node_id,
@@ -333,7 +399,7 @@ impl DeviceEmulator {
         }
     }
 
-    fn on_rpdo(&mut self, command: ForceCommand) {
+    fn on_rpdo(&mut self, command: ForceCommand, now_ns: u64) {
         if self.state(Node::Amplifier) != NmtState::Operational {
             self.report.ignored_frames += 1;
             return;
@@ -345,14 +411,56 @@ impl DeviceEmulator {
         self.report.rpdos_enabled += u64::from(command.enable);
         self.command = command;
         self.new_command = true;
+        if self.apply == AmplifierApply::Arrival
+            && let Some((sync_ns, sample_s)) = self.last_sync
+        {
+            let after_sync_s = now_ns.saturating_sub(sync_ns) as f64 * 1e-9;
+            self.apply_command(
+                sample_s + after_sync_s + self.processing_s,
+                sample_s,
+                after_sync_s,
+            );
+        }
     }
 
-    fn on_sync(&mut self, out: &mut Vec<DeviceAction>) {
+    /// The amplifier outputs the current command from plant time `at_s` on (zero force unless
+    /// operational and enabled); `sample_s` is the plant time of the sample it answers, and
+    /// `clock_delay_s` the delay measured on the clock.
+    fn apply_command(&mut self, at_s: f64, sample_s: f64, clock_delay_s: f64) {
+        let drive = self.state(Node::Amplifier) == NmtState::Operational && self.command.enable;
+        let force = if drive {
+            self.command.force_n
+        } else {
+            [0.0; AXES]
+        };
+        self.plant.schedule_force(at_s, force);
+        self.report.actuation_delay_us.push((at_s - sample_s) * 1e6);
+        self.report
+            .actuation_delay_clock_us
+            .push((clock_delay_s + self.processing_s) * 1e6);
+    }
+
+    fn on_sync(&mut self, now_ns: u64, out: &mut Vec<DeviceAction>) {
         let k = self.report.syncs;
         self.report.syncs += 1;
         if k > 0 {
             self.advance_plant();
         }
+        let sample_s = self.plant.time_s();
+        if self.apply == AmplifierApply::Sync
+            && self.new_command
+            && let Some((sync_ns, previous_sample_s)) = self.last_sync
+        {
+            // The RPDO latched since the last SYNC (it answers that SYNC's sample) acts now.
+            let clock_delay_s = now_ns.saturating_sub(sync_ns) as f64 * 1e-9;
+            self.apply_command(
+                sample_s + self.processing_s,
+                previous_sample_s,
+                clock_delay_s,
+            );
+        }
+        self.new_command = false;
+        self.last_sync = Some((now_ns, sample_s));
         if self.inject_faults(k, out) {
             return;
         }
@@ -385,19 +493,17 @@ impl DeviceEmulator {
         }
     }
 
-    /// One tick with the latest command (zero force unless operational and enabled).
+    /// The plant runs one tick, to this SYNC, with the commands scheduled so far.
     fn advance_plant(&mut self) {
-        let drive = self.state(Node::Amplifier) == NmtState::Operational && self.command.enable;
-        let force = if drive {
-            self.command.force_n
-        } else {
-            [0.0; AXES]
-        };
         if !self.new_command {
             self.report.ticks_without_new_rpdo += 1;
         }
-        self.new_command = false;
-        self.plant.step(&force);
+        if self.state(Node::Amplifier) != NmtState::Operational {
+            // A stopped or rebooted amplifier outputs nothing.
+            let now_s = self.plant.time_s();
+            self.plant.schedule_force(now_s, [0.0; AXES]);
+        }
+        self.plant.advance();
         let truth = self.plant.last_truth();
         let x = [truth[0].displacement_m, truth[1].displacement_m];
         self.stats.push(x);
@@ -448,8 +554,11 @@ impl DeviceEmulator {
 pub(crate) fn still_plant_spec() -> SimPlantSpec {
     use crate::sim::{AxisPlantSpec, ForceModelSpec, MicrohardnessSpec, ProbeSpec};
     let axis = AxisPlantSpec {
+        tool_a_c: [[0.0, 0.0], [0.0, 0.0]],
+        tool_b_c: [0.0, 0.0],
         tool_a: [[1.0, 0.0], [0.0, 1.0]],
         tool_b: [0.0, 0.0],
+        stiffness_in_tool_n_per_m: 0.0,
         stroke_limit_m: 25e-6,
         force_limit_n: 365.0,
         force_model: ForceModelSpec {
@@ -473,6 +582,7 @@ pub(crate) fn still_plant_spec() -> SimPlantSpec {
         tick_s: 1.0 / 2800.0,
         oversample: 1,
         seed: 1,
+        actuation_delay_s: 0.0,
         axes: [axis.clone(), axis],
         microhardness: MicrohardnessSpec {
             mean_hv: 100.0,
@@ -517,16 +627,30 @@ mod tests {
         );
         out.clear();
         let start = codec.encode_nmt(NmtCommand::Start, 0).expect("valid");
-        emu.on_frame(&start, &mut out);
+        emu.on_frame(&start, 0, &mut out);
         assert_eq!(emu.state(Node::Probe), NmtState::Operational);
         assert_eq!(emu.state(Node::Amplifier), NmtState::Operational);
         (emu, codec)
     }
 
+    /// 2800 Hz in ns.
+    const PERIOD_NS: u64 = 357_143;
+
+    /// SYNC number `emu.report().syncs`, at its period boundary.
     fn sync(emu: &mut DeviceEmulator, codec: &Codec) -> Vec<DeviceAction> {
         let mut out = Vec::new();
-        emu.on_frame(&codec.encode_sync(None).expect("valid"), &mut out);
+        let now = emu.report().syncs * PERIOD_NS;
+        emu.on_frame(&codec.encode_sync(None).expect("valid"), now, &mut out);
         out
+    }
+
+    fn rpdo_frame(codec: &Codec, force: f64, enable: bool, counter: u8) -> RawFrame {
+        let c = ForceCommand {
+            force_n: [force, 0.0],
+            enable,
+            counter,
+        };
+        codec.encode_rpdo(&c).expect("valid").frame
     }
 
     fn tpdo_counter(codec: &Codec, actions: &[DeviceAction]) -> Option<u8> {
@@ -552,30 +676,76 @@ mod tests {
     }
 
     #[test]
-    fn rpdos_drive_the_plant_only_when_enabled() {
+    fn in_sync_mode_a_command_acts_one_period_after_its_sample() {
         let (mut emu, codec) = started(DeviceFaults::default());
-        sync(&mut emu, &codec);
-        let rpdo = |enable, counter| {
-            let c = ForceCommand {
-                force_n: [50.0, 0.0],
-                enable,
-                counter,
-            };
-            codec.encode_rpdo(&c).expect("valid").frame
-        };
+        sync(&mut emu, &codec); // SYNC 0: sample 0
         let mut out = Vec::new();
-        emu.on_frame(&rpdo(true, 0), &mut out);
-        sync(&mut emu, &codec);
-        assert_eq!(emu.plant().last_truth()[0].actuator_force_n, 50.0);
-        emu.on_frame(&rpdo(false, 1), &mut out);
-        sync(&mut emu, &codec);
-        assert_eq!(emu.plant().last_truth()[0].actuator_force_n, 0.0);
-        emu.on_frame(&rpdo(false, 1), &mut out);
+        emu.on_frame(&rpdo_frame(&codec, 50.0, true, 0), 100_000, &mut out);
+        sync(&mut emu, &codec); // SYNC 1: the tick 0..1 ran; the command is latched now
+        assert_eq!(
+            emu.plant().last_truth()[0].actuator_force_n,
+            0.0,
+            "not before the next SYNC"
+        );
+        emu.on_frame(
+            &rpdo_frame(&codec, 20.0, false, 1),
+            PERIOD_NS + 100_000,
+            &mut out,
+        );
+        sync(&mut emu, &codec); // SYNC 2: the tick 1..2 had 50 N from SYNC 1 + 20 us on
+        let processing_s = 20e-6;
+        let tick_s = 1.0 / 2800.0;
+        let mean = 50.0 * (tick_s - processing_s) / tick_s;
+        let got = emu.plant().last_truth()[0].actuator_force_n;
+        assert!((got - mean).abs() < 1e-9, "{got} vs {mean}");
+        sync(&mut emu, &codec); // the disabled command took over at SYNC 2 + 20 us
+        let got = emu.plant().last_truth()[0].actuator_force_n;
+        assert!((got - 50.0 * processing_s / tick_s).abs() < 1e-9, "{got}");
+        emu.on_frame(&rpdo_frame(&codec, 0.0, false, 1), 4 * PERIOD_NS, &mut out);
         assert_eq!(
             emu.report().rpdo_counter_errors,
             1,
             "a repeated counter is counted"
         );
+        let d = emu.report().actuation_delay_us;
+        assert_eq!(d.count, 2);
+        assert!(
+            (d.min - (tick_s + processing_s) * 1e6).abs() < 1e-6,
+            "{d:?}"
+        );
+        assert!((d.max - d.min).abs() < 1e-6, "{d:?}");
+    }
+
+    #[test]
+    fn in_arrival_mode_a_command_acts_when_it_arrives() {
+        let config = CanConfig {
+            amplifier_apply: AmplifierApply::Arrival,
+            amplifier_processing_us: 30,
+            ..CanConfig::default()
+        };
+        let codec = Codec::new(&config).expect("valid");
+        let mut emu =
+            DeviceEmulator::new(&config, still_plant_spec(), DeviceFaults::default(), false)
+                .expect("valid");
+        let mut out = Vec::new();
+        emu.boot(0, &mut out);
+        emu.on_frame(
+            &codec.encode_nmt(NmtCommand::Start, 0).expect("valid"),
+            0,
+            &mut out,
+        );
+        sync(&mut emu, &codec); // sample 0 at t = 0
+        emu.on_frame(&rpdo_frame(&codec, 50.0, true, 0), 150_000, &mut out);
+        sync(&mut emu, &codec);
+        // 50 N from 150 us + 30 us on, within the first tick.
+        let tick_s = 1.0 / 2800.0;
+        let want = 50.0 * (tick_s - 180e-6) / tick_s;
+        let got = emu.plant().last_truth()[0].actuator_force_n;
+        assert!((got - want).abs() < 1e-9, "{got} vs {want}");
+        let d = emu.report().actuation_delay_us;
+        assert_eq!(d.count, 1);
+        assert!((d.mean - 180.0).abs() < 1e-6, "{d:?}");
+        assert_eq!(emu.report().amplifier_apply, "arrival");
     }
 
     #[test]

@@ -1,12 +1,15 @@
 //! [`EmulatedBus`]: an in-memory CAN bus whose far end is a [`DeviceEmulator`], as a
-//! [`CanIo`] for the backend, with a simulated clock.
+//! [`CanIo`] for the backend, with a simulated clock that keeps the bus's timing.
 //!
-//! It lets the whole SocketCAN backend (activation, SYNC/TPDO lockstep, RPDO, heartbeats,
-//! every fault) run in ordinary tests on a machine without AF_CAN, deterministically: time
-//! only moves when the backend waits (to the deadline it asks for, or to the device's next
-//! heartbeat if that comes first) and by `tick_ns` on every SYNC (one control period per
-//! cycle, so heartbeats keep their period in control ticks). What the real kernel adds
-//! (filters, error-frame delivery, ENOBUFS) is covered by the VM test.
+//! It lets the whole SocketCAN backend (activation, SYNC/TPDO, RPDO, heartbeats, every fault)
+//! run in ordinary tests on a machine without AF_CAN, deterministically. Time moves when the
+//! backend waits (to the deadline it asks for, to the next frame's arrival, or to the device's
+//! next heartbeat, whichever comes first), to the next period when the backend sends SYNC
+//! (SYNCs are `tick_ns` apart unless the backend is late), and by the daemon's compute time
+//! before each RPDO. Each frame takes its worst-case time on the wire
+//! ([`super::bus_load`]) to arrive, both ways, so the device sees the RPDO as late as the bus
+//! makes it. What the real kernel adds (filters, error-frame delivery, ENOBUFS) is covered by
+//! the VM test.
 //!
 //! The emulator sits behind an `Arc<Mutex<_>>` so that a test can read its report and trace
 //! while a control loop owns the backend; a test fake, not for production use. Queues are
@@ -16,11 +19,45 @@ use std::collections::VecDeque;
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use super::RawFrame;
+use super::bus_load;
+use super::config::CanConfig;
 use super::device::{DeviceAction, DeviceEmulator};
 use super::io::{CanIo, ErrorFrame, Received, SendError};
 
 /// Frames the bus holds for the backend at most (more is a test bug: they are dropped).
 const QUEUE_CAPACITY: usize = 256;
+
+/// The timing the bus keeps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BusTiming {
+    /// One control period: the time between SYNCs, ns.
+    pub tick_ns: u64,
+    /// The daemon's time from a TPDO's arrival to its RPDO, ns (added before each RPDO).
+    pub compute_ns: u64,
+    /// Whether frames take their time on the wire (false: they arrive at once).
+    pub wire_time: bool,
+}
+
+impl BusTiming {
+    /// The bus of `config` at `tick_ns` per period, with its wire times and the config's
+    /// compute allowance as the daemon's compute time.
+    pub fn of(config: &CanConfig, tick_ns: u64) -> Self {
+        Self {
+            tick_ns,
+            compute_ns: u64::from(config.compute_allowance_us) * 1_000,
+            wire_time: true,
+        }
+    }
+
+    /// Frames arrive at once and the daemon computes in no time (protocol tests).
+    pub fn instant(tick_ns: u64) -> Self {
+        Self {
+            tick_ns,
+            compute_ns: 0,
+            wire_time: false,
+        }
+    }
+}
 
 /// The backend's end of an in-memory bus to a [`DeviceEmulator`].
 #[derive(Debug)]
@@ -28,38 +65,48 @@ pub struct EmulatedBus {
     device: Arc<Mutex<DeviceEmulator>>,
     receive_ids: Option<Vec<u32>>,
     sync_id: u32,
-    to_backend: VecDeque<Received>,
+    rpdo_id: u32,
+    fd: bool,
+    nominal_bit_per_s: f64,
+    data_bit_per_s: f64,
+    timing: BusTiming,
+    to_backend: VecDeque<(u64, Received)>,
     actions: Vec<DeviceAction>,
     clock_ns: u64,
-    tick_ns: u64,
+    next_sync_ns: u64,
     transmit_blocked: bool,
     error_frames_refused: bool,
 }
 
 impl EmulatedBus {
-    /// A bus to `device` (booted here, at time 0), advancing `tick_ns` per SYNC. `sync_id`
-    /// is the SYNC COB-ID; `receive_ids`, when given, are the only data frames delivered to
-    /// the backend (as the kernel's receive filters would).
+    /// A bus to `device` (booted here, at time 0) on the bus of `config`, keeping `timing`.
+    /// `receive_ids`, when given, are the only data frames delivered to the backend (as the
+    /// kernel's receive filters would).
     pub fn new(
         mut device: DeviceEmulator,
-        sync_id: u32,
+        config: &CanConfig,
         receive_ids: Option<&[u32]>,
-        tick_ns: u64,
+        timing: BusTiming,
     ) -> Self {
         let mut actions = Vec::with_capacity(QUEUE_CAPACITY);
         device.boot(0, &mut actions);
         let mut bus = EmulatedBus {
             device: Arc::new(Mutex::new(device)),
             receive_ids: receive_ids.map(<[u32]>::to_vec),
-            sync_id,
+            sync_id: u32::from(config.sync_cob_id),
+            rpdo_id: config.effective_rpdo_cob_id(),
+            fd: config.fd,
+            nominal_bit_per_s: f64::from(config.bitrate_bit_per_s),
+            data_bit_per_s: f64::from(config.data_bitrate_bit_per_s),
+            timing,
             to_backend: VecDeque::with_capacity(QUEUE_CAPACITY),
             actions,
             clock_ns: 0,
-            tick_ns,
+            next_sync_ns: 0,
             transmit_blocked: false,
             error_frames_refused: false,
         };
-        bus.deliver();
+        bus.deliver(0);
         bus
     }
 
@@ -87,15 +134,31 @@ impl EmulatedBus {
             .unwrap_or_else(|poisoned| poisoned.into_inner())
     }
 
-    /// Runs the device's pending actions: frames to the backend, bus faults.
-    fn deliver(&mut self) {
+    /// The worst-case time of `frame` on the wire, ns (0 without wire timing).
+    fn wire_ns(&self, frame: &RawFrame) -> u64 {
+        if !self.timing.wire_time {
+            return 0;
+        }
+        let len = frame.len;
+        let bits = bus_load::frame_bits(len, self.fd);
+        let data = if self.fd {
+            self.data_bit_per_s
+        } else {
+            self.nominal_bit_per_s
+        };
+        (bits.duration_s(self.nominal_bit_per_s, data) * 1e9).round() as u64
+    }
+
+    /// Runs the device's pending actions, sent at `now_ns`: frames to the backend (arriving
+    /// after their wire time), bus faults.
+    fn deliver(&mut self, now_ns: u64) {
         let mut actions = std::mem::take(&mut self.actions);
         let mut refused = false;
         for action in actions.drain(..) {
             match action {
-                DeviceAction::Send(frame) => self.deliver_frame(frame),
+                DeviceAction::Send(frame) => self.deliver_frame(frame, now_ns),
                 DeviceAction::SendError(_) if self.error_frames_refused => refused = true,
-                DeviceAction::SendError(error) => self.push(Received::Error(error)),
+                DeviceAction::SendError(error) => self.push(now_ns, Received::Error(error)),
                 DeviceAction::BlockTransmitQueue => self.transmit_blocked = true,
             }
         }
@@ -104,23 +167,24 @@ impl EmulatedBus {
         }
         self.actions = actions;
         if refused {
-            self.deliver();
+            self.deliver(now_ns);
         }
     }
 
-    fn deliver_frame(&mut self, frame: RawFrame) {
+    fn deliver_frame(&mut self, frame: RawFrame, sent_ns: u64) {
         let wanted = self
             .receive_ids
             .as_ref()
             .is_none_or(|ids| ids.contains(&frame.id));
         if wanted {
-            self.push(Received::Frame(frame));
+            let arrival = sent_ns + self.wire_ns(&frame);
+            self.push(arrival, Received::Frame(frame));
         }
     }
 
-    fn push(&mut self, received: Received) {
+    fn push(&mut self, arrival_ns: u64, received: Received) {
         if self.to_backend.len() < QUEUE_CAPACITY {
-            self.to_backend.push_back(received);
+            self.to_backend.push_back((arrival_ns, received));
         }
     }
 
@@ -129,7 +193,7 @@ impl EmulatedBus {
         let mut actions = std::mem::take(&mut self.actions);
         self.lock().on_time(now_ns, &mut actions);
         self.actions = actions;
-        self.deliver();
+        self.deliver(now_ns);
     }
 }
 
@@ -139,13 +203,18 @@ impl CanIo for EmulatedBus {
             return Err(SendError::QueueFull);
         }
         if frame.id == self.sync_id {
-            self.clock_ns += self.tick_ns;
+            // The next period starts (or now, when the backend is late).
+            self.clock_ns = self.clock_ns.max(self.next_sync_ns);
+            self.next_sync_ns = self.clock_ns + self.timing.tick_ns;
             self.run_device_to(self.clock_ns);
+        } else if frame.id == self.rpdo_id {
+            self.clock_ns += self.timing.compute_ns;
         }
+        let received_ns = self.clock_ns + self.wire_ns(frame);
         let mut actions = std::mem::take(&mut self.actions);
-        self.lock().on_frame(frame, &mut actions);
+        self.lock().on_frame(frame, received_ns, &mut actions);
         self.actions = actions;
-        self.deliver();
+        self.deliver(received_ns);
         Ok(())
     }
 
@@ -154,19 +223,28 @@ impl CanIo for EmulatedBus {
     }
 
     fn try_recv(&mut self) -> Result<Option<Received>, i32> {
-        Ok(self.to_backend.pop_front())
+        match self.to_backend.front() {
+            Some((arrival, _)) if *arrival <= self.clock_ns => {
+                Ok(self.to_backend.pop_front().map(|(_, r)| r))
+            }
+            _ => Ok(None),
+        }
     }
 
     fn wait_until(&mut self, deadline_ns: u64) -> Result<(), i32> {
-        if !self.to_backend.is_empty() || deadline_ns <= self.clock_ns {
+        let next_frame = self.to_backend.front().map(|(arrival, _)| *arrival);
+        if next_frame.is_some_and(|t| t <= self.clock_ns) || deadline_ns <= self.clock_ns {
             return Ok(());
         }
         let next_beat = self.lock().next_deadline_ns();
-        self.clock_ns = if next_beat > self.clock_ns {
-            next_beat.min(deadline_ns)
-        } else {
-            deadline_ns
-        };
+        let mut until = deadline_ns;
+        if let Some(t) = next_frame {
+            until = until.min(t);
+        }
+        if next_beat > self.clock_ns {
+            until = until.min(next_beat);
+        }
+        self.clock_ns = until;
         self.run_device_to(self.clock_ns);
         Ok(())
     }

@@ -38,9 +38,9 @@ pub use codec::{
     DecodeProblem, Emcy, EncodeError, Encoded, ForceCommand, Message, MessageKind, NmtCommand,
     NmtState, Node, ProbeSample, ProbeStatus,
 };
-pub use config::{CanConfig, ConfigError, ConfigErrors, RpdoLayout, TpdoLayout};
-pub use device::{DeviceAction, DeviceEmulator, DeviceFaults, DeviceReport};
-pub use emulated_bus::EmulatedBus;
+pub use config::{AmplifierApply, CanConfig, ConfigError, ConfigErrors, RpdoLayout, TpdoLayout};
+pub use device::{DelayStats, DeviceAction, DeviceEmulator, DeviceFaults, DeviceReport};
+pub use emulated_bus::{BusTiming, EmulatedBus};
 pub use io::{CanIo, ErrorFrame, Received, SendError, SocketIo, SocketSetup};
 pub use session::{CanSession, SessionStats};
 

@@ -1,6 +1,7 @@
 //! The simulated lathe: a [`Hal`] backend over the truth plant, advanced one tick per `write`
 //! (in lockstep with whatever loop drives it: the real-time daemon or the faster-than-real-time
-//! study), with fault injection for tests.
+//! study), with fault injection for tests. `read` samples the tool at the tick's start; the
+//! command `write` takes acts the truth's actuation delay later, at its exact instant.
 
 mod plant;
 mod spec;
@@ -88,6 +89,12 @@ impl SimHal {
         self.last_command
     }
 
+    /// Schedules `force` at this tick's sampling instant plus the actuation delay.
+    fn schedule(&mut self, force: [f64; AXES]) {
+        let at_s = self.plant.time_s() + self.plant.spec().actuation_delay_s;
+        self.plant.schedule_force(at_s, force);
+    }
+
     /// Applies the faults active at this cycle to a fresh reading.
     fn inject(&self, reading: &mut Reading) -> Result<(), HalError> {
         for f in self
@@ -157,12 +164,18 @@ impl Hal for SimHal {
             [0.0; AXES]
         };
         self.last_command = *command;
-        self.plant.step(&force);
+        // The command acts the truth's actuation delay after this tick's sampling instant,
+        // exactly, between truth steps if need be; then the plant runs to the next sample.
+        self.schedule(force);
+        self.plant.advance();
         Ok(())
     }
 
     fn safe_stop(&mut self) -> Result<(), HalError> {
         self.last_command = Command::ZERO;
+        if self.state == Lifecycle::Active {
+            self.schedule([0.0; AXES]);
+        }
         Ok(())
     }
 

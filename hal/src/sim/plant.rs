@@ -26,11 +26,11 @@ const STREAM_PROBE: u64 = 20; // + axis
 /// controller).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct AxisTruth {
-    /// True tool displacement at the start of the tick, m.
+    /// True tool displacement at the start of the tick (the sampling instant), m.
     pub displacement_m: f64,
     /// True tool velocity at the start of the tick, m/s.
     pub velocity_m_s: f64,
-    /// Actuator force applied over the tick (after the amplifier's limit), N.
+    /// Actuator force (after the amplifier's limit), mean over the tick, N.
     pub actuator_force_n: f64,
     /// Cutting force (static + dynamic, scaled by the hardness), mean over the tick, N.
     pub cutting_force_n: f64,
@@ -38,8 +38,92 @@ pub struct AxisTruth {
     pub cutting_force_on_tool_n: f64,
     /// Base force from the machine structure, mean over the tick, N.
     pub base_force_n: f64,
+    /// Mean of the displacement over the tick's truth steps (at each step's start), m.
+    pub substep_mean_m: f64,
+    /// Mean square of the same, m^2 (with the mean: the motion between samples).
+    pub substep_mean_square_m2: f64,
     /// Whether the tool sat on an actuator end stop during the tick.
     pub at_end_stop: bool,
+}
+
+/// The most force commands waiting to act (a delay of several ticks, with a command per tick).
+const MAX_PENDING: usize = 16;
+
+/// Force commands waiting for their instant, and the force the amplifier outputs now.
+#[derive(Debug, Clone)]
+struct ActuatorSchedule {
+    pending: [(f64, [f64; AXES]); MAX_PENDING],
+    head: usize,
+    len: usize,
+    current: [f64; AXES],
+    overflows: u64,
+}
+
+impl ActuatorSchedule {
+    fn new() -> Self {
+        Self {
+            pending: [(0.0, [0.0; AXES]); MAX_PENDING],
+            head: 0,
+            len: 0,
+            current: [0.0; AXES],
+            overflows: 0,
+        }
+    }
+
+    /// Queues `force` to act from `at_s` on. Commands must come in time order; a full queue
+    /// applies its oldest command at once (counted) to make room.
+    fn push(&mut self, at_s: f64, force: [f64; AXES]) {
+        if self.len == MAX_PENDING {
+            self.current = self.pending[self.head].1;
+            self.head = (self.head + 1) % MAX_PENDING;
+            self.len -= 1;
+            self.overflows += 1;
+        }
+        self.pending[(self.head + self.len) % MAX_PENDING] = (at_s, force);
+        self.len += 1;
+    }
+
+    /// When the next queued command acts.
+    fn next_time(&self) -> Option<f64> {
+        (self.len > 0).then(|| self.pending[self.head].0)
+    }
+
+    /// Applies the next queued command.
+    fn apply_next(&mut self) {
+        if self.len > 0 {
+            self.current = self.pending[self.head].1;
+            self.head = (self.head + 1) % MAX_PENDING;
+            self.len -= 1;
+        }
+    }
+}
+
+/// A small cache of exact ZOH discretizations of one axis's tool for step lengths other than
+/// the truth step (the pieces of a step that a command splits).
+#[derive(Debug, Clone)]
+struct PieceCache {
+    entries: [(u64, [[f64; 2]; 2], [f64; 2]); 4],
+    next: usize,
+}
+
+impl PieceCache {
+    fn new() -> Self {
+        Self {
+            entries: [(u64::MAX, [[0.0; 2]; 2], [0.0; 2]); 4],
+            next: 0,
+        }
+    }
+
+    fn get(&mut self, spec: &AxisPlantSpec, h_s: f64) -> ([[f64; 2]; 2], [f64; 2]) {
+        let key = h_s.to_bits();
+        if let Some(e) = self.entries.iter().find(|e| e.0 == key) {
+            return (e.1, e.2);
+        }
+        let (a, b) = zoh2(&spec.tool_a_c, &spec.tool_b_c, h_s);
+        self.entries[self.next] = (key, a, b);
+        self.next = (self.next + 1) % self.entries.len();
+        (a, b)
+    }
 }
 
 /// The state of both axes and the random sources.
@@ -48,6 +132,7 @@ pub struct SimPlant {
     spec: SimPlantSpec,
     axes: [AxisState; AXES],
     hardness: HeldHardness,
+    actuator: ActuatorSchedule,
     tick: u64,
     substep_s: f64,
     last: [AxisTruth; AXES],
@@ -60,6 +145,7 @@ struct AxisState {
     modes: Vec<[f64; 2]>,
     mode_rng: ChaCha8Rng,
     probe_rng: ChaCha8Rng,
+    pieces: PieceCache,
 }
 
 /// Section 2's random process: a Gaussian sample mean held for the time one sample takes to pass.
@@ -100,6 +186,16 @@ impl HeldHardness {
     }
 }
 
+/// What the forces other than the actuator's do over one truth step, per axis.
+#[derive(Debug, Clone, Copy, Default)]
+struct StepForces {
+    /// Held over the step on top of the actuator force, N.
+    held_n: f64,
+    cutting_n: f64,
+    on_tool_n: f64,
+    base_n: f64,
+}
+
 impl SimPlant {
     /// A plant cutting at rest at its operating point (the static deflection under the static
     /// cutting force, so a run starts in steady cutting), random sources seeded from `spec.seed`.
@@ -111,6 +207,7 @@ impl SimPlant {
             spec,
             axes,
             hardness,
+            actuator: ActuatorSchedule::new(),
             tick: 0,
             substep_s,
             last: [AxisTruth::default(); AXES],
@@ -142,6 +239,16 @@ impl SimPlant {
         self.axes[axis].tool[0]
     }
 
+    /// The force the amplifier outputs now (the last command whose instant has come), N.
+    pub fn actuator_force_n(&self) -> [f64; AXES] {
+        self.actuator.current
+    }
+
+    /// Commands that found the queue full and were applied early (should stay 0).
+    pub fn schedule_overflows(&self) -> u64 {
+        self.actuator.overflows
+    }
+
     /// The probe's reading of the current displacement (draws from the probe's noise stream).
     pub fn probe(&mut self, axis: usize) -> AxisReading {
         let spec = self.spec.axes[axis].probe;
@@ -154,55 +261,120 @@ impl SimPlant {
         }
     }
 
-    /// Advances one tick with the actuator forces `force_n` (clipped to the amplifier's limit).
+    /// The actuators take `force_n` (clipped to the amplifier's limit) from the simulated time
+    /// `at_s` on, exactly, between truth steps if need be. Commands must come in time order;
+    /// one for a time already past acts at the start of the next tick.
+    pub fn schedule_force(&mut self, at_s: f64, force_n: [f64; AXES]) {
+        let applied =
+            std::array::from_fn(|i| clamp_force(force_n[i], self.spec.axes[i].force_limit_n));
+        self.actuator.push(at_s, applied);
+    }
+
+    /// Advances one tick with the actuator forces `force_n`, acting from the start of the tick
+    /// (no delay; the simulated backend schedules with its delay instead).
     pub fn step(&mut self, force_n: &[f64; AXES]) {
+        self.schedule_force(self.time_s(), *force_n);
+        self.advance();
+    }
+
+    /// Advances one tick, applying each scheduled command at its instant.
+    pub fn advance(&mut self) {
         let t0 = self.time_s();
         let n_sub = self.spec.oversample.clamp(1, MAX_OVERSAMPLE);
-        // Both axes cut the same material: one hardness per truth step, shared.
-        let mut ratios = [1.0; MAX_OVERSAMPLE as usize];
-        for (sub, r) in ratios.iter_mut().take(n_sub as usize).enumerate() {
-            *r = self.hardness.ratio_at(t0 + sub as f64 * self.substep_s);
-        }
-        for (axis, &commanded) in force_n.iter().enumerate() {
-            let spec = &self.spec.axes[axis];
-            let applied = clamp_force(commanded, spec.force_limit_n);
-            let state = &mut self.axes[axis];
-            let x0 = state.tool[0];
-            let deviation = x0 - spec.operating_point_m;
-            // The model's states change once per tick (its sample rate); its feed-through D acts
-            // at once, so it is applied at every truth step with the current displacement.
-            let f_states = force_model_states_output(&spec.force_model, &state.force_states);
-            let mut truth = AxisTruth {
-                displacement_m: x0,
-                velocity_m_s: state.tool[1],
-                actuator_force_n: applied,
-                ..AxisTruth::default()
-            };
-            for &ratio in ratios.iter().take(n_sub as usize) {
-                let f_dyn =
-                    f_states + spec.force_model.d * (state.tool[0] - spec.operating_point_m);
-                let cutting = ((spec.static_force_n + f_dyn) * ratio).max(0.0);
-                let on_tool = if spec.cutting_force_feedback {
-                    cutting
-                } else {
-                    (spec.static_force_n * ratio).max(0.0)
-                };
-                let base = state.step_modes(&spec.modes);
-                // Positive force pushes the tool into the workpiece; the cutting force pushes it out.
-                let total = applied - on_tool + base;
-                truth.at_end_stop |= state.step_tool(spec, total);
-                truth.cutting_force_n += cutting;
-                truth.cutting_force_on_tool_n += on_tool;
-                truth.base_force_n += base;
+        let h = self.substep_s;
+        // The time within which two instants count as the same (rounding of t_k + delay).
+        let eps = 1e-9 * h;
+        let mut truth: [AxisTruth; AXES] = std::array::from_fn(|i| AxisTruth {
+            displacement_m: self.axes[i].tool[0],
+            velocity_m_s: self.axes[i].tool[1],
+            ..AxisTruth::default()
+        });
+        for sub in 0..n_sub {
+            let t_start = t0 + f64::from(sub) * h;
+            let t_end = t_start + h;
+            // Both axes cut the same material: one hardness per truth step, shared.
+            let ratio = self.hardness.ratio_at(t_start);
+            let forces: [StepForces; AXES] = std::array::from_fn(|i| self.step_forces(i, ratio));
+            for (i, f) in forces.iter().enumerate() {
+                let x = self.axes[i].tool[0];
+                truth[i].substep_mean_m += x;
+                truth[i].substep_mean_square_m2 += x * x;
+                truth[i].cutting_force_n += f.cutting_n;
+                truth[i].cutting_force_on_tool_n += f.on_tool_n;
+                truth[i].base_force_n += f.base_n;
             }
-            let inv = 1.0 / f64::from(n_sub);
-            truth.cutting_force_n *= inv;
-            truth.cutting_force_on_tool_n *= inv;
-            truth.base_force_n *= inv;
-            advance_force_model(&spec.force_model, &mut state.force_states, deviation);
-            self.last[axis] = truth;
+            let mut cursor = t_start;
+            loop {
+                while self.actuator.next_time().is_some_and(|t| t <= cursor + eps) {
+                    self.actuator.apply_next();
+                }
+                let piece_end = match self.actuator.next_time() {
+                    Some(t) if t < t_end - eps => t,
+                    _ => t_end,
+                };
+                let whole = cursor == t_start && piece_end == t_end;
+                for (i, f) in forces.iter().enumerate() {
+                    let applied = self.actuator.current[i];
+                    let spec = &self.spec.axes[i];
+                    let state = &mut self.axes[i];
+                    let (a, b) = if whole {
+                        (spec.tool_a, spec.tool_b)
+                    } else {
+                        state.pieces.get(spec, piece_end - cursor)
+                    };
+                    truth[i].at_end_stop |=
+                        state.step_tool(&a, &b, spec.stroke_limit_m, applied + f.held_n);
+                    truth[i].actuator_force_n += applied * (piece_end - cursor);
+                }
+                if piece_end >= t_end {
+                    break;
+                }
+                cursor = piece_end;
+            }
         }
+        let inv = 1.0 / f64::from(n_sub);
+        for (i, t) in truth.iter_mut().enumerate() {
+            t.actuator_force_n /= self.spec.tick_s;
+            t.cutting_force_n *= inv;
+            t.cutting_force_on_tool_n *= inv;
+            t.base_force_n *= inv;
+            t.substep_mean_m *= inv;
+            t.substep_mean_square_m2 *= inv;
+            // The force model's states change once per tick (its sample rate), driven by the
+            // displacement at the tick's start about the operating point, as identified.
+            let spec = &self.spec.axes[i];
+            let deviation = t.displacement_m - spec.operating_point_m;
+            advance_force_model(&spec.force_model, &mut self.axes[i].force_states, deviation);
+        }
+        self.last = truth;
         self.tick += 1;
+    }
+
+    /// The forces of one truth step besides the actuator's, at the step's start: the cutting
+    /// force (static + dynamic, scaled by the hardness `ratio`, never pulling the tool into the
+    /// cut), the base force of the machine modes, and the stiffness the tool matrices carry.
+    fn step_forces(&mut self, axis: usize, ratio: f64) -> StepForces {
+        let spec = &self.spec.axes[axis];
+        let state = &mut self.axes[axis];
+        let x = state.tool[0];
+        let f_states = force_model_states_output(&spec.force_model, &state.force_states);
+        let f_dyn = f_states + spec.force_model.d * (x - spec.operating_point_m);
+        let cutting = ((spec.static_force_n + f_dyn) * ratio).max(0.0);
+        let on_tool = if spec.cutting_force_feedback {
+            cutting
+        } else {
+            (spec.static_force_n * ratio).max(0.0)
+        };
+        let base = state.step_modes(&spec.modes);
+        // Positive force pushes the tool into the workpiece; the cutting force pushes it out.
+        // The tool matrices already apply -D x continuously: hold +D x here so that the
+        // cutting force's feed-through acts as a true stiffness within the step.
+        StepForces {
+            held_n: -on_tool + base + spec.stiffness_in_tool_n_per_m * x,
+            cutting_n: cutting,
+            on_tool_n: on_tool,
+            base_n: base,
+        }
     }
 }
 
@@ -218,6 +390,7 @@ impl AxisState {
             modes: vec![[0.0; 2]; spec.modes.len()],
             mode_rng,
             probe_rng,
+            pieces: PieceCache::new(),
         }
     }
 
@@ -235,17 +408,22 @@ impl AxisState {
         force
     }
 
-    /// One exact truth step of the tool under `force_n`; returns true when an end stop was hit.
-    fn step_tool(&mut self, spec: &AxisPlantSpec, force_n: f64) -> bool {
+    /// One exact step of the tool (matrices `a`, `b` of its length) under `force_n`; returns
+    /// true when an end stop (at +/- `stroke_limit_m`) was hit.
+    fn step_tool(
+        &mut self,
+        a: &[[f64; 2]; 2],
+        b: &[f64; 2],
+        stroke_limit_m: f64,
+        force_n: f64,
+    ) -> bool {
         let [x, v] = self.tool;
-        let a = &spec.tool_a;
-        let b = &spec.tool_b;
         let mut next = [
             a[0][0] * x + a[0][1] * v + b[0] * force_n,
             a[1][0] * x + a[1][1] * v + b[1] * force_n,
         ];
         // The actuator's end stops: an inelastic stop at +/- half the stroke.
-        let limit = spec.stroke_limit_m;
+        let limit = stroke_limit_m;
         let hit = next[0].abs() > limit;
         if hit {
             next[0] = next[0].clamp(-limit, limit);
@@ -264,6 +442,64 @@ fn clamp_force(force_n: f64, limit_n: f64) -> f64 {
     } else {
         0.0
     }
+}
+
+/// Exact zero-order hold of x' = A x + B u over `h_s`, without allocating: the exponential of
+/// [[A, B], [0, 0]] h by scaling and squaring of a Taylor series, on the velocity scaled by
+/// sqrt(|a10 / a01|) (for the tool, its natural frequency) so that the matrix is balanced.
+pub fn zoh2(a: &[[f64; 2]; 2], b: &[f64; 2], h_s: f64) -> ([[f64; 2]; 2], [f64; 2]) {
+    let s = if a[0][1] != 0.0 && a[1][0] != 0.0 {
+        (a[1][0] / a[0][1]).abs().sqrt()
+    } else {
+        1.0
+    };
+    // Balanced: x_hat = [x, v / s].
+    let m = [
+        [a[0][0] * h_s, a[0][1] * s * h_s, b[0] * h_s],
+        [a[1][0] / s * h_s, a[1][1] * h_s, b[1] / s * h_s],
+        [0.0, 0.0, 0.0],
+    ];
+    let e = expm3(m);
+    (
+        [[e[0][0], e[0][1] / s], [e[1][0] * s, e[1][1]]],
+        [e[0][2], e[1][2] * s],
+    )
+}
+
+/// e^M for a 3 x 3 matrix: scale by 2^-j to a norm below 1/4, Taylor to degree 14 (error below
+/// 1e-20 relative), square j times.
+fn expm3(m: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    let norm = m
+        .iter()
+        .map(|r| r.iter().map(|x| x.abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    let mut squarings = 0;
+    let mut scale = 1.0;
+    while norm * scale > 0.25 && squarings < 60 {
+        scale *= 0.5;
+        squarings += 1;
+    }
+    let ms = m.map(|r| r.map(|x| x * scale));
+    let mut sum = IDENTITY3;
+    let mut term = IDENTITY3;
+    for k in 1..=14 {
+        term = mul3(&term, &ms).map(|r| r.map(|x| x / f64::from(k)));
+        for i in 0..3 {
+            for j in 0..3 {
+                sum[i][j] += term[i][j];
+            }
+        }
+    }
+    for _ in 0..squarings {
+        sum = mul3(&sum, &sum);
+    }
+    sum
+}
+
+const IDENTITY3: [[f64; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+
+fn mul3(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| a[i][k] * b[k][j]).sum()))
 }
 
 /// C X of the force model (its output without the feed-through).

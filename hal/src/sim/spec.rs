@@ -11,6 +11,9 @@ pub struct SimPlantSpec {
     pub oversample: u32,
     /// Seed of every random source.
     pub seed: u64,
+    /// Time from a command's sampling instant to the force acting, s (the truth's
+    /// sample-to-actuation delay; the simulated backend schedules each command that late).
+    pub actuation_delay_s: f64,
     /// Per axis, indexed by [`crate::Axis::index`].
     pub axes: [AxisPlantSpec; crate::AXES],
     /// The random microhardness under the tool, shared by both axes' cutting forces.
@@ -20,11 +23,19 @@ pub struct SimPlantSpec {
 /// One axis of the truth plant.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AxisPlantSpec {
-    /// Tool-actuator dynamics (eq. 25) over one truth step: state [x m, v m/s], input force N,
-    /// exact zero-order-hold discretization.
+    /// Tool-actuator dynamics (eq. 25) in continuous time, x' = A x + B F, state [x m, v m/s],
+    /// force N, with the cutting force's feed-through stiffness in A when it acts on the tool.
+    pub tool_a_c: [[f64; 2]; 2],
+    /// Input vector of the continuous model, 1/kg.
+    pub tool_b_c: [f64; 2],
+    /// The continuous model over one truth step (exact zero-order hold).
     pub tool_a: [[f64; 2]; 2],
     /// Input vector of the same discretization.
     pub tool_b: [f64; 2],
+    /// The part of the force model's feed-through D that `tool_a_c` carries as a stiffness,
+    /// N/m (D when the cutting force acts on the tool, else 0): the truth steps subtract it
+    /// from the force they hold over a step, so that it acts continuously, not once per step.
+    pub stiffness_in_tool_n_per_m: f64,
     /// Half stroke, m: the actuator's end stops.
     pub stroke_limit_m: f64,
     /// The amplifier's force limit, N.

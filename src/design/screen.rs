@@ -1,0 +1,250 @@
+//! The mismatch screen: the design's law against truths that are not its model.
+//!
+//! Each point changes one thing about the truth, as a real machine differs from its model:
+//! the actuator's stiffness x0.8 and x1.2, the moving mass x0.8 and x1.2, the actuation delay
+//! x0.5 and x1.5, and the frequencies of the disturbance's narrow-band modes -5 % and +5 %.
+//! At each point it computes the spectral radius of the feedback loop (the physical plant and
+//! the controller; the disturbance is outside the loop) and, when the loop is stable, the
+//! displacement RMS the loop reaches against the disturbance model's forces
+//! ([`super::predict`]), and its reduction against the passive tool on the same truth (or, where
+//! the passive tool chatters, against the nominal one). The first point is the nominal one.
+
+use super::{AxisDesign, DesignError, Prediction, ProbeNoise, predict};
+use crate::linalg;
+use crate::model::{AugmentedModel, AugmentedParts, InputDelay, ToolActuator};
+use serde::Serialize;
+
+/// How a screen point's truth differs from the design model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TruthPerturbation {
+    /// Truth / model actuator stiffness.
+    pub stiffness_factor: f64,
+    /// Truth / model moving mass.
+    pub mass_factor: f64,
+    /// Truth / model actuation delay.
+    pub delay_factor: f64,
+    /// Truth / model frequency of every disturbance resonator.
+    pub mode_frequency_factor: f64,
+}
+
+impl TruthPerturbation {
+    /// No change.
+    pub const NOMINAL: TruthPerturbation = TruthPerturbation {
+        stiffness_factor: 1.0,
+        mass_factor: 1.0,
+        delay_factor: 1.0,
+        mode_frequency_factor: 1.0,
+    };
+}
+
+/// One point of the screen.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ScreenPoint {
+    /// What the point changes, e.g. "stiffness x0.8".
+    pub label: &'static str,
+    /// The change.
+    pub truth: TruthPerturbation,
+}
+
+/// The screen's points: the nominal one, then each factor alone.
+pub fn screen_points() -> Vec<ScreenPoint> {
+    let n = TruthPerturbation::NOMINAL;
+    let p = |label, truth| ScreenPoint { label, truth };
+    vec![
+        p("nominal", n),
+        p(
+            "stiffness x0.8",
+            TruthPerturbation {
+                stiffness_factor: 0.8,
+                ..n
+            },
+        ),
+        p(
+            "stiffness x1.2",
+            TruthPerturbation {
+                stiffness_factor: 1.2,
+                ..n
+            },
+        ),
+        p(
+            "mass x0.8",
+            TruthPerturbation {
+                mass_factor: 0.8,
+                ..n
+            },
+        ),
+        p(
+            "mass x1.2",
+            TruthPerturbation {
+                mass_factor: 1.2,
+                ..n
+            },
+        ),
+        p(
+            "delay x0.5",
+            TruthPerturbation {
+                delay_factor: 0.5,
+                ..n
+            },
+        ),
+        p(
+            "delay x1.5",
+            TruthPerturbation {
+                delay_factor: 1.5,
+                ..n
+            },
+        ),
+        p(
+            "modes -5 %",
+            TruthPerturbation {
+                mode_frequency_factor: 0.95,
+                ..n
+            },
+        ),
+        p(
+            "modes +5 %",
+            TruthPerturbation {
+                mode_frequency_factor: 1.05,
+                ..n
+            },
+        ),
+    ]
+}
+
+/// The outcome at one point.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ScreenResult {
+    /// The point.
+    pub point: ScreenPoint,
+    /// Largest pole modulus of the loop on that truth.
+    pub spectral_radius: f64,
+    /// spectral_radius < 1.
+    pub stable: bool,
+    /// Displacement RMS passive and controlled (None when unstable).
+    pub prediction: Option<Prediction>,
+}
+
+/// The screen of one axis.
+#[derive(Debug, Clone, Serialize)]
+pub struct Screen {
+    /// The axis.
+    pub axis: &'static str,
+    /// Per point, the nominal one first.
+    pub results: Vec<ScreenResult>,
+}
+
+impl Screen {
+    /// The nominal point's prediction (None when the nominal loop is unstable).
+    pub fn nominal(&self) -> Option<Prediction> {
+        self.results.first().and_then(|r| r.prediction)
+    }
+
+    /// The points whose loop is unstable.
+    pub fn unstable(&self) -> Vec<&ScreenResult> {
+        self.results.iter().filter(|r| !r.stable).collect()
+    }
+
+    /// The point with the least predicted reduction (an unstable point counts as the worst).
+    pub fn worst(&self) -> Option<&ScreenResult> {
+        self.results.iter().min_by(|a, b| {
+            let key = |r: &ScreenResult| {
+                r.prediction
+                    .map_or(f64::NEG_INFINITY, |p| p.reduction_percent)
+            };
+            key(a).total_cmp(&key(b))
+        })
+    }
+
+    /// The largest spectral radius over the points.
+    pub fn worst_spectral_radius(&self) -> f64 {
+        self.results
+            .iter()
+            .map(|r| r.spectral_radius)
+            .fold(0.0, f64::max)
+    }
+}
+
+/// Runs the screen of `axis` with the probe noise `noise`.
+pub fn screen(axis: &AxisDesign, noise: &ProbeNoise) -> Result<Screen, DesignError> {
+    let mut results: Vec<ScreenResult> = Vec::new();
+    for point in screen_points() {
+        let nominal = results
+            .first()
+            .and_then(|r| r.prediction)
+            .and_then(|p| p.passive_rms_m);
+        results.push(screen_point(axis, noise, point, nominal)?);
+    }
+    Ok(Screen {
+        axis: axis.name,
+        results,
+    })
+}
+
+fn screen_point(
+    axis: &AxisDesign,
+    noise: &ProbeNoise,
+    point: ScreenPoint,
+    nominal_passive_rms_m: Option<f64>,
+) -> Result<ScreenResult, DesignError> {
+    let truth = perturbed_truth(axis, &point.truth)?;
+    let (a_p, b_p, c_p) = truth.physical();
+    let cl = axis.law().loop_matrix(&a_p, &b_p, &c_p);
+    let spectral_radius = linalg::spectral_radius(&cl).map_err(|source| DesignError::Poles {
+        axis: axis.name,
+        what: "screen loop",
+        source,
+    })?;
+    let stable = spectral_radius < 1.0;
+    let prediction = if stable {
+        Some(
+            predict(axis, &truth, noise, nominal_passive_rms_m).map_err(|source| {
+                DesignError::Riccati {
+                    axis: axis.name,
+                    which: "closed-loop covariance (Stein equation) of the screen",
+                    source,
+                }
+            })?,
+        )
+    } else {
+        None
+    };
+    Ok(ScreenResult {
+        point,
+        spectral_radius,
+        stable,
+        prediction,
+    })
+}
+
+/// The design model with the truth changed as `p` says, its disturbance model the stationary
+/// part of the design's (the forces the filter expects), and no fictitious white force.
+pub fn perturbed_truth(
+    axis: &AxisDesign,
+    p: &TruthPerturbation,
+) -> Result<AugmentedModel, DesignError> {
+    let model_err = |source| DesignError::Model {
+        axis: axis.name,
+        source,
+    };
+    let tool = ToolActuator {
+        stiffness_n_per_m: axis.tool.stiffness_n_per_m * p.stiffness_factor,
+        mass_kg: axis.tool.mass_kg * p.mass_factor,
+        ..axis.tool
+    };
+    let d = axis.delay();
+    let delay = InputDelay::new(d.delay_s * p.delay_factor, d.tick_s).map_err(model_err)?;
+    let disturbance = axis
+        .disturbance
+        .stationary()
+        .with_frequencies_scaled(p.mode_frequency_factor);
+    let discrete = disturbance.discretize(d.tick_s).map_err(model_err)?;
+    AugmentedModel::build(AugmentedParts {
+        tool: &tool,
+        force: &axis.force,
+        augmentation: axis.model.augmentation,
+        disturbance: (disturbance.states() > 0).then_some(&discrete),
+        delay: &delay,
+        process_noise_force_n: 0.0,
+    })
+    .map_err(model_err)
+}
