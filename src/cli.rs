@@ -37,6 +37,10 @@ pub enum Command {
         #[arg(long)]
         allow_fragile: bool,
     },
+    /// Fill a disturbance-model section from a recorded passive probe signal (a simulate
+    /// trace or a monitor CSV): the narrow-band modes of its spectrum, fitted as resonator
+    /// forces, and the hardness and bias states from the configuration.
+    DisturbanceFit(commands::disturbance_fit::DisturbanceFitArgs),
     /// Solve one discrete algebraic Riccati equation given as JSON (A, B, Q, R, optional S, each
     /// a list of rows): prints X, K, the closed-loop eigenvalues and the residual.
     Dare {
@@ -158,6 +162,9 @@ pub fn run(cli: Cli) -> Result<u8, Box<dyn std::error::Error>> {
             println!("{}", commands::design::run(&loaded, json, allow_fragile)?);
         }
         Command::Simulate(args) => commands::simulate::run(&args)?,
+        Command::DisturbanceFit(args) => {
+            print!("{}", commands::disturbance_fit::run(&args)?)
+        }
         Command::Dare { input, json } => println!("{}", commands::dare::run(&input, json)?),
         Command::Microhardness(args) => {
             println!("{}", commands::microhardness::run(&(&args).into())?)

@@ -28,6 +28,7 @@ pub mod model;
 pub mod plant;
 pub mod plot;
 pub mod realtime;
+pub mod spectrum;
 pub mod study;
 pub mod telemetry;
 pub mod timing;

@@ -69,7 +69,7 @@ pub struct Series<'a> {
 }
 
 /// One panel of a figure.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct Panel<'a> {
     /// Panel caption.
     pub title: &'a str,
@@ -82,6 +82,11 @@ pub struct Panel<'a> {
     /// Horizontal reference lines `(y, label)`, drawn dashed; repeated labels share one
     /// legend entry (e.g. `+F_max` and `-F_max` both labelled `actuator force limit`).
     pub hlines: Vec<(f64, &'a str)>,
+    /// Vertical markers `(x, label)` (e.g. a crossover frequency, a mode found), drawn dotted;
+    /// repeated labels share one legend entry.
+    pub vlines: Vec<(f64, &'a str)>,
+    /// A logarithmic x axis (decades; points with x <= 0 are left out).
+    pub log_x: bool,
 }
 
 /// Why a figure could not be written; every variant names the file.
@@ -257,6 +262,25 @@ impl Axis {
         }
     }
 
+    /// A logarithmic axis drawn over log10 x in `lo..hi` (log units): ticks at the decades,
+    /// minor ticks at 2..9 times each decade.
+    fn decades(lo: f64, hi: f64) -> Self {
+        let ticks: Vec<f64> = ((lo.ceil() as i64)..=(hi.floor() as i64))
+            .map(|d| d as f64)
+            .collect();
+        let minor = ((lo.floor() as i64)..=(hi.ceil() as i64))
+            .flat_map(|d| (1..10).map(move |k| d as f64 + f64::from(k).log10()))
+            .filter(|v| (lo..=hi).contains(v))
+            .collect();
+        Axis {
+            range: lo..hi,
+            ticks,
+            minor,
+            exponent: 0,
+            decimals: 0,
+        }
+    }
+
     /// The coordinate spec with these ticks.
     fn coord(&self) -> TickedRange {
         TickedRange {
@@ -385,13 +409,54 @@ fn widen((lo, hi): (f64, f64), margin: f64) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-/// Draws one panel: axes, traces, reference lines and legend.
+/// Draws one panel: axes, traces, reference lines and legend. A logarithmic x axis is drawn
+/// as a linear one over log10 x, with its ticks labelled in x.
 fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     panel: &Panel,
 ) -> Result<(), String> {
+    if panel.log_x {
+        let logs: Vec<Vec<f64>> = panel
+            .series
+            .iter()
+            .map(|s| {
+                s.x.iter()
+                    .map(|&x| if x > 0.0 { x.log10() } else { f64::NAN })
+                    .collect()
+            })
+            .collect();
+        let log_panel = Panel {
+            series: panel
+                .series
+                .iter()
+                .zip(&logs)
+                .map(|(s, x)| Series { x, ..*s })
+                .collect(),
+            vlines: panel
+                .vlines
+                .iter()
+                .filter(|(x, _)| *x > 0.0)
+                .map(|&(x, l)| (x.log10(), l))
+                .collect(),
+            log_x: false,
+            ..panel.clone()
+        };
+        return draw_linear_panel(area, &log_panel, true);
+    }
+    draw_linear_panel(area, panel, false)
+}
+
+fn draw_linear_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    panel: &Panel,
+    x_is_log: bool,
+) -> Result<(), String> {
     let ((x_lo, x_hi), (y_lo, y_hi)) = panel_bounds(panel);
-    let x_axis = Axis::new(x_lo, x_hi, 10);
+    let x_axis = if x_is_log {
+        Axis::decades(x_lo, x_hi)
+    } else {
+        Axis::new(x_lo, x_hi, 10)
+    };
     let y_axis = Axis::new(y_lo, y_hi, 6);
     let mut chart = ChartBuilder::on(area)
         .caption(panel.title, (FONT, 20))
@@ -400,7 +465,13 @@ fn draw_panel<DB: DrawingBackend>(
         .y_label_area_size(78)
         .build_cartesian_2d(x_axis.coord(), y_axis.coord())
         .map_err(|e| e.to_string())?;
-    let x_fmt = |v: &f64| x_axis.format(*v);
+    let x_fmt = |v: &f64| {
+        if x_is_log {
+            decade_label(*v)
+        } else {
+            x_axis.format(*v)
+        }
+    };
     let y_fmt = |v: &f64| y_axis.format(*v);
     chart
         .configure_mesh()
@@ -422,6 +493,7 @@ fn draw_panel<DB: DrawingBackend>(
         legend |= draw_series(&mut chart, runs, color, s.label)?;
     }
     legend |= draw_hlines(&mut chart, &panel.hlines, x_lo, x_hi)?;
+    legend |= draw_vlines(&mut chart, &panel.vlines, y_lo, y_hi)?;
     if legend {
         chart
             .configure_series_labels()
@@ -480,6 +552,40 @@ fn draw_hlines<DB: DrawingBackend>(
         }
     }
     Ok(!seen.is_empty())
+}
+
+/// Draws the dotted vertical markers; returns whether any added a legend entry.
+fn draw_vlines<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    vlines: &[(f64, &str)],
+    y_lo: f64,
+    y_hi: f64,
+) -> Result<bool, String> {
+    let mut seen: Vec<&str> = Vec::new();
+    for (i, &(x, label)) in vlines.iter().filter(|(x, _)| x.is_finite()).enumerate() {
+        let color = PALETTE[(i + 3) % PALETTE.len()];
+        let style = color.stroke_width(2);
+        let line = DashedLineSeries::new(vec![(x, y_lo), (x, y_hi)], 4, 5, style);
+        let drawn = chart.draw_series(line).map_err(|e| e.to_string())?;
+        if !label.is_empty() && !seen.contains(&label) {
+            seen.push(label);
+            drawn
+                .label(label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+        }
+    }
+    Ok(!seen.is_empty())
+}
+
+/// The label of a tick at log10 x = `v`: x itself, plainly (0.1, 1, 10, 100, 1000, 10000).
+fn decade_label(v: f64) -> String {
+    let x = 10f64.powf(v);
+    if (1e-3..1e5).contains(&x) {
+        let decimals = (-v.floor()).max(0.0) as usize;
+        format!("{x:.decimals$}")
+    } else {
+        format!("1e{}", v.round() as i32)
+    }
 }
 
 /// Plotters' bitmap backend with its own text layout and round-joined thick lines (see the

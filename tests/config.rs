@@ -78,7 +78,7 @@ fn every_physical_problem_is_reported_at_once() {
     let bad = SIM
         .replacen("mass_kg = 0.53", "mass_kg = -0.53", 1)
         .replacen(
-            "control_force_weight_per_N2 = 1.0e-4",
+            "control_force_weight_per_N2 = 7.5e-6",
             "control_force_weight_per_N2 = 0.0",
             1,
         )

@@ -100,9 +100,12 @@ fn plain_tool_variant(settings: &[(&str, &str)]) -> lathe_avc::config::LoadedCon
 fn literal_augmentation_regulator_is_the_plain_tool_dlqr() {
     // Eq. 26 as printed: the force states do not act on the tool, so with no weight on them the
     // LQR gain on the tool states is the tool's own dlqr, and the gain on the force states is 0.
+    // The reference's weights: Q = diag(1e12, 1e4), R = 1e-4.
     let c = plain_tool_variant(&[
         ("augmentation", "\"literal\""),
+        ("displacement_weight_per_m2", "1.0e12"),
         ("velocity_weight_s2_per_m2", "1.0e4"),
+        ("control_force_weight_per_N2", "1.0e-4"),
     ]);
     let d = design(&c.config).unwrap_or_else(|e| panic!("{e}"));
     let r = &reference()["tool_actuator_plant"]["zoh_10kHz"]["dlqr"];

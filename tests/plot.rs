@@ -41,6 +41,7 @@ fn figure_is_written_as_png_and_svg() {
                 },
             ],
             hlines: vec![],
+            ..Panel::default()
         },
         Panel {
             title: "Control force, radial",
@@ -55,6 +56,7 @@ fn figure_is_written_as_png_and_svg() {
                 (60.0, "actuator force limit"),
                 (-60.0, "actuator force limit"),
             ],
+            ..Panel::default()
         },
         Panel {
             title: "Short record",
@@ -66,6 +68,7 @@ fn figure_is_written_as_png_and_svg() {
                 y: &[107.0, 104.0, 109.0],
             }],
             hlines: vec![],
+            ..Panel::default()
         },
     ];
     let stem = dir.path().join("figs").join("fig10_displacement");
@@ -121,6 +124,7 @@ fn all_nan_and_constant_series_still_draw() {
                 y: &nan,
             }],
             hlines: vec![(f64::INFINITY, "bad limit")],
+            ..Panel::default()
         },
         Panel {
             title: "constant",
@@ -132,6 +136,7 @@ fn all_nan_and_constant_series_still_draw() {
                 y: &[2.5e-9, 2.5e-9],
             }],
             hlines: vec![],
+            ..Panel::default()
         },
     ];
     let (png, svg) = write_figure(&dir.path().join("edge"), "edge cases", &panels).expect("drawn");
@@ -152,6 +157,7 @@ fn errors_name_the_file() {
             y: &[0.0],
         }],
         hlines: vec![],
+        ..Panel::default()
     }];
     let err = write_figure(&stem, "t", &panels).unwrap_err();
     assert!(matches!(err, PlotError::LengthMismatch { .. }));

@@ -172,7 +172,8 @@ fn round_trip(dir: &Path, csv: &Path, kind: &str, bounds: &Bounds, kienzle_n_per
     let radius =
         |poles: &[nalgebra::Complex<f64>]| poles.iter().map(|z| z.norm()).fold(0.0, f64::max);
     let closed = radius(&axis.closed_loop_poles);
-    let passive = spectral_radius(&axis.model.ss.a);
+    // The physical plant without control (the disturbance model's states are not part of it).
+    let passive = spectral_radius(&axis.model.physical().0);
     eprintln!(
         "{kind}: design radial: closed loop |z| max {closed:.6}, regulator {:.6}, estimator {:.6}, passive (coupled, no control) {passive:.6}",
         radius(&axis.regulator_poles),

@@ -291,6 +291,10 @@ fn screen_line(p: &ScreenResult) -> String {
                 ""
             }
         ),
+        _ if p.stable => format!(
+            "spectral radius {:.5} (no disturbance model to predict a reduction against)",
+            p.spectral_radius
+        ),
         _ => format!("spectral radius {:.5}: UNSTABLE", p.spectral_radius),
     }
 }

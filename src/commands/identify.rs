@@ -626,6 +626,7 @@ pub fn write_comparison_plot(
             y_label: "cutting force [N]",
             series: forces(t.len()),
             hlines: Vec::new(),
+            ..Panel::default()
         },
         Panel {
             title: &zoom_title,
@@ -633,6 +634,7 @@ pub fn write_comparison_plot(
             y_label: "cutting force [N]",
             series: forces(zoom),
             hlines: Vec::new(),
+            ..Panel::default()
         },
         Panel {
             title: "simulation error: model - measured",
@@ -661,6 +663,7 @@ pub fn write_comparison_plot(
             )
             .collect(),
             hlines: vec![(0.0, "")],
+            ..Panel::default()
         },
     ];
     let title = format!("Force-model identification (figure 3): {data_name}");

@@ -6,6 +6,7 @@ pub mod can_device;
 pub mod check;
 pub mod dare;
 pub mod design;
+pub mod disturbance_fit;
 pub mod experiment;
 pub mod identify;
 pub mod microhardness;

@@ -122,13 +122,19 @@ fn render(s: &Summary) -> String {
             "  design: {}",
             crate::commands::design::margins_line(&a.margins)
         );
-        if let Some((label, worst)) = &a.screen_worst {
+        if let Some((label, worst, radius)) = &a.screen_worst {
+            let worst = match worst {
+                Some(w) => format!("{w:.1} %"),
+                None if *radius >= 1.0 => format!("UNSTABLE (spectral radius {radius:.5})"),
+                None => format!(
+                    "stable (spectral radius {radius:.5}; no disturbance model to predict with)"
+                ),
+            };
             let _ = writeln!(
                 out,
-                "  design: predicted {}, mismatch screen worst {} at {label}",
+                "  design: predicted {}, mismatch screen worst {worst} at {label}",
                 a.predicted_reduction_percent
                     .map_or("n/a".into(), |p| format!("{p:.1} %")),
-                worst.map_or("UNSTABLE".into(), |w| format!("{w:.1} %"))
             );
         }
         for (cycle, code, reason) in &a.faults {

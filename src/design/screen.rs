@@ -120,7 +120,8 @@ pub struct ScreenResult {
     pub spectral_radius: f64,
     /// spectral_radius < 1.
     pub stable: bool,
-    /// Displacement RMS passive and controlled (None when unstable).
+    /// Displacement RMS passive and controlled (None when unstable, or without a disturbance
+    /// model to predict against).
     pub prediction: Option<Prediction>,
 }
 
@@ -195,7 +196,8 @@ fn screen_point(
         source,
     })?;
     let stable = spectral_radius < 1.0;
-    let prediction = if stable {
+    // Without a disturbance model there are no forces to predict the motion under.
+    let prediction = if stable && axis.disturbance.stationary().states() > 0 {
         Some(
             predict(axis, &truth, noise, nominal_passive_rms_m).map_err(|source| {
                 DesignError::Riccati {

@@ -9,6 +9,7 @@
 
 pub mod arx;
 pub mod data;
+pub mod disturbance;
 pub mod error;
 pub mod experiment;
 pub mod fit;

@@ -157,8 +157,9 @@ pub struct AxisSummary {
     pub margins: Margins,
     /// The reduction the design's covariance predicts against its disturbance model, percent.
     pub predicted_reduction_percent: Option<f64>,
-    /// The worst point of the mismatch screen: label and predicted reduction (None: unstable).
-    pub screen_worst: Option<(String, Option<f64>)>,
+    /// The worst point of the mismatch screen: label, predicted reduction (None: unstable, or
+    /// no disturbance model to predict with), spectral radius.
+    pub screen_worst: Option<(String, Option<f64>, f64)>,
     /// Faults the supervisor latched in the controlled run: (cycle, code, reason).
     pub faults: Vec<(u64, u32, String)>,
 }
@@ -247,6 +248,7 @@ pub fn run_study(
                 (
                     w.point.label.to_string(),
                     w.prediction.map(|p| p.reduction_percent),
+                    w.spectral_radius,
                 )
             });
             a.faults = closed

@@ -43,7 +43,8 @@ fn write_traces(study: &Study, axis: usize, path: &Path) -> std::io::Result<()> 
     writeln!(
         w,
         "time_s,displacement_open_m,displacement_closed_m,measured_closed_m,force_applied_N,force_lqg_N,force_p_N,\
-         cutting_force_open_N,cutting_force_closed_N,base_force_N,estimated_cutting_force_N,displacement_random_only_m"
+         cutting_force_open_N,cutting_force_closed_N,base_force_N,estimated_cutting_force_N,displacement_random_only_m,\
+         measured_open_m"
     )?;
     let (o, c, r) = (
         &study.open.axes[axis],
@@ -53,7 +54,7 @@ fn write_traces(study: &Study, axis: usize, path: &Path) -> std::io::Result<()> 
     for k in 0..c.displacement_m.len() {
         writeln!(
             w,
-            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
             k as f64 * study.tick_s,
             o.displacement_m[k],
             c.displacement_m[k],
@@ -66,6 +67,7 @@ fn write_traces(study: &Study, axis: usize, path: &Path) -> std::io::Result<()> 
             o.base_force_n[k],
             c.estimated_cutting_force_n[k],
             r.displacement_m[k],
+            o.measured_m[k],
         )?;
     }
     w.flush()
@@ -199,6 +201,7 @@ fn single<'a>(
         y_label,
         series: vec![Series { label, x: t, y }],
         hlines: Vec::new(),
+        ..Panel::default()
     }
 }
 
@@ -226,5 +229,6 @@ fn pair<'a>(
             },
         ],
         hlines: Vec::new(),
+        ..Panel::default()
     }
 }

@@ -1,0 +1,453 @@
+//! `lathe-avc disturbance-fit`: fills `[axes.<axis>.disturbance_model]` from a recorded passive
+//! probe signal (a `simulate` trace, or a `monitor --csv` record of a cut with the controller
+//! off): the narrow-band modes found in its spectrum, and the hardness force and bias from the
+//! configuration.
+
+use crate::cli::ConfigArg;
+use crate::config::{ConfigError, LoadedConfig};
+use crate::identify::disturbance::{DisturbanceFit, FitOptions, ToolCompliance, fit_disturbance};
+use crate::plot::{Panel, Series, write_figure};
+use crate::spectrum::SpectrumError;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Largest record read, bytes (a 60 s record at 10 kHz in `monitor --csv` is about 300 MB;
+/// a simulate trace about 100 MB).
+const MAX_RECORD_BYTES: u64 = 1 << 30;
+
+/// Arguments of `disturbance-fit`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct DisturbanceFitArgs {
+    #[command(flatten)]
+    pub config: ConfigArg,
+    /// The record: a CSV with a time column (`time_s`, or `timestamp_ns` as `monitor --csv`
+    /// writes) and the probe's displacement in m (see --column).
+    #[arg(long, value_name = "FILE.csv")]
+    pub record: PathBuf,
+    /// The axis the record is of.
+    #[arg(long, value_enum, default_value = "radial")]
+    pub axis: AxisArg,
+    /// The displacement column (default: `measured_open_m` of a simulate trace, else
+    /// `<axis>_measured_m` of a monitor record).
+    #[arg(long, value_name = "NAME")]
+    pub column: Option<String>,
+    /// Most resonators kept (the controller takes at most 6).
+    #[arg(long, default_value_t = 4)]
+    pub max_modes: usize,
+    /// Least height of a peak above the spectrum's baseline, dB.
+    #[arg(long, default_value_t = 10.0)]
+    pub min_prominence_db: f64,
+    /// The damping the controller's resonators get at least (a wider model than the mode
+    /// keeps the filter robust to a frequency error; the fitted value is reported beside it).
+    #[arg(long, default_value_t = 0.05)]
+    pub min_damping: f64,
+    /// Drift intensity of the bias state written, N/sqrt(s).
+    #[arg(long, default_value_t = 0.5)]
+    pub bias_drift_n_per_sqrt_s: f64,
+    /// Write the TOML fragment here too (it is always printed).
+    #[arg(long, value_name = "FILE.toml")]
+    pub out: Option<PathBuf>,
+    /// Draw the displacement PSD with the modes marked: STEM.png and STEM.svg.
+    #[arg(long, value_name = "STEM")]
+    pub plot: Option<PathBuf>,
+    /// Print the fit as JSON instead of the fragment.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// An axis on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum AxisArg {
+    /// x, depth of cut.
+    Radial,
+    /// y, cutting direction.
+    Tangential,
+}
+
+impl AxisArg {
+    fn name(self) -> &'static str {
+        match self {
+            AxisArg::Radial => "radial",
+            AxisArg::Tangential => "tangential",
+        }
+    }
+}
+
+/// Why the fit failed.
+#[derive(Debug, thiserror::Error)]
+pub enum DisturbanceFitError {
+    /// The configuration did not load.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The record could not be read or parsed.
+    #[error("{path}: {message}")]
+    Record {
+        /// The file.
+        path: String,
+        /// What is wrong, with the row where there is one.
+        message: String,
+    },
+    /// The spectrum could not be estimated.
+    #[error("{path}: {source}")]
+    Spectrum {
+        /// The file.
+        path: String,
+        /// Why.
+        source: SpectrumError,
+    },
+    /// An output could not be written.
+    #[error("writing {path}: {message}")]
+    Write {
+        /// The file.
+        path: String,
+        /// Why.
+        message: String,
+    },
+}
+
+/// A uniformly sampled signal read from a record.
+#[derive(Debug, Clone)]
+pub struct Record {
+    /// Samples, m.
+    pub values: Vec<f64>,
+    /// Sample rate, Hz.
+    pub rate_hz: f64,
+    /// The column read.
+    pub column: String,
+}
+
+/// Runs the command; returns what to print.
+pub fn run(args: &DisturbanceFitArgs) -> Result<String, DisturbanceFitError> {
+    let loaded = args.config.load()?;
+    let record = read_record(&args.record, args.column.as_deref(), args.axis.name())?;
+    let axis = args.axis.name();
+    let tool = compliance(&loaded, axis);
+    let options = FitOptions {
+        max_modes: args.max_modes.clamp(1, crate::config::MAX_RESONATORS),
+        min_prominence_db: args.min_prominence_db,
+        ..FitOptions::default()
+    };
+    let fit =
+        fit_disturbance(&record.values, record.rate_hz, &tool, &options).map_err(|source| {
+            DisturbanceFitError::Spectrum {
+                path: args.record.display().to_string(),
+                source,
+            }
+        })?;
+    let fragment = fragment(&loaded, args, &record, &fit);
+    if let Some(out) = &args.out {
+        std::fs::write(out, &fragment).map_err(|e| DisturbanceFitError::Write {
+            path: out.display().to_string(),
+            message: e.to_string(),
+        })?;
+    }
+    if let Some(stem) = &args.plot {
+        plot(stem, axis, &args.record, &fit).map_err(|message| DisturbanceFitError::Write {
+            path: stem.display().to_string(),
+            message,
+        })?;
+    }
+    if args.json {
+        Ok(serde_json::to_string_pretty(&serde_json::json!({
+            "record": args.record.display().to_string(),
+            "column": record.column,
+            "samples": record.values.len(),
+            "rate_hz": record.rate_hz,
+            "resolution_hz": fit.psd.resolution_hz,
+            "segments": fit.psd.segments,
+            "tool_mode_hz": fit.tool_mode_hz,
+            "modes": fit.modes,
+        }))
+        .unwrap_or_default())
+    } else {
+        Ok(fragment)
+    }
+}
+
+/// The tool's compliance as the design sees it: with the cutting stiffness when the cutting
+/// force acts on the tool (the coupled augmentation), without it for the literal one.
+fn compliance(loaded: &LoadedConfig, axis: &str) -> ToolCompliance {
+    let [(_, r), (_, t)] = loaded.config.axes.iter();
+    let a = if axis == "radial" { r } else { t };
+    let coupled = loaded.config.controller.augmentation == crate::config::Augmentation::Coupled;
+    let cutting = a
+        .force_model()
+        .filter(|_| coupled)
+        .and_then(|fm| {
+            crate::model::ForceModel::from_config(fm, loaded.config.controller.loop_rate_hz).ok()
+        })
+        .and_then(|f| f.static_stiffness_n_per_m())
+        .unwrap_or(0.0);
+    ToolCompliance {
+        mass_kg: a.tool.mass_kg,
+        stiffness_n_per_m: a.tool.stiffness_n_per_m + cutting,
+        damping_n_s_per_m: a.tool.damping_n_s_per_m,
+    }
+}
+
+/// Reads the time and displacement columns of a CSV record; the rate from the time column.
+pub fn read_record(
+    path: &Path,
+    column: Option<&str>,
+    axis: &str,
+) -> Result<Record, DisturbanceFitError> {
+    let err = |message: String| DisturbanceFitError::Record {
+        path: path.display().to_string(),
+        message,
+    };
+    let meta = std::fs::metadata(path).map_err(|e| err(format!("cannot read it: {e}")))?;
+    if !meta.is_file() {
+        return Err(err("not a regular file".into()));
+    }
+    if meta.len() > MAX_RECORD_BYTES {
+        return Err(err(format!(
+            "{} bytes: more than the {MAX_RECORD_BYTES} a record may have",
+            meta.len()
+        )));
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| err(format!("cannot read it: {e}")))?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty() && !l.starts_with('#'));
+    let (_, header) = lines.next().ok_or_else(|| err("empty: no header".into()))?;
+    let names: Vec<&str> = header.split(',').map(str::trim).collect();
+    let find = |name: &str| names.iter().position(|n| *n == name);
+    let wanted = match column {
+        Some(c) => c.to_string(),
+        None if find("measured_open_m").is_some() => "measured_open_m".into(),
+        None => format!("{axis}_measured_m"),
+    };
+    let col = find(&wanted).ok_or_else(|| {
+        err(format!(
+            "no column `{wanted}` in the header (columns: {}); choose one with --column",
+            names.join(", ")
+        ))
+    })?;
+    let (time_col, time_scale) = match (find("time_s"), find("timestamp_ns")) {
+        (Some(i), _) => (i, 1.0),
+        (None, Some(i)) => (i, 1e-9),
+        (None, None) => {
+            return Err(err(
+                "no time column: expected `time_s` or `timestamp_ns`".into()
+            ));
+        }
+    };
+    let mut times = Vec::new();
+    let mut values = Vec::new();
+    for (i, line) in lines {
+        let fields: Vec<&str> = line.split(',').collect();
+        let field = |c: usize, name: &str| -> Result<f64, DisturbanceFitError> {
+            fields
+                .get(c)
+                .and_then(|f| f.trim().parse::<f64>().ok())
+                .ok_or_else(|| {
+                    err(format!(
+                        "row {}: `{name}` is not a number: {:?}",
+                        i + 1,
+                        fields.get(c).unwrap_or(&"")
+                    ))
+                })
+        };
+        let t = field(time_col, names[time_col])? * time_scale;
+        let v = field(col, &wanted)?;
+        // A monitor record carries NaN where the probe gave nothing: leave it out would break
+        // the uniform sampling, so it is an error with its row.
+        if !v.is_finite() {
+            return Err(err(format!(
+                "row {}: `{wanted}` is {v}: the record has a gap",
+                i + 1
+            )));
+        }
+        times.push(t);
+        values.push(v);
+    }
+    if values.len() < 2 {
+        return Err(err(format!("{} samples: too few", values.len())));
+    }
+    let span = times[times.len() - 1] - times[0];
+    let step = span / (times.len() - 1) as f64;
+    if !(step.is_finite() && step > 0.0) {
+        return Err(err("the time column does not increase".into()));
+    }
+    if let Some(k) = times
+        .windows(2)
+        .position(|w| ((w[1] - w[0]) / step - 1.0).abs() > 0.01)
+    {
+        return Err(err(format!(
+            "rows {} and {}: a step of {:e} s where the record's mean step is {step:e} s: the sampling is not uniform (missed samples?)",
+            k + 2,
+            k + 3,
+            times[k + 1] - times[k]
+        )));
+    }
+    Ok(Record {
+        values,
+        rate_hz: 1.0 / step,
+        column: wanted,
+    })
+}
+
+/// The TOML fragment of the disturbance model (every value with its unit and source).
+fn fragment(
+    loaded: &LoadedConfig,
+    args: &DisturbanceFitArgs,
+    record: &Record,
+    fit: &DisturbanceFit,
+) -> String {
+    let axis = args.axis.name();
+    let date = today();
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "# Filled by `lathe-avc disturbance-fit` on {date} from {} (column {}, {} samples at {:.1} Hz,\n\
+         # PSD resolution {:.3} Hz over {} segments); the tool mode at {:.1} Hz was left out (the\n\
+         # tool model has it). It replaces the configuration's [axes.{axis}.disturbance_model].",
+        args.record.display(),
+        record.column,
+        record.values.len(),
+        record.rate_hz,
+        fit.psd.resolution_hz,
+        fit.psd.segments,
+        fit.tool_mode_hz
+    );
+    let _ = writeln!(s, "[axes.{axis}.disturbance_model]");
+    let _ = writeln!(
+        s,
+        "source = \"disturbance-fit: {}, {date}\"",
+        args.record.display()
+    );
+    if let Some((tau, rms, why)) = hardness(loaded, axis) {
+        let _ = writeln!(
+            s,
+            "{:<38} # s [derived] {why}",
+            format!("hardness_time_constant_s = {tau:.4e}")
+        );
+        let _ = writeln!(
+            s,
+            "{:<38} # N RMS [derived] static force x sigma_s / mu_a (section 2, eq. 17)",
+            format!("hardness_force_rms_N = {rms:.4e}")
+        );
+    }
+    let _ = writeln!(
+        s,
+        "{:<38} # N/sqrt(s) [assumption] drift of the mean force the bias state follows (--bias-drift-n-per-sqrt-s)",
+        format!(
+            "bias_drift_N_per_sqrt_s = {:?}",
+            args.bias_drift_n_per_sqrt_s
+        )
+    );
+    for m in &fit.modes {
+        let _ = writeln!(s);
+        let _ = writeln!(s, "[[axes.{axis}.disturbance_model.resonator]]");
+        let _ = writeln!(
+            s,
+            "{:<38} # Hz [fitted] a peak {:.1} dB above the baseline, misfit {:.1} %",
+            format!("frequency_hz = {:.3}", m.frequency_hz),
+            m.prominence_db,
+            100.0 * m.relative_misfit
+        );
+        let _ = writeln!(
+            s,
+            "{:<38} # [fitted {:.4}, at least --min-damping {} so that the filter tolerates a frequency error]",
+            format!(
+                "damping_ratio = {:.4}",
+                m.damping_ratio.max(args.min_damping)
+            ),
+            m.damping_ratio,
+            args.min_damping
+        );
+        let _ = writeln!(
+            s,
+            "{:<38} # N RMS [fitted] {:.1} nm RMS of displacement through the tool's compliance",
+            format!("force_rms_N = {:.4}", m.force_rms_N),
+            m.displacement_rms_m * 1e9
+        );
+    }
+    s
+}
+
+/// The hardness force of section 2: (time constant, RMS, how) from the configuration.
+fn hardness(loaded: &LoadedConfig, axis: &str) -> Option<(f64, f64, String)> {
+    let spec = crate::plant::microhardness_spec(&loaded.config).ok()?;
+    let [(_, r), (_, t)] = loaded.config.axes.iter();
+    let a = if axis == "radial" { r } else { t };
+    let f0 = a.force_model()?.static_force_n;
+    let rms = f0 * spec.sigma_s_hv / spec.mean_hv;
+    (rms > 0.0).then(|| {
+        (
+            0.5 * spec.hold_s,
+            rms,
+            format!(
+                "half the {:.1} us a microhardness sample is under the tool (a held value's correlation time)",
+                spec.hold_s * 1e6
+            ),
+        )
+    })
+}
+
+fn plot(stem: &Path, axis: &str, record: &Path, fit: &DisturbanceFit) -> Result<(), String> {
+    let f: Vec<f64> = fit.psd.frequency_hz.iter().skip(1).copied().collect();
+    let to_db = |v: &[f64]| -> Vec<f64> {
+        v.iter()
+            .skip(1)
+            .map(|d| 10.0 * (d * 1e18).max(1e-30).log10())
+            .collect()
+    };
+    let density = to_db(&fit.psd.density);
+    let baseline = to_db(&fit.baseline);
+    let labels: Vec<String> = fit
+        .modes
+        .iter()
+        .map(|m| format!("{:.1} Hz, {:.2} N RMS", m.frequency_hz, m.force_rms_N))
+        .collect();
+    let mut vlines: Vec<(f64, &str)> = fit
+        .modes
+        .iter()
+        .zip(&labels)
+        .map(|(m, l)| (m.frequency_hz, l.as_str()))
+        .collect();
+    vlines.push((fit.tool_mode_hz, "tool mode (left out)"));
+    let panel = Panel {
+        title: "displacement power spectral density",
+        x_label: "frequency [Hz]",
+        y_label: "PSD [dB re 1 nm^2/Hz]",
+        series: vec![
+            Series {
+                label: "measured",
+                x: &f,
+                y: &density,
+            },
+            Series {
+                label: "baseline",
+                x: &f,
+                y: &baseline,
+            },
+        ],
+        vlines,
+        log_x: true,
+        ..Panel::default()
+    };
+    let title = format!("disturbance-fit, {axis} axis: {}", record.display());
+    write_figure(stem, &title, &[panel])
+        .map(|_| ())
+        .map_err(|e| e.to_string())
+}
+
+/// Today's date (UTC), YYYY-MM-DD.
+pub fn today() -> String {
+    let days = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs() / 86_400) as i64;
+    // Civil from days (H. Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!("{y:04}-{m:02}-{d:02}")
+}
