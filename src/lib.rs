@@ -17,6 +17,7 @@
 //! else runs before the loop starts or in non-real-time threads.
 
 pub mod cli;
+pub mod cli_args;
 pub mod commands;
 pub mod config;
 pub mod control;
@@ -28,5 +29,6 @@ pub mod model;
 pub mod plant;
 pub mod plot;
 pub mod realtime;
+pub mod report;
 pub mod study;
 pub mod telemetry;

@@ -106,7 +106,7 @@ pub enum PlotError {
         y_len: usize,
     },
     /// The output directory could not be created.
-    #[error("cannot create directory {path} for a figure: {source}")]
+    #[error("cannot create directory {path} for a figure")]
     CreateDir {
         /// The directory.
         path: PathBuf,

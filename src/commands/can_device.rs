@@ -5,6 +5,7 @@
 //! SYNCs, for the daemon's fault tests.
 
 use crate::cli::ConfigArg;
+use crate::cli_args::{output_file, positive_seconds};
 use crate::plant::sim_plant_spec;
 use lathe_hal::AXES;
 use lathe_hal::can::{
@@ -57,15 +58,17 @@ pub struct CanDeviceArgs {
     /// The daemon's interface for --enobufs-after.
     #[arg(long, value_name = "IFACE")]
     pub enobufs_iface: Option<String>,
-    /// Stop by itself after this many seconds (default: until SIGINT/SIGTERM).
-    #[arg(long, value_name = "SECONDS")]
+    /// Stop by itself after this many seconds, finite and > 0 (default: until SIGINT/SIGTERM).
+    /// `--duration` is the old spelling.
+    #[arg(long = "duration-s", visible_alias = "duration", value_name = "SECONDS",
+          value_parser = positive_seconds, allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Write a JSON summary at the end: frames, faults shown, the last command, the true
     /// displacement RMS, SYNC timing.
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, value_name = "FILE", value_parser = output_file)]
     pub summary: Option<PathBuf>,
     /// Write the true tool displacement of every tick as CSV (tick, radial m, tangential m).
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, value_name = "FILE", value_parser = output_file)]
     pub trace: Option<PathBuf>,
 }
 

@@ -20,7 +20,7 @@ const KEYS: [&str; 5] = ["A", "B", "Q", "R", "S"];
 #[derive(Debug, thiserror::Error)]
 pub enum DareCommandError {
     /// The file could not be read.
-    #[error("{}: cannot read: {source}", .path.display())]
+    #[error("{}: cannot read", .path.display())]
     Read {
         /// The input file.
         path: PathBuf,

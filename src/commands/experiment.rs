@@ -6,6 +6,7 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
+use crate::cli_args::{check_output_file, output_file, positive_seconds};
 use crate::config::MAX_FORCE_MODEL_STATES;
 use crate::identify::IdentifyError;
 use crate::identify::experiment::{Excitation, ExperimentConfig, run_experiment};
@@ -24,11 +25,14 @@ pub struct ExperimentArgs {
 #[derive(Debug, Clone, clap::Args)]
 pub struct ExperimentCli {
     /// Where to write the record: CSV with the header `time_s,displacement_m,force_N`
-    /// (displacement positive into the workpiece, force pushing the tool out of the cut).
-    #[arg(long, value_name = "FILE.csv")]
+    /// (displacement positive into the workpiece, force pushing the tool out of the cut). Its
+    /// directory must exist (checked before the experiment runs).
+    #[arg(long, value_name = "FILE.csv", value_parser = output_file)]
     pub out: PathBuf,
-    /// Length of the record, s.
-    #[arg(long, value_name = "SECONDS", default_value_t = ExperimentConfig::default().duration_s)]
+    /// Length of the record, s (finite and > 0).
+    #[arg(long = "duration-s", visible_alias = "duration", value_name = "SECONDS",
+          default_value_t = ExperimentConfig::default().duration_s,
+          value_parser = positive_seconds, allow_negative_numbers = true)]
     pub duration_s: f64,
     /// Sampling rate of the record, Hz (use the controller's loop rate, so that the
     /// identified model needs no resampling).
@@ -135,10 +139,14 @@ pub fn run_cli(cli: &ExperimentCli) -> Result<String, IdentifyError> {
     run(&cli.into())
 }
 
-/// Runs the experiment, writes the CSV, returns a summary with the ground truth.
+/// Runs the experiment, writes the CSV, returns a summary with the ground truth. The output
+/// file is checked before the experiment runs.
 pub fn run(args: &ExperimentArgs) -> Result<String, IdentifyError> {
+    check_output_file(&args.out)
+        .map_err(|e| IdentifyError::InvalidOption(format!("--out: {e}")))?;
     let record = run_experiment(&args.config)?;
     std::fs::write(&args.out, record.data.to_csv_string()).map_err(|source| IdentifyError::Io {
+        what: "writing",
         path: args.out.clone(),
         source,
     })?;

@@ -15,6 +15,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use crate::cli_args::{check_output_file, check_output_stem, output_file, output_stem};
 use crate::config::{ForceModelConfig, MAX_FORCE_MODEL_STATES};
 use crate::identify::data::read_csv;
 use crate::identify::output::{Provenance, model_toml};
@@ -167,6 +168,18 @@ pub fn parse_lags(text: &str) -> Result<Vec<usize>, IdentifyError> {
     Ok(lags)
 }
 
+/// `--input-lags`, parsed while the command line is read.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct InputLags(pub Vec<usize>);
+
+/// [`parse_lags`] as a clap value parser.
+fn parse_lags_arg(text: &str) -> Result<InputLags, String> {
+    parse_lags(text).map(InputLags).map_err(|e| match e {
+        IdentifyError::InvalidOption(m) => m.trim_start_matches("--input-lags: ").to_string(),
+        other => other.to_string(),
+    })
+}
+
 /// States that the eq. 28 realization of `kind` fitted with `opts` will have: the companion
 /// form of `A(q) f = B(q) x` needs `max(na, largest input lag)` (at least 1) for the
 /// input-output models, and `--states` for the state-space model.
@@ -261,9 +274,9 @@ pub struct IdentifyCli {
     #[arg(long, value_name = "FILE.csv")]
     pub data: PathBuf,
     /// Model to linearize and write: `arx` (eq. 19, least squares), `narx` (sigmoid network,
-    /// eqs. 21-22, Levenberg-Marquardt), `hw` (Hammerstein-Wiener, polynomial
-    /// nonlinearities) or `ss` (state space by subspace identification, MOESP).
-    #[arg(long, value_name = "arx|narx|hw|ss")]
+    /// eqs. 21-22, Levenberg-Marquardt; the paper's choice), `hw` (Hammerstein-Wiener,
+    /// polynomial nonlinearities) or `ss` (state space by subspace identification, MOESP).
+    #[arg(long, value_name = "arx|narx|hw|ss", default_value = "narx")]
     pub model: ModelKind,
     /// Past forces in the regressor (tau of eq. 19), samples.
     #[arg(long, value_name = "N", default_value_t = IdentifyArgs::default().na)]
@@ -278,9 +291,9 @@ pub struct IdentifyCli {
     /// (`271..274` = 271,272,273,274), e.g. around the spindle period for a regenerative
     /// record (`experiment --overlap` > 0; `experiment` prints the lags). The linearized
     /// model has as many states as the largest lag, so with --out the largest lag must stay
-    /// at or below the controller's limit of 9 states.
-    #[arg(long, value_name = "LAGS", default_value = "")]
-    pub input_lags: String,
+    /// at or below the controller's limit of 9 states. Default: none.
+    #[arg(long, value_name = "LAGS", value_parser = parse_lags_arg)]
+    pub input_lags: Option<InputLags>,
     /// NARX sigmoid units (n of eq. 22's g).
     #[arg(long, value_name = "N", default_value_t = IdentifyArgs::default().units)]
     pub units: usize,
@@ -311,16 +324,16 @@ pub struct IdentifyCli {
     /// Write the chosen model, linearized at its operating point in the eq. 28 form, as a
     /// force-model file: the keys of `[axes.<name>.force_model]`, for `force_model_file = ..`
     /// in a configuration. Refused (nothing written) when the model has more states than the
-    /// controller supports (9) or is not stable.
-    #[arg(long, value_name = "MODEL.toml")]
+    /// controller supports (9) or is not stable. Every output path is checked before fitting.
+    #[arg(long, value_name = "MODEL.toml", value_parser = output_file)]
     pub out: Option<PathBuf>,
     /// Write the comparison traces (time s, measured and simulated force N per model) as CSV
     /// (default with --out: `<out stem>-compare.csv`).
-    #[arg(long, value_name = "FILE.csv")]
+    #[arg(long, value_name = "FILE.csv", value_parser = output_file)]
     pub compare_csv: Option<PathBuf>,
     /// Write the comparison plot (figure 3) as STEM.png and STEM.svg (default with --out:
     /// `<out stem>-compare`).
-    #[arg(long, value_name = "STEM")]
+    #[arg(long, value_name = "STEM", value_parser = output_stem)]
     pub plot: Option<PathBuf>,
     /// Print JSON (coefficients in eq. 19 signs, fits %, operating point, linearized model)
     /// instead of text.
@@ -340,7 +353,7 @@ impl TryFrom<&IdentifyCli> for IdentifyArgs {
             na: c.na,
             nb: c.nb,
             nk: c.nk,
-            input_lags: parse_lags(&c.input_lags)?,
+            input_lags: c.input_lags.clone().map(|l| l.0).unwrap_or_default(),
             units: c.units,
             degree: c.degree,
             states: c.states,
@@ -420,8 +433,25 @@ pub fn comparison_series(args: &IdentifyArgs) -> Result<ComparisonSeries, Identi
     Ok(identify(args)?.series)
 }
 
+/// Refuses, before any work, output paths that could not be written: `--out`, the comparison
+/// traces and the plot (also the ones derived from `--out`).
+pub fn check_outputs(args: &IdentifyArgs) -> Result<(), IdentifyError> {
+    let invalid = |flag: &str, e: String| IdentifyError::InvalidOption(format!("{flag}: {e}"));
+    if let Some(out) = &args.out {
+        check_output_file(out).map_err(|e| invalid("--out", e))?;
+    }
+    if let Some(csv) = args.compare_csv_path() {
+        check_output_file(&csv).map_err(|e| invalid("--compare-csv", e))?;
+    }
+    if let Some(stem) = args.plot_stem() {
+        check_output_stem(&stem).map_err(|e| invalid("--plot", e))?;
+    }
+    Ok(())
+}
+
 /// Runs `lathe-avc identify`; returns what to print.
 pub fn run(args: &IdentifyArgs) -> Result<String, IdentifyError> {
+    check_outputs(args)?;
     if args.out.is_some() {
         check_orders_for_controller(args.model, &args.fit_options())?;
     }
@@ -460,6 +490,7 @@ pub fn run(args: &IdentifyArgs) -> Result<String, IdentifyError> {
 
 fn write_file(path: &Path, text: &str) -> Result<(), IdentifyError> {
     std::fs::write(path, text).map_err(|source| IdentifyError::Io {
+        what: "writing",
         path: path.to_path_buf(),
         source,
     })

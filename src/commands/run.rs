@@ -1,6 +1,7 @@
 //! `lathe-avc run`: the controller daemon.
 
 use crate::cli::ConfigArg;
+use crate::cli_args::{output_file, positive_seconds};
 use crate::realtime::daemon::{self, RunOptions};
 use crate::realtime::{ControllerState, EXIT_FAULTED};
 use lathe_hal::Axis;
@@ -12,11 +13,14 @@ use std::path::PathBuf;
 pub struct RunArgs {
     #[command(flatten)]
     pub config: ConfigArg,
-    /// Stop by itself after this many seconds (default: run until SIGINT/SIGTERM).
-    #[arg(long, value_name = "SECONDS")]
+    /// Stop by itself after this many seconds, finite and > 0 (default: run until
+    /// SIGINT/SIGTERM). `--duration` is the old spelling.
+    #[arg(long = "duration-s", visible_alias = "duration", value_name = "SECONDS",
+          value_parser = positive_seconds, allow_negative_numbers = true)]
     pub duration: Option<f64>,
-    /// Write a JSON summary (cycles, deadlines, latencies, faults, final command) at the end.
-    #[arg(long, value_name = "FILE")]
+    /// Write a JSON summary (cycles, deadlines, latencies, faults, final command) at the end
+    /// (its directory must exist; checked before the run starts).
+    #[arg(long, value_name = "FILE", value_parser = output_file)]
     pub summary: Option<PathBuf>,
     /// Simulated backend only, for testing the safety supervisor: make a simulated device
     /// misbehave from a given cycle. KIND:AXIS@FROM[-TO] with KIND one of dropout, nan, stuck,

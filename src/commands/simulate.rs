@@ -1,6 +1,7 @@
 //! `lathe-avc simulate`: the study of section 6 on the simulated lathe.
 
 use crate::cli::ConfigArg;
+use crate::cli_args::{output_dir, positive_seconds};
 use crate::study::{StudyOptions, Summary, run_study, write_outputs};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::fmt::Write;
@@ -11,14 +12,16 @@ use std::path::PathBuf;
 pub struct SimulateArgs {
     #[command(flatten)]
     pub config: ConfigArg,
-    /// Simulated cutting time per run, s.
-    #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
+    /// Simulated cutting time per run, s (finite and > 0). `--duration` is the old spelling.
+    #[arg(long = "duration-s", visible_alias = "duration", value_name = "SECONDS",
+          default_value_t = 2.0, value_parser = positive_seconds, allow_negative_numbers = true)]
     pub duration: f64,
     /// Seed of the disturbance realization (default: the config's `sim.seed`).
     #[arg(long, value_name = "N")]
     pub seed: Option<u64>,
-    /// Directory for traces, summary.json and figures (created when missing).
-    #[arg(long, value_name = "DIR", default_value = "out/simulate")]
+    /// Directory for traces, summary.json and figures (created when missing; checked before
+    /// the simulation starts).
+    #[arg(long, value_name = "DIR", default_value = "out/simulate", value_parser = output_dir)]
     pub out: PathBuf,
     /// Print summary.json to stdout instead of the text report.
     #[arg(long)]

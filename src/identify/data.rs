@@ -107,6 +107,7 @@ impl IoData {
 /// Reads and validates a CSV file (see the module doc for the format).
 pub fn read_csv(path: &Path) -> Result<IoData, IdentifyError> {
     let text = std::fs::read_to_string(path).map_err(|source| IdentifyError::Io {
+        what: "reading",
         path: path.to_path_buf(),
         source,
     })?;

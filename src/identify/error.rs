@@ -8,9 +8,11 @@ use std::path::PathBuf;
 /// Everything that can go wrong between reading a CSV and writing a model.
 #[derive(Debug, thiserror::Error)]
 pub enum IdentifyError {
-    /// The file could not be read or written.
-    #[error("{path}: {source}")]
+    /// The file could not be read or written (the cause is the `source`).
+    #[error("{what} {path}")]
     Io {
+        /// `reading` or `writing`.
+        what: &'static str,
         /// The file.
         path: PathBuf,
         /// The operating-system error.

@@ -74,7 +74,7 @@ pub enum TelemetryError {
         source: Box<dyn std::error::Error + Send + Sync>,
     },
     /// A thread could not be started.
-    #[error("cannot start {what} thread: {source}")]
+    #[error("cannot start {what} thread")]
     Thread {
         /// Which thread.
         what: &'static str,
@@ -97,14 +97,8 @@ pub enum TelemetryError {
 }
 
 /// An error and its sources on one line, `outer: inner: ...` (the errors above display only
-/// their own context and expose the cause as `source()`, so callers print the chain).
+/// their own context and expose the cause as `source()`, so callers print the chain); each
+/// cause once, see [`crate::report::error_chain`].
 pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
-    let mut out = e.to_string();
-    let mut source = e.source();
-    while let Some(s) = source {
-        out.push_str(": ");
-        out.push_str(&s.to_string());
-        source = s.source();
-    }
-    out
+    crate::report::error_chain(e)
 }
