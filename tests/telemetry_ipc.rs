@@ -445,6 +445,7 @@ fn monitor_records_every_sample_to_csv_and_prints_status_lines_without_a_termina
         let child = Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
             .args(["monitor", "--service", &name, "--csv", &csv_arg])
             .args(["--count", "15000", "--timeout-s", "30"])
+            .env("RUST_LOG", "info")
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
@@ -480,5 +481,22 @@ fn monitor_records_every_sample_to_csv_and_prints_status_lines_without_a_termina
         "CSV rows are not consecutive"
     );
     assert!(out.contains("samples/s"), "no status line:\n{out}");
+    // While samples arrive, the rate is never reported as 0 (not even before a whole second).
+    let with_samples: Vec<&str> = out.lines().filter(|l| l.contains(" seq ")).collect();
+    assert!(
+        !with_samples.is_empty(),
+        "no status line with samples:\n{out}"
+    );
+    for line in &with_samples {
+        assert!(
+            !line.contains("| 0 samples/s"),
+            "rate 0 while samples arrive: {line}"
+        );
+    }
     assert!(err.contains("0 missing in 0 gaps"), "{err}");
+    assert_eq!(
+        err.matches("attached to telemetry service").count(),
+        1,
+        "the attach is reported once:\n{err}"
+    );
 }

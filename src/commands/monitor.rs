@@ -12,7 +12,7 @@
 //! Live notices (attach, gaps, restarts, events) go to stderr (or the scope's event log), and
 //! the gap report is printed to stderr at the end.
 
-use crate::cli::ConfigArg;
+use crate::cli_args::{output_file, positive_seconds};
 use crate::config::TelemetryConfig;
 use crate::realtime::clock::{monotonic_ns, sleep_until_ns};
 use crate::telemetry::record::{CsvRecorder, json_line};
@@ -33,14 +33,17 @@ use std::time::Duration;
 /// Arguments of `monitor`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct MonitorArgs {
-    /// iceoryx2 service name (default: the config's `telemetry.service_name`).
+    /// iceoryx2 service name (default: `telemetry.service_name` of --config, else
+    /// "lathe-avc/telemetry").
     #[arg(long, value_name = "NAME")]
     pub service: Option<String>,
-    /// Take the service name from this configuration file.
-    #[command(flatten)]
-    pub config: ConfigArg,
-    /// Record every sample to FILE (CSV, one row per sample, units in the header).
-    #[arg(long, value_name = "FILE")]
+    /// Take the service name (`telemetry.service_name`) from this configuration file (without
+    /// it and without --service: "lathe-avc/telemetry", the default the daemon uses).
+    #[arg(long, short = 'c', value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Record every sample to FILE (CSV, one row per sample, units in the header). Its
+    /// directory must exist.
+    #[arg(long, value_name = "FILE", value_parser = output_file)]
     pub csv: Option<PathBuf>,
     /// Print one JSON object per sample on stdout.
     #[arg(long)]
@@ -48,8 +51,9 @@ pub struct MonitorArgs {
     /// Stop after N samples.
     #[arg(long, value_name = "N")]
     pub count: Option<u64>,
-    /// Stop after S seconds (an error if `--count` was not reached by then).
-    #[arg(long = "timeout-s", value_name = "S")]
+    /// Stop after S seconds, in every mode (an error if `--count` was not reached by then).
+    #[arg(long = "timeout-s", value_name = "S", value_parser = positive_seconds,
+          allow_negative_numbers = true)]
     pub timeout_s: Option<f64>,
 }
 
@@ -85,25 +89,29 @@ enum Mode {
     Status,
 }
 
-/// Runs the monitor until `--count`, `--timeout-s`, Ctrl-C (or `q` in the scope).
+/// Runs the monitor until `--count`, `--timeout-s`, SIGINT, SIGTERM or SIGHUP (exit 0), or in
+/// the scope `q`, Esc, Ctrl-C, or the end of its terminal (end-of-file or hangup: exit 0).
 pub fn run(args: &MonitorArgs) -> Result<(), Box<dyn std::error::Error>> {
-    if let Some(t) = args.timeout_s
-        && !(t.is_finite() && t > 0.0)
-    {
-        return Err(format!("--timeout-s: expected a positive number of seconds, got {t}").into());
-    }
     let service = service_name(args)?;
     crate::telemetry::service::service_names(&service)?;
     let stop = Arc::new(AtomicBool::new(false));
     install_ctrlc(&stop);
+    // The scope needs a terminal to draw on (stdout) and one to read keys from: stdin when it
+    // is a terminal, else the controlling terminal, as crossterm's raw mode takes them.
+    let keyboard = if !args.json && std::io::stdout().is_terminal() {
+        Keyboard::open()
+    } else {
+        None
+    };
     let mode = if args.json {
         Mode::Json
-    } else if std::io::stdout().is_terminal() {
+    } else if keyboard.is_some() {
         Mode::Scope
     } else {
         Mode::Status
     };
     let mut session = Session::new(args, service.clone(), mode)?;
+    session.keyboard = keyboard;
     let (tx, rx) = mpsc::channel();
     // Log lines on stderr would scribble over the scope: while it runs, stderr goes into a
     // pipe whose lines the scope shows in its event log (started before any thread logs; the
@@ -130,8 +138,11 @@ fn service_name(args: &MonitorArgs) -> Result<String, Box<dyn std::error::Error>
     if let Some(s) = &args.service {
         return Ok(s.clone());
     }
-    if args.config.config.is_some() {
-        return Ok(args.config.load()?.config.telemetry.service_name);
+    if let Some(path) = &args.config {
+        return Ok(crate::config::load_file(path)?
+            .config
+            .telemetry
+            .service_name);
     }
     Ok(TelemetryConfig::default().service_name)
 }
@@ -211,7 +222,14 @@ struct Session {
     scope: Option<Scope>,
     stdout_closed: bool,
     stale_noted: bool,
+    /// The scope's key input (scope mode only).
+    keyboard: Option<Keyboard>,
+    /// Why the monitor stopped by itself, when not by count, timeout or signal.
+    ended_by: Option<&'static str>,
 }
+
+/// [`Session::ended_by`] when the scope's terminal went away.
+const TERMINAL_GONE: &str = "the terminal closed (end of file or hangup)";
 
 impl Session {
     fn new(args: &MonitorArgs, service: String, mode: Mode) -> Result<Self, TelemetryError> {
@@ -234,6 +252,8 @@ impl Session {
             scope: (mode == Mode::Scope).then(|| Scope::new(SCOPE_WINDOW_SAMPLES, link)),
             stdout_closed: false,
             stale_noted: false,
+            keyboard: None,
+            ended_by: None,
         })
     }
 
@@ -291,51 +311,60 @@ impl Session {
         rx: &Receiver<Message>,
         stop: &AtomicBool,
     ) -> Result<(), TelemetryError> {
-        let term_err = |source| TelemetryError::Io {
-            context: "drawing the terminal scope".into(),
-            source,
-        };
         while !stop.load(Ordering::Acquire) && !self.done() {
             while !self.done()
                 && let Ok(m) = rx.try_recv()
             {
                 self.handle(m)?;
             }
-            if !self.handle_keys().map_err(term_err)? {
+            if !self.handle_keys() {
                 break;
             }
             if let Some(scope) = &mut self.scope {
                 scope.rate_per_s = self.rate.per_s();
                 let gaps = &self.gaps;
-                terminal.draw(|f| scope.draw(f, gaps)).map_err(term_err)?;
+                if let Err(source) = terminal.draw(|f| scope.draw(f, gaps)) {
+                    if terminal_gone(&source) {
+                        self.ended_by = Some(TERMINAL_GONE);
+                        break;
+                    }
+                    return Err(TelemetryError::Io {
+                        context: "drawing the terminal scope".into(),
+                        source,
+                    });
+                }
             }
         }
         Ok(())
     }
 
-    /// Waits up to one frame for a key; false to quit.
-    fn handle_keys(&mut self) -> std::io::Result<bool> {
-        use ratatui::crossterm::event::{self, Event, KeyCode, KeyModifiers};
-        if !event::poll(FRAME_PERIOD)? {
-            return Ok(true);
-        }
-        let Event::Key(key) = event::read()? else {
-            return Ok(true);
+    /// Waits up to one frame for keys and applies them; false to quit (a quit key, or the
+    /// terminal is gone: end-of-file or hangup).
+    fn handle_keys(&mut self) -> bool {
+        let Some(keyboard) = &mut self.keyboard else {
+            std::thread::sleep(FRAME_PERIOD);
+            return true;
+        };
+        let keys = match keyboard.wait(FRAME_PERIOD) {
+            Input::Keys(keys) => keys,
+            Input::Nothing => return true,
+            Input::Closed => {
+                self.ended_by = Some(TERMINAL_GONE);
+                return false;
+            }
         };
         let Some(scope) = &mut self.scope else {
-            return Ok(true);
+            return true;
         };
-        match key.code {
-            KeyCode::Char('q') | KeyCode::Esc => return Ok(false),
-            KeyCode::Char('c') if key.modifiers.contains(KeyModifiers::CONTROL) => {
-                return Ok(false);
+        for key in keys {
+            match key {
+                Key::Quit => return false,
+                Key::Pause => scope.paused = !scope.paused,
+                Key::ZoomIn => scope.zoom(2.0),
+                Key::ZoomOut => scope.zoom(0.5),
             }
-            KeyCode::Char('p') | KeyCode::Char(' ') => scope.paused = !scope.paused,
-            KeyCode::Char('+') => scope.zoom(2.0),
-            KeyCode::Char('-') => scope.zoom(0.5),
-            _ => {}
         }
-        Ok(true)
+        true
     }
 
     fn handle(&mut self, m: Message) -> Result<(), TelemetryError> {
@@ -487,6 +516,9 @@ impl Session {
         if let Some(csv) = &mut self.csv {
             csv.flush()?;
         }
+        if let Some(why) = self.ended_by {
+            eprintln!("monitor: stopped: {why}");
+        }
         eprint!("monitor: {}", self.gaps.report());
         Ok(())
     }
@@ -505,13 +537,14 @@ impl Session {
     }
 }
 
-/// Samples per second, measured over one-second windows.
+/// Samples per second, measured over one-second windows; until the first window is complete,
+/// over the samples so far (so the first status line does not say 0 while samples arrive).
 #[derive(Debug, Default)]
 struct RateMeter {
     window_start_ns: u64,
     last_ns: u64,
     count: u64,
-    per_s: f64,
+    per_s: Option<f64>,
 }
 
 impl RateMeter {
@@ -523,17 +556,33 @@ impl RateMeter {
         monotonic_ns().saturating_sub(self.last_ns) as f64 / 1e9
     }
 
-    /// The rate; 0 once no sample came for two seconds.
+    /// The rate now.
     fn per_s(&self) -> f64 {
-        if monotonic_ns().saturating_sub(self.last_ns) > 2_000_000_000 {
-            0.0
+        self.per_s_at(monotonic_ns())
+    }
+
+    /// The rate at `now_ns`; 0 once no sample came for two seconds.
+    fn per_s_at(&self, now_ns: u64) -> f64 {
+        if self.last_ns == 0 || now_ns.saturating_sub(self.last_ns) > 2_000_000_000 {
+            return 0.0;
+        }
+        if let Some(r) = self.per_s {
+            return r;
+        }
+        // The first window: the intervals between the samples seen so far.
+        let elapsed = self.last_ns.saturating_sub(self.window_start_ns);
+        if self.count >= 2 && elapsed > 0 {
+            (self.count - 1) as f64 * 1e9 / elapsed as f64
         } else {
-            self.per_s
+            0.0
         }
     }
 
     fn tick(&mut self) {
-        let now = monotonic_ns();
+        self.tick_at(monotonic_ns());
+    }
+
+    fn tick_at(&mut self, now: u64) {
         self.last_ns = now;
         if self.window_start_ns == 0 {
             self.window_start_ns = now;
@@ -541,11 +590,145 @@ impl RateMeter {
         self.count += 1;
         let elapsed = now - self.window_start_ns;
         if elapsed >= 1_000_000_000 {
-            self.per_s = self.count as f64 * 1e9 / elapsed as f64;
+            self.per_s = Some(self.count as f64 * 1e9 / elapsed as f64);
             self.window_start_ns = now;
             self.count = 0;
         }
     }
+}
+
+/// A key of the scope.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Key {
+    /// `q`, Esc, Ctrl-C.
+    Quit,
+    /// `p`, space.
+    Pause,
+    /// `+`.
+    ZoomIn,
+    /// `-`.
+    ZoomOut,
+}
+
+/// What a wait on the keyboard found.
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum Input {
+    /// Keys were typed.
+    Keys(Vec<Key>),
+    /// Nothing within the wait (or a signal interrupted it).
+    Nothing,
+    /// The terminal is gone: end of file, hangup or an error. Nothing more will come.
+    Closed,
+}
+
+/// The scope's keyboard: the terminal crossterm puts into raw mode (stdin when it is a terminal,
+/// else /dev/tty), read with poll(2) and read(2) here rather than by crossterm's event reader,
+/// which loops for ever on a terminal that reads end-of-file (a hung-up terminal: read(2)
+/// returns 0 at once, every time). Here end-of-file, hangup and errors end the scope.
+struct Keyboard {
+    fd: libc::c_int,
+    /// /dev/tty when stdin is not a terminal (closed on drop).
+    _tty: Option<std::fs::File>,
+}
+
+impl Keyboard {
+    /// The terminal to read keys from, or `None` when there is none.
+    fn open() -> Option<Self> {
+        use std::os::fd::AsRawFd;
+        if std::io::stdin().is_terminal() {
+            return Some(Self {
+                fd: libc::STDIN_FILENO,
+                _tty: None,
+            });
+        }
+        let tty = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open("/dev/tty")
+            .ok()?;
+        Some(Self {
+            fd: tty.as_raw_fd(),
+            _tty: Some(tty),
+        })
+    }
+
+    /// Waits up to `timeout` for input.
+    fn wait(&mut self, timeout: Duration) -> Input {
+        let mut pfd = libc::pollfd {
+            fd: self.fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let ms = libc::c_int::try_from(timeout.as_millis()).unwrap_or(libc::c_int::MAX);
+        // SAFETY: one valid pollfd.
+        let ready = unsafe { libc::poll(&mut pfd, 1, ms) };
+        if ready < 0 {
+            let e = std::io::Error::last_os_error();
+            return if e.kind() == std::io::ErrorKind::Interrupted {
+                Input::Nothing
+            } else {
+                Input::Closed
+            };
+        }
+        if ready == 0 {
+            return Input::Nothing;
+        }
+        if pfd.revents & (libc::POLLHUP | libc::POLLERR | libc::POLLNVAL) != 0 {
+            return Input::Closed;
+        }
+        let mut buf = [0u8; 256];
+        // SAFETY: reads at most `buf.len()` bytes into `buf`.
+        let n = unsafe { libc::read(self.fd, buf.as_mut_ptr().cast(), buf.len()) };
+        match n {
+            0 => Input::Closed,
+            n if n < 0 => match std::io::Error::last_os_error().kind() {
+                std::io::ErrorKind::Interrupted | std::io::ErrorKind::WouldBlock => Input::Nothing,
+                _ => Input::Closed,
+            },
+            n => Input::Keys(parse_keys(&buf[..n as usize])),
+        }
+    }
+}
+
+/// The scope's keys in raw-mode terminal input. Escape sequences (arrows, function keys) are
+/// skipped; a lone ESC is the Esc key.
+fn parse_keys(bytes: &[u8]) -> Vec<Key> {
+    let mut keys = Vec::new();
+    let mut i = 0;
+    while i < bytes.len() {
+        let b = bytes[i];
+        i += 1;
+        match b {
+            b'q' | b'Q' | 0x03 => keys.push(Key::Quit),
+            b'p' | b' ' => keys.push(Key::Pause),
+            b'+' => keys.push(Key::ZoomIn),
+            b'-' => keys.push(Key::ZoomOut),
+            0x1b => match bytes.get(i) {
+                // CSI: parameters, then a final byte in 0x40..=0x7e.
+                Some(b'[') => {
+                    i += 1;
+                    while i < bytes.len() && !(0x40..=0x7e).contains(&bytes[i]) {
+                        i += 1;
+                    }
+                    i += 1;
+                }
+                // SS3: one more byte (F1-F4, keypad).
+                Some(b'O') => i += 2,
+                _ => keys.push(Key::Quit),
+            },
+            _ => {}
+        }
+    }
+    keys
+}
+
+/// Whether a terminal write failed because the terminal is gone (hung up, closed).
+fn terminal_gone(e: &std::io::Error) -> bool {
+    e.raw_os_error() == Some(libc::EIO)
+        || matches!(
+            e.kind(),
+            std::io::ErrorKind::BrokenPipe | std::io::ErrorKind::UnexpectedEof
+        )
 }
 
 /// Redirects file descriptor 2 into a pipe and forwards its lines (ANSI colours stripped) as
@@ -622,4 +805,45 @@ fn strip_ansi(line: &str) -> String {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_rate_is_known_before_the_first_full_second() {
+        let mut rate = RateMeter::default();
+        let start = 5_000_000_000_u64;
+        // 10 kHz for half a second.
+        for k in 0..5000_u64 {
+            rate.tick_at(start + k * 100_000);
+        }
+        let now = start + 500_000_000;
+        let r = rate.per_s_at(now);
+        assert!((r - 10_000.0).abs() < 1.0, "rate {r} after 0.5 s at 10 kHz");
+        // After whole windows: the last window's rate.
+        for k in 5000..25_000_u64 {
+            rate.tick_at(start + k * 100_000);
+        }
+        let r = rate.per_s_at(start + 2_500_000_000);
+        assert!((r - 10_000.0).abs() < 10.0, "rate {r}");
+        // Silence for more than two seconds: 0.
+        assert_eq!(rate.per_s_at(start + 5_000_000_000), 0.0);
+        assert_eq!(RateMeter::default().per_s_at(start), 0.0);
+    }
+
+    #[test]
+    fn keys_parse_from_raw_terminal_input() {
+        assert_eq!(parse_keys(b"q"), [Key::Quit]);
+        assert_eq!(parse_keys(b"\x03"), [Key::Quit]);
+        assert_eq!(parse_keys(b"\x1b"), [Key::Quit]);
+        assert_eq!(
+            parse_keys(b"p +-"),
+            [Key::Pause, Key::Pause, Key::ZoomIn, Key::ZoomOut]
+        );
+        // Arrows and F1 are not Esc.
+        assert_eq!(parse_keys(b"\x1b[A\x1b[1;5C\x1bOP+"), [Key::ZoomIn]);
+        assert_eq!(parse_keys(b"xyz"), []);
+    }
 }

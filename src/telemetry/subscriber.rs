@@ -18,7 +18,7 @@ use super::service::{
 use crate::realtime::clock::monotonic_ns;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
-use tracing::{debug, info, warn};
+use tracing::{debug, warn};
 
 /// Settings of a [`TelemetryReceiver`].
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -167,7 +167,8 @@ impl TelemetryReceiver {
                 "creating a subscriber on {:?}",
                 self.config.service_name
             )))?;
-        info!(
+        // Debug only: the caller hears of it as `Received::Attached` (the monitor prints it).
+        debug!(
             "attached to telemetry service {:?} ({} publisher(s))",
             self.config.service_name,
             service.dynamic_config().number_of_publishers()
