@@ -263,3 +263,189 @@ fn an_emulated_bus_may_wait_longer_than_a_period_but_never_with_real_time_requir
         "an emulated bus without real time required loads"
     );
 }
+
+/// `SIM` with the inline `[axes.radial.force_model]` table replaced by `force_model_file = path`.
+fn with_force_model_file(path: &str) -> String {
+    let start = SIM
+        .find("[axes.radial.force_model]")
+        .unwrap_or_else(|| panic!("table"));
+    let end = start
+        + SIM[start..]
+            .find("[axes.radial.probe]")
+            .unwrap_or_else(|| panic!("next table"));
+    format!("{}{}", &SIM[..start], &SIM[end..]).replacen(
+        "[axes.radial.tool]",
+        &format!("force_model_file = \"{path}\"\n\n[axes.radial.tool]"),
+        1,
+    )
+}
+
+/// `lathe-avc check --config FILE` with at most 1 GiB of address space (a loader that read a
+/// device without limit fails here instead of taking the machine's memory) and a 20 s bound.
+fn check_bounded(config: &Path) -> (Option<i32>, String) {
+    use std::os::unix::process::CommandExt;
+    let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_lathe-avc"));
+    cmd.args(["check", "--config"])
+        .arg(config)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped());
+    // SAFETY: setrlimit is async-signal-safe; nothing else runs between fork and exec.
+    unsafe {
+        cmd.pre_exec(|| {
+            let limit = libc::rlimit {
+                rlim_cur: 1 << 30,
+                rlim_max: 1 << 30,
+            };
+            libc::setrlimit(libc::RLIMIT_AS, &limit);
+            Ok(())
+        });
+    }
+    let mut child = cmd.spawn().unwrap_or_else(|e| panic!("spawn: {e}"));
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(20);
+    while std::time::Instant::now() < deadline {
+        if let Ok(Some(_)) = child.try_wait() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let out = child.wait_with_output().unwrap_or_else(|e| panic!("{e}"));
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn a_force_model_file_that_is_no_regular_file_is_refused_at_the_config_line() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let fifo = dir.path().join("model.fifo");
+    let c = std::ffi::CString::new(fifo.to_str().unwrap_or_default()).unwrap_or_default();
+    // SAFETY: mkfifo with a valid NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    let big = dir.path().join("big.toml");
+    let mut text = String::from(
+        "sample_rate_hz = 10000.0\na = [[0.5]]\nb = [[1.0]]\nc = [[1.0]]\nd = [[0.0]]\n",
+    );
+    while text.len() <= lathe_avc::config::MAX_CONFIG_FILE_BYTES as usize {
+        text.push_str("# a comment line that makes the file larger than the limit\n");
+    }
+    std::fs::write(&big, text).unwrap_or_else(|e| panic!("{e}"));
+    let cases = [
+        ("/dev/zero".to_string(), "a character device"),
+        (fifo.display().to_string(), "a FIFO"),
+        (dir.path().display().to_string(), "a directory"),
+        (big.display().to_string(), "larger than the 1024 KiB limit"),
+    ];
+    for (target, expected) in cases {
+        let config_text = with_force_model_file(&target);
+        let config = dir.path().join("c.toml");
+        std::fs::write(&config, &config_text).unwrap_or_else(|e| panic!("{e}"));
+        let (code, err) = check_bounded(&config);
+        assert_eq!(code, Some(1), "{target}: {err}");
+        let line = line_of(&config_text, "force_model_file");
+        assert!(
+            err.contains(&format!("c.toml:{line}:1: `axes.radial.force_model_file`"))
+                && err.contains(expected)
+                && err.contains(&target),
+            "{target}: expected the config line and `{expected}`:\n{err}"
+        );
+    }
+}
+
+#[test]
+fn an_error_in_a_force_model_file_names_that_file_and_the_line_pointing_at_it() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(
+        dir.path().join("m.toml"),
+        "sample_rate_hz = 10000.0\na = [[0.5]]\nb = [[1.0]]\nc = [[1.0]]\n",
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let text = with_force_model_file("m.toml");
+    let msg = load_str(&text, "x.toml", dir.path())
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    let line = line_of(&text, "force_model_file");
+    assert!(
+        msg.contains("m.toml")
+            && msg.contains("`d`")
+            && msg.contains("missing field")
+            && msg.contains(&format!("x.toml:{line}:1")),
+        "{msg}"
+    );
+}
+
+#[test]
+fn a_missing_table_is_reported_under_its_own_key() {
+    let cut = |from: &str, to: &str| {
+        let a = SIM.find(from).unwrap_or_else(|| panic!("{from}"));
+        let b = a + SIM[a..].find(to).unwrap_or_else(|| panic!("{to}"));
+        format!("{}{}", &SIM[..a], &SIM[b..])
+    };
+    let no_tool = cut("[axes.radial.tool]", "[axes.radial.actuator]");
+    let msg = problems(&no_tool);
+    assert!(
+        msg.contains("`axes.radial.tool`: missing field `tool`"),
+        "{msg}"
+    );
+    assert!(!msg.contains("`microhardness`"), "{msg}");
+    assert!(msg.contains("test.toml:"), "located: {msg}");
+    let no_radial = cut(
+        "[axes.radial]",
+        "# ---------------------------------------------------------------- tangential",
+    );
+    let msg = problems(&no_radial);
+    assert!(
+        msg.contains("`axes.radial`: missing field `radial`"),
+        "{msg}"
+    );
+    let half_rpdo = SIM.replacen(
+        "[hal]",
+        "[can.rpdo_fd]\nlen_byte = 12\nforce_offset_byte = [0, 4]\nforce_width_byte = 4\nforce_lsb_n = 0.001\n\n[hal]",
+        1,
+    );
+    let msg = problems(&half_rpdo);
+    assert!(
+        msg.contains(&format!(
+            "test.toml:{}:1: `can.rpdo_fd.control_offset_byte`: missing field",
+            line_of(&half_rpdo, "[can.rpdo_fd]")
+        )),
+        "{msg}"
+    );
+}
+
+#[test]
+fn a_force_limit_beyond_any_actuator_is_refused_with_the_bound() {
+    let bad = SIM.replacen("force_limit_N = 365.0", "force_limit_N = 1e12", 1);
+    let msg = problems(&bad);
+    assert!(
+        msg.contains("axes.radial.actuator.force_limit_N")
+            && msg.contains("at most 1e5 N")
+            && msg.contains("1000000000000"),
+        "{msg}"
+    );
+    assert!(load(&SIM.replacen("force_limit_N = 365.0", "force_limit_N = 1e5", 1)).is_ok());
+}
+
+#[test]
+fn on_can_a_force_limit_above_the_rpdo_full_scale_is_refused_with_the_bound() {
+    // An i16 at 0.02 N: +/- 655.34 N, enough for the required 365 N but not for 700 N.
+    let narrow = CAN
+        .replacen("force_width_byte = 4 ", "force_width_byte = 2 ", 1)
+        .replacen("force_lsb_n = 0.001 ", "force_lsb_n = 0.02 ", 1);
+    assert!(load(&narrow).is_ok(), "the narrow RPDO itself is valid");
+    let bad = narrow.replacen("force_limit_N = 365.0", "force_limit_N = 700.0", 1);
+    let msg = problems(&bad);
+    assert!(
+        msg.contains("axes.radial.actuator.force_limit_N")
+            && msg.contains("700 N is above the RPDO's full scale of +/- 655.34 N")
+            && msg.contains("can.rpdo_fd"),
+        "{msg}"
+    );
+    // The simulated backend has no RPDO: the same limit is fine there.
+    let sim = bad.replacen("\nbackend = \"socketcan\"", "\nbackend = \"sim\"", 1);
+    let msg = load(&sim).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(!msg.contains("full scale"), "{msg}");
+}

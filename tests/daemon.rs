@@ -237,3 +237,57 @@ fn a_missing_config_file_is_a_clear_error() {
         "{stderr}"
     );
 }
+
+/// sim.toml for a run with `realtime.cpu = 1000` (no such CPU here) and `require_realtime`.
+fn config_with_absent_cpu(dir: &Path, require: bool) -> PathBuf {
+    let service = format!("\"lathe-avc-test/{}/cpu-{require}\"", std::process::id());
+    let text = common::sim_text_with(&[
+        ("missed_deadline_streak", "1000000"),
+        ("service_name", &service),
+        ("require_realtime", if require { "true" } else { "false" }),
+    ])
+    .replacen("[realtime]\n", "[realtime]\ncpu = 1000\n", 1);
+    let path = dir.join("cpu.toml");
+    std::fs::write(&path, text).unwrap_or_else(|e| panic!("{e}"));
+    path
+}
+
+#[test]
+fn a_cpu_that_does_not_exist_is_refused_when_real_time_is_required() {
+    let dir = scratch("absent-cpu");
+    let summary = dir.join("s.json");
+    let out = bin()
+        .args(["run", "--duration-s", "0.5", "--config"])
+        .arg(config_with_absent_cpu(&dir, true))
+        .arg("--summary")
+        .arg(&summary)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("require_realtime = true")
+            && stderr.contains("not pinned to CPU 1000")
+            && stderr.contains("may run only on CPU(s)"),
+        "{stderr}"
+    );
+    assert!(!summary.exists(), "no summary for a run that never started");
+    // Without require_realtime it runs, and says it was not real time.
+    let out = bin()
+        .args(["run", "--duration-s", "0.5", "--config"])
+        .arg(config_with_absent_cpu(&dir, false))
+        .arg("--summary")
+        .arg(&summary)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = read_json(&summary);
+    assert_eq!(s["realtime_granted"], false, "{s}");
+    assert_eq!(s["realtime"]["cpu_requested"], 1000, "{s}");
+    assert_eq!(s["realtime"]["cpu"], serde_json::Value::Null, "{s}");
+}

@@ -1,7 +1,7 @@
 //! Reading a configuration file: parse, resolve `force_model_file`, validate, and turn every
 //! problem into a message that names the file, the line and column, and the key.
 
-use super::schema::{Config, ForceModelConfig};
+use super::schema::Config;
 use super::validate::validate;
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -125,14 +125,19 @@ pub fn load_str(
     }
 }
 
-/// Deserializes TOML into `T`, turning a syntax or type error into a located [`Problem`].
+/// Deserializes TOML into `T`, turning a syntax or type error into a located [`Problem`]. The
+/// key is the deserializer's own path to the value (serde_path_to_error), so a missing table is
+/// named where it is missing; the line and column are those of the value or table the
+/// deserializer was in, else of the deepest part of the key that is in the file.
 pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(
     text: &str,
     source_name: &str,
 ) -> Result<T, ConfigError> {
-    toml::from_str(text).map_err(|e| {
-        let location = e.span().map(|s| line_col(text, s.start));
-        let key = location_key(text, e.span().map(|s| s.start));
+    let located = |e: &toml::de::Error, key: String| {
+        let location = e
+            .span()
+            .map(|s| line_col(text, s.start))
+            .or_else(|| locate_key(text, &key));
         ConfigError::single(
             source_name,
             Problem {
@@ -141,7 +146,45 @@ pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(
                 message: e.message().trim().to_string(),
             },
         )
+    };
+    let deserializer = toml::Deserializer::parse(text).map_err(|e| located(&e, String::new()))?;
+    serde_path_to_error::deserialize(deserializer).map_err(|e| {
+        let mut key = dotted_path(e.path());
+        let inner = e.inner();
+        // "missing field `radial`" at `axes`: the missing key is `axes.radial`.
+        if let Some(field) = missing_field(inner.message()) {
+            key = if key.is_empty() {
+                field.to_string()
+            } else {
+                format!("{key}.{field}")
+            };
+        }
+        located(inner, key)
     })
+}
+
+/// A serde path as the dotted keys of the configuration reference (array elements as numeric
+/// parts, as [`locate_key`] takes them).
+fn dotted_path(path: &serde_path_to_error::Path) -> String {
+    use serde_path_to_error::Segment;
+    path.iter()
+        .filter_map(|segment| match segment {
+            Segment::Seq { index } => Some(index.to_string()),
+            Segment::Map { key } => Some(key.clone()),
+            Segment::Enum { variant } => Some(variant.clone()),
+            Segment::Unknown => None,
+        })
+        .collect::<Vec<_>>()
+        .join(".")
+}
+
+/// The field of serde's "missing field `x`" message.
+fn missing_field(message: &str) -> Option<&str> {
+    message
+        .trim()
+        .strip_prefix("missing field `")?
+        .split('`')
+        .next()
 }
 
 fn resolve_force_model_files(
@@ -179,7 +222,36 @@ fn resolve_force_model_files(
                 } else {
                     base_dir.join(file)
                 };
-                axis.force_model = Some(load_force_model_file(&path)?);
+                let file_key = format!("{key}.force_model_file");
+                let pointer = || Problem {
+                    location: locate_key(text, &file_key),
+                    key: file_key.clone(),
+                    message: String::new(),
+                };
+                let model_text = read_bounded(&path).map_err(|why| {
+                    let mut p = pointer();
+                    p.message =
+                        format!("cannot read the force-model file {}: {why}", path.display());
+                    ConfigError::single(source_name, p)
+                })?;
+                let model = parse_toml(&model_text, &path.display().to_string()).map_err(
+                    |mut e: ConfigError| {
+                        // Name the line that pointed at the file, too.
+                        let p = pointer();
+                        let at = match p.location {
+                            Some((line, col)) => format!("{source_name}:{line}:{col}"),
+                            None => source_name.to_string(),
+                        };
+                        for problem in &mut e.problems {
+                            problem.message = format!(
+                                "{} (in the force-model file named by `{}` at {at})",
+                                problem.message, p.key
+                            );
+                        }
+                        e
+                    },
+                )?;
+                axis.force_model = Some(model);
             }
             (Some(_), None) => {}
         }
@@ -187,24 +259,71 @@ fn resolve_force_model_files(
     Ok(())
 }
 
-/// Reads a force-model file (the keys of `[force_model]` at top level, as `identify --out`
-/// writes them).
-pub fn load_force_model_file(path: &Path) -> Result<ForceModelConfig, ConfigError> {
-    let name = path.display().to_string();
-    let text = read_text(path, "the force-model file")?;
-    parse_toml(&text, &name)
-}
+/// The largest file the loader reads (a configuration or a force-model file), bytes. The
+/// shipped configurations are about 12 KiB and a force model of the largest order (9 states)
+/// under 2 KiB; 1 MiB leaves room for any comments while a device file such as /dev/zero, or a
+/// wrong path to a large data file, is refused instead of read until memory runs out.
+pub const MAX_CONFIG_FILE_BYTES: u64 = 1 << 20;
 
 /// Reads `path` as text; the error names the file and says which file it was meant to be.
 fn read_text(path: &Path, what: &str) -> Result<String, ConfigError> {
-    std::fs::read_to_string(path).map_err(|e| {
+    read_bounded(path).map_err(|why| {
         let problem = Problem {
             key: String::new(),
             location: None,
-            message: format!("cannot read {what}: {e}"),
+            message: format!("cannot read {what}: {why}"),
         };
         ConfigError::single(&path.display().to_string(), problem)
     })
+}
+
+/// Reads a regular file of at most [`MAX_CONFIG_FILE_BYTES`] as UTF-8 text. Anything else (a
+/// directory, a device, a FIFO, a socket) is refused without reading from it: it is opened
+/// non-blocking (a FIFO without a writer would block the open) and checked with fstat.
+fn read_bounded(path: &Path) -> Result<String, String> {
+    use std::io::Read;
+    use std::os::unix::fs::{FileTypeExt, OpenOptionsExt};
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NONBLOCK)
+        .open(path)
+        .map_err(|e| e.to_string())?;
+    let meta = file.metadata().map_err(|e| e.to_string())?;
+    let kind = meta.file_type();
+    if !kind.is_file() {
+        let what = if kind.is_dir() {
+            "a directory"
+        } else if kind.is_char_device() {
+            "a character device"
+        } else if kind.is_block_device() {
+            "a block device"
+        } else if kind.is_fifo() {
+            "a FIFO"
+        } else if kind.is_socket() {
+            "a socket"
+        } else {
+            "something other than a file"
+        };
+        return Err(format!("it is {what}, not a regular file"));
+    }
+    let too_big = || {
+        format!(
+            "larger than the {} KiB limit for configuration files",
+            MAX_CONFIG_FILE_BYTES / 1024
+        )
+    };
+    if meta.len() > MAX_CONFIG_FILE_BYTES {
+        return Err(too_big());
+    }
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    // One byte more than the limit tells a file that grew since the fstat.
+    file.take(MAX_CONFIG_FILE_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| e.to_string())?;
+    if bytes.len() as u64 > MAX_CONFIG_FILE_BYTES {
+        return Err(too_big());
+    }
+    String::from_utf8(bytes).map_err(|e| format!("not UTF-8 text: {e}"))
 }
 
 /// 1-based line and column of a byte offset.
@@ -214,42 +333,6 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
     let line = before.matches('\n').count() + 1;
     let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
     (line, col)
-}
-
-/// The dotted key at `offset` (best effort, for serde errors): the last table header before the
-/// offset's line, plus the key written on that line.
-fn location_key(text: &str, offset: Option<usize>) -> String {
-    let Some(offset) = offset else {
-        return String::new();
-    };
-    let offset = offset.min(text.len());
-    let line_start = text[..offset].rfind('\n').map_or(0, |i| i + 1);
-    let line = text[line_start..].lines().next().unwrap_or("");
-    let key = line
-        .split('=')
-        .next()
-        .filter(|_| line.contains('='))
-        .map(|k| k.trim().trim_matches('"'))
-        .unwrap_or("");
-    let table = text[..line_start]
-        .lines()
-        .rev()
-        .map(str::trim)
-        .find(|l| l.starts_with('['))
-        .map(|h| {
-            h.trim_start_matches('[')
-                .split(']')
-                .next()
-                .unwrap_or("")
-                .trim()
-                .to_string()
-        })
-        .unwrap_or_default();
-    match (table.is_empty(), key.is_empty()) {
-        (_, true) => table,
-        (true, false) => key.to_string(),
-        (false, false) => format!("{table}.{key}"),
-    }
 }
 
 /// 1-based line and column of the deepest part of a dotted key path that is in the file

@@ -13,8 +13,8 @@ mod schema;
 mod validate;
 
 pub use load::{
-    ConfigError, EMBEDDED_DEFAULT_NAME, LoadedConfig, Problem, embedded_default, load_file,
-    load_str,
+    ConfigError, EMBEDDED_DEFAULT_NAME, LoadedConfig, MAX_CONFIG_FILE_BYTES, Problem,
+    embedded_default, load_file, load_str,
 };
 pub use schema::*;
-pub use validate::MAX_FORCE_MODEL_STATES;
+pub use validate::{MAX_FORCE_LIMIT_N, MAX_FORCE_MODEL_STATES};

@@ -11,6 +11,13 @@ pub const MIN_SAMPLES_PER_PERIOD: f64 = 3.0;
 /// The largest cutting-force model order the fixed-size controller supports.
 pub const MAX_FORCE_MODEL_STATES: usize = 9;
 
+/// The largest `actuator.force_limit_N` accepted, N. A magnetostrictive actuator's force is
+/// bounded by its blocked force, stiffness x free stroke: the tool holder's ETREMA actuator gives
+/// 14.6e6 N/m x 25 um = 365 N, and the largest Terfenol-D actuators built deliver a few tens of
+/// kN. 1e5 N is above any actuator an amplifier of this kind drives, so a larger value is a typo
+/// or a unit slip (mN for N), which would otherwise disarm the saturation and the limit fault.
+pub const MAX_FORCE_LIMIT_N: f64 = 1.0e5;
+
 /// Every problem in `config`; empty when it is sound.
 pub fn validate(config: &Config) -> Vec<(String, String)> {
     let mut v = Checks::default();
@@ -46,6 +53,29 @@ fn check_can(v: &mut Checks, config: &Config) {
             lathe_hal::can::bus_load::check_loop_rate(&can, config.controller.loop_rate_hz)
     {
         v.fail("controller.loop_rate_hz", e.to_string());
+    }
+    if config.hal.backend == HalBackend::Socketcan {
+        // A command above the RPDO's full scale is clipped on the wire: the amplifier would
+        // apply less than the controller thinks, with the saturation logic none the wiser.
+        let layout = can.rpdo_layout();
+        let table = if can.fd { "rpdo_fd" } else { "rpdo_classic" };
+        // Rounded for the message (32767 x 0.02 N prints as 655.34 N).
+        let full_scale = (layout.full_scale_n() * 1e6).round() / 1e6;
+        for (name, axis) in config.axes.iter() {
+            let limit = axis.actuator.force_limit_n;
+            if limit.is_finite() && limit > full_scale {
+                v.fail(
+                    &format!("axes.{name}.actuator.force_limit_N"),
+                    format!(
+                        "{limit} N is above the RPDO's full scale of +/- {full_scale} N \
+                         (can.{table}: {} byte(s) x force_lsb_n {} N): the amplifier could not \
+                         be commanded up to the limit; lower it to at most {full_scale} N or \
+                         widen the field (force_width_byte) or coarsen force_lsb_n",
+                        layout.force_width_byte, layout.force_lsb_n
+                    ),
+                );
+            }
+        }
     }
     if can.emulated_bus && config.realtime.require_realtime {
         v.fail(
@@ -190,11 +220,16 @@ fn check_axis(v: &mut Checks, key: &str, axis: &AxisConfig, loop_rate_hz: f64) {
         axis.actuator.stroke_peak_to_peak_m,
         "a stroke in m",
     );
-    v.positive(
-        &format!("{key}.actuator.force_limit_N"),
-        axis.actuator.force_limit_n,
-        "a force in N",
-    );
+    let limit = axis.actuator.force_limit_n;
+    if !(limit.is_finite() && limit > 0.0 && limit <= MAX_FORCE_LIMIT_N) {
+        v.fail(
+            &format!("{key}.actuator.force_limit_N"),
+            format!(
+                "expected a force in N, finite, > 0 and at most {MAX_FORCE_LIMIT_N:e} N (more \
+                 than any magnetostrictive actuator delivers: a typo or a unit slip?), got {limit}"
+            ),
+        );
+    }
     if let Some(fm) = axis.force_model() {
         check_force_model(v, &format!("{key}.force_model"), fm);
     }

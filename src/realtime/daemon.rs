@@ -206,7 +206,7 @@ pub fn run(loaded: &LoadedConfig, options: &RunOptions) -> Result<RunSummary, Da
         let _ = thread.join();
         stop_logger(&log_stop, log_thread);
         let _ = stop_telemetry(publisher);
-        return Err(DaemonError::RealtimeRefused(status.problems.join("; ")));
+        return Err(DaemonError::RealtimeRefused(status.missing().join("; ")));
     }
     let started = Instant::now();
     supervise(&shared, options.duration_s, started);

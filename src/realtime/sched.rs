@@ -14,6 +14,8 @@ pub struct RealtimeStatus {
     pub priority: i32,
     /// The CPU it is pinned to, when pinned.
     pub cpu: Option<usize>,
+    /// The CPU `realtime.cpu` asked for (none: no pinning asked).
+    pub cpu_requested: Option<usize>,
     /// The kernel is PREEMPT_RT (/sys/kernel/realtime reads 1).
     pub rt_kernel: bool,
     /// Why something was not granted, one line each.
@@ -21,9 +23,41 @@ pub struct RealtimeStatus {
 }
 
 impl RealtimeStatus {
-    /// FIFO and locked memory: what the daemon needs to hold its deadlines.
+    /// FIFO, locked memory and, when `realtime.cpu` asks for one, the pinning: what the daemon
+    /// needs to hold its deadlines.
     pub fn is_realtime(&self) -> bool {
-        self.fifo && self.memory_locked
+        self.missing().is_empty()
+    }
+
+    /// What was asked for and not granted, one line each (empty when real time).
+    pub fn missing(&self) -> Vec<String> {
+        let mut missing = Vec::new();
+        if !self.fifo {
+            missing.push("SCHED_FIFO was not granted".to_string());
+        }
+        if !self.memory_locked {
+            missing.push("memory is not locked".to_string());
+        }
+        if let Some(cpu) = self.cpu_requested
+            && self.cpu != Some(cpu)
+        {
+            missing.push(format!(
+                "the control thread is not pinned to CPU {cpu} (realtime.cpu)"
+            ));
+        }
+        if !missing.is_empty() && !self.problems.is_empty() {
+            let why = self
+                .problems
+                .iter()
+                .filter(|p| !p.contains("PREEMPT_RT"))
+                .cloned()
+                .collect::<Vec<_>>()
+                .join("; ");
+            if !why.is_empty() {
+                missing.push(format!("because: {why}"));
+            }
+        }
+        missing
     }
 }
 
@@ -69,8 +103,48 @@ pub fn set_fifo(priority: i32) -> Result<(), String> {
     }
 }
 
+/// The CPUs this process may run on (its affinity mask), ascending; empty when unknown.
+pub fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: cpu_set_t is plain data; sched_getaffinity fills it; CPU_ISSET reads it.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Vec::new();
+        }
+        (0..8 * std::mem::size_of::<libc::cpu_set_t>())
+            .filter(|&c| libc::CPU_ISSET(c, &set))
+            .collect()
+    }
+}
+
+/// `0-1, 4` style list of CPUs.
+fn cpu_list(cpus: &[usize]) -> String {
+    let mut groups: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < cpus.len() {
+        let mut j = i;
+        while j + 1 < cpus.len() && cpus[j + 1] == cpus[j] + 1 {
+            j += 1;
+        }
+        groups.push(if i == j {
+            cpus[i].to_string()
+        } else {
+            format!("{}-{}", cpus[i], cpus[j])
+        });
+        i = j + 1;
+    }
+    groups.join(", ")
+}
+
 /// Pins the calling thread to `cpu`.
 pub fn pin_to_cpu(cpu: usize) -> Result<(), String> {
+    let allowed = allowed_cpus();
+    if !allowed.is_empty() && !allowed.contains(&cpu) {
+        return Err(format!(
+            "pinning to CPU {cpu} failed: this process may run only on CPU(s) {} (a CPU that does not exist, is offline or outside the cpuset)",
+            cpu_list(&allowed)
+        ));
+    }
     // SAFETY: cpu_set_t is plain data; CPU_SET bounds-checks against its size.
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
@@ -106,6 +180,7 @@ pub fn rt_kernel() -> bool {
 pub fn setup_current_thread(priority: i32, cpu: Option<usize>, lock: bool) -> RealtimeStatus {
     let mut status = RealtimeStatus {
         rt_kernel: rt_kernel(),
+        cpu_requested: cpu,
         ..RealtimeStatus::default()
     };
     if lock {
@@ -139,4 +214,53 @@ pub fn setup_current_thread(priority: i32, cpu: Option<usize>, lock: bool) -> Re
         );
     }
     status
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn granted() -> RealtimeStatus {
+        RealtimeStatus {
+            memory_locked: true,
+            fifo: true,
+            priority: 80,
+            ..RealtimeStatus::default()
+        }
+    }
+
+    #[test]
+    fn a_requested_cpu_that_was_not_granted_is_not_real_time() {
+        assert!(granted().is_realtime());
+        let pinned = RealtimeStatus {
+            cpu: Some(1),
+            cpu_requested: Some(1),
+            ..granted()
+        };
+        assert!(pinned.is_realtime());
+        let unpinned = RealtimeStatus {
+            cpu_requested: Some(64),
+            problems: vec!["pinning to CPU 64 failed: no such CPU".into()],
+            ..granted()
+        };
+        assert!(!unpinned.is_realtime());
+        let missing = unpinned.missing().join("; ");
+        assert!(
+            missing.contains("CPU 64") && missing.contains("no such CPU"),
+            "{missing}"
+        );
+    }
+
+    #[test]
+    fn pinning_to_a_cpu_outside_the_affinity_mask_names_the_allowed_ones() {
+        let allowed = allowed_cpus();
+        assert!(!allowed.is_empty());
+        let absent = allowed.last().copied().unwrap_or(0) + 1000;
+        let e = pin_to_cpu(absent).unwrap_err();
+        assert!(
+            e.contains(&format!("CPU {absent}")) && e.contains("may run only on"),
+            "{e}"
+        );
+        assert_eq!(cpu_list(&[0, 1, 2, 5, 7, 8]), "0-2, 5, 7-8");
+    }
 }
