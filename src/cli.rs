@@ -23,6 +23,9 @@ pub enum Command {
     CanDevice(commands::can_device::CanDeviceArgs),
     /// Check a configuration file and print what it describes.
     Check(ConfigArg),
+    /// Print a complete, commented configuration template: every key with its unit, default
+    /// and meaning, as TOML that loads (the embedded default's values).
+    ConfigTemplate,
     /// Design the P-LQG controller: augmented model, K_R, L_e, poles and margins per axis.
     Design {
         #[command(flatten)]
@@ -78,59 +81,79 @@ impl ConfigArg {
     }
 }
 
-/// `microhardness` arguments (workshop units).
+/// `microhardness` arguments (workshop units). The cutting conditions and the hardness
+/// statistics come from the `[cutting]` and `[microhardness]` tables of `--config` (default: the
+/// embedded configs/sim.toml); each flag overrides its key.
 #[derive(Debug, Clone, clap::Args)]
 pub struct MicrohardnessCli {
-    /// Workpiece diameter D, mm.
+    #[command(flatten)]
+    pub config: ConfigArg,
+    /// Workpiece diameter D, mm (default: cutting.workpiece_diameter_mm).
+    #[arg(long, value_name = "MM")]
+    pub diameter_mm: Option<f64>,
+    /// Feed f, mm per revolution (default: cutting.feed_mm_per_rev).
+    #[arg(long, value_name = "MM")]
+    pub feed_mm: Option<f64>,
+    /// Depth of cut d, mm (default: cutting.depth_of_cut_mm).
+    #[arg(long, value_name = "MM")]
+    pub depth_mm: Option<f64>,
+    /// Samples per revolution n_s (default: microhardness.samples_per_rev).
+    #[arg(long, value_name = "N")]
+    pub samples_per_rev: Option<u32>,
+    /// Correlation coefficient function rho(r): exponential or gaussian (default:
+    /// microhardness.correlation).
     #[arg(long)]
-    pub diameter_mm: f64,
-    /// Feed f, mm per revolution.
-    #[arg(long)]
-    pub feed_mm: f64,
-    /// Depth of cut d, mm.
-    #[arg(long)]
-    pub depth_mm: f64,
-    /// Samples per revolution n_s.
-    #[arg(long)]
-    pub samples_per_rev: u32,
-    /// Correlation coefficient function rho(r): exponential or gaussian.
-    #[arg(long)]
-    pub correlation: crate::microhardness::Correlation,
-    /// Correlation length L, um.
-    #[arg(long)]
-    pub correlation_length_um: f64,
-    /// Population standard deviation sigma_a, HV (gives sigma_s in HV).
-    #[arg(long)]
+    pub correlation: Option<crate::microhardness::Correlation>,
+    /// Correlation length L, µm (default: microhardness.correlation_length_um).
+    #[arg(long, value_name = "UM")]
+    pub correlation_length_um: Option<f64>,
+    /// Population standard deviation sigma_a, HV (gives sigma_s in HV; default:
+    /// microhardness.sigma_hv).
+    #[arg(long, value_name = "HV")]
     pub sigma_hv: Option<f64>,
-    /// Population mean mu_a, HV (with --sigma-hv: the relative force variation).
-    #[arg(long)]
+    /// Population mean mu_a, HV (with sigma_a: the relative force variation; default:
+    /// microhardness.mean_hv).
+    #[arg(long, value_name = "HV")]
     pub mean_hv: Option<f64>,
-    /// Static cutting force, N (with the two above: the force standard deviation in N).
-    #[arg(long = "static-force-n")]
+    /// Static cutting force, N (gives the force standard deviation in N; no default: the
+    /// configuration has one per axis).
+    #[arg(long = "static-force-n", value_name = "N")]
     pub static_force_n: Option<f64>,
-    /// Spindle speed, rev/min (gives the time one sample is under the tool).
-    #[arg(long)]
+    /// Spindle speed, rev/min (gives the time one sample is under the tool; default:
+    /// cutting.spindle_speed_rpm).
+    #[arg(long, value_name = "RPM")]
     pub spindle_rpm: Option<f64>,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
 }
 
-impl From<&MicrohardnessCli> for commands::microhardness::MicrohardnessArgs {
-    fn from(c: &MicrohardnessCli) -> Self {
-        Self {
-            diameter_mm: c.diameter_mm,
-            feed_mm: c.feed_mm,
-            depth_mm: c.depth_mm,
-            samples_per_rev: c.samples_per_rev,
-            correlation: c.correlation,
-            correlation_length_um: c.correlation_length_um,
-            sigma_hv: c.sigma_hv,
-            mean_hv: c.mean_hv,
-            static_force_n: c.static_force_n,
-            spindle_rpm: c.spindle_rpm,
-            json: c.json,
-        }
+impl MicrohardnessCli {
+    /// The command's arguments: the configuration's values, overridden by the flags given.
+    pub fn resolve(
+        &self,
+    ) -> Result<commands::microhardness::MicrohardnessArgs, config::ConfigError> {
+        let loaded = self.config.load()?;
+        let (c, m) = (&loaded.config.cutting, &loaded.config.microhardness);
+        let correlation = match m.correlation {
+            config::CorrelationKind::Exponential => crate::microhardness::Correlation::Exponential,
+            config::CorrelationKind::Gaussian => crate::microhardness::Correlation::Gaussian,
+        };
+        Ok(commands::microhardness::MicrohardnessArgs {
+            diameter_mm: self.diameter_mm.unwrap_or(c.workpiece_diameter_mm),
+            feed_mm: self.feed_mm.unwrap_or(c.feed_mm_per_rev),
+            depth_mm: self.depth_mm.unwrap_or(c.depth_of_cut_mm),
+            samples_per_rev: self.samples_per_rev.unwrap_or(m.samples_per_rev),
+            correlation: self.correlation.unwrap_or(correlation),
+            correlation_length_um: self
+                .correlation_length_um
+                .unwrap_or(m.correlation_length_um),
+            sigma_hv: Some(self.sigma_hv.unwrap_or(m.sigma_hv)),
+            mean_hv: Some(self.mean_hv.unwrap_or(m.mean_hv)),
+            static_force_n: self.static_force_n,
+            spindle_rpm: Some(self.spindle_rpm.unwrap_or(c.spindle_speed_rpm)),
+            json: self.json,
+        })
     }
 }
 
@@ -139,6 +162,7 @@ pub fn run(cli: Cli) -> Result<u8, Box<dyn std::error::Error>> {
     match cli.command {
         Command::Run(args) => return commands::run::run(&args),
         Command::CanDevice(args) => return commands::can_device::run(&args),
+        Command::ConfigTemplate => print!("{}", config::template::template()?),
         Command::Check(c) => {
             let loaded = c.load()?;
             print!("{}", commands::check::summary(&loaded));
@@ -150,7 +174,7 @@ pub fn run(cli: Cli) -> Result<u8, Box<dyn std::error::Error>> {
         Command::Simulate(args) => commands::simulate::run(&args)?,
         Command::Dare { input, json } => println!("{}", commands::dare::run(&input, json)?),
         Command::Microhardness(args) => {
-            println!("{}", commands::microhardness::run(&(&args).into())?)
+            println!("{}", commands::microhardness::run(&args.resolve()?)?)
         }
         Command::Identify(args) => {
             println!("{}", commands::identify::run_cli(&args)?.trim_end())

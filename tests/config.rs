@@ -449,3 +449,227 @@ fn on_can_a_force_limit_above_the_rpdo_full_scale_is_refused_with_the_bound() {
     let msg = load(&sim).err().map(|e| e.to_string()).unwrap_or_default();
     assert!(!msg.contains("full scale"), "{msg}");
 }
+
+/// The template as `lathe-avc config-template` prints it.
+fn printed_template() -> String {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
+        .arg("config-template")
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Leaf keys of a TOML tree as dotted paths (array-of-tables elements share their table's path),
+/// with the axis names replaced by `<axis>`.
+fn leaf_paths(table: &toml::Table, prefix: &str, out: &mut std::collections::BTreeSet<String>) {
+    for (k, v) in table {
+        let path = match prefix {
+            "axes" => format!("axes.{}", template::AXIS),
+            "" => k.clone(),
+            p => format!("{p}.{k}"),
+        };
+        match v {
+            toml::Value::Table(t) => leaf_paths(t, &path, out),
+            toml::Value::Array(a) if !a.is_empty() && a.iter().all(toml::Value::is_table) => {
+                for t in a.iter().filter_map(toml::Value::as_table) {
+                    leaf_paths(t, &path, out);
+                }
+            }
+            _ => {
+                out.insert(path);
+            }
+        }
+    }
+}
+
+use lathe_avc::config::template;
+
+#[test]
+fn the_config_template_loads_and_holds_the_embedded_defaults() {
+    let text = printed_template();
+    let loaded = load(&text).unwrap_or_else(|e| panic!("the template does not load: {e}\n{text}"));
+    let as_table =
+        |c: &lathe_avc::config::Config| toml::Table::try_from(c).unwrap_or_else(|e| panic!("{e}"));
+    let mut printed = as_table(&loaded.config);
+    printed.remove("can");
+    assert_eq!(
+        printed,
+        as_table(&common::default_config().config),
+        "the template's values are the embedded default's"
+    );
+    assert_eq!(
+        loaded.config.can_config(),
+        lathe_hal::can::CanConfig::default()
+    );
+    // Every documented key is in it, as a line `key = ...` (commented out when absent by default).
+    for k in template::KEYS {
+        let leaf = template::leaf_of(k.key);
+        assert!(
+            text.lines().any(|l| l
+                .trim_start_matches("# ")
+                .starts_with(&format!("{leaf} = "))),
+            "{} is not in the template",
+            k.key
+        );
+    }
+}
+
+#[test]
+fn the_config_template_documents_exactly_the_keys_of_the_schema() {
+    // A configuration with every optional key present.
+    let mut config = common::default_config().config;
+    config.realtime.cpu = Some(0);
+    config.axes.radial.force_model_file = Some("x.toml".into());
+    let mut can = lathe_hal::can::CanConfig::default();
+    can.tpdo_cob_id = Some(0x190);
+    can.rpdo_cob_id = Some(0x220);
+    config.can = Some(can);
+    let tree = toml::Table::try_from(&config).unwrap_or_else(|e| panic!("{e}"));
+    let mut schema = std::collections::BTreeSet::new();
+    leaf_paths(&tree, "", &mut schema);
+    let documented: std::collections::BTreeSet<String> =
+        template::KEYS.iter().map(|k| k.key.to_string()).collect();
+    let undocumented: Vec<_> = schema.difference(&documented).collect();
+    assert!(
+        undocumented.is_empty(),
+        "keys of the schema without an entry in config::template::KEYS: {undocumented:?}"
+    );
+    let stale: Vec<_> = documented.difference(&schema).collect();
+    assert!(
+        stale.is_empty(),
+        "entries that are not keys of the schema: {stale:?}"
+    );
+}
+
+#[test]
+fn the_documented_defaults_are_the_code_defaults() {
+    // The template without every key that has a default (and without the all-or-nothing
+    // tables) must load, and take the documented values.
+    let mut tree: toml::Table =
+        toml::from_str(&printed_template()).unwrap_or_else(|e| panic!("{e}"));
+    let expand = |path: &str| -> Vec<String> {
+        if path.contains(template::AXIS) {
+            template::AXIS_NAMES
+                .iter()
+                .map(|a| path.replace(template::AXIS, a))
+                .collect()
+        } else {
+            vec![path.to_string()]
+        }
+    };
+    fn table_at<'a>(tree: &'a mut toml::Table, path: &str) -> Option<&'a mut toml::Table> {
+        path.split('.').try_fold(tree, |t, p| {
+            t.get_mut(p).and_then(toml::Value::as_table_mut)
+        })
+    }
+    for t in template::TABLES.iter().filter(|t| t.complete && !t.array) {
+        for name in expand(t.table) {
+            let (parent, leaf) = name.rsplit_once('.').unwrap_or(("", &name));
+            if let Some(p) = table_at(&mut tree, parent) {
+                p.remove(leaf);
+            }
+        }
+    }
+    let with_default: Vec<_> = template::KEYS
+        .iter()
+        .filter(|k| k.default != template::REQUIRED && k.default != template::NONE)
+        .collect();
+    for k in &with_default {
+        for name in expand(template::table_of(k.key)) {
+            if let Some(t) = table_at(&mut tree, &name) {
+                t.remove(template::leaf_of(k.key));
+            }
+        }
+    }
+    let text = toml::to_string(&tree).unwrap_or_else(|e| panic!("{e}"));
+    let loaded = load(&text).unwrap_or_else(|e| panic!("without its defaults: {e}\n{text}"));
+    let mut values = toml::Table::try_from(&loaded.config).unwrap_or_else(|e| panic!("{e}"));
+    values.insert(
+        "can".into(),
+        toml::Value::try_from(loaded.config.can_config()).unwrap_or_else(|e| panic!("{e}")),
+    );
+    for k in &with_default {
+        let literal: toml::Table = toml::from_str(&format!("v = {}", k.default))
+            .unwrap_or_else(|e| panic!("{}: default {} is not TOML: {e}", k.key, k.default));
+        for name in expand(k.key) {
+            let (parent, leaf) = name.rsplit_once('.').unwrap_or(("", &name));
+            let value = parent
+                .split('.')
+                .filter(|p| !p.is_empty())
+                .try_fold(&values, |t, p| t.get(p).and_then(toml::Value::as_table))
+                .and_then(|t| t.get(leaf));
+            assert_eq!(
+                value,
+                Some(&literal["v"]),
+                "{name}: documented default {} is not the code's",
+                k.default
+            );
+        }
+    }
+}
+
+#[test]
+fn every_key_of_the_readme_configuration_reference_is_in_the_template() {
+    let readme = include_str!("../README.md");
+    let section = |start: &str, end: &str| -> &str {
+        let a = readme
+            .find(start)
+            .unwrap_or_else(|| panic!("README lacks {start}"));
+        let rest = &readme[a + start.len()..];
+        &rest[..rest.find(end).unwrap_or(rest.len())]
+    };
+    let reference = format!(
+        "{}{}",
+        section("## Configuration reference", "\n## "),
+        section("### Config keys", "\n### ")
+    );
+    let documented: Vec<String> = template::KEYS
+        .iter()
+        .map(|k| k.key.to_string())
+        .chain(template::TABLES.iter().map(|t| t.table.to_string()))
+        .collect();
+    let mut checked = 0;
+    for token in reference.split('`').skip(1).step_by(2) {
+        let token = token
+            .trim_matches(|c| c == '[' || c == ']')
+            .trim_start_matches('.')
+            .replace("axes.radial", "axes.<axis>")
+            .replace("axes.tangential", "axes.<axis>");
+        let token = token.as_str();
+        let is_key = !token.is_empty()
+            && token
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '.' || c == '<' || c == '>')
+            && token
+                .chars()
+                .next()
+                .is_some_and(|c| c.is_ascii_alphabetic() || c == '<');
+        // Values, commands and types written in backticks in the prose, not keys.
+        let not_keys = [
+            "true",
+            "false",
+            "socketcan",
+            "identify",
+            "simulate",
+            "CanConfig",
+            "required",
+        ];
+        if !is_key || not_keys.contains(&token) {
+            continue;
+        }
+        let found = documented
+            .iter()
+            .any(|d| d == token || d.ends_with(&format!(".{token}")));
+        assert!(
+            found,
+            "README configuration reference key `{token}` is not in the template"
+        );
+        checked += 1;
+    }
+    assert!(checked > 80, "only {checked} keys found in the README");
+}

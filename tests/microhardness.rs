@@ -306,3 +306,72 @@ proptest! {
         }
     }
 }
+
+/// `lathe-avc microhardness --json` with `args`, parsed.
+fn microhardness_json(args: &[&str]) -> serde_json::Value {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
+        .arg("microhardness")
+        .args(args)
+        .arg("--json")
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{args:?}: {stderr}");
+    serde_json::from_str(&String::from_utf8_lossy(&out.stdout))
+        .unwrap_or_else(|e| panic!("{args:?}: {e}"))
+}
+
+#[test]
+fn the_command_reads_cutting_and_microhardness_from_the_config_and_flags_override() {
+    use lathe_avc::commands::microhardness::{MicrohardnessArgs, compute};
+    // No flags: the embedded configs/sim.toml (D 50 mm, f 0.05 mm/rev, d 0.4 mm, 2200 rev/min,
+    // sigma_a 4 HV of mu_a 107 HV, exponential, L 50 um, 100 samples per revolution).
+    let v = microhardness_json(&[]);
+    let expected = compute(&MicrohardnessArgs {
+        diameter_mm: 50.0,
+        feed_mm: 0.05,
+        depth_mm: 0.4,
+        samples_per_rev: 100,
+        correlation: Correlation::Exponential,
+        correlation_length_um: 50.0,
+        sigma_hv: Some(4.0),
+        mean_hv: Some(107.0),
+        static_force_n: None,
+        spindle_rpm: Some(2200.0),
+        json: true,
+    })
+    .expect("valid");
+    assert_eq!(v["variance_ratio"].as_f64(), Some(expected.variance_ratio));
+    assert_eq!(v["sigma_s_hv"].as_f64(), expected.sigma_s_hv);
+    assert_eq!(v["hold_time_s"].as_f64(), expected.hold_time_s);
+    assert_eq!(v["samples_per_rev"], 100);
+    // Another file: its tables are read.
+    let dir = tempfile::tempdir().expect("tmp");
+    let text = include_str!("../configs/sim.toml")
+        .replacen(
+            "correlation = \"exponential\"",
+            "correlation = \"gaussian\"",
+            1,
+        )
+        .replacen("samples_per_rev = 100 ", "samples_per_rev = 60 ", 1);
+    let path = dir.path().join("c.toml");
+    std::fs::write(&path, text).expect("write");
+    let config = path.to_str().expect("utf-8");
+    let v = microhardness_json(&["--config", config]);
+    assert_eq!(v["correlation"], "gaussian");
+    assert_eq!(v["samples_per_rev"], 60);
+    // A flag overrides its key, the rest still comes from the file.
+    let v = microhardness_json(&[
+        "--config",
+        config,
+        "--samples-per-rev",
+        "30",
+        "--static-force-n",
+        "16",
+    ]);
+    assert_eq!(v["samples_per_rev"], 30);
+    assert_eq!(v["correlation"], "gaussian");
+    let sigma = v["sigma_s_hv"].as_f64().expect("sigma_s");
+    let force = v["force_sigma_N"].as_f64().expect("force sigma");
+    assert!((force - 16.0 * sigma / 107.0).abs() < 1e-12, "{v}");
+}

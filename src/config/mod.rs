@@ -10,6 +10,7 @@
 
 mod load;
 mod schema;
+pub mod template;
 mod validate;
 
 pub use load::{
