@@ -17,6 +17,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
+#[path = "common/pty.rs"]
+mod pty;
+
 fn gaussian(rng: &mut ChaCha8Rng, n: usize, sd: f64) -> Vec<f64> {
     (0..n)
         .map(|_| sd * rng.sample::<f64, _>(StandardNormal))
@@ -756,4 +759,102 @@ fn subspace_model_of_a_static_force_law_is_stable() {
     eprintln!("ss on the static force law: pole radius {radius:.4}, fit {fit:.2} %");
     assert!(radius < 1.0, "unstable: {:?}", model.poles());
     assert!(fit > 95.0, "fit {fit}");
+}
+
+/// A short virtual-experiment record in `dir`, for the command tests.
+fn short_record(dir: &std::path::Path) -> std::path::PathBuf {
+    let csv = dir.join("cut.csv");
+    let cfg = ExperimentConfig {
+        duration_s: 0.4,
+        warmup_s: 0.2,
+        ..ExperimentConfig::default()
+    };
+    let record = run_experiment(&cfg).expect("experiment");
+    std::fs::write(&csv, record.data.to_csv_string()).expect("write csv");
+    csv
+}
+
+#[test]
+fn identify_defaults_to_narx_and_keeps_stderr_to_a_few_log_lines() {
+    let dir = tempfile::tempdir().expect("tmp dir");
+    let csv = short_record(dir.path());
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
+        .args(["identify", "--data"])
+        .arg(&csv)
+        .env("RUST_LOG", "info")
+        .output()
+        .expect("run identify");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "identify without --model: {stderr}");
+    assert!(
+        stdout.contains("narx") && stdout.contains("<- chosen"),
+        "{stdout}"
+    );
+    assert!(
+        stdout
+            .lines()
+            .any(|l| l.trim_start().starts_with("narx") && l.contains("<- chosen")),
+        "narx is the default model:\n{stdout}"
+    );
+    // Off a terminal: no optimiser lines and no progress bar, one log line per model fitted.
+    assert!(!stderr.contains("LM iteration"), "{stderr}");
+    assert!(
+        !stderr.contains('\r') && !stderr.contains('\u{1b}'),
+        "{stderr:?}"
+    );
+    assert_eq!(stderr.lines().count(), 4, "{stderr}");
+    assert!(
+        stderr.lines().all(|l| l.contains("INFO identify: fitting")),
+        "{stderr}"
+    );
+    // The iterations are debug events.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
+        .args(["identify", "--no-compare", "--data"])
+        .arg(&csv)
+        .env("RUST_LOG", "debug")
+        .output()
+        .expect("run identify");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("narx (10 units): LM iteration 1,"),
+        "{stderr}"
+    );
+    // --help: no empty default for --input-lags; narx is the default model.
+    let help = std::process::Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
+        .args(["identify", "--help"])
+        .output()
+        .expect("help");
+    let help = String::from_utf8_lossy(&help.stdout);
+    assert!(
+        !help.contains("[default: ]") && !help.contains("[default: \"\"]"),
+        "{help}"
+    );
+    assert!(help.contains("[default: narx]"), "{help}");
+}
+
+#[test]
+fn identify_shows_a_progress_bar_on_a_terminal() {
+    let dir = tempfile::tempdir().expect("tmp dir");
+    let csv = short_record(dir.path());
+    let mut term = pty::Pty::open(120, 40);
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
+        .args(["identify", "--no-compare", "--data"])
+        .arg(&csv)
+        .env("RUST_LOG", "info")
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(term.slave_stdio())
+        .spawn()
+        .expect("spawn identify");
+    term.close_slave();
+    let ended = pty::wait_with_cpu(&mut child, std::time::Duration::from_secs(120));
+    std::thread::sleep(std::time::Duration::from_millis(100));
+    let text = term.output();
+    assert_eq!(ended.code, Some(0), "{text}");
+    assert!(
+        text.contains("identify: narx (10 units): cost"),
+        "no bar:\n{text:?}"
+    );
+    assert!(!text.contains("LM iteration"), "{text:?}");
 }

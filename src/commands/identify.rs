@@ -19,6 +19,7 @@ use crate::cli_args::{check_output_file, check_output_stem, output_file, output_
 use crate::config::{ForceModelConfig, MAX_FORCE_MODEL_STATES};
 use crate::identify::data::read_csv;
 use crate::identify::output::{Provenance, model_toml};
+use crate::identify::progress;
 use crate::identify::{
     ComparisonSeries, FitOptions, ForceModel, IdentifyError, IoData, LinearArx, LinearModel,
     ModelKind, Orders, comparison_series as series_of, fit_model, verify_linearization,
@@ -66,7 +67,7 @@ pub struct IdentifyArgs {
     pub plot: Option<PathBuf>,
     /// `--json`: print JSON instead of text.
     pub json: bool,
-    /// Progress messages on stderr.
+    /// Progress: a bar on a terminal, and a log line per model fitted.
     pub progress: bool,
 }
 
@@ -339,7 +340,7 @@ pub struct IdentifyCli {
     /// instead of text.
     #[arg(long)]
     pub json: bool,
-    /// No progress messages on stderr.
+    /// No progress bar, and the per-model log lines at debug level only.
     #[arg(long = "quiet", action = clap::ArgAction::SetFalse)]
     pub progress: bool,
 }
@@ -403,16 +404,38 @@ pub fn identify(args: &IdentifyArgs) -> Result<Identification, IdentifyError> {
         kinds.extend(ModelKind::ALL.iter().copied().filter(|k| *k != args.model));
     }
     let mut models = Vec::new();
+    // A progress bar on a terminal (indicatif draws nothing elsewhere); log lines for the rest.
+    let bar_guard = args.progress.then(|| {
+        let bar = indicatif::ProgressBar::new(0);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "identify: {msg} [{bar:30}] iteration {pos}/{len}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        progress::BarGuard::install(bar)
+    });
     for kind in kinds {
-        if args.progress {
-            eprintln!("identify: fitting {kind} on {} samples", estimation.len());
-        }
+        progress::suspend(|| {
+            if args.progress {
+                tracing::info!("identify: fitting {kind} on {} samples", estimation.len());
+            } else {
+                tracing::debug!("identify: fitting {kind} on {} samples", estimation.len());
+            }
+        });
+        progress::start(kind.name(), 0);
         match fit_model(kind, &opts, &estimation) {
             Ok(m) => models.push(m),
-            Err(e) if kind != args.model => eprintln!("identify: {kind} skipped: {e}"),
+            Err(e) if kind != args.model => {
+                progress::suspend(|| tracing::warn!("identify: {kind} skipped: {e}"));
+            }
             Err(e) => return Err(e),
         }
     }
+    if bar_guard.is_some() {
+        progress::finish();
+    }
+    drop(bar_guard);
     let refs: Vec<&dyn ForceModel> = models.iter().map(|m| m.as_ref()).collect();
     let series = series_of(&validation, &refs);
     let linear_arx = models[0].linearize();

@@ -23,7 +23,8 @@ pub struct LmOptions {
     pub max_iterations: usize,
     /// Stop when the relative cost decrease of a step is below this.
     pub relative_tolerance: f64,
-    /// Label for progress lines on stderr; `None` for silence.
+    /// Label of the fit for progress reports ([`super::progress`]: debug log lines and the
+    /// progress bar of the command); `None` for silence.
     pub progress_label: Option<String>,
 }
 
@@ -62,6 +63,9 @@ pub fn minimize(problem: &dyn LmProblem, p0: DVector<f64>, opts: &LmOptions) -> 
     let mut cost = 0.5 * r.norm_squared();
     let mut lambda = 1e-3;
     let mut iterations = 0;
+    if let Some(label) = &opts.progress_label {
+        super::progress::start(label, opts.max_iterations);
+    }
     while iterations < opts.max_iterations {
         let j = problem.jacobian(&p);
         let jtj = j.tr_mul(&j);
@@ -122,9 +126,7 @@ fn try_steps(
 }
 
 fn report(opts: &LmOptions, iteration: usize, cost: f64, lambda: f64) {
-    if let Some(label) = &opts.progress_label
-        && (iteration.is_multiple_of(10) || iteration == 1)
-    {
-        eprintln!("{label}: LM iteration {iteration}, cost {cost:.6e}, lambda {lambda:.1e}");
+    if let Some(label) = &opts.progress_label {
+        super::progress::iteration(label, iteration, cost, lambda);
     }
 }

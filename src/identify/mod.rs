@@ -18,6 +18,7 @@ pub mod lm;
 pub mod model;
 pub mod narx;
 pub mod output;
+pub mod progress;
 pub mod regress;
 pub mod subspace;
 
