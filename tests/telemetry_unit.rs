@@ -167,7 +167,7 @@ fn csv_rows_have_as_many_columns_as_the_header_and_units_in_names() {
     for col in [
         "timestamp_ns",
         "radial_measured_m",
-        "tangential_force_applied_n",
+        "tangential_force_applied_N",
         "radial_state_1_v_m_per_s",
         "tangential_state_11",
     ] {
@@ -184,6 +184,57 @@ fn json_lines_are_objects_and_nan_is_null() {
     assert_eq!(v["sequence"], 42);
     assert!(v["axes"][0]["measured_m"].is_null());
     assert_eq!(v["axes"][1]["states"].as_array().map(|a| a.len()), Some(12));
+    // Units spelled as in the CSV header and the configuration: `_N`.
+    for key in [
+        "force_lqg_N",
+        "force_p_N",
+        "force_applied_N",
+        "force_limit_N",
+    ] {
+        assert!(v["axes"][0][key].is_number(), "{key} missing in {v}");
+    }
+    assert!(v["axes"][0]["force_lqg_n"].is_null());
+}
+
+/// The monitor's CSV and the study's traces name the same quantity the same way, with the unit
+/// spelled as in the configuration keys (`_N`, never `_n`).
+#[test]
+fn monitor_csv_and_study_traces_spell_quantities_and_units_alike() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
+        .args(["simulate", "--duration-s", "0.05", "--out"])
+        .arg(dir.path())
+        .output()
+        .expect("run simulate");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let traces = std::fs::read_to_string(dir.path().join("traces-radial.csv")).expect("traces");
+    let trace_columns: Vec<&str> = traces.lines().next().unwrap_or("").split(',').collect();
+    let header = csv_header();
+    let monitor_columns: Vec<&str> = header
+        .split(',')
+        .map(|c| c.strip_prefix("radial_").unwrap_or(c))
+        .collect();
+    let mut shared = 0;
+    for t in &trace_columns {
+        if let Some(m) = monitor_columns.iter().find(|m| m.eq_ignore_ascii_case(t)) {
+            assert_eq!(m, t, "the monitor and the traces spell `{t}` differently");
+            shared += 1;
+        }
+    }
+    assert!(
+        shared >= 4,
+        "only {shared} shared columns: {trace_columns:?}"
+    );
+    for c in header.split(',').chain(trace_columns.iter().copied()) {
+        assert!(
+            !c.ends_with("_n"),
+            "column {c}: force unit spelled `_n`, not `_N`"
+        );
+    }
 }
 
 #[test]

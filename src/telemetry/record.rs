@@ -8,15 +8,16 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-/// Per-axis scalar columns, in order, after the prefix `<axis>_`.
+/// Per-axis scalar columns, in order, after the prefix `<axis>_`. Units are spelled as in the
+/// configuration keys and the study's traces (`_N`, `_m`, `_s`).
 const AXIS_COLUMNS: [&str; 9] = [
     "measured_m",
-    "force_lqg_n",
-    "force_p_n",
-    "force_applied_n",
-    "force_limit_n",
-    "estimated_cutting_force_n",
-    "estimated_disturbance_n",
+    "force_lqg_N",
+    "force_p_N",
+    "force_applied_N",
+    "force_limit_N",
+    "estimated_cutting_force_N",
+    "estimated_disturbance_N",
     "flags",
     "n_states",
 ];

@@ -46,7 +46,8 @@ pub fn state_name(value: u32) -> String {
         .unwrap_or_else(|| format!("unknown({value})"))
 }
 
-/// One axis of a [`TelemetrySample`].
+/// One axis of a [`TelemetrySample`]. In JSON the fields carry their unit as the configuration
+/// keys and the CSV columns do (`force_lqg_N`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, ZeroCopySend)]
 #[repr(C)]
 pub struct AxisTelemetry {
@@ -61,16 +62,22 @@ pub struct AxisTelemetry {
     /// [`FLAG_PROBE_FAULT`].
     pub flags: u32,
     /// LQG part of the control force, N.
+    #[serde(rename = "force_lqg_N")]
     pub force_lqg_n: f64,
     /// Proportional part of the control force, N.
+    #[serde(rename = "force_p_N")]
     pub force_p_n: f64,
     /// Force commanded to the actuator after saturation and the stroke guard, N.
+    #[serde(rename = "force_applied_N")]
     pub force_applied_n: f64,
     /// Force limit of the actuator (saturation level), N.
+    #[serde(rename = "force_limit_N")]
     pub force_limit_n: f64,
     /// Estimated cutting force, N.
+    #[serde(rename = "estimated_cutting_force_N")]
     pub estimated_cutting_force_n: f64,
     /// Estimated disturbance force, N.
+    #[serde(rename = "estimated_disturbance_N")]
     pub estimated_disturbance_n: f64,
 }
 

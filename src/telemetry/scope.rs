@@ -187,7 +187,7 @@ impl Scope {
         ];
         frame.render_widget(
             chart(
-                &format!(" {name}: displacement, um (probe cyan, estimate yellow) "),
+                &format!(" {name}: displacement, µm (probe cyan, estimate yellow) "),
                 &t,
                 &displacement,
             ),
