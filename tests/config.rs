@@ -525,10 +525,11 @@ fn the_config_template_documents_exactly_the_keys_of_the_schema() {
     let mut config = common::default_config().config;
     config.realtime.cpu = Some(0);
     config.axes.radial.force_model_file = Some("x.toml".into());
-    let mut can = lathe_hal::can::CanConfig::default();
-    can.tpdo_cob_id = Some(0x190);
-    can.rpdo_cob_id = Some(0x220);
-    config.can = Some(can);
+    config.can = Some(lathe_hal::can::CanConfig {
+        tpdo_cob_id: Some(0x190),
+        rpdo_cob_id: Some(0x220),
+        ..lathe_hal::can::CanConfig::default()
+    });
     let tree = toml::Table::try_from(&config).unwrap_or_else(|e| panic!("{e}"));
     let mut schema = std::collections::BTreeSet::new();
     leaf_paths(&tree, "", &mut schema);

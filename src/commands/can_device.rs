@@ -258,7 +258,7 @@ impl Runner {
     }
 }
 
-/// Runs the emulator until SIGINT/SIGTERM or `--duration`; returns the exit code.
+/// Runs the emulator until SIGINT/SIGTERM or `--duration-s`; returns the exit code.
 pub fn run(args: &CanDeviceArgs) -> Result<u8, Box<dyn std::error::Error>> {
     let loaded = args.config.load()?;
     let config = &loaded.config;

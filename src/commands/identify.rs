@@ -1,4 +1,4 @@
-//! `lathe-avc identify --data FILE.csv --model arx|narx|hw|ss [orders] [--out MODEL.toml]
+//! `lathe-avc identify --data FILE.csv [--model arx|narx|hw|ss] [orders] [--out MODEL.toml]
 //! [--compare-csv FILE] [--plot STEM] [--json]`.
 //!
 //! Fits the chosen model and, for the comparison of figure 3, the other three with the
@@ -31,7 +31,7 @@ use crate::plot::{Panel, PlotError, Series, write_figure};
 pub struct IdentifyArgs {
     /// `--data FILE.csv`: `time_s,displacement_m,force_N`.
     pub data: PathBuf,
-    /// `--model arx|narx|hw|ss`: the model to linearize and write.
+    /// `--model arx|narx|hw|ss`: the model to linearize and write (default narx).
     pub model: ModelKind,
     /// `--na`: past forces (default 4).
     pub na: usize,

@@ -1,7 +1,7 @@
 //! `lathe-avc microhardness`: the sample mean variance of eq. 17 for one set of cutting
 //! parameters, and the cutting-force scatter it causes.
 //!
-//! Inputs are in workshop units (mm, um, HV, N, rev/min); the output names carry SI units.
+//! Inputs are in workshop units (mm, µm, HV, N, rev/min); the output names carry SI units.
 
 use serde::Serialize;
 
@@ -85,7 +85,7 @@ pub fn compute(args: &MicrohardnessArgs) -> Result<MicrohardnessReport, Microhar
         args.samples_per_rev,
     )?;
     let l_m =
-        microhardness::positive("correlation_length_um", "um", args.correlation_length_um)? / 1e6;
+        microhardness::positive("correlation_length_um", "µm", args.correlation_length_um)? / 1e6;
     let ratio = variance_ratio(&geom, args.correlation, l_m)?;
     let sigma_s_hv = args
         .sigma_hv

@@ -1,7 +1,7 @@
 //! `lathe-avc simulate`: the study of section 6 on the simulated lathe.
 
 use crate::cli::ConfigArg;
-use crate::cli_args::{output_dir, positive_seconds};
+use crate::cli_args::{check_output_dir, output_dir, positive_seconds};
 use crate::study::{StudyOptions, Summary, run_study, write_outputs};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::fmt::Write;
@@ -28,8 +28,10 @@ pub struct SimulateArgs {
     pub json: bool,
 }
 
-/// Runs the study and writes its files.
+/// Runs the study and writes its files. The output directory is checked before the
+/// simulation (the command line's parser checks it too; this covers other callers).
 pub fn run(args: &SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
+    check_output_dir(&args.out).map_err(|e| format!("--out: {e}"))?;
     let loaded = args.config.load()?;
     let seed = args.seed.unwrap_or(loaded.config.sim.seed);
     let bar = ProgressBar::new(0);

@@ -184,7 +184,7 @@ fn check_microhardness(v: &mut Checks, m: &MicrohardnessConfig) {
     v.positive(
         "microhardness.correlation_length_um",
         m.correlation_length_um,
-        "a correlation length in um",
+        "a correlation length in µm",
     );
     if m.samples_per_rev == 0 {
         v.fail(
