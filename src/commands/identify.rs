@@ -1,4 +1,4 @@
-//! `lathe-avc identify --data FILE.csv --model arx|narx|hw|ss [orders] [--out MODEL.toml]
+//! `lathe-avc identify --data FILE.csv [--model arx|narx|hw|ss] [orders] [--out MODEL.toml]
 //! [--compare-csv FILE] [--plot STEM] [--json]`.
 //!
 //! Fits the chosen model and, for the comparison of figure 3, the other three with the
@@ -15,9 +15,11 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use crate::cli_args::{check_output_file, check_output_stem, output_file, output_stem};
 use crate::config::{ForceModelConfig, MAX_FORCE_MODEL_STATES};
 use crate::identify::data::read_csv;
 use crate::identify::output::{Provenance, model_toml};
+use crate::identify::progress;
 use crate::identify::{
     ComparisonSeries, FitOptions, ForceModel, IdentifyError, IoData, LinearArx, LinearModel,
     ModelKind, Orders, comparison_series as series_of, fit_model, verify_linearization,
@@ -29,7 +31,7 @@ use crate::plot::{Panel, PlotError, Series, write_figure};
 pub struct IdentifyArgs {
     /// `--data FILE.csv`: `time_s,displacement_m,force_N`.
     pub data: PathBuf,
-    /// `--model arx|narx|hw|ss`: the model to linearize and write.
+    /// `--model arx|narx|hw|ss`: the model to linearize and write (default narx).
     pub model: ModelKind,
     /// `--na`: past forces (default 4).
     pub na: usize,
@@ -65,7 +67,7 @@ pub struct IdentifyArgs {
     pub plot: Option<PathBuf>,
     /// `--json`: print JSON instead of text.
     pub json: bool,
-    /// Progress messages on stderr.
+    /// Progress: a bar on a terminal, and a log line per model fitted.
     pub progress: bool,
 }
 
@@ -167,6 +169,18 @@ pub fn parse_lags(text: &str) -> Result<Vec<usize>, IdentifyError> {
     Ok(lags)
 }
 
+/// `--input-lags`, parsed while the command line is read.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct InputLags(pub Vec<usize>);
+
+/// [`parse_lags`] as a clap value parser.
+fn parse_lags_arg(text: &str) -> Result<InputLags, String> {
+    parse_lags(text).map(InputLags).map_err(|e| match e {
+        IdentifyError::InvalidOption(m) => m.trim_start_matches("--input-lags: ").to_string(),
+        other => other.to_string(),
+    })
+}
+
 /// States that the eq. 28 realization of `kind` fitted with `opts` will have: the companion
 /// form of `A(q) f = B(q) x` needs `max(na, largest input lag)` (at least 1) for the
 /// input-output models, and `--states` for the state-space model.
@@ -261,9 +275,9 @@ pub struct IdentifyCli {
     #[arg(long, value_name = "FILE.csv")]
     pub data: PathBuf,
     /// Model to linearize and write: `arx` (eq. 19, least squares), `narx` (sigmoid network,
-    /// eqs. 21-22, Levenberg-Marquardt), `hw` (Hammerstein-Wiener, polynomial
-    /// nonlinearities) or `ss` (state space by subspace identification, MOESP).
-    #[arg(long, value_name = "arx|narx|hw|ss")]
+    /// eqs. 21-22, Levenberg-Marquardt; the paper's choice), `hw` (Hammerstein-Wiener,
+    /// polynomial nonlinearities) or `ss` (state space by subspace identification, MOESP).
+    #[arg(long, value_name = "arx|narx|hw|ss", default_value = "narx")]
     pub model: ModelKind,
     /// Past forces in the regressor (tau of eq. 19), samples.
     #[arg(long, value_name = "N", default_value_t = IdentifyArgs::default().na)]
@@ -278,9 +292,9 @@ pub struct IdentifyCli {
     /// (`271..274` = 271,272,273,274), e.g. around the spindle period for a regenerative
     /// record (`experiment --overlap` > 0; `experiment` prints the lags). The linearized
     /// model has as many states as the largest lag, so with --out the largest lag must stay
-    /// at or below the controller's limit of 9 states.
-    #[arg(long, value_name = "LAGS", default_value = "")]
-    pub input_lags: String,
+    /// at or below the controller's limit of 9 states. Default: none.
+    #[arg(long, value_name = "LAGS", value_parser = parse_lags_arg)]
+    pub input_lags: Option<InputLags>,
     /// NARX sigmoid units (n of eq. 22's g).
     #[arg(long, value_name = "N", default_value_t = IdentifyArgs::default().units)]
     pub units: usize,
@@ -311,22 +325,22 @@ pub struct IdentifyCli {
     /// Write the chosen model, linearized at its operating point in the eq. 28 form, as a
     /// force-model file: the keys of `[axes.<name>.force_model]`, for `force_model_file = ..`
     /// in a configuration. Refused (nothing written) when the model has more states than the
-    /// controller supports (9) or is not stable.
-    #[arg(long, value_name = "MODEL.toml")]
+    /// controller supports (9) or is not stable. Every output path is checked before fitting.
+    #[arg(long, value_name = "MODEL.toml", value_parser = output_file)]
     pub out: Option<PathBuf>,
     /// Write the comparison traces (time s, measured and simulated force N per model) as CSV
     /// (default with --out: `<out stem>-compare.csv`).
-    #[arg(long, value_name = "FILE.csv")]
+    #[arg(long, value_name = "FILE.csv", value_parser = output_file)]
     pub compare_csv: Option<PathBuf>,
     /// Write the comparison plot (figure 3) as STEM.png and STEM.svg (default with --out:
     /// `<out stem>-compare`).
-    #[arg(long, value_name = "STEM")]
+    #[arg(long, value_name = "STEM", value_parser = output_stem)]
     pub plot: Option<PathBuf>,
     /// Print JSON (coefficients in eq. 19 signs, fits %, operating point, linearized model)
     /// instead of text.
     #[arg(long)]
     pub json: bool,
-    /// No progress messages on stderr.
+    /// No progress bar, and the per-model log lines at debug level only.
     #[arg(long = "quiet", action = clap::ArgAction::SetFalse)]
     pub progress: bool,
 }
@@ -340,7 +354,7 @@ impl TryFrom<&IdentifyCli> for IdentifyArgs {
             na: c.na,
             nb: c.nb,
             nk: c.nk,
-            input_lags: parse_lags(&c.input_lags)?,
+            input_lags: c.input_lags.clone().map(|l| l.0).unwrap_or_default(),
             units: c.units,
             degree: c.degree,
             states: c.states,
@@ -390,16 +404,38 @@ pub fn identify(args: &IdentifyArgs) -> Result<Identification, IdentifyError> {
         kinds.extend(ModelKind::ALL.iter().copied().filter(|k| *k != args.model));
     }
     let mut models = Vec::new();
+    // A progress bar on a terminal (indicatif draws nothing elsewhere); log lines for the rest.
+    let bar_guard = args.progress.then(|| {
+        let bar = indicatif::ProgressBar::new(0);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "identify: {msg} [{bar:30}] iteration {pos}/{len}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        progress::BarGuard::install(bar)
+    });
     for kind in kinds {
-        if args.progress {
-            eprintln!("identify: fitting {kind} on {} samples", estimation.len());
-        }
+        progress::suspend(|| {
+            if args.progress {
+                tracing::info!("identify: fitting {kind} on {} samples", estimation.len());
+            } else {
+                tracing::debug!("identify: fitting {kind} on {} samples", estimation.len());
+            }
+        });
+        progress::start(kind.name(), 0);
         match fit_model(kind, &opts, &estimation) {
             Ok(m) => models.push(m),
-            Err(e) if kind != args.model => eprintln!("identify: {kind} skipped: {e}"),
+            Err(e) if kind != args.model => {
+                progress::suspend(|| tracing::warn!("identify: {kind} skipped: {e}"));
+            }
             Err(e) => return Err(e),
         }
     }
+    if bar_guard.is_some() {
+        progress::finish();
+    }
+    drop(bar_guard);
     let refs: Vec<&dyn ForceModel> = models.iter().map(|m| m.as_ref()).collect();
     let series = series_of(&validation, &refs);
     let linear_arx = models[0].linearize();
@@ -420,8 +456,25 @@ pub fn comparison_series(args: &IdentifyArgs) -> Result<ComparisonSeries, Identi
     Ok(identify(args)?.series)
 }
 
+/// Refuses, before any work, output paths that could not be written: `--out`, the comparison
+/// traces and the plot (also the ones derived from `--out`).
+pub fn check_outputs(args: &IdentifyArgs) -> Result<(), IdentifyError> {
+    let invalid = |flag: &str, e: String| IdentifyError::InvalidOption(format!("{flag}: {e}"));
+    if let Some(out) = &args.out {
+        check_output_file(out).map_err(|e| invalid("--out", e))?;
+    }
+    if let Some(csv) = args.compare_csv_path() {
+        check_output_file(&csv).map_err(|e| invalid("--compare-csv", e))?;
+    }
+    if let Some(stem) = args.plot_stem() {
+        check_output_stem(&stem).map_err(|e| invalid("--plot", e))?;
+    }
+    Ok(())
+}
+
 /// Runs `lathe-avc identify`; returns what to print.
 pub fn run(args: &IdentifyArgs) -> Result<String, IdentifyError> {
+    check_outputs(args)?;
     if args.out.is_some() {
         check_orders_for_controller(args.model, &args.fit_options())?;
     }
@@ -460,6 +513,7 @@ pub fn run(args: &IdentifyArgs) -> Result<String, IdentifyError> {
 
 fn write_file(path: &Path, text: &str) -> Result<(), IdentifyError> {
     std::fs::write(path, text).map_err(|source| IdentifyError::Io {
+        what: "writing",
         path: path.to_path_buf(),
         source,
     })

@@ -1,6 +1,7 @@
 //! `lathe-avc simulate`: the study of section 6 on the simulated lathe.
 
 use crate::cli::ConfigArg;
+use crate::cli_args::{check_output_dir, output_dir, positive_seconds};
 use crate::study::{StudyOptions, Summary, run_study, write_outputs};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::fmt::Write;
@@ -11,22 +12,26 @@ use std::path::PathBuf;
 pub struct SimulateArgs {
     #[command(flatten)]
     pub config: ConfigArg,
-    /// Simulated cutting time per run, s.
-    #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
+    /// Simulated cutting time per run, s (finite and > 0). `--duration` is the old spelling.
+    #[arg(long = "duration-s", visible_alias = "duration", value_name = "SECONDS",
+          default_value_t = 2.0, value_parser = positive_seconds, allow_negative_numbers = true)]
     pub duration: f64,
     /// Seed of the disturbance realization (default: the config's `sim.seed`).
     #[arg(long, value_name = "N")]
     pub seed: Option<u64>,
-    /// Directory for traces, summary.json and figures (created when missing).
-    #[arg(long, value_name = "DIR", default_value = "out/simulate")]
+    /// Directory for traces, summary.json and figures (created when missing; checked before
+    /// the simulation starts).
+    #[arg(long, value_name = "DIR", default_value = "out/simulate", value_parser = output_dir)]
     pub out: PathBuf,
     /// Print summary.json to stdout instead of the text report.
     #[arg(long)]
     pub json: bool,
 }
 
-/// Runs the study and writes its files.
+/// Runs the study and writes its files. The output directory is checked before the
+/// simulation (the command line's parser checks it too; this covers other callers).
 pub fn run(args: &SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
+    check_output_dir(&args.out).map_err(|e| format!("--out: {e}"))?;
     let loaded = args.config.load()?;
     let seed = args.seed.unwrap_or(loaded.config.sim.seed);
     let bar = ProgressBar::new(0);

@@ -10,11 +10,12 @@
 
 mod load;
 mod schema;
+pub mod template;
 mod validate;
 
 pub use load::{
-    ConfigError, EMBEDDED_DEFAULT_NAME, LoadedConfig, Problem, embedded_default, load_file,
-    load_str,
+    ConfigError, EMBEDDED_DEFAULT_NAME, LoadedConfig, MAX_CONFIG_FILE_BYTES, Problem,
+    embedded_default, load_file, load_str,
 };
 pub use schema::*;
-pub use validate::{MAX_FORCE_MODEL_STATES, MAX_RESONATORS};
+pub use validate::{MAX_FORCE_LIMIT_N, MAX_FORCE_MODEL_STATES, MAX_RESONATORS};
