@@ -21,7 +21,8 @@ pub enum Command {
     /// Emulate the CAN probe and amplifier nodes over the simulated lathe (lockstep on SYNC),
     /// with fault modes, for testing the daemon's SocketCAN backend.
     CanDevice(commands::can_device::CanDeviceArgs),
-    /// Check a configuration file and print what it describes.
+    /// Check a configuration as `run` would before starting (the design and its mismatch
+    /// screen included) and print what it describes.
     Check(ConfigArg),
     /// Print a complete, commented configuration template: every key with its unit, default
     /// and meaning, as TOML that loads (the embedded default's values).
@@ -39,6 +40,11 @@ pub enum Command {
         /// (for studies; `run` refuses such a design).
         #[arg(long)]
         allow_fragile: bool,
+        /// Draw per axis the loop's Bode plot with |S| and |T|, and its Nyquist plot, with the
+        /// margins marked, into DIR (created when missing): loop-<axis> and nyquist-<axis>,
+        /// PNG and SVG.
+        #[arg(long, value_name = "DIR", value_parser = crate::cli_args::output_dir)]
+        plot: Option<PathBuf>,
     },
     /// Fill a disturbance-model section from a recorded passive probe signal (a simulate
     /// trace or a monitor CSV): the narrow-band modes of its spectrum, fitted as resonator
@@ -175,15 +181,19 @@ pub fn run(cli: Cli) -> Result<u8, Box<dyn std::error::Error>> {
         Command::ConfigTemplate => print!("{}", config::template::template()?),
         Command::Check(c) => {
             let loaded = c.load()?;
-            print!("{}", commands::check::summary(&loaded));
+            print!("{}", commands::check::run(&loaded)?);
         }
         Command::Design {
             config,
             json,
             allow_fragile,
+            plot,
         } => {
             let loaded = config.load()?;
-            println!("{}", commands::design::run(&loaded, json, allow_fragile)?);
+            println!(
+                "{}",
+                commands::design::run(&loaded, json, allow_fragile, plot.as_deref())?
+            );
         }
         Command::Simulate(args) => commands::simulate::run(&args)?,
         Command::DisturbanceFit(args) => {

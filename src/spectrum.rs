@@ -110,7 +110,7 @@ pub fn welch(x: &[f64], fs_hz: f64, segment_len: usize) -> Result<Psd, SpectrumE
         .iter()
         .enumerate()
         .map(|(k, s)| {
-            let one_sided = if k == 0 || (n % 2 == 0 && k == bins - 1) {
+            let one_sided = if k == 0 || (n.is_multiple_of(2) && k == bins - 1) {
                 1.0
             } else {
                 2.0

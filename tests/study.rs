@@ -19,7 +19,8 @@ fn study(seed: u64, seconds: f64) -> lathe_avc::study::Study {
 
 #[test]
 fn the_default_controller_cuts_the_radial_vibration_by_more_than_60_percent_within_limits() {
-    // Issue 3's target (the paper reports 40-50 %), on 3 s of cutting at 10 kHz.
+    // Issue 3's target (the paper reports 40-50 %), on 3 s of cutting at 10 kHz; the timing
+    // issue's 90 % is checked on 10 s in `the_shipped_configurations_meet_their_targets`.
     let s = study(1, 3.0);
     for a in &s.summary.axes {
         assert!(
@@ -128,4 +129,185 @@ fn a_bad_duration_is_refused() {
             "{d}"
         );
     }
+}
+
+/// `simulate --duration-s 10 --seed 1` of a shipped configuration.
+fn shipped_study(name: &str) -> lathe_avc::study::Study {
+    run_study(
+        &common::shipped(name),
+        StudyOptions {
+            duration_s: 10.0,
+            seed: 1,
+        },
+        &mut |_, _| {},
+    )
+    .unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+#[test]
+fn the_shipped_configurations_meet_their_targets() {
+    // The timing issue's targets, each axis: sim.toml >= 90 % with its default delay and
+    // every screen point stable at >= 80 %; lathe-can.toml (here on the simulated backend at
+    // the bus's one-period delay; over the bus in can_loop.rs and the VM test) >= 60 %,
+    // stable on the screen, delay margin >= 0.5 tick; el-sinawi-2011.toml stable, above the
+    // paper's 40 % (radial, the direction the paper reports, above 50 %).
+    for (name, least, screen_least, radial_least) in [
+        ("sim.toml", 90.0, Some(80.0), 90.0),
+        ("lathe-can.toml", 60.0, None, 60.0),
+        ("el-sinawi-2011.toml", 40.0, None, 50.0),
+    ] {
+        let s = shipped_study(name);
+        assert!(
+            s.summary.fragile_points.is_empty(),
+            "{name}: {:?}",
+            s.summary.fragile_points
+        );
+        for a in &s.summary.axes {
+            let want = if a.name == "radial" {
+                radial_least
+            } else {
+                least
+            };
+            assert!(
+                a.reduction_percent >= want,
+                "{name} {}: {:.1} %",
+                a.name,
+                a.reduction_percent
+            );
+            assert!(a.faults.is_empty(), "{name} {}: {:?}", a.name, a.faults);
+            let (label, worst, radius) = a
+                .screen_worst
+                .clone()
+                .unwrap_or_else(|| panic!("no screen"));
+            assert!(radius < 1.0, "{name} {}: unstable at {label}", a.name);
+            if let Some(least) = screen_least {
+                let worst = worst.unwrap_or(f64::NEG_INFINITY);
+                assert!(worst >= least, "{name} {}: {worst:.1} % at {label}", a.name);
+            }
+            if name == "lathe-can.toml" {
+                let dm = a.margins.delay_margin_ticks.unwrap_or(0.0);
+                assert!(dm >= 0.5, "{name} {}: delay margin {dm:.2} tick", a.name);
+            }
+        }
+    }
+}
+
+#[test]
+fn the_covariance_prediction_agrees_with_the_simulation() {
+    // The design's Lyapunov prediction (against its disturbance model, fitted from a passive
+    // record of another seed) within 3 points of the simulated reduction.
+    for name in ["sim.toml", "lathe-can.toml"] {
+        let s = shipped_study(name);
+        for a in &s.summary.axes {
+            let predicted = a
+                .predicted_reduction_percent
+                .unwrap_or_else(|| panic!("{name}: no prediction"));
+            assert!(
+                (predicted - a.reduction_percent).abs() <= 3.0,
+                "{name} {}: predicted {predicted:.1} %, simulated {:.1} %",
+                a.name,
+                a.reduction_percent
+            );
+        }
+    }
+}
+
+#[test]
+fn simulate_runs_the_daemons_own_loop() {
+    // The study's controlled run and the daemon's ControlLoop driven by hand over the same
+    // simulated backend give the same bits (one loop, supervisor included).
+    let config = common::default_config();
+    let s = study(3, 0.2);
+    let spec =
+        lathe_avc::plant::sim_plant_spec(&config.config, 3).unwrap_or_else(|e| panic!("{e}"));
+    let hal: Box<dyn lathe_hal::Hal + Send> =
+        Box::new(lathe_hal::sim::SimHal::new(spec, Vec::new()));
+    let p =
+        lathe_avc::realtime::daemon::prepare_with(&config, hal).unwrap_or_else(|e| panic!("{e}"));
+    let (log, _thread) = lathe_avc::realtime::log_ring::spawn_logger(
+        1024,
+        std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let mut control = lathe_avc::realtime::ControlLoop::new(
+        p.hal,
+        p.controller,
+        p.supervisor,
+        lathe_avc::realtime::NoTelemetry,
+        log,
+        std::sync::Arc::new(lathe_avc::realtime::LoopShared::default()),
+        p.period_ns,
+        64,
+    );
+    for k in 0..s.closed.axes[0].force_lqg_n.len() {
+        control.cycle(k as u64 * p.period_ns, 0);
+        for axis in 0..2 {
+            assert_eq!(
+                control.outputs()[axis].force_lqg_n.to_bits(),
+                s.closed.axes[axis].force_lqg_n[k].to_bits(),
+                "tick {k} axis {axis}"
+            );
+        }
+    }
+}
+
+#[test]
+fn the_supervisor_acts_in_the_study_too() {
+    // A force limit the controller must hit all the time: the study's loop latches the
+    // limit fault as the daemon would, and the summary says so.
+    let loaded = common::sim_with(&[("force_limit_N", "1.0"), ("limit_exceeded_cycles", "100")]);
+    let s = run_study(
+        &loaded,
+        StudyOptions {
+            duration_s: 0.3,
+            seed: 1,
+        },
+        &mut |_, _| {},
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let faults = &s.summary.axes[0].faults;
+    assert!(!faults.is_empty(), "no fault latched");
+    assert_eq!(
+        faults[0].1, 200,
+        "the limit fault of the radial axis: {faults:?}"
+    );
+}
+
+#[test]
+fn the_intersample_rms_is_the_rms_over_every_truth_step() {
+    // The study's between-samples figure against the same plant sampled at every truth step:
+    // a 2800 Hz loop with 4 steps per tick against an 11.2 kHz one with 1 (no force-model
+    // dynamics, so both truths are the same continuous system, and the same random draws per
+    // truth step).
+    let passive = |rate: &str, oversample: &str| {
+        let loaded = common::sim_with(&[
+            ("loop_rate_hz", rate),
+            ("sample_rate_hz", rate),
+            ("oversample", oversample),
+            ("output_scale", "0.0"),
+        ]);
+        let spec =
+            lathe_avc::plant::sim_plant_spec(&loaded.config, 5).unwrap_or_else(|e| panic!("{e}"));
+        let mut plant = lathe_hal::sim::SimPlant::new(spec);
+        let mut truths = Vec::new();
+        let ticks = if oversample == "4" { 5_000 } else { 20_000 };
+        for _ in 0..ticks {
+            plant.step(&[0.0, 0.0]);
+            truths.push(plant.last_truth()[0]);
+        }
+        truths
+    };
+    let coarse = passive("2800.0", "4");
+    let fine = passive("11200.0", "1");
+    let fine_x: Vec<f64> = fine.iter().map(|t| t.displacement_m).collect();
+    let means: Vec<f64> = coarse.iter().map(|t| t.substep_mean_m).collect();
+    let squares: Vec<f64> = coarse.iter().map(|t| t.substep_mean_square_m2).collect();
+    let mean = means.iter().sum::<f64>() / means.len() as f64;
+    let ms = squares.iter().sum::<f64>() / squares.len() as f64;
+    let coarse_rms = (ms - mean * mean).sqrt();
+    let fine_rms = lathe_avc::study::dynamic_rms(&fine_x);
+    assert!(
+        (coarse_rms / fine_rms - 1.0).abs() < 1e-9,
+        "{coarse_rms:e} vs {fine_rms:e}"
+    );
 }

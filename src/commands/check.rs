@@ -1,63 +1,172 @@
-//! `lathe-avc check`: validate a configuration and say what it describes.
+//! `lathe-avc check`: everything `run` checks before it starts, without starting anything
+//! (the configuration, the design and its mismatch screen, the controller's size, the
+//! simulated plant, the telemetry service name, the real-time CPU), then what the
+//! configuration describes, in words and units.
 
-use crate::config::LoadedConfig;
-use crate::model::{ForceModel, ToolActuator};
+use super::design::{Assessed, assess, margins_line};
+use crate::config::{Augmentation, HalBackend, LoadedConfig};
+use crate::control::Controller;
+use crate::design::{AxisDesign, AxisRobustness};
 use std::fmt::Write;
 
-/// A short description of a validated configuration.
-pub fn summary(loaded: &LoadedConfig) -> String {
+/// Why the check failed (each names what `run` would refuse).
+#[derive(Debug, thiserror::Error)]
+pub enum CheckError {
+    /// The design, or its robustness, fails.
+    #[error(transparent)]
+    Design(#[from] crate::design::DesignError),
+    /// The controller cannot take the design.
+    #[error(transparent)]
+    Control(#[from] crate::control::ControlError),
+    /// The simulated plant cannot be built.
+    #[error(transparent)]
+    Plant(#[from] crate::plant::PlantError),
+    /// The telemetry service name is not usable.
+    #[error("telemetry.service_name: {0}")]
+    Telemetry(String),
+    /// The real-time CPU does not exist here.
+    #[error(
+        "realtime.cpu = {cpu}: this machine lets the daemon run on CPUs {allowed:?} only (run would refuse to pin the control thread)"
+    )]
+    Cpu {
+        /// The CPU asked for.
+        cpu: usize,
+        /// The CPUs there are.
+        allowed: Vec<usize>,
+    },
+}
+
+/// Checks `loaded` as `run` would; the summary to print.
+pub fn run(loaded: &LoadedConfig) -> Result<String, CheckError> {
     let c = &loaded.config;
+    let assessed = assess(loaded)?;
+    assessed.robustness.require_stable()?;
+    Controller::from_design(&assessed.design)?;
+    if c.hal.backend == HalBackend::Sim {
+        crate::plant::sim_plant_spec(c, c.sim.seed)?;
+    }
+    if c.telemetry.enabled {
+        crate::telemetry::service::service_names(&c.telemetry.service_name)
+            .map_err(|e| CheckError::Telemetry(e.to_string()))?;
+    }
+    if let Some(cpu) = c.realtime.cpu {
+        let allowed = crate::realtime::sched::allowed_cpus();
+        if !allowed.is_empty() && !allowed.contains(&cpu) {
+            return Err(CheckError::Cpu { cpu, allowed });
+        }
+    }
+    Ok(summary(loaded, &assessed))
+}
+
+/// A description of a checked configuration, in words and units.
+pub fn summary(loaded: &LoadedConfig, a: &Assessed) -> String {
+    let c = &loaded.config;
+    let d = &a.design;
     let mut s = String::new();
-    let _ = writeln!(s, "{}: ok", loaded.source_name);
     let _ = writeln!(
         s,
-        "loop {} Hz, {:?} augmentation, backend {:?}",
-        c.controller.loop_rate_hz, c.controller.augmentation, c.hal.backend
+        "{}: ok (everything `run` checks before starting passed)",
+        loaded.source_name
+    );
+    let _ = writeln!(
+        s,
+        "loop: {} Hz (period {:.1} us), {}, backend: {}",
+        c.controller.loop_rate_hz,
+        1e6 / c.controller.loop_rate_hz,
+        match c.controller.augmentation {
+            Augmentation::Coupled => "coupled augmentation (the cutting force acts on the tool)",
+            Augmentation::Literal => "literal augmentation (eq. 26 as printed)",
+        },
+        match c.hal.backend {
+            HalBackend::Sim => "the simulated lathe".to_string(),
+            HalBackend::Socketcan => format!("SocketCAN on {}", c.can_config().interface),
+        }
+    );
+    let _ = writeln!(
+        s,
+        "actuation delay: {:.1} us = {:.2} loop periods ({})",
+        d.delay.delay_s * 1e6,
+        d.delay.ticks(d.loop_rate_hz),
+        d.delay.source
     );
     let k = &c.cutting;
     let _ = writeln!(
         s,
-        "cutting {}: D = {} mm, feed {} mm/rev, depth {} mm, {} rev/min",
+        "cutting: {}, workpiece diameter {} mm, feed {} mm/rev, depth of cut {} mm, {} rev/min",
         k.material,
         k.workpiece_diameter_mm,
         k.feed_mm_per_rev,
         k.depth_of_cut_mm,
         k.spindle_speed_rpm
     );
-    for (name, axis) in c.axes.iter() {
-        let tool = ToolActuator::from_config(&axis.tool);
-        let _ = write!(
-            s,
-            "{name}: tool f_n {:.1} Hz, zeta {:.4}",
-            tool.natural_frequency_hz(),
-            tool.damping_ratio()
-        );
-        if let Some(fm) = axis.force_model() {
-            match ForceModel::from_config(fm, c.controller.loop_rate_hz) {
-                Ok(f) => {
-                    let stiffness = f
-                        .static_stiffness_n_per_m()
-                        .map_or("n/a".into(), |k| format!("{k:.3e} N/m"));
-                    let _ = write!(
-                        s,
-                        ", force model {} states, static stiffness {stiffness}",
-                        f.states()
-                    );
-                    if let Some(hz) = f.resampled_from_hz {
-                        let _ = write!(s, " (resampled from {hz} Hz)");
-                    }
-                }
-                Err(e) => {
-                    let _ = write!(s, ", force model: {e}");
-                }
-            }
-        }
-        let _ = writeln!(
-            s,
-            ", force limit {} N, stroke +/-{} m",
-            axis.actuator.force_limit_n,
-            axis.actuator.stroke_limit_m()
-        );
+    for (axis, r) in d.axes.iter().zip(&a.robustness.axes) {
+        axis_summary(&mut s, axis, r);
     }
     s
+}
+
+fn axis_summary(s: &mut String, a: &AxisDesign, r: &AxisRobustness) {
+    let stiffness = a
+        .force
+        .static_stiffness_n_per_m()
+        .map_or("n/a".into(), |k| format!("{k:.3e} N/m"));
+    let _ = writeln!(
+        s,
+        "{}: tool {:.1} Hz, damping ratio {:.4}; cutting-force model {} states, static stiffness {stiffness}{}; force limit {} N, stroke +/-{:.1} µm",
+        a.name,
+        a.tool.natural_frequency_hz(),
+        a.tool.damping_ratio(),
+        a.force.states(),
+        a.force
+            .resampled_from_hz
+            .map_or(String::new(), |hz| format!(" (resampled from {hz} Hz)")),
+        a.force_limit_n,
+        a.stroke_limit_m * 1e6
+    );
+    let dm = &a.disturbance;
+    let resonators: Vec<String> = dm
+        .resonators
+        .iter()
+        .map(|r| format!("{:.1} Hz", r.frequency_hz))
+        .collect();
+    let _ = writeln!(
+        s,
+        "  disturbance model: {}{}{}; {} controller states",
+        if resonators.is_empty() {
+            "no resonators".to_string()
+        } else {
+            format!("resonators at {}", resonators.join(", "))
+        },
+        dm.hardness.map_or(String::new(), |h| format!(
+            ", hardness force {:.0} mN RMS",
+            h.force_rms_n * 1e3
+        )),
+        if dm.bias_drift_n_per_sqrt_s.is_some() {
+            ", bias"
+        } else {
+            ""
+        },
+        a.model.states()
+    );
+    let _ = writeln!(s, "  margins: {}", margins_line(&r.margins));
+    let worst = r.screen.worst().map_or("n/a".into(), |w| {
+        w.prediction.map_or(
+            format!(
+                "spectral radius {:.5} at {}",
+                w.spectral_radius, w.point.label
+            ),
+            |p| format!("{:.1} % at {}", p.reduction_percent, w.point.label),
+        )
+    });
+    let _ = writeln!(
+        s,
+        "  predicted reduction {}; mismatch screen: all {} points stable, worst {worst}",
+        r.screen
+            .nominal()
+            .map_or("n/a (no disturbance model)".into(), |p| format!(
+                "{:.1} %",
+                p.reduction_percent
+            )),
+        r.screen.results.len()
+    );
 }

@@ -116,8 +116,19 @@ pub fn assess(loaded: &LoadedConfig) -> Result<Assessed, DesignError> {
 
 /// Runs the design and renders it as JSON or text. With `allow_fragile` false, a design that
 /// is unstable at some screen point is an error (after the report, which says where).
-pub fn run(loaded: &LoadedConfig, json: bool, allow_fragile: bool) -> Result<String, DesignError> {
+pub fn run(
+    loaded: &LoadedConfig,
+    json: bool,
+    allow_fragile: bool,
+    plot_dir: Option<&std::path::Path>,
+) -> Result<String, DesignError> {
     let a = assess(loaded)?;
+    if let Some(dir) = plot_dir {
+        let files = plot(&a, dir).map_err(|message| DesignError::Plot { message })?;
+        for f in files {
+            tracing::info!("wrote {}", f.display());
+        }
+    }
     let report = report(loaded, &a);
     let text = if json {
         serde_json::to_string_pretty(&report).unwrap_or_default()
@@ -311,4 +322,160 @@ fn moduli(p: &[[f64; 2]]) -> String {
 
 fn opt(v: Option<f64>, unit: &str) -> String {
     v.map_or("none".to_string(), |x| format!("{x:.2} {unit}"))
+}
+
+/// `design --plot DIR`: per axis, the loop's Bode plot, |S| and |T| (`loop-<axis>`) and its
+/// Nyquist plot near -1 (`nyquist-<axis>`), with the margins marked. Returns the files.
+pub fn plot(a: &Assessed, dir: &std::path::Path) -> Result<Vec<std::path::PathBuf>, String> {
+    use crate::design::LoopGain;
+    use crate::plot::{Panel, Series, write_figure};
+    let mut files = Vec::new();
+    for (axis, r) in a.design.axes.iter().zip(&a.robustness.axes) {
+        let resp = LoopGain::new(axis).response();
+        let f = &resp.frequency_hz;
+        let db = |v: &[nalgebra::Complex<f64>]| -> Vec<f64> {
+            v.iter().map(|z| 20.0 * z.norm().log10()).collect()
+        };
+        let l_db = db(&resp.loop_gain);
+        let phase: Vec<f64> = resp
+            .loop_gain
+            .iter()
+            .map(|z| z.arg().to_degrees())
+            .collect();
+        let s_db = db(&resp.sensitivity());
+        let t_db = db(&resp.complementary());
+        let m = &r.margins;
+        let pm_label = format!(
+            "gain crossover: phase margin {:.1} deg, delay margin {:.0} us",
+            m.phase_margin_deg.unwrap_or(f64::NAN),
+            m.delay_margin_s.unwrap_or(f64::NAN) * 1e6
+        );
+        let gm_label = format!(
+            "phase crossover: gain margin {:.1} dB",
+            m.gain_margin_db.unwrap_or(f64::NAN)
+        );
+        let s_label = format!("|S| peak {:.1} dB", m.sensitivity_peak_db);
+        let crossovers = |with_s: bool| {
+            let mut v = vec![
+                (m.phase_margin_hz.unwrap_or(f64::NAN), pm_label.as_str()),
+                (m.gain_margin_hz.unwrap_or(f64::NAN), gm_label.as_str()),
+            ];
+            if with_s {
+                v.push((m.modulus_margin_hz, s_label.as_str()));
+            }
+            v
+        };
+        let panels = [
+            Panel {
+                title: "loop gain L = -K(z) G(z) at the plant input: magnitude",
+                x_label: "frequency [Hz]",
+                y_label: "|L| [dB]",
+                series: vec![Series {
+                    label: "|L|",
+                    x: f,
+                    y: &l_db,
+                }],
+                hlines: vec![(0.0, "")],
+                vlines: crossovers(false),
+                log_x: true,
+            },
+            Panel {
+                title: "loop gain: phase",
+                x_label: "frequency [Hz]",
+                y_label: "arg L [deg]",
+                series: vec![Series {
+                    label: "arg L",
+                    x: f,
+                    y: &phase,
+                }],
+                hlines: vec![(-180.0, ""), (180.0, "")],
+                vlines: crossovers(false),
+                log_x: true,
+            },
+            Panel {
+                title: "sensitivity S = 1/(1+L) and complementary sensitivity T = L/(1+L)",
+                x_label: "frequency [Hz]",
+                y_label: "[dB]",
+                series: vec![
+                    Series {
+                        label: "|S|",
+                        x: f,
+                        y: &s_db,
+                    },
+                    Series {
+                        label: "|T|",
+                        x: f,
+                        y: &t_db,
+                    },
+                ],
+                hlines: vec![(0.0, "")],
+                vlines: crossovers(true),
+                log_x: true,
+            },
+        ];
+        let title = format!(
+            "{} axis: loop with the modelled {:.1} us delay",
+            axis.name,
+            axis.delay().delay_s * 1e6
+        );
+        let (png, svg) = write_figure(&dir.join(format!("loop-{}", axis.name)), &title, &panels)
+            .map_err(|e| e.to_string())?;
+        files.extend([png, svg]);
+        // Nyquist near -1: points with |L| > 4 are left out (the low-frequency gain is huge).
+        let near = |z: &nalgebra::Complex<f64>| z.norm() <= 4.0;
+        let re: Vec<f64> = resp
+            .loop_gain
+            .iter()
+            .map(|z| if near(z) { z.re } else { f64::NAN })
+            .collect();
+        let im: Vec<f64> = resp
+            .loop_gain
+            .iter()
+            .map(|z| if near(z) { z.im } else { f64::NAN })
+            .collect();
+        let circle = |radius: f64| -> (Vec<f64>, Vec<f64>) {
+            (0..=360)
+                .map(|d| {
+                    let t = f64::from(d).to_radians();
+                    (-1.0 + radius * t.cos(), radius * t.sin())
+                })
+                .unzip()
+        };
+        let (mx, my) = circle(m.modulus_margin);
+        let (ux, uy) = circle(0.02);
+        let mm_label = format!("modulus margin {:.3} around -1", m.modulus_margin);
+        let panel = Panel {
+            title: "Nyquist plot of L (|L| <= 4)",
+            x_label: "Re L",
+            y_label: "Im L",
+            series: vec![
+                Series {
+                    label: "L(e^{j w T}), 0.1 Hz to Nyquist",
+                    x: &re,
+                    y: &im,
+                },
+                Series {
+                    label: &mm_label,
+                    x: &mx,
+                    y: &my,
+                },
+                Series {
+                    label: "-1",
+                    x: &ux,
+                    y: &uy,
+                },
+            ],
+            hlines: vec![(0.0, "")],
+            vlines: vec![(0.0, "")],
+            log_x: false,
+        };
+        let (png, svg) = write_figure(
+            &dir.join(format!("nyquist-{}", axis.name)),
+            &format!("{} axis: Nyquist plot", axis.name),
+            &[panel],
+        )
+        .map_err(|e| e.to_string())?;
+        files.extend([png, svg]);
+    }
+    Ok(files)
 }

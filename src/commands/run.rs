@@ -108,6 +108,17 @@ pub fn run(args: &RunArgs) -> Result<u8, Box<dyn std::error::Error>> {
         w.max,
         summary.final_command_N
     );
+    for a in &summary.axes {
+        tracing::info!(
+            "{}: probe {:.1} nm RMS about {:.1} nm, force {:.2} N RMS, peak {:.2} N, saturated {:.3} % of commands",
+            a.name,
+            a.displacement_rms_m * 1e9,
+            a.displacement_mean_m * 1e9,
+            a.force_rms_N,
+            a.force_peak_N,
+            100.0 * a.saturated_fraction
+        );
+    }
     for f in &summary.faults {
         tracing::error!("fault at cycle {} (code {}): {}", f.cycle, f.code, f.reason);
     }

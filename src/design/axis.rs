@@ -51,6 +51,12 @@ pub enum DesignError {
         /// The unstable points, "axis: point (spectral radius r)".
         points: String,
     },
+    /// A figure of the design could not be written.
+    #[error("design --plot: {message}")]
+    Plot {
+        /// What failed, with the file.
+        message: String,
+    },
     /// An eigenvalue computation failed.
     #[error("axis {axis}: computing the poles of the {what}: {source}")]
     Poles {

@@ -125,12 +125,28 @@ pub fn fit_disturbance(
     let tool_mode_hz = tool.natural_frequency_hz();
     let kernel = hann_kernel(KERNEL_HALF_WIDTH, KERNEL_PER_BIN);
     let smooth = smoothed(&psd.density);
-    let mut modes: Vec<FittedMode> = candidates(&psd, &smooth, &baseline, tool_mode_hz, options)
-        .into_iter()
-        .filter_map(|(k, prominence_db)| fit_peak(&psd, &smooth, k, prominence_db, tool, &kernel))
-        .collect();
-    modes.sort_by(|a, b| b.force_rms_N.total_cmp(&a.force_rms_N));
-    let mut kept = modes;
+    // Strongest candidate first; each later one must still stand out once the modes already
+    // fitted are added to the baseline (a bump on a strong mode's skirt is not a mode).
+    let mut kept: Vec<FittedMode> = Vec::new();
+    for (k, _) in candidates(&psd, &smooth, &baseline, tool_mode_hz, options) {
+        let f = psd.frequency_hz[k];
+        let explained: f64 = kept
+            .iter()
+            .map(|m| {
+                m.force_rms_N.powi(2)
+                    * tool.magnitude_squared(f)
+                    * unit_resonator_density(f, m.frequency_hz, m.damping_ratio)
+            })
+            .sum();
+        let prominence_db = 10.0 * (smooth[k] / (baseline[k] + explained)).log10();
+        if prominence_db < options.min_prominence_db {
+            continue;
+        }
+        if let Some(m) = fit_peak(&psd, &smooth, k, prominence_db, tool, &kernel) {
+            kept.push(m);
+        }
+    }
+    kept.sort_by(|a, b| b.force_rms_N.total_cmp(&a.force_rms_N));
     kept.truncate(options.max_modes);
     Ok(DisturbanceFit {
         modes: kept,

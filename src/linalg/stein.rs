@@ -267,7 +267,7 @@ pub fn solve_regulator_equations(
     let norm_inf = |v: &DMatrix<f64>| v.row_iter().map(|r| r.abs().sum()).fold(0.0, f64::max);
     let worst = norm_inf(&res)
         / (norm_inf(&scaled) * norm_inf(&y) + norm_inf(&scaled_rhs)).max(f64::MIN_POSITIVE);
-    if !(worst <= 1e-12) {
+    if worst.is_nan() || worst > 1e-12 {
         return Err(LinalgError::NotConverged {
             algorithm: "output regulation (regulator equations)",
             iterations: 1,

@@ -68,6 +68,68 @@ pub struct LoopShared {
     pub fault_code: AtomicU32,
 }
 
+/// What the loop saw of one axis while it drove the actuators (running, output enabled):
+/// the probe's readings and the force commanded. Constant-time updates, no allocation.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct AxisStats {
+    /// Readings used (fresh, finite).
+    pub readings: u64,
+    /// Running mean of the reading, m (Welford).
+    pub mean_m: f64,
+    /// Running sum of squared deviations, m^2 (Welford).
+    m2: f64,
+    /// Cycles the force was commanded in.
+    pub commands: u64,
+    /// Sum of the squared forces commanded, N^2.
+    force_sum_sq_n2: f64,
+    /// Largest force magnitude commanded, N.
+    pub force_peak_n: f64,
+    /// Cycles the force limit or the stroke guard clipped the command.
+    pub saturated: u64,
+}
+
+impl AxisStats {
+    fn record(&mut self, out: &AxisOutput) {
+        if out.measurement_used {
+            self.readings += 1;
+            let delta = out.measured_m - self.mean_m;
+            self.mean_m += delta / self.readings as f64;
+            self.m2 += delta * (out.measured_m - self.mean_m);
+        }
+        self.commands += 1;
+        self.force_sum_sq_n2 += out.force_applied_n * out.force_applied_n;
+        self.force_peak_n = self.force_peak_n.max(out.force_applied_n.abs());
+        self.saturated += u64::from(out.force_saturated || out.stroke_limited);
+    }
+
+    /// RMS of the readings about their mean (the dynamic displacement the probe saw), m.
+    pub fn displacement_rms_m(&self) -> f64 {
+        if self.readings > 1 {
+            (self.m2 / self.readings as f64).sqrt()
+        } else {
+            0.0
+        }
+    }
+
+    /// RMS of the force commanded, N.
+    pub fn force_rms_n(&self) -> f64 {
+        if self.commands > 0 {
+            (self.force_sum_sq_n2 / self.commands as f64).sqrt()
+        } else {
+            0.0
+        }
+    }
+
+    /// Share of the commands clipped by the force limit or the stroke guard.
+    pub fn saturated_fraction(&self) -> f64 {
+        if self.commands > 0 {
+            self.saturated as f64 / self.commands as f64
+        } else {
+            0.0
+        }
+    }
+}
+
 /// Timing statistics of a run.
 #[derive(Debug, Clone, Default)]
 pub struct LoopStats {
@@ -85,6 +147,8 @@ pub struct LoopStats {
     pub last_command: Command,
     /// The state when the stop came (Faulted if a fault was still latched).
     pub state_at_stop: Option<ControllerState>,
+    /// Per axis, while the loop drove the actuators.
+    pub axes: [AxisStats; AXES],
 }
 
 /// The loop and everything it owns.
@@ -192,6 +256,9 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
             .tick(&self.reading, enabled, &mut self.outputs);
         if enabled {
             fault = self.supervisor.check_outputs(&self.outputs);
+            for (stats, out) in self.stats.axes.iter_mut().zip(&self.outputs) {
+                stats.record(out);
+            }
         }
         let command = if enabled && fault.is_none() {
             Command {

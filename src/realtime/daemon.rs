@@ -114,6 +114,28 @@ pub struct RunSummary {
     pub final_command_enabled: bool,
     /// What the telemetry publisher did (absent when telemetry was off or failed).
     pub telemetry: Option<TelemetrySummary>,
+    /// Per axis (radial, tangential), what the loop measured while it drove the actuators.
+    pub axes: Vec<AxisRunSummary>,
+}
+
+/// One axis of the run summary: measured by the loop, so it holds for every backend.
+#[derive(Debug, Clone, Serialize)]
+#[allow(non_snake_case)]
+pub struct AxisRunSummary {
+    /// "radial" or "tangential".
+    pub name: &'static str,
+    /// Probe readings the law used.
+    pub readings: u64,
+    /// Mean of the probe reading, m.
+    pub displacement_mean_m: f64,
+    /// RMS of the probe reading about its mean (dynamic displacement, probe noise included), m.
+    pub displacement_rms_m: f64,
+    /// RMS of the force commanded, N.
+    pub force_rms_N: f64,
+    /// Largest force magnitude commanded, N.
+    pub force_peak_N: f64,
+    /// Share of commands clipped by the force limit or the stroke guard.
+    pub saturated_fraction: f64,
 }
 
 /// Telemetry figures of a run.
@@ -524,6 +546,19 @@ fn summarize(
         final_command_N: stats.last_command.force_n,
         final_command_enabled: stats.last_command.enable,
         telemetry: None,
+        axes: lathe_hal::Axis::ALL
+            .iter()
+            .zip(&stats.axes)
+            .map(|(axis, a)| AxisRunSummary {
+                name: axis.name(),
+                readings: a.readings,
+                displacement_mean_m: a.mean_m,
+                displacement_rms_m: a.displacement_rms_m(),
+                force_rms_N: a.force_rms_n(),
+                force_peak_N: a.force_peak_n,
+                saturated_fraction: a.saturated_fraction(),
+            })
+            .collect(),
     }
 }
 

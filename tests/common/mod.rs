@@ -48,6 +48,11 @@ pub fn sim_loop_shared(
     loop_over(p)
 }
 
+/// The daemon's control loop over a prepared backend, without telemetry.
+pub fn loop_of(p: lathe_avc::realtime::daemon::Prepared) -> CanLoop {
+    loop_over(p).0
+}
+
 /// The daemon's control loop over a prepared backend, without telemetry, with a logger thread,
 /// and the state it shares with the non-real-time threads.
 fn loop_over(p: lathe_avc::realtime::daemon::Prepared) -> (CanLoop, Arc<LoopShared>) {
@@ -107,9 +112,10 @@ pub fn without_disturbance_model(text: &str) -> String {
     out.join("\n")
 }
 
-/// `text` with `line` added right after the table header `table` (e.g. `[controller]`).
+/// `text` with `line` added right after the table header `table` (e.g. `[controller]`), a
+/// line of its own.
 pub fn with_line(text: &str, table: &str, line: &str) -> String {
-    let header = format!("{table}\n");
+    let header = format!("\n{table}\n");
     assert!(text.contains(&header), "no table {table}");
     text.replacen(&header, &format!("{header}{line}\n"), 1)
 }
