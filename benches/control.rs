@@ -1,11 +1,12 @@
-//! Speed of the real-time law and of the simulator (issue 3's targets: one axis's tick under
-//! 100 ns; the closed-loop simulation at 2 million ticks per second or more), and of the whole
-//! design for both axes (target under 1 ms).
+//! Speed of the real-time law and of the simulator (targets: one axis's tick under 100 ns with
+//! 16 augmented states; the closed-loop simulation at 2 million ticks per second or more), of
+//! the whole design for both axes (target under 1 ms), and of its robustness assessment
+//! (margins and mismatch screen; no target, it runs once before the loop).
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use lathe_avc::config::embedded_default;
+use lathe_avc::config::{embedded_default, load_str};
 use lathe_avc::control::{AxisOutput, Controller};
-use lathe_avc::design::design;
+use lathe_avc::design::{Robustness, design};
 use lathe_avc::plant::sim_plant_spec;
 use lathe_hal::sim::SimPlant;
 use lathe_hal::{AXES, AxisReading, Reading};
@@ -18,15 +19,34 @@ fn benches(c: &mut Criterion) {
     };
     let d = design(&loaded.config).unwrap_or_else(|e| panic!("{e}"));
 
-    let mut controller = Controller::from_design(&d).unwrap_or_else(|e| panic!("{e}"));
-    c.bench_function("control tick, one axis (7 states)", |b| {
-        let law = controller.axis_mut(0).unwrap_or_else(|| panic!("axis"));
-        let mut y = 1e-9;
-        b.iter(|| {
-            y = -y;
-            black_box(law.tick(Some(black_box(y)), true))
-        })
-    });
+    // configs/sim.toml (15 states: tool 2, force model 4, 3 resonators, hardness, bias, one
+    // past command) and the same with a 1.3-tick delay (16 states: two past commands).
+    let sixteen = load_str(
+        &include_str!("../configs/sim.toml").replacen(
+            "[controller]\n",
+            "[controller]\nactuation_delay_s = 1.3e-4\n",
+            1,
+        ),
+        "sim-16-states.toml",
+        std::path::Path::new("configs"),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let d16 = design(&sixteen.config).unwrap_or_else(|e| panic!("{e}"));
+    for (design, label) in [(&d, "sim.toml"), (&d16, "sim.toml, 1.3-tick delay")] {
+        let states = design.axes[0].model.states();
+        let mut controller = Controller::from_design(design).unwrap_or_else(|e| panic!("{e}"));
+        c.bench_function(
+            &format!("control tick, one axis ({states} states, {label})"),
+            |b| {
+                let law = controller.axis_mut(0).unwrap_or_else(|| panic!("axis"));
+                let mut y = 1e-9;
+                b.iter(|| {
+                    y = -y;
+                    black_box(law.tick(Some(black_box(y)), true))
+                })
+            },
+        );
+    }
 
     let spec = sim_plant_spec(&loaded.config, 1).unwrap_or_else(|e| panic!("{e}"));
     let mut group = c.benchmark_group("closed-loop simulation");
@@ -51,8 +71,12 @@ fn benches(c: &mut Criterion) {
     group.finish();
 
     c.bench_function(
-        "design, both axes (2 DAREs each, poles, closed loop)",
+        "design, both axes (2 DAREs and the regulator equations each, poles, closed loop)",
         |b| b.iter(|| black_box(design(black_box(&loaded.config)))),
+    );
+    c.bench_function(
+        "robustness, both axes (margins on 4000 frequencies, 9-point screen with covariances)",
+        |b| b.iter(|| black_box(Robustness::assess(black_box(&d), &loaded.config))),
     );
     let _ = AxisReading::default();
 }

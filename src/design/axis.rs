@@ -274,11 +274,17 @@ fn solve_regulator(model: &AugmentedModel, axis: &AxisConfig) -> Result<Regulato
         let a_pw = a.select_rows(&phys).select_columns(&exo);
         let a_ww = a.select_rows(&exo).select_columns(&exo);
         let c_x = model.measurement_row().select_columns(&phys);
-        let (pi, gamma) = linalg::solve_regulator_equations(&a_pp, &b_p, &c_x, &a_pw, &a_ww)?;
-        // u = -K_p p + (K_p Pi + Gamma) w, so the gain on w (u = -K w) is -(K_p Pi + Gamma).
-        let k_w = -(&plant.k * &pi + &gamma);
-        for (j, &i) in exo.iter().enumerate() {
-            gain[(0, i)] = k_w[(0, j)];
+        // The disturbance's blocks (one per resonator, hardness, bias) are independent: solve
+        // the regulator equations block by block (small systems instead of one large one).
+        for block in diagonal_blocks(&a_ww) {
+            let s = a_ww.select_rows(&block).select_columns(&block);
+            let e = a_pw.select_columns(&block);
+            let (pi, gamma) = linalg::solve_regulator_equations(&a_pp, &b_p, &c_x, &e, &s)?;
+            // u = -K_p p + (K_p Pi + Gamma) w, so the gain on w (u = -K w) is -(K_p Pi + Gamma).
+            let k_w = -(&plant.k * &pi + &gamma);
+            for (j, &w) in block.iter().enumerate() {
+                gain[(0, exo[w])] = k_w[(0, j)];
+            }
         }
     }
     Ok(Regulator {
@@ -288,16 +294,61 @@ fn solve_regulator(model: &AugmentedModel, axis: &AxisConfig) -> Result<Regulato
     })
 }
 
-/// Kalman: the dual DARE (A', C', W, V) over the whole model. Its solution is the a-priori
-/// covariance P.
+/// The index sets of the diagonal blocks of `a` (the states that reach one another through
+/// non-zero entries), each in ascending order.
+fn diagonal_blocks(a: &DMatrix<f64>) -> Vec<Vec<usize>> {
+    let n = a.nrows();
+    let mut block_of: Vec<Option<usize>> = vec![None; n];
+    let mut blocks: Vec<Vec<usize>> = Vec::new();
+    for start in 0..n {
+        if block_of[start].is_some() {
+            continue;
+        }
+        let id = blocks.len();
+        let mut members = vec![start];
+        block_of[start] = Some(id);
+        let mut i = 0;
+        while i < members.len() {
+            let r = members[i];
+            for c in 0..n {
+                if block_of[c].is_none() && (a[(r, c)] != 0.0 || a[(c, r)] != 0.0) {
+                    block_of[c] = Some(id);
+                    members.push(c);
+                }
+            }
+            i += 1;
+        }
+        members.sort_unstable();
+        blocks.push(members);
+    }
+    blocks
+}
+
+/// Kalman: the dual DARE (A', C', W, V). Its solution is the a-priori covariance P.
+///
+/// The past commands of the delay are known exactly (the law put them there), so their
+/// estimation error is zero: P is zero on their rows and columns, and the DARE is solved on
+/// the other states alone (the past commands enter those only as known inputs).
 fn solve_estimator(
     model: &AugmentedModel,
     measurement_noise_m: f64,
 ) -> Result<DareSolution, LinalgError> {
-    let w = 0.5 * (&model.process_noise + model.process_noise.transpose());
-    let c = model.measurement_row();
+    let past = model.layout.past_inputs.clone();
+    let keep: Vec<usize> = (0..model.states()).filter(|i| !past.contains(i)).collect();
+    let a = model.ss.a.select_rows(&keep).select_columns(&keep);
+    let w = model.process_noise.select_rows(&keep).select_columns(&keep);
+    let w = 0.5 * (&w + w.transpose());
+    let c = model.measurement_row().select_columns(&keep);
     let v = DMatrix::from_element(1, 1, measurement_noise_m.powi(2));
-    linalg::solve_dare(&model.ss.a.transpose(), &c.transpose(), &w, &v, None)
+    let reduced = linalg::solve_dare(&a.transpose(), &c.transpose(), &w, &v, None)?;
+    let n = model.states();
+    let mut x = DMatrix::zeros(n, n);
+    for (i, &ri) in keep.iter().enumerate() {
+        for (j, &rj) in keep.iter().enumerate() {
+            x[(ri, rj)] = reduced.x[(i, j)];
+        }
+    }
+    Ok(DareSolution { x, ..reduced })
 }
 
 /// Filter gain M = P C' (C P C' + V)^-1 and predictor gain A M.

@@ -24,6 +24,9 @@ const SDA_MAX_ITERATIONS: usize = 100;
 /// When SDA from H_0 = Q gives no stabilizing X, it is rerun from Q + delta I with delta this
 /// fraction of the natural scale of X (see [`stabilizing_start`]).
 const REGULARIZATION: f64 = 1e-8;
+/// Newton polishing stops once the componentwise relative residual is this small (a few
+/// rounding errors: an exact solution rounded to f64 gives about 1e-16).
+const NEWTON_TARGET: f64 = 1e-14;
 /// At most this many Newton (Hewer) polishing steps; typically 1 or 2 are taken.
 const NEWTON_MAX_ITERATIONS: usize = 10;
 /// A solution is accepted when its componentwise relative residual (see
@@ -381,9 +384,9 @@ fn newton_polish(p: &Scaled, x0: DMatrix<f64>) -> (DMatrix<f64>, usize) {
         return (x0, 0);
     };
     let mut steps = 0;
-    while steps < NEWTON_MAX_ITERATIONS && best.rel > 0.0 {
+    while steps < NEWTON_MAX_ITERATIONS && best.rel > NEWTON_TARGET {
         let a_k = &p.a - &p.b * &best.k;
-        let Ok(correction) = stein::solve_stein(&a_k, &best.res) else {
+        let Ok(correction) = stein::solve_stein_stable(&a_k, &best.res) else {
             break;
         };
         match NewtonState::at(p, check::symmetrize(&(&best.x + correction))) {

@@ -42,6 +42,30 @@ pub fn solve_stein(a: &DMatrix<f64>, q: &DMatrix<f64>) -> Result<DMatrix<f64>, L
     check::finite_result(x, "Stein equation", check::norm1(q))
 }
 
+/// Solve X = A' X A + Q for a Schur-stable A by Smith doubling on the balanced matrices, with
+/// no eigenvalue-pair check (the caller knows A is stable): the fast path of the Riccati
+/// solver's Newton corrections, where the vectorized solve would take an (n^2 x n^2) LU.
+/// Falls back to [`solve_stein`] when A is not stable or the doubling does not converge.
+pub(crate) fn solve_stein_stable(
+    a: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+) -> Result<DMatrix<f64>, LinalgError> {
+    let n = check::square(a, "A")?;
+    check::shape(q, "Q", n, n)?;
+    let d = balance::balance(a);
+    let a_hat = balance::similarity(a, &d);
+    let q_hat = balance::scale_rows_cols(q, &d, &d);
+    // ||A_hat^(2^k)|| shrinking is the doubling's own convergence test.
+    match smith(&a_hat, &q_hat, 0.0) {
+        Ok(x_hat) => {
+            let d_inv = d.map(|v| 1.0 / v);
+            let x = balance::scale_rows_cols(&x_hat, &d_inv, &d_inv);
+            check::finite_result(x, "Stein equation", check::norm1(q))
+        }
+        Err(_) => solve_stein(a, q),
+    }
+}
+
 /// Refuse when two eigenvalues multiply to (nearly) 1.
 fn ensure_unique_solution(eigs: &[Complex<f64>]) -> Result<(), LinalgError> {
     let one = Complex::new(1.0, 0.0);
