@@ -442,3 +442,67 @@ fn over_the_in_memory_bus_an_arrival_amplifier_acts_after_the_bus_times_the_desi
         );
     }
 }
+
+#[test]
+fn the_intersample_cost_is_the_integral_of_the_displacement_over_the_tick() {
+    // Against the tool integrated on a fine grid: for random physical states and a random
+    // command, [p; u]' W [p; u] = q_x / T int x^2 over the tick, with the delay's two pieces
+    // (sim.toml: u[k-1] then u[k] after 30 us; lathe-can.toml: u[k-2] then u[k-1] after 20 us).
+    let mut state = 987_654_321_u64;
+    let mut rnd = || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    for name in ["sim.toml", "lathe-can.toml"] {
+        let loaded = common::shipped(name);
+        let d = design(&loaded.config).unwrap_or_else(|e| panic!("{e}"));
+        let axis = &d.axes[0];
+        let model = &axis.model;
+        let q_x = 1.0;
+        let tool = lathe_avc::model::coupled_tool(&axis.tool, &axis.force);
+        let (q, s, r) =
+            lathe_avc::design::intersample_weights(model, &tool, &axis.force, true, q_x)
+                .unwrap_or_else(|e| panic!("{e}"));
+        let np = q.nrows();
+        let delay = axis.delay();
+        assert!(delay.has_fraction());
+        let nf = model.layout.force.len();
+        let past = np - 2 - nf;
+        let dw = delay.whole_ticks as usize;
+        for _ in 0..5 {
+            // p = [x, v, X_r (nf), u[k-1], ...], u = u[k].
+            let mut p = DMatrix::zeros(np, 1);
+            p[(0, 0)] = 1e-7 * rnd();
+            p[(1, 0)] = 1e-3 * rnd();
+            for j in 0..nf {
+                p[(2 + j, 0)] = 1e-7 * rnd();
+            }
+            for j in 0..past {
+                p[(2 + nf + j, 0)] = 50.0 * rnd();
+            }
+            let u = 50.0 * rnd();
+            let w = (p.transpose() * &q * &p)[(0, 0)]
+                + 2.0 * (p.transpose() * &s)[(0, 0)] * u
+                + r[(0, 0)] * u * u;
+            let older = p[(2 + nf + dw, 0)];
+            let newer = if dw == 0 { u } else { p[(2 + nf + dw - 1, 0)] };
+            let held = -(axis.force.ss.c.clone() * p.view((2, 0), (nf, 1)))[(0, 0)];
+            let (a_c, b_c) = tool.continuous();
+            let steps = 20_000;
+            let h = delay.tick_s / steps as f64;
+            let (phi, gam) =
+                lathe_avc::linalg::zoh(&a_c, &b_c, h).unwrap_or_else(|e| panic!("{e}"));
+            let mut z = DMatrix::from_column_slice(2, 1, &[p[(0, 0)], p[(1, 0)]]);
+            let mut sum = 0.0;
+            for k in 0..steps {
+                let t0 = (k as f64 + 0.5) * h;
+                let force = held + if t0 < delay.fraction_s { older } else { newer };
+                let z1 = &phi * &z + &gam * force;
+                sum += 0.5 * (z[(0, 0)].powi(2) + z1[(0, 0)].powi(2)) * h;
+                z = z1;
+            }
+            let want = q_x / delay.tick_s * sum;
+            assert!((w / want - 1.0).abs() < 1e-4, "{name}: {w:e} vs {want:e}");
+        }
+    }
+}

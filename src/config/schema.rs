@@ -315,6 +315,11 @@ pub struct LqgConfig {
     /// C_a), 1/N^2.
     #[serde(rename = "cutting_force_weight_per_N2", default)]
     pub cutting_force_weight_per_n2: f64,
+    /// `intersample_cost`: weight the displacement over the whole tick (q_x / T int x^2 dt,
+    /// with the actuation delay's pieces) instead of at the samples only; for low loop rates,
+    /// where the tool moves a lot between samples.
+    #[serde(default)]
+    pub intersample_cost: bool,
     /// `control_force_weight_per_N2`: r, 1/N^2.
     #[serde(rename = "control_force_weight_per_N2")]
     pub control_force_weight_per_n2: f64,

@@ -398,6 +398,12 @@ pub const KEYS: &[KeyDoc] = &[
         "r, > 0",
     ),
     key(
+        "axes.<axis>.lqg.intersample_cost",
+        "bool",
+        "false",
+        "weight the displacement over the whole tick (q_x / T int x^2 dt, the delay's pieces included), not only at the samples",
+    ),
+    key(
         "axes.<axis>.lqg.process_noise_force_N",
         "N",
         REQUIRED,

@@ -1,12 +1,13 @@
 //! One axis: the augmented model, the LQR gain with its disturbance feedforward, the Kalman
 //! filter, and the check that the whole P-LQG loop is stable on the physical plant.
 
+use super::intersample::intersample_weights;
 use super::law::LawMatrices;
 use crate::config::{AxisConfig, ControllerConfig};
 use crate::linalg::{self, DareSolution, LinalgError};
 use crate::model::{
     AugmentedModel, AugmentedParts, DisturbanceModel, ForceModel, InputDelay, ModelError,
-    ToolActuator,
+    ToolActuator, coupled_tool,
 };
 use nalgebra::{Complex, DMatrix};
 
@@ -169,8 +170,8 @@ pub fn design_axis(
             source,
         }
     };
-    let regulator =
-        solve_regulator(&model, axis).map_err(riccati("regulator (LQR) Riccati equation"))?;
+    let regulator = solve_regulator(&model, axis, &tool, &force)
+        .map_err(riccati("regulator (LQR) Riccati equation"))?;
     let estimator = solve_estimator(&model, axis.lqg.measurement_noise_m)
         .map_err(riccati("estimator (Kalman) Riccati equation"))?;
     let (filter_gain, predictor_gain) =
@@ -249,7 +250,12 @@ struct Regulator {
 /// LQR then acts on the deviation from it, p - Pi w, with the cost on the displacement and
 /// on u - Gamma w, so cancelling the disturbance costs nothing and a constant force (the bias)
 /// leaves no mean deflection: u = -K_p p + (K_p Pi + Gamma) w.
-fn solve_regulator(model: &AugmentedModel, axis: &AxisConfig) -> Result<Regulator, LinalgError> {
+fn solve_regulator(
+    model: &AugmentedModel,
+    axis: &AxisConfig,
+    tool: &ToolActuator,
+    force: &ForceModel,
+) -> Result<Regulator, LinalgError> {
     let phys = model.layout.physical();
     let exo = model.layout.exogenous();
     let a = &model.ss.a;
@@ -258,14 +264,35 @@ fn solve_regulator(model: &AugmentedModel, axis: &AxisConfig) -> Result<Regulato
     let l = &axis.lqg;
     let np = phys.len();
     let mut q = DMatrix::zeros(np, np);
-    q[(0, 0)] = l.displacement_weight_per_m2;
     q[(1, 1)] = l.velocity_weight_s2_per_m2;
     if l.cutting_force_weight_per_n2 > 0.0 {
         let cf = model.cutting_force_row().select_columns(&phys);
         q += cf.transpose() * &cf * l.cutting_force_weight_per_n2;
     }
-    let r = DMatrix::from_element(1, 1, l.control_force_weight_per_n2);
-    let plant: DareSolution = linalg::solve_dare(&a_pp, &b_p, &q, &r, None)?;
+    let mut r = DMatrix::from_element(1, 1, l.control_force_weight_per_n2);
+    let coupled = model.augmentation == crate::config::Augmentation::Coupled;
+    let cross = if l.intersample_cost {
+        // The displacement weighted over the whole tick, not only at the samples.
+        let design_tool = if coupled {
+            coupled_tool(tool, force)
+        } else {
+            *tool
+        };
+        let (q_is, s_is, r_is) = intersample_weights(
+            model,
+            &design_tool,
+            force,
+            coupled,
+            l.displacement_weight_per_m2,
+        )?;
+        q += q_is;
+        r += r_is;
+        Some(s_is)
+    } else {
+        q[(0, 0)] += l.displacement_weight_per_m2;
+        None
+    };
+    let plant: DareSolution = linalg::solve_dare(&a_pp, &b_p, &q, &r, cross.as_ref())?;
     let mut gain = DMatrix::zeros(1, model.states());
     for (j, &i) in phys.iter().enumerate() {
         gain[(0, i)] = plant.k[(0, j)];

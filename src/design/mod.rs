@@ -5,6 +5,7 @@
 //! Runs before the loop; allocation is fine here.
 
 mod axis;
+mod intersample;
 mod law;
 mod margins;
 mod performance;
@@ -12,6 +13,7 @@ mod robustness;
 mod screen;
 
 pub use axis::{AxisDesign, DesignError, design_axis};
+pub use intersample::intersample_weights;
 pub use law::{ControllerSystem, LawMatrices};
 pub use margins::{LoopGain, LoopResponse, Margins, margins, margins_of};
 pub use performance::{Prediction, ProbeNoise, predict};
