@@ -525,6 +525,7 @@ fn the_config_template_documents_exactly_the_keys_of_the_schema() {
     let mut config = common::default_config().config;
     config.realtime.cpu = Some(0);
     config.controller.actuation_delay_s = Some(30e-6);
+    config.include = vec!["plant.toml".into()];
     config.sim.actuation_delay_s = Some(30e-6);
     config.axes.radial.force_model_file = Some("x.toml".into());
     config.can = Some(lathe_hal::can::CanConfig {
@@ -679,4 +680,66 @@ fn every_key_of_the_readme_configuration_reference_is_in_the_template() {
         checked += 1;
     }
     assert!(checked > 80, "only {checked} keys found in the README");
+}
+
+#[test]
+fn an_included_file_replaces_values_and_says_where_they_came_from() {
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let main = dir.path().join("machine.toml");
+    let text = format!("include = [\"plant.toml\"]\n{SIM}");
+    std::fs::write(&main, text).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(
+        dir.path().join("plant.toml"),
+        "[commissioned]\ndate = \"2026-12-16\"\n[commissioned.values]\n\"axes.radial.tool.stiffness_N_per_m\" = \"commissioned 2026-12-16, +/- 0.3 %\"\n\n[axes.radial.tool]\nstiffness_N_per_m = 1.68e7\n",
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let loaded = lathe_avc::config::load_file(&main).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(loaded.config.axes.radial.tool.stiffness_n_per_m, 1.68e7);
+    assert_eq!(
+        loaded.config.axes.tangential.tool.stiffness_n_per_m, 14.6e6,
+        "only what the include sets"
+    );
+    assert_eq!(loaded.config.axes.radial.tool.mass_kg, 0.53);
+    let (key, origin) = &loaded.sources[0];
+    assert_eq!(key, "axes.radial.tool.stiffness_N_per_m");
+    assert!(
+        origin.contains("plant.toml") && origin.contains("commissioned 2026-12-16"),
+        "{origin}"
+    );
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
+        .args(["check", "--config"])
+        .arg(&main)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("axes.radial.tool.stiffness_N_per_m: ")
+            && stdout.contains("commissioned 2026-12-16"),
+        "{stdout}"
+    );
+    // A bad value in the include is reported with the include's place.
+    std::fs::write(
+        dir.path().join("plant.toml"),
+        "[axes.radial.tool]\n\nmass_kg = -1.0\n",
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let e = lathe_avc::config::load_file(&main)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(
+        e.contains("axes.radial.tool.mass_kg") && e.contains("plant.toml:3:1"),
+        "{e}"
+    );
+    std::fs::remove_file(dir.path().join("plant.toml")).unwrap_or_else(|e| panic!("{e}"));
+    let e = lathe_avc::config::load_file(&main)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(e.contains("include") && e.contains("plant.toml"), "{e}");
 }

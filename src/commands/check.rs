@@ -102,6 +102,16 @@ pub fn summary(loaded: &LoadedConfig, a: &Assessed) -> String {
     for (axis, r) in d.axes.iter().zip(&a.robustness.axes) {
         axis_summary(&mut s, axis, r);
     }
+    if !loaded.sources.is_empty() {
+        let _ = writeln!(
+            s,
+            "values not from {} (included files):",
+            loaded.source_name
+        );
+        for (key, origin) in &loaded.sources {
+            let _ = writeln!(s, "  {key}: {origin}");
+        }
+    }
     s
 }
 

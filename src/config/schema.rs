@@ -10,6 +10,10 @@ use std::path::PathBuf;
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
+    /// `include`: files whose values replace this file's (e.g. the `plant.toml` that
+    /// `lathe-avc commission` writes), relative to this file; merged before anything is read.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub include: Vec<PathBuf>,
     /// Loop rate, augmentation and disturbance model shared by both axes.
     pub controller: ControllerConfig,
     /// Cutting conditions (paper sections 3 and 5).

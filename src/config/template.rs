@@ -193,6 +193,12 @@ pub const KEYS: &[KeyDoc] = &[
         "\"coupled\" (the cutting force acts back on the tool) or \"literal\" (eq. 26 as printed)",
     ),
     absent(
+        "include",
+        "paths",
+        "[\"commission/plant.toml\"]",
+        "files whose values replace this file's (what `commission` writes), relative to this file, at most 8; they may not include others",
+    ),
+    absent(
         "controller.actuation_delay_s",
         "s",
         "30e-6",
@@ -851,6 +857,11 @@ pub fn template() -> Result<String, ConfigError> {
     let values = default_values()?;
     let mut out = String::new();
     out.push_str(HEADER);
+    // Top-level keys (before any table header, where TOML puts them).
+    for k in KEYS.iter().filter(|k| table_of(k.key).is_empty()) {
+        let _ = writeln!(out);
+        write_key(&mut out, k, values.get(k.key), true, false);
+    }
     let mut i = 0;
     while i < TABLES.len() {
         if !TABLES[i].table.contains(AXIS) {
