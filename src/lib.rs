@@ -19,6 +19,7 @@
 pub mod cli;
 pub mod cli_args;
 pub mod commands;
+pub mod commission;
 pub mod config;
 pub mod control;
 pub mod design;

@@ -37,8 +37,82 @@ pub enum PlantError {
     Microhardness(#[from] microhardness::MicrohardnessError),
 }
 
-/// The truth plant of `config`, seeded with `seed`.
+/// Whether the simulated lathe cuts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Spindle {
+    /// Cutting: the cutting force (static, dynamic, random hardness) acts and the machine
+    /// structure vibrates fully.
+    Cutting,
+    /// Stopped, the tool out of the cut (commissioning): no cutting force, the machine modes at
+    /// `sim.idle_vibration_factor` of their force.
+    Stopped,
+}
+
+/// The truth plant of `config`, cutting, seeded with `seed`.
 pub fn sim_plant_spec(config: &Config, seed: u64) -> Result<SimPlantSpec, PlantError> {
+    sim_plant_spec_for(config, seed, Spindle::Cutting)
+}
+
+/// The truth plant of `config` with the spindle `spindle`, seeded with `seed`.
+pub fn sim_plant_spec_for(
+    config: &Config,
+    seed: u64,
+    spindle: Spindle,
+) -> Result<SimPlantSpec, PlantError> {
+    let mut spec = cutting_spec(config, seed)?;
+    if spindle == Spindle::Stopped {
+        for axis in &mut spec.axes {
+            axis.static_force_n = 0.0;
+            axis.operating_point_m = 0.0;
+            axis.cutting_force_feedback = false;
+            axis.stiffness_in_tool_n_per_m = 0.0;
+            axis.force_model = lathe_hal::sim::ForceModelSpec {
+                a: vec![vec![0.0]],
+                b: vec![0.0],
+                c: vec![0.0],
+                d: 0.0,
+            };
+            for m in &mut axis.modes {
+                m.gain *= config.sim.idle_vibration_factor;
+            }
+        }
+        // Without the cut the tool has only the actuator's stiffness.
+        rebuild_tool_without_cut(config, &mut spec)?;
+    }
+    Ok(spec)
+}
+
+/// The tool matrices of every axis, for the actuator's stiffness alone.
+fn rebuild_tool_without_cut(config: &Config, spec: &mut SimPlantSpec) -> Result<(), PlantError> {
+    let substep_s = spec.tick_s / f64::from(spec.oversample.max(1));
+    for ((name, axis), a) in config.axes.iter().into_iter().zip(spec.axes.iter_mut()) {
+        let truth = truth_tool(config, axis);
+        let (a_c, b_c) = truth.continuous();
+        let (ad, bd) =
+            linalg::zoh(&a_c, &b_c, substep_s).map_err(|source| PlantError::Numerics {
+                axis: name,
+                what: "discretizing the truth tool model".into(),
+                source,
+            })?;
+        a.tool_a_c = [[a_c[(0, 0)], a_c[(0, 1)]], [a_c[(1, 0)], a_c[(1, 1)]]];
+        a.tool_b_c = [b_c[(0, 0)], b_c[(1, 0)]];
+        a.tool_a = [[ad[(0, 0)], ad[(0, 1)]], [ad[(1, 0)], ad[(1, 1)]]];
+        a.tool_b = [bd[(0, 0)], bd[(1, 0)]];
+    }
+    Ok(())
+}
+
+/// The truth's tool-actuator: the model's with the mismatch factors of `[sim]`.
+fn truth_tool(config: &Config, axis: &AxisConfig) -> ToolActuator {
+    let model = ToolActuator::from_config(&axis.tool);
+    ToolActuator {
+        mass_kg: model.mass_kg * config.sim.mass_factor,
+        stiffness_n_per_m: model.stiffness_n_per_m * config.sim.stiffness_factor,
+        damping_n_s_per_m: model.damping_n_s_per_m,
+    }
+}
+
+fn cutting_spec(config: &Config, seed: u64) -> Result<SimPlantSpec, PlantError> {
     let tick_s = 1.0 / config.controller.loop_rate_hz;
     let oversample = config.sim.oversample.max(1);
     let substep_s = tick_s / f64::from(oversample);
@@ -95,13 +169,8 @@ fn axis_spec(
             source,
         }
     };
-    let model = ToolActuator::from_config(&axis.tool);
     // Model mismatch: the truth may differ from the design model.
-    let truth = ToolActuator {
-        mass_kg: model.mass_kg * config.sim.mass_factor,
-        stiffness_n_per_m: model.stiffness_n_per_m * config.sim.stiffness_factor,
-        damping_n_s_per_m: model.damping_n_s_per_m,
-    };
+    let truth = truth_tool(config, axis);
     let force = ForceModel::for_axis(axis, config.controller.loop_rate_hz)
         .map_err(|source| PlantError::Model { axis: name, source })?;
     // The cutting force's feed-through is a stiffness: when the force acts on the tool, it is
@@ -139,7 +208,7 @@ fn axis_spec(
         modes,
         probe: ProbeSpec {
             relative_noise: axis.probe.relative_noise,
-            noise_floor_m: axis.probe.noise_floor_m,
+            noise_floor_m: axis.probe.noise_floor_m * config.sim.probe_noise_factor,
             resolution_m: axis.probe.resolution_m,
             range_m: axis.probe.range_m,
         },

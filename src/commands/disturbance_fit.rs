@@ -311,12 +311,44 @@ fn fragment(
         fit.psd.segments,
         fit.tool_mode_hz
     );
+    s.push_str(&model_table(
+        loaded,
+        axis,
+        fit,
+        &ModelTableOptions {
+            source: format!("disturbance-fit: {}, {date}", args.record.display()),
+            tag: "fitted".into(),
+            min_damping: args.min_damping,
+            bias_drift_n_per_sqrt_s: args.bias_drift_n_per_sqrt_s,
+        },
+    ));
+    s
+}
+
+/// How [`model_table`] writes.
+#[derive(Debug, Clone)]
+pub struct ModelTableOptions {
+    /// The table's `source`.
+    pub source: String,
+    /// The tag of the fitted values' comments ("fitted", "commissioned 2026-12-16").
+    pub tag: String,
+    /// The least resonator damping written.
+    pub min_damping: f64,
+    /// The bias state's drift intensity, N/sqrt(s).
+    pub bias_drift_n_per_sqrt_s: f64,
+}
+
+/// The `[axes.<axis>.disturbance_model]` table of a fit: its resonators, the hardness state
+/// from the configuration, the bias; every value with its unit and source.
+pub fn model_table(
+    loaded: &LoadedConfig,
+    axis: &str,
+    fit: &DisturbanceFit,
+    o: &ModelTableOptions,
+) -> String {
+    let mut s = String::new();
     let _ = writeln!(s, "[axes.{axis}.disturbance_model]");
-    let _ = writeln!(
-        s,
-        "source = \"disturbance-fit: {}, {date}\"",
-        args.record.display()
-    );
+    let _ = writeln!(s, "source = \"{}\"", o.source);
     if let Some((tau, rms, why)) = hardness(loaded, axis) {
         let _ = writeln!(
             s,
@@ -332,34 +364,29 @@ fn fragment(
     let _ = writeln!(
         s,
         "{:<38} # N/sqrt(s) [assumption] drift of the mean force the bias state follows (--bias-drift-n-per-sqrt-s)",
-        format!(
-            "bias_drift_N_per_sqrt_s = {:?}",
-            args.bias_drift_n_per_sqrt_s
-        )
+        format!("bias_drift_N_per_sqrt_s = {:?}", o.bias_drift_n_per_sqrt_s)
     );
+    let tag = &o.tag;
     for m in &fit.modes {
         let _ = writeln!(s);
         let _ = writeln!(s, "[[axes.{axis}.disturbance_model.resonator]]");
         let _ = writeln!(
             s,
-            "{:<38} # Hz [fitted] a peak {:.1} dB above the baseline, misfit {:.1} %",
+            "{:<38} # Hz [{tag}] a peak {:.1} dB above the baseline, misfit {:.1} %",
             format!("frequency_hz = {:.3}", m.frequency_hz),
             m.prominence_db,
             100.0 * m.relative_misfit
         );
         let _ = writeln!(
             s,
-            "{:<38} # [fitted {:.4}, at least --min-damping {} so that the filter tolerates a frequency error]",
-            format!(
-                "damping_ratio = {:.4}",
-                m.damping_ratio.max(args.min_damping)
-            ),
+            "{:<38} # [{tag} {:.4}, at least {} so that the filter tolerates a frequency error]",
+            format!("damping_ratio = {:.4}", m.damping_ratio.max(o.min_damping)),
             m.damping_ratio,
-            args.min_damping
+            o.min_damping
         );
         let _ = writeln!(
             s,
-            "{:<38} # N RMS [fitted] {:.1} nm RMS of displacement through the tool's compliance",
+            "{:<38} # N RMS [{tag}] {:.1} nm RMS of displacement through the tool's compliance",
             format!("force_rms_N = {:.4}", m.force_rms_N),
             m.displacement_rms_m * 1e9
         );

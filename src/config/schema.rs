@@ -398,6 +398,13 @@ pub struct SimConfig {
     /// controller's, so that a mismatch is a deliberate choice).
     #[serde(default)]
     pub actuation_delay_s: Option<f64>,
+    /// `probe_noise_factor`: truth / configured probe noise floor (mismatch studies).
+    #[serde(default = "default_one")]
+    pub probe_noise_factor: f64,
+    /// `idle_vibration_factor`: the machine modes' force with the spindle stopped, as a
+    /// fraction of the cut's (commissioning runs with the spindle stopped).
+    #[serde(default = "default_idle_vibration")]
+    pub idle_vibration_factor: f64,
 }
 
 impl Default for SimConfig {
@@ -409,6 +416,8 @@ impl Default for SimConfig {
             stiffness_factor: 1.0,
             mass_factor: 1.0,
             actuation_delay_s: None,
+            probe_noise_factor: 1.0,
+            idle_vibration_factor: default_idle_vibration(),
         }
     }
 }
@@ -510,6 +519,9 @@ fn default_one() -> f64 {
 }
 fn default_one_u32() -> u32 {
     1
+}
+fn default_idle_vibration() -> f64 {
+    0.1
 }
 fn default_oversample() -> u32 {
     4

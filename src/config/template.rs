@@ -506,6 +506,18 @@ pub const KEYS: &[KeyDoc] = &[
         "truth / model stiffness (mismatch studies), 0.1..10",
     ),
     key("sim.mass_factor", "-", "1.0", "truth / model mass, 0.1..10"),
+    key(
+        "sim.probe_noise_factor",
+        "-",
+        "1.0",
+        "truth / configured probe noise floor (mismatch studies), 0..100",
+    ),
+    key(
+        "sim.idle_vibration_factor",
+        "-",
+        "0.1",
+        "the machine modes' force with the spindle stopped (commission), as a fraction of the cut's, 0..1",
+    ),
     absent(
         "sim.actuation_delay_s",
         "s",

@@ -549,6 +549,20 @@ fn check_sim(v: &mut Checks, s: &SimConfig) {
         "a stiffness ratio",
     );
     v.within("sim.mass_factor", s.mass_factor, 0.1, 10.0, "a mass ratio");
+    v.within(
+        "sim.probe_noise_factor",
+        s.probe_noise_factor,
+        0.0,
+        100.0,
+        "a noise ratio",
+    );
+    v.within(
+        "sim.idle_vibration_factor",
+        s.idle_vibration_factor,
+        0.0,
+        1.0,
+        "a fraction of the cut's vibration",
+    );
 }
 
 fn check_runtime(v: &mut Checks, c: &Config) {

@@ -59,6 +59,17 @@ pub struct AxisOutput {
     pub stroke_limited: bool,
 }
 
+/// What force a tick commands.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Demand {
+    /// The P-LQG law's.
+    Law,
+    /// None (passive, faulted): zero.
+    Zero,
+    /// A force given from outside (commissioning's excitation), N.
+    Force(f64),
+}
+
 /// The law's state for one axis.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AxisLaw<const N: usize> {
@@ -88,23 +99,32 @@ impl<const N: usize> AxisLaw<N> {
     /// One tick. `reading` is the probe value (None or non-finite: no measurement this tick);
     /// with `enabled` false the command is zero and the estimator is told so.
     pub fn tick(&mut self, reading: Option<f64>, enabled: bool) -> AxisOutput {
+        self.step(reading, if enabled { Demand::Law } else { Demand::Zero })
+    }
+
+    /// One tick with the force `demand` says (the law's, zero, or one given from outside, as
+    /// an excitation); the force limit and the stroke guard apply to any force, and the
+    /// estimator is told the force applied.
+    pub fn step(&mut self, reading: Option<f64>, demand: Demand) -> AxisOutput {
         let g = &self.gains;
         let usable = reading.filter(|y| y.is_finite());
         let innovation = usable.map_or(0.0, |y| y - self.x_pred[0]);
         let x_f = self.x_pred + g.m * innovation;
-        let force_lqg = -g.k.dot(&x_f);
-        // The P loop acts on the measured position error; without a reading, on the estimate.
-        let position = usable.unwrap_or(x_f[0]);
-        let force_p = -g.proportional_gain_n_per_m * position;
-        let (applied, force_saturated, stroke_limited) = if enabled {
-            limit(
-                force_lqg + force_p,
-                x_f[0],
-                g.force_limit_n,
-                g.stroke_limit_m,
-            )
-        } else {
-            (0.0, false, false)
+        let (force_lqg, force_p, wanted) = match demand {
+            Demand::Law => {
+                let force_lqg = -g.k.dot(&x_f);
+                // The P loop acts on the measured position error; without a reading, on the
+                // estimate.
+                let position = usable.unwrap_or(x_f[0]);
+                let force_p = -g.proportional_gain_n_per_m * position;
+                (force_lqg, force_p, Some(force_lqg + force_p))
+            }
+            Demand::Zero => (0.0, 0.0, None),
+            Demand::Force(f) => (0.0, 0.0, Some(f)),
+        };
+        let (applied, force_saturated, stroke_limited) = match wanted {
+            Some(f) => limit(f, x_f[0], g.force_limit_n, g.stroke_limit_m),
+            None => (0.0, false, false),
         };
         self.x_pred = g.a * x_f + g.b * applied;
         self.output(

@@ -1,7 +1,7 @@
 //! Both axes' laws, sized at run time from the design but fixed-size inside: the augmented state
 //! count selects one of the monomorphized [`AxisLaw`]s.
 
-use super::axis_law::{AxisGains, AxisLaw, AxisOutput, MAX_STATES};
+use super::axis_law::{AxisGains, AxisLaw, AxisOutput, Demand, MAX_STATES};
 use crate::design::{AxisDesign, Design};
 use lathe_hal::{AXES, Reading};
 use nalgebra::{SMatrix, SVector};
@@ -54,6 +54,14 @@ macro_rules! axis_controller {
             pub fn tick(&mut self, reading: Option<f64>, enabled: bool) -> AxisOutput {
                 match self {
                     $(AxisController::$variant(law) => law.tick(reading, enabled),)+
+                }
+            }
+
+            /// One tick with a given demand (see [`AxisLaw::step`]).
+            #[inline]
+            pub fn step(&mut self, reading: Option<f64>, demand: Demand) -> AxisOutput {
+                match self {
+                    $(AxisController::$variant(law) => law.step(reading, demand),)+
                 }
             }
 
@@ -130,10 +138,28 @@ impl Controller {
     /// for the measurement update. `enabled` false commands zero force (faulted or passive).
     #[inline]
     pub fn tick(&mut self, reading: &Reading, enabled: bool, out: &mut [AxisOutput; AXES]) {
-        for (i, (law, o)) in self.axes.iter_mut().zip(out.iter_mut()).enumerate() {
+        let demand = if enabled { Demand::Law } else { Demand::Zero };
+        self.step(reading, [demand; AXES], out);
+    }
+
+    /// One tick of both axes with per-axis demands (see [`AxisLaw::step`]).
+    #[inline]
+    pub fn step(
+        &mut self,
+        reading: &Reading,
+        demands: [Demand; AXES],
+        out: &mut [AxisOutput; AXES],
+    ) {
+        for (i, ((law, o), demand)) in self
+            .axes
+            .iter_mut()
+            .zip(out.iter_mut())
+            .zip(demands)
+            .enumerate()
+        {
             let r = &reading.axes[i];
             let y = (r.fresh && !r.device_fault).then_some(r.displacement_m);
-            *o = law.tick(y, enabled);
+            *o = law.step(y, demand);
         }
     }
 

@@ -14,5 +14,5 @@
 mod axis_law;
 mod controller;
 
-pub use axis_law::{AxisGains, AxisLaw, AxisOutput, MAX_STATES};
+pub use axis_law::{AxisGains, AxisLaw, AxisOutput, Demand, MAX_STATES};
 pub use controller::{AxisController, ControlError, Controller};

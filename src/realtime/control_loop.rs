@@ -7,7 +7,7 @@ use super::clock::{Schedule, monotonic_ns, sleep_until_ns};
 use super::histogram::LatencyHistogram;
 use super::log_ring::{LogEvent, LogProducer};
 use super::supervisor::{ControllerState, Fault, Supervisor};
-use crate::control::{AxisOutput, Controller};
+use crate::control::{AxisOutput, Controller, Demand};
 use lathe_hal::{AXES, Command, Hal, Reading};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
@@ -166,6 +166,42 @@ pub struct ControlLoop<H: Hal, T: TelemetrySink> {
     last_compute_ns: u64,
     fault_code: u32,
     output_enabled: bool,
+    excitation: Option<Excitation>,
+}
+
+/// Forces played open loop instead of the law's (commissioning): one sample per cycle while
+/// the loop drives, then zero. Allocated before the loop.
+#[derive(Debug, Clone, Default)]
+pub struct Excitation {
+    samples: Vec<[f64; AXES]>,
+    next: usize,
+}
+
+impl Excitation {
+    /// Plays `samples`, one per cycle.
+    pub fn new(samples: Vec<[f64; AXES]>) -> Self {
+        Self { samples, next: 0 }
+    }
+
+    /// Samples played so far.
+    pub fn played(&self) -> usize {
+        self.next
+    }
+
+    /// Whether every sample was played.
+    pub fn done(&self) -> bool {
+        self.next >= self.samples.len()
+    }
+
+    fn next_demands(&mut self) -> [Demand; AXES] {
+        match self.samples.get(self.next) {
+            Some(s) => {
+                self.next += 1;
+                s.map(Demand::Force)
+            }
+            None => [Demand::Zero; AXES],
+        }
+    }
 }
 
 impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
@@ -204,7 +240,19 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
             last_compute_ns: 0,
             fault_code: 0,
             output_enabled: true,
+            excitation: None,
         }
+    }
+
+    /// Plays `excitation` open loop instead of the law (the supervisor, the force limit and
+    /// the stroke guard still act; a fault ends it with zero force).
+    pub fn set_excitation(&mut self, excitation: Excitation) {
+        self.excitation = Some(excitation);
+    }
+
+    /// The excitation being played, if any.
+    pub fn excitation(&self) -> Option<&Excitation> {
+        self.excitation.as_ref()
     }
 
     /// With `false`, the loop observes only: it reads, checks and estimates as usual but
@@ -216,7 +264,13 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
 
     /// Runs until `shared.stop` is set or `max_cycles` cycles have run; then writes zero force,
     /// calls `safe_stop` and returns the HAL and the statistics.
-    pub fn run(mut self, max_cycles: Option<u64>) -> (H, LoopStats) {
+    pub fn run(self, max_cycles: Option<u64>) -> (H, LoopStats) {
+        let ((hal, _), stats) = self.run_with_sink(max_cycles);
+        (hal, stats)
+    }
+
+    /// [`ControlLoop::run`], giving the telemetry sink back too (a recorder's record).
+    pub fn run_with_sink(mut self, max_cycles: Option<u64>) -> ((H, T), LoopStats) {
         let mut schedule = Schedule::new(monotonic_ns(), self.period_ns);
         while !self.shared.stop.load(Ordering::Acquire)
             && max_cycles.is_none_or(|m| self.stats.cycles < m)
@@ -252,8 +306,13 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
         };
         let mut fault = fault.filter(|_| self.supervisor.drives());
         let enabled = self.supervisor.drives() && fault.is_none() && self.output_enabled;
+        let demands = match (&mut self.excitation, enabled) {
+            (Some(e), true) => e.next_demands(),
+            (None, true) => [Demand::Law; AXES],
+            (_, false) => [Demand::Zero; AXES],
+        };
         self.controller
-            .tick(&self.reading, enabled, &mut self.outputs);
+            .step(&self.reading, demands, &mut self.outputs);
         if enabled {
             fault = self.supervisor.check_outputs(&self.outputs);
             for (stats, out) in self.stats.axes.iter_mut().zip(&self.outputs) {
@@ -357,11 +416,17 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
     /// Ends a loop driven by hand with [`ControlLoop::cycle`] as [`ControlLoop::run`] ends:
     /// last write zero force, `safe_stop`, state Stopped; returns the HAL and the statistics.
     pub fn stop(self) -> (H, LoopStats) {
+        let ((hal, _), stats) = self.finish();
+        (hal, stats)
+    }
+
+    /// [`ControlLoop::stop`], giving the telemetry sink back too.
+    pub fn stop_with_sink(self) -> ((H, T), LoopStats) {
         self.finish()
     }
 
     /// The graceful end: last write zero force, `safe_stop`, state Stopped.
-    fn finish(mut self) -> (H, LoopStats) {
+    fn finish(mut self) -> ((H, T), LoopStats) {
         let _ = self.hal.write(&Command::ZERO);
         let _ = self.hal.safe_stop();
         self.stats.last_command = Command::ZERO;
@@ -374,7 +439,7 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
             cycle: self.stats.cycles,
             to: ControllerState::Stopped,
         });
-        (self.hal, self.stats)
+        ((self.hal, self.telemetry), self.stats)
     }
 
     /// Gives the HAL back without running (the daemon refused to start the loop).

@@ -391,7 +391,9 @@ pub fn period_ns(config: &crate::config::Config) -> u64 {
     (1e9 / config.controller.loop_rate_hz).round() as u64
 }
 
-fn build_hal(
+/// The backend `loaded` names (the simulated lathe with `options.sim_faults`, or SocketCAN),
+/// built but not configured.
+pub fn build_hal(
     loaded: &LoadedConfig,
     options: &RunOptions,
 ) -> Result<Box<dyn Hal + Send>, DaemonError> {

@@ -14,7 +14,8 @@ pub mod sched;
 pub mod supervisor;
 
 pub use control_loop::{
-    AxisStats, ControlLoop, CycleRecord, LoopShared, LoopStats, NoTelemetry, TelemetrySink,
+    AxisStats, ControlLoop, CycleRecord, Excitation, LoopShared, LoopStats, NoTelemetry,
+    TelemetrySink,
 };
 pub use daemon::{DaemonError, EXIT_FAULTED, RunOptions, RunSummary};
 pub use supervisor::{ControllerState, Fault, Supervisor};

@@ -1,0 +1,312 @@
+//! The excitation: a periodic multisine per axis, on interleaved frequency lines (so both axes
+//! are measured at once), with Schroeder phases (a low crest factor), band-limited below
+//! Nyquist, with its amplitude a safe fraction of the force and stroke limits, ramped in and
+//! out.
+//!
+//! Timeline, in loop cycles: a quiet record with the amplifiers armed at zero force (the probe
+//! noise floor), one period ramped in, one period to settle (the tool's transient), the
+//! measured periods, one period ramped out.
+//!
+//! Lines: a broad band every 8 bins from 10 Hz to 0.45 of the loop rate, and every other bin
+//! where the tool's resonance may lie (0.6 to 1.5 times its modelled frequency, wide enough for
+//! a tool 30 % stiffer or softer, 20 % heavier or lighter than its model). The radial axis
+//! takes the even lines, the tangential the odd ones.
+//!
+//! Amplitudes: flat in force in the broad band; near the resonance each line is held to the
+//! displacement a broad-band line gives at the static compliance, at the largest compliance
+//! the tool could have there (the model's resonance with half its damping, anywhere in the
+//! band). The whole signal is then scaled so that its peak force is at most the asked
+//! amplitude and [`DISPLACEMENT_CREST`] times its RMS displacement at those largest
+//! compliances stays below [`PEAK_DISPLACEMENT_OF_STROKE`] of the half stroke (the lines'
+//! phases are spread, so the displacement's peaks are a few RMS; the stroke guard and the
+//! supervisor stop anything beyond).
+
+use lathe_hal::AXES;
+use std::f64::consts::PI;
+
+/// Target line spacing, Hz (the tool's half-power bandwidth is about 3 Hz).
+const LINE_SPACING_HZ: f64 = 0.6;
+/// Lowest line, Hz.
+const LOWEST_HZ: f64 = 10.0;
+/// Highest line, as a fraction of the loop rate.
+const HIGHEST_OF_RATE: f64 = 0.45;
+/// Broad-band lines every this many bins (per axis every twice that, interleaved).
+const BROAD_STEP: usize = 8;
+/// The resonance band, as factors of the modelled natural frequency.
+const RESONANCE_BAND: (f64, f64) = (0.6, 1.5);
+/// The displacement bound of the whole signal, as a fraction of the half stroke.
+pub const PEAK_DISPLACEMENT_OF_STROKE: f64 = 0.5;
+/// Peak over RMS assumed for the displacement (a multisine with spread phases stays near 3).
+pub const DISPLACEMENT_CREST: f64 = 4.0;
+/// The damping the tool may have at least, as a fraction of its model's.
+const LEAST_DAMPING: f64 = 0.5;
+
+/// The tool an axis's excitation is designed for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisLimits {
+    /// Moving mass of the model, kg.
+    pub mass_kg: f64,
+    /// Stiffness of the model (actuator alone: the spindle is stopped), N/m.
+    pub stiffness_n_per_m: f64,
+    /// Damping of the model, N s/m.
+    pub damping_n_s_per_m: f64,
+    /// The amplifier's force limit, N.
+    pub force_limit_n: f64,
+    /// Half stroke, m.
+    pub stroke_limit_m: f64,
+}
+
+impl AxisLimits {
+    /// The largest compliance the tool could have at `f_hz`, m/N: its model's, or at
+    /// resonance with half its damping where the resonance may lie.
+    fn worst_compliance(&self, f_hz: f64) -> f64 {
+        let w = 2.0 * PI * f_hz;
+        let f_n = (self.stiffness_n_per_m / self.mass_kg).sqrt() / (2.0 * PI);
+        let b = LEAST_DAMPING * self.damping_n_s_per_m;
+        let in_band = f_hz >= RESONANCE_BAND.0 * f_n && f_hz <= RESONANCE_BAND.1 * f_n;
+        let model = {
+            let re = self.stiffness_n_per_m - self.mass_kg * w * w;
+            1.0 / (re * re + (b * w).powi(2)).sqrt()
+        };
+        if in_band {
+            model.max(1.0 / (b * w))
+        } else {
+            model
+        }
+    }
+}
+
+/// The period at `rate_hz`: the power of two nearest to a line spacing of
+/// [`LINE_SPACING_HZ`].
+pub fn period_for(rate_hz: f64) -> usize {
+    let exact = (rate_hz / LINE_SPACING_HZ).max(16.0);
+    1usize << (exact.log2().round() as u32)
+}
+
+/// The whole excitation of a commissioning run.
+#[derive(Debug, Clone)]
+pub struct ExcitationPlan {
+    /// Loop rate, Hz.
+    pub rate_hz: f64,
+    /// Samples per period (a power of two).
+    pub period: usize,
+    /// Cycles of the quiet record before the excitation.
+    pub quiet_cycles: usize,
+    /// Periods measured (after the ramp-in and the settling period).
+    pub measured_periods: usize,
+    /// Per axis, the DFT bins excited (empty for an axis not commissioned).
+    pub lines: [Vec<usize>; AXES],
+    /// Per axis, the force amplitude of each line, N.
+    pub amplitudes_n: [Vec<f64>; AXES],
+    /// The forces, one per cycle, quiet record included.
+    pub samples: Vec<[f64; AXES]>,
+    /// Per axis, the peak force of the signal, N.
+    pub peak_force_n: [f64; AXES],
+    /// Per axis, the displacement bound (crest x RMS at the largest compliances), m.
+    pub worst_displacement_m: [f64; AXES],
+}
+
+impl ExcitationPlan {
+    /// The first cycle of the measured periods.
+    pub fn measured_start(&self) -> usize {
+        self.quiet_cycles + 2 * self.period
+    }
+
+    /// Cycles in all.
+    pub fn cycles(&self) -> usize {
+        self.samples.len()
+    }
+
+    /// The frequency of DFT bin `k`, Hz.
+    pub fn frequency_hz(&self, k: usize) -> f64 {
+        k as f64 * self.rate_hz / self.period as f64
+    }
+}
+
+/// Why no safe excitation exists.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ExcitationError {
+    /// The amplitude asked for is above what the amplifier may give.
+    #[error(
+        "axis {axis}: --amplitude-n {asked} N is above its force limit {limit} N (actuator.force_limit_N)"
+    )]
+    AboveForceLimit {
+        /// Axis name.
+        axis: &'static str,
+        /// The amplitude asked for, N.
+        asked: f64,
+        /// The limit, N.
+        limit: f64,
+    },
+    /// The amplitude is not a usable number.
+    #[error("--amplitude-n {0}: expected a force in N, finite and > 0")]
+    Amplitude(f64),
+}
+
+/// Plans the excitation at `rate_hz` for the axes given (None: not commissioned), with a peak
+/// force of at most `amplitude_n` (default a quarter of the force limit), `quiet_s` of quiet
+/// record and `measured_periods` periods measured.
+pub fn plan(
+    rate_hz: f64,
+    axes: [Option<(&'static str, AxisLimits)>; AXES],
+    amplitude_n: Option<f64>,
+    quiet_s: f64,
+    measured_periods: usize,
+) -> Result<ExcitationPlan, ExcitationError> {
+    let period = period_for(rate_hz);
+    let df = rate_hz / period as f64;
+    let k_lo = (LOWEST_HZ / df).ceil() as usize;
+    let k_hi = (HIGHEST_OF_RATE * rate_hz / df).floor() as usize;
+    let mut lines: [Vec<usize>; AXES] = Default::default();
+    let mut amplitudes: [Vec<f64>; AXES] = Default::default();
+    let mut peak_force_n = [0.0; AXES];
+    let mut worst_displacement_m = [0.0; AXES];
+    let measured_periods = measured_periods.max(1);
+    let quiet_cycles = (quiet_s.max(0.0) * rate_hz).round() as usize;
+    let total = quiet_cycles + (3 + measured_periods) * period;
+    let mut samples = vec![[0.0; AXES]; total];
+    for (i, axis) in axes.iter().enumerate() {
+        let Some((name, limits)) = axis else { continue };
+        let amplitude = amplitude_n.unwrap_or(0.25 * limits.force_limit_n);
+        if !(amplitude.is_finite() && amplitude > 0.0) {
+            return Err(ExcitationError::Amplitude(amplitude));
+        }
+        if amplitude > limits.force_limit_n {
+            return Err(ExcitationError::AboveForceLimit {
+                axis: name,
+                asked: amplitude,
+                limit: limits.force_limit_n,
+            });
+        }
+        let f_n = (limits.stiffness_n_per_m / limits.mass_kg).sqrt() / (2.0 * PI);
+        let (band_lo, band_hi) = (RESONANCE_BAND.0 * f_n, RESONANCE_BAND.1 * f_n);
+        let ks: Vec<usize> = (k_lo..=k_hi)
+            .filter(|&k| {
+                let f = k as f64 * df;
+                let dense = f >= band_lo && f <= band_hi;
+                if dense {
+                    k % 2 == i
+                } else {
+                    k % (2 * BROAD_STEP) == i * BROAD_STEP
+                }
+            })
+            .collect();
+        // Relative amplitudes: 1 in the broad band, held near the resonance to a broad-band
+        // line's static displacement.
+        let low_compliance = 1.0 / limits.stiffness_n_per_m;
+        let rel: Vec<f64> = ks
+            .iter()
+            .map(|&k| (low_compliance / limits.worst_compliance(k as f64 * df)).min(1.0))
+            .collect();
+        let phases: Vec<f64> = (0..ks.len())
+            .map(|j| -PI * (j * (j + 1)) as f64 / ks.len() as f64)
+            .collect();
+        let period_signal: Vec<f64> = (0..period)
+            .map(|n| {
+                ks.iter()
+                    .zip(&rel)
+                    .zip(&phases)
+                    .map(|((&k, &a), &p)| a * (2.0 * PI * (k * n) as f64 / period as f64 + p).cos())
+                    .sum()
+            })
+            .collect();
+        let peak_rel = period_signal.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let worst_rel = DISPLACEMENT_CREST
+            * (ks
+                .iter()
+                .zip(&rel)
+                .map(|(&k, &a)| (a * limits.worst_compliance(k as f64 * df)).powi(2) / 2.0)
+                .sum::<f64>())
+            .sqrt();
+        // The scale that meets both bounds.
+        let scale = (amplitude / peak_rel)
+            .min(PEAK_DISPLACEMENT_OF_STROKE * limits.stroke_limit_m / worst_rel);
+        peak_force_n[i] = scale * peak_rel;
+        worst_displacement_m[i] = scale * worst_rel;
+        amplitudes[i] = rel.iter().map(|a| a * scale).collect();
+        lines[i] = ks;
+        for (n, s) in samples.iter_mut().enumerate().skip(quiet_cycles) {
+            let t = n - quiet_cycles;
+            let p = t / period;
+            let within = t % period;
+            let envelope = if p == 0 {
+                0.5 - 0.5 * (PI * within as f64 / period as f64).cos()
+            } else if p == 2 + measured_periods {
+                0.5 + 0.5 * (PI * within as f64 / period as f64).cos()
+            } else {
+                1.0
+            };
+            s[i] = scale * envelope * period_signal[within];
+        }
+    }
+    Ok(ExcitationPlan {
+        rate_hz,
+        period,
+        quiet_cycles,
+        measured_periods,
+        lines,
+        amplitudes_n: amplitudes,
+        samples,
+        peak_force_n,
+        worst_displacement_m,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tool() -> AxisLimits {
+        AxisLimits {
+            mass_kg: 0.53,
+            stiffness_n_per_m: 14.6e6,
+            damping_n_s_per_m: 10.0,
+            force_limit_n: 365.0,
+            stroke_limit_m: 25e-6,
+        }
+    }
+
+    #[test]
+    fn the_plan_keeps_its_bounds_and_interleaves_the_axes() {
+        let p = plan(
+            1e4,
+            [Some(("radial", tool())), Some(("tangential", tool()))],
+            None,
+            2.0,
+            8,
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(p.period, 16384);
+        assert!(
+            p.lines[0]
+                .iter()
+                .all(|k| p.lines[1].binary_search(k).is_err()),
+            "disjoint lines"
+        );
+        for i in 0..2 {
+            let peak = p.samples.iter().map(|s| s[i].abs()).fold(0.0, f64::max);
+            assert!(peak <= 0.25 * 365.0 + 1e-9 && (peak - p.peak_force_n[i]).abs() < 1e-9);
+            assert!(
+                p.worst_displacement_m[i] <= PEAK_DISPLACEMENT_OF_STROKE * 25e-6 * (1.0 + 1e-12)
+            );
+            assert!(
+                p.samples[..p.quiet_cycles].iter().all(|s| s[i] == 0.0),
+                "quiet first"
+            );
+            assert_eq!(
+                p.samples.last().map(|s| s[i].abs() < 1e-6 * peak),
+                Some(true),
+                "ramped out"
+            );
+        }
+        assert!(
+            p.cycles() as f64 / 1e4 < 30.0,
+            "{} s",
+            p.cycles() as f64 / 1e4
+        );
+        assert!(matches!(
+            plan(1e4, [Some(("radial", tool())), None], Some(400.0), 2.0, 8),
+            Err(ExcitationError::AboveForceLimit { .. })
+        ));
+    }
+}
