@@ -41,6 +41,7 @@ fn benches(c: &mut Criterion) {
                 let reading = Reading {
                     axes: [plant.probe(0), plant.probe(1)],
                     counter: 0,
+                    sensor_fault: false,
                 };
                 law.tick(&reading, true, &mut out);
                 plant.step(&[out[0].force_applied_n, out[1].force_applied_n]);

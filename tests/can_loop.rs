@@ -81,8 +81,8 @@ fn the_closed_loop_over_can_is_the_simulated_one() {
 }
 
 /// Runs the loop until the fault latches; checks the zero command, and that it reached the
-/// amplifier when the device still listens; returns the reason.
-fn fault_reason(faults: DeviceFaults, listening: bool, max_cycles: u64) -> String {
+/// amplifier when the device still listens; returns the code and the reason.
+fn fault_reason(faults: DeviceFaults, listening: bool, max_cycles: u64) -> (u32, String) {
     let config = common::shipped("lathe-can.toml");
     let (mut control, emulator) = common::can_loop(&config, SEED, faults, false);
     for k in 0..max_cycles {
@@ -116,7 +116,8 @@ fn fault_reason(faults: DeviceFaults, listening: bool, max_cycles: u64) -> Strin
                 );
                 assert_eq!(device.last_command_force_N, [0.0; AXES]);
             }
-            return control.stats().faults[0].1.to_string();
+            let fault = &control.stats().faults[0].1;
+            return (fault.code(), fault.to_string());
         }
     }
     panic!("{faults:?}: no fault in {max_cycles} cycles");
@@ -167,6 +168,35 @@ fn each_device_fault_latches_with_zero_force() {
             false,
             "CAN bus error: bus off",
         ),
+        // A second producer of the probe's TPDO: its forgery came first and was taken, the
+        // real answer is then outside any window (dropping it, as before, let the forgery
+        // through and disarmed the counter check).
+        (
+            DeviceFaults {
+                spoof_tpdo_after: Some(500),
+                ..none
+            },
+            true,
+            "outside its window",
+        ),
+        // Another master: a second SYNC source, a third party's NMT reset of the amplifier
+        // (which also drops the amplifier's last command).
+        (
+            DeviceFaults {
+                foreign_sync_after: Some(500),
+                ..none
+            },
+            true,
+            "a SYNC (COB-ID 0x080) on the bus that this daemon did not send",
+        ),
+        (
+            DeviceFaults {
+                nmt_reset_amplifier_after: Some(500),
+                ..none
+            },
+            true,
+            "an NMT command (COB-ID 0x000) on the bus that this daemon did not send",
+        ),
         // The blocked queue keeps every later frame from the amplifier.
         (
             DeviceFaults {
@@ -178,10 +208,24 @@ fn each_device_fault_latches_with_zero_force() {
         ),
     ];
     for (faults, listening, expected) in cases {
-        let reason = fault_reason(faults, listening, 5_000);
+        let (_, reason) = fault_reason(faults, listening, 5_000);
         assert!(
             reason.contains(expected),
             "{faults:?}: reason {reason:?} should say {expected:?}"
         );
     }
+}
+
+#[test]
+fn the_probes_sensor_fault_has_its_own_code_naming_both_axes() {
+    let faults = DeviceFaults {
+        sensor_fault_after: Some(500),
+        ..DeviceFaults::default()
+    };
+    let (code, reason) = fault_reason(faults, true, 5_000);
+    assert_eq!(code, 140, "{reason}");
+    assert!(
+        reason.contains("radial") && reason.contains("tangential"),
+        "{reason}"
+    );
 }

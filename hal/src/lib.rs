@@ -74,6 +74,9 @@ pub struct Reading {
     pub axes: [AxisReading; AXES],
     /// The device's rolling counter of this reading (a stuck counter means a stuck probe).
     pub counter: u32,
+    /// The device reports a sensor fault that invalidates both axes' values at once (the CAN
+    /// probe's status bit 6); each axis's `device_fault` is set too.
+    pub sensor_fault: bool,
 }
 
 /// What one `write` sends: both actuators' force commands.
@@ -190,6 +193,26 @@ pub enum HalError {
         /// The CAN identifier.
         id: u32,
     },
+    /// A probe sample arrived that no SYNC of this daemon awaited: a second producer of the
+    /// probe's TPDO on the bus (a spoofing node, or the probe answering someone else's SYNC).
+    #[error(
+        "probe TPDO (counter {counter}) outside its window: no SYNC of this daemon awaited it (a second TPDO producer, or another SYNC source, on the bus)"
+    )]
+    TpdoOutsideWindow {
+        /// The counter the unexpected TPDO carried.
+        counter: u8,
+    },
+    /// A frame only the master sends (SYNC, RPDO, NMT) arrived that this daemon did not send:
+    /// another master (a second daemon, a tool) is on the bus and drives the nodes too.
+    #[error(
+        "{frame} (COB-ID {id:#05x}) on the bus that this daemon did not send: another master is driving the nodes"
+    )]
+    ForeignMaster {
+        /// What kind of frame it was.
+        frame: MasterFrame,
+        /// Its identifier.
+        id: u16,
+    },
     /// An operating-system error (errno).
     #[error("device I/O error: errno {errno}")]
     Io {
@@ -199,6 +222,27 @@ pub enum HalError {
     /// A problem found while configuring or activating (non-real-time; carries text).
     #[error("{0}")]
     Setup(String),
+}
+
+/// The frames only a bus master sends (what [`HalError::ForeignMaster`] saw).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MasterFrame {
+    /// SYNC.
+    Sync,
+    /// The amplifier's RPDO (force command).
+    Rpdo,
+    /// An NMT command.
+    Nmt,
+}
+
+impl fmt::Display for MasterFrame {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            MasterFrame::Sync => "a SYNC",
+            MasterFrame::Rpdo => "an RPDO (force command)",
+            MasterFrame::Nmt => "an NMT command",
+        })
+    }
 }
 
 /// Bus-level faults a CAN controller reports.

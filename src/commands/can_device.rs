@@ -58,6 +58,21 @@ pub struct CanDeviceArgs {
     /// The daemon's interface for --enobufs-after.
     #[arg(long, value_name = "IFACE")]
     pub enobufs_iface: Option<String>,
+    /// After N SYNCs the probe sets its sensor-fault bit (both readings invalid) in every TPDO.
+    #[arg(long, value_name = "N")]
+    pub sensor_fault_after: Option<u64>,
+    /// At SYNC N a third node sends a spoofed TPDO (the right next counter, radial +20 µm) just
+    /// before the probe's real answer.
+    #[arg(long, value_name = "N")]
+    pub spoof_tpdo_after: Option<u64>,
+    /// From SYNC N on a third node sends a SYNC of its own after each SYNC answered (a second
+    /// SYNC source; the emulated probe does not answer it).
+    #[arg(long, value_name = "N")]
+    pub foreign_sync_after: Option<u64>,
+    /// At SYNC N a third node sends NMT reset node to the amplifier, which reboots (zero
+    /// force, boot-up heartbeat, pre-operational).
+    #[arg(long, value_name = "N")]
+    pub nmt_reset_amplifier_after: Option<u64>,
     /// Stop by itself after this many seconds, finite and > 0 (default: until SIGINT/SIGTERM).
     /// `--duration` is the old spelling.
     #[arg(long = "duration-s", visible_alias = "duration", value_name = "SECONDS",
@@ -81,6 +96,10 @@ impl CanDeviceArgs {
             emcy_after: self.emcy_after,
             heartbeat_loss_after: self.heartbeat_loss_after,
             block_transmit_after: self.enobufs_after,
+            sensor_fault_after: self.sensor_fault_after,
+            spoof_tpdo_after: self.spoof_tpdo_after,
+            foreign_sync_after: self.foreign_sync_after,
+            nmt_reset_amplifier_after: self.nmt_reset_amplifier_after,
         }
     }
 }
@@ -268,19 +287,25 @@ pub fn run(args: &CanDeviceArgs) -> Result<u8, Box<dyn std::error::Error>> {
     let spec = sim_plant_spec(config, seed)?;
     let emulator = DeviceEmulator::new(&can, spec, args.faults(), args.trace.is_some())
         .map_err(|e| format!("CAN config: {e}"))?;
+    let codec = lathe_hal::can::Codec::new(&can).map_err(|e| format!("CAN config: {e}"))?;
+    // Only what the nodes consume (SYNC, RPDO, NMT): under a flood of other frames the
+    // kernel drops those, not a SYNC from a full receive queue.
+    let consumed = [
+        codec.cob_id(MessageKind::Sync),
+        codec.cob_id(MessageKind::Rpdo),
+        codec.cob_id(MessageKind::Nmt),
+    ];
     let io = SocketIo::open(&SocketSetup {
         interface: &can.interface,
         fd: can.fd,
-        receive_ids: None,
+        receive_ids: Some(&consumed),
         error_mask: 0,
     })?;
     let stop = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&stop);
     ctrlc::set_handler(move || flag.store(true, Ordering::Release))
         .map_err(|e| format!("installing signal handlers: {e}"))?;
-    let sync_id = lathe_hal::can::Codec::new(&can)
-        .map_err(|e| format!("CAN config: {e}"))?
-        .cob_id(MessageKind::Sync);
+    let sync_id = codec.cob_id(MessageKind::Sync);
     let mut runner = Runner {
         io,
         emulator,

@@ -702,6 +702,12 @@ pub const KEYS: &[KeyDoc] = &[
         "the daemon's time from the TPDO's arrival to the RPDO (kernel, wake, law), for the delay model in arrival mode, 0..10000",
     ),
     key(
+        "can.amplifier_rpdo_timeout_us",
+        "us",
+        "2000",
+        "the amplifier's RPDO timeout: with no RPDO for this long it outputs zero force and sends EMCY 0x8250; at least two loop periods, at most 100000 (unless emulated_bus)",
+    ),
+    key(
         "can.tpdo_classic.len_byte",
         "bytes",
         "8",

@@ -58,7 +58,11 @@ fn check_can(v: &mut Checks, config: &Config) {
         && let Err(e) =
             lathe_hal::can::bus_load::check_loop_rate(&can, config.controller.loop_rate_hz)
     {
-        v.fail("controller.loop_rate_hz", e.to_string());
+        let key = match e {
+            lathe_hal::can::BusLoadError::RpdoTimeout { .. } => "can.amplifier_rpdo_timeout_us",
+            _ => "controller.loop_rate_hz",
+        };
+        v.fail(key, e.to_string());
     }
     if config.hal.backend == HalBackend::Socketcan {
         // A command above the RPDO's full scale is clipped on the wire: the amplifier would

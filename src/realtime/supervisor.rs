@@ -60,6 +60,8 @@ pub enum Fault {
     ProbeNotFinite(Axis),
     /// The reading is beyond the probe's range, or the device flagged it.
     ProbeOutOfRange(Axis, f64),
+    /// The probe reports a sensor fault: neither axis's value is a measurement.
+    ProbeSensorFault,
     /// No fresh reading for this many cycles in a row.
     ProbeMissing(Axis, u32),
     /// The same value this many cycles in a row.
@@ -76,12 +78,14 @@ pub enum Fault {
 
 impl Fault {
     /// A stable numeric code for telemetry: 1xx probe, 2xx limits, 3xx timing, 4xx HAL; the
-    /// last digit is the axis (0 radial, 1 tangential) where there is one.
+    /// last digit is the axis (0 radial, 1 tangential) where there is one (140, the probe's
+    /// sensor fault, concerns both axes).
     pub fn code(&self) -> u32 {
         let axis = |a: &Axis| a.index() as u32;
         match self {
             Fault::ProbeNotFinite(a) => 100 + axis(a),
             Fault::ProbeOutOfRange(a, _) => 110 + axis(a),
+            Fault::ProbeSensorFault => 140,
             Fault::ProbeMissing(a, _) => 120 + axis(a),
             Fault::ProbeStuck(a, _) => 130 + axis(a),
             Fault::LimitExceeded(a, _) => 200 + axis(a),
@@ -99,6 +103,9 @@ impl fmt::Display for Fault {
             Fault::ProbeOutOfRange(a, v) => write!(
                 f,
                 "{a} probe reading {v:e} m is out of range (or flagged by the device)"
+            ),
+            Fault::ProbeSensorFault => f.write_str(
+                "probe sensor fault: neither the radial nor the tangential reading is a measurement",
             ),
             Fault::ProbeMissing(a, n) => {
                 write!(f, "{a} probe sent no fresh reading for {n} cycles")
@@ -212,6 +219,9 @@ impl Supervisor {
 
     /// Checks this cycle's probe readings.
     pub fn check_reading(&mut self, reading: &Reading) -> Option<Fault> {
+        if reading.sensor_fault {
+            return Some(Fault::ProbeSensorFault);
+        }
         for axis in Axis::ALL {
             let i = axis.index();
             let r = &reading.axes[i];
@@ -319,6 +329,37 @@ mod tests {
             None,
             "counters are per axis and restart"
         );
+    }
+
+    #[test]
+    fn a_sensor_fault_has_its_own_code_naming_both_axes() {
+        let mut s = supervisor(3, 4);
+        let flagged = lathe_hal::AxisReading {
+            displacement_m: 1e-7,
+            fresh: true,
+            device_fault: true,
+        };
+        let reading = Reading {
+            axes: [flagged; AXES],
+            counter: 0,
+            sensor_fault: true,
+        };
+        let fault = s.check_reading(&reading).expect("a fault");
+        assert_eq!(fault, Fault::ProbeSensorFault);
+        assert_eq!(fault.code(), 140);
+        let text = fault.to_string();
+        assert!(
+            text.contains("radial") && text.contains("tangential"),
+            "{text}"
+        );
+        // A range error on one axis is still that axis's out-of-range fault.
+        let reading = Reading {
+            axes: [lathe_hal::AxisReading::default(), flagged],
+            counter: 0,
+            sensor_fault: false,
+        };
+        let fault = s.check_reading(&reading).expect("a fault");
+        assert_eq!(fault.code(), 111);
     }
 
     #[test]

@@ -3,8 +3,8 @@
 //!
 //! | call | what goes on the bus | bounded by |
 //! | --- | --- | --- |
-//! | `configure` | nothing: opens the raw socket (CAN FD when `fd`), non-blocking, receive filters for exactly the TPDO, both heartbeats and both EMCYs, error frames for bus off, controller problems and TX timeouts | - |
-//! | `activate` | waits for a heartbeat of each node, NMT start to each, waits for both to report operational, then a disabled zero-force RPDO | `heartbeat_timeout_ms` per wait |
+//! | `configure` | nothing: opens the raw socket (CAN FD when `fd`), non-blocking, not receiving its own frames, receive filters for exactly the TPDO, both heartbeats, both EMCYs and the master's frames (SYNC, RPDO, NMT: another master's), error frames for bus off, controller problems and TX timeouts | - |
+//! | `activate` | waits for a heartbeat of each node, NMT start to each, waits for both to report operational, then a disabled zero-force RPDO (also when activation fails) | `heartbeat_timeout_ms` per wait |
 //! | `read` | handles what is queued, sends SYNC, waits for the TPDO, then checks the heartbeats | `tpdo_timeout_us` after the SYNC |
 //! | `write` | the RPDO (force, enable, counter) | never waits: a full queue is [`HalError::TxQueueFull`] |
 //! | `safe_stop` | a disabled zero-force RPDO | never waits |
@@ -105,7 +105,7 @@ impl<I: CanIo> SocketCanHal<I> {
             return Ok(());
         };
         while let Some(received) = io.try_recv().map_err(|errno| HalError::Io { errno })? {
-            // A TPDO here is one nobody awaits (late): the session drops it.
+            // A TPDO here is one nobody awaits: a fault, as is another master's frame.
             self.session.handle(&received, io.now_ns())?;
         }
         Ok(())
@@ -264,8 +264,12 @@ impl<I: CanIo> Hal for SocketCanHal<I> {
 
     fn activate(&mut self) -> Result<(), HalError> {
         self.state.require("activate", Lifecycle::Inactive)?;
-        self.await_heartbeats()?;
-        self.start_nodes()?;
+        if let Err(e) = self.await_heartbeats().and_then(|()| self.start_nodes()) {
+            // Leave a zero command on the bus: a node that did start drives nothing, and
+            // another master (HalError::ForeignMaster) sees a second one and stops too.
+            let _ = self.send_safe_command();
+            return Err(e);
+        }
         self.send_safe_command()
             .map_err(|e| self.setup_error(&format!("sending the first (zero-force) RPDO: {e}")))?;
         let now = self.io.as_ref().map_or(0, |io| io.now_ns());
@@ -522,6 +526,146 @@ mod tests {
             Err(HalError::TxQueueFull),
             "safe_stop reports it too, without waiting"
         );
+    }
+
+    #[test]
+    fn a_spoofed_tpdo_before_the_real_one_is_caught_at_the_next_cycle() {
+        let mut hal = hal_over_bus(DeviceFaults {
+            spoof_tpdo_after: Some(30),
+            ..DeviceFaults::default()
+        });
+        let (cycle, call, e) = run_until_error(&mut hal, 100).expect("a fault");
+        // The spoof (counter 30 mod 16) was taken at cycle 30; the real answer, which came
+        // after it, is outside any window.
+        assert_eq!((cycle, call), (31, "read"));
+        assert_eq!(e, HalError::TpdoOutsideWindow { counter: 14 });
+        assert_eq!(hal.stats().tpdos_outside_window, 1);
+    }
+
+    #[test]
+    fn a_second_sync_source_is_another_master() {
+        let mut hal = hal_over_bus(DeviceFaults {
+            foreign_sync_after: Some(30),
+            ..DeviceFaults::default()
+        });
+        let (cycle, call, e) = run_until_error(&mut hal, 100).expect("a fault");
+        assert_eq!((cycle, call), (31, "read"));
+        assert_eq!(
+            e,
+            HalError::ForeignMaster {
+                frame: crate::MasterFrame::Sync,
+                id: 0x080
+            }
+        );
+    }
+
+    #[test]
+    fn another_masters_rpdo_is_a_fault_and_the_amplifier_drops_it() {
+        let config = CanConfig::default();
+        let mut hal = hal_over_bus(DeviceFaults::default());
+        assert_eq!(run_until_error(&mut hal, 40), None);
+        // A second daemon's first command: its own counter (0), enabled.
+        let other = CanSession::new(&config).expect("valid");
+        let frame = other
+            .rpdo_frame(&Command {
+                force_n: [5.24, 10.0],
+                enable: true,
+            })
+            .expect("valid");
+        let bus = hal.io_mut().expect("open");
+        bus.inject(frame);
+        let device = bus.device();
+        let (cycle, call, e) = run_until_error(&mut hal, 10).expect("a fault");
+        assert_eq!((cycle, call), (0, "read"));
+        assert_eq!(
+            e,
+            HalError::ForeignMaster {
+                frame: crate::MasterFrame::Rpdo,
+                id: 0x220
+            }
+        );
+        let report = device.lock().expect("not poisoned").report();
+        assert_eq!(report.rpdo_counter_errors, 1, "counter 0 after 40");
+        assert!(!report.last_command_enabled, "not applied");
+        assert_eq!(report.last_command_force_N, [0.0, 0.0]);
+    }
+
+    #[test]
+    fn a_third_party_nmt_reset_of_the_amplifier_is_a_fault_and_zero_force() {
+        let mut hal = hal_over_bus(DeviceFaults {
+            nmt_reset_amplifier_after: Some(30),
+            ..DeviceFaults::default()
+        });
+        let (cycle, call, e) = run_until_error(&mut hal, 100).expect("a fault");
+        assert_eq!((cycle, call), (31, "read"));
+        assert_eq!(
+            e,
+            HalError::ForeignMaster {
+                frame: crate::MasterFrame::Nmt,
+                id: 0x000
+            }
+        );
+        let _ = hal.safe_stop();
+        let device = hal.io().expect("open").device();
+        let device = device.lock().expect("not poisoned");
+        assert_eq!(device.state(Node::Amplifier), NmtState::PreOperational);
+        let report = device.report();
+        assert!(!report.last_command_enabled, "the held command is gone");
+        assert_eq!(report.last_command_force_N, [0.0, 0.0]);
+    }
+
+    #[test]
+    fn activation_beside_another_master_is_refused() {
+        let config = CanConfig::default();
+        let device =
+            DeviceEmulator::new(&config, still_plant_spec(), DeviceFaults::default(), false)
+                .expect("valid");
+        let session = CanSession::new(&config).expect("valid");
+        let mut bus = EmulatedBus::new(
+            device,
+            &config,
+            Some(&session.receive_ids()),
+            BusTiming::of(&config, TICK_NS),
+        );
+        // The running master's SYNC, already on the bus when this one starts.
+        bus.inject(session.sync_frame());
+        let mut hal = SocketCanHal::with_io(&config, bus).expect("valid");
+        hal.configure().expect("configure");
+        assert_eq!(
+            hal.activate(),
+            Err(HalError::ForeignMaster {
+                frame: crate::MasterFrame::Sync,
+                id: 0x080
+            })
+        );
+        let device = hal.io().expect("open").device();
+        let device = device.lock().expect("not poisoned");
+        assert_eq!(
+            device.state(Node::Amplifier),
+            NmtState::PreOperational,
+            "no NMT start was sent"
+        );
+    }
+
+    #[test]
+    fn a_blocked_daemon_leaves_the_amplifier_at_zero_after_its_rpdo_timeout() {
+        let mut hal = hal_over_bus(DeviceFaults {
+            block_transmit_after: Some(9),
+            ..DeviceFaults::default()
+        });
+        assert!(run_until_error(&mut hal, 100).is_some());
+        let bus = hal.io_mut().expect("open");
+        let device = bus.device();
+        // Nothing of the daemon's gets out; let 3 ms pass on the bus.
+        let until = bus.now_ns() + 3_000_000;
+        while bus.now_ns() < until {
+            while bus.try_recv().expect("in memory").is_some() {}
+            bus.wait_until(until).expect("in memory");
+        }
+        let report = device.lock().expect("not poisoned").report();
+        assert_eq!(report.rpdo_timeouts, 1);
+        assert!(!report.last_command_enabled);
+        assert_eq!(report.last_command_force_N, [0.0, 0.0]);
     }
 
     #[test]

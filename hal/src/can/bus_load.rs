@@ -290,6 +290,21 @@ pub enum BusLoadError {
         /// The loop rate asked for.
         loop_rate_hz: f64,
     },
+    /// The amplifier's RPDO timeout is shorter than two loop periods (one late cycle would trip
+    /// it) or, on a real bus, longer than [`super::config::MAX_RPDO_TIMEOUT_US`].
+    #[error(
+        "amplifier_rpdo_timeout_us = {rpdo_timeout_us} must lie between two loop periods ({min_us:.0} us at loop_rate_hz = {loop_rate_hz}) and {max_us} us"
+    )]
+    RpdoTimeout {
+        /// The config's RPDO timeout.
+        rpdo_timeout_us: u32,
+        /// Two loop periods.
+        min_us: f64,
+        /// The longest accepted.
+        max_us: u32,
+        /// The loop rate asked for.
+        loop_rate_hz: f64,
+    },
     /// The loop rate is not a positive finite number.
     #[error("loop_rate_hz = {loop_rate_hz} is not a positive finite rate")]
     InvalidLoopRate {
@@ -299,8 +314,9 @@ pub enum BusLoadError {
 }
 
 /// Checks that the bus carries `loop_rate_hz` within the config's
-/// `max_bus_load_fraction` and that the TPDO timeout fits in a period (unless the bus is
-/// `emulated_bus`, where timing means nothing); returns the load.
+/// `max_bus_load_fraction`, that the TPDO timeout fits in a period (unless the bus is
+/// `emulated_bus`, where timing means nothing), and that the amplifier's RPDO timeout spans
+/// at least two periods (and at most 100 ms on a real bus); returns the load.
 pub fn check_loop_rate(config: &CanConfig, loop_rate_hz: f64) -> Result<f64, BusLoadError> {
     if !(loop_rate_hz.is_finite() && loop_rate_hz > 0.0) {
         return Err(BusLoadError::InvalidLoopRate { loop_rate_hz });
@@ -325,12 +341,48 @@ pub fn check_loop_rate(config: &CanConfig, loop_rate_hz: f64) -> Result<f64, Bus
             loop_rate_hz,
         });
     }
+    let rpdo_timeout_us = config.amplifier_rpdo_timeout_us;
+    let max_us = if config.emulated_bus {
+        u32::MAX
+    } else {
+        super::config::MAX_RPDO_TIMEOUT_US
+    };
+    if f64::from(rpdo_timeout_us) < 2.0 * period_us || rpdo_timeout_us > max_us {
+        return Err(BusLoadError::RpdoTimeout {
+            rpdo_timeout_us,
+            min_us: 2.0 * period_us,
+            max_us,
+            loop_rate_hz,
+        });
+    }
     Ok(load)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_rpdo_timeout_spans_two_periods_and_at_most_100_ms() {
+        let mut config = CanConfig::default();
+        assert!(check_loop_rate(&config, 1000.0).is_ok(), "2 ms at 1 kHz");
+        config.amplifier_rpdo_timeout_us = 900;
+        let e = check_loop_rate(&config, 1000.0).expect_err("900 us < 2 ms");
+        assert!(
+            e.to_string().contains("amplifier_rpdo_timeout_us = 900"),
+            "{e}"
+        );
+        config.amplifier_rpdo_timeout_us = 2_000_000;
+        assert!(
+            check_loop_rate(&config, 1000.0).is_err(),
+            "2 s on a real bus"
+        );
+        config.emulated_bus = true;
+        assert!(
+            check_loop_rate(&config, 1000.0).is_ok(),
+            "2 s on an emulated bus"
+        );
+    }
 
     #[test]
     fn classic_lengths_match_the_hand_computed_ones() {

@@ -99,7 +99,15 @@ pub struct CanConfig {
     /// The daemon's time from the TPDO's arrival to sending the RPDO (kernel delivery, wake,
     /// the law), us: the delay model's allowance in `arrival` mode.
     pub compute_allowance_us: u32,
+    /// The amplifier's RPDO timeout (the event timer of its RPDO, CiA 301): with no RPDO for
+    /// this long while operational it outputs zero force and sends EMCY 0x8250, us. At least
+    /// two loop periods; at most [`MAX_RPDO_TIMEOUT_US`] unless `emulated_bus`.
+    pub amplifier_rpdo_timeout_us: u32,
 }
+
+/// Longest amplifier RPDO timeout accepted on a real bus, us: an amplifier that holds its last
+/// force longer after the daemon went quiet is not protected by it.
+pub const MAX_RPDO_TIMEOUT_US: u32 = 100_000;
 
 /// When the amplifier applies a received force command.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -240,6 +248,7 @@ impl Default for CanConfig {
             amplifier_apply: AmplifierApply::Sync,
             amplifier_processing_us: 20,
             compute_allowance_us: 50,
+            amplifier_rpdo_timeout_us: 2_000,
         }
     }
 }

@@ -20,19 +20,29 @@
 //! Either way the emulator measures each command's sample-to-actuation delay, in plant time
 //! and on the clock ([`DeviceReport::actuation_delay_us`]).
 //!
-//! **Nodes.** Both boot (boot-up heartbeat 0x00), go pre-operational, send heartbeats every
-//! `heartbeat_period_ms`, and follow NMT commands addressed to them or to all (0); after a
-//! state change a node sends a heartbeat at once. Only an operational probe answers SYNC;
-//! only an operational amplifier takes RPDOs, and it drives the actuator only when the
-//! latest RPDO has its enable bit set (else zero force). The amplifier checks the RPDO
-//! counters and counts the errors (the daemon must produce a clean sequence).
+//! **Nodes.** They follow "What a device must do" in `PROTOCOL.md`: both boot (boot-up
+//! heartbeat 0x00), go pre-operational, send heartbeats every `heartbeat_period_ms`, and
+//! follow NMT commands addressed to them or to all (0); after an NMT command a node sends a
+//! heartbeat at once. Only an operational probe answers SYNC, with one TPDO whose counter is 0
+//! after each NMT start; only an operational amplifier takes RPDOs, and it drives the
+//! actuator only when the latest RPDO has its enable bit set (else zero force). The amplifier
+//! takes the first RPDO counter after an NMT start as is; after that a stale or skipped
+//! counter is an error: that RPDO acts as zero force and the amplifier sends EMCY
+//! [`RPDO_COUNTER_EMCY`]. With no RPDO for `amplifier_rpdo_timeout_us` the amplifier drops
+//! its command (zero force) and sends EMCY [`RPDO_TIMEOUT_EMCY`]. Leaving operational (NMT
+//! stop, pre-operational, reset) drops the command too: zero force at once, and it resumes
+//! only with a new RPDO after the next NMT start.
 //!
 //! **Faults** ([`DeviceFaults`], each after N SYNCs answered): fall silent (no TPDO, no
 //! heartbeat, no NMT answer); repeat the TPDO counter (stale data); stop the amplifier's
 //! heartbeat; send an amplifier EMCY; go bus off (an error frame with the bus-off class,
 //! then silent); block the daemon's transmit queue after answering (an action for the
 //! command: a qdisc that drops every frame on the daemon's interface, so its next write
-//! fails with ENOBUFS) and carry on normally.
+//! fails with ENOBUFS) and carry on normally; set the TPDO's sensor-fault bit. Three play a
+//! third node on the bus instead (its frames go to the daemon; the emulator's own nodes do
+//! not hear them, as a node does not receive what it sends): a spoofed TPDO just before the
+//! real one; a second SYNC source; a third party's NMT reset of the amplifier (the amplifier,
+//! on the same bus, does hear that one and reboots).
 
 use serde::Serialize;
 
@@ -54,6 +64,26 @@ pub const AMPLIFIER_EMCY: Emcy = Emcy {
     error_register: 0x03,
     manufacturer: [0; 5],
 };
+
+/// The EMCY the amplifier sends when its RPDO timeout expires: 0x8250, RPDO timeout (CiA
+/// 301), error register: generic + communication.
+pub const RPDO_TIMEOUT_EMCY: Emcy = Emcy {
+    error_code: 0x8250,
+    error_register: 0x11,
+    manufacturer: [0; 5],
+};
+
+/// The EMCY the amplifier sends for an RPDO counter error: 0x8200, protocol error (CiA 301),
+/// error register: generic + communication; manufacturer byte 0 is 0x01 (RPDO counter), bytes
+/// 1 and 2 the counter expected and the one received.
+pub const RPDO_COUNTER_EMCY: Emcy = Emcy {
+    error_code: 0x8200,
+    error_register: 0x11,
+    manufacturer: [0x01, 0, 0, 0, 0],
+};
+
+/// How far the spoofed TPDO of [`DeviceFaults::spoof_tpdo_after`] moves the radial reading, m.
+pub const SPOOF_OFFSET_M: f64 = 20e-6;
 
 /// The EMCY sent when an error frame cannot be sent for a simulated bus off: 0x8100,
 /// communication error (generic).
@@ -86,6 +116,15 @@ pub struct DeviceFaults {
     /// The daemon's transmit queue is blocked ([`DeviceAction::BlockTransmitQueue`]) after
     /// this SYNC's TPDO went out; the nodes carry on.
     pub block_transmit_after: Option<u64>,
+    /// The probe sets its sensor-fault bit (both values invalid) in every TPDO.
+    pub sensor_fault_after: Option<u64>,
+    /// A third node sends one spoofed TPDO (the next counter, the radial reading
+    /// [`SPOOF_OFFSET_M`] off) just before the probe's real answer.
+    pub spoof_tpdo_after: Option<u64>,
+    /// A third node sends a SYNC of its own after every SYNC answered: a second SYNC source.
+    pub foreign_sync_after: Option<u64>,
+    /// A third node sends NMT reset node to the amplifier, once; the amplifier reboots.
+    pub nmt_reset_amplifier_after: Option<u64>,
 }
 
 /// What the emulator wants done.
@@ -115,18 +154,26 @@ pub struct DeviceReport {
     pub rpdos_received: u64,
     /// Of those, with the enable bit set.
     pub rpdos_enabled: u64,
-    /// RPDOs whose counter did not follow the previous one.
+    /// RPDOs whose counter did not follow the previous one (each acted as zero force and
+    /// was answered with EMCY 0x8200).
     pub rpdo_counter_errors: u64,
+    /// Times the amplifier's RPDO timeout expired (zero force, EMCY 0x8250).
+    pub rpdo_timeouts: u64,
+    /// EMCY frames sent.
+    pub emcys_sent: u64,
     /// Ticks advanced without a new RPDO since the previous SYNC (the last command held).
     pub ticks_without_new_rpdo: u64,
     /// NMT commands received.
     pub nmt_commands: u64,
     /// Frames that were not for these nodes or did not decode.
     pub ignored_frames: u64,
-    /// The last RPDO taken: force per axis, N.
+    /// The command the amplifier holds: force per axis, N (the last RPDO taken; zero after an
+    /// RPDO timeout, a counter error, or leaving operational).
     pub last_command_force_N: [f64; AXES],
-    /// The last RPDO taken: enable bit.
+    /// The command the amplifier holds: enable bit.
     pub last_command_enabled: bool,
+    /// The force the actuators output at the end of the last tick advanced, per axis, N.
+    pub output_force_N: [f64; AXES],
     /// RMS of the true tool displacement over the ticks advanced, per axis, m.
     pub truth_rms_m: [f64; AXES],
     /// RMS about its mean (the dynamic part), per axis, m.
@@ -224,11 +271,16 @@ pub struct DeviceEmulator {
     rpdo_check: CounterCheck,
     command: ForceCommand,
     new_command: bool,
+    /// When the amplifier last took an RPDO (its RPDO timeout runs from there); `None` until
+    /// the first one after an NMT start, and after a timeout.
+    last_rpdo_ns: Option<u64>,
+    rpdo_timeout_ns: u64,
     apply: AmplifierApply,
     processing_s: f64,
     /// The clock time of the latest SYNC, and the plant time of its sample.
     last_sync: Option<(u64, f64)>,
     silent: bool,
+    sensor_fault: bool,
     amplifier_heartbeat_stopped: bool,
     heartbeat_period_ns: u64,
     next_heartbeat_ns: u64,
@@ -261,10 +313,13 @@ impl DeviceEmulator {
                 counter: 0,
             },
             new_command: false,
+            last_rpdo_ns: None,
+            rpdo_timeout_ns: u64::from(config.amplifier_rpdo_timeout_us.max(1)) * 1_000,
             apply: config.amplifier_apply,
             processing_s: f64::from(config.amplifier_processing_us) * 1e-6,
             last_sync: None,
             silent: false,
+            sensor_fault: false,
             amplifier_heartbeat_stopped: false,
             heartbeat_period_ns: u64::from(config.heartbeat_period_ms.max(1)) * 1_000_000,
             next_heartbeat_ns: 0,
@@ -293,6 +348,7 @@ impl DeviceEmulator {
         report.truth_dynamic_rms_m = self.stats.dynamic_rms();
         report.last_command_force_N = self.command.force_n;
         report.last_command_enabled = self.command.enable;
+        report.output_force_N = self.plant.actuator_force_n();
         report
     }
 
@@ -306,9 +362,58 @@ impl DeviceEmulator {
         self.states[node as usize]
     }
 
-    /// When the next heartbeat is due, CLOCK_MONOTONIC ns.
+    /// When the emulator next needs the time (a heartbeat, the amplifier's RPDO timeout), on the
+    /// clock of [`DeviceEmulator::on_time`].
     pub fn next_deadline_ns(&self) -> u64 {
-        self.next_heartbeat_ns
+        match self.rpdo_deadline_ns() {
+            Some(t) => t.min(self.next_heartbeat_ns),
+            None => self.next_heartbeat_ns,
+        }
+    }
+
+    /// When the amplifier's RPDO timeout expires, while it runs.
+    fn rpdo_deadline_ns(&self) -> Option<u64> {
+        if self.silent || self.state(Node::Amplifier) != NmtState::Operational {
+            return None;
+        }
+        self.last_rpdo_ns
+            .map(|t| t.saturating_add(self.rpdo_timeout_ns))
+    }
+
+    /// The amplifier's RPDO timeout, if it expired by `now_ns`: zero force from now, the
+    /// command dropped, EMCY 0x8250, and the next RPDO's counter taken as is.
+    fn check_rpdo_timeout(&mut self, now_ns: u64, out: &mut Vec<DeviceAction>) {
+        if self
+            .rpdo_deadline_ns()
+            .is_none_or(|deadline| now_ns < deadline)
+        {
+            return;
+        }
+        self.last_rpdo_ns = None;
+        self.rpdo_check.reset();
+        self.report.rpdo_timeouts += 1;
+        self.drop_command();
+        self.emcy(&RPDO_TIMEOUT_EMCY, out);
+    }
+
+    /// The amplifier drops the command it holds: zero force from now (the start of the next
+    /// tick of the plant), disabled.
+    fn drop_command(&mut self) {
+        self.command = ForceCommand {
+            force_n: [0.0; AXES],
+            enable: false,
+            counter: self.command.counter,
+        };
+        self.new_command = false;
+        let now_s = self.plant.time_s();
+        self.plant.schedule_force(now_s, [0.0; AXES]);
+    }
+
+    fn emcy(&mut self, emcy: &Emcy, out: &mut Vec<DeviceAction>) {
+        out.push(DeviceAction::Send(
+            self.codec.encode_emcy(Node::Amplifier, emcy),
+        ));
+        self.report.emcys_sent += 1;
     }
 
     /// Power on at `now_ns`: both nodes send their boot-up message and go pre-operational.
@@ -320,8 +425,11 @@ impl DeviceEmulator {
         self.next_heartbeat_ns = now_ns + self.heartbeat_period_ns;
     }
 
-    /// The heartbeats due at `now_ns`.
+    /// What is due at `now_ns`: the amplifier's RPDO timeout, heartbeats.
     pub fn on_time(&mut self, now_ns: u64, out: &mut Vec<DeviceAction>) {
+        if !self.silent {
+            self.check_rpdo_timeout(now_ns, out);
+        }
         if now_ns < self.next_heartbeat_ns {
             return;
         }
@@ -351,9 +459,10 @@ impl DeviceEmulator {
         if self.silent {
             return;
         }
+        self.check_rpdo_timeout(now_ns, out);
         match self.codec.decode(frame) {
             Ok(Message::Sync { .. }) => self.on_sync(now_ns, out),
-            Ok(Message::Rpdo(command)) => self.on_rpdo(command, now_ns),
+            Ok(Message::Rpdo(command)) => self.on_rpdo(command, now_ns, out),
             Ok(Message::Nmt {
                 command,
                 target_node_id,
@@ -373,9 +482,15 @@ impl DeviceEmulator {
         out.push(DeviceAction::Send(self.codec.encode_heartbeat(node, state)));
     }
 
-    /// Sets a node's state and announces it with a heartbeat at once.
+    /// Sets a node's state and announces it with a heartbeat at once. The amplifier drops its
+    /// command whenever it leaves operational.
     fn set_state(&mut self, node: Node, state: NmtState, out: &mut Vec<DeviceAction>) {
+        let was = self.states[node as usize];
         self.states[node as usize] = state;
+        if node == Node::Amplifier && was == NmtState::Operational && state != was {
+            self.last_rpdo_ns = None;
+            self.drop_command();
+        }
         self.heartbeat(node, out);
     }
 
@@ -386,7 +501,18 @@ impl DeviceEmulator {
                 continue;
             }
             match command {
-                NmtCommand::Start => self.set_state(node, NmtState::Operational, out),
+                NmtCommand::Start => {
+                    // A (new) master's session starts: counters from the start.
+                    match node {
+                        Node::Probe => {
+                            self.tpdo_counter = CounterProducer::new(CounterSequence::PDO)
+                        }
+                        Node::Amplifier => {
+                            self.rpdo_check.reset();
+                        }
+                    }
+                    self.set_state(node, NmtState::Operational, out)
+                }
                 NmtCommand::Stop => self.set_state(node, NmtState::Stopped, out),
                 NmtCommand::EnterPreOperational => {
                     self.set_state(node, NmtState::PreOperational, out)
@@ -399,14 +525,26 @@ impl DeviceEmulator {
         }
     }
 
-    fn on_rpdo(&mut self, command: ForceCommand, now_ns: u64) {
+    fn on_rpdo(&mut self, mut command: ForceCommand, now_ns: u64, out: &mut Vec<DeviceAction>) {
         if self.state(Node::Amplifier) != NmtState::Operational {
             self.report.ignored_frames += 1;
             return;
         }
+        let expected = self.rpdo_check;
         if self.rpdo_check.check(command.counter).is_err() {
+            // Not the daemon's clean sequence (lost frames, a repeat, another master): this
+            // command is not applied; zero force instead, and say so.
             self.report.rpdo_counter_errors += 1;
+            let mut emcy = RPDO_COUNTER_EMCY;
+            emcy.manufacturer[1] = expected
+                .last()
+                .map_or(0, |last| CounterSequence::PDO.successor(last));
+            emcy.manufacturer[2] = command.counter;
+            self.emcy(&emcy, out);
+            command.force_n = [0.0; AXES];
+            command.enable = false;
         }
+        self.last_rpdo_ns = Some(now_ns);
         self.report.rpdos_received += 1;
         self.report.rpdos_enabled += u64::from(command.enable);
         self.command = command;
@@ -477,10 +615,19 @@ impl DeviceEmulator {
             displacement_m: [readings[0].displacement_m, readings[1].displacement_m],
             status: ProbeStatus {
                 range_error: [readings[0].device_fault, readings[1].device_fault],
-                sensor_fault: false,
+                sensor_fault: self.sensor_fault,
             },
             counter,
         };
+        if self.faults.spoof_tpdo_after == Some(k) {
+            // A third node's forgery, first on the wire: the right counter, a wrong value.
+            let mut spoof = sample;
+            spoof.displacement_m[0] += SPOOF_OFFSET_M;
+            if let Ok(encoded) = self.codec.encode_tpdo(&spoof) {
+                out.push(DeviceAction::Send(encoded.frame));
+            }
+            self.mark("spoofed TPDO before the real one", k);
+        }
         // NaN cannot come out of the plant's probe; a refused sample is simply not sent.
         if let Ok(encoded) = self.codec.encode_tpdo(&sample) {
             out.push(DeviceAction::Send(encoded.frame));
@@ -490,6 +637,25 @@ impl DeviceEmulator {
         if self.faults.block_transmit_after == Some(k) {
             out.push(DeviceAction::BlockTransmitQueue);
             self.mark("daemon's transmit queue blocked", k);
+        }
+        if self.faults.foreign_sync_after.is_some_and(|n| k >= n) {
+            // A second SYNC producer (this node's own probe does not hear it).
+            if let Ok(sync) = self.codec.encode_sync(None) {
+                out.push(DeviceAction::Send(sync));
+            }
+            if self.faults.foreign_sync_after == Some(k) {
+                self.mark("foreign SYNC source", k);
+            }
+        }
+        if self.faults.nmt_reset_amplifier_after == Some(k) {
+            // A third party resets the amplifier: the frame goes on the bus, and the
+            // amplifier (on that bus) hears it.
+            let amplifier = self.codec.node_id(Node::Amplifier);
+            if let Ok(nmt) = self.codec.encode_nmt(NmtCommand::ResetNode, amplifier) {
+                out.push(DeviceAction::Send(nmt));
+            }
+            self.on_nmt(NmtCommand::ResetNode, amplifier, out);
+            self.mark("third-party NMT reset of the amplifier", k);
         }
     }
 
@@ -525,10 +691,12 @@ impl DeviceEmulator {
             self.mark("amplifier heartbeat stopped", k);
         }
         if due(f.emcy_after) {
-            out.push(DeviceAction::Send(
-                self.codec.encode_emcy(Node::Amplifier, &AMPLIFIER_EMCY),
-            ));
+            self.emcy(&AMPLIFIER_EMCY, out);
             self.mark("amplifier EMCY 0x2310", k);
+        }
+        if due(f.sensor_fault_after) {
+            self.sensor_fault = true;
+            self.mark("probe sensor fault", k);
         }
         if due(f.bus_off_after) {
             out.push(DeviceAction::SendError(BUS_OFF_ERROR_FRAME));
@@ -746,6 +914,161 @@ mod tests {
         assert_eq!(d.count, 1);
         assert!((d.mean - 180.0).abs() < 1e-6, "{d:?}");
         assert_eq!(emu.report().amplifier_apply, "arrival");
+    }
+
+    fn emcy_codes(codec: &Codec, actions: &[DeviceAction]) -> Vec<(u16, [u8; 5])> {
+        frames(actions)
+            .iter()
+            .filter_map(|f| match codec.decode(f) {
+                Ok(Message::Emcy { emcy, .. }) => Some((emcy.error_code, emcy.manufacturer)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_rpdo_timeout_drops_the_command_with_an_emcy() {
+        let (mut emu, codec) = started(DeviceFaults::default());
+        sync(&mut emu, &codec);
+        let mut out = Vec::new();
+        emu.on_frame(&rpdo_frame(&codec, 50.0, true, 0), 100_000, &mut out);
+        sync(&mut emu, &codec);
+        sync(&mut emu, &codec);
+        assert!(emu.plant().actuator_force_n()[0] > 49.0, "driving");
+        let timeout_ns = u64::from(CanConfig::default().amplifier_rpdo_timeout_us) * 1_000;
+        assert_eq!(emu.next_deadline_ns(), 100_000 + timeout_ns);
+        emu.on_time(100_000 + timeout_ns - 1, &mut out);
+        assert!(emcy_codes(&codec, &out).is_empty(), "not yet");
+        emu.on_time(100_000 + timeout_ns, &mut out);
+        assert_eq!(emcy_codes(&codec, &out), [(0x8250, [0; 5])]);
+        let report = emu.report();
+        assert_eq!(report.rpdo_timeouts, 1);
+        assert!(!report.last_command_enabled);
+        sync(&mut emu, &codec);
+        assert_eq!(emu.plant().actuator_force_n(), [0.0, 0.0], "zero output");
+        // Once: the timer runs again only from the next RPDO, whose counter is taken as is.
+        out.clear();
+        emu.on_time(u64::MAX / 2, &mut out);
+        assert!(emcy_codes(&codec, &out).is_empty());
+        emu.on_frame(&rpdo_frame(&codec, 0.0, false, 9), 10 * PERIOD_NS, &mut out);
+        assert_eq!(emu.report().rpdo_counter_errors, 0);
+    }
+
+    #[test]
+    fn an_rpdo_counter_error_acts_as_zero_force_with_an_emcy() {
+        let (mut emu, codec) = started(DeviceFaults::default());
+        sync(&mut emu, &codec);
+        let mut out = Vec::new();
+        emu.on_frame(&rpdo_frame(&codec, 50.0, true, 0), 100_000, &mut out);
+        sync(&mut emu, &codec);
+        emu.on_frame(
+            &rpdo_frame(&codec, 50.0, true, 2),
+            PERIOD_NS + 100_000,
+            &mut out,
+        );
+        assert_eq!(emcy_codes(&codec, &out), [(0x8200, [1, 1, 2, 0, 0])]);
+        assert!(!emu.report().last_command_enabled);
+        sync(&mut emu, &codec);
+        sync(&mut emu, &codec);
+        assert_eq!(emu.plant().actuator_force_n(), [0.0, 0.0]);
+        // The sequence goes on from the value received.
+        emu.on_frame(
+            &rpdo_frame(&codec, 5.0, true, 3),
+            3 * PERIOD_NS + 100_000,
+            &mut out,
+        );
+        assert!(emu.report().last_command_enabled);
+        assert_eq!(emu.report().rpdo_counter_errors, 1);
+    }
+
+    #[test]
+    fn an_nmt_reset_drops_the_amplifiers_command() {
+        let (mut emu, codec) = started(DeviceFaults::default());
+        sync(&mut emu, &codec);
+        let mut out = Vec::new();
+        emu.on_frame(&rpdo_frame(&codec, 50.0, true, 0), 100_000, &mut out);
+        sync(&mut emu, &codec);
+        out.clear();
+        let reset = codec
+            .encode_nmt(NmtCommand::ResetNode, 0x20)
+            .expect("valid");
+        emu.on_frame(&reset, PERIOD_NS + 1, &mut out);
+        assert_eq!(
+            frames(&out)
+                .iter()
+                .map(|f| codec.decode(f))
+                .collect::<Vec<_>>(),
+            [Ok(Message::Heartbeat {
+                node: Node::Amplifier,
+                state: NmtState::BootUp
+            })]
+        );
+        assert_eq!(emu.state(Node::Amplifier), NmtState::PreOperational);
+        assert_eq!(emu.state(Node::Probe), NmtState::Operational);
+        let report = emu.report();
+        assert!(!report.last_command_enabled);
+        assert_eq!(report.last_command_force_N, [0.0, 0.0]);
+        sync(&mut emu, &codec);
+        sync(&mut emu, &codec);
+        assert_eq!(emu.plant().actuator_force_n(), [0.0, 0.0]);
+        // Restarted, it drives again only with a new RPDO.
+        let start = codec.encode_nmt(NmtCommand::Start, 0x20).expect("valid");
+        emu.on_frame(&start, 3 * PERIOD_NS + 1, &mut out);
+        sync(&mut emu, &codec);
+        assert_eq!(emu.plant().actuator_force_n(), [0.0, 0.0]);
+    }
+
+    #[test]
+    fn counters_start_at_zero_after_each_nmt_start() {
+        let (mut emu, codec) = started(DeviceFaults::default());
+        for _ in 0..5 {
+            sync(&mut emu, &codec);
+        }
+        let mut out = Vec::new();
+        emu.on_frame(
+            &codec.encode_nmt(NmtCommand::Start, 0).expect("valid"),
+            0,
+            &mut out,
+        );
+        assert_eq!(tpdo_counter(&codec, &sync(&mut emu, &codec)), Some(0));
+        // The amplifier takes the first counter after the start as is.
+        emu.on_frame(&rpdo_frame(&codec, 1.0, true, 7), 6 * PERIOD_NS, &mut out);
+        assert_eq!(emu.report().rpdo_counter_errors, 0);
+    }
+
+    #[test]
+    fn a_probe_not_operational_does_not_answer_sync() {
+        let (mut emu, codec) = started(DeviceFaults::default());
+        let mut out = Vec::new();
+        emu.on_frame(
+            &codec
+                .encode_nmt(NmtCommand::EnterPreOperational, 0x10)
+                .expect("valid"),
+            0,
+            &mut out,
+        );
+        assert_eq!(tpdo_counter(&codec, &sync(&mut emu, &codec)), None);
+    }
+
+    #[test]
+    fn a_spoofed_tpdo_goes_out_just_before_the_real_one() {
+        let (mut emu, codec) = started(DeviceFaults {
+            spoof_tpdo_after: Some(2),
+            ..DeviceFaults::default()
+        });
+        sync(&mut emu, &codec);
+        sync(&mut emu, &codec);
+        let samples: Vec<ProbeSample> = frames(&sync(&mut emu, &codec))
+            .iter()
+            .filter_map(|f| match codec.decode(f) {
+                Ok(Message::Tpdo(s)) => Some(s),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(samples.len(), 2);
+        assert_eq!(samples[0].counter, samples[1].counter);
+        let offset = samples[0].displacement_m[0] - samples[1].displacement_m[0];
+        assert!((offset - SPOOF_OFFSET_M).abs() < 1e-9, "{offset}");
     }
 
     #[test]

@@ -121,6 +121,19 @@ impl EmulatedBus {
         self.error_frames_refused = true;
     }
 
+    /// A third node sends `frame` now (another master, a spoofing node): it reaches the
+    /// backend (through its receive filter) after its time on the wire, and the device, which
+    /// is on the same bus, receives it too.
+    pub fn inject(&mut self, frame: RawFrame) {
+        let now = self.clock_ns;
+        self.deliver_frame(frame, now);
+        let received_ns = now + self.wire_ns(&frame);
+        let mut actions = std::mem::take(&mut self.actions);
+        self.lock().on_frame(&frame, received_ns, &mut actions);
+        self.actions = actions;
+        self.deliver(received_ns);
+    }
+
     /// Whether the device blocked the backend's transmit queue (the device's own frames still
     /// get through, as on the far end of a vxcan pair).
     pub fn transmit_blocked(&self) -> bool {

@@ -159,6 +159,11 @@ impl SocketIo {
         };
         io.options(|s| s.set_nonblocking_any(true))
             .map_err(|e| context("setting non-blocking mode", e))?;
+        // Own frames stay out (the kernel's default, made explicit): whatever SYNC or RPDO this
+        // socket receives, another socket or node sent. Loopback stays on, so other sockets on
+        // this machine (a second daemon, the emulator) see this one's frames.
+        io.options(|s| s.set_recv_own_msgs_any(false))
+            .map_err(|e| context("turning off the reception of own frames", e))?;
         if let Some(ids) = setup.receive_ids {
             let filters: Vec<CanFilter> = ids.iter().map(|&id| exact_standard_id(id)).collect();
             io.options(|s| s.set_filters_any(&filters))
@@ -215,6 +220,7 @@ trait SocketControl {
     fn set_nonblocking_any(&self, on: bool) -> std::io::Result<()>;
     fn set_filters_any(&self, filters: &[CanFilter]) -> std::io::Result<()>;
     fn set_error_filter(&self, mask: u32) -> std::io::Result<()>;
+    fn set_recv_own_msgs_any(&self, on: bool) -> std::io::Result<()>;
 }
 
 impl<S: Socket + SocketOptions> SocketControl for S {
@@ -226,6 +232,9 @@ impl<S: Socket + SocketOptions> SocketControl for S {
     }
     fn set_error_filter(&self, mask: u32) -> std::io::Result<()> {
         SocketOptions::set_error_filter(self, mask)
+    }
+    fn set_recv_own_msgs_any(&self, on: bool) -> std::io::Result<()> {
+        self.set_recv_own_msgs(on)
     }
 }
 

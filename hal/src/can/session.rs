@@ -5,8 +5,14 @@
 //! What it decides, frame by frame:
 //! - **TPDO**: accepted only while a SYNC is outstanding (one sample per SYNC); its 4-bit
 //!   counter must follow the previous one ([`HalError::Counter`] for a stale or skipped
-//!   counter). A TPDO that comes when none is awaited (late, after a timeout) is dropped
-//!   and the counter check restarts from the next one, which is then taken as is.
+//!   counter). A TPDO that comes when none is awaited is [`HalError::TpdoOutsideWindow`]: a
+//!   second producer (a spoofed sample that came first would otherwise make the real one look
+//!   late, and dropping it would let the spoof through with the counter check disarmed), or
+//!   the probe answering a SYNC this daemon did not send. After a TPDO timeout (itself a
+//!   fault) the next awaited TPDO's counter is taken as is.
+//! - **SYNC, RPDO, NMT**: only the master sends these, and the socket does not receive its
+//!   own frames, so one that arrives is another master's ([`HalError::ForeignMaster`]): a
+//!   second daemon, or a tool commanding the nodes.
 //! - **Heartbeat**: records when each node was last heard and its NMT state; once running,
 //!   a node that reports anything but operational is a fault ([`HalError::NodeState`]),
 //!   and one silent longer than `heartbeat_timeout_ms` is lost
@@ -27,7 +33,7 @@ use super::codec::{
 };
 use super::config::{CanConfig, ConfigErrors};
 use super::io::{ErrorFrame, Received};
-use crate::{AXES, AxisReading, BusFault, Command, HalError, Reading};
+use crate::{AXES, AxisReading, BusFault, Command, HalError, MasterFrame, Reading};
 
 /// The error classes the backend subscribes to: exactly the ones [`bus_fault`] acts on.
 pub const ERROR_MASK: u32 = libc::CAN_ERR_TX_TIMEOUT | libc::CAN_ERR_CRTL | libc::CAN_ERR_BUSOFF;
@@ -61,8 +67,10 @@ pub struct SessionStats {
     pub syncs_sent: u64,
     /// TPDOs accepted as the answer to a SYNC.
     pub tpdos_accepted: u64,
-    /// TPDOs that came when none was awaited (late, after a timeout), dropped.
-    pub tpdos_dropped: u64,
+    /// TPDOs that came when none was awaited (each one a fault).
+    pub tpdos_outside_window: u64,
+    /// SYNC, RPDO and NMT frames this daemon did not send (each one a fault).
+    pub foreign_master_frames: u64,
     /// RPDOs sent.
     pub rpdos_sent: u64,
     /// Heartbeats received.
@@ -126,12 +134,16 @@ impl CanSession {
         &self.codec
     }
 
-    /// The identifiers the daemon receives: the TPDO, both heartbeats, both EMCYs (for the
-    /// socket's receive filters).
-    pub fn receive_ids(&self) -> [u32; 5] {
+    /// The identifiers the daemon receives (for the socket's receive filters): the TPDO, both
+    /// heartbeats, both EMCYs, and the master's own frames (SYNC, RPDO, NMT), which only
+    /// another master can have sent (the socket does not receive its own).
+    pub fn receive_ids(&self) -> [u32; 8] {
         let id = |kind| self.codec.cob_id(kind);
         [
             id(MessageKind::Tpdo),
+            id(MessageKind::Sync),
+            id(MessageKind::Rpdo),
+            id(MessageKind::Nmt),
             id(MessageKind::Heartbeat(Node::Probe)),
             id(MessageKind::Heartbeat(Node::Amplifier)),
             id(MessageKind::Emcy(Node::Probe)),
@@ -290,17 +302,32 @@ impl CanSession {
                     register: emcy.error_register,
                 })
             }
-            // Our own kinds of frame (another master on the bus, or a test echo): not ours
-            // to act on.
-            Message::Sync { .. } | Message::Nmt { .. } | Message::Rpdo(_) => Ok(None),
+            // The master's frames: the socket does not receive its own, so another master
+            // sent this one.
+            Message::Sync { .. } => self.foreign(MasterFrame::Sync, MessageKind::Sync),
+            Message::Rpdo(_) => self.foreign(MasterFrame::Rpdo, MessageKind::Rpdo),
+            Message::Nmt { .. } => self.foreign(MasterFrame::Nmt, MessageKind::Nmt),
         }
+    }
+
+    fn foreign(
+        &mut self,
+        frame: MasterFrame,
+        kind: MessageKind,
+    ) -> Result<Option<ProbeSample>, HalError> {
+        self.stats.foreign_master_frames += 1;
+        Err(HalError::ForeignMaster {
+            frame,
+            id: u16::try_from(self.codec.cob_id(kind)).unwrap_or(u16::MAX),
+        })
     }
 
     fn handle_tpdo(&mut self, sample: ProbeSample) -> Result<Option<ProbeSample>, HalError> {
         if !self.awaiting_tpdo {
-            self.stats.tpdos_dropped += 1;
-            self.resync = true;
-            return Ok(None);
+            self.stats.tpdos_outside_window += 1;
+            return Err(HalError::TpdoOutsideWindow {
+                counter: sample.counter,
+            });
         }
         self.awaiting_tpdo = false;
         if self.resync {
@@ -388,6 +415,7 @@ pub fn reading_from(sample: &ProbeSample) -> Reading {
     Reading {
         axes: [axis(0), axis(1)],
         counter: u32::from(sample.counter),
+        sensor_fault: sample.status.sensor_fault,
     }
 }
 
@@ -474,15 +502,64 @@ mod tests {
     }
 
     #[test]
-    fn a_tpdo_nobody_awaits_is_dropped_and_the_next_counter_taken_as_is() {
+    fn a_tpdo_nobody_awaits_is_a_fault() {
         let mut s = running();
         cycle(&mut s, 3).expect("first");
+        // A second producer's TPDO right after the real one (or the real one after a spoof
+        // that came first): outside the window.
+        let second = tpdo(&s, 4);
+        assert_eq!(
+            s.handle(&second, 0),
+            Err(HalError::TpdoOutsideWindow { counter: 4 })
+        );
+        assert_eq!(s.stats().tpdos_outside_window, 1);
+        // After a timeout (a fault of its own) the late answer is outside the window too, and
+        // the next awaited counter is taken as is.
         s.sync_sent();
         s.tpdo_timed_out();
-        let late = tpdo(&s, 4);
-        assert_eq!(s.handle(&late, 0), Ok(None), "late TPDO dropped");
-        assert_eq!(s.stats().tpdos_dropped, 1);
+        let late = tpdo(&s, 5);
+        assert_eq!(
+            s.handle(&late, 0),
+            Err(HalError::TpdoOutsideWindow { counter: 5 })
+        );
         assert!(cycle(&mut s, 9).expect("resynchronised").is_some());
+    }
+
+    #[test]
+    fn a_master_frame_is_another_masters() {
+        let mut s = running();
+        let codec = *s.codec();
+        let sync = Received::Frame(codec.encode_sync(None).expect("valid"));
+        assert_eq!(
+            s.handle(&sync, 0),
+            Err(HalError::ForeignMaster {
+                frame: MasterFrame::Sync,
+                id: 0x080
+            })
+        );
+        let rpdo = s.rpdo_frame(&Command::ZERO).expect("valid");
+        assert_eq!(
+            s.handle(&Received::Frame(rpdo), 0),
+            Err(HalError::ForeignMaster {
+                frame: MasterFrame::Rpdo,
+                id: 0x220
+            })
+        );
+        let nmt = codec
+            .encode_nmt(NmtCommand::ResetNode, 0x20)
+            .expect("valid");
+        assert_eq!(
+            s.handle(&Received::Frame(nmt), 0),
+            Err(HalError::ForeignMaster {
+                frame: MasterFrame::Nmt,
+                id: 0x000
+            })
+        );
+        assert_eq!(s.stats().foreign_master_frames, 3);
+        let ids = s.receive_ids();
+        for id in [0x080, 0x220, 0x000, 0x190] {
+            assert!(ids.contains(&id), "{id:#x} passes the receive filter");
+        }
     }
 
     #[test]

@@ -147,6 +147,7 @@ impl Hal for SimHal {
         let mut reading = Reading {
             axes: std::array::from_fn(|i| self.plant.probe(i)),
             counter: self.cycle as u32,
+            sensor_fault: false,
         };
         let injected = self.inject(&mut reading);
         self.cycle += 1;
