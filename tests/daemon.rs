@@ -69,9 +69,14 @@ fn signal_after_start(child: &mut Child, signal: i32) -> Output {
 fn graceful_stop_on(signal: i32, name: &str) {
     let dir = scratch(name);
     let summary = dir.join("summary.json");
+    // Its own telemetry service: the SIGINT and SIGTERM runs go in parallel, and a second
+    // daemon on one service is refused.
+    let config = test_config(&dir, name);
     let mut child = bin()
         .args(["run", "--summary"])
         .arg(&summary)
+        .arg("--config")
+        .arg(&config)
         .spawn()
         .unwrap_or_else(|e| panic!("spawn: {e}"));
     let out = signal_after_start(&mut child, signal);
@@ -290,4 +295,64 @@ fn a_cpu_that_does_not_exist_is_refused_when_real_time_is_required() {
     assert_eq!(s["realtime_granted"], false, "{s}");
     assert_eq!(s["realtime"]["cpu_requested"], 1000, "{s}");
     assert_eq!(s["realtime"]["cpu"], serde_json::Value::Null, "{s}");
+}
+
+/// Waits until `path` holds `pid` (the daemon took its single-instance guard), up to 20 s.
+fn wait_for_lock(path: &Path, pid: u32) {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while Instant::now() < deadline {
+        if std::fs::read_to_string(path).is_ok_and(|t| t.trim() == pid.to_string()) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    panic!("{} never held pid {pid}", path.display());
+}
+
+#[test]
+fn a_second_daemon_on_the_same_telemetry_service_is_refused_at_start() {
+    let dir = scratch("second-daemon");
+    let config = test_config(&dir, "second-daemon");
+    let locks = dir.join("locks");
+    let mut first = bin()
+        .args(["run", "--duration-s", "30", "--config"])
+        .arg(&config)
+        .env("LATHE_AVC_LOCK_DIR", &locks)
+        .spawn()
+        .unwrap_or_else(|e| panic!("spawn: {e}"));
+    let service = format!("lathe-avc-test/{}/second-daemon", std::process::id());
+    let lock = locks.join(format!("telemetry-{}.lock", service.replace('/', "_")));
+    wait_for_lock(&lock, first.id());
+    // The guard comes first, the publisher right after it: give it a moment.
+    std::thread::sleep(Duration::from_millis(1000));
+    let second = |lock_dir: &Path| {
+        let started = Instant::now();
+        let out = bin()
+            .args(["run", "--duration-s", "5", "--config"])
+            .arg(&config)
+            .env("LATHE_AVC_LOCK_DIR", lock_dir)
+            .output()
+            .unwrap_or_else(|e| panic!("{e}"));
+        (out, started.elapsed())
+    };
+    // The same machine: the guard refuses it, naming the first one.
+    let (out, took) = second(&locks);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains(&format!("pid {}", first.id()))
+            && stderr.contains(&format!("telemetry service {service:?}")),
+        "{stderr}"
+    );
+    assert!(took < Duration::from_secs(4), "refused at start: {took:?}");
+    // Past the guard (another lock folder), iceoryx2 refuses the second publisher, at start.
+    let (out, took) = second(&dir.join("other-locks"));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("already has a publisher"), "{stderr}");
+    assert!(took < Duration::from_secs(4), "refused at start: {took:?}");
+    // SAFETY: kill with a valid pid and signal number.
+    unsafe { libc::kill(first.id() as i32, libc::SIGTERM) };
+    let status = first.wait().unwrap_or_else(|e| panic!("wait: {e}"));
+    assert_eq!(status.code(), Some(0), "the first one ran on undisturbed");
 }

@@ -70,6 +70,9 @@ pub enum DaemonError {
     /// Signal handlers could not be installed.
     #[error("installing signal handlers: {0}")]
     Signals(String),
+    /// Another daemon already runs on this CAN interface or telemetry service.
+    #[error("{0}")]
+    AlreadyRunning(String),
     /// The summary could not be written.
     #[error("writing the summary {path}: {source}")]
     Summary {
@@ -153,19 +156,28 @@ pub fn run(loaded: &LoadedConfig, options: &RunOptions) -> Result<RunSummary, Da
         return Err(DaemonError::Duration(d));
     }
     let config = &loaded.config;
+    // Held until the end: one daemon per CAN interface and per telemetry service.
+    let _guards = guards_of(config).map_err(DaemonError::AlreadyRunning)?;
+    let (telemetry, publisher) = start_telemetry(config)?;
+    let prepared = match prepare(loaded, options) {
+        Ok(prepared) => prepared,
+        Err(e) => {
+            let _ = stop_telemetry(publisher);
+            return Err(e);
+        }
+    };
     let Prepared {
         hal,
         controller,
         supervisor,
         period_ns,
-    } = prepare(loaded, options)?;
+    } = prepared;
     let backend = hal.name();
     let shared = Arc::new(LoopShared::default());
     install_signals(&shared)?;
     let log_stop = Arc::new(AtomicBool::new(false));
     let (log, log_thread) = spawn_logger(1024, Arc::clone(&log_stop))
         .map_err(|e| DaemonError::Thread(format!("starting the logger thread: {e}")))?;
-    let (telemetry, publisher) = start_telemetry(config);
     let control_loop = ControlLoop::new(
         hal,
         controller,
@@ -235,13 +247,18 @@ type Publisher = Option<(
     Arc<AtomicBool>,
 )>;
 
+/// The control thread's telemetry sink and the publisher thread behind it.
+type TelemetryStart = (Box<dyn TelemetrySink + Send>, Publisher);
+
 /// Starts the iceoryx2 publisher thread when `telemetry.enabled`, and returns the control
 /// thread's sink. Telemetry is for watching: when it cannot start the daemon says so and runs
-/// without it.
-fn start_telemetry(config: &crate::config::Config) -> (Box<dyn TelemetrySink + Send>, Publisher) {
-    use crate::telemetry::{LoopTelemetry, PublisherConfig, spawn_publisher, telemetry_channel};
+/// without it, except when another daemon already publishes on the service (refused).
+fn start_telemetry(config: &crate::config::Config) -> Result<TelemetryStart, DaemonError> {
+    use crate::telemetry::{
+        LoopTelemetry, PublisherConfig, TelemetryError, spawn_publisher, telemetry_channel,
+    };
     if !config.telemetry.enabled {
-        return (Box::new(NoTelemetry), None);
+        return Ok((Box::new(NoTelemetry), None));
     }
     let started = telemetry_channel(&config.telemetry).and_then(|(producer, consumer)| {
         let stop = Arc::new(AtomicBool::new(false));
@@ -259,14 +276,17 @@ fn start_telemetry(config: &crate::config::Config) -> (Box<dyn TelemetrySink + S
                 config.axes.tangential.actuator.force_limit_n,
             ];
             let sink = LoopTelemetry::new(producer, limits, config.controller.loop_rate_hz);
-            (Box::new(sink), Some((handle, stop)))
+            Ok((Box::new(sink), Some((handle, stop))))
+        }
+        Err(e @ TelemetryError::ServiceTaken { .. }) => {
+            Err(DaemonError::AlreadyRunning(e.to_string()))
         }
         Err(e) => {
             tracing::error!(
                 "telemetry not started, running without it: {}",
                 crate::telemetry::error_chain(&e)
             );
-            (Box::new(NoTelemetry), None)
+            Ok((Box::new(NoTelemetry), None))
         }
     }
 }
@@ -367,6 +387,24 @@ pub fn supervisor_for(config: &crate::config::Config) -> Supervisor {
 /// The loop period of `config`, ns.
 pub fn period_ns(config: &crate::config::Config) -> u64 {
     (1e9 / config.controller.loop_rate_hz).round() as u64
+}
+
+/// The single-instance guards of `config`: its CAN interface (SocketCAN backend) and its
+/// telemetry service (when enabled); the error names the other instance.
+fn guards_of(config: &crate::config::Config) -> Result<Vec<super::instance::InstanceLock>, String> {
+    let mut guards = Vec::new();
+    if config.hal.backend == HalBackend::Socketcan {
+        let iface = config.can_config().interface;
+        let what =
+            format!("CAN interface {iface:?} (two masters on one bus both drive the amplifier)");
+        guards.push(super::instance::acquire("can", &iface, &what)?);
+    }
+    if config.telemetry.enabled {
+        let service = &config.telemetry.service_name;
+        let what = format!("telemetry service {service:?}");
+        guards.push(super::instance::acquire("telemetry", service, &what)?);
+    }
+    Ok(guards)
 }
 
 fn build_hal(

@@ -9,6 +9,7 @@ pub mod clock;
 pub mod control_loop;
 pub mod daemon;
 pub mod histogram;
+pub mod instance;
 pub mod log_ring;
 pub mod sched;
 pub mod supervisor;

@@ -73,6 +73,14 @@ pub enum TelemetryError {
         #[source]
         source: Box<dyn std::error::Error + Send + Sync>,
     },
+    /// The service already has its publisher: another daemon publishes there.
+    #[error(
+        "iceoryx2 service {service:?} already has a publisher: another lathe-avc daemon publishes there (telemetry.service_name must differ per daemon)"
+    )]
+    ServiceTaken {
+        /// The service name.
+        service: String,
+    },
     /// A thread could not be started.
     #[error("cannot start {what} thread")]
     Thread {

@@ -75,13 +75,27 @@ pub fn spawn_publisher(
     shutdown: Arc<AtomicBool>,
 ) -> Result<JoinHandle<Result<PublisherStats, TelemetryError>>, TelemetryError> {
     service::service_names(&config.service_name)?;
-    std::thread::Builder::new()
+    // The ports are made on the thread that uses them (they are not Send); it reports whether
+    // that worked before this returns, so a service already taken is refused at start.
+    let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel(1);
+    let handle = std::thread::Builder::new()
         .name("telemetry".into())
-        .spawn(move || run(&config, consumer, &shutdown))
+        .spawn(move || run(&config, consumer, &shutdown, ready_tx))
         .map_err(|source| TelemetryError::Thread {
             what: "the telemetry publisher",
             source,
-        })
+        })?;
+    match ready_rx.recv() {
+        Ok(Ok(())) => Ok(handle),
+        Ok(Err(e)) => {
+            let _ = handle.join();
+            Err(e)
+        }
+        Err(_) => {
+            let _ = handle.join();
+            Err(TelemetryError::ThreadPanicked("the telemetry publisher"))
+        }
+    }
 }
 
 /// The publisher's ports, created on the thread that uses them.
@@ -97,10 +111,21 @@ fn run(
     config: &PublisherConfig,
     mut consumer: TelemetryConsumer,
     shutdown: &AtomicBool,
+    ready: std::sync::mpsc::SyncSender<Result<(), TelemetryError>>,
 ) -> Result<PublisherStats, TelemetryError> {
     service::bridge_log_level();
     let cleanup = service::remove_dead_nodes_or_warn();
-    let ports = open_ports(config)?;
+    let ports = match open_ports(config) {
+        Ok(ports) => {
+            let _ = ready.send(Ok(()));
+            ports
+        }
+        Err(e) => {
+            // Reported through `ready`; spawn_publisher returns it.
+            let _ = ready.send(Err(e));
+            return Ok(PublisherStats::default());
+        }
+    };
     info!(
         "publishing telemetry on iceoryx2 service {:?} (events on {:?}), ring of {} samples, drained every {} us",
         config.service_name,
@@ -149,10 +174,17 @@ fn open_ports(config: &PublisherConfig) -> Result<Ports, TelemetryError> {
         .max_loaned_samples(PUBLISHER_MAX_LOANS)
         .backpressure_strategy(BackpressureStrategy::DiscardData)
         .create()
-        .map_err(iox_err(format!(
-            "creating the telemetry publisher on {:?} (is another daemon publishing there?)",
-            config.service_name
-        )))?;
+        .map_err(|e| match e {
+            iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => {
+                TelemetryError::ServiceTaken {
+                    service: config.service_name.clone(),
+                }
+            }
+            other => iox_err(format!(
+                "creating the telemetry publisher on {:?}",
+                config.service_name
+            ))(other),
+        })?;
     let events = service::open_or_create_events(&node, &event_name)?;
     let notifier = events
         .notifier_builder()
