@@ -21,6 +21,9 @@ pub enum Command {
     /// Emulate the CAN probe and amplifier nodes over the simulated lathe (lockstep on SYNC),
     /// with fault modes, for testing the daemon's SocketCAN backend.
     CanDevice(commands::can_device::CanDeviceArgs),
+    /// Check a CAN device (probe and amplifier nodes) against the protocol's "What a device
+    /// must do": plays the daemon's side and prints a pass/fail table; exits 1 on a failed MUST.
+    CanConformance(commands::can_conformance::CanConformanceArgs),
     /// Check a configuration file and print what it describes.
     Check(ConfigArg),
     /// Print a complete, commented configuration template: every key with its unit, default
@@ -172,6 +175,7 @@ pub fn run(cli: Cli) -> Result<u8, Box<dyn std::error::Error>> {
     match cli.command {
         Command::Run(args) => return commands::run::run(&args),
         Command::CanDevice(args) => return commands::can_device::run(&args),
+        Command::CanConformance(args) => return commands::can_conformance::run(&args),
         Command::ConfigTemplate => print!("{}", config::template::template()?),
         Command::Check(c) => {
             let loaded = c.load()?;

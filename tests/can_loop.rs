@@ -229,3 +229,51 @@ fn the_probes_sensor_fault_has_its_own_code_naming_both_axes() {
         "{reason}"
     );
 }
+
+/// The conformance kit over the in-memory bus against the emulator with `faults`.
+fn conformance(faults: DeviceFaults) -> Vec<lathe_avc::commands::can_conformance::CheckResult> {
+    use lathe_avc::commands::can_conformance::{check_device, receive_ids};
+    use lathe_hal::can::{BusTiming, Codec, DeviceEmulator, EmulatedBus};
+    let config = common::shipped("lathe-can.toml");
+    let can = config.config.can_config();
+    let spec = lathe_avc::plant::sim_plant_spec(&config.config, SEED)
+        .unwrap_or_else(|e| panic!("plant: {e}"));
+    let device =
+        DeviceEmulator::new(&can, spec, faults, false).unwrap_or_else(|e| panic!("device: {e}"));
+    let codec = Codec::new(&can).unwrap_or_else(|e| panic!("codec: {e}"));
+    let period_ns = (1e9 / config.config.controller.loop_rate_hz).round() as u64;
+    let bus = EmulatedBus::new(
+        device,
+        &can,
+        Some(&receive_ids(&codec)),
+        BusTiming::of(&can, period_ns),
+    );
+    check_device(bus, &config.config, &can).unwrap_or_else(|e| panic!("kit: {e}"))
+}
+
+#[test]
+fn the_emulator_passes_the_conformance_kit() {
+    let checks = conformance(DeviceFaults::default());
+    for c in &checks {
+        eprintln!(
+            "{} {:?} {}: {}",
+            if c.pass { "pass" } else { "FAIL" },
+            c.level,
+            c.id,
+            c.detail
+        );
+    }
+    assert!(checks.len() >= 20, "{} checks", checks.len());
+    let failed: Vec<_> = checks.iter().filter(|c| !c.pass).map(|c| c.id).collect();
+    assert!(failed.is_empty(), "failed: {failed:?}");
+}
+
+#[test]
+fn the_conformance_kit_fails_a_device_that_breaks_the_spec() {
+    let checks = conformance(DeviceFaults {
+        stale_counter_after: Some(100),
+        ..DeviceFaults::default()
+    });
+    let failed: Vec<_> = checks.iter().filter(|c| !c.pass).map(|c| c.id).collect();
+    assert!(failed.contains(&"tpdo.counter"), "failed: {failed:?}");
+}

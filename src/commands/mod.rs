@@ -2,6 +2,7 @@
 //! Where a command's output is text, its `run` returns it, so the commands are testable without
 //! a terminal.
 
+pub mod can_conformance;
 pub mod can_device;
 pub mod check;
 pub mod dare;
