@@ -26,12 +26,26 @@ const FAULT_AFTER: u64 = 300;
 const VM_TPDO_TIMEOUT_US: i64 = 2_000_000;
 /// The daemon's heartbeat timeout inside the VM, ms.
 const VM_HEARTBEAT_TIMEOUT_MS: i64 = 5_000;
+/// The amplifier's RPDO timeout inside the VM, us (stalls of the guest as for the TPDO).
+const VM_RPDO_TIMEOUT_US: i64 = 2_000_000;
 /// The whole VM run may take this long, s.
-const VM_TIMEOUT_S: u32 = 300;
+const VM_TIMEOUT_S: u32 = 540;
+
+/// What a scenario runs in the guest (tests/vm/guest.sh).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    /// The emulator and one daemon.
+    Run,
+    /// The emulator, daemon A, and two more daemons on the same bus (`second_daemon`).
+    SecondDaemon,
+    /// The emulator and the conformance kit (`conformance`).
+    Conformance,
+}
 
 /// One run of the emulator and the daemon in the guest.
 struct Scenario {
     name: &'static str,
+    kind: Kind,
     /// "vcan" or "vxcan" (see tests/vm/guest.sh).
     bus: &'static str,
     /// Daemon run time, s.
@@ -40,49 +54,54 @@ struct Scenario {
     device_args: String,
     /// What the daemon's first fault must say (None: no fault).
     fault: Option<&'static str>,
-    /// The fault latches exactly at SYNC FAULT_AFTER (lockstep) rather than some time later.
-    exact_cycle: bool,
-    /// The nodes still take RPDOs after the fault (so the zero command must reach them).
+    /// The fault latches exactly this many cycles after SYNC FAULT_AFTER (lockstep), rather than
+    /// some time later (None).
+    cycle_offset: Option<u64>,
+    /// The nodes still take RPDOs after the fault, or time their RPDO out (so the amplifier
+    /// must end at zero).
     listening: bool,
 }
 
 fn scenarios(results: &Path) -> Vec<Scenario> {
     let n = FAULT_AFTER;
-    let fault = |name, bus, seconds, args: String, text, exact_cycle, listening| Scenario {
+    let fault = |name, bus, seconds, args: String, text, cycle_offset, listening| Scenario {
         name,
+        kind: Kind::Run,
         bus,
         seconds,
         device_args: args,
         fault: Some(text),
-        exact_cycle,
+        cycle_offset,
         listening,
     };
+    let another_master = "on the bus that this daemon did not send: another master";
     vec![
         Scenario {
             name: "normal",
+            kind: Kind::Run,
             bus: "vcan",
             seconds: 20,
             device_args: format!("--trace {}", results.join("normal.trace.csv").display()),
             fault: None,
-            exact_cycle: false,
+            cycle_offset: None,
             listening: true,
         },
         fault(
             "silent",
             "vcan",
-            7,
+            5,
             format!("--silent-after {n}"),
             "no probe reading within",
-            true,
+            Some(0),
             false,
         ),
         fault(
             "stale",
             "vcan",
-            7,
+            4,
             format!("--stale-counter-after {n}"),
             "probe counter",
-            true,
+            Some(0),
             true,
         ),
         fault(
@@ -91,36 +110,85 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             10,
             format!("--heartbeat-loss-after {n}"),
             "heartbeat of node 0x20 lost",
-            false,
+            None,
             true,
         ),
         fault(
             "emcy",
             "vcan",
-            7,
+            4,
             format!("--emcy-after {n}"),
             "EMCY from node 0x20: error code 0x2310",
-            true,
+            Some(0),
             true,
         ),
         fault(
             "busoff",
             "vcan",
-            7,
+            4,
             format!("--bus-off-after {n}"),
             "CAN bus error: bus off",
-            true,
+            Some(0),
             false,
         ),
+        // The daemon's frames stop; the amplifier's RPDO timeout brings it to zero.
         fault(
             "enobufs",
             "vxcan",
             7,
             format!("--enobufs-after {n} --enobufs-iface vxcan0"),
             "transmit queue full (ENOBUFS)",
-            false,
-            false,
+            None,
+            true,
         ),
+        // A second producer: the forgery came first, the real answer is outside any window.
+        fault(
+            "spoofed-tpdo",
+            "vcan",
+            4,
+            format!("--spoof-tpdo-after {n}"),
+            "outside its window",
+            Some(1),
+            true,
+        ),
+        fault(
+            "foreign-sync",
+            "vcan",
+            4,
+            format!("--foreign-sync-after {n}"),
+            another_master,
+            Some(1),
+            true,
+        ),
+        fault(
+            "nmt-reset",
+            "vcan",
+            4,
+            format!("--nmt-reset-amplifier-after {n}"),
+            another_master,
+            Some(1),
+            true,
+        ),
+        Scenario {
+            name: "second-daemon",
+            kind: Kind::SecondDaemon,
+            bus: "vcan",
+            seconds: 2,
+            device_args: String::new(),
+            fault: Some(another_master),
+            cycle_offset: None,
+            listening: true,
+        },
+        Scenario {
+            name: "conformance",
+            kind: Kind::Conformance,
+            bus: "vcan",
+            seconds: 0,
+            device_args: String::new(),
+            fault: None,
+            cycle_offset: None,
+            listening: true,
+        },
     ]
 }
 
@@ -149,6 +217,10 @@ fn test_variant(interface: &str) -> String {
     can.insert(
         "heartbeat_timeout_ms".into(),
         VM_HEARTBEAT_TIMEOUT_MS.into(),
+    );
+    can.insert(
+        "amplifier_rpdo_timeout_us".into(),
+        VM_RPDO_TIMEOUT_US.into(),
     );
     config.insert("can".into(), can.into());
     let mut realtime = table(&mut config, "realtime");
@@ -203,10 +275,14 @@ fn stage(results: &Path, list: &[Scenario]) {
         vxcan.display()
     );
     for s in list {
-        script += &format!(
-            "scenario {} {} {} {}\n",
-            s.name, s.bus, s.seconds, s.device_args
-        );
+        script += &match s.kind {
+            Kind::Run => format!(
+                "scenario {} {} {} {}\n",
+                s.name, s.bus, s.seconds, s.device_args
+            ),
+            Kind::SecondDaemon => format!("second_daemon {} {} {}\n", s.name, s.bus, s.seconds),
+            Kind::Conformance => format!("conformance {} {}\n", s.name, s.bus),
+        };
     }
     write(&results.join("scenarios.sh"), &script);
 }
@@ -240,6 +316,9 @@ fn tail(text: &str, lines: usize) -> String {
 
 /// Checks one scenario's daemon and emulator summaries; returns its problems.
 fn check(results: &Path, s: &Scenario) -> Vec<String> {
+    if s.kind == Kind::Conformance {
+        return check_conformance(results, s);
+    }
     let daemon = read_json(&results.join(format!("{}.daemon.json", s.name)));
     let device = read_json(&results.join(format!("{}.device.json", s.name)));
     let rc = read_text(&results.join(format!("{}.daemon.rc", s.name)));
@@ -258,10 +337,13 @@ fn check(results: &Path, s: &Scenario) -> Vec<String> {
         daemon["final_command_enabled"] == false,
         "the last command had the amplifiers enabled".into(),
     );
-    expect(
-        device["rpdo_counter_errors"] == 0,
-        format!("{} RPDO counter errors", device["rpdo_counter_errors"]),
-    );
+    // The second master's one zero-force RPDO carries its own counter.
+    if s.kind != Kind::SecondDaemon {
+        expect(
+            device["rpdo_counter_errors"] == 0,
+            format!("{} RPDO counter errors", device["rpdo_counter_errors"]),
+        );
+    }
     match s.fault {
         None => {
             expect(rc.trim() == "0", format!("daemon exit {rc}"));
@@ -300,20 +382,28 @@ fn check(results: &Path, s: &Scenario) -> Vec<String> {
                 format!("first fault {first} should say {text:?}"),
             );
             let cycle = first["cycle"].as_u64().unwrap_or(0);
-            if s.exact_cycle {
-                expect(
-                    cycle == FAULT_AFTER,
+            match (s.kind, s.cycle_offset) {
+                (Kind::SecondDaemon, _) => {}
+                (_, Some(offset)) => expect(
+                    cycle == FAULT_AFTER + offset,
                     format!(
-                        "fault latched at cycle {cycle}, the device misbehaved from SYNC {FAULT_AFTER}"
+                        "fault latched at cycle {cycle}, the device misbehaved from SYNC {FAULT_AFTER} (expected {})",
+                        FAULT_AFTER + offset
                     ),
-                );
-            } else {
-                expect(
+                ),
+                (_, None) => expect(
                     cycle >= FAULT_AFTER,
                     format!("fault latched at cycle {cycle}, before the device misbehaved"),
-                );
+                ),
             }
             if s.listening {
+                expect(
+                    device["output_force_N"] == serde_json::json!([0.0, 0.0]),
+                    format!(
+                        "the amplifier's output at the end {}",
+                        device["output_force_N"]
+                    ),
+                );
                 expect(
                     device["last_command_enabled"] == false,
                     "the amplifier's last command is enabled".into(),
@@ -327,6 +417,138 @@ fn check(results: &Path, s: &Scenario) -> Vec<String> {
                 );
             }
         }
+    }
+    if s.kind == Kind::SecondDaemon {
+        problems.extend(check_second_daemon(results, s));
+    }
+    problems
+}
+
+/// The two daemons started beside A: C on the same machine, refused by the single-instance
+/// guard; B as if on another machine, which sees A on the bus and refuses.
+fn check_second_daemon(results: &Path, s: &Scenario) -> Vec<String> {
+    let file = |suffix: &str| results.join(format!("{}.{suffix}", s.name));
+    let pid = read_text(&file("daemon.pid")).trim().to_owned();
+    let mut problems = Vec::new();
+    for (who, suffix, wanted) in [
+        (
+            "C (same machine)",
+            "third",
+            format!("another lathe-avc daemon (pid {pid}) already runs on CAN interface \"vcan0\""),
+        ),
+        (
+            "B (another machine)",
+            "second",
+            "on the bus that this daemon did not send: another master".to_owned(),
+        ),
+    ] {
+        let rc = read_text(&file(&format!("{suffix}.rc")));
+        let log = read_text(&file(&format!("{suffix}.log")));
+        eprintln!(
+            "{}: daemon {who}: exit {}, {}",
+            s.name,
+            rc.trim(),
+            log.lines()
+                .filter(|l| l.contains("error"))
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
+        if rc.trim() != "1" || !log.contains(&wanted) {
+            problems.push(format!(
+                "{}: daemon {who} exited {} and should have been refused saying {wanted:?}:\n{log}",
+                s.name,
+                rc.trim()
+            ));
+        }
+    }
+    problems
+}
+
+/// The conformance kit's verdict on the emulator: every check passes.
+fn check_conformance(results: &Path, s: &Scenario) -> Vec<String> {
+    let file = |suffix: &str| results.join(format!("{}.{suffix}", s.name));
+    let rc = read_text(&file("conformance.rc"));
+    let report = read_json(&file("conformance.json"));
+    let checks = report["checks"].as_array().cloned().unwrap_or_default();
+    for c in &checks {
+        eprintln!(
+            "{}: {} {} {}: {}",
+            s.name,
+            if c["pass"] == true { "pass" } else { "FAIL" },
+            c["level"].as_str().unwrap_or(""),
+            c["id"].as_str().unwrap_or(""),
+            c["detail"].as_str().unwrap_or("")
+        );
+    }
+    let failed: Vec<&str> = checks
+        .iter()
+        .filter(|c| c["pass"] != true)
+        .filter_map(|c| c["id"].as_str())
+        .collect();
+    let mut problems = Vec::new();
+    if rc.trim() != "0" || report["pass"] != true || !failed.is_empty() || checks.len() < 20 {
+        problems.push(format!(
+            "{}: can-conformance exit {}, {} checks, failed {failed:?}; log:\n{}",
+            s.name,
+            rc.trim(),
+            checks.len(),
+            read_text(&file("conformance.log"))
+        ));
+    }
+    problems
+}
+
+/// The daemon's actual sample-to-actuation delay in the clean run, as the emulator measured it
+/// per applied command, beside the delay the controller is designed for (`design --json`).
+/// In sync mode the plant-time delay must be the modelled one to 1 us for every command.
+fn compare_delays(results: &Path) -> Vec<String> {
+    let device = read_json(&results.join("normal.device.json"));
+    let daemon = read_json(&results.join("normal.daemon.json"));
+    let out = Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
+        .args(["design", "--json", "--config"])
+        .arg(results.join("vcan.toml"))
+        .output()
+        .unwrap_or_else(|e| panic!("lathe-avc design: {e}"));
+    assert!(
+        out.status.success(),
+        "lathe-avc design --json: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let design: Value =
+        serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("design --json output: {e}"));
+    let modelled_us = design["actuation_delay_s"].as_f64().unwrap_or(f64::NAN) * 1e6;
+    let plant = &device["actuation_delay_us"];
+    let clock = &device["actuation_delay_clock_us"];
+    let f = |v: &Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+    eprintln!(
+        "sample-to-actuation delay ({} mode): modelled {modelled_us:.3} us ({}); measured in plant time over {} commands: min {:.3} / mean {:.3} / max {:.3} us; on the guest's wall clock: min {:.0} / mean {:.0} / max {:.0} us (software emulation: the wall clock means nothing)",
+        device["amplifier_apply"].as_str().unwrap_or("?"),
+        design["actuation_delay_source"].as_str().unwrap_or(""),
+        plant["count"],
+        f(plant, "min"),
+        f(plant, "mean"),
+        f(plant, "max"),
+        f(clock, "min"),
+        f(clock, "mean"),
+        f(clock, "max"),
+    );
+    let mut problems = Vec::new();
+    let cycles = daemon["cycles"].as_u64().unwrap_or(0);
+    let count = plant["count"].as_u64().unwrap_or(0);
+    if count + 2 < cycles {
+        problems.push(format!(
+            "delay measured for {count} commands of {cycles} cycles"
+        ));
+    }
+    if device["amplifier_apply"] == "sync"
+        && !((f(plant, "min") - modelled_us).abs() <= 1.0
+            && (f(plant, "max") - modelled_us).abs() <= 1.0)
+    {
+        problems.push(format!(
+            "sync mode: the plant-time delay {:.3}..{:.3} us is not the modelled {modelled_us:.3} us to 1 us",
+            f(plant, "min"),
+            f(plant, "max")
+        ));
     }
     problems
 }
@@ -406,6 +628,12 @@ fn compare_with_simulation(results: &Path) -> Vec<String> {
         );
         // Same law, plant and seed, one tick per SYNC: only the wire format's quantization
         // differs (see tests/can_loop.rs), which moves the RMS by well under 0.1 %.
+        if reduction_can < 60.0 {
+            problems.push(format!(
+                "{}: {reduction_can:.2} % reduction over the bus, the target is 60 %",
+                s.name
+            ));
+        }
         if (rms_can - rms_sim).abs() > 1e-3 * rms_sim {
             problems.push(format!(
                 "{}: closed-loop RMS {rms_can:e} m over CAN vs {rms_sim:e} m simulated",
@@ -428,7 +656,8 @@ fn socketcan_backend_on_a_kernel_can_stack() {
     boot(&results);
     let mut problems: Vec<String> = list.iter().flat_map(|s| check(&results, s)).collect();
     problems.extend(compare_with_simulation(&results));
-    for s in &list {
+    problems.extend(compare_delays(&results));
+    for s in list.iter().filter(|s| s.kind != Kind::Conformance) {
         let d = read_json(&results.join(format!("{}.device.json", s.name)));
         eprintln!(
             "{}: fault {} | daemon: {} | SYNC interval p50 {} us, TPDO answer p50 {} us{}",

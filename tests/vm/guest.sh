@@ -74,6 +74,70 @@ scenario() {
     echo "   daemon exit $(cat "$R/$name.daemon.rc"), device exit $(cat "$R/$name.device.rc"), $t0 .. $t1 s"
 }
 
+# A second master on the bus: the device emulator, daemon A, then (once A runs) daemon C on
+# this machine (refused by the single-instance guard) and daemon B as if on another machine
+# (its own lock folder), which must see A on the bus and refuse; A must then latch. A runs
+# until B is done and SECONDS more (at most 120 s), then gets SIGTERM.
+# A's files are NAME.daemon.*, B's NAME.second.*, C's NAME.third.*.
+second_daemon() {
+    name=$1 bus=$2 seconds=$3
+    echo "== $name ($bus, $seconds s): a second daemon on the bus"
+    t0=$(now)
+    bus_up "$bus" || { echo "$name: the bus would not come up" > "$R/$name.error"; return; }
+    RUST_LOG=info "$BIN" can-device --iface "$DEVICE_IFACE" --config "$CONFIG" \
+        --summary "$R/$name.device.json" > "$R/$name.device.log" 2>&1 &
+    device=$!
+    sleep 1
+    RUST_LOG=info "$BIN" run --config "$CONFIG" --duration 120 \
+        --summary "$R/$name.daemon.json" > "$R/$name.daemon.log" 2>&1 &
+    first=$!
+    echo $first > "$R/$name.daemon.pid"
+    # Until A runs: its log says so.
+    i=0
+    while [ $i -lt 100 ] && ! grep -q "controller state: Running" "$R/$name.daemon.log" 2>/dev/null; do
+        sleep 0.1; i=$((i + 1))
+    done
+    RUST_LOG=info "$BIN" run --config "$CONFIG" --duration 2 > "$R/$name.third.log" 2>&1
+    echo $? > "$R/$name.third.rc"
+    mkdir -p "$R/other-machine-locks"
+    LATHE_AVC_LOCK_DIR="$R/other-machine-locks" RUST_LOG=info "$BIN" run --config "$CONFIG" \
+        --duration 2 > "$R/$name.second.log" 2>&1
+    echo $? > "$R/$name.second.rc"
+    sleep "$seconds"
+    kill -TERM "$first"
+    wait "$first"
+    echo $? > "$R/$name.daemon.rc"
+    kill -TERM "$device"
+    wait "$device"
+    echo $? > "$R/$name.device.rc"
+    bus_down "$bus"
+    t1=$(now)
+    echo "$t0 $t1" > "$R/$name.time"
+    echo "   daemon A exit $(cat "$R/$name.daemon.rc"), C (same machine) $(cat "$R/$name.third.rc"), B (another lock folder) $(cat "$R/$name.second.rc"), $t0 .. $t1 s"
+}
+
+# The conformance kit against the device emulator.
+conformance() {
+    name=$1 bus=$2
+    echo "== $name ($bus): can-conformance against can-device"
+    t0=$(now)
+    bus_up "$bus" || { echo "$name: the bus would not come up" > "$R/$name.error"; return; }
+    RUST_LOG=info "$BIN" can-device --iface "$DEVICE_IFACE" --config "$CONFIG" \
+        --summary "$R/$name.device.json" > "$R/$name.device.log" 2>&1 &
+    device=$!
+    sleep 1
+    "$BIN" can-conformance --iface "$DAEMON_IFACE" --config "$CONFIG" --json \
+        > "$R/$name.conformance.json" 2> "$R/$name.conformance.log"
+    echo $? > "$R/$name.conformance.rc"
+    kill -TERM "$device"
+    wait "$device"
+    echo $? > "$R/$name.device.rc"
+    bus_down "$bus"
+    t1=$(now)
+    echo "$t0 $t1" > "$R/$name.time"
+    echo "   can-conformance exit $(cat "$R/$name.conformance.rc"), $t0 .. $t1 s"
+}
+
 echo "guest: kernel $(uname -r), $(nproc) CPUs"
 . "$R/scenarios.sh"
 echo "guest: done"

@@ -669,6 +669,25 @@ mod tests {
     }
 
     #[test]
+    fn a_pause_between_activation_and_the_loop_is_no_rpdo_timeout() {
+        let mut hal = hal_over_bus(DeviceFaults::default());
+        // The real-time set-up (thread, mlockall, prefaulting) after activate's disabled RPDO:
+        // longer than the amplifier's RPDO timeout.
+        let bus = hal.io_mut().expect("open");
+        let until = bus.now_ns() + 5_000_000;
+        while bus.now_ns() < until {
+            while bus.try_recv().expect("in memory").is_some() {}
+            bus.wait_until(until).expect("in memory");
+        }
+        assert_eq!(run_until_error(&mut hal, 100), None);
+        let device = hal.io().expect("open").device();
+        assert_eq!(
+            device.lock().expect("not poisoned").report().rpdo_timeouts,
+            0
+        );
+    }
+
+    #[test]
     fn activation_needs_both_heartbeats() {
         let config = CanConfig::default();
         let device =

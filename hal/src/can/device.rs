@@ -28,8 +28,9 @@
 //! actuator only when the latest RPDO has its enable bit set (else zero force). The amplifier
 //! takes the first RPDO counter after an NMT start as is; after that a stale or skipped
 //! counter is an error: that RPDO acts as zero force and the amplifier sends EMCY
-//! [`RPDO_COUNTER_EMCY`]. With no RPDO for `amplifier_rpdo_timeout_us` the amplifier drops
-//! its command (zero force) and sends EMCY [`RPDO_TIMEOUT_EMCY`]. Leaving operational (NMT
+//! [`RPDO_COUNTER_EMCY`]. Holding an enabled command, with no RPDO for
+//! `amplifier_rpdo_timeout_us`, the amplifier drops it (zero force) and sends EMCY
+//! [`RPDO_TIMEOUT_EMCY`]. Leaving operational (NMT
 //! stop, pre-operational, reset) drops the command too: zero force at once, and it resumes
 //! only with a new RPDO after the next NMT start.
 //!
@@ -172,7 +173,8 @@ pub struct DeviceReport {
     pub last_command_force_N: [f64; AXES],
     /// The command the amplifier holds: enable bit.
     pub last_command_enabled: bool,
-    /// The force the actuators output at the end of the last tick advanced, per axis, N.
+    /// The force the amplifier drives: zero when it is not operational or holds a disabled
+    /// command, else the actuators' force at the end of the last tick advanced, per axis, N.
     pub output_force_N: [f64; AXES],
     /// RMS of the true tool displacement over the ticks advanced, per axis, m.
     pub truth_rms_m: [f64; AXES],
@@ -271,8 +273,8 @@ pub struct DeviceEmulator {
     rpdo_check: CounterCheck,
     command: ForceCommand,
     new_command: bool,
-    /// When the amplifier last took an RPDO (its RPDO timeout runs from there); `None` until
-    /// the first one after an NMT start, and after a timeout.
+    /// When the amplifier last took an enabled RPDO (its RPDO timeout runs from there); `None`
+    /// while it holds a disabled command, and after a timeout.
     last_rpdo_ns: Option<u64>,
     rpdo_timeout_ns: u64,
     apply: AmplifierApply,
@@ -348,7 +350,12 @@ impl DeviceEmulator {
         report.truth_dynamic_rms_m = self.stats.dynamic_rms();
         report.last_command_force_N = self.command.force_n;
         report.last_command_enabled = self.command.enable;
-        report.output_force_N = self.plant.actuator_force_n();
+        let driving = self.state(Node::Amplifier) == NmtState::Operational && self.command.enable;
+        report.output_force_N = if driving {
+            self.plant.actuator_force_n()
+        } else {
+            [0.0; AXES]
+        };
         report
     }
 
@@ -544,7 +551,10 @@ impl DeviceEmulator {
             command.force_n = [0.0; AXES];
             command.enable = false;
         }
-        self.last_rpdo_ns = Some(now_ns);
+        // The timeout guards a driving amplifier: a disabled command (zero force) arms nothing,
+        // so the daemon's first, disabled RPDO at activation cannot time out before its loop
+        // starts.
+        self.last_rpdo_ns = command.enable.then_some(now_ns);
         self.report.rpdos_received += 1;
         self.report.rpdos_enabled += u64::from(command.enable);
         self.command = command;
@@ -952,6 +962,20 @@ mod tests {
         assert!(emcy_codes(&codec, &out).is_empty());
         emu.on_frame(&rpdo_frame(&codec, 0.0, false, 9), 10 * PERIOD_NS, &mut out);
         assert_eq!(emu.report().rpdo_counter_errors, 0);
+    }
+
+    #[test]
+    fn a_disabled_command_arms_no_rpdo_timeout() {
+        let (mut emu, codec) = started(DeviceFaults::default());
+        let mut out = Vec::new();
+        emu.on_frame(&rpdo_frame(&codec, 0.0, false, 0), 0, &mut out);
+        assert_eq!(
+            emu.next_deadline_ns(),
+            100_000_000,
+            "only the next heartbeat"
+        );
+        emu.on_time(50_000_000, &mut out);
+        assert!(emcy_codes(&codec, &out).is_empty());
     }
 
     #[test]
