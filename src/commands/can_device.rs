@@ -277,6 +277,17 @@ impl Runner {
     }
 }
 
+/// The identifiers the emulated nodes consume, the only ones its socket receives (a kernel
+/// receive filter): SYNC, the RPDO and NMT. Under a flood of other frames the kernel then drops
+/// those, not a SYNC from a full receive queue.
+pub fn consumed_ids(codec: &lathe_hal::can::Codec) -> [u32; 3] {
+    [
+        codec.cob_id(MessageKind::Sync),
+        codec.cob_id(MessageKind::Rpdo),
+        codec.cob_id(MessageKind::Nmt),
+    ]
+}
+
 /// Runs the emulator until SIGINT/SIGTERM or `--duration-s`; returns the exit code.
 pub fn run(args: &CanDeviceArgs) -> Result<u8, Box<dyn std::error::Error>> {
     let loaded = args.config.load()?;
@@ -288,13 +299,7 @@ pub fn run(args: &CanDeviceArgs) -> Result<u8, Box<dyn std::error::Error>> {
     let emulator = DeviceEmulator::new(&can, spec, args.faults(), args.trace.is_some())
         .map_err(|e| format!("CAN config: {e}"))?;
     let codec = lathe_hal::can::Codec::new(&can).map_err(|e| format!("CAN config: {e}"))?;
-    // Only what the nodes consume (SYNC, RPDO, NMT): under a flood of other frames the
-    // kernel drops those, not a SYNC from a full receive queue.
-    let consumed = [
-        codec.cob_id(MessageKind::Sync),
-        codec.cob_id(MessageKind::Rpdo),
-        codec.cob_id(MessageKind::Nmt),
-    ];
+    let consumed = consumed_ids(&codec);
     let io = SocketIo::open(&SocketSetup {
         interface: &can.interface,
         fd: can.fd,
@@ -396,4 +401,21 @@ fn write_trace(path: &Path, trace: &[[f64; AXES]]) -> Result<(), String> {
         let _ = writeln!(text, "{k},{:e},{:e}", x[0], x[1]);
     }
     std::fs::write(path, text).map_err(|e| format!("writing {}: {e}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_emulator_receives_only_what_its_nodes_consume() {
+        let can = lathe_hal::can::CanConfig::default();
+        let codec = lathe_hal::can::Codec::new(&can).expect("valid");
+        let ids = consumed_ids(&codec);
+        assert_eq!(ids, [0x080, 0x220, 0x000]);
+        // Not its own frames (TPDO, heartbeats, EMCY), nor anything else on the bus.
+        for id in [0x190, 0x710, 0x720, 0x090, 0x0A0, 0x123] {
+            assert!(!ids.contains(&id), "{id:#x}");
+        }
+    }
 }
