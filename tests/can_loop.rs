@@ -81,8 +81,8 @@ fn the_closed_loop_over_can_is_the_simulated_one() {
 }
 
 /// Runs the loop until the fault latches; checks the zero command, and that it reached the
-/// amplifier when the device still listens; returns the reason.
-fn fault_reason(faults: DeviceFaults, listening: bool, max_cycles: u64) -> String {
+/// amplifier when the device still listens; returns the code and the reason.
+fn fault_reason(faults: DeviceFaults, listening: bool, max_cycles: u64) -> (u32, String) {
     let config = common::shipped("lathe-can.toml");
     let (mut control, emulator) = common::can_loop(&config, SEED, faults, false);
     for k in 0..max_cycles {
@@ -116,7 +116,8 @@ fn fault_reason(faults: DeviceFaults, listening: bool, max_cycles: u64) -> Strin
                 );
                 assert_eq!(device.last_command_force_N, [0.0; AXES]);
             }
-            return control.stats().faults[0].1.to_string();
+            let fault = &control.stats().faults[0].1;
+            return (fault.code(), fault.to_string());
         }
     }
     panic!("{faults:?}: no fault in {max_cycles} cycles");
@@ -167,6 +168,35 @@ fn each_device_fault_latches_with_zero_force() {
             false,
             "CAN bus error: bus off",
         ),
+        // A second producer of the probe's TPDO: its forgery came first and was taken, the
+        // real answer is then outside any window (dropping it, as before, let the forgery
+        // through and disarmed the counter check).
+        (
+            DeviceFaults {
+                spoof_tpdo_after: Some(500),
+                ..none
+            },
+            true,
+            "outside its window",
+        ),
+        // Another master: a second SYNC source, a third party's NMT reset of the amplifier
+        // (which also drops the amplifier's last command).
+        (
+            DeviceFaults {
+                foreign_sync_after: Some(500),
+                ..none
+            },
+            true,
+            "a SYNC (COB-ID 0x080) on the bus that this daemon did not send",
+        ),
+        (
+            DeviceFaults {
+                nmt_reset_amplifier_after: Some(500),
+                ..none
+            },
+            true,
+            "an NMT command (COB-ID 0x000) on the bus that this daemon did not send",
+        ),
         // The blocked queue keeps every later frame from the amplifier.
         (
             DeviceFaults {
@@ -178,10 +208,72 @@ fn each_device_fault_latches_with_zero_force() {
         ),
     ];
     for (faults, listening, expected) in cases {
-        let reason = fault_reason(faults, listening, 5_000);
+        let (_, reason) = fault_reason(faults, listening, 5_000);
         assert!(
             reason.contains(expected),
             "{faults:?}: reason {reason:?} should say {expected:?}"
         );
     }
+}
+
+#[test]
+fn the_probes_sensor_fault_has_its_own_code_naming_both_axes() {
+    let faults = DeviceFaults {
+        sensor_fault_after: Some(500),
+        ..DeviceFaults::default()
+    };
+    let (code, reason) = fault_reason(faults, true, 5_000);
+    assert_eq!(code, 140, "{reason}");
+    assert!(
+        reason.contains("radial") && reason.contains("tangential"),
+        "{reason}"
+    );
+}
+
+/// The conformance kit over the in-memory bus against the emulator with `faults`.
+fn conformance(faults: DeviceFaults) -> Vec<lathe_avc::commands::can_conformance::CheckResult> {
+    use lathe_avc::commands::can_conformance::{check_device, receive_ids};
+    use lathe_hal::can::{BusTiming, Codec, DeviceEmulator, EmulatedBus};
+    let config = common::shipped("lathe-can.toml");
+    let can = config.config.can_config();
+    let spec = lathe_avc::plant::sim_plant_spec(&config.config, SEED)
+        .unwrap_or_else(|e| panic!("plant: {e}"));
+    let device =
+        DeviceEmulator::new(&can, spec, faults, false).unwrap_or_else(|e| panic!("device: {e}"));
+    let codec = Codec::new(&can).unwrap_or_else(|e| panic!("codec: {e}"));
+    let period_ns = (1e9 / config.config.controller.loop_rate_hz).round() as u64;
+    let bus = EmulatedBus::new(
+        device,
+        &can,
+        Some(&receive_ids(&codec)),
+        BusTiming::of(&can, period_ns),
+    );
+    check_device(bus, &config.config, &can).unwrap_or_else(|e| panic!("kit: {e}"))
+}
+
+#[test]
+fn the_emulator_passes_the_conformance_kit() {
+    let checks = conformance(DeviceFaults::default());
+    for c in &checks {
+        eprintln!(
+            "{} {:?} {}: {}",
+            if c.pass { "pass" } else { "FAIL" },
+            c.level,
+            c.id,
+            c.detail
+        );
+    }
+    assert!(checks.len() >= 20, "{} checks", checks.len());
+    let failed: Vec<_> = checks.iter().filter(|c| !c.pass).map(|c| c.id).collect();
+    assert!(failed.is_empty(), "failed: {failed:?}");
+}
+
+#[test]
+fn the_conformance_kit_fails_a_device_that_breaks_the_spec() {
+    let checks = conformance(DeviceFaults {
+        stale_counter_after: Some(100),
+        ..DeviceFaults::default()
+    });
+    let failed: Vec<_> = checks.iter().filter(|c| !c.pass).map(|c| c.id).collect();
+    assert!(failed.contains(&"tpdo.counter"), "failed: {failed:?}");
 }

@@ -661,6 +661,7 @@ fn every_key_of_the_readme_configuration_reference_is_in_the_template() {
             "identify",
             "simulate",
             "check",
+            "commission",
             "design",
             "sim",
             "disturbance",
