@@ -460,7 +460,7 @@ fn the_intersample_cost_is_the_integral_of_the_displacement_over_the_tick() {
         let model = &axis.model;
         let q_x = 1.0;
         let tool = lathe_avc::model::coupled_tool(&axis.tool, &axis.force);
-        let (q, s, r) =
+        let lathe_avc::design::IntersampleWeights { q, s, r } =
             lathe_avc::design::intersample_weights(model, &tool, &axis.force, true, q_x)
                 .unwrap_or_else(|e| panic!("{e}"));
         let np = q.nrows();

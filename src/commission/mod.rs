@@ -24,7 +24,7 @@ use crate::plant::{Spindle, sim_plant_spec_for};
 use crate::realtime::daemon::{RunOptions, build_hal, period_ns, supervisor_for};
 use crate::realtime::log_ring::spawn_logger;
 use crate::realtime::{
-    ControlLoop, ControllerState, CycleRecord, Excitation, LoopShared, TelemetrySink,
+    ControlLoop, ControllerState, CycleRecord, Excitation, LoopShared, LoopStats, TelemetrySink,
 };
 use excitation::{AxisLimits, ExcitationPlan};
 use fit::PlantFit;
@@ -284,18 +284,18 @@ pub fn commission(
         ((d / period_guess).round() as usize).max(1)
     });
     let plan = excitation::plan(rate_hz, axes, options.amplitude_n, options.quiet_s, periods)?;
-    let record = run_excitation(loaded, &plan, progress)?;
-    if let Some(cycle) = record.faulted_at {
+    let Recorded { record, stats } = run_excitation(loaded, &plan, progress)?;
+    if let Some((cycle, fault)) = stats.faults.first() {
         return Err(CommissionError::Aborted {
-            cycle,
-            reason: "see the log for the fault".into(),
+            cycle: *cycle,
+            reason: fault.to_string(),
             partial: Box::new(record),
         });
     }
     let passive_records = passive(loaded, options)?;
     let passive_s = passive_records
         .as_ref()
-        .map_or(0.0, |(r, rate)| r[0].len() as f64 / rate);
+        .map_or(0.0, |p| p.y[0].len() as f64 / p.rate_hz);
     let tick_s = 1.0 / rate_hz;
     let mut results = Vec::new();
     for (i, axis) in Axis::ALL.iter().enumerate() {
@@ -341,7 +341,7 @@ pub fn commission(
                 source,
             })?;
         let disturbance = match &passive_records {
-            Some((r, rate)) => {
+            Some(p) => {
                 let cutting = cfg
                     .force_model()
                     .filter(|_| config.controller.augmentation == Augmentation::Coupled)
@@ -354,7 +354,7 @@ pub fn commission(
                     damping_n_s_per_m: fit.damping_N_s_per_m.value,
                 };
                 Some(
-                    fit_disturbance(&r[i], *rate, &tool, &FitOptions::default()).map_err(
+                    fit_disturbance(&p.y[i], p.rate_hz, &tool, &FitOptions::default()).map_err(
                         |source| CommissionError::Spectrum {
                             axis: axis.name(),
                             what: "the passive record",
@@ -399,45 +399,90 @@ fn stopped_hal(loaded: &LoadedConfig) -> Result<Box<dyn Hal + Send>, CommissionE
     })
 }
 
-/// A control loop over `hal` (configured and activated here) with the configuration's
-/// controller (its estimator runs; its output is not used) and supervisor.
-fn control_loop<T: TelemetrySink>(
-    loaded: &LoadedConfig,
-    mut hal: Box<dyn Hal + Send>,
-    sink: T,
+/// A control loop recording into a [`Recorder`], with its logger thread.
+struct RecordingLoop {
+    control: ControlLoop<Box<dyn Hal + Send>, Recorder>,
+    /// Cycles to run (the recorder's capacity).
+    cycles: u64,
     shared: Arc<LoopShared>,
-) -> Result<
-    (
-        ControlLoop<Box<dyn Hal + Send>, T>,
-        Arc<AtomicBool>,
-        std::thread::JoinHandle<()>,
-    ),
-    CommissionError,
-> {
-    let config = &loaded.config;
-    let controller = Controller::from_design(&design(config)?)?;
-    hal.configure().map_err(|source| CommissionError::Hal {
-        stage: "configure",
-        source,
-    })?;
-    hal.activate().map_err(|source| CommissionError::Hal {
-        stage: "activate",
-        source,
-    })?;
-    let log_stop = Arc::new(AtomicBool::new(false));
-    let (log, log_thread) = spawn_logger(1024, Arc::clone(&log_stop))
-        .map_err(|e| CommissionError::Thread(format!("starting the logger thread: {e}")))?;
-    let control = ControlLoop::new(
-        hal,
-        controller,
-        supervisor_for(config),
-        sink,
-        log,
-        shared,
-        period_ns(config),
-        64,
-    );
-    Ok((control, log_stop, log_thread))
+    log_stop: Arc<AtomicBool>,
+    log_thread: std::thread::JoinHandle<()>,
+}
+
+/// What a recording run gives back.
+struct Recorded {
+    record: Record,
+    stats: LoopStats,
+}
+
+impl RecordingLoop {
+    /// A loop over `hal` (configured and activated here) with the configuration's controller
+    /// (its estimator runs; the law's output is used only where the demand says) and
+    /// supervisor, recording `cycles` cycles.
+    fn start(
+        loaded: &LoadedConfig,
+        mut hal: Box<dyn Hal + Send>,
+        cycles: usize,
+    ) -> Result<Self, CommissionError> {
+        let config = &loaded.config;
+        let controller = Controller::from_design(&design(config)?)?;
+        hal.configure().map_err(|source| CommissionError::Hal {
+            stage: "configure",
+            source,
+        })?;
+        hal.activate().map_err(|source| CommissionError::Hal {
+            stage: "activate",
+            source,
+        })?;
+        let log_stop = Arc::new(AtomicBool::new(false));
+        let (log, log_thread) = spawn_logger(1024, Arc::clone(&log_stop))
+            .map_err(|e| CommissionError::Thread(format!("starting the logger thread: {e}")))?;
+        let shared = Arc::new(LoopShared::default());
+        let control = ControlLoop::new(
+            hal,
+            controller,
+            supervisor_for(config),
+            Recorder::new(cycles),
+            log,
+            Arc::clone(&shared),
+            period_ns(config),
+            64,
+        );
+        Ok(Self {
+            control,
+            cycles: cycles as u64,
+            shared,
+            log_stop,
+            log_thread,
+        })
+    }
+
+    /// Runs `total` cycles in simulated time (the simulated backend), stopping at a fault.
+    fn run_simulated(mut self, period_ns: u64, progress: &mut dyn FnMut(u64, u64)) -> Recorded {
+        let total = self.cycles;
+        for k in 0..total {
+            self.control.cycle(k.saturating_mul(period_ns), 0);
+            if k % 4096 == 0 {
+                progress(k, total);
+            }
+            if self.control.state() == ControllerState::Faulted {
+                break;
+            }
+        }
+        progress(total, total);
+        let ((mut hal, sink), stats) = self.control.stop_with_sink();
+        let _ = hal.deactivate();
+        Self::stop_logger(self.log_stop, self.log_thread);
+        Recorded {
+            record: sink.record,
+            stats,
+        }
+    }
+
+    fn stop_logger(stop: Arc<AtomicBool>, thread: std::thread::JoinHandle<()>) {
+        stop.store(true, Ordering::Release);
+        let _ = thread.join();
+    }
 }
 
 /// Plays the excitation and records; a latched fault ends it early.
@@ -445,51 +490,33 @@ fn run_excitation(
     loaded: &LoadedConfig,
     plan: &ExcitationPlan,
     progress: &mut dyn FnMut(u64, u64),
-) -> Result<Record, CommissionError> {
-    let total = plan.cycles() as u64;
-    let shared = Arc::new(LoopShared::default());
-    let hal = stopped_hal(loaded)?;
-    let (mut control, log_stop, log_thread) = control_loop(
-        loaded,
-        hal,
-        Recorder::new(plan.cycles()),
-        Arc::clone(&shared),
-    )?;
-    control.set_excitation(Excitation::new(plan.samples.clone()));
-    let record = if loaded.config.hal.backend == HalBackend::Sim {
-        let period = period_ns(&loaded.config);
-        for k in 0..total {
-            control.cycle(k.saturating_mul(period), 0);
-            if k % 4096 == 0 {
-                progress(k, total);
-            }
-            if control.state() == ControllerState::Faulted {
-                break;
-            }
-        }
-        progress(total, total);
-        let (mut hal, _) = control.stop_with_sink();
-        let _ = hal.0.deactivate();
-        hal.1.record
+) -> Result<Recorded, CommissionError> {
+    let mut recording = RecordingLoop::start(loaded, stopped_hal(loaded)?, plan.cycles())?;
+    recording
+        .control
+        .set_excitation(Excitation::new(plan.samples.clone()));
+    if loaded.config.hal.backend == HalBackend::Sim {
+        Ok(recording.run_simulated(period_ns(&loaded.config), progress))
     } else {
-        realtime_run(loaded, control, Arc::clone(&shared), total, progress)?
-    };
-    log_stop.store(true, Ordering::Release);
-    let _ = log_thread.join();
-    Ok(record)
+        realtime_run(loaded, recording, progress)
+    }
 }
 
-/// Runs the loop in real time on a SCHED_FIFO thread, as the daemon does, for `total` cycles
-/// (or until a fault); progress from here.
+/// Runs the loop in real time on a SCHED_FIFO thread, as the daemon does, until the recorder
+/// is full (or a fault); progress from here.
 fn realtime_run(
     loaded: &LoadedConfig,
-    control: ControlLoop<Box<dyn Hal + Send>, Recorder>,
-    shared: Arc<LoopShared>,
-    total: u64,
+    recording: RecordingLoop,
     progress: &mut dyn FnMut(u64, u64),
-) -> Result<Record, CommissionError> {
+) -> Result<Recorded, CommissionError> {
     let rt = loaded.config.realtime.clone();
-    let watched = Arc::clone(&shared);
+    let RecordingLoop {
+        control,
+        cycles: total,
+        shared,
+        log_stop,
+        log_thread,
+    } = recording;
     let thread = std::thread::Builder::new()
         .name("lathe-avc-rt".into())
         .stack_size(8 << 20)
@@ -499,23 +526,32 @@ fn realtime_run(
             for problem in &status.problems {
                 tracing::warn!("commission: real-time: {problem}");
             }
-            let (hal_sink, _stats) = control.run_with_sink(Some(total));
-            hal_sink
+            control.run_with_sink(Some(total))
         })
         .map_err(|e| CommissionError::Thread(format!("starting the control thread: {e}")))?;
     while !thread.is_finished() {
-        progress(watched.cycles.load(Ordering::Acquire), total);
-        if watched.fault_code.load(Ordering::Acquire) != 0 {
-            watched.stop.store(true, Ordering::Release);
+        progress(shared.cycles.load(Ordering::Acquire), total);
+        if shared.fault_code.load(Ordering::Acquire) != 0 {
+            shared.stop.store(true, Ordering::Release);
         }
         std::thread::sleep(std::time::Duration::from_millis(100));
     }
     progress(total, total);
-    let (mut hal, sink) = thread
-        .join()
-        .map_err(|_| CommissionError::Thread("the control thread panicked".into()))?;
+    let joined = thread.join();
+    RecordingLoop::stop_logger(log_stop, log_thread);
+    let ((mut hal, sink), stats) =
+        joined.map_err(|_| CommissionError::Thread("the control thread panicked".into()))?;
     let _ = hal.deactivate();
-    Ok(sink.record)
+    Ok(Recorded {
+        record: sink.record,
+        stats,
+    })
+}
+
+/// A passive record: the probe per axis, m, at `rate_hz`.
+struct PassiveRecord {
+    y: [Vec<f64>; AXES],
+    rate_hz: f64,
 }
 
 /// The passive record per axis, and its rate: recorded now (simulated backend: the cut with
@@ -523,7 +559,7 @@ fn realtime_run(
 fn passive(
     loaded: &LoadedConfig,
     options: &CommissionOptions,
-) -> Result<Option<([Vec<f64>; AXES], f64)>, CommissionError> {
+) -> Result<Option<PassiveRecord>, CommissionError> {
     let config = &loaded.config;
     match &options.passive {
         None => Ok(None),
@@ -537,28 +573,16 @@ fn passive(
             let cycles = (s * rate).round() as u64;
             let spec =
                 sim_plant_spec_for(config, config.sim.seed.wrapping_add(1), Spindle::Cutting)?;
-            let shared = Arc::new(LoopShared::default());
-            let (mut control, log_stop, log_thread) = control_loop(
-                loaded,
-                Box::new(lathe_hal::sim::SimHal::new(spec, Vec::new())),
-                Recorder::new(cycles as usize),
-                shared,
-            )?;
-            control.set_output_enabled(false);
-            let period = period_ns(config);
-            for k in 0..cycles {
-                control.cycle(k.saturating_mul(period), 0);
-            }
-            let ((mut hal, sink), _) = control.stop_with_sink();
-            let _ = hal.deactivate();
-            log_stop.store(true, Ordering::Release);
-            let _ = log_thread.join();
-            let y = sink.record.y.map(|v| {
+            let hal = Box::new(lathe_hal::sim::SimHal::new(spec, Vec::new()));
+            let mut recording = RecordingLoop::start(loaded, hal, cycles as usize)?;
+            recording.control.set_output_enabled(false);
+            let recorded = recording.run_simulated(period_ns(config), &mut |_, _| {});
+            let y = recorded.record.y.map(|v| {
                 v.into_iter()
                     .map(|x| if x.is_finite() { x } else { 0.0 })
                     .collect()
             });
-            Ok(Some((y, rate)))
+            Ok(Some(PassiveRecord { y, rate_hz: rate }))
         }
         Some(Passive::File(path)) => {
             let read = |axis: &str, p: &std::path::Path| {
@@ -576,7 +600,10 @@ fn passive(
                 path.clone()
             };
             let tangential = read("tangential", &other)?;
-            Ok(Some(([radial.values, tangential.values], radial.rate_hz)))
+            Ok(Some(PassiveRecord {
+                y: [radial.values, tangential.values],
+                rate_hz: radial.rate_hz,
+            }))
         }
     }
 }

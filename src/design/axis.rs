@@ -278,16 +278,16 @@ fn solve_regulator(
         } else {
             *tool
         };
-        let (q_is, s_is, r_is) = intersample_weights(
+        let weights = intersample_weights(
             model,
             &design_tool,
             force,
             coupled,
             l.displacement_weight_per_m2,
         )?;
-        q += q_is;
-        r += r_is;
-        Some(s_is)
+        q += weights.q;
+        r += weights.r;
+        Some(weights.s)
     } else {
         q[(0, 0)] += l.displacement_weight_per_m2;
         None

@@ -19,23 +19,34 @@ use nalgebra::DMatrix;
 const GAUSS_8: [(f64, f64); 8] = [
     (-0.960_289_856_497_536_2, 0.101_228_536_290_376_26),
     (-0.796_666_477_413_626_7, 0.222_381_034_453_374_47),
-    (-0.525_532_409_916_329_0, 0.313_706_645_877_887_3),
-    (-0.183_434_642_495_649_8, 0.362_683_783_378_362_0),
-    (0.183_434_642_495_649_8, 0.362_683_783_378_362_0),
-    (0.525_532_409_916_329_0, 0.313_706_645_877_887_3),
+    (-0.525_532_409_916_329, 0.313_706_645_877_887_3),
+    (-0.183_434_642_495_649_8, 0.362_683_783_378_362),
+    (0.183_434_642_495_649_8, 0.362_683_783_378_362),
+    (0.525_532_409_916_329, 0.313_706_645_877_887_3),
     (0.796_666_477_413_626_7, 0.222_381_034_453_374_47),
     (0.960_289_856_497_536_2, 0.101_228_536_290_376_26),
 ];
 
-/// The cost weights of q_x / T int x^2 over the tick on [p; u] (p the physical states in the
-/// order of `model.layout.physical()`): (Q on p, S cross, R on u).
+/// The cost q_x / T int x^2 over the tick as weights on [p; u] (p the physical states in the
+/// order of `model.layout.physical()`): p' Q p + 2 p' S u + u' R u.
+#[derive(Debug, Clone)]
+pub struct IntersampleWeights {
+    /// On the physical states.
+    pub q: DMatrix<f64>,
+    /// The cross term, states by command.
+    pub s: DMatrix<f64>,
+    /// On the command, 1 x 1.
+    pub r: DMatrix<f64>,
+}
+
+/// The weights of q_x / T int x^2 over the tick (see [`IntersampleWeights`]).
 pub fn intersample_weights(
     model: &AugmentedModel,
     tool: &ToolActuator,
     force: &ForceModel,
     coupled: bool,
     q_x: f64,
-) -> Result<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>), LinalgError> {
+) -> Result<IntersampleWeights, LinalgError> {
     let layout = &model.layout;
     let delay = &model.delay;
     let np = layout.n - layout.disturbance.len();
@@ -91,9 +102,9 @@ pub fn intersample_weights(
     }
     total *= q_x / t;
     let total = 0.5 * (&total + total.transpose());
-    Ok((
-        total.view((0, 0), (np, np)).into_owned(),
-        total.view((0, np), (np, 1)).into_owned(),
-        total.view((np, np), (1, 1)).into_owned(),
-    ))
+    Ok(IntersampleWeights {
+        q: total.view((0, 0), (np, np)).into_owned(),
+        s: total.view((0, np), (np, 1)).into_owned(),
+        r: total.view((np, np), (1, 1)).into_owned(),
+    })
 }

@@ -13,7 +13,7 @@ mod robustness;
 mod screen;
 
 pub use axis::{AxisDesign, DesignError, design_axis};
-pub use intersample::intersample_weights;
+pub use intersample::{IntersampleWeights, intersample_weights};
 pub use law::{ControllerSystem, LawMatrices};
 pub use margins::{LoopGain, LoopResponse, Margins, margins, margins_of};
 pub use performance::{Prediction, ProbeNoise, predict};
