@@ -19,6 +19,9 @@ const MAX_SWEEPS: usize = 100;
 const LIMIT_EXP: i32 = 256;
 /// Apply a factor only if it shrinks the row plus column norm by at least 5 %.
 const IMPROVEMENT: f64 = 0.95;
+/// Riccati balancing stops when a sweep leaves the total norm above this fraction of the
+/// previous sweep's.
+const SETTLED: f64 = 0.99;
 
 /// The power-of-two factor f that balances a norm `grow` (multiplied by f) against a norm
 /// `shrink` (divided by f), or `None` when balancing does not improve their sum enough.
@@ -86,6 +89,7 @@ pub(crate) fn symplectic(a: &DMatrix<f64>, g: &DMatrix<f64>, h: &DMatrix<f64>) -
     let (mut a, mut g, mut h) = (a.clone(), g.clone(), h.clone());
     let mut d = DVector::from_element(n, 1.0);
     let abs_sum = |v: nalgebra::DVectorView<'_, f64>| v.iter().map(|x| x.abs()).sum::<f64>();
+    let mut previous = f64::INFINITY;
     for _ in 0..MAX_SWEEPS {
         let mut changed = false;
         for i in 0..n {
@@ -103,9 +107,18 @@ pub(crate) fn symplectic(a: &DMatrix<f64>, g: &DMatrix<f64>, h: &DMatrix<f64>) -
                 changed = true;
             }
         }
-        if !changed {
+        // The factors of i and n + i are tied (h_ii scales by f^2), so the sweeps need not
+        // settle: stop once a sweep no longer lowers the total norm by 1 %.
+        let total: f64 = a
+            .iter()
+            .chain(g.iter())
+            .chain(h.iter())
+            .map(|v| v.abs())
+            .sum();
+        if !changed || total > SETTLED * previous {
             break;
         }
+        previous = total;
     }
     d
 }
