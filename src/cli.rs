@@ -27,6 +27,11 @@ pub enum Command {
     /// Check a configuration as `run` would before starting (the design and its mismatch
     /// screen included) and print what it describes.
     Check(ConfigArg),
+    /// Commission the machine: excite the tool through the HAL (the supervisor armed), fit
+    /// m, k, b and the actuation delay per axis, measure the probe's noise floor and, from a
+    /// passive record, the disturbance modes; write plant.toml (to include), report.json and
+    /// figures. On SocketCAN only with --spindle-stopped.
+    Commission(commands::commission::CommissionArgs),
     /// Print a complete, commented configuration template: every key with its unit, default
     /// and meaning, as TOML that loads (the embedded default's values).
     ConfigTemplate,
@@ -182,6 +187,7 @@ pub fn run(cli: Cli) -> Result<u8, Box<dyn std::error::Error>> {
         Command::Run(args) => return commands::run::run(&args),
         Command::CanDevice(args) => return commands::can_device::run(&args),
         Command::CanConformance(args) => return commands::can_conformance::run(&args),
+        Command::Commission(args) => return commands::commission::run(&args),
         Command::ConfigTemplate => print!("{}", config::template::template()?),
         Command::Check(c) => {
             let loaded = c.load()?;

@@ -414,6 +414,19 @@ fn hardness(loaded: &LoadedConfig, axis: &str) -> Option<(f64, f64, String)> {
 }
 
 fn plot(stem: &Path, axis: &str, record: &Path, fit: &DisturbanceFit) -> Result<(), String> {
+    let title = format!("disturbance-fit, {axis} axis: {}", record.display());
+    plot_fit(stem, &title, fit)
+        .map(|_| ())
+        .map_err(|e| e.to_string())
+}
+
+/// The fit's figure `<stem>.png` and `.svg`: the displacement density, the baseline, the
+/// modes found and the tool mode left out marked.
+pub fn plot_fit(
+    stem: &Path,
+    title: &str,
+    fit: &DisturbanceFit,
+) -> Result<[std::path::PathBuf; 2], crate::plot::PlotError> {
     let f: Vec<f64> = fit.psd.frequency_hz.iter().skip(1).copied().collect();
     let to_db = |v: &[f64]| -> Vec<f64> {
         v.iter()
@@ -455,10 +468,7 @@ fn plot(stem: &Path, axis: &str, record: &Path, fit: &DisturbanceFit) -> Result<
         log_x: true,
         ..Panel::default()
     };
-    let title = format!("disturbance-fit, {axis} axis: {}", record.display());
-    write_figure(stem, &title, &[panel])
-        .map(|_| ())
-        .map_err(|e| e.to_string())
+    write_figure(stem, title, &[panel]).map(|(png, svg)| [png, svg])
 }
 
 /// Today's date (UTC), YYYY-MM-DD.

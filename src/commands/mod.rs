@@ -5,6 +5,7 @@
 pub mod can_conformance;
 pub mod can_device;
 pub mod check;
+pub mod commission;
 pub mod dare;
 pub mod design;
 pub mod disturbance_fit;

@@ -28,6 +28,11 @@ pub struct RunArgs {
     /// cycles FROM..TO (TO excluded; without it, for ever). Repeatable.
     #[arg(long = "sim-fault", value_name = "SPEC", value_parser = parse_sim_fault)]
     pub sim_faults: Vec<ScheduledFault>,
+    /// Observe only: the loop, the estimator, the supervisor and telemetry run with the
+    /// command held at zero; record a cut so with `monitor --csv FILE` for
+    /// `commission --passive-record FILE`.
+    #[arg(long)]
+    pub passive: bool,
 }
 
 /// Parses `KIND:AXIS@FROM[-TO]` or `read-error@FROM[-TO]`.
@@ -95,6 +100,7 @@ pub fn run(args: &RunArgs) -> Result<u8, Box<dyn std::error::Error>> {
         duration_s: args.duration,
         summary: args.summary.clone(),
         sim_faults: args.sim_faults.clone(),
+        passive: args.passive,
     };
     let summary = daemon::run(&loaded, &options)?;
     let w = &summary.wake_latency_us;

@@ -31,6 +31,9 @@ pub struct RunOptions {
     pub summary: Option<PathBuf>,
     /// Faults the simulated devices show (testing).
     pub sim_faults: Vec<ScheduledFault>,
+    /// Observe only: the loop, the estimator, the supervisor and telemetry run, the command
+    /// stays zero (a passive record of a cut, for `commission --passive-record FILE`).
+    pub passive: bool,
 }
 
 /// Why the daemon could not run.
@@ -200,7 +203,7 @@ pub fn run(loaded: &LoadedConfig, options: &RunOptions) -> Result<RunSummary, Da
     let log_stop = Arc::new(AtomicBool::new(false));
     let (log, log_thread) = spawn_logger(1024, Arc::clone(&log_stop))
         .map_err(|e| DaemonError::Thread(format!("starting the logger thread: {e}")))?;
-    let control_loop = ControlLoop::new(
+    let mut control_loop = ControlLoop::new(
         hal,
         controller,
         supervisor,
@@ -210,6 +213,10 @@ pub fn run(loaded: &LoadedConfig, options: &RunOptions) -> Result<RunSummary, Da
         period_ns,
         64,
     );
+    if options.passive {
+        tracing::info!("passive: the loop observes, the command stays zero");
+        control_loop.set_output_enabled(false);
+    }
 
     let rt = config.realtime.clone();
     let (status_tx, status_rx) = std::sync::mpsc::sync_channel::<RealtimeStatus>(1);
