@@ -29,7 +29,7 @@ const VM_HEARTBEAT_TIMEOUT_MS: i64 = 5_000;
 /// The amplifier's RPDO timeout inside the VM, us (stalls of the guest as for the TPDO).
 const VM_RPDO_TIMEOUT_US: i64 = 2_000_000;
 /// The whole VM run may take this long, s.
-const VM_TIMEOUT_S: u32 = 540;
+const VM_TIMEOUT_S: u32 = 900;
 
 /// What a scenario runs in the guest (tests/vm/guest.sh).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -40,6 +40,8 @@ enum Kind {
     SecondDaemon,
     /// The emulator and the conformance kit (`conformance`).
     Conformance,
+    /// The emulator with the spindle stopped and `commission` (`commission_run`).
+    Commission,
 }
 
 /// One run of the emulator and the daemon in the guest.
@@ -76,6 +78,16 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
     };
     let another_master = "on the bus that this daemon did not send: another master";
     vec![
+        Scenario {
+            name: "commission",
+            kind: Kind::Commission,
+            bus: "vcan",
+            seconds: 0,
+            device_args: String::new(),
+            fault: None,
+            cycle_offset: None,
+            listening: true,
+        },
         Scenario {
             name: "normal",
             kind: Kind::Run,
@@ -282,6 +294,7 @@ fn stage(results: &Path, list: &[Scenario]) {
             ),
             Kind::SecondDaemon => format!("second_daemon {} {} {}\n", s.name, s.bus, s.seconds),
             Kind::Conformance => format!("conformance {} {}\n", s.name, s.bus),
+            Kind::Commission => format!("commission_run {} {}\n", s.name, s.bus),
         };
     }
     write(&results.join("scenarios.sh"), &script);
@@ -318,6 +331,9 @@ fn tail(text: &str, lines: usize) -> String {
 fn check(results: &Path, s: &Scenario) -> Vec<String> {
     if s.kind == Kind::Conformance {
         return check_conformance(results, s);
+    }
+    if s.kind == Kind::Commission {
+        return check_commission(results, s);
     }
     let daemon = read_json(&results.join(format!("{}.daemon.json", s.name)));
     let device = read_json(&results.join(format!("{}.device.json", s.name)));
@@ -421,6 +437,84 @@ fn check(results: &Path, s: &Scenario) -> Vec<String> {
     if s.kind == Kind::SecondDaemon {
         problems.extend(check_second_daemon(results, s));
     }
+    problems
+}
+
+/// Commissioning over the bus recovers the emulator's plant (the configuration's tool: the
+/// VM config has no mismatch) within the tolerances of the simulated test (k, m 2 %, b 10 %,
+/// the delay 5 us of the one the emulator measured in plant time), and ends with the
+/// amplifiers at zero and disabled.
+fn check_commission(results: &Path, s: &Scenario) -> Vec<String> {
+    let file = |suffix: &str| results.join(format!("{}.{suffix}", s.name));
+    let rc = read_text(&file("daemon.rc"));
+    let mut problems = Vec::new();
+    if rc.trim() != "0" {
+        problems.push(format!(
+            "{}: commission exit {} (0 = done): {}",
+            s.name,
+            rc.trim(),
+            tail(&read_text(&file("daemon.log")), 15)
+        ));
+        return problems;
+    }
+    let report = read_json(&file("report.json"));
+    let device = read_json(&file("device.json"));
+    let config: toml::Table = read_text(&results.join(format!("{}.toml", s.bus)))
+        .parse()
+        .unwrap_or_else(|e| panic!("{}.toml: {e}", s.bus));
+    let mut expect = |ok: bool, what: String| {
+        if !ok {
+            problems.push(format!("{}: {what}", s.name));
+        }
+    };
+    let f = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
+    let delay_us = f(&report["actuation_delay_s"]["value"]) * 1e6;
+    let device_delay_us = f(&device["actuation_delay_us"]["mean"]);
+    eprintln!(
+        "commission over the bus: delay {delay_us:.3} us (the emulator measured {device_delay_us:.3} us in plant time), {} s of machine time",
+        report["machine_time_s"]
+    );
+    expect(
+        (delay_us - device_delay_us).abs() < 5.0,
+        format!("delay {delay_us:.3} us against the emulator's {device_delay_us:.3} us"),
+    );
+    for axis in ["radial", "tangential"] {
+        let tool = &config["axes"][axis]["tool"];
+        let truth = |k: &str| {
+            tool.get(k)
+                .and_then(toml::Value::as_float)
+                .unwrap_or(f64::NAN)
+        };
+        let entry = report["axes"]
+            .as_array()
+            .and_then(|a| a.iter().find(|e| e["axis"] == axis))
+            .cloned()
+            .unwrap_or(Value::Null);
+        let fit = &entry["fit"];
+        for (key, json, tolerance) in [
+            ("mass_kg", "mass_kg", 0.02),
+            ("stiffness_N_per_m", "stiffness_N_per_m", 0.02),
+            ("damping_N_s_per_m", "damping_N_s_per_m", 0.10),
+        ] {
+            let (value, t) = (f(&fit[json]["value"]), truth(key));
+            eprintln!("  {axis} {key}: commissioned {value:.6e}, emulator {t:.6e}");
+            expect(
+                ((value - t) / t).abs() < tolerance,
+                format!("{axis} {key} {value:.6e} against the emulator's {t:.6e}"),
+            );
+        }
+    }
+    expect(
+        device["output_force_N"] == serde_json::json!([0.0, 0.0]),
+        format!(
+            "the amplifier's output at the end {}",
+            device["output_force_N"]
+        ),
+    );
+    expect(
+        device["last_command_enabled"] == false,
+        "the amplifier's last command is enabled".into(),
+    );
     problems
 }
 
@@ -657,7 +751,10 @@ fn socketcan_backend_on_a_kernel_can_stack() {
     let mut problems: Vec<String> = list.iter().flat_map(|s| check(&results, s)).collect();
     problems.extend(compare_with_simulation(&results));
     problems.extend(compare_delays(&results));
-    for s in list.iter().filter(|s| s.kind != Kind::Conformance) {
+    for s in list
+        .iter()
+        .filter(|s| !matches!(s.kind, Kind::Conformance | Kind::Commission))
+    {
         let d = read_json(&results.join(format!("{}.device.json", s.name)));
         eprintln!(
             "{}: fault {} | daemon: {} | SYNC interval p50 {} us, TPDO answer p50 {} us{}",

@@ -6,7 +6,7 @@
 
 use crate::cli::ConfigArg;
 use crate::cli_args::{output_file, positive_seconds};
-use crate::plant::sim_plant_spec;
+use crate::plant::{Spindle, sim_plant_spec_for};
 use lathe_hal::AXES;
 use lathe_hal::can::{
     CanIo, DeviceAction, DeviceEmulator, DeviceFaults, DeviceReport, MessageKind, Received,
@@ -85,6 +85,11 @@ pub struct CanDeviceArgs {
     /// Write the true tool displacement of every tick as CSV (tick, radial m, tangential m).
     #[arg(long, value_name = "FILE", value_parser = output_file)]
     pub trace: Option<PathBuf>,
+    /// Play the machine with the spindle stopped and the tool out of the cut (no cutting
+    /// force, the machine modes at `sim.idle_vibration_factor`): what `commission
+    /// --spindle-stopped` meets on the real lathe.
+    #[arg(long)]
+    pub spindle_stopped: bool,
 }
 
 impl CanDeviceArgs {
@@ -295,7 +300,12 @@ pub fn run(args: &CanDeviceArgs) -> Result<u8, Box<dyn std::error::Error>> {
     let mut can = config.can_config();
     can.interface = args.iface.clone();
     let seed = args.seed.unwrap_or(config.sim.seed);
-    let spec = sim_plant_spec(config, seed)?;
+    let spindle = if args.spindle_stopped {
+        Spindle::Stopped
+    } else {
+        Spindle::Cutting
+    };
+    let spec = sim_plant_spec_for(config, seed, spindle)?;
     let emulator = DeviceEmulator::new(&can, spec, args.faults(), args.trace.is_some())
         .map_err(|e| format!("CAN config: {e}"))?;
     let codec = lathe_hal::can::Codec::new(&can).map_err(|e| format!("CAN config: {e}"))?;

@@ -43,6 +43,10 @@ pub struct CommissionArgs {
     /// a cut under `run --passive`, or a `simulate` traces-radial.csv).
     #[arg(long, value_name = "SECONDS|FILE")]
     pub passive_record: Option<String>,
+    /// Inject a fault into the simulated backend (as `run --sim-fault`), e.g.
+    /// `dropout:radial@30000`: rehearses the abort (zero force, the partial record kept).
+    #[arg(long = "sim-fault", value_name = "SPEC", value_parser = crate::commands::run::parse_sim_fault)]
+    pub sim_faults: Vec<lathe_hal::sim::ScheduledFault>,
     /// Print report.json to stdout instead of the text summary.
     #[arg(long)]
     pub json: bool,
@@ -100,6 +104,7 @@ pub fn run(args: &CommissionArgs) -> Result<u8, Box<dyn std::error::Error>> {
         spindle_stopped: args.spindle_stopped,
         passive: args.passive_record.as_deref().map(passive_of).transpose()?,
         quiet_s: DEFAULT_QUIET_S,
+        sim_faults: args.sim_faults.clone(),
     };
     let bar = progress_bar();
     let result = commission(&loaded, &options, &mut |done, total| {

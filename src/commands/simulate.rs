@@ -2,7 +2,7 @@
 
 use crate::cli::ConfigArg;
 use crate::cli_args::{check_output_dir, output_dir, positive_seconds};
-use crate::study::{StudyOptions, Summary, run_study, write_outputs};
+use crate::study::{StudyOptions, Summary, run_study_on, write_outputs};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::fmt::Write;
 use std::path::PathBuf;
@@ -23,6 +23,11 @@ pub struct SimulateArgs {
     /// the simulation starts).
     #[arg(long, value_name = "DIR", default_value = "out/simulate", value_parser = output_dir)]
     pub out: PathBuf,
+    /// Build the simulated lathe from this configuration instead of `--config` (the
+    /// controller is still designed from `--config`; the loop rates must agree): e.g. the
+    /// nominal design run on a machine described by its commissioned configuration.
+    #[arg(long, value_name = "FILE")]
+    pub truth: Option<PathBuf>,
     /// Print summary.json to stdout instead of the text report.
     #[arg(long)]
     pub json: bool,
@@ -33,6 +38,12 @@ pub struct SimulateArgs {
 pub fn run(args: &SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
     check_output_dir(&args.out).map_err(|e| format!("--out: {e}"))?;
     let loaded = args.config.load()?;
+    let truth = args
+        .truth
+        .as_deref()
+        .map(crate::config::load_file)
+        .transpose()
+        .map_err(|e| format!("--truth: {e}"))?;
     let seed = args.seed.unwrap_or(loaded.config.sim.seed);
     let bar = ProgressBar::new(0);
     bar.set_style(
@@ -40,8 +51,9 @@ pub fn run(args: &SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar.set_message("simulating");
-    let study = run_study(
+    let study = run_study_on(
         &loaded,
+        truth.as_ref(),
         StudyOptions {
             duration_s: args.duration,
             seed,
@@ -86,6 +98,9 @@ fn render(s: &Summary) -> String {
             ""
         }
     );
+    if let Some(truth) = &s.truth_config {
+        let _ = writeln!(out, "simulated lathe built from {truth}");
+    }
     let _ = writeln!(
         out,
         "actuation delay: designed for {:.1} us ({}), the simulated lathe applies {:.1} us",

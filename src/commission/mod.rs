@@ -65,6 +65,8 @@ pub struct CommissionOptions {
     pub passive: Option<Passive>,
     /// Quiet record, s.
     pub quiet_s: f64,
+    /// Faults the simulated backend injects (`--sim-fault`: rehearsing the abort path).
+    pub sim_faults: Vec<lathe_hal::sim::ScheduledFault>,
 }
 
 impl Default for CommissionOptions {
@@ -76,6 +78,7 @@ impl Default for CommissionOptions {
             spindle_stopped: false,
             passive: None,
             quiet_s: DEFAULT_QUIET_S,
+            sim_faults: Vec::new(),
         }
     }
 }
@@ -284,7 +287,7 @@ pub fn commission(
         ((d / period_guess).round() as usize).max(1)
     });
     let plan = excitation::plan(rate_hz, axes, options.amplitude_n, options.quiet_s, periods)?;
-    let Recorded { record, stats } = run_excitation(loaded, &plan, progress)?;
+    let Recorded { record, stats } = run_excitation(loaded, &plan, &options.sim_faults, progress)?;
     if let Some((cycle, fault)) = stats.faults.first() {
         return Err(CommissionError::Aborted {
             cycle: *cycle,
@@ -388,12 +391,15 @@ pub fn commission(
 }
 
 /// The backend with the spindle stopped: the simulated lathe out of the cut, or the bus.
-fn stopped_hal(loaded: &LoadedConfig) -> Result<Box<dyn Hal + Send>, CommissionError> {
+fn stopped_hal(
+    loaded: &LoadedConfig,
+    sim_faults: &[lathe_hal::sim::ScheduledFault],
+) -> Result<Box<dyn Hal + Send>, CommissionError> {
     let config = &loaded.config;
     Ok(match config.hal.backend {
         HalBackend::Sim => {
             let spec = sim_plant_spec_for(config, config.sim.seed, Spindle::Stopped)?;
-            Box::new(lathe_hal::sim::SimHal::new(spec, Vec::new()))
+            Box::new(lathe_hal::sim::SimHal::new(spec, sim_faults.to_vec()))
         }
         HalBackend::Socketcan => build_hal(loaded, &RunOptions::default())?,
     })
@@ -489,9 +495,11 @@ impl RecordingLoop {
 fn run_excitation(
     loaded: &LoadedConfig,
     plan: &ExcitationPlan,
+    sim_faults: &[lathe_hal::sim::ScheduledFault],
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<Recorded, CommissionError> {
-    let mut recording = RecordingLoop::start(loaded, stopped_hal(loaded)?, plan.cycles())?;
+    let hal = stopped_hal(loaded, sim_faults)?;
+    let mut recording = RecordingLoop::start(loaded, hal, plan.cycles())?;
     recording
         .control
         .set_excitation(Excitation::new(plan.samples.clone()));

@@ -349,8 +349,10 @@ fn bode(
     let mag = |v: &[nalgebra::Complex<f64>]| v.iter().map(|h| db(h.norm())).collect::<Vec<_>>();
     let (fitted_db, configured_db) = (mag(&fitted), mag(&configured));
     let phase = |v: &[nalgebra::Complex<f64>]| unwrap_deg(v.iter().map(|h| h.arg()));
-    let (measured_ph, fitted_ph, configured_ph) =
-        (phase(&a.frf.h1), phase(&fitted), phase(&configured));
+    let (fitted_ph, configured_ph) = (phase(&fitted), phase(&configured));
+    // The measured phase is drawn on the fitted one's branch: unwrapping it on its own jumps
+    // by whole turns where the coherence is low.
+    let measured_ph = phase_near(&fitted_ph, &a.frf.h1);
     let fit = &a.fit;
     let fitted_label = format!(
         "fitted: m {:.4} kg, k {:.4e} N/m, b {:.1} N s/m, delay {:.1} us",
@@ -363,13 +365,9 @@ fn bode(
         "configured: m {:.4} kg, k {:.4e} N/m (at the measured delay)",
         a.configured.mass_kg, a.configured.stiffness_n_per_m
     );
+    // The measured response is drawn last, on top of the models.
     let series = |m: &'static str, mv, cv, fv| {
         vec![
-            Series {
-                label: m,
-                x: f,
-                y: mv,
-            },
             Series {
                 label: &configured_label,
                 x: f,
@@ -379,6 +377,11 @@ fn bode(
                 label: &fitted_label,
                 x: f,
                 y: fv,
+            },
+            Series {
+                label: m,
+                x: f,
+                y: mv,
             },
         ]
     };
@@ -422,6 +425,17 @@ fn bode(
     write_figure(&dir.join(format!("bode-{axis}")), &title, &panels)
 }
 
+/// The phase of each `h`, in degrees, on the branch nearest `reference_deg` (the same line's).
+fn phase_near(reference_deg: &[f64], h: &[nalgebra::Complex<f64>]) -> Vec<f64> {
+    h.iter()
+        .zip(reference_deg)
+        .map(|(h, r)| {
+            let d = h.arg().to_degrees() - r;
+            r + (d - 360.0 * (d / 360.0).round())
+        })
+        .collect()
+}
+
 /// Phase in degrees, unwrapped along the lines.
 fn unwrap_deg(phases: impl Iterator<Item = f64>) -> Vec<f64> {
     let mut out: Vec<f64> = Vec::new();
@@ -447,7 +461,17 @@ fn unwrap_deg(phases: impl Iterator<Item = f64>) -> Vec<f64> {
 
 #[cfg(test)]
 mod tests {
-    use super::unwrap_deg;
+    use super::{phase_near, unwrap_deg};
+
+    #[test]
+    fn the_measured_phase_takes_the_reference_branch() {
+        let h =
+            [-10.0_f64, 170.0, -100.0].map(|d| nalgebra::Complex::from_polar(1.0, d.to_radians()));
+        let p = phase_near(&[-370.0, -200.0, -460.0], &h);
+        for (a, b) in p.iter().zip([-370.0, -190.0, -460.0]) {
+            assert!((a - b).abs() < 1e-9, "{p:?}");
+        }
+    }
 
     #[test]
     fn unwrapping_follows_a_falling_phase_through_minus_180() {

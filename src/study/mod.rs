@@ -45,6 +45,18 @@ pub enum StudyError {
     /// A plot could not be drawn.
     #[error("plot: {0}")]
     Plot(String),
+    /// The truth configuration runs at another loop rate than the controller's.
+    #[error(
+        "--truth {truth}: its loop rate {truth_hz} Hz differs from the controller's {controller_hz} Hz (the truth plant is stepped at the controller's tick)"
+    )]
+    TruthRate {
+        /// The truth configuration.
+        truth: String,
+        /// Its loop rate, Hz.
+        truth_hz: f64,
+        /// The controller's, Hz.
+        controller_hz: f64,
+    },
 }
 
 /// What to run.
@@ -78,6 +90,8 @@ pub struct Study {
 pub struct Summary {
     /// The configuration file.
     pub config: String,
+    /// The configuration the simulated lathe was built from, when not `config` (`--truth`).
+    pub truth_config: Option<String>,
     /// Simulated time per run, s.
     pub duration_s: f64,
     /// Start-up transient left out of the statistics, s.
@@ -181,7 +195,28 @@ pub fn run_study(
     options: StudyOptions,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<Study, StudyError> {
+    run_study_on(loaded, None, options, progress)
+}
+
+/// [`run_study`] with the controller designed from `loaded` and the simulated lathe built from
+/// `truth` (its tool, force models, machine modes, probe noise, delay and `[sim]`), when given:
+/// how a design from one set of model values does on a machine that has others (e.g. the
+/// nominal against the commissioned configuration on the same machine).
+pub fn run_study_on(
+    loaded: &LoadedConfig,
+    truth: Option<&LoadedConfig>,
+    options: StudyOptions,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<Study, StudyError> {
     let config = &loaded.config;
+    let truth_config = truth.map_or(config, |t| &t.config);
+    if truth_config.controller.loop_rate_hz != config.controller.loop_rate_hz {
+        return Err(StudyError::TruthRate {
+            truth: truth.map_or_else(String::new, |t| t.source_name.clone()),
+            truth_hz: truth_config.controller.loop_rate_hz,
+            controller_hz: config.controller.loop_rate_hz,
+        });
+    }
     if !(options.duration_s.is_finite() && options.duration_s > 0.0 && options.duration_s <= 3600.0)
     {
         return Err(StudyError::Duration(options.duration_s));
@@ -198,7 +233,7 @@ pub fn run_study(
     let controller = Controller::from_design(&design)?;
     let tick_s = 1.0 / config.controller.loop_rate_hz;
     let ticks = (options.duration_s / tick_s).round().max(1.0) as u64;
-    let spec = sim_plant_spec(config, options.seed)?;
+    let spec = sim_plant_spec(truth_config, options.seed)?;
     let mut random_spec = spec.clone();
     random_spec.axes.iter_mut().for_each(|a| a.modes.clear());
     let total = 3 * ticks;
@@ -230,7 +265,7 @@ pub fn run_study(
         closed_loop_ticks_per_s: ticks as f64 / wall_s.max(1e-12),
     };
     let skip = (settle_s / tick_s) as usize;
-    let ticks_per_rev = (60.0 / config.cutting.spindle_speed_rpm / tick_s).round() as usize;
+    let ticks_per_rev = (60.0 / truth_config.cutting.spindle_speed_rpm / tick_s).round() as usize;
     let axes = (0..AXES)
         .map(|i| {
             let mut a = axis_summary(
@@ -261,6 +296,7 @@ pub fn run_study(
         .collect();
     let summary = Summary {
         config: loaded.source_name.clone(),
+        truth_config: truth.map(|t| t.source_name.clone()),
         duration_s: options.duration_s,
         settle_s,
         seed: options.seed,

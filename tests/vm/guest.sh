@@ -138,6 +138,30 @@ conformance() {
     echo "   can-conformance exit $(cat "$R/$name.conformance.rc"), $t0 .. $t1 s"
 }
 
+# Commissioning over the bus: the emulator plays the machine with the spindle stopped, and
+# `commission --spindle-stopped` measures it (3 periods: the guest runs about 450 of the
+# 2800 cycles a second); its report and files land in $R/NAME.out.
+commission_run() {
+    name=$1 bus=$2
+    echo "== $name ($bus): commission against can-device --spindle-stopped"
+    t0=$(now)
+    bus_up "$bus" || { echo "$name: the bus would not come up" > "$R/$name.error"; return; }
+    RUST_LOG=info "$BIN" can-device --iface "$DEVICE_IFACE" --config "$CONFIG" --spindle-stopped \
+        --summary "$R/$name.device.json" > "$R/$name.device.log" 2>&1 &
+    device=$!
+    sleep 1
+    RUST_LOG=info "$BIN" commission --config "$CONFIG" --spindle-stopped --duration-s 4.4 --out "$R/$name.out" \
+        --json > "$R/$name.report.json" 2> "$R/$name.daemon.log"
+    echo $? > "$R/$name.daemon.rc"
+    kill -TERM "$device"
+    wait "$device"
+    echo $? > "$R/$name.device.rc"
+    bus_down "$bus"
+    t1=$(now)
+    echo "$t0 $t1" > "$R/$name.time"
+    echo "   commission exit $(cat "$R/$name.daemon.rc"), device exit $(cat "$R/$name.device.rc"), $t0 .. $t1 s"
+}
+
 echo "guest: kernel $(uname -r), $(nproc) CPUs"
 . "$R/scenarios.sh"
 echo "guest: done"
