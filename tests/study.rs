@@ -311,3 +311,45 @@ fn the_intersample_rms_is_the_rms_over_every_truth_step() {
         "{coarse_rms:e} vs {fine_rms:e}"
     );
 }
+
+/// A loop made unstable by a delay the design does not know (110 us on the machine, 30 us
+/// modelled; its delay margin is 70 us): with the vibration check it latches within 0.2 s;
+/// without it, the tool rings at the force limit, crossing zero, so the limit's run of cycles
+/// never completes and nothing latches.
+#[test]
+fn an_unstable_loop_oscillating_through_its_limits_latches_the_vibration_fault() {
+    let run = |limit: &str| {
+        let text = common::sim_text_with(&[("vibration_limit_m", limit)]);
+        let text = common::with_line(&text, "[sim]", "actuation_delay_s = 110e-6");
+        run_study(
+            &common::load_text(&text),
+            StudyOptions {
+                duration_s: 0.5,
+                seed: 1,
+            },
+            &mut |_, _| {},
+        )
+        .unwrap_or_else(|e| panic!("{e}"))
+        .summary
+    };
+    let watched = run("1e-6");
+    let faults = &watched.axes[0].faults;
+    let (cycle, code, reason) = faults
+        .first()
+        .unwrap_or_else(|| panic!("the unstable loop latched nothing"));
+    assert!(
+        [210, 211].contains(code) && *cycle < 2_000,
+        "first fault {code} at cycle {cycle}: {reason}"
+    );
+    assert!(reason.contains("vibration_limit_m"), "{reason}");
+    let unwatched = run("0");
+    for a in &unwatched.axes {
+        assert!(a.faults.is_empty(), "{}: {:?}", a.name, a.faults);
+        assert!(
+            a.dynamic_displacement_rms_closed_m > 5e-6,
+            "{}: {} m RMS: the unwatched loop was expected to ring",
+            a.name,
+            a.dynamic_displacement_rms_closed_m
+        );
+    }
+}

@@ -469,6 +469,15 @@ pub struct SupervisorConfig {
     /// `missed_deadline_streak`: missed deadlines in a row that count as a fault.
     #[serde(default = "default_missed_streak")]
     pub missed_deadline_streak: u32,
+    /// `vibration_limit_m`: m RMS; while the law drives, the probe's dynamic displacement RMS
+    /// over `vibration_window_cycles` above this is a fault (an unstable or badly mismatched
+    /// loop oscillating within the force and stroke limits). 0 turns the check off.
+    #[serde(default = "default_vibration_limit")]
+    pub vibration_limit_m: f64,
+    /// `vibration_window_cycles`: cycles, the time constant of the running mean and RMS the
+    /// vibration check uses.
+    #[serde(default = "default_vibration_window")]
+    pub vibration_window_cycles: u32,
 }
 
 impl Default for SupervisorConfig {
@@ -478,6 +487,8 @@ impl Default for SupervisorConfig {
             probe_stuck_cycles: default_stuck(),
             limit_exceeded_cycles: default_limit_cycles(),
             missed_deadline_streak: default_missed_streak(),
+            vibration_limit_m: default_vibration_limit(),
+            vibration_window_cycles: default_vibration_window(),
         }
     }
 }
@@ -543,6 +554,12 @@ fn default_limit_cycles() -> u32 {
 }
 fn default_missed_streak() -> u32 {
     50
+}
+fn default_vibration_limit() -> f64 {
+    1e-6
+}
+fn default_vibration_window() -> u32 {
+    1000
 }
 fn default_service() -> String {
     "lathe-avc/telemetry".to_string()

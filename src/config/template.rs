@@ -579,6 +579,18 @@ pub const KEYS: &[KeyDoc] = &[
         "missed deadlines in this many cycles in a row: fault",
     ),
     key(
+        "supervisor.vibration_limit_m",
+        "m RMS",
+        "1e-6",
+        "while the law drives: the probe's dynamic RMS over the window above this is a fault (0 = off)",
+    ),
+    key(
+        "supervisor.vibration_window_cycles",
+        "cycles",
+        "1000",
+        "time constant of the vibration check's running mean and RMS",
+    ),
+    key(
         "telemetry.enabled",
         "bool",
         "true",

@@ -588,10 +588,23 @@ fn check_runtime(v: &mut Checks, c: &Config) {
             "supervisor.missed_deadline_streak",
             s.missed_deadline_streak,
         ),
+        (
+            "supervisor.vibration_window_cycles",
+            s.vibration_window_cycles,
+        ),
     ] {
         if n == 0 {
             v.fail(key, "expected a number of cycles >= 1, got 0".into());
         }
+    }
+    if !(s.vibration_limit_m.is_finite() && s.vibration_limit_m >= 0.0) {
+        v.fail(
+            "supervisor.vibration_limit_m",
+            format!(
+                "expected a displacement RMS in m, finite and >= 0 (0 = off), got {}",
+                s.vibration_limit_m
+            ),
+        );
     }
     let t = &c.telemetry;
     if t.service_name.trim().is_empty() {

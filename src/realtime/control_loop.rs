@@ -319,6 +319,10 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
                 stats.record(out);
             }
         }
+        // Only the law's own loop is watched for vibration: an excitation moves the tool on
+        // purpose, and with zero force the vibration is the machine's, not the loop's.
+        let law_drives = enabled && demands.iter().all(|d| *d == Demand::Law);
+        fault = fault.or_else(|| self.supervisor.check_vibration(&self.reading, law_drives));
         let command = if enabled && fault.is_none() {
             Command {
                 force_n: [

@@ -68,6 +68,8 @@ pub enum Fault {
     ProbeStuck(Axis, u32),
     /// The force limit or the stroke guard was active this many cycles in a row.
     LimitExceeded(Axis, u32),
+    /// The dynamic displacement RMS (m) above the vibration limit (m) while the law drove.
+    Vibration(Axis, f64, f64),
     /// Deadlines missed in this many cycles in a row.
     DeadlineStreak(u32),
     /// The HAL's read failed.
@@ -89,6 +91,7 @@ impl Fault {
             Fault::ProbeMissing(a, _) => 120 + axis(a),
             Fault::ProbeStuck(a, _) => 130 + axis(a),
             Fault::LimitExceeded(a, _) => 200 + axis(a),
+            Fault::Vibration(a, _, _) => 210 + axis(a),
             Fault::DeadlineStreak(_) => 300,
             Fault::HalRead(_) => 400,
             Fault::HalWrite(_) => 410,
@@ -116,6 +119,12 @@ impl fmt::Display for Fault {
             Fault::LimitExceeded(a, n) => write!(
                 f,
                 "{a} actuator at its force or stroke limit for {n} cycles in a row"
+            ),
+            Fault::Vibration(a, rms, limit) => write!(
+                f,
+                "{a} tool vibrates at {:.3} um RMS while controlled, above the limit of {:.3} um (supervisor.vibration_limit_m): the loop is unstable or does not fit the machine",
+                rms * 1e6,
+                limit * 1e6
             ),
             Fault::DeadlineStreak(n) => write!(f, "deadlines missed in {n} cycles in a row"),
             Fault::HalRead(e) => write!(f, "HAL read failed: {e}"),
@@ -146,6 +155,36 @@ struct AxisCounters {
     stuck: u32,
     last_value: f64,
     at_limit: u32,
+    vibration: RunningRms,
+}
+
+/// An exponentially weighted mean and variance of the probe reading (time constant `1/alpha`
+/// readings): O(1) per reading, no history.
+#[derive(Debug, Clone, Copy, Default)]
+struct RunningRms {
+    started: bool,
+    mean_m: f64,
+    variance_m2: f64,
+    /// Readings in a row with the RMS above the limit.
+    above: u32,
+}
+
+impl RunningRms {
+    /// Adds a reading: the mean follows with weight `alpha_mean`, the variance about it with
+    /// `alpha`.
+    fn push(&mut self, y_m: f64, alpha_mean: f64, alpha: f64) {
+        if !self.started {
+            *self = Self {
+                started: true,
+                mean_m: y_m,
+                ..Self::default()
+            };
+            return;
+        }
+        let d = y_m - self.mean_m;
+        self.mean_m += alpha_mean * d;
+        self.variance_m2 = (1.0 - alpha) * (self.variance_m2 + alpha * d * d);
+    }
 }
 
 /// The state machine and its counters.
@@ -264,6 +303,41 @@ impl Supervisor {
         None
     }
 
+    /// Checks the tool's vibration while the law drives (`law_drives`; otherwise the running
+    /// statistics restart). The dynamic displacement is the reading less a running mean with a
+    /// tenth of the window's time constant (so that a change of the static deflection, e.g.
+    /// entering the cut, passes quickly); its running RMS above `vibration_limit_m` for a whole
+    /// window in a row is a fault: a transient decays below the limit within the window, an
+    /// oscillation stays or grows.
+    pub fn check_vibration(&mut self, reading: &Reading, law_drives: bool) -> Option<Fault> {
+        let limit_m = self.config.vibration_limit_m;
+        let window = self.config.vibration_window_cycles.max(1);
+        let alpha = 1.0 / f64::from(window);
+        let alpha_mean = (10.0 * alpha).min(1.0);
+        for axis in Axis::ALL {
+            let i = axis.index();
+            let v = &mut self.axes[i].vibration;
+            let r = &reading.axes[i];
+            if !law_drives || limit_m <= 0.0 {
+                *v = RunningRms::default();
+                continue;
+            }
+            if !(r.fresh && r.displacement_m.is_finite()) {
+                continue;
+            }
+            v.push(r.displacement_m, alpha_mean, alpha);
+            v.above = if v.variance_m2 > limit_m * limit_m {
+                v.above + 1
+            } else {
+                0
+            };
+            if v.above >= window {
+                return Some(Fault::Vibration(axis, v.variance_m2.sqrt(), limit_m));
+            }
+        }
+        None
+    }
+
     /// Checks the schedule: `missed` deadlines after this cycle.
     pub fn check_deadline(&mut self, missed: u64) -> Option<Fault> {
         self.deadline_streak = if missed > 0 {
@@ -292,6 +366,81 @@ mod tests {
                 probe_range_m: 1e-4,
             }; AXES],
         )
+    }
+
+    /// A reading with `radial_m` on the radial axis and rest on the tangential.
+    fn reading(radial_m: f64) -> Reading {
+        let axis = |y| lathe_hal::AxisReading {
+            displacement_m: y,
+            fresh: true,
+            device_fault: false,
+        };
+        Reading {
+            axes: [axis(radial_m), axis(0.0)],
+            ..Reading::default()
+        }
+    }
+
+    /// Cycles until the vibration check faults on `y(k)` (None within `cycles`).
+    fn vibration_fault_after(
+        y: impl Fn(u64) -> f64,
+        law_drives: bool,
+        cycles: u64,
+    ) -> Option<(u64, Fault)> {
+        let mut s = supervisor(3, 4);
+        (0..cycles).find_map(|k| {
+            s.check_vibration(&reading(y(k)), law_drives)
+                .map(|f| (k, f))
+        })
+    }
+
+    fn sine(amplitude_m: f64) -> impl Fn(u64) -> f64 {
+        // 835 Hz at 10 kHz: the tool mode, where a delay makes the loop oscillate.
+        move |k| amplitude_m * (2.0 * std::f64::consts::PI * 0.0835 * k as f64).sin()
+    }
+
+    #[test]
+    fn a_sustained_oscillation_above_the_limit_faults_within_two_windows() {
+        // 2 um amplitude = 1.41 um RMS, above the default 1 um.
+        let (k, fault) = vibration_fault_after(sine(2e-6), true, 10_000)
+            .unwrap_or_else(|| panic!("no fault in 10000 cycles"));
+        assert!((1000..2000).contains(&k), "fault after {k} cycles");
+        let Fault::Vibration(axis, rms, limit) = fault else {
+            panic!("{fault}");
+        };
+        assert_eq!(axis, Axis::Radial);
+        // The running RMS is still rising towards the true 1.41 um when it faults.
+        assert!(rms > 1e-6 && rms < 1.42e-6, "RMS {rms}");
+        assert_eq!(limit, 1e-6);
+        assert_eq!(Fault::Vibration(Axis::Tangential, rms, limit).code(), 211);
+    }
+
+    #[test]
+    fn vibration_below_the_limit_a_static_step_or_zero_force_never_faults() {
+        assert_eq!(vibration_fault_after(sine(1.2e-6), true, 20_000), None);
+        // Entering the cut: the static deflection steps by 5 um, three times the passive
+        // tool's in the shipped configs (the limit is 1 um RMS; a step passes up to about
+        // 7.4 x the limit).
+        let step = |k| if k < 3000 { 0.0 } else { -5e-6 };
+        assert_eq!(vibration_fault_after(step, true, 20_000), None);
+        // With the law not driving (an excitation, zero force), nothing is watched.
+        assert_eq!(vibration_fault_after(sine(20e-6), false, 20_000), None);
+    }
+
+    #[test]
+    fn a_limit_of_zero_turns_the_vibration_check_off() {
+        let config = SupervisorConfig {
+            vibration_limit_m: 0.0,
+            ..SupervisorConfig::default()
+        };
+        let mut s = Supervisor::new(
+            config,
+            [AxisLimits {
+                probe_range_m: 1e-4,
+            }; AXES],
+        );
+        let y = sine(20e-6);
+        assert!((0..20_000).all(|k| s.check_vibration(&reading(y(k)), true).is_none()));
     }
 
     #[test]
