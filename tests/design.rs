@@ -235,3 +235,68 @@ fn a_destabilizing_proportional_gain_is_refused() {
         "{err}"
     );
 }
+
+/// The corners of the screen (k, m and delay at their extremes together) are computed for
+/// every shipped configuration, each exactly as a screen point would be (stable iff its
+/// spectral radius is below 1), the worst corner is an unstable one whenever there is one,
+/// and the gate that `run` applies looks at the one-at-a-time points only.
+#[test]
+fn the_screen_corners_are_reported_beside_the_gated_points() {
+    for name in ["sim.toml", "lathe-can.toml", "el-sinawi-2011.toml"] {
+        let loaded = common::shipped(name);
+        let d = design(&loaded.config).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let r = lathe_avc::design::Robustness::assess(&d, &loaded.config)
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(
+            r.require_stable().is_ok(),
+            "{name}: the shipped design is gated out"
+        );
+        for a in &r.axes {
+            let corners = &a.screen.corners;
+            assert_eq!(corners.len(), 8, "{name} {}", a.axis);
+            let mut labels: Vec<_> = corners.iter().map(|c| c.point.label).collect();
+            labels.dedup();
+            assert_eq!(labels.len(), 8, "{name} {}: {labels:?}", a.axis);
+            for c in corners {
+                assert_eq!(
+                    c.stable,
+                    c.spectral_radius < 1.0,
+                    "{name} {} {}",
+                    a.axis,
+                    c.point.label
+                );
+                let t = c.point.truth;
+                assert!(
+                    [0.8, 1.2].contains(&t.stiffness_factor)
+                        && [0.8, 1.2].contains(&t.mass_factor)
+                        && [0.5, 1.5].contains(&t.delay_factor),
+                    "{name}: {} is not a corner",
+                    c.point.label
+                );
+            }
+            let worst = a
+                .screen
+                .worst_corner()
+                .unwrap_or_else(|| panic!("no corners"));
+            if corners.iter().any(|c| !c.stable) {
+                assert!(
+                    !worst.stable,
+                    "{name} {}: worst corner {} is stable",
+                    a.axis, worst.point.label
+                );
+                let largest = corners
+                    .iter()
+                    .map(|c| c.spectral_radius)
+                    .fold(0.0, f64::max);
+                assert_eq!(worst.spectral_radius, largest);
+            }
+            eprintln!(
+                "{name} {}: {} of 8 corners unstable, worst {} (spectral radius {:.5})",
+                a.axis,
+                a.screen.unstable_corners().len(),
+                worst.point.label,
+                worst.spectral_radius
+            );
+        }
+    }
+}

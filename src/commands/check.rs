@@ -179,4 +179,20 @@ fn axis_summary(s: &mut String, a: &AxisDesign, r: &AxisRobustness) {
             )),
         r.screen.results.len()
     );
+    let unstable = r.screen.unstable_corners();
+    let corner = r.screen.worst_corner().map_or("n/a".into(), |w| {
+        w.prediction.map_or(
+            format!(
+                "spectral radius {:.5} at {}",
+                w.spectral_radius, w.point.label
+            ),
+            |p| format!("{:.1} % at {}", p.reduction_percent, w.point.label),
+        )
+    });
+    let _ = writeln!(
+        s,
+        "  corners (k, m and delay at their extremes together, not gated on): {} of {} unstable, worst {corner}",
+        unstable.len(),
+        r.screen.corners.len()
+    );
 }

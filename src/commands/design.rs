@@ -85,6 +85,9 @@ pub struct AxisReport {
     pub predicted: Option<crate::design::Prediction>,
     /// The mismatch screen, the nominal point first.
     pub screen: Vec<ScreenResult>,
+    /// The corners of the tool's factors (stiffness, mass, delay at their extremes together):
+    /// reported, not gated on.
+    pub screen_corners: Vec<ScreenResult>,
     /// Relative residuals of the two Riccati equations.
     pub riccati_residuals: [f64; 2],
     /// Tool-actuator natural frequency, Hz.
@@ -184,6 +187,7 @@ fn axis_report(a: &AxisDesign, r: &AxisRobustness) -> AxisReport {
         margins: r.margins,
         predicted: r.screen.nominal(),
         screen: r.screen.results.clone(),
+        screen_corners: r.screen.corners.clone(),
         riccati_residuals: [a.regulator_residual, a.estimator_residual],
         tool_natural_frequency_hz: a.tool.natural_frequency_hz(),
         tool_damping_ratio: a.tool.damping_ratio(),
@@ -263,6 +267,13 @@ fn render_text(r: &DesignReport, delay: &ActuationDelay) -> String {
         let _ = writeln!(s, "mismatch screen (each factor alone):");
         for p in &a.screen {
             let _ = writeln!(s, "  {:<16} {}", p.point.label, screen_line(p));
+        }
+        let _ = writeln!(
+            s,
+            "corners (the three tool factors at once; reported, not gated on):"
+        );
+        for p in &a.screen_corners {
+            let _ = writeln!(s, "  {:<28} {}", p.point.label, screen_line(p));
         }
         let _ = writeln!(
             s,

@@ -8,6 +8,10 @@
 //! displacement RMS the loop reaches against the disturbance model's forces
 //! ([`super::predict`]), and its reduction against the passive tool on the same truth (or, where
 //! the passive tool chatters, against the nominal one). The first point is the nominal one.
+//!
+//! The corners combine the tool's three factors at their extremes (stiffness x0.8/x1.2, mass
+//! x0.8/x1.2, delay x0.5/x1.5: 8 truths). They are reported beside the screen, not gated on: a
+//! machine is rarely wrong in all three directions at once, and commissioning measures each.
 
 use super::{AxisDesign, DesignError, Prediction, ProbeNoise, predict};
 use crate::linalg;
@@ -111,6 +115,33 @@ pub fn screen_points() -> Vec<ScreenPoint> {
     ]
 }
 
+/// The corners of the tool's factors: every combination of stiffness x0.8/x1.2, mass
+/// x0.8/x1.2 and delay x0.5/x1.5.
+pub fn corner_points() -> Vec<ScreenPoint> {
+    const CORNERS: [(&str, f64, f64, f64); 8] = [
+        ("k x0.8, m x0.8, delay x0.5", 0.8, 0.8, 0.5),
+        ("k x0.8, m x0.8, delay x1.5", 0.8, 0.8, 1.5),
+        ("k x0.8, m x1.2, delay x0.5", 0.8, 1.2, 0.5),
+        ("k x0.8, m x1.2, delay x1.5", 0.8, 1.2, 1.5),
+        ("k x1.2, m x0.8, delay x0.5", 1.2, 0.8, 0.5),
+        ("k x1.2, m x0.8, delay x1.5", 1.2, 0.8, 1.5),
+        ("k x1.2, m x1.2, delay x0.5", 1.2, 1.2, 0.5),
+        ("k x1.2, m x1.2, delay x1.5", 1.2, 1.2, 1.5),
+    ];
+    CORNERS
+        .iter()
+        .map(|&(label, k, m, d)| ScreenPoint {
+            label,
+            truth: TruthPerturbation {
+                stiffness_factor: k,
+                mass_factor: m,
+                delay_factor: d,
+                mode_frequency_factor: 1.0,
+            },
+        })
+        .collect()
+}
+
 /// The outcome at one point.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ScreenResult {
@@ -132,6 +163,8 @@ pub struct Screen {
     pub axis: &'static str,
     /// Per point, the nominal one first.
     pub results: Vec<ScreenResult>,
+    /// The corners ([`corner_points`]): reported, not gated on.
+    pub corners: Vec<ScreenResult>,
 }
 
 impl Screen {
@@ -147,13 +180,17 @@ impl Screen {
 
     /// The point with the least predicted reduction (an unstable point counts as the worst).
     pub fn worst(&self) -> Option<&ScreenResult> {
-        self.results.iter().min_by(|a, b| {
-            let key = |r: &ScreenResult| {
-                r.prediction
-                    .map_or(f64::NEG_INFINITY, |p| p.reduction_percent)
-            };
-            key(a).total_cmp(&key(b))
-        })
+        worst_of(&self.results)
+    }
+
+    /// The corner with the least predicted reduction (an unstable one counts as the worst).
+    pub fn worst_corner(&self) -> Option<&ScreenResult> {
+        worst_of(&self.corners)
+    }
+
+    /// The corners whose loop is unstable.
+    pub fn unstable_corners(&self) -> Vec<&ScreenResult> {
+        self.corners.iter().filter(|r| !r.stable).collect()
     }
 
     /// The largest spectral radius over the points.
@@ -163,6 +200,25 @@ impl Screen {
             .map(|r| r.spectral_radius)
             .fold(0.0, f64::max)
     }
+}
+
+/// The worst result: an unstable one (the largest spectral radius first), else the least
+/// predicted reduction, else (nothing to predict with) the largest spectral radius.
+fn worst_of(results: &[ScreenResult]) -> Option<&ScreenResult> {
+    results.iter().min_by(|a, b| {
+        let key = |r: &ScreenResult| {
+            (
+                r.stable,
+                r.prediction
+                    .map_or(f64::NEG_INFINITY, |p| p.reduction_percent),
+                -r.spectral_radius,
+            )
+        };
+        let (ka, kb) = (key(a), key(b));
+        ka.0.cmp(&kb.0)
+            .then(ka.1.total_cmp(&kb.1))
+            .then(ka.2.total_cmp(&kb.2))
+    })
 }
 
 /// Runs the screen of `axis` with the probe noise `noise`.
@@ -175,9 +231,18 @@ pub fn screen(axis: &AxisDesign, noise: &ProbeNoise) -> Result<Screen, DesignErr
             .and_then(|p| p.passive_rms_m);
         results.push(screen_point(axis, noise, point, nominal)?);
     }
+    let nominal = results
+        .first()
+        .and_then(|r| r.prediction)
+        .and_then(|p| p.passive_rms_m);
+    let corners = corner_points()
+        .into_iter()
+        .map(|point| screen_point(axis, noise, point, nominal))
+        .collect::<Result<_, _>>()?;
     Ok(Screen {
         axis: axis.name,
         results,
+        corners,
     })
 }
 

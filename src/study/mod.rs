@@ -174,6 +174,9 @@ pub struct AxisSummary {
     /// The worst point of the mismatch screen: label, predicted reduction (None: unstable, or
     /// no disturbance model to predict with), spectral radius.
     pub screen_worst: Option<(String, Option<f64>, f64)>,
+    /// The worst corner of the screen (k, m and delay at their extremes together), as
+    /// `screen_worst`: reported, not gated on.
+    pub corner_worst: Option<(String, Option<f64>, f64)>,
     /// Faults the supervisor latched in the controlled run: (cycle, code, reason).
     pub faults: Vec<(u64, u32, String)>,
 }
@@ -279,13 +282,15 @@ pub fn run_study_on(
             let r = &robustness.axes[i];
             a.margins = r.margins;
             a.predicted_reduction_percent = r.screen.nominal().map(|p| p.reduction_percent);
-            a.screen_worst = r.screen.worst().map(|w| {
+            let summary = |w: &crate::design::ScreenResult| {
                 (
                     w.point.label.to_string(),
                     w.prediction.map(|p| p.reduction_percent),
                     w.spectral_radius,
                 )
-            });
+            };
+            a.screen_worst = r.screen.worst().map(summary);
+            a.corner_worst = r.screen.worst_corner().map(summary);
             a.faults = closed
                 .faults
                 .iter()
@@ -371,6 +376,7 @@ fn axis_summary(
         margins: crate::design::margins(design),
         predicted_reduction_percent: None,
         screen_worst: None,
+        corner_worst: None,
         faults: Vec::new(),
     }
 }
