@@ -87,6 +87,14 @@ pub struct Panel<'a> {
     pub vlines: Vec<(f64, &'a str)>,
     /// A logarithmic x axis (decades; points with x <= 0 are left out).
     pub log_x: bool,
+    /// Limits `(y, label)` (e.g. an actuator's force limits): drawn dashed like `hlines`, but
+    /// only when they fall inside the range of the data ([`visible_limits`]); unlike `hlines`
+    /// they never widen the axis, so a trace far inside its limits is not a flat line.
+    pub limits: Vec<(f64, &'a str)>,
+    /// Draws the series largest first ([`draw_order`]), so that a smaller trace (the
+    /// controlled tool) lies on top of a larger one (the passive tool) instead of under it.
+    /// Each series keeps the colour of its position in `series`.
+    pub largest_first: bool,
 }
 
 /// Why a figure could not be written; every variant names the file.
@@ -376,7 +384,8 @@ fn engineering_exponent(max_abs: f64) -> i32 {
     }
 }
 
-/// Data bounds of a panel: x over all finite points, y over them and the reference lines.
+/// Data bounds of a panel: x over all finite points, y over them and the reference lines
+/// (`hlines`; not the `limits`, which are drawn only when inside these bounds).
 fn panel_bounds(panel: &Panel) -> ((f64, f64), (f64, f64)) {
     let mut x = (f64::INFINITY, f64::NEG_INFINITY);
     let mut y = x;
@@ -487,12 +496,20 @@ fn draw_linear_panel<DB: DrawingBackend>(
         .map_err(|e| e.to_string())?;
     let columns = chart.plotting_area().dim_in_pixel().0.max(1) as usize;
     let mut legend = false;
-    for (i, s) in panel.series.iter().enumerate() {
+    let order: Vec<usize> = if panel.largest_first {
+        draw_order(&panel.series)
+    } else {
+        (0..panel.series.len()).collect()
+    };
+    for i in order {
+        let s = &panel.series[i];
         let color = PALETTE[i % PALETTE.len()];
         let runs = drawable_runs(s.x, s.y, x_lo, x_hi, columns);
         legend |= draw_series(&mut chart, runs, color, s.label)?;
     }
-    legend |= draw_hlines(&mut chart, &panel.hlines, x_lo, x_hi)?;
+    let mut hlines = panel.hlines.clone();
+    hlines.extend(visible_limits(&panel.limits, y_lo, y_hi));
+    legend |= draw_hlines(&mut chart, &hlines, x_lo, x_hi)?;
     legend |= draw_vlines(&mut chart, &panel.vlines, y_lo, y_hi)?;
     if legend {
         chart
@@ -575,6 +592,65 @@ fn draw_vlines<DB: DrawingBackend>(
         }
     }
     Ok(!seen.is_empty())
+}
+
+/// The y range a panel is drawn over: its series and `hlines` with a margin (the `limits`
+/// do not count).
+pub fn y_range(panel: &Panel) -> (f64, f64) {
+    panel_bounds(panel).1
+}
+
+/// The limits inside `[y_lo, y_hi]` (the drawn range), in their order; the others are left
+/// out rather than stretching the axis.
+pub fn visible_limits<'a>(limits: &[(f64, &'a str)], y_lo: f64, y_hi: f64) -> Vec<(f64, &'a str)> {
+    limits
+        .iter()
+        .filter(|(y, _)| y.is_finite() && (y_lo..=y_hi).contains(y))
+        .copied()
+        .collect()
+}
+
+/// The order to draw `series` in: decreasing [`spread`], ties (and empty series) in their
+/// given order. The largest trace goes down first and the smaller ones stay visible on it.
+pub fn draw_order(series: &[Series]) -> Vec<usize> {
+    let spreads: Vec<f64> = series.iter().map(|s| spread(s.y)).collect();
+    let mut order: Vec<usize> = (0..series.len()).collect();
+    order.sort_by(|&a, &b| spreads[b].total_cmp(&spreads[a]));
+    order
+}
+
+/// The RMS about the mean of the finite values of `y` (0 when there are none).
+pub fn spread(y: &[f64]) -> f64 {
+    let finite = || y.iter().copied().filter(|v| v.is_finite());
+    let n = finite().count();
+    if n == 0 {
+        return 0.0;
+    }
+    let mean = finite().sum::<f64>() / n as f64;
+    (finite().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n as f64).sqrt()
+}
+
+/// A legend entry with an RMS value, e.g. `passive, RMS 1.23 µm` (three significant
+/// digits; `unit` as it should read, e.g. `µm`, `N`).
+pub fn rms_label(name: &str, rms: f64, unit: &str) -> String {
+    format!("{name}, RMS {} {unit}", significant(rms, 3))
+}
+
+/// `v` with `digits` significant digits in plain notation (`0.0123`, `1.23`, `1230`); very
+/// large or small magnitudes in exponent notation.
+pub fn significant(v: f64, digits: usize) -> String {
+    if !v.is_finite() {
+        return format!("{v}");
+    }
+    if v == 0.0 {
+        return "0".to_owned();
+    }
+    let magnitude = v.abs().log10().floor() as i32;
+    if !(-4..6).contains(&magnitude) {
+        return format!("{v:.*e}", digits.saturating_sub(1));
+    }
+    let decimals = (digits as i32 - 1 - magnitude).max(0) as usize;
+    format!("{v:.decimals$}")
 }
 
 /// The label of a tick at log10 x = `v`: x itself, plainly (0.1, 1, 10, 100, 1000, 10000).
@@ -996,6 +1072,78 @@ mod tests {
         let quad = segment_quad((0, 0), (10, 0), 1.0).expect("non-degenerate");
         assert_eq!(quad, vec![(0, 1), (10, 1), (10, -1), (0, -1)]);
         assert!(segment_quad((3, 3), (3, 3), 1.0).is_none());
+    }
+
+    #[test]
+    fn limits_outside_the_data_are_left_out_and_do_not_widen_the_axis() {
+        // A 7-14 N force against +/-365 N limits: the axis follows the force.
+        let t = [0.0, 1.0, 2.0, 3.0];
+        let force = [7.0, 14.0, -9.0, 11.0];
+        let panel = Panel {
+            series: vec![Series {
+                label: "force",
+                x: &t,
+                y: &force,
+            }],
+            limits: vec![(365.0, "force limit"), (-365.0, "force limit")],
+            ..Panel::default()
+        };
+        let (_, (lo, hi)) = panel_bounds(&panel);
+        assert!(
+            -11.0 < lo && lo < -9.0 && 14.0 < hi && hi < 16.0,
+            "{lo}..{hi}"
+        );
+        assert!(visible_limits(&panel.limits, lo, hi).is_empty());
+        // A limit inside the data's range is drawn.
+        let near = [(15.0, "limit"), (-365.0, "limit"), (f64::NAN, "nan")];
+        assert_eq!(visible_limits(&near, lo, hi), vec![(15.0, "limit")]);
+        // Reference lines (hlines) still widen the axis.
+        let with_hline = Panel {
+            hlines: vec![(100.0, "")],
+            ..panel.clone()
+        };
+        assert!(panel_bounds(&with_hline).1.1 > 100.0);
+    }
+
+    #[test]
+    fn the_largest_trace_is_drawn_first() {
+        let t = [0.0, 1.0, 2.0, 3.0];
+        let controlled = [0.1, -0.1, 0.1, -0.1];
+        let passive = [1.0, -1.0, 1.0, -1.0];
+        let series = |a: &'static str, ya, b: &'static str, yb| {
+            vec![
+                Series {
+                    label: a,
+                    x: &t,
+                    y: ya,
+                },
+                Series {
+                    label: b,
+                    x: &t,
+                    y: yb,
+                },
+            ]
+        };
+        let passive_first = series("passive", &passive[..], "controlled", &controlled[..]);
+        assert_eq!(draw_order(&passive_first), vec![0, 1]);
+        let controlled_first = series("controlled", &controlled[..], "passive", &passive[..]);
+        assert_eq!(draw_order(&controlled_first), vec![1, 0]);
+        // An offset is not a spread; NaNs are left out.
+        assert_eq!(spread(&[5.0, 5.0, f64::NAN]), 0.0);
+        assert!((spread(&passive) - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rms_labels_read_with_three_significant_digits() {
+        assert_eq!(rms_label("passive", 1.2345, "µm"), "passive, RMS 1.23 µm");
+        assert_eq!(
+            rms_label("controlled", 0.008807, "µm"),
+            "controlled, RMS 0.00881 µm"
+        );
+        assert_eq!(rms_label("force", 16.39, "N"), "force, RMS 16.4 N");
+        assert_eq!(significant(1234.0, 3), "1234");
+        assert_eq!(significant(0.0, 3), "0");
+        assert_eq!(significant(1.5e-9, 3), "1.50e-9");
     }
 
     #[test]

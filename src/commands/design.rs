@@ -378,6 +378,7 @@ pub fn plot(a: &Assessed, dir: &std::path::Path) -> Result<Vec<std::path::PathBu
                 hlines: vec![(0.0, "")],
                 vlines: crossovers(false),
                 log_x: true,
+                ..Panel::default()
             },
             Panel {
                 title: "loop gain: phase",
@@ -391,6 +392,7 @@ pub fn plot(a: &Assessed, dir: &std::path::Path) -> Result<Vec<std::path::PathBu
                 hlines: vec![(-180.0, ""), (180.0, "")],
                 vlines: crossovers(false),
                 log_x: true,
+                ..Panel::default()
             },
             Panel {
                 title: "sensitivity S = 1/(1+L) and complementary sensitivity T = L/(1+L)",
@@ -411,10 +413,11 @@ pub fn plot(a: &Assessed, dir: &std::path::Path) -> Result<Vec<std::path::PathBu
                 hlines: vec![(0.0, "")],
                 vlines: crossovers(true),
                 log_x: true,
+                ..Panel::default()
             },
         ];
         let title = format!(
-            "{} axis: loop with the modelled {:.1} us delay",
+            "{} axis: loop with the modelled {:.1} µs delay",
             axis.name,
             axis.delay().delay_s * 1e6
         );
@@ -468,6 +471,7 @@ pub fn plot(a: &Assessed, dir: &std::path::Path) -> Result<Vec<std::path::PathBu
             hlines: vec![(0.0, "")],
             vlines: vec![(0.0, "")],
             log_x: false,
+            ..Panel::default()
         };
         let (png, svg) = write_figure(
             &dir.join(format!("nyquist-{}", axis.name)),
