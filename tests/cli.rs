@@ -240,6 +240,27 @@ fn output_paths_are_refused_before_any_work() {
 }
 
 #[test]
+fn simulate_writes_the_displacement_densities() {
+    let dir = scratch("simulate-psd");
+    let out = dir.join("study");
+    let (result, _) = run(&["simulate", "--duration-s", "0.5", "--out", s(&out)]);
+    assert_eq!(result.status.code(), Some(0), "{}", stderr(&result));
+    let stdout = String::from_utf8_lossy(&result.stdout);
+    for axis in ["radial", "tangential"] {
+        for ext in ["png", "svg"] {
+            let file = out.join(format!("psd-{axis}.{ext}"));
+            let len = std::fs::metadata(&file).map_or(0, |m| m.len());
+            assert!(len > 1000, "{} missing or empty", file.display());
+            assert!(stdout.contains(&format!("psd-{axis}.{ext}")), "{stdout}");
+        }
+    }
+    let svg = std::fs::read_to_string(out.join("psd-radial.svg")).unwrap_or_default();
+    assert!(svg.contains("tool mode") && svg.contains("machine mode"));
+    assert!(svg.contains("passive (without control), RMS"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn flags_carry_their_unit_and_the_old_spelling_still_works() {
     let dir = scratch("spelling");
     let config = run_config(&dir, "spelling");

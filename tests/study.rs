@@ -80,6 +80,10 @@ fn the_study_writes_traces_summary_and_figures() {
         "fig10-displacement.png",
         "fig11-control-force.svg",
         "fig12-cutting-force.png",
+        "psd-radial.png",
+        "psd-radial.svg",
+        "psd-tangential.png",
+        "psd-tangential.svg",
     ] {
         assert!(
             names.iter().any(|n| n == want),
@@ -111,6 +115,118 @@ fn the_study_writes_traces_summary_and_figures() {
     let csv = std::fs::read_to_string(dir.join("traces-radial.csv")).unwrap_or_default();
     assert_eq!(csv.lines().count(), 1 + 3000, "header + one row per tick");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_figures_leave_out_the_transient_scale_to_the_data_and_carry_the_rms() {
+    let s = study(1, 0.5);
+    let specs = lathe_avc::study::figure_specs(&s);
+    let stems: Vec<&str> = specs.iter().map(|f| f.stem.as_str()).collect();
+    assert_eq!(
+        stems,
+        [
+            "fig08-base-force",
+            "fig09-random-displacement",
+            "fig10-displacement",
+            "fig11-control-force",
+            "fig12-cutting-force",
+            "psd-radial",
+            "psd-tangential"
+        ]
+    );
+    let settle_s = s.summary.settle_s;
+    assert!(settle_s > 0.0);
+    let by_stem = |stem: &str| {
+        specs
+            .iter()
+            .find(|f| f.stem == stem)
+            .unwrap_or_else(|| panic!("{stem}"))
+    };
+    // Item 1: the time figures start where the metrics do; the label says so.
+    for f in specs.iter().filter(|f| f.stem.starts_with("fig")) {
+        for p in &f.panels {
+            let first = p.x.first().copied().unwrap_or(f64::NAN);
+            assert!(
+                (first - settle_s).abs() < 0.5 * s.tick_s,
+                "{}: starts at {first} s, the metrics at {settle_s} s",
+                f.stem
+            );
+            assert!(p.x_label.starts_with("time [s]"), "{}", p.x_label);
+            assert!(p.x_label.contains("transient"), "{}", p.x_label);
+            assert!(p.series.iter().all(|(_, y)| y.len() == p.x.len()));
+        }
+    }
+    // Item 2: fig. 11 follows the force (tens of N), the 365 N limit is named, not drawn.
+    for (p, a) in by_stem("fig11-control-force")
+        .panels
+        .iter()
+        .zip(&s.summary.axes)
+    {
+        assert!(a.control_force_peak_N < 0.5 * a.control_force_limit_N);
+        assert!(!p.shows_limits(), "{}", p.title);
+        assert!(p.title.contains("off the scale"), "{}", p.title);
+        let (lo, hi) = lathe_avc::plot::y_range(&p.panel());
+        assert!(hi < 0.5 * a.control_force_limit_N && lo > -0.5 * a.control_force_limit_N);
+    }
+    // Items 3 and 4: passive below controlled, RMS in the legends (the summary's values).
+    for (p, a) in by_stem("fig10-displacement")
+        .panels
+        .iter()
+        .zip(&s.summary.axes)
+    {
+        assert!(p.largest_first);
+        let panel = p.panel();
+        assert_eq!(lathe_avc::plot::draw_order(&panel.series), vec![0, 1]);
+        let want = [
+            lathe_avc::plot::rms_label(
+                "passive (without control)",
+                a.dynamic_displacement_rms_open_m * 1e6,
+                "µm",
+            ),
+            lathe_avc::plot::rms_label(
+                "with control",
+                a.dynamic_displacement_rms_closed_m * 1e6,
+                "µm",
+            ),
+        ];
+        let got: Vec<&str> = p.series.iter().map(|(l, _)| l.as_str()).collect();
+        assert_eq!(got, want);
+        assert_eq!(p.y_label, "dynamic displacement [µm]");
+        // The drawn trace's RMS is the metric's.
+        let drawn = lathe_avc::plot::spread(&p.series[0].1) * 1e-6;
+        assert!((drawn / a.dynamic_displacement_rms_open_m - 1.0).abs() < 1e-9);
+    }
+    for f in &specs {
+        for p in &f.panels {
+            for (label, _) in &p.series {
+                assert!(label.contains(", RMS "), "{}: {label}", f.stem);
+                assert!(!label.contains("um"), "{}: {label}", f.stem);
+            }
+        }
+    }
+    // Item 5: the density per axis, passive above controlled overall, modes marked.
+    for (i, name) in ["radial", "tangential"].iter().enumerate() {
+        let f = by_stem(&format!("psd-{name}"));
+        let p = &f.panels[0];
+        assert!(p.log_x && p.x[0] > 0.0);
+        assert_eq!(p.y_label, "PSD [dB re 1 µm²/Hz]");
+        let labels: Vec<&str> = p.vlines.iter().map(|(_, l)| l.as_str()).collect();
+        assert!(labels[0].starts_with("tool mode"), "{labels:?}");
+        for m in &s.marks[i].machine_modes_hz {
+            assert!(p.vlines.iter().any(|(f, _)| f == m), "{m} Hz not marked");
+        }
+        // The densities integrate to the variances: passive above controlled.
+        let power = |db: &[f64]| db.iter().map(|d| 10f64.powf(d / 10.0)).sum::<f64>();
+        assert!(power(&p.series[0].1) > 4.0 * power(&p.series[1].1));
+    }
+    assert!(!s.marks[0].machine_modes_hz.is_empty());
+    let tool = &s.design.axes[0].tool;
+    let model_hz = (tool.stiffness_n_per_m / tool.mass_kg).sqrt() / (2.0 * std::f64::consts::PI);
+    assert!(
+        (s.marks[0].tool_hz / model_hz - 1.0).abs() < 0.5,
+        "{}",
+        s.marks[0].tool_hz
+    );
 }
 
 #[test]

@@ -6,7 +6,7 @@ mod output;
 mod run;
 
 pub use metrics::{Roughness, dynamic_rms, mean, peak_abs, peak_to_peak, roughness};
-pub use output::{StudyFiles, write_outputs};
+pub use output::{FigureSpec, PanelSpec, StudyFiles, figure_specs, write_outputs};
 pub use run::{AxisTrace, RunTrace, run};
 
 use crate::config::LoadedConfig;
@@ -69,8 +69,28 @@ pub struct Study {
     pub random_only: RunTrace,
     /// The design used.
     pub design: Design,
+    /// Per axis, the frequencies the displacement spectra are marked at.
+    pub marks: Vec<SpectralMarks>,
     /// Figures.
     pub summary: Summary,
+}
+
+/// The modes marked on an axis's displacement spectrum.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SpectralMarks {
+    /// The simulated tool's natural frequency (the truth's mass and stiffness, the cutting
+    /// force's stiffness included when it feeds back), Hz.
+    pub tool_hz: f64,
+    /// The simulated machine modes (`[[axes.<axis>.machine_mode]]`), Hz.
+    pub machine_modes_hz: Vec<f64>,
+    /// The resonators of the controller's disturbance model, Hz.
+    pub model_resonators_hz: Vec<f64>,
+}
+
+/// The first tick the metrics (and the figures) use: the start-up transient of `settle_s`
+/// at `tick_s` per tick is left out.
+pub fn metrics_start(settle_s: f64, tick_s: f64) -> usize {
+    (settle_s / tick_s) as usize
 }
 
 /// `summary.json`.
@@ -229,7 +249,7 @@ pub fn run_study(
         closed_loop_wall_s: wall_s,
         closed_loop_ticks_per_s: ticks as f64 / wall_s.max(1e-12),
     };
-    let skip = (settle_s / tick_s) as usize;
+    let skip = metrics_start(settle_s, tick_s);
     let ticks_per_rev = (60.0 / config.cutting.spindle_speed_rpm / tick_s).round() as usize;
     let axes = (0..AXES)
         .map(|i| {
@@ -280,12 +300,31 @@ pub fn run_study(
         axes,
         timing,
     };
+    let marks = (0..AXES)
+        .map(|i| SpectralMarks {
+            // The truth's continuous tool model is [[0, 1], [-k/m, -b/m]].
+            tool_hz: (-spec.axes[i].tool_a_c[1][0]).max(0.0).sqrt() / (2.0 * std::f64::consts::PI),
+            machine_modes_hz: config.axes.iter()[i]
+                .1
+                .machine_modes
+                .iter()
+                .map(|m| m.frequency_hz)
+                .collect(),
+            model_resonators_hz: design.axes[i]
+                .disturbance
+                .resonators
+                .iter()
+                .map(|r| r.frequency_hz)
+                .collect(),
+        })
+        .collect();
     Ok(Study {
         tick_s,
         open,
         closed,
         random_only,
         design,
+        marks,
         summary,
     })
 }

@@ -1,8 +1,12 @@
-//! Writing a study: per-axis trace CSVs, `summary.json`, and figures mirroring the paper's
-//! figures 8-12 (PNG and SVG).
+//! Writing a study: per-axis trace CSVs, `summary.json`, figures mirroring the paper's
+//! figures 8-12, and a displacement density per axis (PNG and SVG).
+//!
+//! The figures are first built as [`FigureSpec`]s (owned data, labels, ranges, draw order),
+//! so what they show can be checked without looking at pixels; then drawn.
 
-use super::{Study, StudyError};
-use crate::plot::{Panel, Series, write_figure};
+use super::{SpectralMarks, Study, StudyError, dynamic_rms, metrics_start};
+use crate::plot::{Panel, Series, rms_label, significant, visible_limits, write_figure, y_range};
+use crate::spectrum::{segment_len_for, welch};
 use lathe_hal::{AXES, Axis};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -73,162 +77,416 @@ fn write_traces(study: &Study, axis: usize, path: &Path) -> std::io::Result<()> 
     w.flush()
 }
 
-/// Each axis's displacement about its mean, in micrometres.
-fn displacement_um(run: &super::RunTrace) -> Vec<Vec<f64>> {
-    run.axes
-        .iter()
-        .map(|a| dynamic(&a.displacement_m, 1e6))
-        .collect()
+/// One figure before drawing.
+#[derive(Debug, Clone, Default)]
+pub struct FigureSpec {
+    /// File stem in the output directory (`.png` and `.svg` are appended).
+    pub stem: String,
+    /// Figure title.
+    pub title: String,
+    /// Panels, top to bottom.
+    pub panels: Vec<PanelSpec>,
 }
 
-/// Samples about their mean, scaled (e.g. to micrometres).
-fn dynamic(values: &[f64], scale: f64) -> Vec<f64> {
-    let m = super::mean(values);
-    values.iter().map(|v| (v - m) * scale).collect()
+/// One panel before drawing: every series shares `x`.
+#[derive(Debug, Clone, Default)]
+pub struct PanelSpec {
+    /// Caption.
+    pub title: String,
+    /// x-axis label with its unit.
+    pub x_label: String,
+    /// y-axis label with its unit.
+    pub y_label: String,
+    /// Abscissae of every series.
+    pub x: Vec<f64>,
+    /// (legend, ordinates), in colour order.
+    pub series: Vec<(String, Vec<f64>)>,
+    /// Limits drawn only when inside the data's range.
+    pub limits: Vec<(f64, String)>,
+    /// Vertical markers.
+    pub vlines: Vec<(f64, String)>,
+    /// Logarithmic frequency axis.
+    pub log_x: bool,
+    /// Draw the largest series first (see [`Panel::largest_first`]).
+    pub largest_first: bool,
 }
 
-fn write_figures(study: &Study, dir: &Path, files: &mut StudyFiles) -> Result<(), StudyError> {
-    let n = study.closed.axes[0].displacement_m.len();
-    let t: Vec<f64> = (0..n).map(|k| k as f64 * study.tick_s).collect();
-    let names = Axis::ALL.map(Axis::name);
-    let mut figure = |stem: &str, title: &str, panels: Vec<Panel<'_>>| -> Result<(), StudyError> {
-        let (png, svg) = write_figure(&dir.join(stem), title, &panels)
-            .map_err(|e| StudyError::Plot(e.to_string()))?;
-        files.files.extend([png, svg]);
-        Ok(())
-    };
+impl PanelSpec {
+    /// The panel to draw, borrowing this one's data.
+    pub fn panel(&self) -> Panel<'_> {
+        Panel {
+            title: &self.title,
+            x_label: &self.x_label,
+            y_label: &self.y_label,
+            series: self
+                .series
+                .iter()
+                .map(|(label, y)| Series {
+                    label,
+                    x: &self.x,
+                    y,
+                })
+                .collect(),
+            limits: self.limits.iter().map(|(y, l)| (*y, l.as_str())).collect(),
+            vlines: self.vlines.iter().map(|(x, l)| (*x, l.as_str())).collect(),
+            log_x: self.log_x,
+            largest_first: self.largest_first,
+            ..Panel::default()
+        }
+    }
 
-    let base: Vec<&[f64]> = study
-        .open
-        .axes
-        .iter()
-        .map(|a| a.base_force_n.as_slice())
-        .collect();
-    let panels = (0..AXES)
-        .map(|i| single(names[i], "force (N)", &t, "base force", base[i]))
-        .collect();
-    figure(
-        "fig08-base-force",
-        "Fig. 8: force transmitted to the cutter from the machine-tool structure",
-        panels,
-    )?;
-
-    let random = displacement_um(&study.random_only);
-    let panels = (0..AXES)
-        .map(|i| {
-            single(
-                names[i],
-                "displacement (um)",
-                &t,
-                "passive tool, microhardness force only",
-                &random[i],
-            )
-        })
-        .collect();
-    figure(
-        "fig09-random-displacement",
-        "Fig. 9: random cutter displacement due to random microhardness",
-        panels,
-    )?;
-
-    let open = displacement_um(&study.open);
-    let closed = displacement_um(&study.closed);
-    let panels = (0..AXES)
-        .map(|i| {
-            pair(
-                names[i],
-                "dynamic displacement (um)",
-                &t,
-                ("without control", &open[i]),
-                ("with control", &closed[i]),
-            )
-        })
-        .collect();
-    figure(
-        "fig10-displacement",
-        "Fig. 10: tool dynamic displacement with and without control",
-        panels,
-    )?;
-
-    let limits: Vec<f64> = study.design.axes.iter().map(|a| a.force_limit_n).collect();
-    let panels = (0..AXES)
-        .map(|i| {
-            let mut p = single(
-                names[i],
-                "force (N)",
-                &t,
-                "applied control force",
-                &study.closed.axes[i].force_applied_n,
-            );
-            p.hlines = vec![(limits[i], "+ force limit"), (-limits[i], "- force limit")];
-            p
-        })
-        .collect();
-    figure(
-        "fig11-control-force",
-        "Fig. 11: control force against the actuator's limit",
-        panels,
-    )?;
-
-    let panels = (0..AXES)
-        .map(|i| {
-            pair(
-                names[i],
-                "cutting force (N)",
-                &t,
-                ("without control", &study.open.axes[i].cutting_force_n),
-                ("with control", &study.closed.axes[i].cutting_force_n),
-            )
-        })
-        .collect();
-    figure(
-        "fig12-cutting-force",
-        "Fig. 12: cutting force with and without control",
-        panels,
-    )
-}
-
-fn single<'a>(
-    title: &'a str,
-    y_label: &'a str,
-    t: &'a [f64],
-    label: &'a str,
-    y: &'a [f64],
-) -> Panel<'a> {
-    Panel {
-        title,
-        x_label: "time (s)",
-        y_label,
-        series: vec![Series { label, x: t, y }],
-        hlines: Vec::new(),
-        ..Panel::default()
+    /// Whether any of the limits is drawn (inside the data's range).
+    pub fn shows_limits(&self) -> bool {
+        let panel = self.panel();
+        let (lo, hi) = y_range(&panel);
+        !visible_limits(&panel.limits, lo, hi).is_empty()
     }
 }
 
-fn pair<'a>(
-    title: &'a str,
-    y_label: &'a str,
-    t: &'a [f64],
-    a: (&'a str, &'a [f64]),
-    b: (&'a str, &'a [f64]),
-) -> Panel<'a> {
-    Panel {
-        title,
-        x_label: "time (s)",
-        y_label,
-        series: vec![
-            Series {
-                label: a.0,
-                x: t,
-                y: a.1,
-            },
-            Series {
-                label: b.0,
-                x: t,
-                y: b.1,
-            },
-        ],
-        hlines: Vec::new(),
-        ..Panel::default()
+/// Samples from `from` on, about their mean, scaled (e.g. to micrometres).
+fn dynamic(values: &[f64], from: usize, scale: f64) -> Vec<f64> {
+    let tail = values.get(from..).unwrap_or(&[]);
+    let m = super::mean(tail);
+    tail.iter().map(|v| (v - m) * scale).collect()
+}
+
+/// Samples from `from` on.
+fn tail(values: &[f64], from: usize) -> Vec<f64> {
+    values.get(from..).unwrap_or(&[]).to_vec()
+}
+
+/// The x-axis label of the time figures: they start where the metrics do.
+pub fn time_label(settle_s: f64) -> String {
+    format!(
+        "time [s] (from {} s: the start-up transient, left out of the metrics, is not drawn)",
+        significant(settle_s, 3)
+    )
+}
+
+/// The caption of a force panel: the axis, and the limit when it is off the scale.
+pub fn force_panel_title(axis: &str, limit_n: f64, limit_shown: bool) -> String {
+    if limit_shown {
+        axis.to_owned()
+    } else {
+        format!(
+            "{axis} (force limit ±{} N, off the scale)",
+            significant(limit_n, 3)
+        )
+    }
+}
+
+/// The markers of a displacement density: the tool mode, the simulated machine modes, and
+/// the disturbance model's resonators that are not within 2 % of a machine mode.
+pub fn psd_marks(marks: &SpectralMarks) -> Vec<(f64, String)> {
+    let mut out = Vec::new();
+    if marks.tool_hz.is_finite() && marks.tool_hz > 0.0 {
+        out.push((
+            marks.tool_hz,
+            format!("tool mode {} Hz", significant(marks.tool_hz, 4)),
+        ));
+    }
+    for &f in &marks.machine_modes_hz {
+        out.push((f, format!("machine mode {} Hz", significant(f, 3))));
+    }
+    for &f in &marks.model_resonators_hz {
+        let near = |m: &f64| (f - m).abs() <= 0.02 * m.abs();
+        if !marks.machine_modes_hz.iter().any(near) {
+            out.push((f, format!("disturbance model {} Hz", significant(f, 3))));
+        }
+    }
+    out
+}
+
+/// Frequency resolution the displacement densities aim at, Hz.
+const PSD_RESOLUTION_HZ: f64 = 1.0;
+
+/// A one-sided Welch density in dB re 1 µm²/Hz, DC left out: (frequency Hz, dB). `None`
+/// when the record is too short for four segments.
+pub fn displacement_psd_db(x_m: &[f64], fs_hz: f64) -> Option<(Vec<f64>, Vec<f64>)> {
+    let len = segment_len_for(x_m.len(), fs_hz, PSD_RESOLUTION_HZ);
+    let psd = welch(x_m, fs_hz, len).ok()?;
+    let f = psd.frequency_hz[1..].to_vec();
+    let db = psd.density[1..]
+        .iter()
+        .map(|d| 10.0 * (d * 1e12).max(1e-30).log10())
+        .collect();
+    Some((f, db))
+}
+
+/// The figures of a study, in writing order.
+pub fn figure_specs(study: &Study) -> Vec<FigureSpec> {
+    let n = study.closed.axes[0].displacement_m.len();
+    let from = metrics_start(study.summary.settle_s, study.tick_s).min(n.saturating_sub(1));
+    let t: Vec<f64> = (from..n).map(|k| k as f64 * study.tick_s).collect();
+    let x_label = time_label(from as f64 * study.tick_s);
+    let names = Axis::ALL.map(Axis::name);
+    let sums = &study.summary.axes;
+    let panel = |i: usize, y_label: &str, series: Vec<(String, Vec<f64>)>| PanelSpec {
+        title: names[i].to_owned(),
+        x_label: x_label.clone(),
+        y_label: y_label.to_owned(),
+        x: t.clone(),
+        series,
+        ..PanelSpec::default()
+    };
+    let mut figures = Vec::new();
+
+    let panels = (0..AXES)
+        .map(|i| {
+            let base = dynamic(&study.open.axes[i].base_force_n, from, 1.0);
+            let label = rms_label("base force", dynamic_rms(&base), "N");
+            panel(i, "dynamic force [N]", vec![(label, base)])
+        })
+        .collect();
+    figures.push(FigureSpec {
+        stem: "fig08-base-force".into(),
+        title: "Fig. 8: force transmitted to the cutter from the machine-tool structure".into(),
+        panels,
+    });
+
+    let panels = (0..AXES)
+        .map(|i| {
+            let x = dynamic(&study.random_only.axes[i].displacement_m, from, 1e6);
+            let label = rms_label(
+                "passive tool, microhardness force only",
+                sums[i].random_displacement_rms_m * 1e6,
+                "µm",
+            );
+            panel(i, "dynamic displacement [µm]", vec![(label, x)])
+        })
+        .collect();
+    figures.push(FigureSpec {
+        stem: "fig09-random-displacement".into(),
+        title: "Fig. 9: random cutter displacement due to random microhardness".into(),
+        panels,
+    });
+
+    let panels = (0..AXES)
+        .map(|i| {
+            let open = dynamic(&study.open.axes[i].displacement_m, from, 1e6);
+            let closed = dynamic(&study.closed.axes[i].displacement_m, from, 1e6);
+            let series = vec![
+                (
+                    rms_label(
+                        "passive (without control)",
+                        sums[i].dynamic_displacement_rms_open_m * 1e6,
+                        "µm",
+                    ),
+                    open,
+                ),
+                (
+                    rms_label(
+                        "with control",
+                        sums[i].dynamic_displacement_rms_closed_m * 1e6,
+                        "µm",
+                    ),
+                    closed,
+                ),
+            ];
+            PanelSpec {
+                largest_first: true,
+                ..panel(i, "dynamic displacement [µm]", series)
+            }
+        })
+        .collect();
+    figures.push(FigureSpec {
+        stem: "fig10-displacement".into(),
+        title: "Fig. 10: tool dynamic displacement with and without control".into(),
+        panels,
+    });
+
+    let panels = (0..AXES)
+        .map(|i| {
+            let limit = study.design.axes[i].force_limit_n;
+            let force = tail(&study.closed.axes[i].force_applied_n, from);
+            let label = rms_label("applied control force", sums[i].control_force_rms_N, "N");
+            let mut p = PanelSpec {
+                limits: vec![
+                    (limit, format!("force limit ±{} N", significant(limit, 3))),
+                    (-limit, format!("force limit ±{} N", significant(limit, 3))),
+                ],
+                ..panel(i, "force [N]", vec![(label, force)])
+            };
+            p.title = force_panel_title(names[i], limit, p.shows_limits());
+            p
+        })
+        .collect();
+    figures.push(FigureSpec {
+        stem: "fig11-control-force".into(),
+        title: "Fig. 11: control force, scaled to the data (the limit where it is in range)".into(),
+        panels,
+    });
+
+    let panels = (0..AXES)
+        .map(|i| {
+            let open = dynamic(&study.open.axes[i].cutting_force_n, from, 1.0);
+            let closed = dynamic(&study.closed.axes[i].cutting_force_n, from, 1.0);
+            let series = vec![
+                (
+                    rms_label(
+                        "passive (without control)",
+                        sums[i].cutting_force_dynamic_rms_open_N,
+                        "N",
+                    ),
+                    open,
+                ),
+                (
+                    rms_label(
+                        "with control",
+                        sums[i].cutting_force_dynamic_rms_closed_N,
+                        "N",
+                    ),
+                    closed,
+                ),
+            ];
+            PanelSpec {
+                largest_first: true,
+                ..panel(i, "dynamic cutting force [N]", series)
+            }
+        })
+        .collect();
+    figures.push(FigureSpec {
+        stem: "fig12-cutting-force".into(),
+        title: "Fig. 12: cutting force with and without control".into(),
+        panels,
+    });
+
+    let fs_hz = 1.0 / study.tick_s;
+    for i in 0..AXES {
+        let open = tail(&study.open.axes[i].displacement_m, from);
+        let closed = tail(&study.closed.axes[i].displacement_m, from);
+        let (Some((f, open_db)), Some((_, closed_db))) = (
+            displacement_psd_db(&open, fs_hz),
+            displacement_psd_db(&closed, fs_hz),
+        ) else {
+            tracing::warn!(
+                "{}: the record is too short for a displacement density; psd-{} not drawn",
+                names[i],
+                names[i]
+            );
+            continue;
+        };
+        let series = vec![
+            (
+                rms_label(
+                    "passive (without control)",
+                    sums[i].dynamic_displacement_rms_open_m * 1e6,
+                    "µm",
+                ),
+                open_db,
+            ),
+            (
+                rms_label(
+                    "with control",
+                    sums[i].dynamic_displacement_rms_closed_m * 1e6,
+                    "µm",
+                ),
+                closed_db,
+            ),
+        ];
+        figures.push(FigureSpec {
+            stem: format!("psd-{}", names[i]),
+            title: format!(
+                "{} axis: displacement power spectral density (Welch, from {} s)",
+                names[i],
+                significant(from as f64 * study.tick_s, 3)
+            ),
+            panels: vec![PanelSpec {
+                title: "passive against controlled tool".into(),
+                x_label: "frequency [Hz]".into(),
+                y_label: "PSD [dB re 1 µm²/Hz]".into(),
+                x: f,
+                series,
+                vlines: psd_marks(&study.marks[i]),
+                log_x: true,
+                ..PanelSpec::default()
+            }],
+        });
+    }
+    figures
+}
+
+fn write_figures(study: &Study, dir: &Path, files: &mut StudyFiles) -> Result<(), StudyError> {
+    for spec in figure_specs(study) {
+        let panels: Vec<Panel<'_>> = spec.panels.iter().map(PanelSpec::panel).collect();
+        let (png, svg) = write_figure(&dir.join(&spec.stem), &spec.title, &panels)
+            .map_err(|e| StudyError::Plot(e.to_string()))?;
+        files.files.extend([png, svg]);
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_force_caption_names_a_limit_off_the_scale() {
+        assert_eq!(force_panel_title("radial", 365.0, true), "radial");
+        assert_eq!(
+            force_panel_title("radial", 365.0, false),
+            "radial (force limit ±365 N, off the scale)"
+        );
+        // The limit of a 7-14 N force is off the scale; the force fills the panel.
+        let p = PanelSpec {
+            x: vec![0.0, 1.0, 2.0],
+            series: vec![("force".into(), vec![7.0, 14.0, 9.0])],
+            limits: vec![(365.0, "limit".into()), (-365.0, "limit".into())],
+            ..PanelSpec::default()
+        };
+        assert!(!p.shows_limits());
+        let (lo, hi) = y_range(&p.panel());
+        assert!(lo > 6.0 && hi < 15.0, "{lo}..{hi}");
+        let near = PanelSpec {
+            series: vec![("force".into(), vec![-300.0, 364.0, 100.0])],
+            ..p
+        };
+        assert!(near.shows_limits());
+    }
+
+    #[test]
+    fn spectra_are_marked_at_the_tool_and_machine_modes() {
+        let marks = SpectralMarks {
+            tool_hz: 1234.6,
+            machine_modes_hz: vec![45.0, 120.0],
+            model_resonators_hz: vec![45.4, 300.0],
+        };
+        let got = psd_marks(&marks);
+        let labels: Vec<&str> = got.iter().map(|(_, l)| l.as_str()).collect();
+        assert_eq!(
+            labels,
+            [
+                "tool mode 1235 Hz",
+                "machine mode 45.0 Hz",
+                "machine mode 120 Hz",
+                "disturbance model 300 Hz"
+            ]
+        );
+        assert_eq!(got[0].0, 1234.6);
+    }
+
+    #[test]
+    fn the_density_is_in_db_re_a_square_micrometre() {
+        // A 100 Hz sine of 1 µm amplitude at 10 kHz: its peak bin holds 0.5 µm² / resolution.
+        let fs = 10_000.0;
+        let x: Vec<f64> = (0..20_000)
+            .map(|k| 1e-6 * (2.0 * std::f64::consts::PI * 100.0 * k as f64 / fs).sin())
+            .collect();
+        let (f, db) = displacement_psd_db(&x, fs).expect("long enough");
+        assert!(f[0] > 0.0, "DC left out");
+        let (i, peak) =
+            db.iter().enumerate().fold(
+                (0, f64::NEG_INFINITY),
+                |b, (i, &d)| if d > b.1 { (i, d) } else { b },
+            );
+        assert!((f[i] - 100.0).abs() < 3.0, "{}", f[i]);
+        let resolution = f[1] - f[0];
+        // The Hann window spreads the line over ~1.5 bins: within 3 dB of 0.5 / resolution.
+        let expected = 10.0 * (0.5 / resolution).log10();
+        assert!(
+            (peak - expected).abs() < 3.0,
+            "{peak} dB, expected about {expected}"
+        );
+        assert!(displacement_psd_db(&x[..20], fs).is_none());
     }
 }
