@@ -95,6 +95,69 @@ pub struct Panel<'a> {
     /// controlled tool) lies on top of a larger one (the passive tool) instead of under it.
     /// Each series keeps the colour of its position in `series`.
     pub largest_first: bool,
+    /// A fixed y range `(lo, hi)` instead of one fitted to the data (e.g. one range shared by
+    /// small multiples, so that their traces compare at a glance).
+    pub y_fixed: Option<(f64, f64)>,
+}
+
+/// A panel that owns its data (every series shares `x`), so that what a figure shows (ranges,
+/// labels, order) can be built and checked before drawing; [`PanelSpec::panel`] borrows it
+/// as a [`Panel`].
+#[derive(Debug, Clone, Default)]
+pub struct PanelSpec {
+    /// Caption.
+    pub title: String,
+    /// x-axis label with its unit.
+    pub x_label: String,
+    /// y-axis label with its unit.
+    pub y_label: String,
+    /// Abscissae of every series.
+    pub x: Vec<f64>,
+    /// (legend, ordinates), in colour order.
+    pub series: Vec<(String, Vec<f64>)>,
+    /// Limits drawn only when inside the data's range.
+    pub limits: Vec<(f64, String)>,
+    /// Vertical markers.
+    pub vlines: Vec<(f64, String)>,
+    /// Logarithmic frequency axis.
+    pub log_x: bool,
+    /// Draw the largest series first (see [`Panel::largest_first`]).
+    pub largest_first: bool,
+    /// A fixed y range (see [`Panel::y_fixed`]).
+    pub y_fixed: Option<(f64, f64)>,
+}
+
+impl PanelSpec {
+    /// The panel to draw, borrowing this one's data.
+    pub fn panel(&self) -> Panel<'_> {
+        Panel {
+            title: &self.title,
+            x_label: &self.x_label,
+            y_label: &self.y_label,
+            series: self
+                .series
+                .iter()
+                .map(|(label, y)| Series {
+                    label,
+                    x: &self.x,
+                    y,
+                })
+                .collect(),
+            limits: self.limits.iter().map(|(y, l)| (*y, l.as_str())).collect(),
+            vlines: self.vlines.iter().map(|(x, l)| (*x, l.as_str())).collect(),
+            log_x: self.log_x,
+            largest_first: self.largest_first,
+            y_fixed: self.y_fixed,
+            ..Panel::default()
+        }
+    }
+
+    /// Whether any of the limits is drawn (inside the data's range).
+    pub fn shows_limits(&self) -> bool {
+        let panel = self.panel();
+        let (lo, hi) = y_range(&panel);
+        !visible_limits(&panel.limits, lo, hi).is_empty()
+    }
 }
 
 /// Why a figure could not be written; every variant names the file.
@@ -400,6 +463,12 @@ fn panel_bounds(panel: &Panel) -> ((f64, f64), (f64, f64)) {
     }
     for &(h, _) in panel.hlines.iter().filter(|(h, _)| h.is_finite()) {
         y = (y.0.min(h), y.1.max(h));
+    }
+    if let Some((lo, hi)) = panel
+        .y_fixed
+        .filter(|(lo, hi)| lo.is_finite() && hi.is_finite() && lo < hi)
+    {
+        return (widen(x, 0.0), (lo, hi));
     }
     (widen(x, 0.0), widen(y, Y_MARGIN))
 }
@@ -1103,6 +1172,17 @@ mod tests {
             ..panel.clone()
         };
         assert!(panel_bounds(&with_hline).1.1 > 100.0);
+        // A fixed range wins over the data (and is ignored when unusable).
+        let fixed = Panel {
+            y_fixed: Some((-2.0, 3.0)),
+            ..panel.clone()
+        };
+        assert_eq!(panel_bounds(&fixed).1, (-2.0, 3.0));
+        let unusable = Panel {
+            y_fixed: Some((3.0, -2.0)),
+            ..panel.clone()
+        };
+        assert_eq!(panel_bounds(&unusable).1, panel_bounds(&panel).1);
     }
 
     #[test]

@@ -5,8 +5,9 @@ mod metrics;
 mod output;
 mod run;
 
+pub use crate::plot::PanelSpec;
 pub use metrics::{Roughness, dynamic_rms, mean, peak_abs, peak_to_peak, roughness};
-pub use output::{FigureSpec, PanelSpec, StudyFiles, figure_specs, write_outputs};
+pub use output::{FigureSpec, StudyFiles, figure_specs, write_outputs};
 pub use run::{AxisTrace, RunTrace, run};
 
 use crate::config::LoadedConfig;

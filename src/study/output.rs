@@ -5,7 +5,7 @@
 //! so what they show can be checked without looking at pixels; then drawn.
 
 use super::{SpectralMarks, Study, StudyError, dynamic_rms, metrics_start};
-use crate::plot::{Panel, Series, rms_label, significant, visible_limits, write_figure, y_range};
+use crate::plot::{Panel, PanelSpec, rms_label, significant, write_figure};
 use crate::spectrum::{segment_len_for, welch};
 use lathe_hal::{AXES, Axis};
 use std::io::Write;
@@ -86,61 +86,6 @@ pub struct FigureSpec {
     pub title: String,
     /// Panels, top to bottom.
     pub panels: Vec<PanelSpec>,
-}
-
-/// One panel before drawing: every series shares `x`.
-#[derive(Debug, Clone, Default)]
-pub struct PanelSpec {
-    /// Caption.
-    pub title: String,
-    /// x-axis label with its unit.
-    pub x_label: String,
-    /// y-axis label with its unit.
-    pub y_label: String,
-    /// Abscissae of every series.
-    pub x: Vec<f64>,
-    /// (legend, ordinates), in colour order.
-    pub series: Vec<(String, Vec<f64>)>,
-    /// Limits drawn only when inside the data's range.
-    pub limits: Vec<(f64, String)>,
-    /// Vertical markers.
-    pub vlines: Vec<(f64, String)>,
-    /// Logarithmic frequency axis.
-    pub log_x: bool,
-    /// Draw the largest series first (see [`Panel::largest_first`]).
-    pub largest_first: bool,
-}
-
-impl PanelSpec {
-    /// The panel to draw, borrowing this one's data.
-    pub fn panel(&self) -> Panel<'_> {
-        Panel {
-            title: &self.title,
-            x_label: &self.x_label,
-            y_label: &self.y_label,
-            series: self
-                .series
-                .iter()
-                .map(|(label, y)| Series {
-                    label,
-                    x: &self.x,
-                    y,
-                })
-                .collect(),
-            limits: self.limits.iter().map(|(y, l)| (*y, l.as_str())).collect(),
-            vlines: self.vlines.iter().map(|(x, l)| (*x, l.as_str())).collect(),
-            log_x: self.log_x,
-            largest_first: self.largest_first,
-            ..Panel::default()
-        }
-    }
-
-    /// Whether any of the limits is drawn (inside the data's range).
-    pub fn shows_limits(&self) -> bool {
-        let panel = self.panel();
-        let (lo, hi) = y_range(&panel);
-        !visible_limits(&panel.limits, lo, hi).is_empty()
-    }
 }
 
 /// Samples from `from` on, about their mean, scaled (e.g. to micrometres).
@@ -419,6 +364,7 @@ fn write_figures(study: &Study, dir: &Path, files: &mut StudyFiles) -> Result<()
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plot::y_range;
 
     #[test]
     fn the_force_caption_names_a_limit_off_the_scale() {
