@@ -654,7 +654,7 @@ fn identify_command_writes_json_model_file_and_traces() {
         "{}",
         &traces[..100]
     );
-    // The figure: PNG and SVG, three panels.
+    // The figure: PNG and SVG, the overview, the zoom and the one model's error.
     let png = image::open(dir.join("force-compare.png")).expect("png");
     assert_eq!(
         (png.width(), png.height()),
@@ -664,7 +664,9 @@ fn identify_command_writes_json_model_file_and_traces() {
         )
     );
     let svg = std::fs::read_to_string(dir.join("force-compare.svg")).expect("svg");
-    assert!(svg.contains("arx (fit"), "legend with the fit");
+    assert!(svg.contains("arx simulated (fit"), "legend with the fit");
+    assert!(svg.contains("arx: fit"), "the model's own panel");
+    assert!(svg.contains("arx - measured, RMS"), "its error and its RMS");
 }
 
 /// `--out` refuses what the controller cannot take, before fitting and without writing.
