@@ -164,7 +164,7 @@ impl Scope {
             .unwrap_or(0);
         let max_compute = self.window.iter().map(|s| s.compute_ns).max().unwrap_or(0);
         Line::from(format!(
-            "loop {:.0} Hz  wake latency {:.1} us (max {:.1})  compute {:.1} us (max {:.1})  missed deadlines {}  cycle {}",
+            "loop {:.0} Hz  wake latency {:.1} µs (max {:.1})  compute {:.1} µs (max {:.1})  missed deadlines {}  cycle {}",
             latest.loop_rate_hz,
             f64::from(latest.wake_latency_ns) / 1e3,
             f64::from(max_wake) / 1e3,
@@ -194,19 +194,14 @@ impl Scope {
             disp,
         );
         let limit = self.series(&t, |s| s.axes[axis].force_limit_n);
-        let neg_limit: Vec<(f64, f64)> = limit.iter().map(|&(x, y)| (x, -y)).collect();
         let applied = self.series(&t, |s| s.axes[axis].force_applied_n);
-        let forces = [
-            ("applied", Color::Green, applied),
-            ("+limit", Color::Red, limit),
-            ("-limit", Color::Red, neg_limit),
-        ];
+        let (forces, limit_note) = force_traces(applied, limit);
         let saturated = self
             .window
             .back()
             .is_some_and(|s| s.axes[axis].flags & FLAG_FORCE_SATURATED != 0);
         let title = format!(
-            " {name}: control force, N (applied green, limit red){} ",
+            " {name}: control force, N (applied green, {limit_note}){} ",
             if saturated { " (SATURATED)" } else { "" }
         );
         frame.render_widget(chart(&title, &t, &forces), force);
@@ -264,6 +259,31 @@ fn loss_line(g: &GapTracker) -> Line<'static> {
     )])
 }
 
+/// The force chart's traces and how its title names the limit. The chart is scaled to the
+/// applied force: the limits (red) are drawn only when inside that range, else the title
+/// gives their value, so a force of a few newtons against +/-365 N is not a flat line.
+fn force_traces(applied: Vec<(f64, f64)>, limit: Vec<(f64, f64)>) -> (Vec<Trace<'static>>, String) {
+    let (lo, hi) = y_bounds(&[("applied", Color::Green, applied.clone())]);
+    let level = limit.iter().map(|&(_, y)| y.abs()).fold(0.0, f64::max);
+    let (show_plus, show_minus) = (level > 0.0 && level <= hi, level > 0.0 && -level >= lo);
+    let mut traces: Vec<Trace<'static>> = vec![("applied", Color::Green, applied)];
+    if show_minus {
+        let neg: Vec<(f64, f64)> = limit.iter().map(|&(x, y)| (x, -y)).collect();
+        traces.push(("-limit", Color::Red, neg));
+    }
+    let note = if limit.is_empty() {
+        "no limit yet".to_string()
+    } else if show_plus || show_minus {
+        "limit red".to_string()
+    } else {
+        format!("limit ±{level:.0} N off scale")
+    };
+    if show_plus {
+        traces.push(("+limit", Color::Red, limit));
+    }
+    (traces, note)
+}
+
 /// A line chart of some traces over a common time axis (ms, latest at 0).
 fn chart<'a>(title: &str, t: &[(usize, f64)], traces: &'a [Trace<'a>]) -> Chart<'a> {
     let x_min = t.last().map_or(-1.0, |&(_, x)| x.min(-1e-3));
@@ -306,4 +326,36 @@ fn y_bounds(traces: &[Trace<'_>]) -> (f64, f64) {
     }
     let pad = ((hi - lo) * 0.05).max(1e-9);
     (lo - pad, hi + pad)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn points(ys: &[f64]) -> Vec<(f64, f64)> {
+        ys.iter()
+            .enumerate()
+            .map(|(i, &y)| (-(i as f64), y))
+            .collect()
+    }
+
+    #[test]
+    fn the_force_chart_follows_the_force_and_shows_the_limit_only_in_range() {
+        // 7-14 N against +/-365 N: no limit traces, the range is the force's.
+        let (traces, note) = force_traces(points(&[7.0, 14.0, 9.0]), points(&[365.0; 3]));
+        assert_eq!(traces.len(), 1);
+        assert_eq!(note, "limit ±365 N off scale");
+        let (lo, hi) = y_bounds(&traces);
+        assert!(lo > 6.0 && hi < 15.0, "{lo}..{hi}");
+        // A force reaching +365 N: the +limit is drawn, the -limit (far below) is not.
+        let (traces, note) = force_traces(points(&[100.0, 365.0, 200.0]), points(&[365.0; 3]));
+        let names: Vec<&str> = traces.iter().map(|t| t.0).collect();
+        assert_eq!(names, ["applied", "+limit"]);
+        assert_eq!(note, "limit red");
+        // Saturated both ways: both limits.
+        let (traces, _) = force_traces(points(&[-365.0, 365.0]), points(&[365.0; 2]));
+        assert_eq!(traces.len(), 3);
+        // Before any sample.
+        assert_eq!(force_traces(Vec::new(), Vec::new()).1, "no limit yet");
+    }
 }
