@@ -98,6 +98,9 @@ pub struct Panel<'a> {
     /// A fixed y range `(lo, hi)` instead of one fitted to the data (e.g. one range shared by
     /// small multiples, so that their traces compare at a glance).
     pub y_fixed: Option<(f64, f64)>,
+    /// Puts the legend in the lower left corner instead of the upper right (e.g. on a
+    /// spectrum that falls with frequency).
+    pub legend_lower_left: bool,
 }
 
 /// A panel that owns its data (every series shares `x`), so that what a figure shows (ranges,
@@ -125,6 +128,8 @@ pub struct PanelSpec {
     pub largest_first: bool,
     /// A fixed y range (see [`Panel::y_fixed`]).
     pub y_fixed: Option<(f64, f64)>,
+    /// The legend in the lower left corner (see [`Panel::legend_lower_left`]).
+    pub legend_lower_left: bool,
 }
 
 impl PanelSpec {
@@ -148,6 +153,7 @@ impl PanelSpec {
             log_x: self.log_x,
             largest_first: self.largest_first,
             y_fixed: self.y_fixed,
+            legend_lower_left: self.legend_lower_left,
             ..Panel::default()
         }
     }
@@ -583,7 +589,11 @@ fn draw_linear_panel<DB: DrawingBackend>(
     if legend {
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
+            .position(if panel.legend_lower_left {
+                SeriesLabelPosition::LowerLeft
+            } else {
+                SeriesLabelPosition::UpperRight
+            })
             .background_style(WHITE.mix(0.85))
             .border_style(RGBColor(160, 160, 160))
             .label_font((FONT, 15))

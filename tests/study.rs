@@ -209,6 +209,7 @@ fn the_figures_leave_out_the_transient_scale_to_the_data_and_carry_the_rms() {
         let f = by_stem(&format!("psd-{name}"));
         let p = &f.panels[0];
         assert!(p.log_x && p.x[0] > 0.0);
+        assert!(p.legend_lower_left, "the legend would hide the tool mode");
         assert_eq!(p.y_label, "PSD [dB re 1 µm²/Hz]");
         let labels: Vec<&str> = p.vlines.iter().map(|(_, l)| l.as_str()).collect();
         assert!(labels[0].starts_with("tool mode"), "{labels:?}");

@@ -344,6 +344,7 @@ pub fn figure_specs(study: &Study) -> Vec<FigureSpec> {
                 series,
                 vlines: psd_marks(&study.marks[i]),
                 log_x: true,
+                legend_lower_left: true,
                 ..PanelSpec::default()
             }],
         });
