@@ -88,7 +88,7 @@ fn render(s: &Summary) -> String {
     );
     let _ = writeln!(
         out,
-        "actuation delay: designed for {:.1} us ({}), the simulated lathe applies {:.1} us",
+        "actuation delay: designed for {:.1} µs ({}), the simulated lathe applies {:.1} µs",
         s.actuation_delay_s * 1e6,
         s.actuation_delay_source,
         s.truth_actuation_delay_s * 1e6
@@ -102,7 +102,7 @@ fn render(s: &Summary) -> String {
     }
     let _ = writeln!(
         out,
-        "microhardness: sigma_s = {:.3} HV, each sample under the tool for {:.1} us",
+        "microhardness: sigma_s = {:.3} HV, each sample under the tool for {:.1} µs",
         s.microhardness_sigma_s_hv,
         s.microhardness_hold_s * 1e6
     );
