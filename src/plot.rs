@@ -87,6 +87,83 @@ pub struct Panel<'a> {
     pub vlines: Vec<(f64, &'a str)>,
     /// A logarithmic x axis (decades; points with x <= 0 are left out).
     pub log_x: bool,
+    /// Limits `(y, label)` (e.g. an actuator's force limits): drawn dashed like `hlines`, but
+    /// only when they fall inside the range of the data ([`visible_limits`]); unlike `hlines`
+    /// they never widen the axis, so a trace far inside its limits is not a flat line.
+    pub limits: Vec<(f64, &'a str)>,
+    /// Draws the series largest first ([`draw_order`]), so that a smaller trace (the
+    /// controlled tool) lies on top of a larger one (the passive tool) instead of under it.
+    /// Each series keeps the colour of its position in `series`.
+    pub largest_first: bool,
+    /// A fixed y range `(lo, hi)` instead of one fitted to the data (e.g. one range shared by
+    /// small multiples, so that their traces compare at a glance).
+    pub y_fixed: Option<(f64, f64)>,
+    /// Puts the legend in the lower left corner instead of the upper right (e.g. on a
+    /// spectrum that falls with frequency).
+    pub legend_lower_left: bool,
+}
+
+/// A panel that owns its data (every series shares `x`), so that what a figure shows (ranges,
+/// labels, order) can be built and checked before drawing; [`PanelSpec::panel`] borrows it
+/// as a [`Panel`].
+#[derive(Debug, Clone, Default)]
+pub struct PanelSpec {
+    /// Caption.
+    pub title: String,
+    /// x-axis label with its unit.
+    pub x_label: String,
+    /// y-axis label with its unit.
+    pub y_label: String,
+    /// Abscissae of every series.
+    pub x: Vec<f64>,
+    /// (legend, ordinates), in colour order.
+    pub series: Vec<(String, Vec<f64>)>,
+    /// Limits drawn only when inside the data's range.
+    pub limits: Vec<(f64, String)>,
+    /// Vertical markers.
+    pub vlines: Vec<(f64, String)>,
+    /// Logarithmic frequency axis.
+    pub log_x: bool,
+    /// Draw the largest series first (see [`Panel::largest_first`]).
+    pub largest_first: bool,
+    /// A fixed y range (see [`Panel::y_fixed`]).
+    pub y_fixed: Option<(f64, f64)>,
+    /// The legend in the lower left corner (see [`Panel::legend_lower_left`]).
+    pub legend_lower_left: bool,
+}
+
+impl PanelSpec {
+    /// The panel to draw, borrowing this one's data.
+    pub fn panel(&self) -> Panel<'_> {
+        Panel {
+            title: &self.title,
+            x_label: &self.x_label,
+            y_label: &self.y_label,
+            series: self
+                .series
+                .iter()
+                .map(|(label, y)| Series {
+                    label,
+                    x: &self.x,
+                    y,
+                })
+                .collect(),
+            limits: self.limits.iter().map(|(y, l)| (*y, l.as_str())).collect(),
+            vlines: self.vlines.iter().map(|(x, l)| (*x, l.as_str())).collect(),
+            log_x: self.log_x,
+            largest_first: self.largest_first,
+            y_fixed: self.y_fixed,
+            legend_lower_left: self.legend_lower_left,
+            ..Panel::default()
+        }
+    }
+
+    /// Whether any of the limits is drawn (inside the data's range).
+    pub fn shows_limits(&self) -> bool {
+        let panel = self.panel();
+        let (lo, hi) = y_range(&panel);
+        !visible_limits(&panel.limits, lo, hi).is_empty()
+    }
 }
 
 /// Why a figure could not be written; every variant names the file.
@@ -376,7 +453,8 @@ fn engineering_exponent(max_abs: f64) -> i32 {
     }
 }
 
-/// Data bounds of a panel: x over all finite points, y over them and the reference lines.
+/// Data bounds of a panel: x over all finite points, y over them and the reference lines
+/// (`hlines`; not the `limits`, which are drawn only when inside these bounds).
 fn panel_bounds(panel: &Panel) -> ((f64, f64), (f64, f64)) {
     let mut x = (f64::INFINITY, f64::NEG_INFINITY);
     let mut y = x;
@@ -391,6 +469,12 @@ fn panel_bounds(panel: &Panel) -> ((f64, f64), (f64, f64)) {
     }
     for &(h, _) in panel.hlines.iter().filter(|(h, _)| h.is_finite()) {
         y = (y.0.min(h), y.1.max(h));
+    }
+    if let Some((lo, hi)) = panel
+        .y_fixed
+        .filter(|(lo, hi)| lo.is_finite() && hi.is_finite() && lo < hi)
+    {
+        return (widen(x, 0.0), (lo, hi));
     }
     (widen(x, 0.0), widen(y, Y_MARGIN))
 }
@@ -487,17 +571,29 @@ fn draw_linear_panel<DB: DrawingBackend>(
         .map_err(|e| e.to_string())?;
     let columns = chart.plotting_area().dim_in_pixel().0.max(1) as usize;
     let mut legend = false;
-    for (i, s) in panel.series.iter().enumerate() {
+    let order: Vec<usize> = if panel.largest_first {
+        draw_order(&panel.series)
+    } else {
+        (0..panel.series.len()).collect()
+    };
+    for i in order {
+        let s = &panel.series[i];
         let color = PALETTE[i % PALETTE.len()];
         let runs = drawable_runs(s.x, s.y, x_lo, x_hi, columns);
         legend |= draw_series(&mut chart, runs, color, s.label)?;
     }
-    legend |= draw_hlines(&mut chart, &panel.hlines, x_lo, x_hi)?;
+    let mut hlines = panel.hlines.clone();
+    hlines.extend(visible_limits(&panel.limits, y_lo, y_hi));
+    legend |= draw_hlines(&mut chart, &hlines, x_lo, x_hi)?;
     legend |= draw_vlines(&mut chart, &panel.vlines, y_lo, y_hi)?;
     if legend {
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
+            .position(if panel.legend_lower_left {
+                SeriesLabelPosition::LowerLeft
+            } else {
+                SeriesLabelPosition::UpperRight
+            })
             .background_style(WHITE.mix(0.85))
             .border_style(RGBColor(160, 160, 160))
             .label_font((FONT, 15))
@@ -575,6 +671,65 @@ fn draw_vlines<DB: DrawingBackend>(
         }
     }
     Ok(!seen.is_empty())
+}
+
+/// The y range a panel is drawn over: its series and `hlines` with a margin (the `limits`
+/// do not count).
+pub fn y_range(panel: &Panel) -> (f64, f64) {
+    panel_bounds(panel).1
+}
+
+/// The limits inside `[y_lo, y_hi]` (the drawn range), in their order; the others are left
+/// out rather than stretching the axis.
+pub fn visible_limits<'a>(limits: &[(f64, &'a str)], y_lo: f64, y_hi: f64) -> Vec<(f64, &'a str)> {
+    limits
+        .iter()
+        .filter(|(y, _)| y.is_finite() && (y_lo..=y_hi).contains(y))
+        .copied()
+        .collect()
+}
+
+/// The order to draw `series` in: decreasing [`spread`], ties (and empty series) in their
+/// given order. The largest trace goes down first and the smaller ones stay visible on it.
+pub fn draw_order(series: &[Series]) -> Vec<usize> {
+    let spreads: Vec<f64> = series.iter().map(|s| spread(s.y)).collect();
+    let mut order: Vec<usize> = (0..series.len()).collect();
+    order.sort_by(|&a, &b| spreads[b].total_cmp(&spreads[a]));
+    order
+}
+
+/// The RMS about the mean of the finite values of `y` (0 when there are none).
+pub fn spread(y: &[f64]) -> f64 {
+    let finite = || y.iter().copied().filter(|v| v.is_finite());
+    let n = finite().count();
+    if n == 0 {
+        return 0.0;
+    }
+    let mean = finite().sum::<f64>() / n as f64;
+    (finite().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n as f64).sqrt()
+}
+
+/// A legend entry with an RMS value, e.g. `passive, RMS 1.23 µm` (three significant
+/// digits; `unit` as it should read, e.g. `µm`, `N`).
+pub fn rms_label(name: &str, rms: f64, unit: &str) -> String {
+    format!("{name}, RMS {} {unit}", significant(rms, 3))
+}
+
+/// `v` with `digits` significant digits in plain notation (`0.0123`, `1.23`, `1230`); very
+/// large or small magnitudes in exponent notation.
+pub fn significant(v: f64, digits: usize) -> String {
+    if !v.is_finite() {
+        return format!("{v}");
+    }
+    if v == 0.0 {
+        return "0".to_owned();
+    }
+    let magnitude = v.abs().log10().floor() as i32;
+    if !(-4..6).contains(&magnitude) {
+        return format!("{v:.*e}", digits.saturating_sub(1));
+    }
+    let decimals = (digits as i32 - 1 - magnitude).max(0) as usize;
+    format!("{v:.decimals$}")
 }
 
 /// The label of a tick at log10 x = `v`: x itself, plainly (0.1, 1, 10, 100, 1000, 10000).
@@ -996,6 +1151,89 @@ mod tests {
         let quad = segment_quad((0, 0), (10, 0), 1.0).expect("non-degenerate");
         assert_eq!(quad, vec![(0, 1), (10, 1), (10, -1), (0, -1)]);
         assert!(segment_quad((3, 3), (3, 3), 1.0).is_none());
+    }
+
+    #[test]
+    fn limits_outside_the_data_are_left_out_and_do_not_widen_the_axis() {
+        // A 7-14 N force against +/-365 N limits: the axis follows the force.
+        let t = [0.0, 1.0, 2.0, 3.0];
+        let force = [7.0, 14.0, -9.0, 11.0];
+        let panel = Panel {
+            series: vec![Series {
+                label: "force",
+                x: &t,
+                y: &force,
+            }],
+            limits: vec![(365.0, "force limit"), (-365.0, "force limit")],
+            ..Panel::default()
+        };
+        let (_, (lo, hi)) = panel_bounds(&panel);
+        assert!(
+            -11.0 < lo && lo < -9.0 && 14.0 < hi && hi < 16.0,
+            "{lo}..{hi}"
+        );
+        assert!(visible_limits(&panel.limits, lo, hi).is_empty());
+        // A limit inside the data's range is drawn.
+        let near = [(15.0, "limit"), (-365.0, "limit"), (f64::NAN, "nan")];
+        assert_eq!(visible_limits(&near, lo, hi), vec![(15.0, "limit")]);
+        // Reference lines (hlines) still widen the axis.
+        let with_hline = Panel {
+            hlines: vec![(100.0, "")],
+            ..panel.clone()
+        };
+        assert!(panel_bounds(&with_hline).1.1 > 100.0);
+        // A fixed range wins over the data (and is ignored when unusable).
+        let fixed = Panel {
+            y_fixed: Some((-2.0, 3.0)),
+            ..panel.clone()
+        };
+        assert_eq!(panel_bounds(&fixed).1, (-2.0, 3.0));
+        let unusable = Panel {
+            y_fixed: Some((3.0, -2.0)),
+            ..panel.clone()
+        };
+        assert_eq!(panel_bounds(&unusable).1, panel_bounds(&panel).1);
+    }
+
+    #[test]
+    fn the_largest_trace_is_drawn_first() {
+        let t = [0.0, 1.0, 2.0, 3.0];
+        let controlled = [0.1, -0.1, 0.1, -0.1];
+        let passive = [1.0, -1.0, 1.0, -1.0];
+        let series = |a: &'static str, ya, b: &'static str, yb| {
+            vec![
+                Series {
+                    label: a,
+                    x: &t,
+                    y: ya,
+                },
+                Series {
+                    label: b,
+                    x: &t,
+                    y: yb,
+                },
+            ]
+        };
+        let passive_first = series("passive", &passive[..], "controlled", &controlled[..]);
+        assert_eq!(draw_order(&passive_first), vec![0, 1]);
+        let controlled_first = series("controlled", &controlled[..], "passive", &passive[..]);
+        assert_eq!(draw_order(&controlled_first), vec![1, 0]);
+        // An offset is not a spread; NaNs are left out.
+        assert_eq!(spread(&[5.0, 5.0, f64::NAN]), 0.0);
+        assert!((spread(&passive) - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rms_labels_read_with_three_significant_digits() {
+        assert_eq!(rms_label("passive", 1.2345, "µm"), "passive, RMS 1.23 µm");
+        assert_eq!(
+            rms_label("controlled", 0.008807, "µm"),
+            "controlled, RMS 0.00881 µm"
+        );
+        assert_eq!(rms_label("force", 16.39, "N"), "force, RMS 16.4 N");
+        assert_eq!(significant(1234.0, 3), "1234");
+        assert_eq!(significant(0.0, 3), "0");
+        assert_eq!(significant(1.5e-9, 3), "1.50e-9");
     }
 
     #[test]
