@@ -451,7 +451,7 @@ pub fn plot_fit(
     let panel = Panel {
         title: "displacement power spectral density",
         x_label: "frequency [Hz]",
-        y_label: "PSD [dB re 1 nm^2/Hz]",
+        y_label: "PSD [dB re 1 nm²/Hz]",
         series: vec![
             Series {
                 label: "measured",

@@ -299,7 +299,7 @@ fn figures(
         let panel = Panel {
             title: "probe reading with the amplifiers armed at zero force",
             x_label: "frequency [Hz]",
-            y_label: "PSD [dB re 1 nm^2/Hz]",
+            y_label: "PSD [dB re 1 nm²/Hz]",
             series: vec![Series {
                 label: "quiet record",
                 x: &f,
@@ -355,7 +355,7 @@ fn bode(
     let measured_ph = phase_near(&fitted_ph, &a.frf.h1);
     let fit = &a.fit;
     let fitted_label = format!(
-        "fitted: m {:.4} kg, k {:.4e} N/m, b {:.1} N s/m, delay {:.1} us",
+        "fitted: m {:.4} kg, k {:.4e} N/m, b {:.1} N s/m, delay {:.1} µs",
         fit.mass_kg.value,
         fit.stiffness_N_per_m.value,
         fit.damping_N_s_per_m.value,
