@@ -30,6 +30,7 @@ pub mod model;
 pub mod plant;
 pub mod plot;
 pub mod realtime;
+pub mod record_csv;
 pub mod report;
 pub mod spectrum;
 pub mod study;

@@ -273,10 +273,69 @@ fn csv_extra_column_names_its_row() {
 }
 
 #[test]
-fn csv_bad_header_is_row_one() {
-    let e = csv_error(&format!("time,x,f\n{}", good_rows(30)));
-    assert!(matches!(e, IdentifyError::Header { row: 1, .. }), "{e}");
-    assert!(e.to_string().contains("row 1"), "{e}");
+fn csv_header_without_a_force_column_is_named_at_row_one() {
+    let e = csv_error(&format!("time_s,x_m,temperature_C\n{}", good_rows(30)));
+    assert!(
+        matches!(
+            e,
+            IdentifyError::Record(lathe_avc::record_csv::RecordError::MissingColumn {
+                line: 1,
+                ..
+            })
+        ),
+        "{e}"
+    );
+    let text = e.to_string();
+    assert!(
+        text.contains("line 1") && text.contains("force_N") && text.contains("temperature_C"),
+        "{text}"
+    );
+}
+
+#[test]
+fn csv_a_daq_export_with_comments_units_and_its_own_order_reads_as_si() {
+    // The same samples as `good_rows`, exported as a DAQ might: a comment block, semicolons,
+    // the columns in another order with their units, and a column identify does not use.
+    let rows: String = (0..30)
+        .map(|i| {
+            format!(
+                "{};{:.1};1.0;{:.4}\n",
+                0.030,
+                23.5 + i as f64 * 0.0,
+                i as f64 * 0.1
+            )
+        })
+        .collect();
+    let text = format!(
+        "# exported 2026-12-16\n# channel map: F, T, x, t\nforce [kN];temperature_C;displacement_um;Time (ms)\n{rows}"
+    );
+    let data = parse_csv(&text, Path::new("daq.csv")).unwrap_or_else(|e| panic!("{e}"));
+    let reference = parse_csv(&format!("{HEADER}{}", good_rows(30)), Path::new("x.csv"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(data.len(), 30);
+    for i in 0..30 {
+        assert!(
+            (data.time_s[i] - reference.time_s[i]).abs() < 1e-12,
+            "time row {i}"
+        );
+        assert!((data.displacement_m[i] - reference.displacement_m[i]).abs() < 1e-18);
+        assert!((data.force_n[i] - reference.force_n[i]).abs() < 1e-9);
+    }
+    assert!((data.sample_rate_hz - reference.sample_rate_hz).abs() < 1e-6);
+    // An error in it names the file's line, comments counted.
+    let bad = text.replacen("0.03;23.5;1.0;0.5000", "0.03;23.5;1.0;0.5O00", 1);
+    let e = csv_error(&bad);
+    assert!(
+        matches!(
+            e,
+            IdentifyError::NotANumber {
+                row: 9,
+                column: "time_s",
+                ..
+            }
+        ),
+        "{e}"
+    );
 }
 
 #[test]

@@ -1,12 +1,15 @@
 //! Force-displacement data: CSV reading, validation and the estimation/validation split.
 //!
-//! The file has a header `time_s,displacement_m,force_N` and one uniformly sampled
-//! sample per row. Rows are numbered 1-based with the header as row 1, the way an
-//! editor shows them, so every error points at a line a user can find.
+//! The file has a header naming a time, a displacement and a force column (`time_s,
+//! displacement_m,force_N`, in any order, with other units or other columns as
+//! [`crate::record_csv`] reads them) and one uniformly sampled sample per row. Rows are the
+//! file's lines, 1-based, the way an editor shows them (comment lines count), so every error
+//! points at a line a user can find.
 
 use std::path::{Path, PathBuf};
 
 use super::error::IdentifyError;
+use crate::record_csv::{Quantity, RecordError, Wanted};
 
 /// The column names, in order.
 pub const COLUMNS: [&str; 3] = ["time_s", "displacement_m", "force_N"];
@@ -104,45 +107,72 @@ impl IoData {
     }
 }
 
+/// The columns `identify` reads, in the order of [`COLUMNS`] (names without case, a unit in the
+/// name converted to SI, other columns ignored: see [`crate::record_csv`]).
+fn wanted() -> [Wanted; 3] {
+    [
+        Wanted::new("time_s", &["t"], Quantity::Time),
+        Wanted::new("displacement_m", &["x", "disp"], Quantity::Length),
+        Wanted::new("force_N", &["f", "fc", "cutting_force"], Quantity::Force),
+    ]
+}
+
 /// Reads and validates a CSV file (see the module doc for the format).
 pub fn read_csv(path: &Path) -> Result<IoData, IdentifyError> {
-    let text = std::fs::read_to_string(path).map_err(|source| IdentifyError::Io {
-        what: "reading",
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text = crate::record_csv::read_bounded(path)?;
     parse_csv(&text, path)
 }
 
 /// Parses CSV text; `path` is used in messages only.
 pub fn parse_csv(text: &str, path: &Path) -> Result<IoData, IdentifyError> {
-    let mut lines = text.lines().enumerate();
-    let header = lines.next().map(|(_, l)| l).unwrap_or("");
-    check_header(header, path)?;
-    let mut rows = Vec::new();
-    let mut cols: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
-    let mut last_row = 1;
-    for (i, line) in lines {
-        let row = i + 1;
-        if line.trim().is_empty() {
-            continue;
-        }
-        last_row = row;
-        let values = parse_row(line, row, path)?;
-        for (c, v) in cols.iter_mut().zip(values) {
-            c.push(v);
-        }
-        rows.push(row);
-    }
+    let columns = crate::record_csv::parse(text, path, &wanted()).map_err(|e| match e {
+        RecordError::FieldCount {
+            line,
+            found,
+            expected,
+            ..
+        } => IdentifyError::ColumnCount {
+            path: path.to_path_buf(),
+            row: line as usize,
+            found,
+            expected,
+        },
+        RecordError::NotANumber {
+            line,
+            column,
+            value,
+            ..
+        } => IdentifyError::NotANumber {
+            path: path.to_path_buf(),
+            row: line as usize,
+            column: canonical(&column),
+            value,
+        },
+        other => IdentifyError::Record(other),
+    })?;
+    let rows: Vec<usize> = columns.lines.iter().map(|&l| l as usize).collect();
     if rows.len() < MIN_ROWS {
         return Err(IdentifyError::TooFewRows {
             path: path.to_path_buf(),
-            row: last_row,
+            row: rows.last().copied().unwrap_or(columns.header_line as usize),
             found: rows.len(),
             needed: MIN_ROWS,
         });
     }
-    let [time_s, displacement_m, force_n] = cols;
+    for (k, values) in columns.values.iter().enumerate() {
+        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+            return Err(IdentifyError::NotFinite {
+                path: path.to_path_buf(),
+                row: rows[i],
+                column: COLUMNS[k],
+                value: values[i].to_string(),
+            });
+        }
+    }
+    let [time_s, displacement_m, force_n]: [Vec<f64>; 3] = columns
+        .values
+        .try_into()
+        .map_err(|_| IdentifyError::InvalidOption("three columns expected".into()))?;
     let period_s = check_uniform(&time_s, &rows, path)?;
     Ok(IoData {
         source: path.to_path_buf(),
@@ -153,57 +183,15 @@ pub fn parse_csv(text: &str, path: &Path) -> Result<IoData, IdentifyError> {
     })
 }
 
-fn check_header(header: &str, path: &Path) -> Result<(), IdentifyError> {
-    let names: Vec<&str> = header.split(',').map(str::trim).collect();
-    let names: Vec<&str> = names
+/// The canonical name ([`COLUMNS`]) of the file's column `name`.
+fn canonical(name: &str) -> &'static str {
+    let base = crate::record_csv::split_unit(name).0.to_lowercase();
+    let lower = name.to_lowercase();
+    wanted()
         .iter()
-        .map(|n| n.trim_start_matches('\u{feff}'))
-        .collect();
-    if names.len() != COLUMNS.len() {
-        return Err(IdentifyError::ColumnCount {
-            path: path.to_path_buf(),
-            row: 1,
-            found: names.len(),
-        });
-    }
-    if names != COLUMNS {
-        return Err(IdentifyError::Header {
-            path: path.to_path_buf(),
-            row: 1,
-            found: header.to_string(),
-        });
-    }
-    Ok(())
-}
-
-fn parse_row(line: &str, row: usize, path: &Path) -> Result<[f64; 3], IdentifyError> {
-    let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-    if fields.len() != COLUMNS.len() {
-        return Err(IdentifyError::ColumnCount {
-            path: path.to_path_buf(),
-            row,
-            found: fields.len(),
-        });
-    }
-    let mut out = [0.0; 3];
-    for (k, field) in fields.iter().enumerate() {
-        let v: f64 = field.parse().map_err(|_| IdentifyError::NotANumber {
-            path: path.to_path_buf(),
-            row,
-            column: COLUMNS[k],
-            value: field.to_string(),
-        })?;
-        if !v.is_finite() {
-            return Err(IdentifyError::NotFinite {
-                path: path.to_path_buf(),
-                row,
-                column: COLUMNS[k],
-                value: field.to_string(),
-            });
-        }
-        out[k] = v;
-    }
-    Ok(out)
+        .zip(COLUMNS)
+        .find(|(w, _)| w.names.contains(&base) || w.names.contains(&lower))
+        .map_or(COLUMNS[0], |(_, c)| c)
 }
 
 /// Checks that every step equals the mean period within [`JITTER_TOLERANCE`]

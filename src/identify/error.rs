@@ -18,25 +18,21 @@ pub enum IdentifyError {
         /// The operating-system error.
         source: std::io::Error,
     },
-    /// The header is not `time_s,displacement_m,force_N`.
-    #[error("{path}: row {row}: header must be `time_s,displacement_m,force_N`, found `{found}`")]
-    Header {
-        /// The file.
-        path: PathBuf,
-        /// Always 1 (the header row), kept for uniform messages.
-        row: usize,
-        /// The header as read.
-        found: String,
-    },
-    /// A data row has a missing or an extra column.
-    #[error("{path}: row {row}: expected 3 columns (time_s,displacement_m,force_N), found {found}")]
+    /// The record cannot be used: a column missing or ambiguous, a unit not its quantity's, a
+    /// CSV syntax error, a file that cannot be read.
+    #[error(transparent)]
+    Record(#[from] crate::record_csv::RecordError),
+    /// A data row has another number of fields than the header.
+    #[error("{path}: row {row}: {found} fields where the header has {expected}")]
     ColumnCount {
         /// The file.
         path: PathBuf,
         /// 1-based row, header = row 1.
         row: usize,
-        /// How many columns the row has.
+        /// How many fields the row has.
         found: usize,
+        /// How many the header has.
+        expected: usize,
     },
     /// A field is not a number.
     #[error("{path}: row {row}, column {column}: `{value}` is not a number")]
