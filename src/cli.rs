@@ -54,6 +54,20 @@ pub enum Command {
         #[arg(long, value_name = "DIR", value_parser = crate::cli_args::output_dir)]
         plot: Option<PathBuf>,
     },
+    /// Plan the loop rate of the CAN bus: for both cycle modes (sync, probe) the rates the bus
+    /// carries within can.max_bus_load_fraction, with the bus load, the sample-to-actuation
+    /// delay, the predicted reduction per axis and the mismatch screen's worst case; names the
+    /// best.
+    Plan {
+        #[command(flatten)]
+        config: ConfigArg,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+        /// Step between candidate rates, Hz (each mode's highest rate is a candidate too).
+        #[arg(long, value_name = "HZ", default_value_t = crate::plan::DEFAULT_STEP_HZ)]
+        step_hz: f64,
+    },
     /// Fill a disturbance-model section from a recorded passive probe signal (a simulate
     /// trace or a monitor CSV): the narrow-band modes of its spectrum, fitted as resonator
     /// forces, and the hardness and bias states from the configuration.
@@ -204,6 +218,14 @@ pub fn run(cli: Cli) -> Result<u8, Box<dyn std::error::Error>> {
                 "{}",
                 commands::design::run(&loaded, json, allow_fragile, plot.as_deref())?
             );
+        }
+        Command::Plan {
+            config,
+            json,
+            step_hz,
+        } => {
+            let loaded = config.load()?;
+            print!("{}", commands::plan::run(&loaded, json, step_hz)?);
         }
         Command::Simulate(args) => commands::simulate::run(&args)?,
         Command::DisturbanceFit(args) => {

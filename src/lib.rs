@@ -27,6 +27,7 @@ pub mod identify;
 pub mod linalg;
 pub mod microhardness;
 pub mod model;
+pub mod plan;
 pub mod plant;
 pub mod plot;
 pub mod realtime;

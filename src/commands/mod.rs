@@ -13,5 +13,6 @@ pub mod experiment;
 pub mod identify;
 pub mod microhardness;
 pub mod monitor;
+pub mod plan;
 pub mod run;
 pub mod simulate;

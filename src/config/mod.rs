@@ -18,4 +18,6 @@ pub use load::{
     embedded_default, load_file, load_str,
 };
 pub use schema::*;
-pub use validate::{MAX_FORCE_LIMIT_N, MAX_FORCE_MODEL_STATES, MAX_RESONATORS};
+pub use validate::{
+    MAX_FORCE_LIMIT_N, MAX_FORCE_MODEL_STATES, MAX_RESONATORS, MIN_SAMPLES_PER_PERIOD,
+};

@@ -57,6 +57,38 @@ const FD_STUFF_COUNT_BITS: u32 = 4;
 /// Heartbeats counted per heartbeat period: the probe's and the amplifier's.
 const HEARTBEAT_PRODUCERS: f64 = 2.0;
 
+/// What starts a control cycle on the bus.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CycleMode {
+    /// The daemon's SYNC: SYNC + TPDO + RPDO per cycle, the probe samples at the SYNC.
+    #[default]
+    Sync,
+    /// The probe's own clock: TPDO + RPDO per cycle, no SYNC.
+    Probe,
+}
+
+impl CycleMode {
+    /// Both modes.
+    pub const ALL: [CycleMode; 2] = [CycleMode::Sync, CycleMode::Probe];
+
+    /// "sync" or "probe", as in the configuration.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            CycleMode::Sync => "sync",
+            CycleMode::Probe => "probe",
+        }
+    }
+
+    /// The frames of one cycle, in words.
+    pub fn frames(self) -> &'static str {
+        match self {
+            CycleMode::Sync => "SYNC + TPDO + RPDO",
+            CycleMode::Probe => "TPDO + RPDO",
+        }
+    }
+}
+
 /// Worst-case length of one frame, split by the bit rate each part runs at.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct FrameBits {
@@ -201,7 +233,16 @@ impl CycleBudget {
 
     /// Bus time of SYNC + TPDO + RPDO, seconds.
     pub fn cycle_time_s(&self) -> f64 {
-        self.duration_s(self.sync) + self.duration_s(self.tpdo) + self.duration_s(self.rpdo)
+        self.cycle_time_in_s(CycleMode::Sync)
+    }
+
+    /// Bus time of one cycle in `mode`: SYNC + TPDO + RPDO, or TPDO + RPDO, seconds.
+    pub fn cycle_time_in_s(&self, mode: CycleMode) -> f64 {
+        let sync = match mode {
+            CycleMode::Sync => self.duration_s(self.sync),
+            CycleMode::Probe => 0.0,
+        };
+        sync + self.duration_s(self.tpdo) + self.duration_s(self.rpdo)
     }
 
     /// Bus time from the start of SYNC to the end of the TPDO: the least TPDO timeout.
@@ -220,13 +261,23 @@ impl CycleBudget {
 
     /// Bus load at `loop_rate_hz` cycles per second (1.0 = the bus is always busy).
     pub fn load_fraction(&self, loop_rate_hz: f64) -> f64 {
-        loop_rate_hz * self.cycle_time_s() + self.heartbeat_load_fraction()
+        self.load_fraction_in(CycleMode::Sync, loop_rate_hz)
+    }
+
+    /// Bus load at `loop_rate_hz` cycles of `mode` per second, heartbeats included.
+    pub fn load_fraction_in(&self, mode: CycleMode, loop_rate_hz: f64) -> f64 {
+        loop_rate_hz * self.cycle_time_in_s(mode) + self.heartbeat_load_fraction()
     }
 
     /// The highest loop rate whose load stays within `max_load_fraction` (0 when even
     /// the heartbeats exceed it).
     pub fn max_loop_rate_hz(&self, max_load_fraction: f64) -> f64 {
-        ((max_load_fraction - self.heartbeat_load_fraction()) / self.cycle_time_s()).max(0.0)
+        self.max_loop_rate_hz_in(CycleMode::Sync, max_load_fraction)
+    }
+
+    /// The same for cycles of `mode`.
+    pub fn max_loop_rate_hz_in(&self, mode: CycleMode, max_load_fraction: f64) -> f64 {
+        ((max_load_fraction - self.heartbeat_load_fraction()) / self.cycle_time_in_s(mode)).max(0.0)
     }
 }
 
@@ -419,6 +470,27 @@ mod tests {
         assert_eq!(fd_frame_bits(0, false).data_bits, 33);
         // 29-bit id: nominal 36 + 8 stuff + 13 = 57.
         assert_eq!(fd_frame_bits(0, true).nominal_bits, 57);
+    }
+
+    #[test]
+    fn a_probe_timed_cycle_spends_the_sync_frame_less() {
+        let config = CanConfig {
+            fd: true,
+            ..CanConfig::default()
+        };
+        let b = cycle_budget(&config);
+        let sync = b.duration_s(b.sync);
+        assert!(sync > 0.0);
+        let saved = b.cycle_time_in_s(CycleMode::Sync) - b.cycle_time_in_s(CycleMode::Probe);
+        assert!((saved - sync).abs() < 1e-15, "{saved} vs {sync}");
+        // SYNC without data on FD 1/5 Mbit/s: 34 nominal bits + 33 data bits = 40.6 us.
+        assert!((sync - (34e-6 + 33.0 / 5e6)).abs() < 1e-12, "{sync}");
+        let (s, p) = (
+            b.max_loop_rate_hz_in(CycleMode::Sync, 0.5),
+            b.max_loop_rate_hz_in(CycleMode::Probe, 0.5),
+        );
+        assert!(p > s, "{p} <= {s}");
+        assert!((b.load_fraction_in(CycleMode::Probe, p) - 0.5).abs() < 1e-12);
     }
 
     #[test]

@@ -32,7 +32,7 @@ pub mod io;
 pub mod session;
 
 pub use backend::SocketCanHal;
-pub use bus_load::{BusLoadError, CycleBudget, FrameBits};
+pub use bus_load::{BusLoadError, CycleBudget, CycleMode, FrameBits};
 pub use codec::{
     Codec, CounterCheck, CounterError, CounterProducer, CounterSequence, DecodeError,
     DecodeProblem, Emcy, EncodeError, Encoded, ForceCommand, Message, MessageKind, NmtCommand,
