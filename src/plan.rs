@@ -157,6 +157,7 @@ pub fn config_at(config: &Config, loop_rate_hz: f64, mode: CycleMode) -> Config 
     c.controller.loop_rate_hz = loop_rate_hz;
     c.controller.actuation_delay_s = None;
     let mut can = c.can_config();
+    can.cycle = mode;
     if mode == CycleMode::Probe {
         can.amplifier_apply = lathe_hal::can::AmplifierApply::Arrival;
     }

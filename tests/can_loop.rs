@@ -84,7 +84,18 @@ fn the_closed_loop_over_can_is_the_simulated_one() {
 /// amplifier when the device still listens; returns the code and the reason.
 fn fault_reason(faults: DeviceFaults, listening: bool, max_cycles: u64) -> (u32, String) {
     let config = common::shipped("lathe-can.toml");
-    let (mut control, emulator) = common::can_loop(&config, SEED, faults, false);
+    fault_reason_on(&config, faults, listening, max_cycles, 0.0)
+}
+
+/// [`fault_reason`] on `config`, the probe's clock `drift_ppm` off (probe-timed cycle).
+fn fault_reason_on(
+    config: &lathe_avc::config::LoadedConfig,
+    faults: DeviceFaults,
+    listening: bool,
+    max_cycles: u64,
+    drift_ppm: f64,
+) -> (u32, String) {
+    let (mut control, emulator) = common::can_loop_drifting(config, SEED, faults, false, drift_ppm);
     for k in 0..max_cycles {
         control.cycle(k, 0);
         if control.state() == ControllerState::Faulted {
@@ -212,6 +223,113 @@ fn each_device_fault_latches_with_zero_force() {
         assert!(
             reason.contains(expected),
             "{faults:?}: reason {reason:?} should say {expected:?}"
+        );
+    }
+}
+
+/// The shipped CAN configuration in the probe-timed cycle at `rate_hz` (as the planner makes
+/// it).
+fn probe_timed(rate_hz: f64) -> lathe_avc::config::LoadedConfig {
+    let loaded = common::shipped("lathe-can.toml");
+    let config =
+        lathe_avc::plan::config_at(&loaded.config, rate_hz, lathe_hal::can::CycleMode::Probe);
+    lathe_avc::config::LoadedConfig { config, ..loaded }
+}
+
+#[test]
+fn the_probe_timed_closed_loop_over_can_is_the_simulated_one() {
+    // The emulated probe samples on its own clock; the loop follows it, the amplifier applies
+    // on arrival: the delay the design models, so the run is the simulated one.
+    let config = probe_timed(3860.0);
+    let (mut control, emulator) = common::can_loop(&config, SEED, DeviceFaults::default(), true);
+    let cycles = 7_721_u64;
+    for k in 0..cycles {
+        control.cycle(k, 0);
+    }
+    assert_eq!(
+        control.state(),
+        ControllerState::Running,
+        "faults: {:?}",
+        control.stats().faults
+    );
+    let device = emulator.lock().unwrap_or_else(|e| e.into_inner());
+    let report = device.report();
+    assert_eq!(report.syncs, 0, "no SYNC on the bus");
+    assert_eq!(report.probe_samples, cycles);
+    assert_eq!(report.rpdo_counter_errors, 0);
+    assert_eq!(report.ticks_without_new_rpdo, 0);
+    let trace = device.trace().unwrap_or(&[]).to_vec();
+    drop(device);
+    let rate = config.config.controller.loop_rate_hz;
+    let study = run_study(
+        &config,
+        StudyOptions {
+            duration_s: trace.len() as f64 / rate,
+            seed: SEED,
+        },
+        &mut |_, _| {},
+    )
+    .unwrap_or_else(|e| panic!("study: {e}"));
+    let skip = (study.summary.settle_s * rate) as usize;
+    for axis in 0..AXES {
+        let can: Vec<f64> = trace.iter().map(|x| x[axis]).collect();
+        let rms_can = dynamic_rms(&can[skip..]);
+        let s = &study.summary.axes[axis];
+        let reduction = 100.0 * (1.0 - rms_can / s.dynamic_displacement_rms_open_m);
+        eprintln!(
+            "axis {axis}: probe-timed at {rate} Hz, closed RMS over CAN {:.3} nm, simulated {:.3} nm, passive {:.1} nm: reduction {reduction:.1} % over CAN, {:.1} % simulated",
+            rms_can * 1e9,
+            s.dynamic_displacement_rms_closed_m * 1e9,
+            s.dynamic_displacement_rms_open_m * 1e9,
+            s.reduction_percent
+        );
+        assert!(
+            (rms_can - s.dynamic_displacement_rms_closed_m).abs()
+                <= 0.01 * s.dynamic_displacement_rms_closed_m,
+            "axis {axis}: {rms_can:e} m over CAN vs {:e} m simulated",
+            s.dynamic_displacement_rms_closed_m
+        );
+    }
+}
+
+#[test]
+fn each_probe_clock_fault_latches_with_zero_force() {
+    let config = probe_timed(3860.0);
+    let none = DeviceFaults::default();
+    let cases = [
+        (
+            DeviceFaults {
+                probe_clock_stop_after: Some(500),
+                ..none
+            },
+            0.0,
+            "probe clock lost: no TPDO within its window for 3 cycles",
+        ),
+        (none, 5_000.0, "probe clock drift 5"),
+        (none, -5_000.0, "probe clock drift -5"),
+        (
+            DeviceFaults {
+                duplicate_tpdo_after: Some(500),
+                ..none
+            },
+            0.0,
+            "came twice",
+        ),
+        (
+            DeviceFaults {
+                early_tpdo_after: Some(500),
+                ..none
+            },
+            0.0,
+            "before it was due",
+        ),
+    ];
+    for (faults, drift_ppm, expected) in cases {
+        let (code, reason) = fault_reason_on(&config, faults, true, 5_000, drift_ppm);
+        assert_eq!(code, 400, "{reason}");
+        assert!(
+            reason.contains(expected),
+            "{faults:?}, {drift_ppm} ppm: reason {reason:?} should say {expected:?}"
         );
     }
 }

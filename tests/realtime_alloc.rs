@@ -125,3 +125,28 @@ fn control_cycles_over_the_socketcan_backend_do_not_allocate() {
         "the control path over CAN allocated {n} times in 200000 cycles"
     );
 }
+
+#[test]
+fn probe_timed_cycles_over_the_socketcan_backend_do_not_allocate() {
+    // The probe-timed cycle: the wait for the probe's own TPDO, its window, the phase lock and
+    // the drift measurement (several windows), and a clock loss latching at the end.
+    let loaded = common::shipped("lathe-can.toml");
+    let config =
+        lathe_avc::plan::config_at(&loaded.config, 3860.0, lathe_hal::can::CycleMode::Probe);
+    let config = lathe_avc::config::LoadedConfig { config, ..loaded };
+    let faults = lathe_hal::can::DeviceFaults {
+        probe_clock_stop_after: Some(150_000),
+        ..Default::default()
+    };
+    let (mut control, _emulator) = common::can_loop_drifting(&config, 1, faults, false, 200.0);
+    let n = allocations_over(&mut control, 259_067, 200_000);
+    assert_eq!(
+        control.state(),
+        ControllerState::Faulted,
+        "the stopped probe clock should have latched a fault"
+    );
+    assert_eq!(
+        n, 0,
+        "the probe-timed control path allocated {n} times in 200000 cycles"
+    );
+}

@@ -213,6 +213,42 @@ pub enum HalError {
         /// Its identifier.
         id: u16,
     },
+    /// Probe-timed cycle: a TPDO came earlier than `can.probe_early_fraction` of the period
+    /// before it was due (a second producer, or the probe's clock jumped).
+    #[error(
+        "probe TPDO (counter {counter}) {early_us} us before it was due: early beyond can.probe_early_fraction (a second TPDO producer, or the probe's clock jumped)"
+    )]
+    TpdoEarly {
+        /// The counter the early TPDO carried.
+        counter: u8,
+        /// How early, us.
+        early_us: u32,
+    },
+    /// Probe-timed cycle: a second TPDO with the counter of the sample already taken.
+    #[error("probe TPDO counter {counter} came twice: a duplicated sample")]
+    TpdoDuplicate {
+        /// The repeated counter.
+        counter: u8,
+    },
+    /// Probe-timed cycle: `can.probe_lost_cycles` cycles in a row without a TPDO in its window.
+    #[error(
+        "probe clock lost: no TPDO within its window for {missed} cycles in a row (can.probe_lost_cycles)"
+    )]
+    ProbeClockLost {
+        /// Missed cycles in a row.
+        missed: u32,
+    },
+    /// Probe-timed cycle: the probe's period differs from the loop period by more than
+    /// `can.probe_drift_tolerance_ppm`.
+    #[error(
+        "probe clock drift {drift_ppm} ppm beyond the tolerance of {tolerance_ppm} ppm (can.probe_drift_tolerance_ppm): the probe's period is not the loop's"
+    )]
+    ProbeClockDrift {
+        /// Measured (probe period / loop period - 1), ppm.
+        drift_ppm: i32,
+        /// The configured tolerance, ppm.
+        tolerance_ppm: u32,
+    },
     /// An operating-system error (errno).
     #[error("device I/O error: errno {errno}")]
     Io {
@@ -299,6 +335,13 @@ pub trait Hal {
 
     /// Non-real-time: disarm and close.
     fn deactivate(&mut self) -> Result<(), HalError>;
+
+    /// Whether `read` waits for the device's own sampling clock (a probe-timed CAN cycle): the
+    /// control loop then runs each cycle as soon as the last one ended, locked to the device's
+    /// period, instead of sleeping to its own deadlines.
+    fn device_paced(&self) -> bool {
+        false
+    }
 }
 
 /// A boxed backend is a backend (the daemon picks one at run time).
@@ -325,5 +368,8 @@ impl<H: Hal + ?Sized> Hal for Box<H> {
     }
     fn deactivate(&mut self) -> Result<(), HalError> {
         (**self).deactivate()
+    }
+    fn device_paced(&self) -> bool {
+        (**self).device_paced()
     }
 }

@@ -73,6 +73,21 @@ pub struct CanDeviceArgs {
     /// force, boot-up heartbeat, pre-operational).
     #[arg(long, value_name = "N")]
     pub nmt_reset_amplifier_after: Option<u64>,
+    /// Probe-timed cycle (`can.cycle = "probe"`): the probe's sampling clock runs this many
+    /// ppm off the loop period (positive: slower), finite, within +/- 100000.
+    #[arg(long, value_name = "PPM", default_value_t = 0.0, allow_negative_numbers = true,
+          value_parser = drift_ppm)]
+    pub probe_drift_ppm: f64,
+    /// Probe-timed cycle: after sample N the probe's clock stops (no more TPDOs; heartbeats
+    /// go on): the loss of the probe clock.
+    #[arg(long, value_name = "N")]
+    pub probe_clock_stop_after: Option<u64>,
+    /// Probe-timed cycle: sample N's TPDO goes out twice.
+    #[arg(long, value_name = "N")]
+    pub duplicate_tpdo_after: Option<u64>,
+    /// Probe-timed cycle: the sample after N comes half a period early.
+    #[arg(long, value_name = "N")]
+    pub early_tpdo_after: Option<u64>,
     /// Stop by itself after this many seconds, finite and > 0 (default: until SIGINT/SIGTERM).
     /// `--duration` is the old spelling.
     #[arg(long = "duration-s", visible_alias = "duration", value_name = "SECONDS",
@@ -100,7 +115,24 @@ impl CanDeviceArgs {
             spoof_tpdo_after: self.spoof_tpdo_after,
             foreign_sync_after: self.foreign_sync_after,
             nmt_reset_amplifier_after: self.nmt_reset_amplifier_after,
+            probe_clock_stop_after: self.probe_clock_stop_after,
+            duplicate_tpdo_after: self.duplicate_tpdo_after,
+            early_tpdo_after: self.early_tpdo_after,
         }
+    }
+}
+
+/// A clock drift in ppm: finite, within +/- 100000.
+fn drift_ppm(text: &str) -> Result<f64, String> {
+    let v: f64 = text
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number of ppm"))?;
+    if v.is_finite() && v.abs() <= 100_000.0 {
+        Ok(v)
+    } else {
+        Err(format!(
+            "{v} ppm: expected a finite drift within +/- 100000 ppm"
+        ))
     }
 }
 
@@ -296,8 +328,10 @@ pub fn run(args: &CanDeviceArgs) -> Result<u8, Box<dyn std::error::Error>> {
     can.interface = args.iface.clone();
     let seed = args.seed.unwrap_or(config.sim.seed);
     let spec = sim_plant_spec(config, seed)?;
-    let emulator = DeviceEmulator::new(&can, spec, args.faults(), args.trace.is_some())
+    let mut emulator = DeviceEmulator::new(&can, spec, args.faults(), args.trace.is_some())
         .map_err(|e| format!("CAN config: {e}"))?;
+    let period_ns = (1e9 / config.controller.loop_rate_hz).round() as u64;
+    emulator.set_probe_clock(period_ns, args.probe_drift_ppm);
     let codec = lathe_hal::can::Codec::new(&can).map_err(|e| format!("CAN config: {e}"))?;
     let consumed = consumed_ids(&codec);
     let io = SocketIo::open(&SocketSetup {

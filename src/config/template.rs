@@ -732,6 +732,36 @@ pub const KEYS: &[KeyDoc] = &[
         "the amplifier's RPDO timeout: with no RPDO for this long it outputs zero force and sends EMCY 0x8250; at least two loop periods, at most 100000 (unless emulated_bus)",
     ),
     key(
+        "can.cycle",
+        "-",
+        "\"sync\"",
+        "what starts a cycle: \"sync\" (the daemon's SYNC, the probe samples on it: SYNC + TPDO + RPDO) or \"probe\" (the probe samples on its own clock and sends its TPDO unprompted: TPDO + RPDO; needs amplifier_apply = \"arrival\")",
+    ),
+    key(
+        "can.probe_late_fraction",
+        "fraction of the period",
+        "0.25",
+        "probe cycle: a TPDO later than this after it was due is a missed cycle (readings not fresh), 0..1",
+    ),
+    key(
+        "can.probe_early_fraction",
+        "fraction of the period",
+        "0.25",
+        "probe cycle: a TPDO earlier than this before it was due is a fault, 0..1, late + early < 1",
+    ),
+    key(
+        "can.probe_drift_tolerance_ppm",
+        "ppm",
+        "1000.0",
+        "probe cycle: the probe's period (measured over 512 cycles) may differ from the loop period by this much; beyond it is a fault",
+    ),
+    key(
+        "can.probe_lost_cycles",
+        "cycles",
+        "3",
+        "probe cycle: this many missed cycles in a row is the loss of the probe's clock (a fault)",
+    ),
+    key(
         "can.tpdo_classic.len_byte",
         "bytes",
         "8",

@@ -272,9 +272,21 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
     /// [`ControlLoop::run`], giving the telemetry sink back too (a recorder's record).
     pub fn run_with_sink(mut self, max_cycles: Option<u64>) -> ((H, T), LoopStats) {
         let mut schedule = Schedule::new(monotonic_ns(), self.period_ns);
+        // A device-paced HAL (the probe-timed CAN cycle) waits in `read` for the device's own
+        // sample: the loop follows its clock, not one of its own.
+        let paced = self.hal.device_paced();
         while !self.shared.stop.load(Ordering::Acquire)
             && max_cycles.is_none_or(|m| self.stats.cycles < m)
         {
+            if paced {
+                let wake = monotonic_ns();
+                self.cycle(wake, 0);
+                let end = monotonic_ns();
+                self.last_compute_ns = end - wake;
+                self.stats.compute_time.record(self.last_compute_ns);
+                self.account_deadlines(0, end, end);
+                continue;
+            }
             let deadline = schedule.deadline_ns();
             sleep_until_ns(deadline);
             let wake = monotonic_ns();

@@ -463,11 +463,12 @@ pub fn build_hal(
                 can.probe_node_id,
                 can.amplifier_node_id
             );
-            let hal = SocketCanHal::new(&can).map_err(|source| DaemonError::Hal {
+            let mut hal = SocketCanHal::new(&can).map_err(|source| DaemonError::Hal {
                 backend: "socketcan",
                 stage: "construct",
                 source,
             })?;
+            hal.set_loop_rate_hz(config.controller.loop_rate_hz);
             Ok(Box::new(hal))
         }
     }

@@ -149,14 +149,30 @@ pub fn can_loop(
     CanLoop,
     Arc<std::sync::Mutex<lathe_hal::can::DeviceEmulator>>,
 ) {
+    can_loop_drifting(config, seed, faults, record_trace, 0.0)
+}
+
+/// [`can_loop`] with the emulated probe's clock `drift_ppm` off the loop period (probe-timed
+/// cycle).
+pub fn can_loop_drifting(
+    config: &LoadedConfig,
+    seed: u64,
+    faults: lathe_hal::can::DeviceFaults,
+    record_trace: bool,
+    drift_ppm: f64,
+) -> (
+    CanLoop,
+    Arc<std::sync::Mutex<lathe_hal::can::DeviceEmulator>>,
+) {
     use lathe_hal::can::{BusTiming, CanSession, DeviceEmulator, EmulatedBus, SocketCanHal};
     let can = config.config.can_config();
     let spec = lathe_avc::plant::sim_plant_spec(&config.config, seed)
         .unwrap_or_else(|e| panic!("plant: {e}"));
-    let device = DeviceEmulator::new(&can, spec, faults, record_trace)
+    let mut device = DeviceEmulator::new(&can, spec, faults, record_trace)
         .unwrap_or_else(|e| panic!("device: {e}"));
     let session = CanSession::new(&can).unwrap_or_else(|e| panic!("session: {e}"));
     let period_ns = (1e9 / config.config.controller.loop_rate_hz).round() as u64;
+    device.set_probe_clock(period_ns, drift_ppm);
     let bus = EmulatedBus::new(
         device,
         &can,
@@ -164,7 +180,8 @@ pub fn can_loop(
         BusTiming::of(&can, period_ns),
     );
     let emulator = bus.device();
-    let hal = SocketCanHal::with_io(&can, bus).unwrap_or_else(|e| panic!("backend: {e}"));
+    let mut hal = SocketCanHal::with_io(&can, bus).unwrap_or_else(|e| panic!("backend: {e}"));
+    hal.set_loop_rate_hz(config.config.controller.loop_rate_hz);
     let p = lathe_avc::realtime::daemon::prepare_with(config, Box::new(hal))
         .unwrap_or_else(|e| panic!("prepare: {e}"));
     (loop_over(p).0, emulator)

@@ -39,6 +39,7 @@ pub struct SocketCanHal<I: CanIo = SocketIo> {
     state: Lifecycle,
     tpdo_timeout_ns: u64,
     heartbeat_timeout_ns: u64,
+    started_ns: u64,
 }
 
 impl SocketCanHal<SocketIo> {
@@ -69,7 +70,47 @@ impl<I: CanIo> SocketCanHal<I> {
             state: Lifecycle::Unconfigured,
             tpdo_timeout_ns: u64::from(config.tpdo_timeout_us) * 1_000,
             heartbeat_timeout_ns: u64::from(config.heartbeat_timeout_ms) * 1_000_000,
+            started_ns: 0,
         })
+    }
+
+    /// The loop rate the probe's clock must keep in a probe-timed cycle (`can.cycle =
+    /// "probe"`); required there before `activate`.
+    pub fn set_loop_rate_hz(&mut self, loop_rate_hz: f64) {
+        if loop_rate_hz.is_finite() && loop_rate_hz > 0.0 {
+            self.session
+                .set_loop_period_ns((1e9 / loop_rate_hz).round() as u64);
+        }
+    }
+
+    /// Probe-timed cycle: handle frames until this cycle's TPDO, or its window closes (a
+    /// missed cycle: the readings are not fresh, and a streak is the loss of the probe's
+    /// clock).
+    fn read_probe_timed(&mut self, out: &mut Reading) -> Result<(), HalError> {
+        let Some(io) = self.io.as_mut() else {
+            return Err(HalError::Io { errno: libc::EBADF });
+        };
+        loop {
+            while let Some(received) = io.try_recv().map_err(|errno| HalError::Io { errno })? {
+                if let Some(sample) = self.session.handle(&received, io.now_ns())? {
+                    self.session.check_heartbeats(io.now_ns())?;
+                    *out = session::reading_from(&sample);
+                    return Ok(());
+                }
+            }
+            let now = io.now_ns();
+            let deadline = self.session.probe_deadline_ns();
+            if now >= deadline {
+                self.session.probe_missed(now, self.started_ns)?;
+                self.session.check_heartbeats(now)?;
+                for axis in &mut out.axes {
+                    axis.fresh = false;
+                }
+                return Ok(());
+            }
+            io.wait_until(deadline)
+                .map_err(|errno| HalError::Io { errno })?;
+        }
     }
 
     /// What the protocol layer has seen (frames sent, accepted, dropped; for reports).
@@ -252,6 +293,10 @@ impl<I: CanIo> Hal for SocketCanHal<I> {
         "socketcan"
     }
 
+    fn device_paced(&self) -> bool {
+        self.session.probe_timed()
+    }
+
     fn configure(&mut self) -> Result<(), HalError> {
         self.state.require("configure", Lifecycle::Unconfigured)?;
         if self.io.is_none() {
@@ -264,6 +309,11 @@ impl<I: CanIo> Hal for SocketCanHal<I> {
 
     fn activate(&mut self) -> Result<(), HalError> {
         self.state.require("activate", Lifecycle::Inactive)?;
+        if self.session.probe_timed() && self.session.loop_period_ns() == 0 {
+            return Err(self.setup_error(
+                "can.cycle = \"probe\" needs the loop rate the probe's clock keeps (SocketCanHal::set_loop_rate_hz)",
+            ));
+        }
         if let Err(e) = self.await_heartbeats().and_then(|()| self.start_nodes()) {
             // Leave a zero command on the bus: a node that did start drives nothing, and
             // another master (HalError::ForeignMaster) sees a second one and stops too.
@@ -274,12 +324,16 @@ impl<I: CanIo> Hal for SocketCanHal<I> {
             .map_err(|e| self.setup_error(&format!("sending the first (zero-force) RPDO: {e}")))?;
         let now = self.io.as_ref().map_or(0, |io| io.now_ns());
         self.session.start(now);
+        self.started_ns = now;
         self.state = Lifecycle::Active;
         Ok(())
     }
 
     fn read(&mut self, out: &mut Reading) -> Result<(), HalError> {
         self.state.require("read", Lifecycle::Active)?;
+        if self.session.probe_timed() {
+            return self.read_probe_timed(out);
+        }
         self.drain()?;
         let frame = self.session.sync_frame();
         let io = self
@@ -390,6 +444,179 @@ mod tests {
             }
         }
         None
+    }
+
+    /// A probe-timed backend (FD, arrival) over the in-memory bus, the probe's clock
+    /// `drift_ppm` off 2800 Hz.
+    fn probe_hal(faults: DeviceFaults, drift_ppm: f64) -> SocketCanHal<EmulatedBus> {
+        let config = CanConfig {
+            fd: true,
+            cycle: crate::can::CycleMode::Probe,
+            amplifier_apply: crate::can::AmplifierApply::Arrival,
+            ..CanConfig::default()
+        };
+        config.validate().expect("a valid probe-timed config");
+        let mut device =
+            DeviceEmulator::new(&config, still_plant_spec(), faults, false).expect("valid config");
+        device.set_probe_clock(TICK_NS, drift_ppm);
+        let session = CanSession::new(&config).expect("valid config");
+        let bus = EmulatedBus::new(
+            device,
+            &config,
+            Some(&session.receive_ids()),
+            BusTiming::of(&config, TICK_NS),
+        );
+        let mut hal = SocketCanHal::with_io(&config, bus).expect("valid config");
+        hal.configure().expect("configure");
+        assert!(hal.activate().is_err(), "no loop rate set");
+        let mut hal = {
+            let bus = hal.io.take().expect("still open");
+            let mut fresh = SocketCanHal::with_io(&config, bus).expect("valid config");
+            fresh.configure().expect("configure");
+            fresh
+        };
+        hal.set_loop_rate_hz(1e9 / TICK_NS as f64);
+        hal.activate().expect("activate");
+        hal
+    }
+
+    /// Read + write cycles until one fails, counting the readings that were not fresh.
+    fn run_probe_timed(
+        hal: &mut SocketCanHal<EmulatedBus>,
+        max_cycles: u32,
+    ) -> (u32, Option<(u32, HalError)>) {
+        let mut reading = Reading::default();
+        let mut stale = 0;
+        let command = Command {
+            force_n: [1.0, -1.0],
+            enable: true,
+        };
+        for cycle in 0..max_cycles {
+            if let Err(e) = hal.read(&mut reading) {
+                return (stale, Some((cycle, e)));
+            }
+            stale += u32::from(!reading.axes[0].fresh);
+            if let Err(e) = hal.write(&command) {
+                return (stale, Some((cycle, e)));
+            }
+        }
+        (stale, None)
+    }
+
+    #[test]
+    fn a_probe_timed_cycle_follows_the_probes_clock_without_sync() {
+        // 300 ppm slow, within the 1000 ppm tolerance.
+        let mut hal = probe_hal(DeviceFaults::default(), 300.0);
+        assert!(hal.device_paced());
+        assert_eq!(run_probe_timed(&mut hal, 1_000), (0, None));
+        let started = hal.io().expect("open").now_ns();
+        assert_eq!(run_probe_timed(&mut hal, 2_000), (0, None));
+        let elapsed = hal.io().expect("open").now_ns() - started;
+        let stats = hal.stats();
+        assert_eq!(stats.syncs_sent, 0, "no SYNC in a probe-timed cycle");
+        assert_eq!(stats.tpdos_accepted, 3_000);
+        assert_eq!(stats.probe_missed_cycles, 0);
+        assert!(
+            (stats.probe_drift_ppm - 300.0).abs() < 5.0,
+            "measured {} ppm",
+            stats.probe_drift_ppm
+        );
+        // The loop ran at the probe's period, not its own.
+        let period = elapsed as f64 / 2_000.0;
+        assert!(
+            (period / TICK_NS as f64 - 1.0 - 300e-6).abs() < 5e-6,
+            "{period} ns per cycle"
+        );
+        let device = hal.io().expect("open").device();
+        let report = device.lock().expect("not poisoned").report();
+        assert_eq!(report.syncs, 0);
+        assert_eq!(report.rpdo_counter_errors, 0);
+        assert_eq!(report.ticks_without_new_rpdo, 0, "an RPDO every period");
+    }
+
+    #[test]
+    fn a_probe_clock_beyond_the_drift_tolerance_is_a_fault() {
+        let mut hal = probe_hal(DeviceFaults::default(), 3_000.0);
+        let (_, fault) = run_probe_timed(&mut hal, 3_000);
+        let (cycle, e) = fault.expect("a drift fault");
+        let HalError::ProbeClockDrift {
+            drift_ppm,
+            tolerance_ppm,
+        } = e
+        else {
+            panic!("drift, got {e:?}")
+        };
+        assert_eq!(tolerance_ppm, 1000);
+        assert!((2_950..=3_050).contains(&drift_ppm), "{drift_ppm} ppm");
+        // Measured over the first full window.
+        assert_eq!(
+            u64::from(cycle),
+            super::super::config::PROBE_DRIFT_WINDOW_CYCLES
+        );
+        // Fast as well as slow.
+        let mut hal = probe_hal(DeviceFaults::default(), -3_000.0);
+        let (_, fault) = run_probe_timed(&mut hal, 3_000);
+        assert!(
+            matches!(fault, Some((_, HalError::ProbeClockDrift { drift_ppm, .. })) if drift_ppm < -2_900),
+            "{fault:?}"
+        );
+    }
+
+    #[test]
+    fn a_stopped_probe_clock_is_missed_cycles_then_lost() {
+        let mut hal = probe_hal(
+            DeviceFaults {
+                probe_clock_stop_after: Some(100),
+                ..DeviceFaults::default()
+            },
+            0.0,
+        );
+        let (stale, fault) = run_probe_timed(&mut hal, 1_000);
+        let lost = CanConfig::default().probe_lost_cycles;
+        assert_eq!(
+            fault,
+            Some((100 + lost - 1, HalError::ProbeClockLost { missed: lost }))
+        );
+        assert_eq!(
+            stale,
+            lost - 1,
+            "the missed cycles before the loss are stale"
+        );
+        assert_eq!(hal.stats().probe_missed_cycles, u64::from(lost));
+    }
+
+    #[test]
+    fn a_duplicated_tpdo_is_a_fault() {
+        let mut hal = probe_hal(
+            DeviceFaults {
+                duplicate_tpdo_after: Some(40),
+                ..DeviceFaults::default()
+            },
+            0.0,
+        );
+        let (_, fault) = run_probe_timed(&mut hal, 1_000);
+        assert_eq!(
+            fault,
+            Some((41, HalError::TpdoDuplicate { counter: 40 % 16 }))
+        );
+    }
+
+    #[test]
+    fn an_early_tpdo_is_a_fault() {
+        let mut hal = probe_hal(
+            DeviceFaults {
+                early_tpdo_after: Some(40),
+                ..DeviceFaults::default()
+            },
+            0.0,
+        );
+        let (_, fault) = run_probe_timed(&mut hal, 1_000);
+        let Some((cycle, HalError::TpdoEarly { counter, early_us })) = fault else {
+            panic!("an early TPDO, got {fault:?}")
+        };
+        assert_eq!((cycle, counter), (41, 41 % 16));
+        // Half a period early: 178.6 us.
+        assert!((170..=180).contains(&early_us), "{early_us} us");
     }
 
     #[test]

@@ -297,14 +297,14 @@ pub fn cycle_budget(config: &CanConfig) -> CycleBudget {
     }
 }
 
-/// Bus load of the control cycle at `loop_rate_hz`, heartbeats included.
+/// Bus load of the control cycle (of `config.cycle`) at `loop_rate_hz`, heartbeats included.
 pub fn bus_load_fraction(config: &CanConfig, loop_rate_hz: f64) -> f64 {
-    cycle_budget(config).load_fraction(loop_rate_hz)
+    cycle_budget(config).load_fraction_in(config.cycle, loop_rate_hz)
 }
 
-/// The highest loop rate the bus carries within `max_load_fraction`.
+/// The highest loop rate the bus carries within `max_load_fraction` (cycles of `config.cycle`).
 pub fn max_loop_rate_hz(config: &CanConfig, max_load_fraction: f64) -> f64 {
-    cycle_budget(config).max_loop_rate_hz(max_load_fraction)
+    cycle_budget(config).max_loop_rate_hz_in(config.cycle, max_load_fraction)
 }
 
 /// A loop rate the bus cannot carry.
@@ -373,19 +373,22 @@ pub fn check_loop_rate(config: &CanConfig, loop_rate_hz: f64) -> Result<f64, Bus
         return Err(BusLoadError::InvalidLoopRate { loop_rate_hz });
     }
     let budget = cycle_budget(config);
-    let load = budget.load_fraction(loop_rate_hz);
+    let load = budget.load_fraction_in(config.cycle, loop_rate_hz);
     let max_load_fraction = config.max_bus_load_fraction;
     if load > max_load_fraction {
         return Err(BusLoadError::Overloaded {
             rates: budget.rates,
-            max_loop_rate_hz: budget.max_loop_rate_hz(max_load_fraction),
+            max_loop_rate_hz: budget.max_loop_rate_hz_in(config.cycle, max_load_fraction),
             max_load_fraction,
             loop_rate_hz,
             needed_load_fraction: load,
         });
     }
     let period_us = 1e6 / loop_rate_hz;
-    if f64::from(config.tpdo_timeout_us) >= period_us && !config.emulated_bus {
+    if config.cycle == CycleMode::Sync
+        && f64::from(config.tpdo_timeout_us) >= period_us
+        && !config.emulated_bus
+    {
         return Err(BusLoadError::TpdoTimeoutExceedsPeriod {
             tpdo_timeout_us: config.tpdo_timeout_us,
             period_us,

@@ -103,7 +103,24 @@ pub struct CanConfig {
     /// this long while operational it outputs zero force and sends EMCY 0x8250, us. At least
     /// two loop periods; at most [`MAX_RPDO_TIMEOUT_US`] unless `emulated_bus`.
     pub amplifier_rpdo_timeout_us: u32,
+    /// What starts a cycle: the daemon's SYNC (`sync`) or the probe's own sampling clock
+    /// (`probe`: the probe sends its TPDO unprompted every period, the daemon answers it).
+    pub cycle: bus_load::CycleMode,
+    /// Probe-timed cycle: a TPDO later than this fraction of the period after its expected
+    /// arrival is a missed cycle.
+    pub probe_late_fraction: f64,
+    /// Probe-timed cycle: a TPDO earlier than this fraction of the period before its expected
+    /// arrival is a fault (a second producer, or a probe clock gone wrong).
+    pub probe_early_fraction: f64,
+    /// Probe-timed cycle: the probe's period may differ from the loop period by at most this
+    /// much, ppm (measured over [`PROBE_DRIFT_WINDOW_CYCLES`] cycles).
+    pub probe_drift_tolerance_ppm: f64,
+    /// Probe-timed cycle: this many missed cycles in a row is the loss of the probe's clock.
+    pub probe_lost_cycles: u32,
 }
+
+/// The probe's period is measured over this many cycles (probe-timed cycle).
+pub const PROBE_DRIFT_WINDOW_CYCLES: u64 = 512;
 
 /// Longest amplifier RPDO timeout accepted on a real bus, us: an amplifier that holds its last
 /// force longer after the daemon went quiet is not protected by it.
@@ -249,6 +266,11 @@ impl Default for CanConfig {
             amplifier_processing_us: 20,
             compute_allowance_us: 50,
             amplifier_rpdo_timeout_us: 2_000,
+            cycle: bus_load::CycleMode::Sync,
+            probe_late_fraction: 0.25,
+            probe_early_fraction: 0.25,
+            probe_drift_tolerance_ppm: 1000.0,
+            probe_lost_cycles: 3,
         }
     }
 }
@@ -443,7 +465,7 @@ impl CanConfig {
     fn check_timing(&self, errors: &mut Vec<ConfigError>) {
         let budget = bus_load::cycle_budget(self);
         let reply_us = budget.sync_then_tpdo_s() * 1e6;
-        if f64::from(self.tpdo_timeout_us) < reply_us {
+        if self.cycle == bus_load::CycleMode::Sync && f64::from(self.tpdo_timeout_us) < reply_us {
             push(
                 errors,
                 "tpdo_timeout_us",
@@ -467,6 +489,7 @@ impl CanConfig {
                 );
             }
         }
+        self.check_probe_cycle(errors);
         if self.heartbeat_period_ms == 0 {
             push(
                 errors,
@@ -482,6 +505,58 @@ impl CanConfig {
                     "{} ms must exceed heartbeat_period_ms ({} ms), or every heartbeat is late",
                     self.heartbeat_timeout_ms, self.heartbeat_period_ms
                 ),
+            );
+        }
+    }
+}
+
+impl CanConfig {
+    fn check_probe_cycle(&self, errors: &mut Vec<ConfigError>) {
+        let (late, early) = (self.probe_late_fraction, self.probe_early_fraction);
+        for (key, f) in [
+            ("probe_late_fraction", late),
+            ("probe_early_fraction", early),
+        ] {
+            if !(f > 0.0 && f < 1.0) {
+                push(
+                    errors,
+                    key,
+                    format!("{f} is outside (0, 1) (a fraction of the loop period)"),
+                );
+            }
+        }
+        if late + early >= 1.0 {
+            push(
+                errors,
+                "probe_early_fraction",
+                format!(
+                    "probe_late_fraction + probe_early_fraction = {} must stay below 1, or the windows of two cycles overlap",
+                    late + early
+                ),
+            );
+        }
+        let ppm = self.probe_drift_tolerance_ppm;
+        if !(ppm > 0.0 && ppm <= 100_000.0) {
+            push(
+                errors,
+                "probe_drift_tolerance_ppm",
+                format!("{ppm} is outside (0, 100000] ppm"),
+            );
+        }
+        if self.probe_lost_cycles == 0 || self.probe_lost_cycles > 1000 {
+            push(
+                errors,
+                "probe_lost_cycles",
+                format!("{} is outside 1..=1000 cycles", self.probe_lost_cycles),
+            );
+        }
+        if self.cycle == bus_load::CycleMode::Probe
+            && self.amplifier_apply != AmplifierApply::Arrival
+        {
+            push(
+                errors,
+                "amplifier_apply",
+                "\"sync\" needs a SYNC to latch at, and a probe-timed cycle (cycle = \"probe\") sends none: use \"arrival\"".to_owned(),
             );
         }
     }

@@ -48,6 +48,7 @@
 use serde::Serialize;
 
 use super::RawFrame;
+use super::bus_load::CycleMode;
 use super::codec::{
     Codec, CounterCheck, CounterProducer, CounterSequence, Emcy, ForceCommand, Message, NmtCommand,
     NmtState, Node, ProbeSample, ProbeStatus,
@@ -126,6 +127,13 @@ pub struct DeviceFaults {
     pub foreign_sync_after: Option<u64>,
     /// A third node sends NMT reset node to the amplifier, once; the amplifier reboots.
     pub nmt_reset_amplifier_after: Option<u64>,
+    /// Probe-timed cycle: after sample N the probe's clock stops (no more TPDOs; the
+    /// heartbeats go on).
+    pub probe_clock_stop_after: Option<u64>,
+    /// Probe-timed cycle: sample N's TPDO goes out twice.
+    pub duplicate_tpdo_after: Option<u64>,
+    /// Probe-timed cycle: the sample after N comes half a period early.
+    pub early_tpdo_after: Option<u64>,
 }
 
 /// What the emulator wants done.
@@ -190,6 +198,12 @@ pub struct DeviceReport {
     pub actuation_delay_clock_us: DelayStats,
     /// How a bus off was signalled: "error frame" or "EMCY (error frame refused)".
     pub bus_off_signalled_by: Option<&'static str>,
+    /// What started a cycle: "sync" or "probe" (the probe's own clock).
+    pub cycle: &'static str,
+    /// Probe-timed cycle: samples the probe took on its own clock.
+    pub probe_samples: u64,
+    /// Probe-timed cycle: the drift of the probe's clock against the loop period, ppm.
+    pub probe_drift_ppm: f64,
 }
 
 /// Smallest, mean and largest of a series of delays, us.
@@ -289,6 +303,13 @@ pub struct DeviceEmulator {
     stats: RunningStats,
     trace: Option<Vec<[f64; AXES]>>,
     report: DeviceReport,
+    /// `can.cycle`: whether the probe samples on SYNC or on its own clock.
+    cycle: CycleMode,
+    /// Probe-timed cycle: the probe's sampling period (the loop's, drifted), ns.
+    sample_period_ns: Option<f64>,
+    /// Probe-timed cycle: when the probe samples next (armed while it is operational).
+    next_sample_ns: Option<f64>,
+    probe_clock_stopped: bool,
 }
 
 impl DeviceEmulator {
@@ -332,9 +353,59 @@ impl DeviceEmulator {
                     AmplifierApply::Sync => "sync",
                     AmplifierApply::Arrival => "arrival",
                 },
+                cycle: config.cycle.as_str(),
                 ..DeviceReport::default()
             },
+            cycle: config.cycle,
+            sample_period_ns: None,
+            next_sample_ns: None,
+            probe_clock_stopped: false,
         })
+    }
+
+    /// Probe-timed cycle: the probe samples every `period_ns` (the loop period) off by
+    /// `drift_ppm` on its own clock: its period is `period_ns x (1 + drift_ppm 1e-6)`.
+    pub fn set_probe_clock(&mut self, period_ns: u64, drift_ppm: f64) {
+        let period = period_ns as f64 * (1.0 + drift_ppm * 1e-6);
+        self.sample_period_ns = (period.is_finite() && period >= 1.0).then_some(period);
+        self.report.probe_drift_ppm = drift_ppm;
+    }
+
+    /// Whether the probe's sampling clock is set (probe-timed cycle).
+    pub fn has_probe_clock(&self) -> bool {
+        self.sample_period_ns.is_some()
+    }
+
+    /// Probe-timed cycle: the probe samples when its clock says so (and arms its clock when
+    /// it became operational).
+    fn run_probe_clock(&mut self, now_ns: u64, out: &mut Vec<DeviceAction>) {
+        let Some(period) = self.sample_period_ns else {
+            return;
+        };
+        if self.cycle != CycleMode::Probe
+            || self.silent
+            || self.probe_clock_stopped
+            || self.state(Node::Probe) != NmtState::Operational
+        {
+            self.next_sample_ns = None;
+            return;
+        }
+        let Some(mut due) = self.next_sample_ns else {
+            self.next_sample_ns = Some(now_ns as f64 + period);
+            return;
+        };
+        while due <= now_ns as f64 && !self.probe_clock_stopped && !self.silent {
+            let k = self.report.probe_samples;
+            self.report.probe_samples += 1;
+            self.sample(k, due as u64, out);
+            due += if self.faults.early_tpdo_after == Some(k) {
+                self.mark("the next TPDO half a period early", k);
+                0.5 * period
+            } else {
+                period
+            };
+        }
+        self.next_sample_ns = Some(due);
     }
 
     /// The plant (tests).
@@ -372,9 +443,13 @@ impl DeviceEmulator {
     /// When the emulator next needs the time (a heartbeat, the amplifier's RPDO timeout), on the
     /// clock of [`DeviceEmulator::on_time`].
     pub fn next_deadline_ns(&self) -> u64 {
-        match self.rpdo_deadline_ns() {
+        let beat_or_rpdo = match self.rpdo_deadline_ns() {
             Some(t) => t.min(self.next_heartbeat_ns),
             None => self.next_heartbeat_ns,
+        };
+        match self.next_sample_ns {
+            Some(t) if self.cycle == CycleMode::Probe => beat_or_rpdo.min(t.ceil() as u64),
+            _ => beat_or_rpdo,
         }
     }
 
@@ -437,6 +512,7 @@ impl DeviceEmulator {
         if !self.silent {
             self.check_rpdo_timeout(now_ns, out);
         }
+        self.run_probe_clock(now_ns, out);
         if now_ns < self.next_heartbeat_ns {
             return;
         }
@@ -589,8 +665,19 @@ impl DeviceEmulator {
     }
 
     fn on_sync(&mut self, now_ns: u64, out: &mut Vec<DeviceAction>) {
+        if self.cycle == CycleMode::Probe {
+            // A probe-timed probe answers no SYNC (and none should be on the bus).
+            self.report.ignored_frames += 1;
+            return;
+        }
         let k = self.report.syncs;
         self.report.syncs += 1;
+        self.sample(k, now_ns, out);
+    }
+
+    /// Sample `k` at `now_ns` (a SYNC, or the probe's own clock): the plant runs one tick to
+    /// it, the latched command acts (sync mode), the probe answers.
+    fn sample(&mut self, k: u64, now_ns: u64, out: &mut Vec<DeviceAction>) {
         if k > 0 {
             self.advance_plant();
         }
@@ -643,6 +730,10 @@ impl DeviceEmulator {
             out.push(DeviceAction::Send(encoded.frame));
             self.last_tpdo_counter = Some(counter);
             self.report.tpdos_sent += 1;
+            if self.faults.duplicate_tpdo_after == Some(k) {
+                out.push(DeviceAction::Send(encoded.frame));
+                self.mark("TPDO sent twice", k);
+            }
         }
         if self.faults.block_transmit_after == Some(k) {
             out.push(DeviceAction::BlockTransmitQueue);
@@ -717,6 +808,12 @@ impl DeviceEmulator {
         if due(f.silent_after) {
             self.mark("silent", k);
             self.silent = true;
+        }
+        if due(f.probe_clock_stop_after) {
+            self.mark("probe clock stopped", k);
+            self.probe_clock_stopped = true;
+            self.next_sample_ns = None;
+            return true;
         }
         self.silent
     }

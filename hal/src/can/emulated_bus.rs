@@ -89,6 +89,10 @@ impl EmulatedBus {
         timing: BusTiming,
     ) -> Self {
         let mut actions = Vec::with_capacity(QUEUE_CAPACITY);
+        if !device.has_probe_clock() {
+            // A probe-timed probe keeps the loop period unless the test set its clock.
+            device.set_probe_clock(timing.tick_ns, 0.0);
+        }
         device.boot(0, &mut actions);
         let mut bus = EmulatedBus {
             device: Arc::new(Mutex::new(device)),
@@ -250,6 +254,11 @@ impl CanIo for EmulatedBus {
             return Ok(());
         }
         let next_beat = self.lock().next_deadline_ns();
+        if next_beat <= self.clock_ns {
+            // Due while the clock jumped (the daemon's compute time before an RPDO): now.
+            self.run_device_to(self.clock_ns);
+            return Ok(());
+        }
         let mut until = deadline_ns;
         if let Some(t) = next_frame {
             until = until.min(t);

@@ -62,7 +62,7 @@ pub fn bus_fault(frame: &ErrorFrame) -> Option<BusFault> {
 }
 
 /// What the session has seen (for the end-of-run report; never read by the loop).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct SessionStats {
     /// SYNC frames sent.
     pub syncs_sent: u64,
@@ -80,6 +80,79 @@ pub struct SessionStats {
     pub emcy_resets: u64,
     /// Error frames that were no fault (warnings, back to error active).
     pub error_frames_ignored: u64,
+    /// Probe-timed cycle: TPDOs before the running phase (the probe samples on its own clock
+    /// from NMT start; dropped).
+    pub tpdos_before_start: u64,
+    /// Probe-timed cycle: cycles whose TPDO did not come within its window.
+    pub probe_missed_cycles: u64,
+    /// Probe-timed cycle: TPDOs of a missed cycle that came after its window (dropped).
+    pub tpdos_late_dropped: u64,
+    /// Probe-timed cycle: the probe's period as last measured, ppm off the loop period.
+    pub probe_drift_ppm: f64,
+}
+
+/// The probe's clock as the daemon follows it in a probe-timed cycle: when the next TPDO is
+/// due, the period, and the window a TPDO must fall in. Plain numbers, no allocation.
+#[derive(Debug, Clone, Copy)]
+struct ProbeClock {
+    /// The loop period, ns.
+    nominal_ns: f64,
+    /// The probe's period as measured, ns (the nominal one until the first window is full).
+    period_ns: f64,
+    /// When the next TPDO is due; `None` before the first.
+    expected_ns: Option<f64>,
+    /// Before the first TPDO: wait for it until then.
+    first_deadline_ns: u64,
+    late_fraction: f64,
+    early_fraction: f64,
+    tolerance_ppm: f64,
+    lost_cycles: u32,
+    missed_streak: u32,
+    last_counter: Option<u8>,
+    /// Cycles since the first TPDO (taken or missed).
+    slot: u64,
+    /// The start of the current drift window: arrival of a TPDO taken, and its slot.
+    window: Option<(u64, u64)>,
+}
+
+/// How much of each phase error the expected arrival follows (a first-order phase lock:
+/// with a period error of d the arrivals settle d / PHASE_GAIN off the expected time).
+const PHASE_GAIN: f64 = 0.1;
+
+impl ProbeClock {
+    fn new(config: &CanConfig) -> Self {
+        ProbeClock {
+            nominal_ns: 0.0,
+            period_ns: 0.0,
+            expected_ns: None,
+            first_deadline_ns: 0,
+            late_fraction: config.probe_late_fraction,
+            early_fraction: config.probe_early_fraction,
+            tolerance_ppm: config.probe_drift_tolerance_ppm,
+            lost_cycles: config.probe_lost_cycles.max(1),
+            missed_streak: 0,
+            last_counter: None,
+            slot: 0,
+            window: None,
+        }
+    }
+
+    fn restart(&mut self, first_deadline_ns: u64) {
+        self.period_ns = self.nominal_ns;
+        self.expected_ns = None;
+        self.first_deadline_ns = first_deadline_ns;
+        self.missed_streak = 0;
+        self.last_counter = None;
+        self.slot = 0;
+        self.window = None;
+    }
+
+    fn deadline_ns(&self) -> u64 {
+        match self.expected_ns {
+            Some(t) => (t + self.late_fraction * self.period_ns) as u64,
+            None => self.first_deadline_ns,
+        }
+    }
 }
 
 /// One node's heartbeat as the consumer sees it.
@@ -103,6 +176,8 @@ pub struct CanSession {
     nodes: [NodeWatch; 2],
     heartbeat_timeout_ns: u64,
     running: bool,
+    probe_timed: bool,
+    probe: ProbeClock,
     stats: SessionStats,
 }
 
@@ -126,8 +201,56 @@ impl CanSession {
             nodes: [watch(Node::Probe), watch(Node::Amplifier)],
             heartbeat_timeout_ns: u64::from(config.heartbeat_timeout_ms) * 1_000_000,
             running: false,
+            probe_timed: config.cycle == super::bus_load::CycleMode::Probe,
+            probe: ProbeClock::new(config),
             stats: SessionStats::default(),
         })
+    }
+
+    /// Whether the cycle is probe-timed (`can.cycle = "probe"`).
+    pub fn probe_timed(&self) -> bool {
+        self.probe_timed
+    }
+
+    /// Sets the loop period the probe's clock must keep, ns (probe-timed cycle).
+    pub fn set_loop_period_ns(&mut self, period_ns: u64) {
+        self.probe.nominal_ns = period_ns as f64;
+        self.probe.period_ns = period_ns as f64;
+    }
+
+    /// The loop period set, ns (0: none).
+    pub fn loop_period_ns(&self) -> u64 {
+        self.probe.nominal_ns as u64
+    }
+
+    /// Probe-timed cycle: until when `read` waits for this cycle's TPDO.
+    pub fn probe_deadline_ns(&self) -> u64 {
+        self.probe.deadline_ns()
+    }
+
+    /// Probe-timed cycle: the TPDO did not come by [`CanSession::probe_deadline_ns`] (at
+    /// `now_ns`): a missed cycle, the next one due a period later, its counter taken as is.
+    /// `can.probe_lost_cycles` in a row is [`HalError::ProbeClockLost`]; no first TPDO at all
+    /// is [`HalError::ProbeTimeout`].
+    pub fn probe_missed(&mut self, now_ns: u64, started_ns: u64) -> Result<(), HalError> {
+        self.stats.probe_missed_cycles += 1;
+        let clock = &mut self.probe;
+        let Some(expected) = clock.expected_ns else {
+            return Err(HalError::ProbeTimeout {
+                waited_us: u32::try_from(now_ns.saturating_sub(started_ns) / 1_000)
+                    .unwrap_or(u32::MAX),
+            });
+        };
+        clock.expected_ns = Some(expected + clock.period_ns);
+        clock.slot += 1;
+        clock.missed_streak += 1;
+        self.resync = true;
+        if clock.missed_streak >= clock.lost_cycles {
+            return Err(HalError::ProbeClockLost {
+                missed: clock.missed_streak,
+            });
+        }
+        Ok(())
     }
 
     /// The codec in use.
@@ -242,6 +365,8 @@ impl CanSession {
         self.running = true;
         self.resync = true;
         self.awaiting_tpdo = false;
+        self.probe
+            .restart(now_ns.saturating_add(self.heartbeat_timeout_ns));
         for watch in &mut self.nodes {
             watch.last_seen_ns.get_or_insert(now_ns);
         }
@@ -288,6 +413,7 @@ impl CanSession {
         now_ns: u64,
     ) -> Result<Option<ProbeSample>, HalError> {
         match *message {
+            Message::Tpdo(sample) if self.probe_timed => self.handle_probe_tpdo(sample, now_ns),
             Message::Tpdo(sample) => self.handle_tpdo(sample),
             Message::Heartbeat { node, state } => {
                 self.handle_heartbeat(node, state, now_ns).map(|()| None)
@@ -343,6 +469,78 @@ impl CanSession {
             .check(sample.counter)
             .map_err(counter_error)?;
         self.stats.tpdos_accepted += 1;
+        Ok(Some(sample))
+    }
+
+    /// Probe-timed cycle: a TPDO is this cycle's sample when it falls in the window around its
+    /// expected arrival (see `PROTOCOL.md`, "Probe-timed cycle").
+    fn handle_probe_tpdo(
+        &mut self,
+        sample: ProbeSample,
+        now_ns: u64,
+    ) -> Result<Option<ProbeSample>, HalError> {
+        if !self.running {
+            // The probe samples on its own clock from NMT start on.
+            self.stats.tpdos_before_start += 1;
+            return Ok(None);
+        }
+        let clock = &mut self.probe;
+        let now = now_ns as f64;
+        if let Some(expected) = clock.expected_ns {
+            if clock.last_counter == Some(sample.counter) {
+                return Err(HalError::TpdoDuplicate {
+                    counter: sample.counter,
+                });
+            }
+            let early_ns = expected - now;
+            if early_ns > clock.early_fraction * clock.period_ns {
+                let previous_deadline = expected - clock.period_ns * (1.0 - clock.late_fraction);
+                if clock.missed_streak > 0 && now > previous_deadline {
+                    // The missed cycle's TPDO, after its window: too late to use.
+                    self.stats.tpdos_late_dropped += 1;
+                    return Ok(None);
+                }
+                return Err(HalError::TpdoEarly {
+                    counter: sample.counter,
+                    early_us: (early_ns / 1e3) as u32,
+                });
+            }
+        }
+        if self.resync {
+            self.tpdo_check.reset();
+            self.resync = false;
+        }
+        self.tpdo_check
+            .check(sample.counter)
+            .map_err(counter_error)?;
+        let clock = &mut self.probe;
+        clock.last_counter = Some(sample.counter);
+        clock.missed_streak = 0;
+        clock.expected_ns = Some(match clock.expected_ns {
+            Some(expected) => {
+                clock.slot += 1;
+                expected + clock.period_ns + PHASE_GAIN * (now - expected)
+            }
+            None => now + clock.period_ns,
+        });
+        self.stats.tpdos_accepted += 1;
+        match clock.window {
+            None => clock.window = Some((now_ns, clock.slot)),
+            Some((t0, slot0)) if clock.slot - slot0 >= super::config::PROBE_DRIFT_WINDOW_CYCLES => {
+                let measured_ns = (now_ns - t0) as f64 / (clock.slot - slot0) as f64;
+                let ppm = (measured_ns / clock.nominal_ns - 1.0) * 1e6;
+                self.stats.probe_drift_ppm = ppm;
+                clock.window = Some((now_ns, clock.slot));
+                if ppm.abs() > clock.tolerance_ppm {
+                    return Err(HalError::ProbeClockDrift {
+                        drift_ppm: ppm.round() as i32,
+                        tolerance_ppm: clock.tolerance_ppm.round() as u32,
+                    });
+                }
+                clock.period_ns = measured_ns;
+            }
+            Some(_) => {}
+        }
         Ok(Some(sample))
     }
 
