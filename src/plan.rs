@@ -156,6 +156,7 @@ pub fn config_at(config: &Config, loop_rate_hz: f64, mode: CycleMode) -> Config 
     let from_hz = c.controller.loop_rate_hz;
     c.controller.loop_rate_hz = loop_rate_hz;
     c.controller.actuation_delay_s = None;
+    c.controller.measured_sample_to_command = None;
     let mut can = c.can_config();
     can.cycle = mode;
     if mode == CycleMode::Probe {

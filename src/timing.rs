@@ -14,7 +14,7 @@
 //!   daemon's compute allowance (kernel delivery, wake, the law), the RPDO on the wire and the
 //!   amplifier's processing time, all worst case (`lathe_hal::can::bus_load`).
 
-use crate::config::{Config, HalBackend};
+use crate::config::{Config, DelayKeyword, DelaySetting, HalBackend};
 use lathe_hal::can::{AmplifierApply, bus_load};
 use serde::Serialize;
 
@@ -40,13 +40,39 @@ impl ActuationDelay {
 
 /// The delay the controller is designed for.
 pub fn controller_delay(config: &Config) -> ActuationDelay {
-    if let Some(delay_s) = config.controller.actuation_delay_s {
-        return ActuationDelay {
+    match config.controller.actuation_delay_s {
+        Some(DelaySetting::Seconds(delay_s)) => ActuationDelay {
             delay_s,
             source: "configured: controller.actuation_delay_s".into(),
-        };
+        },
+        Some(DelaySetting::Keyword(DelayKeyword::Measured)) => measured_delay(config),
+        None => backend_delay(config),
     }
-    backend_delay(config)
+}
+
+/// `actuation_delay_s = "measured"`: the calibration run's p99 from sample to RPDO sent, plus
+/// the RPDO on the wire and the amplifier's processing time (it applies on arrival).
+fn measured_delay(config: &Config) -> ActuationDelay {
+    let Some((p99_s, from)) = config.controller.measured_sample_to_command.clone() else {
+        let mut d = backend_delay(config);
+        d.source = format!(
+            "actuation_delay_s = \"measured\" without a loaded calibration summary: {}",
+            d.source
+        );
+        return d;
+    };
+    let can = config.can_config();
+    let rpdo_s = bus_load::cycle_budget(&can).rpdo_s();
+    let processing_s = f64::from(can.amplifier_processing_us) * 1e-6;
+    ActuationDelay {
+        delay_s: p99_s + rpdo_s + processing_s,
+        source: format!(
+            "measured: p99 of sample_to_command_us {:.1} us ({from}) + RPDO {:.1} us + amplifier processing {} us",
+            p99_s * 1e6,
+            rpdo_s * 1e6,
+            can.amplifier_processing_us
+        ),
+    }
 }
 
 /// The delay the simulated lathe (the `sim` backend, `simulate`, the CAN device emulator's

@@ -252,6 +252,12 @@ fn the_probe_timed_closed_loop_over_can_is_the_simulated_one() {
         "faults: {:?}",
         control.stats().faults
     );
+    // Sample to RPDO, measured every cycle from the TPDO's receive time: its wire time (64.6
+    // us) and the emulated daemon's compute time (the 50 us allowance).
+    let s2c = control.stats().sample_to_command.percentiles_us();
+    eprintln!("sample_to_command_us: {s2c:?}");
+    assert_eq!(s2c.count, cycles);
+    assert!((s2c.p50 - 114.6).abs() < 2.0 && s2c.max < 116.0, "{s2c:?}");
     let device = emulator.lock().unwrap_or_else(|e| e.into_inner());
     let report = device.report();
     assert_eq!(report.syncs, 0, "no SYNC on the bus");

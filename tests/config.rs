@@ -524,7 +524,8 @@ fn the_config_template_documents_exactly_the_keys_of_the_schema() {
     // A configuration with every optional key present.
     let mut config = common::default_config().config;
     config.realtime.cpu = Some(0);
-    config.controller.actuation_delay_s = Some(30e-6);
+    config.controller.actuation_delay_s = Some(lathe_avc::config::DelaySetting::Seconds(30e-6));
+    config.controller.calibration_summary_file = Some("calibration/summary.json".into());
     config.include = vec!["plant.toml".into()];
     config.sim.actuation_delay_s = Some(30e-6);
     config.axes.radial.force_model_file = Some("x.toml".into());

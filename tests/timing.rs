@@ -506,3 +506,91 @@ fn the_intersample_cost_is_the_integral_of_the_displacement_over_the_tick() {
         }
     }
 }
+
+/// The shipped CAN configuration, amplifier applying on arrival, with `controller` lines
+/// added, loaded from `dir`.
+fn measured_config(
+    dir: &std::path::Path,
+    controller: &[&str],
+) -> Result<lathe_avc::config::LoadedConfig, lathe_avc::config::ConfigError> {
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/lathe-can.toml"),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let mut text = common::with_line(&text, "[can]", "amplifier_apply = \"arrival\"");
+    for line in controller {
+        text = common::with_line(&text, "[controller]", line);
+    }
+    lathe_avc::config::load_str(&text, "measured.toml", dir)
+}
+
+#[test]
+fn a_measured_delay_is_the_calibration_runs_p99_plus_the_rpdo_and_the_amplifier() {
+    let dir = std::env::temp_dir().join(format!("lathe-avc-measured-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(
+        dir.join("summary.json"),
+        r#"{"sample_to_command_us": {"p50": 120.0, "p99": 150.0, "max": 400.0, "count": 5000}}"#,
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let loaded = measured_config(
+        &dir,
+        &[
+            "actuation_delay_s = \"measured\"",
+            "calibration_summary_file = \"summary.json\"",
+        ],
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let d = design(&loaded.config).unwrap_or_else(|e| panic!("{e}"));
+    // 150 us + the FD RPDO (64.6 us) + the amplifier's 20 us.
+    assert!(
+        (d.delay.delay_s - (150e-6 + 64.6e-6 + 20e-6)).abs() < 0.1e-6,
+        "{} s",
+        d.delay.delay_s
+    );
+    assert!(
+        d.delay.source.contains("measured") && d.delay.source.contains("summary.json"),
+        "{}",
+        d.delay.source
+    );
+    // A summary without the measurement (a sim run) is refused, naming the key.
+    std::fs::write(dir.join("sim.json"), r#"{"cycles": 10}"#).unwrap_or_else(|e| panic!("{e}"));
+    let e = measured_config(
+        &dir,
+        &[
+            "actuation_delay_s = \"measured\"",
+            "calibration_summary_file = \"sim.json\"",
+        ],
+    )
+    .err()
+    .unwrap_or_else(|| panic!("a summary without sample_to_command_us loaded"))
+    .to_string();
+    assert!(
+        e.contains("calibration_summary_file") && e.contains("sample_to_command_us"),
+        "{e}"
+    );
+    // Without the file key.
+    let e = measured_config(&dir, &["actuation_delay_s = \"measured\""])
+        .err()
+        .unwrap_or_else(|| panic!("measured without a summary loaded"))
+        .to_string();
+    assert!(e.contains("calibration_summary_file"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_measured_delay_is_refused_where_the_amplifier_applies_at_sync() {
+    let text = common::with_line(
+        &std::fs::read_to_string(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/lathe-can.toml"),
+        )
+        .unwrap_or_else(|e| panic!("{e}")),
+        "[controller]",
+        "actuation_delay_s = \"measured\"\ncalibration_summary_file = \"x.json\"",
+    );
+    let e = lathe_avc::config::load_str(&text, "x.toml", std::path::Path::new("/nonexistent"))
+        .err()
+        .unwrap_or_else(|| panic!("loaded"))
+        .to_string();
+    assert!(e.contains("cannot read the calibration summary"), "{e}");
+}

@@ -342,6 +342,12 @@ pub trait Hal {
     fn device_paced(&self) -> bool {
         false
     }
+
+    /// The time from this cycle's sampling instant to its command going out, measured by the
+    /// last `write`, ns (`None` where the backend cannot tell: no timestamps, or no sample).
+    fn sample_to_command_ns(&self) -> Option<u64> {
+        None
+    }
 }
 
 /// A boxed backend is a backend (the daemon picks one at run time).
@@ -371,5 +377,9 @@ impl<H: Hal + ?Sized> Hal for Box<H> {
     }
     fn device_paced(&self) -> bool {
         (**self).device_paced()
+    }
+    #[inline]
+    fn sample_to_command_ns(&self) -> Option<u64> {
+        (**self).sample_to_command_ns()
     }
 }

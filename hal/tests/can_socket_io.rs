@@ -131,3 +131,37 @@ fn send_receive_and_wait_do_not_allocate() {
     });
     assert_eq!(n, 0, "the socket path allocated {n} times in 10000 cycles");
 }
+
+#[test]
+fn frames_carry_the_kernels_receive_timestamp_on_the_monotonic_clock() {
+    let (mut io, peer) = pair(true);
+    assert!(io.kernel_timestamps(), "SO_TIMESTAMPNS is on");
+    let before = io.now_ns();
+    let mut tpdo = canfd_frame_default();
+    tpdo.can_id = 0x190;
+    tpdo.len = 12;
+    tpdo.flags = libc::CANFD_FDF as u8;
+    peer.write_frame(&CanFdFrame::from(tpdo))
+        .expect("peer write");
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    let Ok(Some(Received::Frame(got))) = io.try_recv() else {
+        panic!("a data frame")
+    };
+    let after = io.now_ns();
+    assert_eq!(got.id, 0x190);
+    let stamp = io.last_rx_timestamp_ns().expect("a receive timestamp");
+    // Stamped when the kernel queued it, 20 ms before it was read (clock conversion: < 1 ms).
+    assert!(stamp + 1_000_000 >= before, "{stamp} vs {before}");
+    assert!(
+        stamp + 15_000_000 <= after,
+        "stamped at reception, not when read: {} ms before the read",
+        (after - stamp) as f64 * 1e-6
+    );
+    // Classic frames too.
+    let (mut io, peer) = pair(false);
+    let frame =
+        socketcan::CanErrorFrame::new_error(libc::CAN_ERR_BUSOFF, &[]).expect("error frame");
+    peer.write_frame(&frame).expect("peer write");
+    assert!(matches!(io.try_recv(), Ok(Some(Received::Error(_)))));
+    assert!(io.last_rx_timestamp_ns().is_some());
+}

@@ -1,7 +1,7 @@
 //! Reading a configuration file: parse, resolve `force_model_file`, validate, and turn every
 //! problem into a message that names the file, the line and column, and the key.
 
-use super::schema::Config;
+use super::schema::{Config, DelayKeyword, DelaySetting};
 use super::validate::validate;
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -110,6 +110,7 @@ pub fn load_str(
         Some(m) => (parse_merged(m, text, source_name)?, m.sources()),
     };
     resolve_force_model_files(&mut config, text, source_name, base_dir)?;
+    resolve_calibration(&mut config, text, source_name, base_dir)?;
     let problems: Vec<Problem> = validate(&config)
         .into_iter()
         .map(
@@ -414,6 +415,68 @@ fn missing_field(message: &str) -> Option<&str> {
         .strip_prefix("missing field `")?
         .split('`')
         .next()
+}
+
+/// `controller.actuation_delay_s = "measured"`: reads the p99 of `sample_to_command_us` from
+/// the calibration run's summary named by `calibration_summary_file`.
+fn resolve_calibration(
+    config: &mut Config,
+    text: &str,
+    source_name: &str,
+    base_dir: &Path,
+) -> Result<(), ConfigError> {
+    let measured = Some(DelaySetting::Keyword(DelayKeyword::Measured));
+    if config.controller.actuation_delay_s != measured {
+        return Ok(());
+    }
+    // A missing file key is reported by validation, with the other problems.
+    let Some(file) = config.controller.calibration_summary_file.clone() else {
+        return Ok(());
+    };
+    let path = if file.is_absolute() {
+        file
+    } else {
+        base_dir.join(file)
+    };
+    let key = "controller.calibration_summary_file";
+    let fail = |message: String| {
+        ConfigError::single(
+            source_name,
+            Problem {
+                location: locate_key(text, key),
+                key: key.to_string(),
+                message,
+            },
+        )
+    };
+    let summary = read_bounded(&path).map_err(|why| {
+        fail(format!(
+            "cannot read the calibration summary {}: {why}",
+            path.display()
+        ))
+    })?;
+    let json: serde_json::Value = serde_json::from_str(&summary).map_err(|e| {
+        fail(format!(
+            "the calibration summary {} is not JSON: {e}",
+            path.display()
+        ))
+    })?;
+    let p99_us = json["sample_to_command_us"]["p99"].as_f64().ok_or_else(|| {
+        fail(format!(
+            "the calibration summary {} has no sample_to_command_us.p99: write it with `lathe-avc run --summary FILE` on this bus",
+            path.display()
+        ))
+    })?;
+    let count = json["sample_to_command_us"]["count"].as_u64().unwrap_or(0);
+    if !(p99_us.is_finite() && p99_us > 0.0) || count == 0 {
+        return Err(fail(format!(
+            "the calibration summary {} has sample_to_command_us.p99 = {p99_us} us over {count} cycles: expected a measured delay > 0",
+            path.display()
+        )));
+    }
+    config.controller.measured_sample_to_command =
+        Some((p99_us * 1e-6, format!("{}, {count} cycles", path.display())));
+    Ok(())
 }
 
 fn resolve_force_model_files(

@@ -60,13 +60,51 @@ pub struct ControllerConfig {
     #[serde(default)]
     pub augmentation: Augmentation,
     /// `actuation_delay_s`: time from the probe's sampling instant to the force taking effect,
-    /// s. Absent: derived from the backend (see [`crate::timing`]).
+    /// s, or `"measured"`: the p99 of `sample_to_command_us` in `calibration_summary_file` plus
+    /// the RPDO's wire time and the amplifier's processing time. Absent: derived from the
+    /// backend (see [`crate::timing`]).
     #[serde(default)]
-    pub actuation_delay_s: Option<f64>,
+    pub actuation_delay_s: Option<DelaySetting>,
+    /// `calibration_summary_file`: the `run --summary` JSON of a calibration run on this bus
+    /// (for `actuation_delay_s = "measured"`), relative to this configuration file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration_summary_file: Option<PathBuf>,
+    /// Resolved at load from `calibration_summary_file`: the p99 of its `sample_to_command_us`,
+    /// s, and where it came from.
+    #[serde(skip)]
+    pub measured_sample_to_command: Option<(f64, String)>,
     /// Removed key (the disturbance model is now `[axes.<axis>.disturbance_model]`); kept
     /// only to refuse it with a message that says so.
     #[serde(default, skip_serializing)]
     pub disturbance_state: Option<toml::Value>,
+}
+
+/// `controller.actuation_delay_s`: a delay in seconds, or `"measured"`.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
+#[serde(untagged)]
+pub enum DelaySetting {
+    /// The delay, s.
+    Seconds(f64),
+    /// From a calibration run's summary (`calibration_summary_file`).
+    Keyword(DelayKeyword),
+}
+
+/// The keyword of [`DelaySetting`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DelayKeyword {
+    /// `"measured"`.
+    Measured,
+}
+
+impl DelaySetting {
+    /// The delay in seconds, when given as one.
+    pub fn seconds(&self) -> Option<f64> {
+        match self {
+            DelaySetting::Seconds(s) => Some(*s),
+            DelaySetting::Keyword(_) => None,
+        }
+    }
 }
 
 /// How the force model is augmented to the tool-actuator model.

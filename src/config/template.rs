@@ -202,7 +202,13 @@ pub const KEYS: &[KeyDoc] = &[
         "controller.actuation_delay_s",
         "s",
         "30e-6",
-        "time from the probe's sampling instant to the force taking effect, 0..4 loop periods; absent: the backend's (sim 30 us; socketcan one period + amplifier processing at SYNC, or the bus times on arrival); check and design print it with its source",
+        "time from the probe's sampling instant to the force taking effect, 0..4 loop periods, or \"measured\" (CAN, amplifier_apply = \"arrival\": the p99 of sample_to_command_us in calibration_summary_file + the RPDO's wire time + amplifier processing); absent: the backend's (sim 30 us; socketcan one period + amplifier processing at SYNC, or the bus times on arrival); check and design print it with its source",
+    ),
+    absent(
+        "controller.calibration_summary_file",
+        "path",
+        "\"calibration/summary.json\"",
+        "for actuation_delay_s = \"measured\": the `run --summary` JSON of a calibration run on this bus, relative to this file",
     ),
     key(
         "cutting.material",

@@ -28,6 +28,7 @@ pub const MAX_FORCE_LIMIT_N: f64 = 1.0e5;
 pub fn validate(config: &Config) -> Vec<(String, String)> {
     let mut v = Checks::default();
     check_controller(&mut v, config);
+    check_measured_delay(&mut v, config);
     check_cutting(&mut v, &config.cutting);
     check_microhardness(&mut v, &config.microhardness);
     for (name, axis) in config.axes.iter() {
@@ -148,7 +149,10 @@ fn check_controller(v: &mut Checks, config: &Config) {
     for (key, delay) in [
         (
             "controller.actuation_delay_s",
-            config.controller.actuation_delay_s,
+            config
+                .controller
+                .actuation_delay_s
+                .and_then(|d| d.seconds()),
         ),
         ("sim.actuation_delay_s", config.sim.actuation_delay_s),
     ] {
@@ -177,6 +181,29 @@ fn check_controller(v: &mut Checks, config: &Config) {
                 );
             }
         }
+    }
+}
+
+/// `actuation_delay_s = "measured"`: only where a measurement means the delay (a CAN
+/// amplifier applying on arrival), and with the calibration run to take it from.
+fn check_measured_delay(v: &mut Checks, config: &Config) {
+    if config.controller.actuation_delay_s != Some(DelaySetting::Keyword(DelayKeyword::Measured)) {
+        return;
+    }
+    let can = config.can_config();
+    if config.hal.backend != HalBackend::Socketcan
+        || can.amplifier_apply != lathe_hal::can::AmplifierApply::Arrival
+    {
+        v.fail(
+            "controller.actuation_delay_s",
+            "\"measured\" is for a CAN amplifier applying on arrival (hal.backend = \"socketcan\", can.amplifier_apply = \"arrival\"): applying at SYNC the delay is one period, whatever the bus does".into(),
+        );
+    }
+    if config.controller.calibration_summary_file.is_none() {
+        v.fail(
+            "controller.calibration_summary_file",
+            "missing: actuation_delay_s = \"measured\" takes the p99 of sample_to_command_us from the `run --summary` JSON of a calibration run named here".into(),
+        );
     }
 }
 

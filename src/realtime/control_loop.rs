@@ -141,6 +141,9 @@ pub struct LoopStats {
     pub wake_latency: LatencyHistogram,
     /// Work time from wake to the end of the write.
     pub compute_time: LatencyHistogram,
+    /// Sampling instant to the command on its way, per cycle, where the HAL measures it (the
+    /// CAN backend: from the kernel's receive timestamp of the TPDO, or the SYNC, to the RPDO).
+    pub sample_to_command: LatencyHistogram,
     /// Every fault latched, with its cycle.
     pub faults: Vec<(u64, Fault)>,
     /// The last command written.
@@ -342,8 +345,15 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
         } else {
             Command::ZERO
         };
-        if let Err(e) = self.hal.write(&command) {
-            fault = fault.or(Some(Fault::HalWrite(e)).filter(|_| self.supervisor.drives()));
+        match self.hal.write(&command) {
+            Ok(()) => {
+                if let Some(ns) = self.hal.sample_to_command_ns() {
+                    self.stats.sample_to_command.record(ns);
+                }
+            }
+            Err(e) => {
+                fault = fault.or(Some(Fault::HalWrite(e)).filter(|_| self.supervisor.drives()));
+            }
         }
         self.stats.last_command = command;
         if let Some(f) = fault {

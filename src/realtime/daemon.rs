@@ -106,6 +106,12 @@ pub struct RunSummary {
     pub wake_latency_us: super::histogram::Percentiles,
     /// Compute time percentiles, us.
     pub compute_time_us: super::histogram::Percentiles,
+    /// Per cycle, the real time from the sampling instant to the command going out, us
+    /// (p50/p99/max; absent where the backend cannot measure it: the simulated one). On CAN:
+    /// from the TPDO's kernel receive timestamp less its wire time (probe-timed cycle), or the
+    /// SYNC plus its wire time, to the RPDO's send. `controller.actuation_delay_s = "measured"`
+    /// designs with its p99 (README, "Measured delay").
+    pub sample_to_command_us: Option<super::histogram::Percentiles>,
     /// What was granted.
     pub realtime: RealtimeStatus,
     /// Whether the run was real time (FIFO and locked memory).
@@ -579,6 +585,8 @@ fn summarize(
         missed_deadlines: stats.missed_deadlines,
         wake_latency_us: stats.wake_latency.percentiles_us(),
         compute_time_us: stats.compute_time.percentiles_us(),
+        sample_to_command_us: (stats.sample_to_command.count() > 0)
+            .then(|| stats.sample_to_command.percentiles_us()),
         realtime_granted: realtime.is_realtime(),
         realtime,
         faults: stats

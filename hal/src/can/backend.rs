@@ -40,6 +40,13 @@ pub struct SocketCanHal<I: CanIo = SocketIo> {
     tpdo_timeout_ns: u64,
     heartbeat_timeout_ns: u64,
     started_ns: u64,
+    /// Worst-case wire times of SYNC and TPDO, ns (the sampling instant from their times).
+    sync_wire_ns: u64,
+    tpdo_wire_ns: u64,
+    /// This cycle's sampling instant, until its RPDO goes out.
+    sample_ns: Option<u64>,
+    /// The last cycle's sample-to-RPDO time, ns.
+    sample_to_command_ns: Option<u64>,
 }
 
 impl SocketCanHal<SocketIo> {
@@ -71,6 +78,10 @@ impl<I: CanIo> SocketCanHal<I> {
             tpdo_timeout_ns: u64::from(config.tpdo_timeout_us) * 1_000,
             heartbeat_timeout_ns: u64::from(config.heartbeat_timeout_ms) * 1_000_000,
             started_ns: 0,
+            sync_wire_ns: wire_ns(config, |b| b.sync),
+            tpdo_wire_ns: wire_ns(config, |b| b.tpdo),
+            sample_ns: None,
+            sample_to_command_ns: None,
         })
     }
 
@@ -92,9 +103,14 @@ impl<I: CanIo> SocketCanHal<I> {
         };
         loop {
             while let Some(received) = io.try_recv().map_err(|errno| HalError::Io { errno })? {
-                if let Some(sample) = self.session.handle(&received, io.now_ns())? {
+                // The kernel's receive time where there is one: the TPDO's arrival, not the
+                // time this thread got to it.
+                let at = io.last_rx_timestamp_ns().unwrap_or_else(|| io.now_ns());
+                if let Some(sample) = self.session.handle(&received, at)? {
                     self.session.check_heartbeats(io.now_ns())?;
                     *out = session::reading_from(&sample);
+                    // The probe sampled, then put the TPDO on the wire.
+                    self.sample_ns = Some(at.saturating_sub(self.tpdo_wire_ns));
                     return Ok(());
                 }
             }
@@ -277,6 +293,14 @@ impl<I: CanIo> SocketCanHal<I> {
     }
 }
 
+/// The worst-case wire time of one of the cycle's frames, ns.
+fn wire_ns(config: &CanConfig, which: fn(&super::CycleBudget) -> super::FrameBits) -> u64 {
+    let budget = super::bus_load::cycle_budget(config);
+    let nominal = f64::from(budget.rates.nominal_bit_per_s);
+    let data = budget.rates.data_bit_per_s.map_or(nominal, f64::from);
+    (which(&budget).duration_s(nominal, data) * 1e9).round() as u64
+}
+
 /// Opens the socket of `config` receiving exactly `receive_ids` and the error frames the
 /// session acts on.
 fn open_socket(config: &CanConfig, receive_ids: &[u32]) -> Result<SocketIo, String> {
@@ -331,6 +355,7 @@ impl<I: CanIo> Hal for SocketCanHal<I> {
 
     fn read(&mut self, out: &mut Reading) -> Result<(), HalError> {
         self.state.require("read", Lifecycle::Active)?;
+        self.sample_ns = None;
         if self.session.probe_timed() {
             return self.read_probe_timed(out);
         }
@@ -343,11 +368,15 @@ impl<I: CanIo> Hal for SocketCanHal<I> {
         Self::send(io, &frame)?;
         let sent_ns = io.now_ns();
         self.session.sync_sent();
-        self.await_tpdo(sent_ns, out)
+        self.await_tpdo(sent_ns, out)?;
+        // The probe samples as the SYNC reaches it.
+        self.sample_ns = Some(sent_ns + self.sync_wire_ns);
+        Ok(())
     }
 
     fn write(&mut self, command: &Command) -> Result<(), HalError> {
         self.state.require("write", Lifecycle::Active)?;
+        self.sample_to_command_ns = None;
         let frame = match self.session.rpdo_frame(command) {
             Ok(frame) => frame,
             Err(e) => {
@@ -361,8 +390,13 @@ impl<I: CanIo> Hal for SocketCanHal<I> {
             .as_mut()
             .ok_or(HalError::Io { errno: libc::EBADF })?;
         Self::send(io, &frame)?;
+        self.sample_to_command_ns = self.sample_ns.take().map(|t| io.now_ns().saturating_sub(t));
         self.session.rpdo_sent();
         Ok(())
+    }
+
+    fn sample_to_command_ns(&self) -> Option<u64> {
+        self.sample_to_command_ns
     }
 
     fn safe_stop(&mut self) -> Result<(), HalError> {

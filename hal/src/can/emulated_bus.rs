@@ -76,6 +76,7 @@ pub struct EmulatedBus {
     next_sync_ns: u64,
     transmit_blocked: bool,
     error_frames_refused: bool,
+    last_rx_ns: Option<u64>,
 }
 
 impl EmulatedBus {
@@ -109,6 +110,7 @@ impl EmulatedBus {
             next_sync_ns: 0,
             transmit_blocked: false,
             error_frames_refused: false,
+            last_rx_ns: None,
         };
         bus.deliver(0);
         bus
@@ -242,7 +244,11 @@ impl CanIo for EmulatedBus {
     fn try_recv(&mut self) -> Result<Option<Received>, i32> {
         match self.to_backend.front() {
             Some((arrival, _)) if *arrival <= self.clock_ns => {
-                Ok(self.to_backend.pop_front().map(|(_, r)| r))
+                Ok(self.to_backend.pop_front().map(|(arrival, r)| {
+                    // The bus's arrival time, as the kernel's receive timestamp.
+                    self.last_rx_ns = Some(arrival);
+                    r
+                }))
             }
             _ => Ok(None),
         }
@@ -273,5 +279,9 @@ impl CanIo for EmulatedBus {
 
     fn now_ns(&self) -> u64 {
         self.clock_ns
+    }
+
+    fn last_rx_timestamp_ns(&self) -> Option<u64> {
+        self.last_rx_ns
     }
 }

@@ -91,6 +91,13 @@ pub trait CanIo {
 
     /// CLOCK_MONOTONIC now, ns.
     fn now_ns(&self) -> u64;
+
+    /// When the frame [`CanIo::try_recv`] returned last was received, on the clock of
+    /// [`CanIo::now_ns`]: the kernel's receive timestamp where there is one (`SO_TIMESTAMPNS`),
+    /// else `None` (the caller then takes the time it handled the frame).
+    fn last_rx_timestamp_ns(&self) -> Option<u64> {
+        None
+    }
 }
 
 /// CLOCK_MONOTONIC, ns (vDSO, no system call, no allocation).
@@ -116,6 +123,10 @@ enum AnySocket {
 pub struct SocketIo {
     socket: AnySocket,
     interface: String,
+    /// `SO_TIMESTAMPNS` is on: each frame comes with the kernel's receive time.
+    timestamps: bool,
+    /// The receive time of the last frame read, CLOCK_MONOTONIC ns.
+    last_rx_ns: Option<u64>,
 }
 
 /// What [`SocketIo::open`] sets up.
@@ -153,12 +164,16 @@ impl SocketIo {
                 CanSocket::open(interface).map_err(|e| context("opening a CAN raw socket", e))?,
             )
         };
-        let io = SocketIo {
+        let mut io = SocketIo {
             socket,
             interface: interface.to_owned(),
+            timestamps: false,
+            last_rx_ns: None,
         };
         io.options(|s| s.set_nonblocking_any(true))
             .map_err(|e| context("setting non-blocking mode", e))?;
+        io.enable_timestamps()
+            .map_err(|e| context("turning on receive timestamps (SO_TIMESTAMPNS)", e))?;
         // Own frames stay out (the kernel's default, made explicit): whatever SYNC or RPDO this
         // socket receives, another socket or node sent. Loopback stays on, so other sockets on
         // this machine (a second daemon, the emulator) see this one's frames.
@@ -183,18 +198,104 @@ impl SocketIo {
         } else {
             AnySocket::Classic(CanSocket::from(socket))
         };
-        let io = SocketIo {
+        let mut io = SocketIo {
             socket,
             interface: interface.to_owned(),
+            timestamps: false,
+            last_rx_ns: None,
         };
         io.options(|s| s.set_nonblocking_any(true))
             .map_err(|e| format!("{interface}: setting non-blocking mode: {e}"))?;
+        io.enable_timestamps()
+            .map_err(|e| format!("{interface}: turning on receive timestamps: {e}"))?;
         Ok(io)
     }
 
     /// The interface the socket is bound to.
     pub fn interface(&self) -> &str {
         &self.interface
+    }
+
+    /// Whether frames come with the kernel's receive timestamp.
+    pub fn kernel_timestamps(&self) -> bool {
+        self.timestamps
+    }
+
+    fn enable_timestamps(&mut self) -> std::io::Result<()> {
+        let on: libc::c_int = 1;
+        // SAFETY: a valid fd and a c_int option value of the size given.
+        let rc = unsafe {
+            libc::setsockopt(
+                self.raw_fd(),
+                libc::SOL_SOCKET,
+                libc::SO_TIMESTAMPNS,
+                (&on as *const libc::c_int).cast(),
+                std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+            )
+        };
+        if rc != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        self.timestamps = true;
+        Ok(())
+    }
+
+    /// One `recvmsg(2)`, non-blocking: the frame (classic by its size, else FD) and the
+    /// kernel's receive time (CLOCK_REALTIME, from the `SCM_TIMESTAMPNS` control message).
+    /// Stack buffers only.
+    fn recv_timestamped(&self) -> std::io::Result<(CanRawFrame, Option<libc::timespec>)> {
+        // SAFETY: all-zero is a valid canfd_frame (plain integers and bytes).
+        let mut frame: libc::canfd_frame = unsafe { std::mem::zeroed() };
+        let mut iov = libc::iovec {
+            iov_base: (&mut frame as *mut libc::canfd_frame).cast(),
+            iov_len: std::mem::size_of::<libc::canfd_frame>(),
+        };
+        // Room for one timespec control message, 8-byte aligned.
+        let mut control = [0_u64; 8];
+        // SAFETY: all-zero is a valid msghdr (null pointers, zero lengths), filled in below.
+        let mut msg: libc::msghdr = unsafe { std::mem::zeroed() };
+        msg.msg_iov = &mut iov;
+        msg.msg_iovlen = 1;
+        msg.msg_control = control.as_mut_ptr().cast();
+        msg.msg_controllen = std::mem::size_of_val(&control) as _;
+        // SAFETY: msg points at live stack buffers of the sizes it states.
+        let n = unsafe { libc::recvmsg(self.raw_fd(), &mut msg, libc::MSG_DONTWAIT) };
+        if n < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        let mut stamp = None;
+        // SAFETY: the CMSG macros walk the control buffer recvmsg filled, within its length.
+        unsafe {
+            let mut cmsg = libc::CMSG_FIRSTHDR(&msg);
+            while !cmsg.is_null() {
+                if (*cmsg).cmsg_level == libc::SOL_SOCKET
+                    && (*cmsg).cmsg_type == libc::SCM_TIMESTAMPNS
+                {
+                    stamp = Some(std::ptr::read_unaligned(
+                        libc::CMSG_DATA(cmsg).cast::<libc::timespec>(),
+                    ));
+                }
+                cmsg = libc::CMSG_NXTHDR(&msg, cmsg);
+            }
+        }
+        let raw = if n as usize == std::mem::size_of::<libc::can_frame>() {
+            // SAFETY: all-zero is a valid can_frame; the kernel wrote a can_frame's bytes.
+            let mut classic: libc::can_frame = unsafe { std::mem::zeroed() };
+            // SAFETY: both are plain-old-data; the first 16 bytes of `frame` hold the frame.
+            unsafe {
+                std::ptr::copy_nonoverlapping(
+                    (&frame as *const libc::canfd_frame).cast::<u8>(),
+                    (&mut classic as *mut libc::can_frame).cast::<u8>(),
+                    std::mem::size_of::<libc::can_frame>(),
+                );
+            }
+            CanRawFrame::Classic(classic)
+        } else if n as usize == std::mem::size_of::<libc::canfd_frame>() {
+            CanRawFrame::Fd(frame)
+        } else {
+            return Err(std::io::Error::from_raw_os_error(libc::EMSGSIZE));
+        };
+        Ok((raw, stamp))
     }
 
     fn options<T>(
@@ -309,9 +410,17 @@ impl CanIo for SocketIo {
 
     fn try_recv(&mut self) -> Result<Option<Received>, i32> {
         loop {
-            let raw = match &self.socket {
-                AnySocket::Classic(s) => s.read_raw_frame().map(CanRawFrame::Classic),
-                AnySocket::Fd(s) => s.read_raw_frame(),
+            let raw = if self.timestamps {
+                self.recv_timestamped().map(|(raw, stamp)| {
+                    self.last_rx_ns = stamp.map(monotonic_from_realtime);
+                    raw
+                })
+            } else {
+                self.last_rx_ns = None;
+                match &self.socket {
+                    AnySocket::Classic(s) => s.read_raw_frame().map(CanRawFrame::Classic),
+                    AnySocket::Fd(s) => s.read_raw_frame(),
+                }
             };
             let raw = match raw {
                 Ok(raw) => raw,
@@ -357,6 +466,27 @@ impl CanIo for SocketIo {
     fn now_ns(&self) -> u64 {
         monotonic_now_ns()
     }
+
+    fn last_rx_timestamp_ns(&self) -> Option<u64> {
+        self.last_rx_ns
+    }
+}
+
+/// A CLOCK_REALTIME instant (a kernel receive timestamp) on CLOCK_MONOTONIC: now on the
+/// monotonic clock minus its age on the realtime clock.
+fn monotonic_from_realtime(stamp: libc::timespec) -> u64 {
+    let mut real = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec to a valid pointer.
+    unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut real) };
+    let ns = |t: &libc::timespec| -> i128 {
+        i128::from(t.tv_sec) * 1_000_000_000 + i128::from(t.tv_nsec)
+    };
+    let age = (ns(&real) - ns(&stamp)).max(0);
+    let mono = i128::from(monotonic_now_ns());
+    u64::try_from(mono - age).unwrap_or(0)
 }
 
 fn send_error(e: &std::io::Error) -> SendError {
