@@ -554,6 +554,28 @@ fn compare_delays(results: &Path) -> Vec<String> {
 }
 
 /// The emulator's trace: true displacement per tick, per axis.
+/// The daemon measured, every cycle of the clean run, the time from the sampling instant to
+/// the RPDO (the kernel's receive timestamps on the guest's CAN stack): one figure per cycle,
+/// positive, in its summary. The guest's wall clock means nothing, so no bound on the values.
+fn check_sample_to_command(results: &Path) -> Vec<String> {
+    let summary = read_json(&results.join("normal.daemon.json"));
+    let s = &summary["sample_to_command_us"];
+    eprintln!(
+        "sample_to_command_us (normal run, guest wall clock): p50 {} / p99 {} / max {} us over {} cycles",
+        s["p50"], s["p99"], s["max"], s["count"]
+    );
+    let cycles = summary["cycles"].as_u64().unwrap_or(0);
+    let count = s["count"].as_u64().unwrap_or(0);
+    let p50 = s["p50"].as_f64().unwrap_or(0.0);
+    let mut problems = Vec::new();
+    if cycles == 0 || count + 1 < cycles || p50 <= 0.0 {
+        problems.push(format!(
+            "sample_to_command_us in the clean run: {s} over {cycles} cycles (expected one positive figure per cycle)"
+        ));
+    }
+    problems
+}
+
 fn read_trace(path: &Path) -> Vec<[f64; AXES]> {
     read_text(path)
         .lines()
@@ -657,6 +679,7 @@ fn socketcan_backend_on_a_kernel_can_stack() {
     let mut problems: Vec<String> = list.iter().flat_map(|s| check(&results, s)).collect();
     problems.extend(compare_with_simulation(&results));
     problems.extend(compare_delays(&results));
+    problems.extend(check_sample_to_command(&results));
     for s in list.iter().filter(|s| s.kind != Kind::Conformance) {
         let d = read_json(&results.join(format!("{}.device.json", s.name)));
         eprintln!(
