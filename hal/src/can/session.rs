@@ -484,8 +484,25 @@ impl CanSession {
             self.stats.tpdos_before_start += 1;
             return Ok(None);
         }
-        let clock = &mut self.probe;
         let now = now_ns as f64;
+        // Stamped after its window closed (the kernel's receive time, while this thread was
+        // late to read it): the cycles it passed were missed, as if their wait had ended.
+        while let Some(expected) = self.probe.expected_ns {
+            if now <= expected + self.probe.late_fraction * self.probe.period_ns {
+                break;
+            }
+            self.probe.expected_ns = Some(expected + self.probe.period_ns);
+            self.probe.slot += 1;
+            self.probe.missed_streak += 1;
+            self.stats.probe_missed_cycles += 1;
+            self.resync = true;
+            if self.probe.missed_streak >= self.probe.lost_cycles {
+                return Err(HalError::ProbeClockLost {
+                    missed: self.probe.missed_streak,
+                });
+            }
+        }
+        let clock = &mut self.probe;
         if let Some(expected) = clock.expected_ns {
             if clock.last_counter == Some(sample.counter) {
                 return Err(HalError::TpdoDuplicate {
@@ -661,6 +678,41 @@ mod tests {
         s.sync_sent();
         let frame = tpdo(s, counter);
         s.handle(&frame, 0)
+    }
+
+    #[test]
+    fn a_probe_timed_tpdo_stamped_after_its_window_is_a_missed_cycle() {
+        let config = CanConfig {
+            cycle: crate::can::CycleMode::Probe,
+            amplifier_apply: crate::can::AmplifierApply::Arrival,
+            ..CanConfig::default()
+        };
+        let mut s = CanSession::new(&config).expect("valid");
+        s.set_loop_period_ns(100_000);
+        for node in [Node::Probe, Node::Amplifier] {
+            let hb = heartbeat(&s, node, NmtState::Operational);
+            s.handle(&hb, 0).expect("heartbeat");
+        }
+        s.start(0);
+        let first = tpdo(&s, 0);
+        assert!(s.handle(&first, 1_000_000).expect("first").is_some());
+        let on_time = tpdo(&s, 1);
+        assert!(s.handle(&on_time, 1_100_000).expect("on time").is_some());
+        // 30 % of a period late (the window is 25 %): its cycle was missed, and the sample,
+        // too late for it and too early for the next, is dropped.
+        let late = tpdo(&s, 2);
+        assert_eq!(s.handle(&late, 1_230_000), Ok(None));
+        assert_eq!(s.stats().probe_missed_cycles, 1);
+        assert_eq!(s.stats().tpdos_late_dropped, 1);
+        // The next one on time is taken (its counter as is after the miss).
+        let next = tpdo(&s, 3);
+        assert!(s.handle(&next, 1_300_000).expect("on time").is_some());
+        // Three periods without a TPDO, then one: the clock was lost meanwhile.
+        let after_gap = tpdo(&s, 7);
+        assert_eq!(
+            s.handle(&after_gap, 1_700_000),
+            Err(HalError::ProbeClockLost { missed: 3 })
+        );
     }
 
     #[test]
