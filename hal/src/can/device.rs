@@ -204,6 +204,9 @@ pub struct DeviceReport {
     pub probe_samples: u64,
     /// Probe-timed cycle: the drift of the probe's clock against the loop period, ppm.
     pub probe_drift_ppm: f64,
+    /// Probe-timed cycle: times the emulator fell more than a period behind its probe clock
+    /// and resumed from then (its process stalled; a real probe would not).
+    pub probe_clock_stalls: u64,
 }
 
 /// Smallest, mean and largest of a series of delays, us.
@@ -394,6 +397,12 @@ impl DeviceEmulator {
             self.next_sample_ns = Some(now_ns as f64 + period);
             return;
         };
+        if due + period < now_ns as f64 {
+            // Far behind (the emulator's process stalled): a real probe's clock would have
+            // sampled on; resume from now instead of a burst of catch-up samples.
+            self.report.probe_clock_stalls += 1;
+            due = now_ns as f64;
+        }
         while due <= now_ns as f64 && !self.probe_clock_stopped && !self.silent {
             let k = self.report.probe_samples;
             self.report.probe_samples += 1;
