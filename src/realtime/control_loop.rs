@@ -141,6 +141,9 @@ pub struct LoopStats {
     pub wake_latency: LatencyHistogram,
     /// Work time from wake to the end of the write.
     pub compute_time: LatencyHistogram,
+    /// Sampling instant to the command on its way, per cycle, where the HAL measures it (the
+    /// CAN backend: from the kernel's receive timestamp of the TPDO, or the SYNC, to the RPDO).
+    pub sample_to_command: LatencyHistogram,
     /// Every fault latched, with its cycle.
     pub faults: Vec<(u64, Fault)>,
     /// The last command written.
@@ -272,9 +275,21 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
     /// [`ControlLoop::run`], giving the telemetry sink back too (a recorder's record).
     pub fn run_with_sink(mut self, max_cycles: Option<u64>) -> ((H, T), LoopStats) {
         let mut schedule = Schedule::new(monotonic_ns(), self.period_ns);
+        // A device-paced HAL (the probe-timed CAN cycle) waits in `read` for the device's own
+        // sample: the loop follows its clock, not one of its own.
+        let paced = self.hal.device_paced();
         while !self.shared.stop.load(Ordering::Acquire)
             && max_cycles.is_none_or(|m| self.stats.cycles < m)
         {
+            if paced {
+                let wake = monotonic_ns();
+                self.cycle(wake, 0);
+                let end = monotonic_ns();
+                self.last_compute_ns = end - wake;
+                self.stats.compute_time.record(self.last_compute_ns);
+                self.account_deadlines(0, end, end);
+                continue;
+            }
             let deadline = schedule.deadline_ns();
             sleep_until_ns(deadline);
             let wake = monotonic_ns();
@@ -334,8 +349,15 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
         } else {
             Command::ZERO
         };
-        if let Err(e) = self.hal.write(&command) {
-            fault = fault.or(Some(Fault::HalWrite(e)).filter(|_| self.supervisor.drives()));
+        match self.hal.write(&command) {
+            Ok(()) => {
+                if let Some(ns) = self.hal.sample_to_command_ns() {
+                    self.stats.sample_to_command.record(ns);
+                }
+            }
+            Err(e) => {
+                fault = fault.or(Some(Fault::HalWrite(e)).filter(|_| self.supervisor.drives()));
+            }
         }
         self.stats.last_command = command;
         if let Some(f) = fault {

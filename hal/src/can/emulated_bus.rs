@@ -76,6 +76,7 @@ pub struct EmulatedBus {
     next_sync_ns: u64,
     transmit_blocked: bool,
     error_frames_refused: bool,
+    last_rx_ns: Option<u64>,
 }
 
 impl EmulatedBus {
@@ -89,6 +90,10 @@ impl EmulatedBus {
         timing: BusTiming,
     ) -> Self {
         let mut actions = Vec::with_capacity(QUEUE_CAPACITY);
+        if !device.has_probe_clock() {
+            // A probe-timed probe keeps the loop period unless the test set its clock.
+            device.set_probe_clock(timing.tick_ns, 0.0);
+        }
         device.boot(0, &mut actions);
         let mut bus = EmulatedBus {
             device: Arc::new(Mutex::new(device)),
@@ -105,6 +110,7 @@ impl EmulatedBus {
             next_sync_ns: 0,
             transmit_blocked: false,
             error_frames_refused: false,
+            last_rx_ns: None,
         };
         bus.deliver(0);
         bus
@@ -238,7 +244,11 @@ impl CanIo for EmulatedBus {
     fn try_recv(&mut self) -> Result<Option<Received>, i32> {
         match self.to_backend.front() {
             Some((arrival, _)) if *arrival <= self.clock_ns => {
-                Ok(self.to_backend.pop_front().map(|(_, r)| r))
+                Ok(self.to_backend.pop_front().map(|(arrival, r)| {
+                    // The bus's arrival time, as the kernel's receive timestamp.
+                    self.last_rx_ns = Some(arrival);
+                    r
+                }))
             }
             _ => Ok(None),
         }
@@ -250,6 +260,11 @@ impl CanIo for EmulatedBus {
             return Ok(());
         }
         let next_beat = self.lock().next_deadline_ns();
+        if next_beat <= self.clock_ns {
+            // Due while the clock jumped (the daemon's compute time before an RPDO): now.
+            self.run_device_to(self.clock_ns);
+            return Ok(());
+        }
         let mut until = deadline_ns;
         if let Some(t) = next_frame {
             until = until.min(t);
@@ -264,5 +279,9 @@ impl CanIo for EmulatedBus {
 
     fn now_ns(&self) -> u64 {
         self.clock_ns
+    }
+
+    fn last_rx_timestamp_ns(&self) -> Option<u64> {
+        self.last_rx_ns
     }
 }
