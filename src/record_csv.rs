@@ -14,7 +14,8 @@
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-/// The largest record read, bytes.
+/// The largest record read, bytes (a 60 s record at 10 kHz in `monitor --csv` is about
+/// 300 MB; a `simulate` trace about 100 MB).
 pub const MAX_RECORD_BYTES: u64 = 1 << 30;
 
 /// What a column measures, and so which units it may carry.

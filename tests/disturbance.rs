@@ -253,3 +253,51 @@ fn design_json_is_the_law_the_daemon_runs() {
         );
     }
 }
+
+/// `disturbance-fit` reads a record through the shared DAQ reader: a monitor-style export with
+/// comments, semicolons and units in the names reads in SI; a gap and a missing column are
+/// named with the file's line and the way out.
+#[test]
+fn the_passive_record_reader_takes_daq_exports_and_names_what_it_cannot_use() {
+    use lathe_avc::commands::disturbance_fit::read_record;
+    let dir = std::env::temp_dir().join(format!("lathe-avc-record-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+    let write = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap_or_else(|e| panic!("{e}"));
+        p
+    };
+    let rows: String = (0..100)
+        .map(|k| format!("{};{}\n", k as f64 * 0.1, (k % 7) as f64))
+        .collect();
+    let good = write(
+        "export.csv",
+        &format!("# DAQ export\nTime [ms];radial_measured_um\n{rows}"),
+    );
+    let r = read_record(&good, None, "radial").unwrap_or_else(|e| panic!("{e}"));
+    assert!((r.rate_hz - 10_000.0).abs() < 1e-6, "{} Hz", r.rate_hz);
+    assert_eq!(r.values.len(), 100);
+    assert!((r.values[3] - 3e-6).abs() < 1e-18, "{}", r.values[3]);
+    assert_eq!(r.column, "radial_measured_um");
+    let gap = write(
+        "gap.csv",
+        &format!(
+            "# DAQ export\nTime [ms];radial_measured_um\n{}",
+            rows.replacen(";5\n", ";NaN\n", 1)
+        ),
+    );
+    let e = read_record(&gap, None, "radial")
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(e.contains("line 8") && e.contains("gap"), "{e}");
+    let e = read_record(&good, None, "tangential")
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(
+        e.contains("tangential_measured_m") && e.contains("--column"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

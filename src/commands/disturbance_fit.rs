@@ -11,10 +11,6 @@ use crate::spectrum::SpectrumError;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// Largest record read, bytes (a 60 s record at 10 kHz in `monitor --csv` is about 300 MB;
-/// a simulate trace about 100 MB).
-const MAX_RECORD_BYTES: u64 = 1 << 30;
-
 /// Arguments of `disturbance-fit`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct DisturbanceFitArgs {
@@ -185,82 +181,60 @@ fn compliance(loaded: &LoadedConfig, axis: &str) -> ToolCompliance {
     }
 }
 
-/// Reads the time and displacement columns of a CSV record; the rate from the time column.
+/// Reads the time and displacement columns of a CSV record ([`crate::record_csv`]: comments,
+/// delimiters, units in the names); the rate from the time column (`time_s`, `timestamp_ns`
+/// or the same in another unit). The displacement is `column`, else `measured_open_m` (a
+/// `simulate` trace) when there is one, else `<axis>_measured_m` (a `monitor --csv` record).
 pub fn read_record(
     path: &Path,
     column: Option<&str>,
     axis: &str,
 ) -> Result<Record, DisturbanceFitError> {
+    use crate::record_csv::{Quantity, RecordError, Wanted};
     let err = |message: String| DisturbanceFitError::Record {
         path: path.display().to_string(),
         message,
     };
-    let meta = std::fs::metadata(path).map_err(|e| err(format!("cannot read it: {e}")))?;
-    if !meta.is_file() {
-        return Err(err("not a regular file".into()));
-    }
-    if meta.len() > MAX_RECORD_BYTES {
-        return Err(err(format!(
-            "{} bytes: more than the {MAX_RECORD_BYTES} a record may have",
-            meta.len()
-        )));
-    }
-    let text = std::fs::read_to_string(path).map_err(|e| err(format!("cannot read it: {e}")))?;
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty() && !l.starts_with('#'));
-    let (_, header) = lines.next().ok_or_else(|| err("empty: no header".into()))?;
-    let names: Vec<&str> = header.split(',').map(str::trim).collect();
-    let find = |name: &str| names.iter().position(|n| *n == name);
-    let wanted = match column {
-        Some(c) => c.to_string(),
-        None if find("measured_open_m").is_some() => "measured_open_m".into(),
-        None => format!("{axis}_measured_m"),
-    };
-    let col = find(&wanted).ok_or_else(|| {
-        err(format!(
-            "no column `{wanted}` in the header (columns: {}); choose one with --column",
-            names.join(", ")
-        ))
+    let text = crate::record_csv::read_bounded(path).map_err(|e| match e {
+        RecordError::File { message, .. } => err(message),
+        other => err(other.to_string()),
     })?;
-    let (time_col, time_scale) = match (find("time_s"), find("timestamp_ns")) {
-        (Some(i), _) => (i, 1.0),
-        (None, Some(i)) => (i, 1e-9),
-        (None, None) => {
-            return Err(err(
-                "no time column: expected `time_s` or `timestamp_ns`".into()
-            ));
-        }
+    let time = Wanted::new("time_s", &["timestamp", "t"], Quantity::Time);
+    let read = |name: &str| {
+        let wanted = [time.clone(), Wanted::new(name, &[], Quantity::Length)];
+        crate::record_csv::parse(&text, path, &wanted)
     };
-    let mut times = Vec::new();
-    let mut values = Vec::new();
-    for (i, line) in lines {
-        let fields: Vec<&str> = line.split(',').collect();
-        let field = |c: usize, name: &str| -> Result<f64, DisturbanceFitError> {
-            fields
-                .get(c)
-                .and_then(|f| f.trim().parse::<f64>().ok())
-                .ok_or_else(|| {
-                    err(format!(
-                        "row {}: `{name}` is not a number: {:?}",
-                        i + 1,
-                        fields.get(c).unwrap_or(&"")
-                    ))
-                })
-        };
-        let t = field(time_col, names[time_col])? * time_scale;
-        let v = field(col, &wanted)?;
-        // A monitor record carries NaN where the probe gave nothing: leave it out would break
-        // the uniform sampling, so it is an error with its row.
-        if !v.is_finite() {
-            return Err(err(format!(
-                "row {}: `{wanted}` is {v}: the record has a gap",
-                i + 1
-            )));
-        }
-        times.push(t);
-        values.push(v);
+    let (wanted, parsed) = match column {
+        Some(c) => (c.to_string(), read(c)),
+        None => match read("measured_open_m") {
+            Err(RecordError::MissingColumn { shown, .. }) if shown == "measured_open_m" => {
+                let name = format!("{axis}_measured_m");
+                let parsed = read(&name);
+                (name, parsed)
+            }
+            other => ("measured_open_m".to_string(), other),
+        },
+    };
+    let columns = parsed.map_err(|e| match e {
+        RecordError::MissingColumn { shown, found, .. } if shown == wanted => err(format!(
+            "no column `{wanted}` in the header (columns: {found}); choose one with --column"
+        )),
+        other => DisturbanceFitError::Record {
+            path: path.display().to_string(),
+            message: other
+                .to_string()
+                .trim_start_matches(&format!("{}: ", path.display()))
+                .to_string(),
+        },
+    })?;
+    let (times, values) = (&columns.values[0], &columns.values[1]);
+    // A monitor record carries NaN where the probe gave nothing: leaving it out would break
+    // the uniform sampling, so it is an error with its line.
+    if let Some(k) = values.iter().position(|v| !v.is_finite()) {
+        return Err(err(format!(
+            "line {}: `{}` is {}: the record has a gap",
+            columns.lines[k], columns.names[1], values[k]
+        )));
     }
     if values.len() < 2 {
         return Err(err(format!("{} samples: too few", values.len())));
@@ -275,16 +249,16 @@ pub fn read_record(
         .position(|w| ((w[1] - w[0]) / step - 1.0).abs() > 0.01)
     {
         return Err(err(format!(
-            "rows {} and {}: a step of {:e} s where the record's mean step is {step:e} s: the sampling is not uniform (missed samples?)",
-            k + 2,
-            k + 3,
+            "lines {} and {}: a step of {:e} s where the record's mean step is {step:e} s: the sampling is not uniform (missed samples?)",
+            columns.lines[k],
+            columns.lines[k + 1],
             times[k + 1] - times[k]
         )));
     }
     Ok(Record {
-        values,
+        values: values.clone(),
         rate_hz: 1.0 / step,
-        column: wanted,
+        column: columns.names[1].clone(),
     })
 }
 
