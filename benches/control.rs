@@ -76,7 +76,7 @@ fn benches(c: &mut Criterion) {
         |b| b.iter(|| black_box(design(black_box(&loaded.config)))),
     );
     c.bench_function(
-        "robustness, both axes (margins on 4000 frequencies, 9-point screen with covariances)",
+        "robustness, both axes (margins on 4000 frequencies, 9-point screen and 8 corners with covariances)",
         |b| b.iter(|| black_box(Robustness::assess(black_box(&d), &loaded.config))),
     );
     let _ = AxisReading::default();
