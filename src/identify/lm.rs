@@ -4,6 +4,14 @@
 //! step solves `(J'J + lambda (diag(J'J) + eps I)) dp = -J'r` by Cholesky; `lambda`
 //! shrinks after a successful step and grows after a failed one (Marquardt's scaling,
 //! so that parameters of very different sizes are damped alike).
+//!
+//! Why not the `levenberg-marquardt` crate (MINPACK's trust-region LM on nalgebra): it runs a
+//! minimization to its end with no hook per step, and `identify` reports every accepted step
+//! to its progress bar and its debug log (a NARX fit takes seconds to a minute); and it is
+//! built against its own nalgebra release, which would put a second nalgebra into the build
+//! beside this project's 0.35. This solver is about 150 lines, checked on Rosenbrock's valley
+//! and an exponential fit with an inadmissible region (the tests below) and by every NARX and
+//! Hammerstein-Wiener fit of tests/identify.rs, and the only one the project has.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -128,5 +136,91 @@ fn try_steps(
 fn report(opts: &LmOptions, iteration: usize, cost: f64, lambda: f64) {
     if let Some(label) = &opts.progress_label {
         super::progress::iteration(label, iteration, cost, lambda);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Rosenbrock's function as residuals: r = (10 (y - x^2), 1 - x); minimum 0 at (1, 1).
+    struct Rosenbrock;
+
+    impl LmProblem for Rosenbrock {
+        fn residuals(&self, p: &DVector<f64>) -> Option<DVector<f64>> {
+            Some(DVector::from_vec(vec![
+                10.0 * (p[1] - p[0] * p[0]),
+                1.0 - p[0],
+            ]))
+        }
+        fn jacobian(&self, p: &DVector<f64>) -> DMatrix<f64> {
+            DMatrix::from_row_slice(2, 2, &[-20.0 * p[0], 10.0, -1.0, 0.0])
+        }
+    }
+
+    #[test]
+    fn it_walks_rosenbrocks_valley_to_the_minimum() {
+        let opts = LmOptions {
+            max_iterations: 500,
+            ..LmOptions::default()
+        };
+        let r = minimize(&Rosenbrock, DVector::from_vec(vec![-1.2, 1.0]), &opts);
+        assert!(
+            (r.params[0] - 1.0).abs() < 1e-6 && (r.params[1] - 1.0).abs() < 1e-6,
+            "{:?}",
+            r.params
+        );
+        assert!(r.cost < 1e-12, "cost {}", r.cost);
+    }
+
+    /// y = a exp(-b t) sampled without noise; b < 0 is not admissible (as a diverging
+    /// simulation is not).
+    struct Decay {
+        t: Vec<f64>,
+        y: Vec<f64>,
+    }
+
+    impl LmProblem for Decay {
+        fn residuals(&self, p: &DVector<f64>) -> Option<DVector<f64>> {
+            (p[1] >= 0.0).then(|| {
+                DVector::from_iterator(
+                    self.t.len(),
+                    self.t
+                        .iter()
+                        .zip(&self.y)
+                        .map(|(t, y)| p[0] * (-p[1] * t).exp() - y),
+                )
+            })
+        }
+        fn jacobian(&self, p: &DVector<f64>) -> DMatrix<f64> {
+            DMatrix::from_fn(self.t.len(), 2, |i, j| {
+                let e = (-p[1] * self.t[i]).exp();
+                if j == 0 { e } else { -p[0] * self.t[i] * e }
+            })
+        }
+    }
+
+    #[test]
+    fn it_fits_an_exponential_and_steps_around_the_inadmissible_region() {
+        let t: Vec<f64> = (0..50).map(|k| k as f64 * 0.1).collect();
+        let y = t.iter().map(|t| 3.0 * (-0.7 * t).exp()).collect();
+        let problem = Decay { t, y };
+        let r = minimize(
+            &problem,
+            DVector::from_vec(vec![1.0, 0.01]),
+            &LmOptions::default(),
+        );
+        assert!(
+            (r.params[0] - 3.0).abs() < 1e-8 && (r.params[1] - 0.7).abs() < 1e-8,
+            "{:?}",
+            r.params
+        );
+        let start_outside = minimize(
+            &problem,
+            DVector::from_vec(vec![1.0, -1.0]),
+            &LmOptions::default(),
+        );
+        assert_eq!(start_outside.cost, f64::INFINITY);
+        assert_eq!(start_outside.iterations, 0);
     }
 }
