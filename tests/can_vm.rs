@@ -413,17 +413,9 @@ fn check(results: &Path, s: &Scenario) -> Vec<String> {
                 ),
             }
             if s.listening {
-                expect(
-                    device["output_force_N"] == serde_json::json!([0.0, 0.0]),
-                    format!(
-                        "the amplifier's output at the end {}",
-                        device["output_force_N"]
-                    ),
-                );
-                expect(
-                    device["last_command_enabled"] == false,
-                    "the amplifier's last command is enabled".into(),
-                );
+                for problem in amplifier_not_at_zero(&device) {
+                    expect(false, problem);
+                }
                 expect(
                     device["last_command_force_N"] == serde_json::json!([0.0, 0.0]),
                     format!(
@@ -504,17 +496,25 @@ fn check_commission(results: &Path, s: &Scenario) -> Vec<String> {
             );
         }
     }
-    expect(
-        device["output_force_N"] == serde_json::json!([0.0, 0.0]),
-        format!(
+    for problem in amplifier_not_at_zero(&device) {
+        expect(false, problem);
+    }
+    problems
+}
+
+/// What is wrong with the amplifier's state at the end (the emulator's summary): its output
+/// not zero, its last command enabled.
+fn amplifier_not_at_zero(device: &Value) -> Vec<String> {
+    let mut problems = Vec::new();
+    if device["output_force_N"] != serde_json::json!([0.0, 0.0]) {
+        problems.push(format!(
             "the amplifier's output at the end {}",
             device["output_force_N"]
-        ),
-    );
-    expect(
-        device["last_command_enabled"] == false,
-        "the amplifier's last command is enabled".into(),
-    );
+        ));
+    }
+    if device["last_command_enabled"] != false {
+        problems.push("the amplifier's last command is enabled".into());
+    }
     problems
 }
 

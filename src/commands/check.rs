@@ -159,15 +159,7 @@ fn axis_summary(s: &mut String, a: &AxisDesign, r: &AxisRobustness) {
         a.model.states()
     );
     let _ = writeln!(s, "  margins: {}", margins_line(&r.margins));
-    let worst = r.screen.worst().map_or("n/a".into(), |w| {
-        w.prediction.map_or(
-            format!(
-                "spectral radius {:.5} at {}",
-                w.spectral_radius, w.point.label
-            ),
-            |p| format!("{:.1} % at {}", p.reduction_percent, w.point.label),
-        )
-    });
+    let worst = worst_text(r.screen.worst());
     let _ = writeln!(
         s,
         "  predicted reduction {}; mismatch screen: all {} points stable, worst {worst}",
@@ -180,7 +172,19 @@ fn axis_summary(s: &mut String, a: &AxisDesign, r: &AxisRobustness) {
         r.screen.results.len()
     );
     let unstable = r.screen.unstable_corners();
-    let corner = r.screen.worst_corner().map_or("n/a".into(), |w| {
+    let corner = worst_text(r.screen.worst_corner());
+    let _ = writeln!(
+        s,
+        "  corners (k, m and delay at their extremes together, not gated on): {} of {} unstable, worst {corner}",
+        unstable.len(),
+        r.screen.corners.len()
+    );
+}
+
+/// A screen result in words: its predicted reduction, or its spectral radius where there is
+/// nothing to predict (or it is unstable), and its point.
+fn worst_text(w: Option<&crate::design::ScreenResult>) -> String {
+    w.map_or("n/a".into(), |w| {
         w.prediction.map_or(
             format!(
                 "spectral radius {:.5} at {}",
@@ -188,11 +192,5 @@ fn axis_summary(s: &mut String, a: &AxisDesign, r: &AxisRobustness) {
             ),
             |p| format!("{:.1} % at {}", p.reduction_percent, w.point.label),
         )
-    });
-    let _ = writeln!(
-        s,
-        "  corners (k, m and delay at their extremes together, not gated on): {} of {} unstable, worst {corner}",
-        unstable.len(),
-        r.screen.corners.len()
-    );
+    })
 }
