@@ -25,6 +25,7 @@ pub mod control;
 pub mod design;
 pub mod identify;
 pub mod linalg;
+pub mod logging;
 pub mod microhardness;
 pub mod model;
 pub mod plan;

@@ -29,20 +29,13 @@ fn restore_default_sigpipe() {
     }
 }
 
-/// Logs go to stderr; `RUST_LOG` filters them (default: info). Colour only on a terminal and
-/// without `NO_COLOR` (the systemd journal and log files get plain text).
+/// Logs go to stderr ([`lathe_avc::logging`]); `RUST_LOG` filters them (default: info). Colour
+/// only on a terminal and without `NO_COLOR` (the systemd journal and log files get plain text).
 fn init_tracing() {
     use std::io::IsTerminal;
-    use tracing_subscriber::EnvFilter;
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
     let colour = lathe_avc::report::use_colour(
         std::io::stderr().is_terminal(),
         std::env::var_os("NO_COLOR").as_deref(),
     );
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_ansi(colour)
-        .with_target(false)
-        .try_init();
+    lathe_avc::logging::init(colour);
 }

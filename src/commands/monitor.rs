@@ -77,7 +77,7 @@ enum Message {
         attached: bool,
         publishers: usize,
     },
-    /// A line written to stderr while the scope owns the terminal.
+    /// A log line while the scope owns the terminal.
     Log(String),
 }
 
@@ -113,11 +113,16 @@ pub fn run(args: &MonitorArgs) -> Result<(), Box<dyn std::error::Error>> {
     let mut session = Session::new(args, service.clone(), mode)?;
     session.keyboard = keyboard;
     let (tx, rx) = mpsc::channel();
-    // Log lines on stderr would scribble over the scope: while it runs, stderr goes into a
-    // pipe whose lines the scope shows in its event log (started before any thread logs; the
-    // guard puts stderr back when dropped, also on an early return).
+    // Log lines on stderr would scribble over the scope: while it runs, the log writer gives
+    // them to the scope's event log instead (set before any thread logs; the guard puts them
+    // back on stderr when dropped, also on an early return).
     let capture = match mode {
-        Mode::Scope => Some(StderrCapture::start(tx.clone())?),
+        Mode::Scope => {
+            let tx = tx.clone();
+            Some(crate::logging::redirect(Box::new(move |line| {
+                tx.send(Message::Log(strip_ansi(&line))).is_ok()
+            })))
+        }
         _ => None,
     };
     let receiver = spawn_receiver(service, tx, Arc::clone(&stop))?;
@@ -729,64 +734,6 @@ fn terminal_gone(e: &std::io::Error) -> bool {
             e.kind(),
             std::io::ErrorKind::BrokenPipe | std::io::ErrorKind::UnexpectedEof
         )
-}
-
-/// Redirects file descriptor 2 into a pipe and forwards its lines (ANSI colours stripped) as
-/// [`Message::Log`] until dropped, which puts the original stderr back.
-struct StderrCapture {
-    saved_fd: libc::c_int,
-    reader: Option<JoinHandle<()>>,
-}
-
-impl StderrCapture {
-    fn start(tx: Sender<Message>) -> Result<Self, TelemetryError> {
-        let io_err = |context: &str| TelemetryError::Io {
-            context: context.to_string(),
-            source: std::io::Error::last_os_error(),
-        };
-        let mut fds = [0 as libc::c_int; 2];
-        // SAFETY: `fds` has room for the two descriptors pipe(2) writes.
-        if unsafe { libc::pipe(fds.as_mut_ptr()) } != 0 {
-            return Err(io_err("creating a pipe for stderr"));
-        }
-        // SAFETY: dup/dup2/close on descriptors this process owns.
-        let saved_fd = unsafe { libc::dup(2) };
-        if saved_fd < 0 || unsafe { libc::dup2(fds[1], 2) } < 0 {
-            return Err(io_err("redirecting stderr"));
-        }
-        // SAFETY: fds[1] is now duplicated on 2; this copy is no longer needed.
-        unsafe { libc::close(fds[1]) };
-        // SAFETY: fds[0] is the pipe's read end, owned from here on by the File.
-        let pipe = unsafe { <std::fs::File as std::os::fd::FromRawFd>::from_raw_fd(fds[0]) };
-        let reader = std::thread::Builder::new()
-            .name("monitor-stderr".into())
-            .spawn(move || forward_lines(pipe, &tx))
-            .ok();
-        Ok(Self { saved_fd, reader })
-    }
-}
-
-impl Drop for StderrCapture {
-    fn drop(&mut self) {
-        // SAFETY: restores the saved descriptor on 2, closing the pipe's last write end, so
-        // the reader sees end-of-file and ends.
-        unsafe {
-            libc::dup2(self.saved_fd, 2);
-            libc::close(self.saved_fd);
-        }
-        if let Some(r) = self.reader.take() {
-            let _ = r.join();
-        }
-    }
-}
-
-fn forward_lines(pipe: std::fs::File, tx: &Sender<Message>) {
-    use std::io::BufRead;
-    for line in std::io::BufReader::new(pipe).lines().map_while(Result::ok) {
-        if tx.send(Message::Log(strip_ansi(&line))).is_err() {
-            return;
-        }
-    }
 }
 
 /// Removes ANSI escape sequences (`ESC [ ... letter`).
