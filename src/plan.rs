@@ -62,6 +62,11 @@ pub struct AxisOutlook {
     pub worst_reduction_percent: Option<f64>,
     /// The largest spectral radius over the screen.
     pub worst_spectral_radius: f64,
+    /// How many of the screen's corners (k, m and delay at their extremes together) are
+    /// unstable: reported, not part of the pick.
+    pub unstable_corners: usize,
+    /// The largest spectral radius over the corners.
+    pub worst_corner_spectral_radius: f64,
 }
 
 /// One loop rate in one cycle mode.
@@ -292,6 +297,13 @@ fn evaluate(
                             .and_then(|w| w.prediction)
                             .map(|p| p.reduction_percent),
                         worst_spectral_radius: a.screen.worst_spectral_radius(),
+                        unstable_corners: a.screen.unstable_corners().len(),
+                        worst_corner_spectral_radius: a
+                            .screen
+                            .corners
+                            .iter()
+                            .map(|c| c.spectral_radius)
+                            .fold(0.0, f64::max),
                     }
                 })
                 .collect();

@@ -109,6 +109,15 @@ fn the_plan_stays_on_the_bus_and_names_a_robust_best() {
             a.predicted_reduction_percent,
             r.screen.nominal().map(|p| p.reduction_percent)
         );
+        // The corners the planner reports are the design's.
+        assert_eq!(a.unstable_corners, r.screen.unstable_corners().len());
+        let largest = r
+            .screen
+            .corners
+            .iter()
+            .map(|c| c.spectral_radius)
+            .fold(0.0, f64::max);
+        assert_eq!(a.worst_corner_spectral_radius, largest);
     }
     let best = p.best().unwrap_or_else(|| panic!("no best"));
     assert!(best.robust);

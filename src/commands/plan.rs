@@ -47,7 +47,7 @@ pub fn render(source: &str, configured_hz: f64, p: &Plan) -> String {
     }
     let _ = writeln!(
         s,
-        "\n{:<5} {:>8} {:>6} {:>9} {:>6}  {:>16}  {:>16}  {:>7}  worst points",
+        "\n{:<5} {:>8} {:>6} {:>9} {:>6}  {:>16}  {:>16}  {:>7}  {:>7}  worst points",
         "cycle",
         "rate Hz",
         "load %",
@@ -55,7 +55,8 @@ pub fn render(source: &str, configured_hz: f64, p: &Plan) -> String {
         "ticks",
         "radial % (worst)",
         "tang. % (worst)",
-        "robust"
+        "robust",
+        "corners"
     );
     for (i, c) in p.candidates.iter().enumerate() {
         let mark = if p.best == Some(i) { "  <- best" } else { "" };
@@ -81,9 +82,14 @@ pub fn render(source: &str, configured_hz: f64, p: &Plan) -> String {
             })
         };
         let worst: Vec<String> = c.axes.iter().map(|a| a.worst_point.clone()).collect();
+        let corners: Vec<String> = c
+            .axes
+            .iter()
+            .map(|a| format!("{}/8", a.unstable_corners))
+            .collect();
         let _ = writeln!(
             s,
-            "{:<5} {:>8.0} {:>6.1} {:>9.1} {:>6.3}  {:>16}  {:>16}  {:>7}  {}{mark}",
+            "{:<5} {:>8.0} {:>6.1} {:>9.1} {:>6.3}  {:>16}  {:>16}  {:>7}  {:>7}  {}{mark}",
             c.cycle.as_str(),
             c.loop_rate_hz,
             100.0 * c.bus_load_fraction,
@@ -92,6 +98,7 @@ pub fn render(source: &str, configured_hz: f64, p: &Plan) -> String {
             axis(0),
             axis(1),
             if c.robust { "yes" } else { "NO" },
+            corners.join(","),
             worst.join(", ")
         );
     }
@@ -120,7 +127,7 @@ pub fn render(source: &str, configured_hz: f64, p: &Plan) -> String {
     }
     let _ = writeln!(
         s,
-        "(the design at each rate uses the configuration's weights; percentages are the RMS reduction the loop's covariance predicts against the disturbance model, in parentheses the mismatch screen's worst point)"
+        "(the design at each rate uses the configuration's weights; percentages are the RMS reduction the loop's covariance predicts against the disturbance model, in parentheses the mismatch screen's worst point; corners: unstable corners of the screen per axis (k, m and delay at their extremes together), reported, not part of the pick)"
     );
     s
 }
