@@ -50,27 +50,46 @@ bus_down() {
     esac
 }
 
-scenario() {
-    name=$1 bus=$2 seconds=$3
-    shift 3
-    echo "== $name ($bus, $seconds s): can-device $*"
+# Brings bus $2 up and starts the device emulator on it for scenario $1 with the can-device
+# options that follow (its files $R/$1.device.*); sets t0 and device. Returns 1 (and writes
+# $R/$1.error) when the bus does not come up.
+device_up() {
+    name=$1 bus=$2
+    shift 2
     t0=$(now)
-    bus_up "$bus" || { echo "$name: the bus would not come up" > "$R/$name.error"; return; }
+    bus_up "$bus" || { echo "$name: the bus would not come up" > "$R/$name.error"; return 1; }
     RUST_LOG=info "$BIN" can-device --iface "$DEVICE_IFACE" --config "$CONFIG" \
         --summary "$R/$name.device.json" "$@" > "$R/$name.device.log" 2>&1 &
     device=$!
     # The daemon's activation waits up to heartbeat_timeout_ms for the nodes' heartbeats.
     sleep 1
-    RUST_LOG=info "$BIN" run --config "$CONFIG" --duration "$seconds" \
-        --summary "$R/$name.daemon.json" > "$R/$name.daemon.log" 2>&1
-    echo $? > "$R/$name.daemon.rc"
+}
+
+# Stops the emulator (SIGTERM: it writes its summary) and keeps its exit code.
+device_stop() {
     kill -TERM "$device"
     wait "$device"
     echo $? > "$R/$name.device.rc"
-    tc qdisc show dev "$DAEMON_IFACE" > "$R/$name.qdisc" 2>&1
+}
+
+# Takes the bus down and records the scenario's time span.
+bus_end() {
     bus_down "$bus"
     t1=$(now)
     echo "$t0 $t1" > "$R/$name.time"
+}
+
+scenario() {
+    name=$1 bus=$2 seconds=$3
+    shift 3
+    echo "== $name ($bus, $seconds s): can-device $*"
+    device_up "$name" "$bus" "$@" || return
+    RUST_LOG=info "$BIN" run --config "$CONFIG" --duration "$seconds" \
+        --summary "$R/$name.daemon.json" > "$R/$name.daemon.log" 2>&1
+    echo $? > "$R/$name.daemon.rc"
+    device_stop
+    tc qdisc show dev "$DAEMON_IFACE" > "$R/$name.qdisc" 2>&1
+    bus_end
     echo "   daemon exit $(cat "$R/$name.daemon.rc"), device exit $(cat "$R/$name.device.rc"), $t0 .. $t1 s"
 }
 
@@ -82,12 +101,7 @@ scenario() {
 second_daemon() {
     name=$1 bus=$2 seconds=$3
     echo "== $name ($bus, $seconds s): a second daemon on the bus"
-    t0=$(now)
-    bus_up "$bus" || { echo "$name: the bus would not come up" > "$R/$name.error"; return; }
-    RUST_LOG=info "$BIN" can-device --iface "$DEVICE_IFACE" --config "$CONFIG" \
-        --summary "$R/$name.device.json" > "$R/$name.device.log" 2>&1 &
-    device=$!
-    sleep 1
+    device_up "$name" "$bus" || return
     RUST_LOG=info "$BIN" run --config "$CONFIG" --duration 120 \
         --summary "$R/$name.daemon.json" > "$R/$name.daemon.log" 2>&1 &
     first=$!
@@ -107,12 +121,8 @@ second_daemon() {
     kill -TERM "$first"
     wait "$first"
     echo $? > "$R/$name.daemon.rc"
-    kill -TERM "$device"
-    wait "$device"
-    echo $? > "$R/$name.device.rc"
-    bus_down "$bus"
-    t1=$(now)
-    echo "$t0 $t1" > "$R/$name.time"
+    device_stop
+    bus_end
     echo "   daemon A exit $(cat "$R/$name.daemon.rc"), C (same machine) $(cat "$R/$name.third.rc"), B (another lock folder) $(cat "$R/$name.second.rc"), $t0 .. $t1 s"
 }
 
@@ -120,21 +130,12 @@ second_daemon() {
 conformance() {
     name=$1 bus=$2
     echo "== $name ($bus): can-conformance against can-device"
-    t0=$(now)
-    bus_up "$bus" || { echo "$name: the bus would not come up" > "$R/$name.error"; return; }
-    RUST_LOG=info "$BIN" can-device --iface "$DEVICE_IFACE" --config "$CONFIG" \
-        --summary "$R/$name.device.json" > "$R/$name.device.log" 2>&1 &
-    device=$!
-    sleep 1
+    device_up "$name" "$bus" || return
     "$BIN" can-conformance --iface "$DAEMON_IFACE" --config "$CONFIG" --json \
         > "$R/$name.conformance.json" 2> "$R/$name.conformance.log"
     echo $? > "$R/$name.conformance.rc"
-    kill -TERM "$device"
-    wait "$device"
-    echo $? > "$R/$name.device.rc"
-    bus_down "$bus"
-    t1=$(now)
-    echo "$t0 $t1" > "$R/$name.time"
+    device_stop
+    bus_end
     echo "   can-conformance exit $(cat "$R/$name.conformance.rc"), $t0 .. $t1 s"
 }
 
@@ -144,21 +145,12 @@ conformance() {
 commission_run() {
     name=$1 bus=$2
     echo "== $name ($bus): commission against can-device --spindle-stopped"
-    t0=$(now)
-    bus_up "$bus" || { echo "$name: the bus would not come up" > "$R/$name.error"; return; }
-    RUST_LOG=info "$BIN" can-device --iface "$DEVICE_IFACE" --config "$CONFIG" --spindle-stopped \
-        --summary "$R/$name.device.json" > "$R/$name.device.log" 2>&1 &
-    device=$!
-    sleep 1
+    device_up "$name" "$bus" --spindle-stopped || return
     RUST_LOG=info "$BIN" commission --config "$CONFIG" --spindle-stopped --duration-s 4.4 --out "$R/$name.out" \
         --json > "$R/$name.report.json" 2> "$R/$name.daemon.log"
     echo $? > "$R/$name.daemon.rc"
-    kill -TERM "$device"
-    wait "$device"
-    echo $? > "$R/$name.device.rc"
-    bus_down "$bus"
-    t1=$(now)
-    echo "$t0 $t1" > "$R/$name.time"
+    device_stop
+    bus_end
     echo "   commission exit $(cat "$R/$name.daemon.rc"), device exit $(cat "$R/$name.device.rc"), $t0 .. $t1 s"
 }
 
