@@ -53,32 +53,23 @@ impl Quantity {
                     ("nm", 1e-9),
                 ],
             ),
-            Quantity::Force => ("N", &[("n", 1.0), ("kn", 1e3), ("mn", 1e-3)]),
+            Quantity::Force => ("N", &[("N", 1.0), ("kN", 1e3), ("mN", 1e-3)]),
         }
     }
 
-    /// The factor from `unit` to SI, if it is one of this quantity's.
+    /// The factor from `unit` to SI, if it is one of this quantity's (without case).
     fn factor(self, unit: &str) -> Option<f64> {
         let unit = unit.to_lowercase();
         self.units()
             .1
             .iter()
-            .find(|(u, _)| *u == unit)
+            .find(|(u, _)| u.to_lowercase() == unit)
             .map(|(_, f)| *f)
     }
 
     fn accepted(self) -> String {
         let (_, units) = self.units();
-        units
-            .iter()
-            .map(|(u, _)| match *u {
-                "n" => "N",
-                "kn" => "kN",
-                "mn" => "mN",
-                u => u,
-            })
-            .collect::<Vec<_>>()
-            .join(", ")
+        units.iter().map(|(u, _)| *u).collect::<Vec<_>>().join(", ")
     }
 }
 
@@ -183,8 +174,10 @@ pub enum RecordError {
         path: PathBuf,
         /// The row's line.
         line: u64,
-        /// The column as named.
+        /// The column as named in the file.
         column: String,
+        /// The wanted column it is ([`Wanted::shown`]).
+        wanted: String,
         /// The field.
         value: String,
     },
@@ -291,12 +284,13 @@ pub fn parse(text: &str, path: &Path, wanted: &[Wanted]) -> Result<Columns, Reco
                 expected: header.len(),
             });
         }
-        for ((index, factor), column) in picks.iter().zip(values.iter_mut()) {
+        for (((index, factor), column), w) in picks.iter().zip(values.iter_mut()).zip(wanted) {
             let field = record.get(*index).unwrap_or("");
             let v: f64 = field.parse().map_err(|_| RecordError::NotANumber {
                 path: path.to_path_buf(),
                 line,
                 column: header.get(*index).unwrap_or("").to_string(),
+                wanted: w.shown.clone(),
                 value: field.to_string(),
             })?;
             column.push(v * factor);

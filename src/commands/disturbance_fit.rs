@@ -75,7 +75,10 @@ pub enum DisturbanceFitError {
     /// The configuration did not load.
     #[error(transparent)]
     Config(#[from] ConfigError),
-    /// The record could not be read or parsed.
+    /// The record's file or CSV could not be used ([`crate::record_csv`]).
+    #[error(transparent)]
+    Csv(#[from] crate::record_csv::RecordError),
+    /// The record's signal cannot be used (a gap, a step, too few samples, no such column).
     #[error("{path}: {message}")]
     Record {
         /// The file.
@@ -190,19 +193,27 @@ pub fn read_record(
     column: Option<&str>,
     axis: &str,
 ) -> Result<Record, DisturbanceFitError> {
+    let text = crate::record_csv::read_bounded(path)?;
+    record_from_text(&text, path, column, axis)
+}
+
+/// [`read_record`] on the text of `path`, already read (a monitor record holds both axes:
+/// it is read once).
+pub fn record_from_text(
+    text: &str,
+    path: &Path,
+    column: Option<&str>,
+    axis: &str,
+) -> Result<Record, DisturbanceFitError> {
     use crate::record_csv::{Quantity, RecordError, Wanted};
     let err = |message: String| DisturbanceFitError::Record {
         path: path.display().to_string(),
         message,
     };
-    let text = crate::record_csv::read_bounded(path).map_err(|e| match e {
-        RecordError::File { message, .. } => err(message),
-        other => err(other.to_string()),
-    })?;
     let time = Wanted::new("time_s", &["timestamp", "t"], Quantity::Time);
     let read = |name: &str| {
         let wanted = [time.clone(), Wanted::new(name, &[], Quantity::Length)];
-        crate::record_csv::parse(&text, path, &wanted)
+        crate::record_csv::parse(text, path, &wanted)
     };
     let (wanted, parsed) = match column {
         Some(c) => (c.to_string(), read(c)),
@@ -219,13 +230,7 @@ pub fn read_record(
         RecordError::MissingColumn { shown, found, .. } if shown == wanted => err(format!(
             "no column `{wanted}` in the header (columns: {found}); choose one with --column"
         )),
-        other => DisturbanceFitError::Record {
-            path: path.display().to_string(),
-            message: other
-                .to_string()
-                .trim_start_matches(&format!("{}: ", path.display()))
-                .to_string(),
-        },
+        other => other.into(),
     })?;
     let (times, values) = (&columns.values[0], &columns.values[1]);
     // A monitor record carries NaN where the probe gave nothing: leaving it out would break

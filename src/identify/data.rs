@@ -111,9 +111,9 @@ impl IoData {
 /// name converted to SI, other columns ignored: see [`crate::record_csv`]).
 fn wanted() -> [Wanted; 3] {
     [
-        Wanted::new("time_s", &["t"], Quantity::Time),
-        Wanted::new("displacement_m", &["x", "disp"], Quantity::Length),
-        Wanted::new("force_N", &["f", "fc", "cutting_force"], Quantity::Force),
+        Wanted::new(COLUMNS[0], &["t"], Quantity::Time),
+        Wanted::new(COLUMNS[1], &["x", "disp"], Quantity::Length),
+        Wanted::new(COLUMNS[2], &["f", "fc", "cutting_force"], Quantity::Force),
     ]
 }
 
@@ -139,13 +139,16 @@ pub fn parse_csv(text: &str, path: &Path) -> Result<IoData, IdentifyError> {
         },
         RecordError::NotANumber {
             line,
-            column,
+            wanted,
             value,
             ..
         } => IdentifyError::NotANumber {
             path: path.to_path_buf(),
             row: line as usize,
-            column: canonical(&column),
+            column: COLUMNS
+                .into_iter()
+                .find(|c| *c == wanted)
+                .unwrap_or(COLUMNS[0]),
             value,
         },
         other => IdentifyError::Record(other),
@@ -181,17 +184,6 @@ pub fn parse_csv(text: &str, path: &Path) -> Result<IoData, IdentifyError> {
         force_n,
         sample_rate_hz: 1.0 / period_s,
     })
-}
-
-/// The canonical name ([`COLUMNS`]) of the file's column `name`.
-fn canonical(name: &str) -> &'static str {
-    let base = crate::record_csv::split_unit(name).0.to_lowercase();
-    let lower = name.to_lowercase();
-    wanted()
-        .iter()
-        .zip(COLUMNS)
-        .find(|(w, _)| w.names.contains(&base) || w.names.contains(&lower))
-        .map_or(COLUMNS[0], |(_, c)| c)
 }
 
 /// Checks that every step equals the mean period within [`JITTER_TOLERANCE`]
