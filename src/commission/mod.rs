@@ -287,7 +287,16 @@ pub fn commission(
         ((d / period_guess).round() as usize).max(1)
     });
     let plan = excitation::plan(rate_hz, axes, options.amplitude_n, options.quiet_s, periods)?;
-    let Recorded { record, stats } = run_excitation(loaded, &plan, &options.sim_faults, progress)?;
+    // The configuration's controller (its estimator runs; the law's output is used only
+    // where the demand says), for the excitation and the passive record alike.
+    let controller = Controller::from_design(&design(config)?)?;
+    let Recorded { record, stats } = run_excitation(
+        loaded,
+        controller.clone(),
+        &plan,
+        &options.sim_faults,
+        progress,
+    )?;
     if let Some((cycle, fault)) = stats.faults.first() {
         return Err(CommissionError::Aborted {
             cycle: *cycle,
@@ -295,7 +304,7 @@ pub fn commission(
             partial: Box::new(record),
         });
     }
-    let passive_records = passive(loaded, options)?;
+    let passive_records = passive(loaded, controller, options)?;
     let passive_s = passive_records
         .as_ref()
         .map_or(0.0, |p| p.y[0].len() as f64 / p.rate_hz);
@@ -422,16 +431,15 @@ struct Recorded {
 }
 
 impl RecordingLoop {
-    /// A loop over `hal` (configured and activated here) with the configuration's controller
-    /// (its estimator runs; the law's output is used only where the demand says) and
-    /// supervisor, recording `cycles` cycles.
+    /// A loop over `hal` (configured and activated here) with `controller` and the
+    /// configuration's supervisor, recording `cycles` cycles.
     fn start(
         loaded: &LoadedConfig,
+        controller: Controller,
         mut hal: Box<dyn Hal + Send>,
         cycles: usize,
     ) -> Result<Self, CommissionError> {
         let config = &loaded.config;
-        let controller = Controller::from_design(&design(config)?)?;
         hal.configure().map_err(|source| CommissionError::Hal {
             stage: "configure",
             source,
@@ -494,12 +502,13 @@ impl RecordingLoop {
 /// Plays the excitation and records; a latched fault ends it early.
 fn run_excitation(
     loaded: &LoadedConfig,
+    controller: Controller,
     plan: &ExcitationPlan,
     sim_faults: &[lathe_hal::sim::ScheduledFault],
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<Recorded, CommissionError> {
     let hal = stopped_hal(loaded, sim_faults)?;
-    let mut recording = RecordingLoop::start(loaded, hal, plan.cycles())?;
+    let mut recording = RecordingLoop::start(loaded, controller, hal, plan.cycles())?;
     recording
         .control
         .set_excitation(Excitation::new(plan.samples.clone()));
@@ -566,6 +575,7 @@ struct PassiveRecord {
 /// the controller off) or read from a file.
 fn passive(
     loaded: &LoadedConfig,
+    controller: Controller,
     options: &CommissionOptions,
 ) -> Result<Option<PassiveRecord>, CommissionError> {
     let config = &loaded.config;
@@ -582,7 +592,7 @@ fn passive(
             let spec =
                 sim_plant_spec_for(config, config.sim.seed.wrapping_add(1), Spindle::Cutting)?;
             let hal = Box::new(lathe_hal::sim::SimHal::new(spec, Vec::new()));
-            let mut recording = RecordingLoop::start(loaded, hal, cycles as usize)?;
+            let mut recording = RecordingLoop::start(loaded, controller, hal, cycles as usize)?;
             recording.control.set_output_enabled(false);
             let recorded = recording.run_simulated(period_ns(config), &mut |_, _| {});
             let y = recorded.record.y.map(|v| {
@@ -593,21 +603,22 @@ fn passive(
             Ok(Some(PassiveRecord { y, rate_hz: rate }))
         }
         Some(Passive::File(path)) => {
-            let read = |axis: &str, p: &std::path::Path| {
-                crate::commands::disturbance_fit::read_record(p, None, axis)
+            use crate::commands::disturbance_fit::{
+                DisturbanceFitError, read_record, record_from_text,
             };
-            // A monitor record holds both axes; a simulate trace one, named after its axis.
-            let radial = read("radial", path)?;
-            let other = if radial.column == "measured_open_m" {
+            // A monitor record holds both axes (read once); a simulate trace one, named
+            // after its axis.
+            let text = crate::record_csv::read_bounded(path).map_err(DisturbanceFitError::from)?;
+            let radial = record_from_text(&text, path, None, "radial")?;
+            let tangential = if radial.column == "measured_open_m" {
                 let name = path
                     .file_name()
                     .map(|n| n.to_string_lossy().replace("radial", "tangential"))
                     .unwrap_or_default();
-                path.with_file_name(name)
+                read_record(&path.with_file_name(name), None, "tangential")?
             } else {
-                path.clone()
+                record_from_text(&text, path, None, "tangential")?
             };
-            let tangential = read("tangential", &other)?;
             Ok(Some(PassiveRecord {
                 y: [radial.values, tangential.values],
                 rate_hz: radial.rate_hz,
