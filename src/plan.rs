@@ -298,12 +298,7 @@ fn evaluate(
                             .map(|p| p.reduction_percent),
                         worst_spectral_radius: a.screen.worst_spectral_radius(),
                         unstable_corners: a.screen.unstable_corners().len(),
-                        worst_corner_spectral_radius: a
-                            .screen
-                            .corners
-                            .iter()
-                            .map(|c| c.spectral_radius)
-                            .fold(0.0, f64::max),
+                        worst_corner_spectral_radius: a.screen.worst_corner_spectral_radius(),
                     }
                 })
                 .collect();

@@ -195,11 +195,20 @@ impl Screen {
 
     /// The largest spectral radius over the points.
     pub fn worst_spectral_radius(&self) -> f64 {
-        self.results
-            .iter()
-            .map(|r| r.spectral_radius)
-            .fold(0.0, f64::max)
+        largest_spectral_radius(&self.results)
     }
+
+    /// The largest spectral radius over the corners.
+    pub fn worst_corner_spectral_radius(&self) -> f64 {
+        largest_spectral_radius(&self.corners)
+    }
+}
+
+fn largest_spectral_radius(results: &[ScreenResult]) -> f64 {
+    results
+        .iter()
+        .map(|r| r.spectral_radius)
+        .fold(0.0, f64::max)
 }
 
 /// The worst result: an unstable one (the largest spectral radius first), else the least
