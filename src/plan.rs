@@ -120,6 +120,9 @@ pub struct ModeBudget {
     pub cycle_time_s: f64,
     /// The highest loop rate within `max_bus_load_fraction`, Hz.
     pub max_loop_rate_hz: f64,
+    /// When the amplifier applies a command in this mode: the configured
+    /// `can.amplifier_apply` for SYNC, on arrival for the probe cycle (see [`config_at`]).
+    pub amplifier_apply: &'static str,
 }
 
 /// The plan.
@@ -213,6 +216,13 @@ pub fn plan(config: &Config, step_hz: f64) -> Result<Plan, PlanError> {
             frames: m.frames(),
             cycle_time_s: budget.cycle_time_in_s(m),
             max_loop_rate_hz: budget.max_loop_rate_hz_in(m, max_load),
+            amplifier_apply: match config_at(config, config.controller.loop_rate_hz, m)
+                .can_config()
+                .amplifier_apply
+            {
+                lathe_hal::can::AmplifierApply::Sync => "at the next SYNC",
+                lathe_hal::can::AmplifierApply::Arrival => "on arrival",
+            },
         })
         .collect();
     let top = modes.iter().map(|m| m.max_loop_rate_hz).fold(0.0, f64::max);

@@ -38,11 +38,12 @@ pub fn render(source: &str, configured_hz: f64, p: &Plan) -> String {
     for m in &p.modes {
         let _ = writeln!(
             s,
-            "  {:<5} {:<18} {:>6.1} us per cycle, at most {:.0} Hz",
+            "  {:<5} {:<18} {:>6.1} us per cycle, at most {:.0} Hz, the amplifier applies a command {}",
             m.cycle.as_str(),
             m.frames,
             m.cycle_time_s * 1e6,
-            m.max_loop_rate_hz
+            m.max_loop_rate_hz,
+            m.amplifier_apply
         );
     }
     let _ = writeln!(
