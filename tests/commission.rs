@@ -294,7 +294,7 @@ fn an_amplitude_above_the_force_limit_is_refused_before_anything_moves() {
 
 #[test]
 fn on_socketcan_commissioning_needs_the_spindle_stopped() {
-    let cfg = common::shipped("lathe-can.toml");
+    let cfg = common::shipped("lathe-can-sync.toml");
     let err = commission(&cfg, &CommissionOptions::default(), &mut |_, _| {})
         .err()
         .unwrap_or_else(|| panic!("socketcan commissioning ran without --spindle-stopped"));
@@ -394,7 +394,7 @@ fn the_command_aborts_on_a_fault_with_exit_2_and_writes_the_partial_record() {
 #[test]
 fn the_command_refuses_socketcan_without_the_spindle_stopped_and_moves_nothing() {
     let dir = scratch("socketcan");
-    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/lathe-can.toml");
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/lathe-can-sync.toml");
     let out = lathe_avc(&[
         "commission",
         "--config",

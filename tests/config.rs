@@ -230,11 +230,11 @@ fn a_loop_rate_the_can_bus_cannot_carry_is_refused_with_the_highest_it_can() {
     );
 }
 
-const CAN: &str = include_str!("../configs/lathe-can.toml");
+const CAN: &str = include_str!("../configs/lathe-can-sync.toml");
 
 #[test]
 fn the_can_production_config_loads_and_fits_its_bus() {
-    let can = common::shipped("lathe-can.toml");
+    let can = common::shipped("lathe-can-sync.toml");
     let c = &can.config;
     assert_eq!(c.hal.backend, lathe_avc::config::HalBackend::Socketcan);
     assert!(c.realtime.require_realtime);

@@ -242,7 +242,7 @@ fn a_destabilizing_proportional_gain_is_refused() {
 /// and the gate that `run` applies looks at the one-at-a-time points only.
 #[test]
 fn the_screen_corners_are_reported_beside_the_gated_points() {
-    for name in ["sim.toml", "lathe-can.toml", "el-sinawi-2011.toml"] {
+    for name in ["sim.toml", "lathe-can-sync.toml", "el-sinawi-2011.toml"] {
         let loaded = common::shipped(name);
         let d = design(&loaded.config).unwrap_or_else(|e| panic!("{name}: {e}"));
         let r = lathe_avc::design::Robustness::assess(&d, &loaded.config)

@@ -166,7 +166,7 @@ fn design_json_is_the_law_the_daemon_runs() {
     // Rebuild the law from `design --json` alone (A, B, C, regulator_gain, filter_gain,
     // proportional_gain_N_per_m, force_limit_N) and run it on the readings the daemon's loop
     // read: every command must be the daemon's.
-    for name in ["sim.toml", "lathe-can.toml"] {
+    for name in ["sim.toml", "lathe-can-sync.toml"] {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("configs")
             .join(name);

@@ -14,7 +14,7 @@ const DURATION_S: f64 = 6.0;
 
 #[test]
 fn the_planner_predicts_what_simulate_measures_at_three_rates() {
-    let loaded = common::shipped("lathe-can.toml");
+    let loaded = common::shipped("lathe-can-sync.toml");
     let p = plan(&loaded.config, DEFAULT_STEP_HZ).unwrap_or_else(|e| panic!("{e}"));
     // Both modes, a slow and a fast rate, one tick of delay and a fraction of one.
     let picks = [
@@ -75,7 +75,7 @@ fn the_planner_predicts_what_simulate_measures_at_three_rates() {
 
 #[test]
 fn the_plan_stays_on_the_bus_and_names_a_robust_best() {
-    let loaded = common::shipped("lathe-can.toml");
+    let loaded = common::shipped("lathe-can-sync.toml");
     let p = plan(&loaded.config, DEFAULT_STEP_HZ).unwrap_or_else(|e| panic!("{e}"));
     let can = loaded.config.can_config();
     let budget = lathe_hal::can::bus_load::cycle_budget(&can);
@@ -131,7 +131,7 @@ fn the_plan_stays_on_the_bus_and_names_a_robust_best() {
 #[test]
 fn the_plan_command_prints_a_table_and_json() {
     let bin = env!("CARGO_BIN_EXE_lathe-avc");
-    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/lathe-can.toml");
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/lathe-can-sync.toml");
     let out = std::process::Command::new(bin)
         .args(["plan", "--config", config])
         .output()
@@ -166,4 +166,26 @@ fn the_plan_command_prints_a_table_and_json() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+/// The shipped CAN configuration runs the planner's pick for its own weights.
+#[test]
+fn the_shipped_can_configuration_is_the_planners_pick() {
+    let loaded = common::shipped("lathe-can.toml");
+    let p = plan(&loaded.config, DEFAULT_STEP_HZ).unwrap_or_else(|e| panic!("{e}"));
+    let best = p.best().unwrap_or_else(|| panic!("no robust candidate"));
+    let shipped = &loaded.config;
+    assert_eq!(shipped.can_config().cycle, best.cycle);
+    assert!(
+        (shipped.controller.loop_rate_hz - best.loop_rate_hz).abs() < 1.0,
+        "shipped {} Hz, the planner picks {} Hz",
+        shipped.controller.loop_rate_hz,
+        best.loop_rate_hz
+    );
+    // The target, predicted on both axes, and every screen point stable.
+    for a in &best.axes {
+        let predicted = a.predicted_reduction_percent.unwrap_or(f64::NAN);
+        assert!(predicted >= 75.0, "{}: {predicted:.1} %", a.axis);
+    }
+    assert!(best.robust);
 }

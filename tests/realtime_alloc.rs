@@ -108,7 +108,7 @@ fn control_cycles_over_the_socketcan_backend_do_not_allocate() {
     // The backend's protocol path (SYNC, TPDO handling with counters and heartbeats, RPDO, a
     // bus fault latching) over the in-memory bus; the socket calls themselves are checked in
     // hal/tests/can_socket_io.rs.
-    let config = common::shipped("lathe-can.toml");
+    let config = common::shipped("lathe-can-sync.toml");
     let faults = lathe_hal::can::DeviceFaults {
         emcy_after: Some(150_000),
         ..Default::default()
@@ -130,7 +130,7 @@ fn control_cycles_over_the_socketcan_backend_do_not_allocate() {
 fn probe_timed_cycles_over_the_socketcan_backend_do_not_allocate() {
     // The probe-timed cycle: the wait for the probe's own TPDO, its window, the phase lock and
     // the drift measurement (several windows), and a clock loss latching at the end.
-    let loaded = common::shipped("lathe-can.toml");
+    let loaded = common::shipped("lathe-can-sync.toml");
     let config =
         lathe_avc::plan::config_at(&loaded.config, 3860.0, lathe_hal::can::CycleMode::Probe);
     let config = lathe_avc::config::LoadedConfig { config, ..loaded };

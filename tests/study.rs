@@ -264,13 +264,13 @@ fn shipped_study(name: &str) -> lathe_avc::study::Study {
 #[test]
 fn the_shipped_configurations_meet_their_targets() {
     // The timing issue's targets, each axis: sim.toml >= 90 % with its default delay and
-    // every screen point stable at >= 80 %; lathe-can.toml (here on the simulated backend at
+    // every screen point stable at >= 80 %; lathe-can-sync.toml (here on the simulated backend at
     // the bus's one-period delay; over the bus in can_loop.rs and the VM test) >= 60 %,
     // stable on the screen, delay margin >= 0.5 tick; el-sinawi-2011.toml stable, above the
     // paper's 40 % (radial, the direction the paper reports, above 50 %).
     for (name, least, screen_least, radial_least) in [
         ("sim.toml", 90.0, Some(80.0), 90.0),
-        ("lathe-can.toml", 60.0, None, 60.0),
+        ("lathe-can-sync.toml", 60.0, None, 60.0),
         ("el-sinawi-2011.toml", 40.0, None, 50.0),
     ] {
         let s = shipped_study(name);
@@ -301,7 +301,7 @@ fn the_shipped_configurations_meet_their_targets() {
                 let worst = worst.unwrap_or(f64::NEG_INFINITY);
                 assert!(worst >= least, "{name} {}: {worst:.1} % at {label}", a.name);
             }
-            if name == "lathe-can.toml" {
+            if name == "lathe-can-sync.toml" {
                 let dm = a.margins.delay_margin_ticks.unwrap_or(0.0);
                 assert!(dm >= 0.5, "{name} {}: delay margin {dm:.2} tick", a.name);
             }
@@ -313,7 +313,7 @@ fn the_shipped_configurations_meet_their_targets() {
 fn the_covariance_prediction_agrees_with_the_simulation() {
     // The design's Lyapunov prediction (against its disturbance model, fitted from a passive
     // record of another seed) within 3 points of the simulated reduction.
-    for name in ["sim.toml", "lathe-can.toml"] {
+    for name in ["sim.toml", "lathe-can-sync.toml"] {
         let s = shipped_study(name);
         for a in &s.summary.axes {
             let predicted = a

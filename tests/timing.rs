@@ -253,7 +253,7 @@ fn the_delay_margin_is_the_extra_delay_the_loop_survives() {
     // The margin from the frequency response, against the loop closed around the exact
     // delayed discretization with that much more delay: stable a little below, unstable a
     // little above.
-    for name in ["sim.toml", "lathe-can.toml"] {
+    for name in ["sim.toml", "lathe-can-sync.toml"] {
         let loaded = common::shipped(name);
         let d = design(&loaded.config).unwrap_or_else(|e| panic!("{e}"));
         for axis in &d.axes {
@@ -376,12 +376,12 @@ fn design_refuses_a_design_unstable_on_the_screen_and_run_will_not_start_it() {
 
 #[test]
 fn over_the_in_memory_bus_an_arrival_amplifier_acts_after_the_bus_times_the_design_models() {
-    // configs/lathe-can.toml with an amplifier that applies commands on arrival: the design
+    // configs/lathe-can-sync.toml with an amplifier that applies commands on arrival: the design
     // models TPDO + compute allowance + RPDO + processing (worst-case wire times); the bus
     // emulation takes exactly those times, so the emulator must measure that delay, and the
     // closed loop over the bus must be the simulated backend's with the same delay.
     let text = std::fs::read_to_string(
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/lathe-can.toml"),
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/lathe-can-sync.toml"),
     )
     .unwrap_or_else(|e| panic!("{e}"));
     let text = common::with_line(&text, "[can]", "amplifier_apply = \"arrival\"");
@@ -447,13 +447,13 @@ fn over_the_in_memory_bus_an_arrival_amplifier_acts_after_the_bus_times_the_desi
 fn the_intersample_cost_is_the_integral_of_the_displacement_over_the_tick() {
     // Against the tool integrated on a fine grid: for random physical states and a random
     // command, [p; u]' W [p; u] = q_x / T int x^2 over the tick, with the delay's two pieces
-    // (sim.toml: u[k-1] then u[k] after 30 us; lathe-can.toml: u[k-2] then u[k-1] after 20 us).
+    // (sim.toml: u[k-1] then u[k] after 30 us; lathe-can-sync.toml: u[k-2] then u[k-1] after 20 us).
     let mut state = 987_654_321_u64;
     let mut rnd = || {
         state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
         (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
     };
-    for name in ["sim.toml", "lathe-can.toml"] {
+    for name in ["sim.toml", "lathe-can-sync.toml"] {
         let loaded = common::shipped(name);
         let d = design(&loaded.config).unwrap_or_else(|e| panic!("{e}"));
         let axis = &d.axes[0];
@@ -514,7 +514,7 @@ fn measured_config(
     controller: &[&str],
 ) -> Result<lathe_avc::config::LoadedConfig, lathe_avc::config::ConfigError> {
     let text = std::fs::read_to_string(
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/lathe-can.toml"),
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/lathe-can-sync.toml"),
     )
     .unwrap_or_else(|e| panic!("{e}"));
     let mut text = common::with_line(&text, "[can]", "amplifier_apply = \"arrival\"");
@@ -582,7 +582,7 @@ fn a_measured_delay_is_the_calibration_runs_p99_plus_the_rpdo_and_the_amplifier(
 fn a_measured_delay_is_refused_where_the_amplifier_applies_at_sync() {
     let text = common::with_line(
         &std::fs::read_to_string(
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/lathe-can.toml"),
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/lathe-can-sync.toml"),
         )
         .unwrap_or_else(|e| panic!("{e}")),
         "[controller]",
