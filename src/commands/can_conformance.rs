@@ -376,6 +376,7 @@ pub fn run(args: &CanConformanceArgs) -> Result<u8, Box<dyn std::error::Error>> 
         fd: can.fd,
         receive_ids: Some(&receive),
         error_mask: 0,
+        time_dilation: can.time_dilation,
     })?;
     let checks = check_device(io, config, &can)?;
     let pass = passes(&checks);

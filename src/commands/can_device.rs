@@ -342,6 +342,11 @@ pub fn run(args: &CanDeviceArgs) -> Result<u8, Box<dyn std::error::Error>> {
         .map_err(|e| format!("CAN config: {e}"))?;
     let period_ns = (1e9 / config.controller.loop_rate_hz).round() as u64;
     emulator.set_probe_clock(period_ns, args.probe_drift_ppm);
+    if can.emulated_bus {
+        // A virtual interface delivers at once; the bus this emulates does not.
+        let budget = lathe_hal::can::bus_load::cycle_budget(&can);
+        emulator.add_wire_time(budget.tpdo_s() + budget.rpdo_s());
+    }
     let codec = lathe_hal::can::Codec::new(&can).map_err(|e| format!("CAN config: {e}"))?;
     let consumed = consumed_ids(&codec);
     let io = SocketIo::open(&SocketSetup {
@@ -349,6 +354,7 @@ pub fn run(args: &CanDeviceArgs) -> Result<u8, Box<dyn std::error::Error>> {
         fd: can.fd,
         receive_ids: Some(&consumed),
         error_mask: 0,
+        time_dilation: can.time_dilation,
     })?;
     let stop = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&stop);
@@ -374,7 +380,7 @@ pub fn run(args: &CanDeviceArgs) -> Result<u8, Box<dyn std::error::Error>> {
         can.probe_node_id,
         can.amplifier_node_id
     );
-    serve(&mut runner, &stop, args.duration)?;
+    serve(&mut runner, &stop, args.duration, can.time_dilation)?;
     runner.finish_tc();
     let report = runner.emulator.report();
     tracing::info!(
@@ -407,8 +413,15 @@ pub fn run(args: &CanDeviceArgs) -> Result<u8, Box<dyn std::error::Error>> {
     Ok(0)
 }
 
-/// The event loop: frames as they come, heartbeats when due, the stop flag every 50 ms.
-fn serve(runner: &mut Runner, stop: &AtomicBool, duration_s: Option<f64>) -> Result<(), String> {
+/// The event loop: frames as they come, heartbeats when due, the stop flag every 50 ms of wall
+/// time (`time_dilation`: the io's clock runs that many times slower).
+fn serve(
+    runner: &mut Runner,
+    stop: &AtomicBool,
+    duration_s: Option<f64>,
+    time_dilation: u32,
+) -> Result<(), String> {
+    let stop_poll_ns = STOP_POLL_NS / u64::from(time_dilation.max(1));
     let start = runner.io.now_ns();
     let end_ns = duration_s.map(|d| start.saturating_add((d.max(0.0) * 1e9) as u64));
     runner.emulator.boot(start, &mut runner.actions);
@@ -424,7 +437,7 @@ fn serve(runner: &mut Runner, stop: &AtomicBool, duration_s: Option<f64>) -> Res
         let wake = runner
             .emulator
             .next_deadline_ns()
-            .min(now + STOP_POLL_NS)
+            .min(now + stop_poll_ns)
             .min(end_ns.unwrap_or(u64::MAX));
         runner.io.wait_until(wake).map_err(|errno| {
             format!(

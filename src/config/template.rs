@@ -726,6 +726,12 @@ pub const KEYS: &[KeyDoc] = &[
         "only for a bus inside a software-emulated machine (the VM test): the TPDO timeout may exceed the loop period; refused with require_realtime",
     ),
     key(
+        "can.time_dilation",
+        "-",
+        "1",
+        "only with emulated_bus: the CAN clocks (the probe's sampling clock, TPDO windows, timeouts, receive timestamps) of the daemon and of can-device run this many times slower than the wall clock, so that a software-emulated machine keeps a probe-timed cycle's timing; 1..=1000, 1 = real time",
+    ),
+    key(
         "can.amplifier_apply",
         "-",
         "\"sync\"",

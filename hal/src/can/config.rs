@@ -89,6 +89,13 @@ pub struct CanConfig {
     /// deterministic). Never on a real bus; the daemon refuses it with
     /// `realtime.require_realtime = true`.
     pub emulated_bus: bool,
+    /// Only with `emulated_bus`: every clock of the CAN stack (the probe's sampling clock,
+    /// the TPDO windows, timeouts, receive timestamps) runs this many times slower than the
+    /// wall clock, in the daemon and in the device emulator alike. A software-emulated machine
+    /// needs about 2 ms of wall time per cycle; with the clocks slowed down by more than that
+    /// over the period, a probe-timed cycle keeps its real timing relations (late, early,
+    /// drift, the delay from sample to actuation) in the slowed time. 1 = real time.
+    pub time_dilation: u32,
     /// When the amplifier applies a force command it received: at the next SYNC (cyclic
     /// synchronous, as CiA 402 drives do: the delay from sample to force is one period) or on
     /// arrival.
@@ -121,6 +128,9 @@ pub struct CanConfig {
 
 /// The probe's period is measured over this many cycles (probe-timed cycle).
 pub const PROBE_DRIFT_WINDOW_CYCLES: u64 = 512;
+
+/// Largest [`CanConfig::time_dilation`].
+pub const MAX_TIME_DILATION: u32 = 1000;
 
 /// Longest amplifier RPDO timeout accepted on a real bus, us: an amplifier that holds its last
 /// force longer after the daemon went quiet is not protected by it.
@@ -262,6 +272,7 @@ impl Default for CanConfig {
             required_displacement_range_m: 1e-3,
             required_force_range_n: 365.0,
             emulated_bus: false,
+            time_dilation: 1,
             amplifier_apply: AmplifierApply::Sync,
             amplifier_processing_us: 20,
             compute_allowance_us: 50,
@@ -512,6 +523,25 @@ impl CanConfig {
 
 impl CanConfig {
     fn check_probe_cycle(&self, errors: &mut Vec<ConfigError>) {
+        if self.time_dilation == 0 || self.time_dilation > MAX_TIME_DILATION {
+            push(
+                errors,
+                "time_dilation",
+                format!(
+                    "{} is outside 1..={MAX_TIME_DILATION} (1 = real time)",
+                    self.time_dilation
+                ),
+            );
+        } else if self.time_dilation > 1 && !self.emulated_bus {
+            push(
+                errors,
+                "time_dilation",
+                format!(
+                    "{} slows the CAN clocks down, which only a bus inside a software-emulated machine may do: set emulated_bus = true, or 1 on a real bus",
+                    self.time_dilation
+                ),
+            );
+        }
         let (late, early) = (self.probe_late_fraction, self.probe_early_fraction);
         for (key, f) in [
             ("probe_late_fraction", late),

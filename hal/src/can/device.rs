@@ -204,8 +204,10 @@ pub struct DeviceReport {
     pub probe_samples: u64,
     /// Probe-timed cycle: the drift of the probe's clock against the loop period, ppm.
     pub probe_drift_ppm: f64,
-    /// Probe-timed cycle: times the emulator fell more than a period behind its probe clock
-    /// and resumed from then (its process stalled; a real probe would not).
+    /// Wire time added to each command's arrival (a virtual interface has none), us.
+    pub added_wire_time_us: f64,
+    /// Probe-timed cycle: times the emulator fell more than a period behind its probe clock (its
+    /// process stalled) and sent the samples it owed at once, late.
     pub probe_clock_stalls: u64,
 }
 
@@ -296,6 +298,9 @@ pub struct DeviceEmulator {
     rpdo_timeout_ns: u64,
     apply: AmplifierApply,
     processing_s: f64,
+    /// Added to each command's arrival in `arrival` mode: the frames' time on a real wire,
+    /// which a virtual interface does not take (see [`DeviceEmulator::add_wire_time`]), s.
+    added_wire_s: f64,
     /// The clock time of the latest SYNC, and the plant time of its sample.
     last_sync: Option<(u64, f64)>,
     silent: bool,
@@ -343,6 +348,7 @@ impl DeviceEmulator {
             rpdo_timeout_ns: u64::from(config.amplifier_rpdo_timeout_us.max(1)) * 1_000,
             apply: config.amplifier_apply,
             processing_s: f64::from(config.amplifier_processing_us) * 1e-6,
+            added_wire_s: 0.0,
             last_sync: None,
             silent: false,
             sensor_fault: false,
@@ -374,6 +380,15 @@ impl DeviceEmulator {
         self.report.probe_drift_ppm = drift_ppm;
     }
 
+    /// On a virtual interface (vcan, vxcan) a frame arrives the moment it is sent; a real bus
+    /// takes its bits' time. With this, a command in `arrival` mode acts `wire_s` later than it
+    /// arrived: pass the TPDO's and the RPDO's worst-case wire time, and the emulator is as
+    /// late as the real bus (the TPDO's share: the daemon would have heard the sample later).
+    pub fn add_wire_time(&mut self, wire_s: f64) {
+        self.added_wire_s = if wire_s.is_finite() { wire_s.max(0.0) } else { 0.0 };
+        self.report.added_wire_time_us = self.added_wire_s * 1e6;
+    }
+
     /// Whether the probe's sampling clock is set (probe-timed cycle).
     pub fn has_probe_clock(&self) -> bool {
         self.sample_period_ns.is_some()
@@ -398,10 +413,11 @@ impl DeviceEmulator {
             return;
         };
         if due + period < now_ns as f64 {
-            // Far behind (the emulator's process stalled): a real probe's clock would have
-            // sampled on; resume from now instead of a burst of catch-up samples.
+            // Behind by more than a period (the emulator's process stalled): the samples it
+            // missed go out now, late, as a real probe's frames would after a blocked bus.
+            // Its clock keeps its phase: a probe's clock does not jump because its frames
+            // were late.
             self.report.probe_clock_stalls += 1;
-            due = now_ns as f64;
         }
         while due <= now_ns as f64 && !self.probe_clock_stopped && !self.silent {
             let k = self.report.probe_samples;
@@ -647,7 +663,7 @@ impl DeviceEmulator {
         if self.apply == AmplifierApply::Arrival
             && let Some((sync_ns, sample_s)) = self.last_sync
         {
-            let after_sync_s = now_ns.saturating_sub(sync_ns) as f64 * 1e-9;
+            let after_sync_s = now_ns.saturating_sub(sync_ns) as f64 * 1e-9 + self.added_wire_s;
             self.apply_command(
                 sample_s + after_sync_s + self.processing_s,
                 sample_s,

@@ -127,6 +127,8 @@ pub struct SocketIo {
     timestamps: bool,
     /// The receive time of the last frame read, CLOCK_MONOTONIC ns.
     last_rx_ns: Option<u64>,
+    /// The clock runs this many times slower than CLOCK_MONOTONIC (`can.time_dilation`).
+    dilation: u64,
 }
 
 /// What [`SocketIo::open`] sets up.
@@ -141,6 +143,9 @@ pub struct SocketSetup<'a> {
     pub receive_ids: Option<&'a [u32]>,
     /// Error classes to receive as error frames (`CAN_ERR_*` bits; 0 = none).
     pub error_mask: u32,
+    /// [`CanIo::now_ns`], the receive timestamps and the waits run this many times slower
+    /// than CLOCK_MONOTONIC (`can.time_dilation`; 1 = real time).
+    pub time_dilation: u32,
 }
 
 impl SocketIo {
@@ -169,6 +174,7 @@ impl SocketIo {
             interface: interface.to_owned(),
             timestamps: false,
             last_rx_ns: None,
+            dilation: u64::from(setup.time_dilation.max(1)),
         };
         io.options(|s| s.set_nonblocking_any(true))
             .map_err(|e| context("setting non-blocking mode", e))?;
@@ -203,6 +209,7 @@ impl SocketIo {
             interface: interface.to_owned(),
             timestamps: false,
             last_rx_ns: None,
+            dilation: 1,
         };
         io.options(|s| s.set_nonblocking_any(true))
             .map_err(|e| format!("{interface}: setting non-blocking mode: {e}"))?;
@@ -412,7 +419,7 @@ impl CanIo for SocketIo {
         loop {
             let raw = if self.timestamps {
                 self.recv_timestamped().map(|(raw, stamp)| {
-                    self.last_rx_ns = stamp.map(monotonic_from_realtime);
+                    self.last_rx_ns = stamp.map(|t| monotonic_from_realtime(t) / self.dilation);
                     raw
                 })
             } else {
@@ -436,11 +443,11 @@ impl CanIo for SocketIo {
     }
 
     fn wait_until(&mut self, deadline_ns: u64) -> Result<(), i32> {
-        let now = monotonic_now_ns();
+        let now = self.now_ns();
         if now >= deadline_ns {
             return Ok(());
         }
-        let left = deadline_ns - now;
+        let left = (deadline_ns - now).saturating_mul(self.dilation);
         let timeout = libc::timespec {
             tv_sec: libc::time_t::try_from(left / 1_000_000_000).unwrap_or(libc::time_t::MAX),
             tv_nsec: (left % 1_000_000_000) as libc::c_long,
@@ -464,7 +471,7 @@ impl CanIo for SocketIo {
     }
 
     fn now_ns(&self) -> u64 {
-        monotonic_now_ns()
+        monotonic_now_ns() / self.dilation
     }
 
     fn last_rx_timestamp_ns(&self) -> Option<u64> {
