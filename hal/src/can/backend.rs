@@ -101,21 +101,30 @@ impl<I: CanIo> SocketCanHal<I> {
         let Some(io) = self.io.as_mut() else {
             return Err(HalError::Io { errno: libc::EBADF });
         };
+        let mut drained_at_deadline = false;
         loop {
             while let Some(received) = io.try_recv().map_err(|errno| HalError::Io { errno })? {
                 // The kernel's receive time where there is one: the TPDO's arrival, not the
                 // time this thread got to it.
                 let at = io.last_rx_timestamp_ns().unwrap_or_else(|| io.now_ns());
                 if let Some(sample) = self.session.handle(&received, at)? {
-                    self.session.check_heartbeats(io.now_ns())?;
                     *out = session::reading_from(&sample);
                     // The probe sampled, then put the TPDO on the wire.
                     self.sample_ns = Some(at.saturating_sub(self.tpdo_wire_ns));
+                    self.take_newest_queued(out)?;
+                    let io = self.io.as_mut().ok_or(HalError::Io { errno: libc::EBADF })?;
+                    self.session.check_heartbeats(io.now_ns())?;
                     return Ok(());
                 }
             }
             let now = io.now_ns();
             let deadline = self.session.probe_deadline_ns();
+            if now >= deadline && !drained_at_deadline {
+                // The TPDO may have come between the drain above and the clock read (this
+                // thread was preempted): look once more before calling the cycle missed.
+                drained_at_deadline = true;
+                continue;
+            }
             if now >= deadline {
                 self.session.probe_missed(now, self.started_ns)?;
                 self.session.check_heartbeats(now)?;
@@ -127,6 +136,25 @@ impl<I: CanIo> SocketCanHal<I> {
             io.wait_until(deadline)
                 .map_err(|errno| HalError::Io { errno })?;
         }
+    }
+
+    /// Probe-timed cycle, a sample just taken: frames still queued behind it are handled too,
+    /// and a newer sample among them replaces it. After this thread was late (a TPDO that
+    /// waited in the socket), the law answers the newest sample, not a backlog of stale ones
+    /// one cycle each.
+    fn take_newest_queued(&mut self, out: &mut Reading) -> Result<(), HalError> {
+        let Some(io) = self.io.as_mut() else {
+            return Err(HalError::Io { errno: libc::EBADF });
+        };
+        while let Some(received) = io.try_recv().map_err(|errno| HalError::Io { errno })? {
+            let at = io.last_rx_timestamp_ns().unwrap_or_else(|| io.now_ns());
+            if let Some(sample) = self.session.handle(&received, at)? {
+                *out = session::reading_from(&sample);
+                self.sample_ns = Some(at.saturating_sub(self.tpdo_wire_ns));
+                self.session.note_superseded_sample();
+            }
+        }
+        Ok(())
     }
 
     /// What the protocol layer has seen (frames sent, accepted, dropped; for reports).
@@ -309,6 +337,7 @@ fn open_socket(config: &CanConfig, receive_ids: &[u32]) -> Result<SocketIo, Stri
         fd: config.fd,
         receive_ids: Some(receive_ids),
         error_mask: session::ERROR_MASK,
+        time_dilation: config.time_dilation,
     })
 }
 
@@ -581,7 +610,9 @@ mod tests {
             panic!("drift, got {e:?}")
         };
         assert_eq!(tolerance_ppm, 1000);
-        assert!((2_950..=3_050).contains(&drift_ppm), "{drift_ppm} ppm");
+        // Measured between the lock's times, which lag a steady drift d per period by d / 0.1
+        // (LATE_PHASE_GAIN): over the 512-period window that reads about 2 % low.
+        assert!((2_900..=3_050).contains(&drift_ppm), "{drift_ppm} ppm");
         // Measured over the first full window.
         assert_eq!(
             u64::from(cycle),
@@ -629,9 +660,11 @@ mod tests {
             0.0,
         );
         let (_, fault) = run_probe_timed(&mut hal, 1_000);
+        // The copy is queued right behind the original: the read that takes sample 40 also
+        // handles what is queued behind it (`take_newest_queued`), so cycle 40 latches.
         assert_eq!(
             fault,
-            Some((41, HalError::TpdoDuplicate { counter: 40 % 16 }))
+            Some((40, HalError::TpdoDuplicate { counter: 40 % 16 }))
         );
     }
 

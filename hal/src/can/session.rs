@@ -89,6 +89,9 @@ pub struct SessionStats {
     pub tpdos_late_dropped: u64,
     /// Probe-timed cycle: the probe's period as last measured, ppm off the loop period.
     pub probe_drift_ppm: f64,
+    /// Probe-timed cycle: samples taken but superseded by a newer one already queued behind
+    /// them (the daemon was late to read; the law answered the newest).
+    pub samples_superseded: u64,
 }
 
 /// The probe's clock as the daemon follows it in a probe-timed cycle: when the next TPDO is
@@ -111,13 +114,25 @@ struct ProbeClock {
     last_counter: Option<u8>,
     /// Cycles since the first TPDO (taken or missed).
     slot: u64,
-    /// The start of the current drift window: arrival of a TPDO taken, and its slot.
-    window: Option<(u64, u64)>,
+    /// The start of the current drift window: the locked arrival time of a TPDO taken, and
+    /// its slot.
+    window: Option<(f64, u64)>,
+    /// TPDOs taken since the first (the lock's acquisition, see [`ACQUIRE_CYCLES`]).
+    taken: u32,
 }
 
-/// How much of each phase error the expected arrival follows (a first-order phase lock:
-/// with a period error of d the arrivals settle d / PHASE_GAIN off the expected time).
-const PHASE_GAIN: f64 = 0.1;
+/// How much of a late TPDO's phase error the expected arrival follows (a first-order phase
+/// lock: with a period error of d the arrivals settle d / LATE_PHASE_GAIN off the expected
+/// time).
+const LATE_PHASE_GAIN: f64 = 0.1;
+/// How much of an early TPDO's phase error it follows. A frame's delay is one-sided (it waits
+/// for the bus, the kernel, the reader; nothing makes it early), so an early arrival is nearer
+/// the probe's own schedule than a late one: the lock follows it faster.
+const EARLY_PHASE_GAIN: f64 = 0.5;
+/// The first TPDOs only acquire the probe's phase: an early one is no fault, and the lock
+/// follows it fully. Otherwise one late first frame (an arbitration loss, a slow wake) would set
+/// a phase against which the next, punctual frames look early.
+const ACQUIRE_CYCLES: u32 = 16;
 
 impl ProbeClock {
     fn new(config: &CanConfig) -> Self {
@@ -134,6 +149,7 @@ impl ProbeClock {
             last_counter: None,
             slot: 0,
             window: None,
+            taken: 0,
         }
     }
 
@@ -145,6 +161,22 @@ impl ProbeClock {
         self.last_counter = None;
         self.slot = 0;
         self.window = None;
+        self.taken = 0;
+    }
+
+    /// Whether `counter` is that of a cycle given up as missed since the last TPDO taken: the
+    /// probe's counter steps once per sample, so the current cycle's is `missed_streak + 1`
+    /// steps after the last one taken, and 1..=`missed_streak` steps are the missed ones.
+    fn is_from_a_missed_cycle(&self, counter: u8) -> bool {
+        let Some(last) = self.last_counter else {
+            return false;
+        };
+        let pdo = CounterSequence::PDO;
+        let mut c = last;
+        (0..self.missed_streak.min(u32::from(pdo.last()))).any(|_| {
+            c = pdo.successor(c);
+            c == counter
+        })
     }
 
     fn deadline_ns(&self) -> u64 {
@@ -221,6 +253,12 @@ impl CanSession {
     /// The loop period set, ns (0: none).
     pub fn loop_period_ns(&self) -> u64 {
         self.probe.nominal_ns as u64
+    }
+
+    /// Probe-timed cycle: a sample taken was superseded by a newer one (see
+    /// [`SessionStats::samples_superseded`]).
+    pub fn note_superseded_sample(&mut self) {
+        self.stats.samples_superseded += 1;
     }
 
     /// Probe-timed cycle: until when `read` waits for this cycle's TPDO.
@@ -509,18 +547,30 @@ impl CanSession {
                     counter: sample.counter,
                 });
             }
+            if clock.is_from_a_missed_cycle(sample.counter) {
+                // The probe counts every sample it takes: this counter is one of the cycles
+                // given up as missed, come late (after a blocked bus, a stalled reader), not
+                // this cycle's sample.
+                self.stats.tpdos_late_dropped += 1;
+                return Ok(None);
+            }
             let early_ns = expected - now;
+            let acquiring = clock.taken < ACQUIRE_CYCLES;
             if early_ns > clock.early_fraction * clock.period_ns {
-                let previous_deadline = expected - clock.period_ns * (1.0 - clock.late_fraction);
-                if clock.missed_streak > 0 && now > previous_deadline {
-                    // The missed cycle's TPDO, after its window: too late to use.
+                // The missed cycle's window opened here: a TPDO stamped since then is that
+                // cycle's, stamped late or read after the cycle was given up (this thread was
+                // late itself); too late to use, and no sign of a second producer.
+                let previous_window_opened = expected - clock.period_ns * (1.0 + clock.early_fraction);
+                if clock.missed_streak > 0 && now >= previous_window_opened {
                     self.stats.tpdos_late_dropped += 1;
                     return Ok(None);
                 }
-                return Err(HalError::TpdoEarly {
-                    counter: sample.counter,
-                    early_us: (early_ns / 1e3) as u32,
-                });
+                if !acquiring {
+                    return Err(HalError::TpdoEarly {
+                        counter: sample.counter,
+                        early_us: (early_ns / 1e3) as u32,
+                    });
+                }
             }
         }
         if self.resync {
@@ -533,21 +583,34 @@ impl CanSession {
         let clock = &mut self.probe;
         clock.last_counter = Some(sample.counter);
         clock.missed_streak = 0;
-        clock.expected_ns = Some(match clock.expected_ns {
+        // The locked arrival time of this TPDO.
+        let locked = match clock.expected_ns {
             Some(expected) => {
                 clock.slot += 1;
-                expected + clock.period_ns + PHASE_GAIN * (now - expected)
+                let error = now - expected;
+                let gain = if clock.taken < ACQUIRE_CYCLES && error < 0.0 {
+                    1.0
+                } else if error < 0.0 {
+                    EARLY_PHASE_GAIN
+                } else {
+                    LATE_PHASE_GAIN
+                };
+                expected + gain * error
             }
-            None => now + clock.period_ns,
-        });
+            None => now,
+        };
+        clock.expected_ns = Some(locked + clock.period_ns);
+        clock.taken = clock.taken.saturating_add(1);
         self.stats.tpdos_accepted += 1;
+        // The drift is measured between locked times, not raw arrivals: one late frame at
+        // either end of the window would otherwise read as drift.
         match clock.window {
-            None => clock.window = Some((now_ns, clock.slot)),
+            None => clock.window = Some((locked, clock.slot)),
             Some((t0, slot0)) if clock.slot - slot0 >= super::config::PROBE_DRIFT_WINDOW_CYCLES => {
-                let measured_ns = (now_ns - t0) as f64 / (clock.slot - slot0) as f64;
+                let measured_ns = (locked - t0) / (clock.slot - slot0) as f64;
                 let ppm = (measured_ns / clock.nominal_ns - 1.0) * 1e6;
                 self.stats.probe_drift_ppm = ppm;
-                clock.window = Some((now_ns, clock.slot));
+                clock.window = Some((locked, clock.slot));
                 if ppm.abs() > clock.tolerance_ppm {
                     return Err(HalError::ProbeClockDrift {
                         drift_ppm: ppm.round() as i32,
@@ -678,6 +741,72 @@ mod tests {
         s.sync_sent();
         let frame = tpdo(s, counter);
         s.handle(&frame, 0)
+    }
+
+    #[test]
+    fn a_late_first_tpdo_does_not_make_the_punctual_ones_early() {
+        let config = CanConfig {
+            cycle: crate::can::CycleMode::Probe,
+            amplifier_apply: crate::can::AmplifierApply::Arrival,
+            ..CanConfig::default()
+        };
+        let mut s = CanSession::new(&config).expect("valid");
+        s.set_loop_period_ns(100_000);
+        for node in [Node::Probe, Node::Amplifier] {
+            let hb = heartbeat(&s, node, NmtState::Operational);
+            s.handle(&hb, 0).expect("heartbeat");
+        }
+        s.start(0);
+        // The first frame waited 40 % of a period for the bus; the probe's schedule is
+        // 1_000_000 + k x 100_000.
+        let first = tpdo(&s, 0);
+        assert!(s.handle(&first, 1_040_000).expect("first").is_some());
+        for k in 1..40u64 {
+            let frame = tpdo(&s, (k % 16) as u8);
+            let at = 1_000_000 + k * 100_000;
+            assert!(
+                s.handle(&frame, at).expect("punctual frames are no fault").is_some(),
+                "cycle {k}"
+            );
+        }
+        assert_eq!(s.stats().probe_missed_cycles, 0);
+        // Locked on: a frame 30 % early is a fault again.
+        let early = tpdo(&s, 8);
+        assert!(matches!(
+            s.handle(&early, 1_000_000 + 40 * 100_000 - 30_000),
+            Err(HalError::TpdoEarly { .. })
+        ));
+    }
+
+    #[test]
+    fn a_missed_cycles_sample_that_comes_late_is_not_taken_for_the_current_one() {
+        let config = CanConfig {
+            cycle: crate::can::CycleMode::Probe,
+            amplifier_apply: crate::can::AmplifierApply::Arrival,
+            ..CanConfig::default()
+        };
+        let mut s = CanSession::new(&config).expect("valid");
+        s.set_loop_period_ns(100_000);
+        for node in [Node::Probe, Node::Amplifier] {
+            let hb = heartbeat(&s, node, NmtState::Operational);
+            s.handle(&hb, 0).expect("heartbeat");
+        }
+        s.start(0);
+        for (counter, at) in [(0u8, 1_000_000u64), (1, 1_100_000)] {
+            let frame = tpdo(&s, counter);
+            assert!(s.handle(&frame, at).expect("on time").is_some());
+        }
+        // Sample 2 (due at 1_200_000) is held up on the bus past its window: the cycle is
+        // given up; then it comes, with sample 3 right behind it (a burst after the blockage).
+        assert_eq!(s.probe_deadline_ns(), 1_225_000);
+        s.probe_missed(1_225_000, 0).expect("one missed cycle is no fault");
+        let late = tpdo(&s, 2);
+        assert_eq!(s.handle(&late, 1_305_000), Ok(None), "sample 2 is not cycle 3's");
+        assert_eq!(s.stats().tpdos_late_dropped, 1);
+        let current = tpdo(&s, 3);
+        assert!(s.handle(&current, 1_305_100).expect("cycle 3").is_some());
+        let next = tpdo(&s, 4);
+        assert!(s.handle(&next, 1_400_000).expect("punctual, not early").is_some());
     }
 
     #[test]
