@@ -127,3 +127,89 @@ fn the_fault_stays_latched_until_a_reset_rearms() {
     assert_eq!(control.state(), ControllerState::Running);
     assert_eq!(control.stats().faults.len(), 1);
 }
+
+/// A device-paced backend (as the probe-timed CAN cycle) over the simulated one, whose command
+/// goes out `late_ns` after its sample on every cycle `k` with `late(k)`, half a period after
+/// it otherwise.
+struct LatePaced<F: Fn(u64) -> bool> {
+    inner: Box<dyn lathe_hal::Hal + Send>,
+    period_ns: u64,
+    late: F,
+    cycle: u64,
+}
+
+impl<F: Fn(u64) -> bool> lathe_hal::Hal for LatePaced<F> {
+    fn name(&self) -> &'static str {
+        "late-paced"
+    }
+    fn configure(&mut self) -> Result<(), lathe_hal::HalError> {
+        self.inner.configure()
+    }
+    fn activate(&mut self) -> Result<(), lathe_hal::HalError> {
+        self.inner.activate()
+    }
+    fn read(&mut self, out: &mut lathe_hal::Reading) -> Result<(), lathe_hal::HalError> {
+        self.cycle += 1;
+        self.inner.read(out)
+    }
+    fn write(&mut self, command: &lathe_hal::Command) -> Result<(), lathe_hal::HalError> {
+        self.inner.write(command)
+    }
+    fn safe_stop(&mut self) -> Result<(), lathe_hal::HalError> {
+        self.inner.safe_stop()
+    }
+    fn deactivate(&mut self) -> Result<(), lathe_hal::HalError> {
+        self.inner.deactivate()
+    }
+    fn device_paced(&self) -> bool {
+        true
+    }
+    fn sample_to_command_ns(&self) -> Option<u64> {
+        Some(if (self.late)(self.cycle) {
+            2 * self.period_ns
+        } else {
+            self.period_ns / 2
+        })
+    }
+}
+
+/// The loop of `run` over [`LatePaced`]; returns its statistics after `cycles`.
+fn run_late_paced(
+    late: impl Fn(u64) -> bool + Send,
+    streak: u32,
+    cycles: u64,
+) -> lathe_avc::realtime::LoopStats {
+    let mut config = common::default_config();
+    config.config.supervisor.missed_deadline_streak = streak;
+    let p = lathe_avc::realtime::daemon::prepare(&config, &Default::default())
+        .unwrap_or_else(|e| panic!("prepare: {e}"));
+    let period_ns = p.period_ns;
+    let hal = LatePaced {
+        inner: p.hal,
+        period_ns,
+        late,
+        cycle: 0,
+    };
+    let p = lathe_avc::realtime::daemon::Prepared {
+        hal: Box::new(hal),
+        ..p
+    };
+    let (_, stats) = common::loop_of(p).run(Some(cycles));
+    stats
+}
+
+#[test]
+fn a_device_paced_command_later_than_a_period_is_a_missed_deadline() {
+    // The probe-timed cycle has no schedule of its own: its deadline is the probe's next sample.
+    let stats = run_late_paced(|k| k % 10 == 0, 1_000, 1_000);
+    assert_eq!(stats.missed_deadlines, 100);
+    assert!(stats.faults.is_empty(), "{:?}", stats.faults);
+    // A streak of them is the missed-deadline fault, as in a timed loop.
+    let stats = run_late_paced(|k| k > 300, 5, 1_000);
+    let (cycle, fault) = stats.faults.first().cloned().expect("a deadline fault");
+    assert!(
+        matches!(fault, lathe_avc::realtime::Fault::DeadlineStreak(5)),
+        "{fault:?}"
+    );
+    assert!((300..=306).contains(&cycle), "latched at cycle {cycle}");
+}

@@ -287,7 +287,14 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
                 let end = monotonic_ns();
                 self.last_compute_ns = end - wake;
                 self.stats.compute_time.record(self.last_compute_ns);
-                self.account_deadlines(0, end, end);
+                // Paced by the device, the deadline is its next sample: a command that went
+                // out more than a period after its own sample was late (this thread was
+                // preempted, or read a TPDO that had waited in the socket).
+                let late_ns = self
+                    .hal
+                    .sample_to_command_ns()
+                    .map_or(0, |ns| ns.saturating_sub(self.period_ns));
+                self.account_deadlines(u64::from(late_ns > 0), late_ns);
                 continue;
             }
             let deadline = schedule.deadline_ns();
@@ -298,7 +305,13 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
             self.last_compute_ns = end - wake;
             self.stats.compute_time.record(self.last_compute_ns);
             let missed = schedule.advance(end);
-            self.account_deadlines(missed, end, schedule.deadline_ns());
+            // The cycle should have ended by the deadline after the one it woke for.
+            let late_ns = end.saturating_sub(
+                schedule
+                    .deadline_ns()
+                    .saturating_sub(missed * self.period_ns),
+            );
+            self.account_deadlines(missed, late_ns);
         }
         self.finish()
     }
@@ -415,12 +428,9 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
         self.log.push(LogEvent::Reset { cycle, done });
     }
 
-    fn account_deadlines(&mut self, missed: u64, end_ns: u64, next_deadline_ns: u64) {
+    fn account_deadlines(&mut self, missed: u64, late_ns: u64) {
         if missed > 0 {
             self.stats.missed_deadlines += missed;
-            // The cycle should have ended by the deadline after the one it woke for.
-            let late_ns =
-                end_ns.saturating_sub(next_deadline_ns.saturating_sub(missed * self.period_ns));
             self.log.push(LogEvent::Missed {
                 cycle: self.stats.cycles,
                 missed,
