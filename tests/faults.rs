@@ -175,7 +175,7 @@ impl<F: Fn(u64) -> bool> lathe_hal::Hal for LatePaced<F> {
 
 /// The loop of `run` over [`LatePaced`]; returns its statistics after `cycles`.
 fn run_late_paced(
-    late: impl Fn(u64) -> bool + Send,
+    late: impl Fn(u64) -> bool + Send + 'static,
     streak: u32,
     cycles: u64,
 ) -> lathe_avc::realtime::LoopStats {
