@@ -14,7 +14,7 @@ const SEED: u64 = 1;
 
 #[test]
 fn the_closed_loop_over_can_is_the_simulated_one() {
-    let config = common::shipped("lathe-can.toml");
+    let config = common::shipped("lathe-can-sync.toml");
     let (mut control, emulator) = common::can_loop(&config, SEED, DeviceFaults::default(), true);
     let cycles = 5_601_u64;
     for k in 0..cycles {
@@ -83,7 +83,7 @@ fn the_closed_loop_over_can_is_the_simulated_one() {
 /// Runs the loop until the fault latches; checks the zero command, and that it reached the
 /// amplifier when the device still listens; returns the code and the reason.
 fn fault_reason(faults: DeviceFaults, listening: bool, max_cycles: u64) -> (u32, String) {
-    let config = common::shipped("lathe-can.toml");
+    let config = common::shipped("lathe-can-sync.toml");
     fault_reason_on(&config, faults, listening, max_cycles, 0.0)
 }
 
@@ -227,8 +227,8 @@ fn each_device_fault_latches_with_zero_force() {
     }
 }
 
-/// The shipped CAN configuration in the probe-timed cycle at `rate_hz` (as the planner makes
-/// it).
+/// The shipped probe-timed CAN configuration at `rate_hz` (as the planner makes it; the shipped
+/// rate is 3860 Hz).
 fn probe_timed(rate_hz: f64) -> lathe_avc::config::LoadedConfig {
     let loaded = common::shipped("lathe-can.toml");
     let config =
@@ -358,7 +358,7 @@ fn the_probes_sensor_fault_has_its_own_code_naming_both_axes() {
 fn conformance(faults: DeviceFaults) -> Vec<lathe_avc::commands::can_conformance::CheckResult> {
     use lathe_avc::commands::can_conformance::{check_device, receive_ids};
     use lathe_hal::can::{BusTiming, Codec, DeviceEmulator, EmulatedBus};
-    let config = common::shipped("lathe-can.toml");
+    let config = common::shipped("lathe-can-sync.toml");
     let can = config.config.can_config();
     let spec = lathe_avc::plant::sim_plant_spec(&config.config, SEED)
         .unwrap_or_else(|e| panic!("plant: {e}"));

@@ -2,14 +2,25 @@
 //! test boots Debian's kernel under qemu (software emulation), shares the host's filesystem
 //! read-only over 9p, and runs the built `lathe-avc` in the guest: the device emulator
 //! (`can-device`) and the daemon (`run`) on vcan0, for a clean closed-loop run and for each
-//! fault (a vxcan pair for ENOBUFS). Scripts: tests/vm/ (prepare.sh installs qemu, busybox and
-//! kmod when missing, and caches the kernel and the initramfs under target/can-vm/).
+//! fault (a vxcan pair for ENOBUFS), in both cycles. Scripts: tests/vm/ (prepare.sh installs
+//! qemu, busybox and kmod when missing, and caches the kernel and the initramfs under
+//! target/can-vm/).
 //!
-//! Timing inside the emulated machine means nothing (a cycle takes about 2 ms of wall time
-//! instead of 357 us), so the test config lets the loop overrun its deadlines and waits long
-//! for frames (see `test_variant`); the SYNC/TPDO lockstep keeps the control deterministic:
-//! the closed loop over the kernel's CAN stack must give the host's simulated study, tick for
-//! tick.
+//! Timing inside the emulated machine is slow (a cycle takes about 2 ms of wall time instead of
+//! 357 or 259 us), so:
+//! - the SYNC cycle (configs/lathe-can-sync.toml) lets the loop overrun its deadlines and waits
+//!   long for frames (see `sync_variant`); the SYNC/TPDO lockstep keeps the control
+//!   deterministic: the closed loop over the kernel's CAN stack must give the in-memory bus's,
+//!   tick for tick, and the simulated study's RMS;
+//! - the probe-timed cycle (configs/lathe-can.toml) cannot be lockstep: the probe samples on its
+//!   own clock. Its CAN clocks, in the daemon and the emulator alike, run
+//!   [`PROBE_TIME_DILATION`] times slower than the wall clock (`can.time_dilation`), with every
+//!   production timeout and window; the emulator adds the frames' wire time the virtual bus does
+//!   not take. The delay from sample to actuation is then what the guest really did, in the
+//!   slowed time, and the reduction is measured against the simulated study's passive tool.
+//!
+//! `LATHE_CAN_VM_ONLY=probe cargo test --release --test can_vm` runs only the scenarios whose
+//! name starts with `probe` (a developer's shortcut).
 
 mod common;
 
@@ -29,7 +40,19 @@ const VM_HEARTBEAT_TIMEOUT_MS: i64 = 5_000;
 /// The amplifier's RPDO timeout inside the VM, us (stalls of the guest as for the TPDO).
 const VM_RPDO_TIMEOUT_US: i64 = 2_000_000;
 /// The whole VM run may take this long, s.
-const VM_TIMEOUT_S: u32 = 900;
+const VM_TIMEOUT_S: u32 = 1500;
+/// The probe-timed cycle's clocks run this many times slower than the guest's wall clock
+/// (`can.time_dilation`): a 259 us period takes 33 ms of wall time there, against the ~2 ms a
+/// software-emulated machine needs for a cycle and its stalls of tens of ms, so its timing (late,
+/// early, drift, the delay from sample to actuation) is real in the slowed time, with the
+/// production timeouts and windows.
+const PROBE_TIME_DILATION: i64 = 128;
+/// The probe's clock in the clean probe-timed run is this far off the loop period, ppm (a
+/// crystal's tolerance plus ageing, well inside `can.probe_drift_tolerance_ppm`).
+const PROBE_NORMAL_DRIFT_PPM: f64 = 200.0;
+/// Set to a prefix (e.g. `probe`) to run only the scenarios whose name starts with it (a
+/// developer's shortcut; CI runs them all).
+const ONLY_ENV: &str = "LATHE_CAN_VM_ONLY";
 
 /// What a scenario runs in the guest (tests/vm/guest.sh).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -44,6 +67,20 @@ enum Kind {
     Commission,
 }
 
+/// When a scenario's fault must latch, in the daemon's cycles.
+#[derive(Debug, Clone, Copy)]
+enum Latch {
+    /// Exactly this many cycles after SYNC FAULT_AFTER (the SYNC cycle's lockstep).
+    Exactly(u64),
+    /// At or after cycle FAULT_AFTER (a timeout: some time later).
+    After,
+    /// Probe-timed: within these many cycles before or after cycle FAULT_AFTER. The daemon's
+    /// cycles are the probe's samples less those it sent before the daemon's running phase.
+    Around { before: u64, after: u64 },
+    /// By this cycle (a fault from the start, e.g. a drifting probe clock).
+    By(u64),
+}
+
 /// One run of the emulator and the daemon in the guest.
 struct Scenario {
     name: &'static str,
@@ -56,9 +93,8 @@ struct Scenario {
     device_args: String,
     /// What the daemon's first fault must say (None: no fault).
     fault: Option<&'static str>,
-    /// The fault latches exactly this many cycles after SYNC FAULT_AFTER (lockstep), rather than
-    /// some time later (None).
-    cycle_offset: Option<u64>,
+    /// When the daemon's fault must latch.
+    latch: Latch,
     /// The nodes still take RPDOs after the fault, or time their RPDO out (so the amplifier
     /// must end at zero).
     listening: bool,
@@ -66,14 +102,14 @@ struct Scenario {
 
 fn scenarios(results: &Path) -> Vec<Scenario> {
     let n = FAULT_AFTER;
-    let fault = |name, bus, seconds, args: String, text, cycle_offset, listening| Scenario {
+    let fault = |name, bus, seconds, args: String, text, latch, listening| Scenario {
         name,
         kind: Kind::Run,
         bus,
         seconds,
         device_args: args,
         fault: Some(text),
-        cycle_offset,
+        latch,
         listening,
     };
     let another_master = "on the bus that this daemon did not send: another master";
@@ -85,7 +121,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             seconds: 0,
             device_args: String::new(),
             fault: None,
-            cycle_offset: None,
+            latch: Latch::After,
             listening: true,
         },
         Scenario {
@@ -95,7 +131,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             seconds: 20,
             device_args: format!("--trace {}", results.join("normal.trace.csv").display()),
             fault: None,
-            cycle_offset: None,
+            latch: Latch::After,
             listening: true,
         },
         fault(
@@ -104,7 +140,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             5,
             format!("--silent-after {n}"),
             "no probe reading within",
-            Some(0),
+            Latch::Exactly(0),
             false,
         ),
         fault(
@@ -113,7 +149,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             4,
             format!("--stale-counter-after {n}"),
             "probe counter",
-            Some(0),
+            Latch::Exactly(0),
             true,
         ),
         fault(
@@ -122,7 +158,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             10,
             format!("--heartbeat-loss-after {n}"),
             "heartbeat of node 0x20 lost",
-            None,
+            Latch::After,
             true,
         ),
         fault(
@@ -131,7 +167,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             4,
             format!("--emcy-after {n}"),
             "EMCY from node 0x20: error code 0x2310",
-            Some(0),
+            Latch::Exactly(0),
             true,
         ),
         fault(
@@ -140,7 +176,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             4,
             format!("--bus-off-after {n}"),
             "CAN bus error: bus off",
-            Some(0),
+            Latch::Exactly(0),
             false,
         ),
         // The daemon's frames stop; the amplifier's RPDO timeout brings it to zero.
@@ -150,7 +186,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             7,
             format!("--enobufs-after {n} --enobufs-iface vxcan0"),
             "transmit queue full (ENOBUFS)",
-            None,
+            Latch::After,
             true,
         ),
         // A second producer: the forgery came first, the real answer is outside any window.
@@ -160,7 +196,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             4,
             format!("--spoof-tpdo-after {n}"),
             "outside its window",
-            Some(1),
+            Latch::Exactly(1),
             true,
         ),
         fault(
@@ -169,7 +205,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             4,
             format!("--foreign-sync-after {n}"),
             another_master,
-            Some(1),
+            Latch::Exactly(1),
             true,
         ),
         fault(
@@ -178,7 +214,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             4,
             format!("--nmt-reset-amplifier-after {n}"),
             another_master,
-            Some(1),
+            Latch::Exactly(1),
             true,
         ),
         Scenario {
@@ -188,7 +224,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             seconds: 2,
             device_args: String::new(),
             fault: Some(another_master),
-            cycle_offset: None,
+            latch: Latch::After,
             listening: true,
         },
         Scenario {
@@ -198,31 +234,82 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             seconds: 0,
             device_args: String::new(),
             fault: None,
-            cycle_offset: None,
+            latch: Latch::After,
             listening: true,
         },
+        // The shipped probe-timed cycle (configs/lathe-can.toml), its clocks slowed down.
+        Scenario {
+            name: "probe-normal",
+            kind: Kind::Run,
+            bus: "vcan-probe",
+            seconds: 150,
+            device_args: format!(
+                "--probe-drift-ppm {PROBE_NORMAL_DRIFT_PPM} --trace {}",
+                results.join("probe-normal.trace.csv").display()
+            ),
+            fault: None,
+            latch: Latch::After,
+            listening: true,
+        },
+        fault(
+            "probe-lost",
+            "vcan-probe",
+            16,
+            format!("--probe-clock-stop-after {n}"),
+            "probe clock lost",
+            Latch::Around {
+                before: 50,
+                after: 5,
+            },
+            true,
+        ),
+        fault(
+            "probe-drift",
+            "vcan-probe",
+            30,
+            "--probe-drift-ppm 3000".into(),
+            "probe clock drift",
+            Latch::By(1100),
+            true,
+        ),
+        fault(
+            "probe-duplicate",
+            "vcan-probe",
+            16,
+            format!("--duplicate-tpdo-after {n}"),
+            "came twice",
+            Latch::Around {
+                before: 50,
+                after: 2,
+            },
+            true,
+        ),
+        fault(
+            "probe-early",
+            "vcan-probe",
+            16,
+            format!("--early-tpdo-after {n}"),
+            "before it was due",
+            Latch::Around {
+                before: 50,
+                after: 2,
+            },
+            true,
+        ),
     ]
+    .into_iter()
+    .filter(|s| std::env::var(ONLY_ENV).map_or(true, |only| s.name.starts_with(&only)))
+    .collect()
 }
 
-/// The production config with what the emulated machine needs: the virtual interface, no
-/// real-time requirement (nor CPU pinning), `emulated_bus` so that the TPDO may take longer
-/// than a loop period, generous TPDO and heartbeat timeouts (a TCG guest stalls for tens of
-/// ms now and then), and no missed-deadline fault (every cycle overruns its 357 us there).
-/// Telemetry is off: it is not under test here.
-fn test_variant(interface: &str) -> String {
-    let text = std::fs::read_to_string(repo().join("configs/lathe-can.toml"))
-        .unwrap_or_else(|e| panic!("configs/lathe-can.toml: {e}"));
-    let mut config: toml::Table = text
-        .parse()
-        .unwrap_or_else(|e| panic!("configs/lathe-can.toml: {e}"));
-    let table = |config: &mut toml::Table, name: &str| -> toml::Table {
-        config
-            .get(name)
-            .and_then(|v| v.as_table())
-            .cloned()
-            .unwrap_or_default()
-    };
-    let mut can = table(&mut config, "can");
+/// The production SYNC-cycle config (configs/lathe-can-sync.toml) with what the emulated machine
+/// needs: the virtual interface, no real-time requirement (nor CPU pinning), `emulated_bus` so
+/// that the TPDO may take longer than a loop period, generous TPDO and heartbeat timeouts (a
+/// TCG guest stalls for tens of ms now and then), and no missed-deadline fault (every cycle
+/// overruns its 357 us there). Telemetry is off: it is not under test here.
+fn sync_variant(interface: &str) -> String {
+    let mut config = shipped_table("lathe-can-sync.toml");
+    let mut can = table(&config, "can");
     can.insert("interface".into(), interface.into());
     can.insert("emulated_bus".into(), true.into());
     can.insert("tpdo_timeout_us".into(), VM_TPDO_TIMEOUT_US.into());
@@ -235,14 +322,48 @@ fn test_variant(interface: &str) -> String {
         VM_RPDO_TIMEOUT_US.into(),
     );
     config.insert("can".into(), can.into());
-    let mut realtime = table(&mut config, "realtime");
+    let mut supervisor = table(&config, "supervisor");
+    supervisor.insert("missed_deadline_streak".into(), i64::from(u32::MAX).into());
+    config.insert("supervisor".into(), supervisor.into());
+    off_the_real_machine(config)
+}
+
+/// The shipped probe-timed config (configs/lathe-can.toml) on vcan0 with its CAN clocks slowed
+/// down [`PROBE_TIME_DILATION`] times (`emulated_bus` + `time_dilation`): every timeout and
+/// window stays the production one, in the slowed time.
+fn probe_variant(interface: &str) -> String {
+    let mut config = shipped_table("lathe-can.toml");
+    let mut can = table(&config, "can");
+    can.insert("interface".into(), interface.into());
+    can.insert("emulated_bus".into(), true.into());
+    can.insert("time_dilation".into(), PROBE_TIME_DILATION.into());
+    config.insert("can".into(), can.into());
+    off_the_real_machine(config)
+}
+
+fn shipped_table(name: &str) -> toml::Table {
+    let path = repo().join("configs").join(name);
+    let text =
+        std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    text.parse()
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn table(config: &toml::Table, name: &str) -> toml::Table {
+    config
+        .get(name)
+        .and_then(|v| v.as_table())
+        .cloned()
+        .unwrap_or_default()
+}
+
+/// No real-time requirement nor CPU pinning (a guest has neither), telemetry off.
+fn off_the_real_machine(mut config: toml::Table) -> String {
+    let mut realtime = table(&config, "realtime");
     realtime.insert("require_realtime".into(), false.into());
     realtime.remove("cpu");
     config.insert("realtime".into(), realtime.into());
-    let mut supervisor = table(&mut config, "supervisor");
-    supervisor.insert("missed_deadline_streak".into(), i64::from(u32::MAX).into());
-    config.insert("supervisor".into(), supervisor.into());
-    let mut telemetry = table(&mut config, "telemetry");
+    let mut telemetry = table(&config, "telemetry");
     telemetry.insert("enabled".into(), false.into());
     config.insert("telemetry".into(), telemetry.into());
     toml::to_string(&config).unwrap_or_else(|e| panic!("serializing the test config: {e}"))
@@ -278,13 +399,16 @@ fn read_text(path: &Path) -> String {
 fn stage(results: &Path, list: &[Scenario]) {
     let vcan = results.join("vcan.toml");
     let vxcan = results.join("vxcan.toml");
-    write(&vcan, &test_variant("vcan0"));
-    write(&vxcan, &test_variant("vxcan0"));
+    let probe = results.join("probe.toml");
+    write(&vcan, &sync_variant("vcan0"));
+    write(&vxcan, &sync_variant("vxcan0"));
+    write(&probe, &probe_variant("vcan0"));
     let mut script = format!(
-        "BIN={}\nVCAN_CONFIG={}\nVXCAN_CONFIG={}\n",
+        "BIN={}\nVCAN_CONFIG={}\nVXCAN_CONFIG={}\nPROBE_CONFIG={}\n",
         env!("CARGO_BIN_EXE_lathe-avc"),
         vcan.display(),
-        vxcan.display()
+        vxcan.display(),
+        probe.display()
     );
     for s in list {
         script += &match s.kind {
@@ -370,17 +494,25 @@ fn check(results: &Path, s: &Scenario) -> Vec<String> {
             );
             let cycles = daemon["cycles"].as_u64().unwrap_or(0);
             expect(cycles > 1_000, format!("only {cycles} cycles"));
-            expect(
-                device["syncs"].as_u64() == Some(cycles),
-                format!("{} SYNCs for {cycles} cycles", device["syncs"]),
-            );
-            expect(
-                device["ticks_without_new_rpdo"] == 0,
-                format!(
-                    "{} ticks without a new RPDO",
-                    device["ticks_without_new_rpdo"]
-                ),
-            );
+            let late = device["ticks_without_new_rpdo"].as_u64().unwrap_or(u64::MAX);
+            if s.bus == "vcan-probe" {
+                // Real timing: a command that the guest made late misses its tick, rarely.
+                let samples = device["probe_samples"].as_u64().unwrap_or(0);
+                expect(
+                    samples >= cycles,
+                    format!("{samples} probe samples for {cycles} cycles"),
+                );
+                expect(
+                    late.saturating_mul(200) <= cycles,
+                    format!("{late} of {cycles} ticks without a new RPDO (more than 0.5 %)"),
+                );
+            } else {
+                expect(
+                    device["syncs"].as_u64() == Some(cycles),
+                    format!("{} SYNCs for {cycles} cycles", device["syncs"]),
+                );
+                expect(late == 0, format!("{late} ticks without a new RPDO"));
+            }
         }
         Some(text) => {
             expect(
@@ -398,18 +530,28 @@ fn check(results: &Path, s: &Scenario) -> Vec<String> {
                 format!("first fault {first} should say {text:?}"),
             );
             let cycle = first["cycle"].as_u64().unwrap_or(0);
-            match (s.kind, s.cycle_offset) {
+            match (s.kind, s.latch) {
                 (Kind::SecondDaemon, _) => {}
-                (_, Some(offset)) => expect(
+                (_, Latch::Exactly(offset)) => expect(
                     cycle == FAULT_AFTER + offset,
                     format!(
                         "fault latched at cycle {cycle}, the device misbehaved from SYNC {FAULT_AFTER} (expected {})",
                         FAULT_AFTER + offset
                     ),
                 ),
-                (_, None) => expect(
+                (_, Latch::After) => expect(
                     cycle >= FAULT_AFTER,
                     format!("fault latched at cycle {cycle}, before the device misbehaved"),
+                ),
+                (_, Latch::Around { before, after }) => expect(
+                    cycle + before >= FAULT_AFTER && cycle <= FAULT_AFTER + after,
+                    format!(
+                        "fault latched at cycle {cycle}, the probe misbehaved from its sample {FAULT_AFTER} (expected within -{before}/+{after} cycles)"
+                    ),
+                ),
+                (_, Latch::By(last)) => expect(
+                    cycle <= last,
+                    format!("fault latched at cycle {cycle}, later than cycle {last}"),
                 ),
             }
             if s.listening {
@@ -595,12 +737,12 @@ fn check_conformance(results: &Path, s: &Scenario) -> Vec<String> {
 /// The daemon's actual sample-to-actuation delay in the clean run, as the emulator measured it
 /// per applied command, beside the delay the controller is designed for (`design --json`).
 /// In sync mode the plant-time delay must be the modelled one to 1 us for every command.
-fn compare_delays(results: &Path) -> Vec<String> {
-    let device = read_json(&results.join("normal.device.json"));
-    let daemon = read_json(&results.join("normal.daemon.json"));
+fn compare_delays(results: &Path, name: &str, config: &str) -> Vec<String> {
+    let device = read_json(&results.join(format!("{name}.device.json")));
+    let daemon = read_json(&results.join(format!("{name}.daemon.json")));
     let out = Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
         .args(["design", "--json", "--config"])
-        .arg(results.join("vcan.toml"))
+        .arg(results.join(config))
         .output()
         .unwrap_or_else(|e| panic!("lathe-avc design: {e}"));
     assert!(
@@ -615,7 +757,7 @@ fn compare_delays(results: &Path) -> Vec<String> {
     let clock = &device["actuation_delay_clock_us"];
     let f = |v: &Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
     eprintln!(
-        "sample-to-actuation delay ({} mode): modelled {modelled_us:.3} us ({}); measured in plant time over {} commands: min {:.3} / mean {:.3} / max {:.3} us; on the guest's wall clock: min {:.0} / mean {:.0} / max {:.0} us (software emulation: the wall clock means nothing)",
+        "{name}: sample-to-actuation delay ({} mode): modelled {modelled_us:.3} us ({}); measured in plant time over {} commands: min {:.3} / mean {:.3} / max {:.3} us; on the CAN clock: min {:.0} / mean {:.0} / max {:.0} us (the guest's wall clock, slowed down by can.time_dilation in the probe cycle)",
         device["amplifier_apply"].as_str().unwrap_or("?"),
         design["actuation_delay_source"].as_str().unwrap_or(""),
         plant["count"],
@@ -631,7 +773,7 @@ fn compare_delays(results: &Path) -> Vec<String> {
     let count = plant["count"].as_u64().unwrap_or(0);
     if count + 2 < cycles {
         problems.push(format!(
-            "delay measured for {count} commands of {cycles} cycles"
+            "{name}: delay measured for {count} commands of {cycles} cycles"
         ));
     }
     if device["amplifier_apply"] == "sync"
@@ -651,11 +793,11 @@ fn compare_delays(results: &Path) -> Vec<String> {
 /// The daemon measured, every cycle of the clean run, the time from the sampling instant to
 /// the RPDO (the kernel's receive timestamps on the guest's CAN stack): one figure per cycle,
 /// positive, in its summary. The guest's wall clock means nothing, so no bound on the values.
-fn check_sample_to_command(results: &Path) -> Vec<String> {
-    let summary = read_json(&results.join("normal.daemon.json"));
+fn check_sample_to_command(results: &Path, name: &str) -> Vec<String> {
+    let summary = read_json(&results.join(format!("{name}.daemon.json")));
     let s = &summary["sample_to_command_us"];
     eprintln!(
-        "sample_to_command_us (normal run, guest wall clock): p50 {} / p99 {} / max {} us over {} cycles",
+        "{name}: sample_to_command_us (the CAN clock): p50 {} / p99 {} / max {} us over {} cycles",
         s["p50"], s["p99"], s["max"], s["count"]
     );
     let cycles = summary["cycles"].as_u64().unwrap_or(0);
@@ -664,7 +806,7 @@ fn check_sample_to_command(results: &Path) -> Vec<String> {
     let mut problems = Vec::new();
     if cycles == 0 || count + 1 < cycles || p50 <= 0.0 {
         problems.push(format!(
-            "sample_to_command_us in the clean run: {s} over {cycles} cycles (expected one positive figure per cycle)"
+            "{name}: sample_to_command_us in the clean run: {s} over {cycles} cycles (expected one positive figure per cycle)"
         ));
     }
     problems
@@ -694,9 +836,8 @@ fn read_trace(path: &Path) -> Vec<[f64; AXES]> {
 /// the study.
 fn compare_with_simulation(results: &Path) -> Vec<String> {
     let trace = read_trace(&results.join("normal.trace.csv"));
-    let config = common::shipped("lathe-can.toml");
+    let config = common::shipped("lathe-can-sync.toml");
     let seed = config.config.sim.seed;
-    let rate = config.config.controller.loop_rate_hz;
     let ticks = trace.len();
     let mut problems = Vec::new();
 
@@ -715,8 +856,68 @@ fn compare_with_simulation(results: &Path) -> Vec<String> {
         problems.push(format!("the trace over the kernel's CAN stack ({ticks} ticks) differs from the same loop over the in-memory bus"));
     }
 
+    for axis in over_the_bus(&trace, &config, "SYNC cycle") {
+        // Same law, plant and seed, one tick per SYNC: only the wire format's quantization
+        // differs (see tests/can_loop.rs), which moves the RMS by well under 0.1 %.
+        if axis.reduction_percent < 60.0 {
+            problems.push(format!(
+                "{}: {:.2} % reduction over the bus, the target is 60 %",
+                axis.name, axis.reduction_percent
+            ));
+        }
+        if (axis.rms_m - axis.simulated_rms_m).abs() > 1e-3 * axis.simulated_rms_m {
+            problems.push(format!(
+                "{}: closed-loop RMS {:e} m over CAN vs {:e} m simulated",
+                axis.name, axis.rms_m, axis.simulated_rms_m
+            ));
+        }
+    }
+    problems
+}
+
+/// The probe-timed loop over the guest's CAN stack (real timing, slowed down) against the
+/// simulated study of the shipped configs/lathe-can.toml at the same seed and length: at least
+/// the 75 % per axis, and within 2 points of the simulation, whose delay is the modelled
+/// one (the guest's is what it really took).
+fn compare_probe_with_simulation(results: &Path) -> Vec<String> {
+    let trace = read_trace(&results.join("probe-normal.trace.csv"));
+    let config = common::shipped("lathe-can.toml");
+    let mut problems = Vec::new();
+    for axis in over_the_bus(&trace, &config, "probe-timed cycle") {
+        if axis.reduction_percent < 75.0 {
+            problems.push(format!(
+                "probe-normal: {}: {:.2} % reduction over the bus, the target is 75 %",
+                axis.name, axis.reduction_percent
+            ));
+        }
+        if (axis.reduction_percent - axis.simulated_reduction_percent).abs() > 2.0 {
+            problems.push(format!(
+                "probe-normal: {}: {:.2} % over the bus vs {:.2} % simulated (more than 2 points apart)",
+                axis.name, axis.reduction_percent, axis.simulated_reduction_percent
+            ));
+        }
+    }
+    problems
+}
+
+/// One axis of a run over the bus beside the simulated study.
+struct OverTheBus {
+    name: &'static str,
+    /// Dynamic RMS of the emulator's true displacement after the study's settling time, m.
+    rms_m: f64,
+    simulated_rms_m: f64,
+    /// Against the study's passive tool (same seed, same disturbance), %.
+    reduction_percent: f64,
+    simulated_reduction_percent: f64,
+}
+
+/// The emulator's trace against the simulated study of `config` over as many ticks, at its seed.
+fn over_the_bus(trace: &[[f64; AXES]], config: &lathe_avc::config::LoadedConfig, what: &str) -> Vec<OverTheBus> {
+    let seed = config.config.sim.seed;
+    let rate = config.config.controller.loop_rate_hz;
+    let ticks = trace.len();
     let study = run_study(
-        &config,
+        config,
         StudyOptions {
             duration_s: ticks as f64 / rate,
             seed,
@@ -725,39 +926,31 @@ fn compare_with_simulation(results: &Path) -> Vec<String> {
     )
     .unwrap_or_else(|e| panic!("study: {e}"));
     let skip = (study.summary.settle_s * rate) as usize;
-    for axis in 0..AXES {
-        let over_can: Vec<f64> = trace.iter().map(|x| x[axis]).collect();
-        let rms_can = dynamic_rms(over_can.get(skip..).unwrap_or(&[]));
-        let s = &study.summary.axes[axis];
-        let (rms_sim, rms_open) = (
-            s.dynamic_displacement_rms_closed_m,
-            s.dynamic_displacement_rms_open_m,
-        );
-        let reduction_can = 100.0 * (1.0 - rms_can / rms_open);
-        eprintln!(
-            "{}: {ticks} ticks at {rate} Hz: dynamic RMS over CAN {:.3} nm, simulated {:.3} nm, passive {:.1} nm: reduction {reduction_can:.2} % over CAN, {:.2} % simulated",
-            s.name,
-            rms_can * 1e9,
-            rms_sim * 1e9,
-            rms_open * 1e9,
-            s.reduction_percent
-        );
-        // Same law, plant and seed, one tick per SYNC: only the wire format's quantization
-        // differs (see tests/can_loop.rs), which moves the RMS by well under 0.1 %.
-        if reduction_can < 60.0 {
-            problems.push(format!(
-                "{}: {reduction_can:.2} % reduction over the bus, the target is 60 %",
-                s.name
-            ));
-        }
-        if (rms_can - rms_sim).abs() > 1e-3 * rms_sim {
-            problems.push(format!(
-                "{}: closed-loop RMS {rms_can:e} m over CAN vs {rms_sim:e} m simulated",
-                s.name
-            ));
-        }
-    }
-    problems
+    (0..AXES)
+        .map(|axis| {
+            let over_can: Vec<f64> = trace.iter().map(|x| x[axis]).collect();
+            let rms_m = dynamic_rms(over_can.get(skip..).unwrap_or(&[]));
+            let s = &study.summary.axes[axis];
+            let rms_open = s.dynamic_displacement_rms_open_m;
+            let r = OverTheBus {
+                name: s.name,
+                rms_m,
+                simulated_rms_m: s.dynamic_displacement_rms_closed_m,
+                reduction_percent: 100.0 * (1.0 - rms_m / rms_open),
+                simulated_reduction_percent: s.reduction_percent,
+            };
+            eprintln!(
+                "{what}, {}: {ticks} ticks at {rate} Hz: dynamic RMS over CAN {:.3} nm, simulated {:.3} nm, passive {:.1} nm: reduction {:.2} % over CAN, {:.2} % simulated",
+                r.name,
+                r.rms_m * 1e9,
+                r.simulated_rms_m * 1e9,
+                rms_open * 1e9,
+                r.reduction_percent,
+                r.simulated_reduction_percent
+            );
+            r
+        })
+        .collect()
 }
 
 #[test]
@@ -771,9 +964,17 @@ fn socketcan_backend_on_a_kernel_can_stack() {
     stage(&results, &list);
     boot(&results);
     let mut problems: Vec<String> = list.iter().flat_map(|s| check(&results, s)).collect();
-    problems.extend(compare_with_simulation(&results));
-    problems.extend(compare_delays(&results));
-    problems.extend(check_sample_to_command(&results));
+    let ran = |name: &str| list.iter().any(|s| s.name == name);
+    if ran("normal") {
+        problems.extend(compare_with_simulation(&results));
+        problems.extend(compare_delays(&results, "normal", "vcan.toml"));
+        problems.extend(check_sample_to_command(&results, "normal"));
+    }
+    if ran("probe-normal") {
+        problems.extend(compare_probe_with_simulation(&results));
+        problems.extend(compare_delays(&results, "probe-normal", "probe.toml"));
+        problems.extend(check_sample_to_command(&results, "probe-normal"));
+    }
     for s in list
         .iter()
         .filter(|s| !matches!(s.kind, Kind::Conformance | Kind::Commission))

@@ -4,7 +4,8 @@
 # $1/scenarios.sh: each one a `scenario NAME BUS SECONDS [can-device fault options...]` line,
 # after BIN (the lathe-avc binary) and the configs are set there.
 #
-# A scenario: the bus (BUS = vcan: one vcan0 for both; vxcan: the daemon on vxcan0, the
+# A scenario: the bus (BUS = vcan: one vcan0 for both; vcan-probe: the same with the
+# probe-timed config $PROBE_CONFIG; vxcan: the daemon on vxcan0, the
 # emulator on vxcan1, so a qdisc on vxcan0 blocks only the daemon's frames), the emulator in
 # the background, the daemon for SECONDS with --summary, then the emulator is stopped
 # (SIGTERM: it writes its summary) and the bus removed. Everything lands in $1/NAME.*.
@@ -32,6 +33,10 @@ bus_up() {
         vcan)
             ip link add dev vcan0 type vcan && ip link set vcan0 up
             DAEMON_IFACE=vcan0 DEVICE_IFACE=vcan0 CONFIG=$VCAN_CONFIG ;;
+        vcan-probe)
+            # The probe-timed cycle (configs/lathe-can.toml, its CAN clocks slowed down).
+            ip link add dev vcan0 type vcan && ip link set vcan0 up
+            DAEMON_IFACE=vcan0 DEVICE_IFACE=vcan0 CONFIG=$PROBE_CONFIG ;;
         vxcan)
             # A pfifo on the daemon's end from the start: the emulator's --enobufs-after then
             # only changes its limit to 0, in place. Replacing a qdisc while frames flow swaps
@@ -45,7 +50,7 @@ bus_up() {
 
 bus_down() {
     case "$1" in
-        vcan) ip link del vcan0 ;;
+        vcan | vcan-probe) ip link del vcan0 ;;
         vxcan) ip link del vxcan0 ;;
     esac
 }
