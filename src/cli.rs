@@ -2,9 +2,14 @@
 //! lives in [`crate::commands`]; this module only parses arguments and dispatches.
 
 use crate::commands;
-use crate::config::{self, LoadedConfig};
+use crate::config;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
+
+/// Re-exported for `commands::can_device`, which still names it by this path; every other
+/// command takes it from [`crate::cli_args`] (the owner), so that `commands` does not depend
+/// on `cli`.
+pub use crate::cli_args::ConfigArg;
 
 /// Active vibration control of a lathe's cutting tool (El-Sinawi P-LQG).
 #[derive(Debug, Parser)]
@@ -84,7 +89,7 @@ pub enum Command {
     },
     /// The sample mean variance of section 2 (eq. 17) for a set of cutting conditions, and the
     /// cutting-force scatter it causes.
-    Microhardness(MicrohardnessCli),
+    Microhardness(commands::microhardness::MicrohardnessArgs),
     /// Run the controller daemon (the simulated lathe by default).
     Run(commands::run::RunArgs),
     /// Run the study of section 6 on the simulated lathe: passive vs controlled tool.
@@ -92,107 +97,12 @@ pub enum Command {
     /// Identify the cutting-force model from a force-displacement record (section 3: ARX,
     /// NARX, Hammerstein-Wiener, state space), compare the fits (figure 3) and write the
     /// linearized model (eq. 28) for `force_model_file`.
-    Identify(commands::identify::IdentifyCli),
+    Identify(commands::identify::IdentifyArgs),
     /// Write a virtual orthogonal-cutting record with a known truth (Kienzle force law,
     /// tool-actuator dynamics, optional regeneration), to try `identify` without a lathe.
-    Experiment(commands::experiment::ExperimentCli),
+    Experiment(commands::experiment::ExperimentArgs),
     /// Watch the daemon's live telemetry: a scope on a terminal, or JSON/CSV/status lines.
     Monitor(commands::monitor::MonitorArgs),
-}
-
-/// `--config FILE` (default: the embedded `configs/sim.toml`).
-#[derive(Debug, Clone, clap::Args)]
-pub struct ConfigArg {
-    /// Configuration file (TOML). Without it, the embedded default (the simulated lathe,
-    /// configs/sim.toml) is used.
-    #[arg(long, short = 'c', value_name = "FILE")]
-    pub config: Option<PathBuf>,
-}
-
-impl ConfigArg {
-    /// Loads and validates the configuration.
-    pub fn load(&self) -> Result<LoadedConfig, config::ConfigError> {
-        match &self.config {
-            Some(path) => config::load_file(path),
-            None => config::embedded_default(),
-        }
-    }
-}
-
-/// `microhardness` arguments (workshop units). The cutting conditions and the hardness
-/// statistics come from the `[cutting]` and `[microhardness]` tables of `--config` (default: the
-/// embedded configs/sim.toml); each flag overrides its key.
-#[derive(Debug, Clone, clap::Args)]
-pub struct MicrohardnessCli {
-    #[command(flatten)]
-    pub config: ConfigArg,
-    /// Workpiece diameter D, mm (default: cutting.workpiece_diameter_mm).
-    #[arg(long, value_name = "MM")]
-    pub diameter_mm: Option<f64>,
-    /// Feed f, mm per revolution (default: cutting.feed_mm_per_rev).
-    #[arg(long, value_name = "MM")]
-    pub feed_mm: Option<f64>,
-    /// Depth of cut d, mm (default: cutting.depth_of_cut_mm).
-    #[arg(long, value_name = "MM")]
-    pub depth_mm: Option<f64>,
-    /// Samples per revolution n_s (default: microhardness.samples_per_rev).
-    #[arg(long, value_name = "N")]
-    pub samples_per_rev: Option<u32>,
-    /// Correlation coefficient function rho(r): exponential or gaussian (default:
-    /// microhardness.correlation).
-    #[arg(long)]
-    pub correlation: Option<crate::microhardness::Correlation>,
-    /// Correlation length L, µm (default: microhardness.correlation_length_um).
-    #[arg(long, value_name = "UM")]
-    pub correlation_length_um: Option<f64>,
-    /// Population standard deviation sigma_a, HV (gives sigma_s in HV; default:
-    /// microhardness.sigma_hv).
-    #[arg(long, value_name = "HV")]
-    pub sigma_hv: Option<f64>,
-    /// Population mean mu_a, HV (with sigma_a: the relative force variation; default:
-    /// microhardness.mean_hv).
-    #[arg(long, value_name = "HV")]
-    pub mean_hv: Option<f64>,
-    /// Static cutting force, N (gives the force standard deviation in N; no default: the
-    /// configuration has one per axis).
-    #[arg(long = "static-force-n", value_name = "N")]
-    pub static_force_n: Option<f64>,
-    /// Spindle speed, rev/min (gives the time one sample is under the tool; default:
-    /// cutting.spindle_speed_rpm).
-    #[arg(long, value_name = "RPM")]
-    pub spindle_rpm: Option<f64>,
-    /// Print JSON instead of text.
-    #[arg(long)]
-    pub json: bool,
-}
-
-impl MicrohardnessCli {
-    /// The command's arguments: the configuration's values, overridden by the flags given.
-    pub fn resolve(
-        &self,
-    ) -> Result<commands::microhardness::MicrohardnessArgs, config::ConfigError> {
-        let loaded = self.config.load()?;
-        let (c, m) = (&loaded.config.cutting, &loaded.config.microhardness);
-        let correlation = match m.correlation {
-            config::CorrelationKind::Exponential => crate::microhardness::Correlation::Exponential,
-            config::CorrelationKind::Gaussian => crate::microhardness::Correlation::Gaussian,
-        };
-        Ok(commands::microhardness::MicrohardnessArgs {
-            diameter_mm: self.diameter_mm.unwrap_or(c.workpiece_diameter_mm),
-            feed_mm: self.feed_mm.unwrap_or(c.feed_mm_per_rev),
-            depth_mm: self.depth_mm.unwrap_or(c.depth_of_cut_mm),
-            samples_per_rev: self.samples_per_rev.unwrap_or(m.samples_per_rev),
-            correlation: self.correlation.unwrap_or(correlation),
-            correlation_length_um: self
-                .correlation_length_um
-                .unwrap_or(m.correlation_length_um),
-            sigma_hv: Some(self.sigma_hv.unwrap_or(m.sigma_hv)),
-            mean_hv: Some(self.mean_hv.unwrap_or(m.mean_hv)),
-            static_force_n: self.static_force_n,
-            spindle_rpm: Some(self.spindle_rpm.unwrap_or(c.spindle_speed_rpm)),
-            json: self.json,
-        })
-    }
 }
 
 /// Runs a parsed command line; the text to print goes to stdout. Returns the exit code.
@@ -233,13 +143,13 @@ pub fn run(cli: Cli) -> Result<u8, Box<dyn std::error::Error>> {
         }
         Command::Dare { input, json } => println!("{}", commands::dare::run(&input, json)?),
         Command::Microhardness(args) => {
-            println!("{}", commands::microhardness::run(&args.resolve()?)?)
+            println!("{}", commands::microhardness::run(&args)?)
         }
         Command::Identify(args) => {
-            println!("{}", commands::identify::run_cli(&args)?.trim_end())
+            println!("{}", commands::identify::run(&args)?.trim_end())
         }
         Command::Experiment(args) => {
-            println!("{}", commands::experiment::run_cli(&args)?.trim_end())
+            println!("{}", commands::experiment::run(&args)?.trim_end())
         }
         Command::Monitor(args) => commands::monitor::run(&args)?,
     }

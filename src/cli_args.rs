@@ -1,13 +1,38 @@
-//! Value parsers shared by every subcommand, so that a bad argument is refused while the command
-//! line is parsed, before any work: a duration, and the files and directories a command will
-//! write (checked to be creatable up front, so that an hour of simulation does not end in
-//! "No such file or directory").
+//! The arguments shared by subcommands (`--config`) and the value parsers shared by every
+//! subcommand, so that a bad argument is refused while the command line is parsed, before any
+//! work: a duration, and the files and directories a command will write (checked to be
+//! creatable up front, so that an hour of simulation does not end in "No such file or
+//! directory").
+//!
+//! The commands take their arguments from here, never from [`crate::cli`], so that the
+//! dependency goes one way: `cli` -> `commands` -> `cli_args`.
 //!
 //! Flags carry their unit in their name (`--duration-s`, `--timeout-s`); see the README's
 //! command table.
 
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
+
+use crate::config::{ConfigError, LoadedConfig};
+
+/// `--config FILE` (default: the embedded `configs/sim.toml`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct ConfigArg {
+    /// Configuration file (TOML). Without it, the embedded default (the simulated lathe,
+    /// configs/sim.toml) is used.
+    #[arg(long, short = 'c', value_name = "FILE")]
+    pub config: Option<PathBuf>,
+}
+
+impl ConfigArg {
+    /// Loads and validates the configuration.
+    pub fn load(&self) -> Result<LoadedConfig, ConfigError> {
+        match &self.config {
+            Some(path) => crate::config::load_file(path),
+            None => crate::config::embedded_default(),
+        }
+    }
+}
 
 /// A duration in seconds, finite and > 0 (`--duration-s`, `--timeout-s`).
 pub fn positive_seconds(text: &str) -> Result<f64, String> {

@@ -10,7 +10,8 @@
 //! | [`microhardness`] | sample shape function, sample mean variance, hardness-driven force scatter | section 2, eqs. 1-18 |
 //! | [`plot`] | PNG + SVG figures of traces (decimated), stacked panels | figures 3, 8-12 |
 //! | [`identify`] | force-model identification: ARX, NARX, Hammerstein-Wiener, subspace; linearization; virtual experiment | section 3, eqs. 19-24, 28, A.1-A.5 |
-//! | [`commands`] | the CLI subcommands' logic, returning their output text | |
+//! | [`pipelines`] | what a command runs, from its arguments to its outputs (identification) | section 3 |
+//! | [`commands`] | the CLI subcommands: thin adapters returning their output text | |
 //! | [`telemetry`] | live telemetry over iceoryx2: lock-free ring, publisher thread, subscribers | |
 //!
 //! The real-time path is [`control`] (one control tick) and the daemon loop; everything
@@ -28,6 +29,7 @@ pub mod linalg;
 pub mod logging;
 pub mod microhardness;
 pub mod model;
+pub mod pipelines;
 pub mod plan;
 pub mod plant;
 pub mod plot;

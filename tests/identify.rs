@@ -487,20 +487,19 @@ fn experiment_then_identify_all_models() {
     let dir = std::env::temp_dir().join(format!("lathe-avc-identify-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("tmp dir");
     let csv = dir.join("cut.csv");
-    let args = experiment::ExperimentArgs {
-        out: csv.clone(),
-        config: ExperimentConfig {
-            force_feedback: std::env::var("EXPERIMENT_FORCE_FEEDBACK").is_ok(),
-            overlap: std::env::var("EXPERIMENT_OVERLAP")
-                .ok()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(0.0),
-            ..ExperimentConfig::default()
-        },
+    let config = ExperimentConfig {
+        force_feedback: std::env::var("EXPERIMENT_FORCE_FEEDBACK").is_ok(),
+        overlap: std::env::var("EXPERIMENT_OVERLAP")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0.0),
+        ..ExperimentConfig::default()
     };
-    eprintln!("{}", experiment::run(&args).expect("experiment"));
+    let summary = experiment::write_record(&csv, &config).expect("experiment");
+    eprintln!("{summary}");
     let lags = std::env::var("IDENTIFY_INPUT_LAGS").unwrap_or_default();
-    let input_lags = identify::parse_lags(&lags).expect("IDENTIFY_INPUT_LAGS");
+    let input_lags =
+        lathe_avc::pipelines::identify::parse_lags(&lags).expect("IDENTIFY_INPUT_LAGS");
     // Lags at the spindle period give a model `--out` refuses; write the traces only then.
     let out = input_lags.is_empty().then(|| dir.join("force.toml"));
     let id_args = identify::IdentifyArgs {
@@ -748,7 +747,7 @@ fn identify_out_refuses_a_model_with_more_states_than_the_controller_supports() 
     let args = identify::IdentifyArgs {
         data: csv,
         model: lathe_avc::identify::ModelKind::Arx,
-        input_lags: identify::parse_lags("271..274").expect("lags"),
+        input_lags: lathe_avc::pipelines::identify::parse_lags("271..274").expect("lags"),
         compare_all: false,
         progress: false,
         out: Some(out.clone()),
@@ -793,7 +792,7 @@ fn identify_out_refuses_a_model_with_more_states_than_the_controller_supports() 
 
 #[test]
 fn parse_lags_takes_lists_and_inclusive_ranges() {
-    use lathe_avc::commands::identify::parse_lags;
+    use lathe_avc::pipelines::identify::parse_lags;
     assert_eq!(parse_lags("").expect("empty"), Vec::<usize>::new());
     assert_eq!(parse_lags("271, 272,273").expect("list"), [271, 272, 273]);
     assert_eq!(parse_lags("271..274").expect("range"), [271, 272, 273, 274]);

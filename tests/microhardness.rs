@@ -323,11 +323,11 @@ fn microhardness_json(args: &[&str]) -> serde_json::Value {
 
 #[test]
 fn the_command_reads_cutting_and_microhardness_from_the_config_and_flags_override() {
-    use lathe_avc::commands::microhardness::{MicrohardnessArgs, compute};
+    use lathe_avc::commands::microhardness::{MicrohardnessInputs, compute};
     // No flags: the embedded configs/sim.toml (D 50 mm, f 0.05 mm/rev, d 0.4 mm, 2200 rev/min,
     // sigma_a 4 HV of mu_a 107 HV, exponential, L 50 um, 100 samples per revolution).
     let v = microhardness_json(&[]);
-    let expected = compute(&MicrohardnessArgs {
+    let expected = compute(&MicrohardnessInputs {
         diameter_mm: 50.0,
         feed_mm: 0.05,
         depth_mm: 0.4,
@@ -338,7 +338,6 @@ fn the_command_reads_cutting_and_microhardness_from_the_config_and_flags_overrid
         mean_hv: Some(107.0),
         static_force_n: None,
         spindle_rpm: Some(2200.0),
-        json: true,
     })
     .expect("valid");
     assert_eq!(v["variance_ratio"].as_f64(), Some(expected.variance_ratio));

@@ -4,26 +4,18 @@
 //! [`crate::identify::experiment`]).
 
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use crate::cli_args::{check_output_file, output_file, positive_seconds};
 use crate::config::MAX_FORCE_MODEL_STATES;
 use crate::identify::IdentifyError;
 use crate::identify::experiment::{Excitation, ExperimentConfig, run_experiment};
 
-/// Arguments of `lathe-avc experiment` as the library takes them.
-#[derive(Debug, Clone)]
-pub struct ExperimentArgs {
-    /// `--out FILE.csv`.
-    pub out: PathBuf,
-    /// All physical and signal options (see [`ExperimentCli`] for the flags).
-    pub config: ExperimentConfig,
-}
-
-/// The command line of `lathe-avc experiment`. Defaults are the paper's cut (section 5):
-/// Al 6061, depth 0.4 mm, feed 0.05 mm/rev, 2200 rev/min, the ETREMA tool-actuator, 10 kHz.
+/// The arguments of `lathe-avc experiment`. Defaults are the paper's cut (section 5):
+/// Al 6061, depth 0.4 mm, feed 0.05 mm/rev, 2200 rev/min, the ETREMA tool-actuator, 10 kHz,
+/// taken from [`ExperimentConfig::default`] so that they are stated once.
 #[derive(Debug, Clone, clap::Args)]
-pub struct ExperimentCli {
+pub struct ExperimentArgs {
     /// Where to write the record: CSV with the header `time_s,displacement_m,force_N`
     /// (displacement positive into the workpiece, force pushing the tool out of the cut). Its
     /// directory must exist (checked before the experiment runs).
@@ -104,59 +96,57 @@ pub struct ExperimentCli {
     pub warmup_s: f64,
 }
 
-impl From<&ExperimentCli> for ExperimentArgs {
-    fn from(c: &ExperimentCli) -> Self {
-        Self {
-            out: c.out.clone(),
-            config: ExperimentConfig {
-                duration_s: c.duration_s,
-                sample_rate_hz: c.sample_rate_hz,
-                seed: c.seed,
-                noise: c.noise,
-                excitation: c.excitation,
-                amplitude_m: c.amplitude_m,
-                band_low_hz: c.band_low_hz,
-                band_high_hz: c.band_high_hz,
-                spindle_rpm: c.spindle_rpm,
-                depth_mm: c.depth_mm,
-                feed_mm: c.feed_mm,
-                kc11_n_per_mm2: c.kc11_n_per_mm2,
-                mc: c.mc,
-                overlap: c.overlap,
-                mass_kg: c.mass_kg,
-                stiffness_n_per_m: c.stiffness_n_per_m,
-                damping_kg_per_s: c.damping_kg_per_s,
-                force_feedback: c.force_feedback,
-                oversample: c.oversample,
-                warmup_s: c.warmup_s,
-            },
+impl ExperimentArgs {
+    /// The experiment the flags describe. [`ExperimentConfig`] is the numerics' own type (it
+    /// knows nothing of a command line), so the flags are mapped onto it here, once.
+    pub fn experiment_config(&self) -> ExperimentConfig {
+        let c = self;
+        ExperimentConfig {
+            duration_s: c.duration_s,
+            sample_rate_hz: c.sample_rate_hz,
+            seed: c.seed,
+            noise: c.noise,
+            excitation: c.excitation,
+            amplitude_m: c.amplitude_m,
+            band_low_hz: c.band_low_hz,
+            band_high_hz: c.band_high_hz,
+            spindle_rpm: c.spindle_rpm,
+            depth_mm: c.depth_mm,
+            feed_mm: c.feed_mm,
+            kc11_n_per_mm2: c.kc11_n_per_mm2,
+            mc: c.mc,
+            overlap: c.overlap,
+            mass_kg: c.mass_kg,
+            stiffness_n_per_m: c.stiffness_n_per_m,
+            damping_kg_per_s: c.damping_kg_per_s,
+            force_feedback: c.force_feedback,
+            oversample: c.oversample,
+            warmup_s: c.warmup_s,
         }
     }
 }
 
-/// Runs the experiment from the command line; returns what to print.
-pub fn run_cli(cli: &ExperimentCli) -> Result<String, IdentifyError> {
-    run(&cli.into())
+/// Runs `lathe-avc experiment`; returns what to print.
+pub fn run(args: &ExperimentArgs) -> Result<String, IdentifyError> {
+    write_record(&args.out, &args.experiment_config())
 }
 
-/// Runs the experiment, writes the CSV, returns a summary with the ground truth. The output
-/// file is checked before the experiment runs.
-pub fn run(args: &ExperimentArgs) -> Result<String, IdentifyError> {
-    check_output_file(&args.out)
-        .map_err(|e| IdentifyError::InvalidOption(format!("--out: {e}")))?;
-    let record = run_experiment(&args.config)?;
-    std::fs::write(&args.out, record.data.to_csv_string()).map_err(|source| IdentifyError::Io {
+/// Runs the experiment `c`, writes its record to `out` as CSV, returns a summary with the
+/// ground truth. The output file is checked before the experiment runs.
+pub fn write_record(out: &Path, c: &ExperimentConfig) -> Result<String, IdentifyError> {
+    check_output_file(out).map_err(|e| IdentifyError::InvalidOption(format!("--out: {e}")))?;
+    let record = run_experiment(c)?;
+    std::fs::write(out, record.data.to_csv_string()).map_err(|source| IdentifyError::Io {
         what: "writing",
-        path: args.out.clone(),
+        path: out.to_path_buf(),
         source,
     })?;
     let t = &record.truth;
-    let c = &args.config;
     let mut s = String::new();
     let _ = writeln!(
         s,
         "wrote {} ({} samples at {} Hz, seed {})",
-        args.out.display(),
+        out.display(),
         record.data.len(),
         c.sample_rate_hz,
         c.seed

@@ -2,17 +2,96 @@
 //! parameters, and the cutting-force scatter it causes.
 //!
 //! Inputs are in workshop units (mm, µm, HV, N, rev/min); the output names carry SI units.
+//! The flags ([`MicrohardnessArgs`]) are optional overrides of the configuration; resolved
+//! against it they give the [`MicrohardnessInputs`] the computation takes.
 
 use serde::Serialize;
 
+use crate::cli_args::ConfigArg;
+use crate::config::{ConfigError, CorrelationKind};
 use crate::microhardness::{
     self, Correlation, MicrohardnessError, SampleGeometry, force_sigma_n, sample_hold_time_s,
     sample_sigma_hv, variance_ratio,
 };
 
-/// Arguments of `lathe-avc microhardness` (the binary maps its clap flags onto this).
-#[derive(Debug, Clone, PartialEq)]
+/// `microhardness` arguments (workshop units). The cutting conditions and the hardness
+/// statistics come from the `[cutting]` and `[microhardness]` tables of `--config` (default: the
+/// embedded configs/sim.toml); each flag overrides its key.
+#[derive(Debug, Clone, clap::Args)]
 pub struct MicrohardnessArgs {
+    #[command(flatten)]
+    pub config: ConfigArg,
+    /// Workpiece diameter D, mm (default: cutting.workpiece_diameter_mm).
+    #[arg(long, value_name = "MM")]
+    pub diameter_mm: Option<f64>,
+    /// Feed f, mm per revolution (default: cutting.feed_mm_per_rev).
+    #[arg(long, value_name = "MM")]
+    pub feed_mm: Option<f64>,
+    /// Depth of cut d, mm (default: cutting.depth_of_cut_mm).
+    #[arg(long, value_name = "MM")]
+    pub depth_mm: Option<f64>,
+    /// Samples per revolution n_s (default: microhardness.samples_per_rev).
+    #[arg(long, value_name = "N")]
+    pub samples_per_rev: Option<u32>,
+    /// Correlation coefficient function rho(r): exponential or gaussian (default:
+    /// microhardness.correlation).
+    #[arg(long)]
+    pub correlation: Option<Correlation>,
+    /// Correlation length L, µm (default: microhardness.correlation_length_um).
+    #[arg(long, value_name = "UM")]
+    pub correlation_length_um: Option<f64>,
+    /// Population standard deviation sigma_a, HV (gives sigma_s in HV; default:
+    /// microhardness.sigma_hv).
+    #[arg(long, value_name = "HV")]
+    pub sigma_hv: Option<f64>,
+    /// Population mean mu_a, HV (with sigma_a: the relative force variation; default:
+    /// microhardness.mean_hv).
+    #[arg(long, value_name = "HV")]
+    pub mean_hv: Option<f64>,
+    /// Static cutting force, N (gives the force standard deviation in N; no default: the
+    /// configuration has one per axis).
+    #[arg(long = "static-force-n", value_name = "N")]
+    pub static_force_n: Option<f64>,
+    /// Spindle speed, rev/min (gives the time one sample is under the tool; default:
+    /// cutting.spindle_speed_rpm).
+    #[arg(long, value_name = "RPM")]
+    pub spindle_rpm: Option<f64>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl MicrohardnessArgs {
+    /// The inputs of the computation: the configuration's values, overridden by the flags
+    /// given.
+    pub fn resolve(&self) -> Result<MicrohardnessInputs, ConfigError> {
+        let loaded = self.config.load()?;
+        let (c, m) = (&loaded.config.cutting, &loaded.config.microhardness);
+        let correlation = match m.correlation {
+            CorrelationKind::Exponential => Correlation::Exponential,
+            CorrelationKind::Gaussian => Correlation::Gaussian,
+        };
+        Ok(MicrohardnessInputs {
+            diameter_mm: self.diameter_mm.unwrap_or(c.workpiece_diameter_mm),
+            feed_mm: self.feed_mm.unwrap_or(c.feed_mm_per_rev),
+            depth_mm: self.depth_mm.unwrap_or(c.depth_of_cut_mm),
+            samples_per_rev: self.samples_per_rev.unwrap_or(m.samples_per_rev),
+            correlation: self.correlation.unwrap_or(correlation),
+            correlation_length_um: self
+                .correlation_length_um
+                .unwrap_or(m.correlation_length_um),
+            sigma_hv: Some(self.sigma_hv.unwrap_or(m.sigma_hv)),
+            mean_hv: Some(self.mean_hv.unwrap_or(m.mean_hv)),
+            static_force_n: self.static_force_n,
+            spindle_rpm: Some(self.spindle_rpm.unwrap_or(c.spindle_speed_rpm)),
+        })
+    }
+}
+
+/// The cutting conditions and hardness statistics the report is computed from (the flags
+/// resolved against the configuration).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MicrohardnessInputs {
     /// Workpiece diameter `D` (mm).
     pub diameter_mm: f64,
     /// Feed per revolution `f` (mm).
@@ -33,8 +112,6 @@ pub struct MicrohardnessArgs {
     pub static_force_n: Option<f64>,
     /// Spindle speed (rev/min); gives the time the tool spends in one sample.
     pub spindle_rpm: Option<f64>,
-    /// Print JSON instead of text.
-    pub json: bool,
 }
 
 /// What the command computes; absent values are `null` in JSON and left out of the text.
@@ -64,9 +141,14 @@ pub struct MicrohardnessReport {
 }
 
 /// Runs the command: returns the text (or JSON) to print.
-pub fn run(args: &MicrohardnessArgs) -> Result<String, MicrohardnessError> {
-    let report = compute(args)?;
-    if args.json {
+pub fn run(args: &MicrohardnessArgs) -> Result<String, Box<dyn std::error::Error>> {
+    Ok(report(&args.resolve()?, args.json)?)
+}
+
+/// The report on `inputs` as text, or as JSON when `json`.
+pub fn report(inputs: &MicrohardnessInputs, json: bool) -> Result<String, MicrohardnessError> {
+    let report = compute(inputs)?;
+    if json {
         // Serialising plain numbers and options cannot fail; fall back to text if it did.
         if let Ok(text) = serde_json::to_string_pretty(&report) {
             return Ok(text + "\n");
@@ -76,7 +158,7 @@ pub fn run(args: &MicrohardnessArgs) -> Result<String, MicrohardnessError> {
 }
 
 /// Computes the report from the arguments, validating them first.
-pub fn compute(args: &MicrohardnessArgs) -> Result<MicrohardnessReport, MicrohardnessError> {
+pub fn compute(args: &MicrohardnessInputs) -> Result<MicrohardnessReport, MicrohardnessError> {
     check_companions(args)?;
     let geom = SampleGeometry::from_cutting(
         mm_to_m("diameter_mm", args.diameter_mm)?,
@@ -126,7 +208,7 @@ pub fn compute(args: &MicrohardnessArgs) -> Result<MicrohardnessReport, Microhar
 }
 
 /// Refuses options that would otherwise be silently ignored.
-fn check_companions(args: &MicrohardnessArgs) -> Result<(), MicrohardnessError> {
+fn check_companions(args: &MicrohardnessInputs) -> Result<(), MicrohardnessError> {
     if args.mean_hv.is_some() && args.sigma_hv.is_none() {
         return Err(MicrohardnessError::MissingCompanion {
             name: "mean_hv",
@@ -177,8 +259,8 @@ fn render_text(r: &MicrohardnessReport) -> String {
 mod tests {
     use super::*;
 
-    fn paper_args() -> MicrohardnessArgs {
-        MicrohardnessArgs {
+    fn paper_inputs() -> MicrohardnessInputs {
+        MicrohardnessInputs {
             diameter_mm: 50.0,
             feed_mm: 0.05,
             depth_mm: 0.4,
@@ -189,13 +271,12 @@ mod tests {
             mean_hv: Some(107.0),
             static_force_n: Some(100.0),
             spindle_rpm: Some(2200.0),
-            json: false,
         }
     }
 
     #[test]
     fn text_names_every_given_quantity() {
-        let text = run(&paper_args()).expect("valid arguments");
+        let text = report(&paper_inputs(), false).expect("valid arguments");
         for key in [
             "variance_ratio = ",
             "sigma_s_hv = ",
@@ -209,11 +290,7 @@ mod tests {
 
     #[test]
     fn json_has_unit_keys_and_consistent_values() {
-        let args = MicrohardnessArgs {
-            json: true,
-            ..paper_args()
-        };
-        let text = run(&args).expect("valid arguments");
+        let text = report(&paper_inputs(), true).expect("valid arguments");
         let v: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");
         let ratio = v["variance_ratio"].as_f64().expect("ratio");
         let sigma_s = v["sigma_s_hv"].as_f64().expect("sigma_s");
@@ -231,55 +308,70 @@ mod tests {
 
     #[test]
     fn absent_options_are_null_in_json_and_absent_in_text() {
-        let args = MicrohardnessArgs {
+        let inputs = MicrohardnessInputs {
             sigma_hv: None,
             mean_hv: None,
             static_force_n: None,
             spindle_rpm: None,
-            ..paper_args()
+            ..paper_inputs()
         };
-        let text = run(&args).expect("valid");
+        let text = report(&inputs, false).expect("valid");
         assert!(!text.contains("sigma_s_hv"));
-        let json = run(&MicrohardnessArgs { json: true, ..args }).expect("valid");
+        let json = report(&inputs, true).expect("valid");
         let v: serde_json::Value = serde_json::from_str(&json).expect("json");
         assert!(v["sigma_s_hv"].is_null() && v["force_sigma_N"].is_null());
     }
 
     #[test]
     fn bad_inputs_name_parameter_and_unit() {
-        let err = run(&MicrohardnessArgs {
-            feed_mm: -1.0,
-            ..paper_args()
-        })
+        let err = report(
+            &MicrohardnessInputs {
+                feed_mm: -1.0,
+                ..paper_inputs()
+            },
+            false,
+        )
         .unwrap_err();
         let msg = err.to_string();
         assert!(msg.contains("feed_mm") && msg.contains("mm"), "{msg}");
-        let err = run(&MicrohardnessArgs {
-            correlation_length_um: f64::NAN,
-            ..paper_args()
-        })
+        let err = report(
+            &MicrohardnessInputs {
+                correlation_length_um: f64::NAN,
+                ..paper_inputs()
+            },
+            false,
+        )
         .unwrap_err();
         assert!(err.to_string().contains("correlation_length_um"), "{err}");
-        let err = run(&MicrohardnessArgs {
-            samples_per_rev: 0,
-            ..paper_args()
-        })
+        let err = report(
+            &MicrohardnessInputs {
+                samples_per_rev: 0,
+                ..paper_inputs()
+            },
+            false,
+        )
         .unwrap_err();
         assert!(err.to_string().contains("samples_per_rev"), "{err}");
-        let err = run(&MicrohardnessArgs {
-            spindle_rpm: Some(0.0),
-            ..paper_args()
-        })
+        let err = report(
+            &MicrohardnessInputs {
+                spindle_rpm: Some(0.0),
+                ..paper_inputs()
+            },
+            false,
+        )
         .unwrap_err();
         assert!(err.to_string().contains("rev/min"), "{err}");
     }
 
     #[test]
     fn lone_options_are_refused_not_ignored() {
-        let err = run(&MicrohardnessArgs {
-            sigma_hv: None,
-            ..paper_args()
-        })
+        let err = report(
+            &MicrohardnessInputs {
+                sigma_hv: None,
+                ..paper_inputs()
+            },
+            false,
+        )
         .unwrap_err();
         assert!(matches!(
             err,
@@ -288,10 +380,13 @@ mod tests {
                 ..
             }
         ));
-        let err = run(&MicrohardnessArgs {
-            mean_hv: None,
-            ..paper_args()
-        })
+        let err = report(
+            &MicrohardnessInputs {
+                mean_hv: None,
+                ..paper_inputs()
+            },
+            false,
+        )
         .unwrap_err();
         assert!(matches!(
             err,
