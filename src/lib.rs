@@ -12,6 +12,7 @@
 //! | [`identify`] | force-model identification: ARX, NARX, Hammerstein-Wiener, subspace; linearization; virtual experiment | section 3, eqs. 19-24, 28, A.1-A.5 |
 //! | [`pipelines`] | what a command runs, from its arguments to its outputs (identification) | section 3 |
 //! | [`commands`] | the CLI subcommands: thin adapters returning their output text | |
+//! | [`monitor`] | the `monitor` session: live telemetry as a scope, JSON, status or CSV | |
 //! | [`telemetry`] | live telemetry over iceoryx2: lock-free ring, publisher thread, subscribers | |
 //!
 //! The real-time path is [`control`] (one control tick) and the daemon loop; everything
@@ -29,6 +30,7 @@ pub mod linalg;
 pub mod logging;
 pub mod microhardness;
 pub mod model;
+pub mod monitor;
 pub mod pipelines;
 pub mod plan;
 pub mod plant;
