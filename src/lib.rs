@@ -12,6 +12,7 @@
 //! | [`identify`] | force-model identification: ARX, NARX, Hammerstein-Wiener, subspace; linearization; virtual experiment | section 3, eqs. 19-24, 28, A.1-A.5 |
 //! | [`pipelines`] | what a command runs, from its arguments to its outputs (identification) | section 3 |
 //! | [`commands`] | the CLI subcommands: thin adapters returning their output text | |
+//! | [`conformance`] | the CAN device conformance kit: the master's side, the checks, the report | |
 //! | [`monitor`] | the `monitor` session: live telemetry as a scope, JSON, status or CSV | |
 //! | [`telemetry`] | live telemetry over iceoryx2: lock-free ring, publisher thread, subscribers | |
 //!
@@ -23,6 +24,7 @@ pub mod cli_args;
 pub mod commands;
 pub mod commission;
 pub mod config;
+pub mod conformance;
 pub mod control;
 pub mod design;
 pub mod identify;

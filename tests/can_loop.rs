@@ -355,8 +355,8 @@ fn the_probes_sensor_fault_has_its_own_code_naming_both_axes() {
 }
 
 /// The conformance kit over the in-memory bus against the emulator with `faults`.
-fn conformance(faults: DeviceFaults) -> Vec<lathe_avc::commands::can_conformance::CheckResult> {
-    use lathe_avc::commands::can_conformance::{check_device, receive_ids};
+fn conformance(faults: DeviceFaults) -> Vec<lathe_avc::conformance::CheckResult> {
+    use lathe_avc::conformance::{check_device, receive_ids};
     use lathe_hal::can::{BusTiming, Codec, DeviceEmulator, EmulatedBus};
     let config = common::shipped("lathe-can.toml");
     let can = config.config.can_config();
