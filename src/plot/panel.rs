@@ -1,0 +1,242 @@
+//! Drawing one panel on any plotters backend: its axes and mesh, the traces (decimated), the
+//! reference lines and markers, and the legend.
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use super::axes::{Axis, TickedRange, decade_label, panel_bounds, visible_limits};
+use super::decimate::drawable_runs;
+use super::{FONT, HLINE_COLOR, PALETTE, Panel, Series};
+
+/// Draws one panel: axes, traces, reference lines and legend. A logarithmic x axis is drawn
+/// as a linear one over log10 x, with its ticks labelled in x.
+pub(super) fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    panel: &Panel,
+) -> Result<(), String> {
+    if panel.log_x {
+        let logs: Vec<Vec<f64>> = panel
+            .series
+            .iter()
+            .map(|s| {
+                s.x.iter()
+                    .map(|&x| if x > 0.0 { x.log10() } else { f64::NAN })
+                    .collect()
+            })
+            .collect();
+        let log_panel = Panel {
+            series: panel
+                .series
+                .iter()
+                .zip(&logs)
+                .map(|(s, x)| Series { x, ..*s })
+                .collect(),
+            vlines: panel
+                .vlines
+                .iter()
+                .filter(|(x, _)| *x > 0.0)
+                .map(|&(x, l)| (x.log10(), l))
+                .collect(),
+            log_x: false,
+            ..panel.clone()
+        };
+        return draw_linear_panel(area, &log_panel, true);
+    }
+    draw_linear_panel(area, panel, false)
+}
+
+fn draw_linear_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    panel: &Panel,
+    x_is_log: bool,
+) -> Result<(), String> {
+    let ((x_lo, x_hi), (y_lo, y_hi)) = panel_bounds(panel);
+    let x_axis = if x_is_log {
+        Axis::decades(x_lo, x_hi)
+    } else {
+        Axis::new(x_lo, x_hi, 10)
+    };
+    let y_axis = Axis::new(y_lo, y_hi, 6);
+    let mut chart = ChartBuilder::on(area)
+        .caption(panel.title, (FONT, 20))
+        .margin(12)
+        .x_label_area_size(48)
+        .y_label_area_size(78)
+        .build_cartesian_2d(x_axis.coord(), y_axis.coord())
+        .map_err(|e| e.to_string())?;
+    let x_fmt = |v: &f64| {
+        if x_is_log {
+            decade_label(*v)
+        } else {
+            x_axis.format(*v)
+        }
+    };
+    let y_fmt = |v: &f64| y_axis.format(*v);
+    chart
+        .configure_mesh()
+        .x_desc(x_axis.describe(panel.x_label))
+        .y_desc(y_axis.describe(panel.y_label))
+        .x_label_formatter(&x_fmt)
+        .y_label_formatter(&y_fmt)
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 17))
+        .bold_line_style(RGBColor(205, 205, 205))
+        .light_line_style(RGBColor(238, 238, 238))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    let columns = chart.plotting_area().dim_in_pixel().0.max(1) as usize;
+    let mut legend = false;
+    let order: Vec<usize> = if panel.largest_first {
+        draw_order(&panel.series)
+    } else {
+        (0..panel.series.len()).collect()
+    };
+    for i in order {
+        let s = &panel.series[i];
+        let color = PALETTE[i % PALETTE.len()];
+        let runs = drawable_runs(s.x, s.y, x_lo, x_hi, columns);
+        legend |= draw_series(&mut chart, runs, color, s.label)?;
+    }
+    let mut hlines = panel.hlines.clone();
+    hlines.extend(visible_limits(&panel.limits, y_lo, y_hi));
+    legend |= draw_hlines(&mut chart, &hlines, x_lo, x_hi)?;
+    legend |= draw_vlines(&mut chart, &panel.vlines, y_lo, y_hi)?;
+    if legend {
+        chart
+            .configure_series_labels()
+            .position(if panel.legend_lower_left {
+                SeriesLabelPosition::LowerLeft
+            } else {
+                SeriesLabelPosition::UpperRight
+            })
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(160, 160, 160))
+            .label_font((FONT, 15))
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<TickedRange, TickedRange>>;
+
+/// Draws the runs of one series in `color`; returns whether it added a legend entry.
+fn draw_series<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    runs: Vec<Vec<(f64, f64)>>,
+    color: RGBColor,
+    label: &str,
+) -> Result<bool, String> {
+    let style = color.stroke_width(2);
+    let mut labelled = label.is_empty();
+    for run in runs {
+        let drawn = chart
+            .draw_series(LineSeries::new(run, style))
+            .map_err(|e| e.to_string())?;
+        if !labelled {
+            drawn.label(label).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3))
+            });
+            labelled = true;
+        }
+    }
+    Ok(!label.is_empty() && labelled)
+}
+
+/// Draws the dashed reference lines; returns whether any added a legend entry.
+fn draw_hlines<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    hlines: &[(f64, &str)],
+    x_lo: f64,
+    x_hi: f64,
+) -> Result<bool, String> {
+    let style = HLINE_COLOR.stroke_width(2);
+    let mut seen: Vec<&str> = Vec::new();
+    for &(y, label) in hlines.iter().filter(|(y, _)| y.is_finite()) {
+        let line = DashedLineSeries::new(vec![(x_lo, y), (x_hi, y)], 10, 6, style);
+        let drawn = chart.draw_series(line).map_err(|e| e.to_string())?;
+        if !label.is_empty() && !seen.contains(&label) {
+            seen.push(label);
+            drawn
+                .label(label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+        }
+    }
+    Ok(!seen.is_empty())
+}
+
+/// Draws the dotted vertical markers; returns whether any added a legend entry.
+fn draw_vlines<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    vlines: &[(f64, &str)],
+    y_lo: f64,
+    y_hi: f64,
+) -> Result<bool, String> {
+    let mut seen: Vec<&str> = Vec::new();
+    for (i, &(x, label)) in vlines.iter().filter(|(x, _)| x.is_finite()).enumerate() {
+        let color = PALETTE[(i + 3) % PALETTE.len()];
+        let style = color.stroke_width(2);
+        let line = DashedLineSeries::new(vec![(x, y_lo), (x, y_hi)], 4, 5, style);
+        let drawn = chart.draw_series(line).map_err(|e| e.to_string())?;
+        if !label.is_empty() && !seen.contains(&label) {
+            seen.push(label);
+            drawn
+                .label(label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+        }
+    }
+    Ok(!seen.is_empty())
+}
+
+/// The order to draw `series` in: decreasing [`spread`], ties (and empty series) in their
+/// given order. The largest trace goes down first and the smaller ones stay visible on it.
+pub fn draw_order(series: &[Series]) -> Vec<usize> {
+    let spreads: Vec<f64> = series.iter().map(|s| spread(s.y)).collect();
+    let mut order: Vec<usize> = (0..series.len()).collect();
+    order.sort_by(|&a, &b| spreads[b].total_cmp(&spreads[a]));
+    order
+}
+
+/// The RMS about the mean of the finite values of `y` (0 when there are none).
+pub fn spread(y: &[f64]) -> f64 {
+    let finite = || y.iter().copied().filter(|v| v.is_finite());
+    let n = finite().count();
+    if n == 0 {
+        return 0.0;
+    }
+    let mean = finite().sum::<f64>() / n as f64;
+    (finite().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n as f64).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_largest_trace_is_drawn_first() {
+        let t = [0.0, 1.0, 2.0, 3.0];
+        let controlled = [0.1, -0.1, 0.1, -0.1];
+        let passive = [1.0, -1.0, 1.0, -1.0];
+        let series = |a: &'static str, ya, b: &'static str, yb| {
+            vec![
+                Series {
+                    label: a,
+                    x: &t,
+                    y: ya,
+                },
+                Series {
+                    label: b,
+                    x: &t,
+                    y: yb,
+                },
+            ]
+        };
+        let passive_first = series("passive", &passive[..], "controlled", &controlled[..]);
+        assert_eq!(draw_order(&passive_first), vec![0, 1]);
+        let controlled_first = series("controlled", &controlled[..], "passive", &passive[..]);
+        assert_eq!(draw_order(&controlled_first), vec![1, 0]);
+        // An offset is not a spread; NaNs are left out.
+        assert_eq!(spread(&[5.0, 5.0, f64::NAN]), 0.0);
+        assert!((spread(&passive) - 1.0).abs() < 1e-12);
+    }
+}
