@@ -1,5 +1,15 @@
 //! The PNG backend: plotters' bitmap backend with text laid out and rasterised here (see
 //! the module documentation of [`crate::plot`] for why).
+//!
+//! Why not render the SVG to PNG with `resvg` instead (evaluated 2026-12-16): the current
+//! resvg (0.51) does not resolve from the registry (its dependency `filtra` is missing);
+//! 0.45 builds (without its default raster-image and system-font features) but brings about
+//! 30 crates (usvg, rustybuzz, fontdb, tiny-skia, svgtypes, ...), and it renders the SVG
+//! exactly as plotters writes it: the legend text sits above its marker (plotters' SVG
+//! baseline attributes), the dense 2 px traces come out as thin hatching rather than a
+//! filled envelope, and the file is about 6 times larger (818 KB against 136 KB for the
+//! figure of tests/plot.rs). The PNG would look worse and the fixes would move into the SVG,
+//! so this backend stays.
 
 use ab_glyph::{Font, FontRef, Glyph, GlyphId, PxScale, ScaleFont, point};
 use plotters::prelude::*;
