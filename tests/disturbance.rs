@@ -259,7 +259,7 @@ fn design_json_is_the_law_the_daemon_runs() {
 /// named with the file's line and the way out.
 #[test]
 fn the_passive_record_reader_takes_daq_exports_and_names_what_it_cannot_use() {
-    use lathe_avc::commands::disturbance_fit::read_record;
+    use lathe_avc::pipelines::disturbance_fit::read_record;
     let dir = std::env::temp_dir().join(format!("lathe-avc-record-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
     let write = |name: &str, text: &str| {

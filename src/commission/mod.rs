@@ -146,7 +146,7 @@ pub enum CommissionError {
     },
     /// The passive record file could not be read.
     #[error(transparent)]
-    Record(#[from] crate::commands::disturbance_fit::DisturbanceFitError),
+    Record(#[from] crate::pipelines::disturbance_fit::DisturbanceFitError),
     /// A thread could not be started.
     #[error("{0}")]
     Thread(String),

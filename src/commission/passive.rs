@@ -47,7 +47,7 @@ pub(super) fn passive(
             Ok(Some(PassiveRecord { y, rate_hz: rate }))
         }
         Some(Passive::File(path)) => {
-            use crate::commands::disturbance_fit::{
+            use crate::pipelines::disturbance_fit::{
                 DisturbanceFitError, read_record, record_from_text,
             };
             // A monitor record holds both axes (read once); a simulate trace one, named

@@ -1,4 +1,7 @@
 //! The application's pipelines: what a command runs, from its arguments to its outputs, on the
-//! numerics of the library modules. The commands ([`crate::commands`]) only call them and print.
+//! numerics of the library modules (identification, the disturbance fit). The commands
+//! ([`crate::commands`]) only call them and print; other library modules (commissioning) use
+//! them too, so they never depend on the commands.
 
+pub mod disturbance_fit;
 pub mod identify;
