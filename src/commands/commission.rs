@@ -112,7 +112,7 @@ pub fn run(args: &CommissionArgs) -> Result<u8, Box<dyn std::error::Error>> {
         bar.set_position(done);
     });
     bar.finish_and_clear();
-    let date = crate::pipelines::disturbance_fit::today();
+    let date = crate::identify::output::today_utc();
     match result {
         Ok(c) => {
             let written = output::write_all(&args.out, &loaded, &c, &date)?;

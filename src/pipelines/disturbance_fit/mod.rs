@@ -10,7 +10,7 @@ mod table;
 
 pub use figure::plot_fit;
 pub use record::{Record, read_record, record_from_text};
-pub use table::{ModelTableOptions, model_table, today};
+pub use table::{ModelTableOptions, model_table};
 
 use crate::cli_args::ConfigArg;
 use crate::config::{ConfigError, LoadedConfig};
@@ -192,7 +192,7 @@ fn fragment(
     fit: &DisturbanceFit,
 ) -> String {
     let axis = args.axis.name();
-    let date = today();
+    let date = crate::identify::output::today_utc();
     let mut s = String::new();
     let _ = writeln!(
         s,
