@@ -85,8 +85,8 @@ pub struct IdentifyArgs {
     /// instead of text.
     #[arg(long)]
     pub json: bool,
-    /// No progress bar, and the per-model log lines at debug level only (by default: a bar
-    /// on a terminal, and a log line per model fitted).
+    // By default: a bar on a terminal, and a log line per model fitted.
+    /// No progress bar, and the per-model log lines at debug level only.
     #[arg(long = "quiet", action = clap::ArgAction::SetFalse)]
     pub progress: bool,
 }
