@@ -18,16 +18,17 @@ pub mod output;
 mod passive;
 mod recording;
 
-use crate::config::{Augmentation, HalBackend, LoadedConfig};
+use crate::config::{AxisConfig, Config, HalBackend, LoadedConfig};
 use crate::control::Controller;
 use crate::design::design;
 use crate::identify::disturbance::{DisturbanceFit, FitOptions, ToolCompliance, fit_disturbance};
+use crate::pipelines::disturbance_fit::cutting_stiffness_n_per_m;
 use excitation::{AxisLimits, ExcitationPlan};
 use fit::PlantFit;
 use frf::Frf;
 use lathe_hal::{AXES, Axis};
 use noise::NoiseEstimate;
-use passive::passive;
+use passive::{PassiveRecord, passive};
 pub use recording::Record;
 use recording::{Recorded, run_excitation};
 use std::path::PathBuf;
@@ -216,23 +217,7 @@ pub fn commission(
         return Err(CommissionError::SpindleRunning);
     }
     let rate_hz = config.controller.loop_rate_hz;
-    let [(_, radial), (_, tangential)] = config.axes.iter();
-    let limits = |a: &crate::config::AxisConfig| AxisLimits {
-        mass_kg: a.tool.mass_kg,
-        stiffness_n_per_m: a.tool.stiffness_n_per_m,
-        damping_n_s_per_m: a.tool.damping_n_s_per_m,
-        force_limit_n: a.actuator.force_limit_n,
-        stroke_limit_m: a.actuator.stroke_limit_m(),
-    };
-    let axes = [
-        options.axes[0].then(|| ("radial", limits(radial))),
-        options.axes[1].then(|| ("tangential", limits(tangential))),
-    ];
-    let period_guess = excitation::period_for(rate_hz) as f64 / rate_hz;
-    let periods = options.duration_s.map_or(DEFAULT_PERIODS, |d| {
-        ((d / period_guess).round() as usize).max(1)
-    });
-    let plan = excitation::plan(rate_hz, axes, options.amplitude_n, options.quiet_s, periods)?;
+    let plan = excitation_plan(config, options)?;
     // The configuration's controller (its estimator runs; the law's output is used only
     // where the demand says), for the excitation and the passive record alike.
     let controller = Controller::from_design(&design(config)?)?;
@@ -250,88 +235,14 @@ pub fn commission(
             partial: Box::new(record),
         });
     }
-    let passive_records = passive(loaded, controller, options)?;
-    let passive_s = passive_records
+    let passive_record = passive(loaded, controller, options)?;
+    let passive_s = passive_record
         .as_ref()
         .map_or(0.0, |p| p.y[0].len() as f64 / p.rate_hz);
-    let tick_s = 1.0 / rate_hz;
-    let mut results = Vec::new();
-    for (i, axis) in Axis::ALL.iter().enumerate() {
-        if !options.axes[i] {
-            continue;
-        }
-        let cfg = if i == 0 { radial } else { tangential };
-        let configured = crate::model::ToolActuator::from_config(&cfg.tool);
-        let y = &record.y[i];
-        let quiet: Vec<f64> = y[..plan.quiet_cycles]
-            .iter()
-            .copied()
-            .filter(|v| v.is_finite())
-            .collect();
-        let noise = noise::estimate_noise(
-            &quiet,
-            rate_hz,
-            configured.natural_frequency_hz(),
-            cfg.probe.resolution_m,
-            cfg.probe.relative_noise,
-        )
-        .map_err(|source| CommissionError::Spectrum {
-            axis: axis.name(),
-            what: "the quiet record",
-            source,
-        })?;
-        let y_clean: Vec<f64> = y
-            .iter()
-            .map(|v| if v.is_finite() { *v } else { 0.0 })
-            .collect();
-        let frf = frf::estimate(
-            &y_clean,
-            &record.u[i],
-            plan.measured_start(),
-            plan.period,
-            plan.measured_periods,
-            &plan.lines[i],
-            rate_hz,
-        );
-        let fit =
-            fit::fit_plant(&frf, tick_s, &configured).map_err(|source| CommissionError::Fit {
-                axis: axis.name(),
-                source,
-            })?;
-        let disturbance = match &passive_records {
-            Some(p) => {
-                let cutting = cfg
-                    .force_model()
-                    .filter(|_| config.controller.augmentation == Augmentation::Coupled)
-                    .and_then(|fm| crate::model::ForceModel::from_config(fm, rate_hz).ok())
-                    .and_then(|f| f.static_stiffness_n_per_m())
-                    .unwrap_or(0.0);
-                let tool = ToolCompliance {
-                    mass_kg: fit.mass_kg.value,
-                    stiffness_n_per_m: fit.stiffness_N_per_m.value + cutting,
-                    damping_n_s_per_m: fit.damping_N_s_per_m.value,
-                };
-                Some(
-                    fit_disturbance(&p.y[i], p.rate_hz, &tool, &FitOptions::default()).map_err(
-                        |source| CommissionError::Spectrum {
-                            axis: axis.name(),
-                            what: "the passive record",
-                            source,
-                        },
-                    )?,
-                )
-            }
-            None => None,
-        };
-        results.push(AxisCommissioning {
-            axis: *axis,
-            configured,
-            frf,
-            fit,
-            noise,
-            disturbance,
-        });
-    }
+    let axes = (0..AXES)
+        .filter(|&i| options.axes[i])
+        .map(|i| commission_axis(config, i, &record, &plan, passive_record.as_ref()))
+        .collect::<Result<Vec<_>, _>>()?;
     Ok(Commissioning {
         backend: match config.hal.backend {
             HalBackend::Sim => "sim",
@@ -339,8 +250,128 @@ pub fn commission(
         },
         machine_time_s: plan.cycles() as f64 / rate_hz,
         plan,
-        axes: results,
+        axes,
         passive_s,
         record,
+    })
+}
+
+/// The excitation for the axes `options` selects, within each axis's force and stroke limits:
+/// [`DEFAULT_PERIODS`] periods, or as many as fill `options.duration_s`.
+fn excitation_plan(
+    config: &Config,
+    options: &CommissionOptions,
+) -> Result<ExcitationPlan, CommissionError> {
+    let rate_hz = config.controller.loop_rate_hz;
+    let [(_, radial), (_, tangential)] = config.axes.iter();
+    let limits = |a: &AxisConfig| AxisLimits {
+        mass_kg: a.tool.mass_kg,
+        stiffness_n_per_m: a.tool.stiffness_n_per_m,
+        damping_n_s_per_m: a.tool.damping_n_s_per_m,
+        force_limit_n: a.actuator.force_limit_n,
+        stroke_limit_m: a.actuator.stroke_limit_m(),
+    };
+    let axes = [
+        options.axes[0].then(|| ("radial", limits(radial))),
+        options.axes[1].then(|| ("tangential", limits(tangential))),
+    ];
+    let period_guess = excitation::period_for(rate_hz) as f64 / rate_hz;
+    let periods = options.duration_s.map_or(DEFAULT_PERIODS, |d| {
+        ((d / period_guess).round() as usize).max(1)
+    });
+    Ok(excitation::plan(
+        rate_hz,
+        axes,
+        options.amplitude_n,
+        options.quiet_s,
+        periods,
+    )?)
+}
+
+/// One axis's results from the record: the noise floor of the quiet part, the frequency
+/// response and the fitted plant from the excitation, the disturbance from the passive record.
+fn commission_axis(
+    config: &Config,
+    i: usize,
+    record: &Record,
+    plan: &ExcitationPlan,
+    passive_record: Option<&PassiveRecord>,
+) -> Result<AxisCommissioning, CommissionError> {
+    let axis = Axis::ALL[i];
+    let rate_hz = config.controller.loop_rate_hz;
+    let [(_, radial), (_, tangential)] = config.axes.iter();
+    let cfg = if i == 0 { radial } else { tangential };
+    let configured = crate::model::ToolActuator::from_config(&cfg.tool);
+    let y = &record.y[i];
+    let quiet: Vec<f64> = y[..plan.quiet_cycles]
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .collect();
+    let noise = noise::estimate_noise(
+        &quiet,
+        rate_hz,
+        configured.natural_frequency_hz(),
+        cfg.probe.resolution_m,
+        cfg.probe.relative_noise,
+    )
+    .map_err(|source| CommissionError::Spectrum {
+        axis: axis.name(),
+        what: "the quiet record",
+        source,
+    })?;
+    let y_clean: Vec<f64> = y
+        .iter()
+        .map(|v| if v.is_finite() { *v } else { 0.0 })
+        .collect();
+    let frf = frf::estimate(
+        &y_clean,
+        &record.u[i],
+        plan.measured_start(),
+        plan.period,
+        plan.measured_periods,
+        &plan.lines[i],
+        rate_hz,
+    );
+    let fit = fit::fit_plant(&frf, 1.0 / rate_hz, &configured).map_err(|source| {
+        CommissionError::Fit {
+            axis: axis.name(),
+            source,
+        }
+    })?;
+    let disturbance = passive_record
+        .map(|p| passive_disturbance(config, cfg, axis, &fit, &p.y[i], p.rate_hz))
+        .transpose()?;
+    Ok(AxisCommissioning {
+        axis,
+        configured,
+        frf,
+        fit,
+        noise,
+        disturbance,
+    })
+}
+
+/// The disturbance modes of one axis's passive record `y` (at `rate_hz`), seen through the
+/// fitted tool (with the cutting stiffness where the design has it).
+fn passive_disturbance(
+    config: &Config,
+    cfg: &AxisConfig,
+    axis: Axis,
+    fit: &PlantFit,
+    y: &[f64],
+    rate_hz: f64,
+) -> Result<DisturbanceFit, CommissionError> {
+    let tool = ToolCompliance {
+        mass_kg: fit.mass_kg.value,
+        stiffness_n_per_m: fit.stiffness_N_per_m.value + cutting_stiffness_n_per_m(config, cfg),
+        damping_n_s_per_m: fit.damping_N_s_per_m.value,
+    };
+    fit_disturbance(y, rate_hz, &tool, &FitOptions::default()).map_err(|source| {
+        CommissionError::Spectrum {
+            axis: axis.name(),
+            what: "the passive record",
+            source,
+        }
     })
 }

@@ -13,7 +13,7 @@ pub use record::{Record, read_record, record_from_text};
 pub use table::{ModelTableOptions, model_table};
 
 use crate::cli_args::ConfigArg;
-use crate::config::{ConfigError, LoadedConfig};
+use crate::config::{Augmentation, AxisConfig, Config, ConfigError, LoadedConfig};
 use crate::identify::disturbance::{DisturbanceFit, FitOptions, ToolCompliance, fit_disturbance};
 use crate::spectrum::SpectrumError;
 use figure::plot;
@@ -168,20 +168,24 @@ pub fn run(args: &DisturbanceFitArgs) -> Result<String, DisturbanceFitError> {
 fn compliance(loaded: &LoadedConfig, axis: &str) -> ToolCompliance {
     let [(_, r), (_, t)] = loaded.config.axes.iter();
     let a = if axis == "radial" { r } else { t };
-    let coupled = loaded.config.controller.augmentation == crate::config::Augmentation::Coupled;
-    let cutting = a
-        .force_model()
-        .filter(|_| coupled)
-        .and_then(|fm| {
-            crate::model::ForceModel::from_config(fm, loaded.config.controller.loop_rate_hz).ok()
-        })
-        .and_then(|f| f.static_stiffness_n_per_m())
-        .unwrap_or(0.0);
     ToolCompliance {
         mass_kg: a.tool.mass_kg,
-        stiffness_n_per_m: a.tool.stiffness_n_per_m + cutting,
+        stiffness_n_per_m: a.tool.stiffness_n_per_m + cutting_stiffness_n_per_m(&loaded.config, a),
         damping_n_s_per_m: a.tool.damping_n_s_per_m,
     }
+}
+
+/// The static stiffness the cutting force adds to the tool of `axis`, N/m: that of its force
+/// model under the coupled augmentation (where the design lets the force act on the tool),
+/// else 0.
+pub fn cutting_stiffness_n_per_m(config: &Config, axis: &AxisConfig) -> f64 {
+    axis.force_model()
+        .filter(|_| config.controller.augmentation == Augmentation::Coupled)
+        .and_then(|fm| {
+            crate::model::ForceModel::from_config(fm, config.controller.loop_rate_hz).ok()
+        })
+        .and_then(|f| f.static_stiffness_n_per_m())
+        .unwrap_or(0.0)
 }
 
 /// The TOML fragment of the disturbance model (every value with its unit and source).
