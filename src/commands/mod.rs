@@ -1,6 +1,9 @@
-//! The logic of the CLI subcommands, one module each (argument parsing is in [`crate::cli`]).
+//! The CLI subcommands, one module each: each takes its one clap-derived argument struct
+//! (dispatched by [`crate::cli`]) and calls the library; the longer jobs live there
+//! ([`crate::pipelines`], [`crate::monitor`], [`crate::conformance`], [`crate::commission`]).
 //! Where a command's output is text, its `run` returns it, so the commands are testable without
-//! a terminal.
+//! a terminal. The commands never import [`crate::cli`] (shared arguments are in
+//! [`crate::cli_args`]); `can_device` still names `cli::ConfigArg`, a re-export.
 
 pub mod can_conformance;
 pub mod can_device;

@@ -8,7 +8,7 @@
 //! fontconfig, freetype or installed fonts. The SVG names the `sans-serif` family and lets
 //! the viewer pick the face.
 //!
-//! The PNG goes through [`PngBackend`], a thin wrapper of plotters' bitmap backend that
+//! The PNG goes through `png::PngBackend`, a thin wrapper of plotters' bitmap backend that
 //! lays out and rasterises text itself (plotters 0.3.7's `ab_glyph` path drops each glyph's
 //! left side bearing, which spaces letters unevenly) and draws thick polylines as
 //! round-joined segments (plotters' polygoniser puts long miter spikes on the sharp

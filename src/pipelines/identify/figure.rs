@@ -15,7 +15,7 @@ const PLOT_ZOOM_S: f64 = 0.025;
 
 /// Writes the figure-3-like comparison ([`comparison_panels`]): the chosen model against
 /// the measured force over the validation record and on a zoom of its first
-/// [`PLOT_ZOOM_S`], then every model's simulation error in a panel of its own (small
+/// `PLOT_ZOOM_S`, then every model's simulation error in a panel of its own (small
 /// multiples on one shared scale). The samples the fits skip (initial conditions) are left
 /// out. Returns the PNG and SVG paths.
 pub fn write_comparison_plot(
@@ -32,7 +32,7 @@ pub fn write_comparison_plot(
 /// The panels of the comparison figure: the measured force and the chosen model over the
 /// validation record, the same on the zoom, then one panel per model with its error
 /// (model - measured, its RMS in the legend), all error panels on one y range. A diverged
-/// model (fit below [`DIVERGED_FIT_PERCENT`]) keeps its panel but is not drawn, and does
+/// model (fit below `DIVERGED_FIT_PERCENT`) keeps its panel but is not drawn, and does
 /// not count for the shared range.
 pub fn comparison_panels(series: &ComparisonSeries) -> Vec<PanelSpec> {
     let from = series.skip.min(series.time_s.len());
