@@ -35,25 +35,67 @@ pub fn write_comparison_plot(
 /// model (fit below `DIVERGED_FIT_PERCENT`) keeps its panel but is not drawn, and does
 /// not count for the shared range.
 pub fn comparison_panels(series: &ComparisonSeries) -> Vec<PanelSpec> {
-    let from = series.skip.min(series.time_s.len());
-    let t = &series.time_s[from..];
-    let measured = series.measured_force_n.get(from..).unwrap_or(&[]);
-    let dt_s = match (t.first(), t.get(1)) {
-        (Some(a), Some(b)) if b > a => b - a,
-        _ => 1.0,
-    };
-    let zoom = ((PLOT_ZOOM_S / dt_s).round() as usize)
-        .clamp(2, t.len().max(2))
-        .min(t.len());
-    let drawn = |fit: f64| fit.is_finite() && fit > DIVERGED_FIT_PERCENT;
-    let model_force = |i: usize| series.traces[i].force_n.get(from..).unwrap_or(&[]);
+    let view = Validation::of(series);
+    let mut panels = overview_panels(series, &view);
+    panels.extend(error_panels(series, &view));
+    panels
+}
+
+/// The part of the comparison that is drawn: the validation record after the samples the fits
+/// skip, and the zoom's length in samples.
+struct Validation<'a> {
+    /// First sample drawn.
+    from: usize,
+    /// Times drawn, s.
+    t: &'a [f64],
+    /// The measured force over them, N.
+    measured: &'a [f64],
+    /// Sample interval, s (1 for fewer than two samples).
+    dt_s: f64,
+    /// Samples of the zoomed panel.
+    zoom: usize,
+}
+
+impl<'a> Validation<'a> {
+    fn of(series: &'a ComparisonSeries) -> Self {
+        let from = series.skip.min(series.time_s.len());
+        let t = &series.time_s[from..];
+        let dt_s = match (t.first(), t.get(1)) {
+            (Some(a), Some(b)) if b > a => b - a,
+            _ => 1.0,
+        };
+        let zoom = ((PLOT_ZOOM_S / dt_s).round() as usize)
+            .clamp(2, t.len().max(2))
+            .min(t.len());
+        Validation {
+            from,
+            t,
+            measured: series.measured_force_n.get(from..).unwrap_or(&[]),
+            dt_s,
+            zoom,
+        }
+    }
+
+    /// Model `i`'s simulated force over the drawn samples.
+    fn model_force(&self, series: &'a ComparisonSeries, i: usize) -> &'a [f64] {
+        series.traces[i].force_n.get(self.from..).unwrap_or(&[])
+    }
+}
+
+/// Whether a trace with this fit is drawn (not diverged).
+fn drawn(fit: f64) -> bool {
+    fit.is_finite() && fit > DIVERGED_FIT_PERCENT
+}
+
+/// The overview and the zoom: the measured force and the chosen model (unless diverged).
+fn overview_panels(series: &ComparisonSeries, view: &Validation<'_>) -> Vec<PanelSpec> {
     let chosen = series.traces.first().filter(|tr| drawn(tr.fit_percent));
     let traces = |n: usize| {
-        let mut s = vec![("measured".to_owned(), measured[..n].to_vec())];
+        let mut s = vec![("measured".to_owned(), view.measured[..n].to_vec())];
         if let Some(c) = chosen {
             s.push((
                 format!("{} simulated (fit {:.2} %, chosen)", c.kind, c.fit_percent),
-                model_force(0)[..n].to_vec(),
+                view.model_force(series, 0)[..n].to_vec(),
             ));
         }
         s
@@ -61,7 +103,8 @@ pub fn comparison_panels(series: &ComparisonSeries) -> Vec<PanelSpec> {
     let chosen_name = series.traces.first().map_or_else(String::new, |tr| {
         format!(" and the chosen model, {}", tr.kind)
     });
-    let mut panels = vec![
+    let (t, zoom) = (view.t, view.zoom);
+    vec![
         PanelSpec {
             title: format!(
                 "simulated (not one-step-ahead) force on the held-out validation data: measured{chosen_name}"
@@ -73,23 +116,28 @@ pub fn comparison_panels(series: &ComparisonSeries) -> Vec<PanelSpec> {
             ..PanelSpec::default()
         },
         PanelSpec {
-            title: format!("the first {:.0} ms of it", zoom as f64 * dt_s * 1e3),
+            title: format!("the first {:.0} ms of it", zoom as f64 * view.dt_s * 1e3),
             x_label: "time [s]".into(),
             y_label: "cutting force [N]".into(),
             x: t[..zoom].to_vec(),
             series: traces(zoom),
             ..PanelSpec::default()
         },
-    ];
+    ]
+}
+
+/// One panel per model with its simulation error (model - measured) and its RMS, all on the
+/// range of the largest error of the models drawn.
+fn error_panels(series: &ComparisonSeries, view: &Validation<'_>) -> Vec<PanelSpec> {
     let errors: Vec<Option<Vec<f64>>> = series
         .traces
         .iter()
         .enumerate()
         .map(|(i, tr)| {
             drawn(tr.fit_percent).then(|| {
-                model_force(i)
+                view.model_force(series, i)
                     .iter()
-                    .zip(measured)
+                    .zip(view.measured)
                     .map(|(m, y)| m - y)
                     .collect()
             })
@@ -102,6 +150,7 @@ pub fn comparison_panels(series: &ComparisonSeries) -> Vec<PanelSpec> {
         .filter(|e| e.is_finite())
         .fold(0.0f64, |m, e| m.max(e.abs()));
     let shared = (largest > 0.0).then_some((-1.06 * largest, 1.06 * largest));
+    let mut panels = Vec::new();
     for (i, (tr, error)) in series.traces.iter().zip(&errors).enumerate() {
         let chosen = if i == 0 { ", chosen" } else { "" };
         let mut p = PanelSpec {
@@ -116,7 +165,7 @@ pub fn comparison_panels(series: &ComparisonSeries) -> Vec<PanelSpec> {
                 "{}: fit {:.2} %{chosen}: simulation error",
                 tr.kind, tr.fit_percent
             );
-            p.x = t[..e.len()].to_vec();
+            p.x = view.t[..e.len()].to_vec();
             p.series = vec![(
                 rms_label(&format!("{} - measured", tr.kind), rms, "N"),
                 e.clone(),
