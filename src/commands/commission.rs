@@ -1,7 +1,7 @@
 //! `lathe-avc commission`: measures the machine through the HAL and writes the controller's
 //! model (see [`crate::commission`]).
 
-use crate::cli::ConfigArg;
+use crate::cli_args::ConfigArg;
 use crate::cli_args::{check_output_dir, output_dir, positive_seconds};
 use crate::commission::{
     CommissionError, CommissionOptions, Commissioning, DEFAULT_QUIET_S, Passive, Record,
@@ -112,7 +112,7 @@ pub fn run(args: &CommissionArgs) -> Result<u8, Box<dyn std::error::Error>> {
         bar.set_position(done);
     });
     bar.finish_and_clear();
-    let date = crate::commands::disturbance_fit::today();
+    let date = crate::identify::output::today_utc();
     match result {
         Ok(c) => {
             let written = output::write_all(&args.out, &loaded, &c, &date)?;
