@@ -5,9 +5,9 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use lathe_avc::config::{embedded_default, load_str};
-use lathe_avc::control::{AxisOutput, Controller};
 use lathe_avc::design::{Robustness, design};
 use lathe_avc::plant::sim_plant_spec;
+use lathe_control::{AxisOutput, Controller};
 use lathe_hal::sim::SimPlant;
 use lathe_hal::{AXES, AxisReading, Reading};
 use std::hint::black_box;
@@ -34,7 +34,7 @@ fn benches(c: &mut Criterion) {
     let d16 = design(&sixteen.config).unwrap_or_else(|e| panic!("{e}"));
     for (design, label) in [(&d, "sim.toml"), (&d16, "sim.toml, 1.3-tick delay")] {
         let states = design.axes[0].model.states();
-        let mut controller = Controller::from_design(design).unwrap_or_else(|e| panic!("{e}"));
+        let mut controller = design.controller().unwrap_or_else(|e| panic!("{e}"));
         c.bench_function(
             &format!("control tick, one axis ({states} states, {label})"),
             |b| {
@@ -55,7 +55,7 @@ fn benches(c: &mut Criterion) {
         "tick: truth plant x4 substeps, microhardness, modes, probe, law; both axes",
         |b| {
             let mut plant = SimPlant::new(spec.clone());
-            let mut law = Controller::from_design(&d).unwrap_or_else(|e| panic!("{e}"));
+            let mut law = d.controller().unwrap_or_else(|e| panic!("{e}"));
             let mut out = [AxisOutput::default(); AXES];
             b.iter(|| {
                 let reading = Reading {

@@ -17,11 +17,11 @@
 //! `TELEMETRY_BENCH_DRAIN_US` (telemetry drain period, default 1000).
 
 use lathe_avc::config::TelemetryConfig;
-use lathe_avc::realtime::clock::{monotonic_ns, realtime_ns};
 use lathe_avc::telemetry::{
     GapTracker, Received, ReceiverConfig, SyntheticConfig, TelemetryReceiver, TelemetrySample,
     error_chain, run_synthetic, telemetry_channel,
 };
+use lathe_control::clock::{monotonic_ns, realtime_ns};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;

@@ -13,15 +13,14 @@
 //! | [`commands`] | the CLI subcommands' logic, returning their output text | |
 //! | [`telemetry`] | live telemetry over iceoryx2: lock-free ring, publisher thread, subscribers | |
 //!
-//! The real-time path is [`control`] (one control tick) and the daemon loop; everything
-//! else runs before the loop starts or in non-real-time threads.
+//! The real-time path is the `lathe-control` crate (the law, the loop, the supervisor) over a
+//! `lathe-hal` backend; everything here runs before the loop starts or in non-real-time threads.
 
 pub mod cli;
 pub mod cli_args;
 pub mod commands;
 pub mod commission;
 pub mod config;
-pub mod control;
 pub mod design;
 pub mod identify;
 pub mod linalg;

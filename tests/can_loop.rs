@@ -5,8 +5,8 @@
 
 mod common;
 
-use lathe_avc::realtime::{ControllerState, Fault};
 use lathe_avc::study::{StudyOptions, dynamic_rms, run_study};
+use lathe_control::{ControllerState, Fault};
 use lathe_hal::AXES;
 use lathe_hal::can::DeviceFaults;
 

@@ -206,7 +206,7 @@ fn the_bias_state_takes_the_mean_deflection_to_zero() {
     let bias = layout.disturbance.end - 1;
     assert!(axis.model.state_names[bias].starts_with("bias"));
     let mut law =
-        lathe_avc::control::AxisController::from_design(axis).unwrap_or_else(|e| panic!("{e}"));
+        lathe_control::AxisController::new(&axis.law_matrices()).unwrap_or_else(|e| panic!("{e}"));
     let (a, b) = (&axis.model.ss.a, &axis.model.ss.b);
     let mut z = nalgebra::DVector::zeros(layout.n);
     z[bias] = 1.0;

@@ -3,7 +3,7 @@
 
 mod common;
 
-use lathe_avc::realtime::ControllerState;
+use lathe_control::ControllerState;
 use lathe_hal::Axis;
 use lathe_hal::sim::{ScheduledFault, SimFault};
 

@@ -7,14 +7,14 @@ mod common;
 #[path = "../hal/tests/support/counting_alloc.rs"]
 mod counting_alloc;
 use counting_alloc::allocations_in;
-use lathe_avc::realtime::ControllerState;
+use lathe_control::ControllerState;
 use lathe_hal::Axis;
 use lathe_hal::sim::{ScheduledFault, SimFault};
 
 /// Warms `control` up (first-touch work is allowed before the loop), then counts the
 /// allocations of `cycles` cycles at `period_ns`, with varying wake latencies.
-fn allocations_over<H: lathe_hal::Hal, T: lathe_avc::realtime::TelemetrySink>(
-    control: &mut lathe_avc::realtime::ControlLoop<H, T>,
+fn allocations_over<H: lathe_hal::Hal, T: lathe_control::TelemetrySink>(
+    control: &mut lathe_control::ControlLoop<H, T>,
     period_ns: u64,
     cycles: u64,
 ) -> u64 {
@@ -42,12 +42,10 @@ fn counting_allocator_sees_allocations() {
 /// so it fills and every later push takes the drop path too).
 fn loop_with_telemetry(
     config: &lathe_avc::config::LoadedConfig,
-) -> lathe_avc::realtime::ControlLoop<
-    Box<dyn lathe_hal::Hal + Send>,
-    lathe_avc::telemetry::LoopTelemetry,
-> {
+) -> lathe_control::ControlLoop<Box<dyn lathe_hal::Hal + Send>, lathe_avc::telemetry::LoopTelemetry>
+{
     use lathe_avc::realtime::daemon::{RunOptions, prepare};
-    use lathe_avc::realtime::{ControlLoop, LoopShared, log_ring::spawn_logger};
+    use lathe_control::{ControlLoop, LoopShared, log_ring::spawn_logger};
     use std::sync::Arc;
     use std::sync::atomic::AtomicBool;
     let p = prepare(config, &RunOptions::default()).unwrap_or_else(|e| panic!("{e}"));

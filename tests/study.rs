@@ -341,18 +341,18 @@ fn simulate_runs_the_daemons_own_loop() {
         Box::new(lathe_hal::sim::SimHal::new(spec, Vec::new()));
     let p =
         lathe_avc::realtime::daemon::prepare_with(&config, hal).unwrap_or_else(|e| panic!("{e}"));
-    let (log, _thread) = lathe_avc::realtime::log_ring::spawn_logger(
+    let (log, _thread) = lathe_control::log_ring::spawn_logger(
         1024,
         std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
     )
     .unwrap_or_else(|e| panic!("{e}"));
-    let mut control = lathe_avc::realtime::ControlLoop::new(
+    let mut control = lathe_control::ControlLoop::new(
         p.hal,
         p.controller,
         p.supervisor,
-        lathe_avc::realtime::NoTelemetry,
+        lathe_control::NoTelemetry,
         log,
-        std::sync::Arc::new(lathe_avc::realtime::LoopShared::default()),
+        std::sync::Arc::new(lathe_control::LoopShared::default()),
         p.period_ns,
         64,
     );

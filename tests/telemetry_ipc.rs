@@ -8,9 +8,9 @@
 //! cores with each other. No assertion depends on timing: waits are bounded and generous, and
 //! what is asserted is counts (every sample, no gap, no send failure, exit status).
 
-use lathe_avc::realtime::clock::{monotonic_ns, realtime_ns};
 use lathe_avc::telemetry::service::{self, EventService, Ipc, TelemetryService};
 use lathe_avc::telemetry::*;
+use lathe_control::clock::{monotonic_ns, realtime_ns};
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader, Read};
 use std::process::{Child, Command, Stdio};

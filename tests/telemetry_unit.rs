@@ -3,11 +3,11 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 use lathe_avc::config::TelemetryConfig;
-use lathe_avc::realtime::clock::{NS_PER_S, monotonic_ns, realtime_ns, sleep_until_ns};
 use lathe_avc::telemetry::record::{csv_header, csv_row, json_line};
 use lathe_avc::telemetry::sample::state_name;
 use lathe_avc::telemetry::service::service_names;
 use lathe_avc::telemetry::*;
+use lathe_control::clock::{NS_PER_S, monotonic_ns, realtime_ns, sleep_until_ns};
 
 fn config(decimation: u32, ring_capacity: u32) -> TelemetryConfig {
     TelemetryConfig {

@@ -398,7 +398,7 @@ fn over_the_in_memory_bus_an_arrival_amplifier_acts_after_the_bus_times_the_desi
     }
     assert_eq!(
         control.state(),
-        lathe_avc::realtime::ControllerState::Running,
+        lathe_control::ControllerState::Running,
         "{:?}",
         control.stats().faults
     );

@@ -5,7 +5,6 @@
 
 use super::design::{Assessed, assess, margins_line};
 use crate::config::{Augmentation, HalBackend, LoadedConfig};
-use crate::control::Controller;
 use crate::design::{AxisDesign, AxisRobustness};
 use std::fmt::Write;
 
@@ -17,7 +16,7 @@ pub enum CheckError {
     Design(#[from] crate::design::DesignError),
     /// The controller cannot take the design.
     #[error(transparent)]
-    Control(#[from] crate::control::ControlError),
+    Control(#[from] lathe_control::ControlError),
     /// The simulated plant cannot be built.
     #[error(transparent)]
     Plant(#[from] crate::plant::PlantError),
@@ -41,7 +40,7 @@ pub fn run(loaded: &LoadedConfig) -> Result<String, CheckError> {
     let c = &loaded.config;
     let assessed = assess(loaded)?;
     assessed.robustness.require_stable()?;
-    Controller::from_design(&assessed.design)?;
+    assessed.design.controller()?;
     if c.hal.backend == HalBackend::Sim {
         crate::plant::sim_plant_spec(c, c.sim.seed)?;
     }
@@ -50,7 +49,7 @@ pub fn run(loaded: &LoadedConfig) -> Result<String, CheckError> {
             .map_err(|e| CheckError::Telemetry(e.to_string()))?;
     }
     if let Some(cpu) = c.realtime.cpu {
-        let allowed = crate::realtime::sched::allowed_cpus();
+        let allowed = lathe_control::sched::allowed_cpus();
         if !allowed.is_empty() && !allowed.contains(&cpu) {
             return Err(CheckError::Cpu { cpu, allowed });
         }

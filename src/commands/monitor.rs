@@ -14,7 +14,6 @@
 
 use crate::cli_args::{output_file, positive_seconds};
 use crate::config::TelemetryConfig;
-use crate::realtime::clock::{monotonic_ns, sleep_until_ns};
 use crate::telemetry::record::{CsvRecorder, json_line};
 use crate::telemetry::scope::{LinkStatus, Scope};
 use crate::telemetry::service::event_id;
@@ -22,6 +21,7 @@ use crate::telemetry::{
     GapTracker, Observation, Received, ReceiverConfig, TelemetryError, TelemetryReceiver,
     TelemetrySample, sample::state_name,
 };
+use lathe_control::clock::{monotonic_ns, sleep_until_ns};
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::sync::Arc;

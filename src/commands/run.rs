@@ -2,8 +2,9 @@
 
 use crate::cli::ConfigArg;
 use crate::cli_args::{output_file, positive_seconds};
+use crate::realtime::EXIT_FAULTED;
 use crate::realtime::daemon::{self, RunOptions};
-use crate::realtime::{ControllerState, EXIT_FAULTED};
+use lathe_control::ControllerState;
 use lathe_hal::Axis;
 use lathe_hal::sim::{ScheduledFault, SimFault};
 use std::path::PathBuf;

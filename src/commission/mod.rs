@@ -17,18 +17,18 @@ pub mod noise;
 pub mod output;
 
 use crate::config::{Augmentation, HalBackend, LoadedConfig};
-use crate::control::Controller;
 use crate::design::design;
 use crate::identify::disturbance::{DisturbanceFit, FitOptions, ToolCompliance, fit_disturbance};
 use crate::plant::{Spindle, sim_plant_spec_for};
 use crate::realtime::daemon::{RunOptions, build_hal, period_ns, supervisor_for};
-use crate::realtime::log_ring::spawn_logger;
-use crate::realtime::{
-    ControlLoop, ControllerState, CycleRecord, Excitation, LoopShared, LoopStats, TelemetrySink,
-};
 use excitation::{AxisLimits, ExcitationPlan};
 use fit::PlantFit;
 use frf::Frf;
+use lathe_control::Controller;
+use lathe_control::log_ring::spawn_logger;
+use lathe_control::{
+    ControlLoop, ControllerState, CycleRecord, Excitation, LoopShared, LoopStats, TelemetrySink,
+};
 use lathe_hal::{AXES, Axis, Hal};
 use noise::NoiseEstimate;
 use std::path::PathBuf;
@@ -102,7 +102,7 @@ pub enum CommissionError {
     Design(#[from] crate::design::DesignError),
     /// The controller could not be built.
     #[error(transparent)]
-    Control(#[from] crate::control::ControlError),
+    Control(#[from] lathe_control::ControlError),
     /// The plant or the backend could not be built.
     #[error(transparent)]
     Daemon(#[from] crate::realtime::DaemonError),
@@ -289,7 +289,7 @@ pub fn commission(
     let plan = excitation::plan(rate_hz, axes, options.amplitude_n, options.quiet_s, periods)?;
     // The configuration's controller (its estimator runs; the law's output is used only
     // where the demand says), for the excitation and the passive record alike.
-    let controller = Controller::from_design(&design(config)?)?;
+    let controller = design(config)?.controller()?;
     let Recorded { record, stats } = run_excitation(
         loaded,
         controller.clone(),
@@ -539,7 +539,7 @@ fn realtime_run(
         .stack_size(8 << 20)
         .spawn(move || {
             let status =
-                crate::realtime::sched::setup_current_thread(rt.priority, rt.cpu, rt.lock_memory);
+                lathe_control::sched::setup_current_thread(rt.priority, rt.cpu, rt.lock_memory);
             for problem in &status.problems {
                 tracing::warn!("commission: real-time: {problem}");
             }

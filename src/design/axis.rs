@@ -9,6 +9,7 @@ use crate::model::{
     AugmentedModel, AugmentedParts, DisturbanceModel, ForceModel, InputDelay, ModelError,
     ToolActuator, coupled_tool,
 };
+use lathe_control::AxisLawMatrices;
 use nalgebra::{Complex, DMatrix};
 
 /// Why an axis could not be designed.
@@ -121,6 +122,22 @@ impl AxisDesign {
             k: &self.regulator_gain,
             m: &self.filter_gain,
             p: self.proportional_gain_n_per_m,
+        }
+    }
+
+    /// The law's matrices for `lathe-control` (the controller is built from them).
+    pub fn law_matrices(&self) -> AxisLawMatrices {
+        AxisLawMatrices {
+            name: self.name,
+            a: self.model.ss.a.clone(),
+            b: self.model.ss.b.clone(),
+            regulator_gain: self.regulator_gain.clone(),
+            filter_gain: self.filter_gain.clone(),
+            cutting_force_row: self.model.cutting_force_row(),
+            disturbance_row: self.model.disturbance_output.clone(),
+            proportional_gain_n_per_m: self.proportional_gain_n_per_m,
+            force_limit_n: self.force_limit_n,
+            stroke_limit_m: self.stroke_limit_m,
         }
     }
 

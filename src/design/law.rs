@@ -1,4 +1,4 @@
-//! The control law as matrices, exactly as [`crate::control`] runs it every tick:
+//! The control law as matrices, exactly as `lathe_control` runs it every tick:
 //!
 //!   x_f = x_pred + M (y - C x_pred),   u = -K_R x_f - P y,   x_pred+ = A x_f + B u,
 //!

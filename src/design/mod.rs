@@ -24,6 +24,7 @@ pub use screen::{
 
 use crate::config::Config;
 use crate::timing::{ActuationDelay, controller_delay};
+use lathe_control::{ControlError, Controller};
 use lathe_hal::AXES;
 
 /// The design of both axes at the loop rate.
@@ -35,6 +36,14 @@ pub struct Design {
     pub delay: ActuationDelay,
     /// Radial, tangential.
     pub axes: [AxisDesign; AXES],
+}
+
+impl Design {
+    /// The controller that runs this design (both axes' laws, fixed-size).
+    pub fn controller(&self) -> Result<Controller, ControlError> {
+        let [r, t] = &self.axes;
+        Controller::new(&[r.law_matrices(), t.law_matrices()])
+    }
 }
 
 /// Designs both axes from a validated configuration.

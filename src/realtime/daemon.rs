@@ -2,14 +2,15 @@
 //! non-real-time supervisor thread (systemd notification, watchdog, duration, fault reset),
 //! signals, and the summary at the end.
 
-use super::control_loop::{ControlLoop, LoopShared, LoopStats, NoTelemetry, TelemetrySink};
-use super::log_ring::spawn_logger;
-use super::sched::{RealtimeStatus, setup_current_thread};
-use super::supervisor::{AxisLimits, ControllerState, Supervisor};
 use crate::config::{HalBackend, LoadedConfig};
-use crate::control::Controller;
 use crate::design::design;
 use crate::plant::sim_plant_spec;
+use lathe_control::log_ring::spawn_logger;
+use lathe_control::sched::{RealtimeStatus, setup_current_thread};
+use lathe_control::{
+    AxisLimits, ControlLoop, Controller, ControllerState, LoopShared, LoopStats, NoTelemetry,
+    Supervisor, SupervisorSettings, TelemetrySink,
+};
 use lathe_hal::can::SocketCanHal;
 use lathe_hal::sim::{ScheduledFault, SimHal};
 use lathe_hal::{AXES, Hal, HalError};
@@ -44,7 +45,7 @@ pub enum DaemonError {
     Design(#[from] crate::design::DesignError),
     /// The controller could not be built.
     #[error(transparent)]
-    Control(#[from] crate::control::ControlError),
+    Control(#[from] lathe_control::ControlError),
     /// The simulated plant could not be built.
     #[error(transparent)]
     Plant(#[from] crate::plant::PlantError),
@@ -103,15 +104,15 @@ pub struct RunSummary {
     /// Deadlines missed.
     pub missed_deadlines: u64,
     /// Wake latency percentiles, us.
-    pub wake_latency_us: super::histogram::Percentiles,
+    pub wake_latency_us: lathe_control::histogram::Percentiles,
     /// Compute time percentiles, us.
-    pub compute_time_us: super::histogram::Percentiles,
+    pub compute_time_us: lathe_control::histogram::Percentiles,
     /// Per cycle, the real time from the sampling instant to the command going out, us
     /// (p50/p99/max; absent where the backend cannot measure it: the simulated one). On CAN:
     /// from the TPDO's kernel receive timestamp less its wire time (probe-timed cycle), or the
     /// SYNC plus its wire time, to the RPDO's send. `controller.actuation_delay_s = "measured"`
     /// designs with its p99 (README, "Measured delay").
-    pub sample_to_command_us: Option<super::histogram::Percentiles>,
+    pub sample_to_command_us: Option<lathe_control::histogram::Percentiles>,
     /// What was granted.
     pub realtime: RealtimeStatus,
     /// Whether the run was real time (FIFO and locked memory).
@@ -407,16 +408,28 @@ pub fn prepare_with(
 pub fn robust_controller(config: &crate::config::Config) -> Result<Controller, DaemonError> {
     let d = design(config)?;
     crate::design::Robustness::assess(&d, config)?.require_stable()?;
-    Ok(Controller::from_design(&d)?)
+    Ok(d.controller()?)
 }
 
 /// The safety supervisor of `config`.
 pub fn supervisor_for(config: &crate::config::Config) -> Supervisor {
-    let limits = [
-        AxisLimits::from_config(&config.axes.radial),
-        AxisLimits::from_config(&config.axes.tangential),
-    ];
-    Supervisor::new(config.supervisor.clone(), limits)
+    let limits = |a: &crate::config::AxisConfig| AxisLimits {
+        probe_range_m: a.probe.range_m,
+    };
+    let limits = [limits(&config.axes.radial), limits(&config.axes.tangential)];
+    Supervisor::new(supervisor_settings(&config.supervisor), limits)
+}
+
+/// The supervisor's thresholds from `[supervisor]`.
+fn supervisor_settings(c: &crate::config::SupervisorConfig) -> SupervisorSettings {
+    SupervisorSettings {
+        probe_stale_cycles: c.probe_stale_cycles,
+        probe_stuck_cycles: c.probe_stuck_cycles,
+        limit_exceeded_cycles: c.limit_exceeded_cycles,
+        missed_deadline_streak: c.missed_deadline_streak,
+        vibration_limit_m: c.vibration_limit_m,
+        vibration_window_cycles: c.vibration_window_cycles,
+    }
 }
 
 /// The loop period of `config`, ns.
@@ -477,16 +490,6 @@ pub fn build_hal(
             hal.set_loop_rate_hz(config.controller.loop_rate_hz);
             Ok(Box::new(hal))
         }
-    }
-}
-
-impl TelemetrySink for Box<dyn TelemetrySink + Send> {
-    fn push(&mut self, record: &super::control_loop::CycleRecord<'_>) {
-        (**self).push(record);
-    }
-
-    fn state(&mut self, state: ControllerState, fault_code: u32) {
-        (**self).state(state, fault_code);
     }
 }
 
@@ -625,4 +628,17 @@ fn write_summary(path: &std::path::Path, summary: &RunSummary) -> Result<(), Dae
     };
     let json = serde_json::to_string_pretty(summary).map_err(|e| err(e.into()))?;
     std::fs::write(path, json + "\n").map_err(err)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn supervisor_defaults_agree_with_the_configuration_defaults() {
+        assert_eq!(
+            supervisor_settings(&crate::config::SupervisorConfig::default()),
+            SupervisorSettings::default()
+        );
+    }
 }

@@ -11,9 +11,9 @@ pub use output::{FigureSpec, StudyFiles, figure_specs, write_outputs};
 pub use run::{AxisTrace, RunTrace, run};
 
 use crate::config::LoadedConfig;
-use crate::control::{ControlError, Controller};
 use crate::design::{Design, DesignError, Margins, Robustness, design};
 use crate::plant::{PlantError, sim_plant_spec};
+use lathe_control::ControlError;
 use lathe_hal::{AXES, HalError};
 use serde::Serialize;
 
@@ -254,7 +254,7 @@ pub fn run_study_on(
             fragile_points.join("; ")
         );
     }
-    let controller = Controller::from_design(&design)?;
+    let controller = design.controller()?;
     let tick_s = 1.0 / config.controller.loop_rate_hz;
     let ticks = (options.duration_s / tick_s).round().max(1.0) as u64;
     let spec = sim_plant_spec(truth_config, options.seed)?;

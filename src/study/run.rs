@@ -3,10 +3,10 @@
 //! cycle on simulated time instead of the clock.
 
 use crate::config::Config;
-use crate::control::Controller;
 use crate::realtime::daemon::{period_ns, supervisor_for};
-use crate::realtime::log_ring::spawn_logger;
-use crate::realtime::{ControlLoop, Fault, LoopShared, NoTelemetry};
+use lathe_control::Controller;
+use lathe_control::log_ring::spawn_logger;
+use lathe_control::{ControlLoop, Fault, LoopShared, NoTelemetry};
 use lathe_hal::sim::{AxisTruth, SimHal, SimPlantSpec};
 use lathe_hal::{AXES, Hal, HalError};
 use std::sync::Arc;

@@ -11,9 +11,9 @@ use super::service::{
     self, EventService, Ipc, PUBLISHER_MAX_LOANS, TelemetryPublisherPort, event_id, iox_err,
 };
 use crate::config::TelemetryConfig;
-use crate::realtime::clock::{monotonic_ns, sleep_until_ns};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
+use lathe_control::clock::{monotonic_ns, sleep_until_ns};
 use serde::Serialize;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -9,7 +9,7 @@
 use super::TelemetryError;
 use super::sample::{TELEMETRY_SAMPLE_VERSION, TelemetrySample};
 use crate::config::TelemetryConfig;
-use crate::realtime::clock::realtime_ns;
+use lathe_control::clock::realtime_ns;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 

@@ -37,7 +37,7 @@ pub const FLAG_STROKE_LIMITED: u32 = 1 << 2;
 pub const FLAG_PROBE_FAULT: u32 = 1 << 3;
 
 /// Controller state as carried in [`TelemetrySample::state`] (the supervisor's numbering).
-pub use crate::realtime::ControllerState;
+pub use lathe_control::ControllerState;
 
 /// Display name of a wire state value (`"unknown(7)"` style for values this build does not know).
 pub fn state_name(value: u32) -> String {

@@ -6,7 +6,7 @@ use super::sample::{
     AxisTelemetry, FLAG_FORCE_SATURATED, FLAG_MEASUREMENT_USED, FLAG_PROBE_FAULT,
     FLAG_STROKE_LIMITED, TELEMETRY_AXES, TELEMETRY_MAX_STATES, TelemetrySample,
 };
-use crate::realtime::{ControllerState, CycleRecord, TelemetrySink};
+use lathe_control::{ControllerState, CycleRecord, TelemetrySink};
 
 /// A [`TelemetrySink`] over the producer end of the telemetry ring.
 pub struct LoopTelemetry {

@@ -15,9 +15,9 @@ use super::service::{
     self, EventService, Ipc, SUBSCRIBER_BUFFER_SAMPLES, TelemetryService, TelemetrySubscriberPort,
     iox_err,
 };
-use crate::realtime::clock::monotonic_ns;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
+use lathe_control::clock::monotonic_ns;
 use tracing::{debug, warn};
 
 /// Settings of a [`TelemetryReceiver`].

@@ -10,7 +10,7 @@ use super::sample::{
     TelemetrySample,
 };
 use crate::config::TelemetryConfig;
-use crate::realtime::clock::{NS_PER_S, monotonic_ns, sleep_until_ns};
+use lathe_control::clock::{NS_PER_S, monotonic_ns, sleep_until_ns};
 use serde::Serialize;
 use std::f64::consts::TAU;
 use std::sync::Arc;

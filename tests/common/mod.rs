@@ -3,8 +3,8 @@
 
 use lathe_avc::config::{LoadedConfig, embedded_default, load_file};
 use lathe_avc::realtime::daemon::{RunOptions, prepare};
-use lathe_avc::realtime::log_ring::spawn_logger;
-use lathe_avc::realtime::{ControlLoop, LoopShared, NoTelemetry};
+use lathe_control::log_ring::spawn_logger;
+use lathe_control::{ControlLoop, LoopShared, NoTelemetry};
 use lathe_hal::Hal;
 use lathe_hal::sim::ScheduledFault;
 use std::sync::Arc;

@@ -15,4 +15,4 @@ mod axis_law;
 mod controller;
 
 pub use axis_law::{AxisGains, AxisLaw, AxisOutput, Demand, MAX_STATES};
-pub use controller::{AxisController, ControlError, Controller};
+pub use controller::{AxisController, AxisLawMatrices, ControlError, Controller};

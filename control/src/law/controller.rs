@@ -1,10 +1,35 @@
-//! Both axes' laws, sized at run time from the design but fixed-size inside: the augmented state
-//! count selects one of the monomorphized [`AxisLaw`]s.
+//! Both axes' laws, sized at run time from the law's matrices but fixed-size inside: the
+//! augmented state count selects one of the monomorphized [`AxisLaw`]s.
 
 use super::axis_law::{AxisGains, AxisLaw, AxisOutput, Demand, MAX_STATES};
-use crate::design::{AxisDesign, Design};
 use lathe_hal::{AXES, Reading};
-use nalgebra::{SMatrix, SVector};
+use nalgebra::{DMatrix, SMatrix, SVector};
+
+/// One axis's law as plain matrices, the way a design hands it over (the design crate produces
+/// it; this crate does not know designs). n is the augmented state count.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AxisLawMatrices {
+    /// Axis name ("radial", "tangential"), for errors.
+    pub name: &'static str,
+    /// The augmented model's A (n x n).
+    pub a: DMatrix<f64>,
+    /// The augmented model's B (n x 1).
+    pub b: DMatrix<f64>,
+    /// The regulator gain K_R (1 x n).
+    pub regulator_gain: DMatrix<f64>,
+    /// The current-estimator Kalman gain M (n x 1).
+    pub filter_gain: DMatrix<f64>,
+    /// The row of the state giving the cutting-force estimate (1 x n).
+    pub cutting_force_row: DMatrix<f64>,
+    /// The row of the state giving the disturbance estimate (1 x n).
+    pub disturbance_row: DMatrix<f64>,
+    /// The proportional gain P, N/m.
+    pub proportional_gain_n_per_m: f64,
+    /// The actuator's force limit, N.
+    pub force_limit_n: f64,
+    /// The stroke guard's limit, m.
+    pub stroke_limit_m: f64,
+}
 
 /// Why a design cannot be turned into a controller.
 #[derive(Debug, thiserror::Error)]
@@ -42,8 +67,8 @@ macro_rules! axis_controller {
 
         impl AxisController {
             /// Builds the law for `axis`.
-            pub fn from_design(axis: &AxisDesign) -> Result<Self, ControlError> {
-                match axis.model.states() {
+            pub fn new(axis: &AxisLawMatrices) -> Result<Self, ControlError> {
+                match axis.a.nrows() {
                     $($n => Ok(AxisController::$variant(AxisLaw::new(gains::<$n>(axis)?))),)+
                     states => Err(ControlError::UnsupportedSize { axis: axis.name, states }),
                 }
@@ -81,8 +106,8 @@ axis_controller!(
     S20 => 20, S21 => 21, S22 => 22, S23 => 23, S24 => 24,
 );
 
-/// Copies the design's dynamic matrices into fixed-size ones, refusing non-finite entries.
-fn gains<const N: usize>(axis: &AxisDesign) -> Result<AxisGains<N>, ControlError> {
+/// Copies the dynamic matrices into fixed-size ones, refusing non-finite entries.
+fn gains<const N: usize>(axis: &AxisLawMatrices) -> Result<AxisGains<N>, ControlError> {
     let finite = |what: &'static str, ok: bool| {
         if ok {
             Ok(())
@@ -93,19 +118,18 @@ fn gains<const N: usize>(axis: &AxisDesign) -> Result<AxisGains<N>, ControlError
             })
         }
     };
-    let m = &axis.model;
-    finite("A", m.ss.a.iter().all(|x| x.is_finite()))?;
-    finite("B", m.ss.b.iter().all(|x| x.is_finite()))?;
+    finite("A", axis.a.iter().all(|x| x.is_finite()))?;
+    finite("B", axis.b.iter().all(|x| x.is_finite()))?;
     finite("K_R", axis.regulator_gain.iter().all(|x| x.is_finite()))?;
     finite(
         "Kalman gain",
         axis.filter_gain.iter().all(|x| x.is_finite()),
     )?;
-    let cf = m.cutting_force_row();
-    let dist = &m.disturbance_output;
+    let cf = &axis.cutting_force_row;
+    let dist = &axis.disturbance_row;
     Ok(AxisGains {
-        a: SMatrix::<f64, N, N>::from_fn(|i, j| m.ss.a[(i, j)]),
-        b: SVector::<f64, N>::from_fn(|i, _| m.ss.b[(i, 0)]),
+        a: SMatrix::<f64, N, N>::from_fn(|i, j| axis.a[(i, j)]),
+        b: SVector::<f64, N>::from_fn(|i, _| axis.b[(i, 0)]),
         k: SVector::<f64, N>::from_fn(|i, _| axis.regulator_gain[(0, i)]),
         m: SVector::<f64, N>::from_fn(|i, _| axis.filter_gain[(i, 0)]),
         cutting_force_row: SVector::<f64, N>::from_fn(|i, _| cf[(0, i)]),
@@ -123,14 +147,11 @@ pub struct Controller {
 }
 
 impl Controller {
-    /// Builds both axes' laws from a design.
-    pub fn from_design(design: &Design) -> Result<Self, ControlError> {
-        let [r, t] = &design.axes;
+    /// Builds both axes' laws (radial, tangential) from their matrices.
+    pub fn new(axes: &[AxisLawMatrices; AXES]) -> Result<Self, ControlError> {
+        let [r, t] = axes;
         Ok(Self {
-            axes: [
-                AxisController::from_design(r)?,
-                AxisController::from_design(t)?,
-            ],
+            axes: [AxisController::new(r)?, AxisController::new(t)?],
         })
     }
 

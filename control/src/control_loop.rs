@@ -3,11 +3,11 @@
 //! Everything it touches is allocated before the first cycle; a cycle never allocates, locks or
 //! blocks (tests/realtime_alloc.rs proves the first).
 
-use super::clock::{Schedule, monotonic_ns, sleep_until_ns};
-use super::histogram::LatencyHistogram;
-use super::log_ring::{LogEvent, LogProducer};
-use super::supervisor::{ControllerState, Fault, Supervisor};
-use crate::control::{AxisOutput, Controller, Demand};
+use crate::clock::{Schedule, monotonic_ns, sleep_until_ns};
+use crate::histogram::LatencyHistogram;
+use crate::law::{AxisOutput, Controller, Demand};
+use crate::log_ring::{LogEvent, LogProducer};
+use crate::supervisor::{ControllerState, Fault, Supervisor};
 use lathe_hal::{AXES, Command, Hal, Reading};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
@@ -44,6 +44,17 @@ pub trait TelemetrySink {
 
     /// A state change outside a cycle (the final Stopped).
     fn state(&mut self, _state: ControllerState, _fault_code: u32) {}
+}
+
+/// A sink chosen at run time (the daemon's: telemetry on or off).
+impl TelemetrySink for Box<dyn TelemetrySink + Send> {
+    fn push(&mut self, record: &CycleRecord<'_>) {
+        (**self).push(record);
+    }
+
+    fn state(&mut self, state: ControllerState, fault_code: u32) {
+        (**self).state(state, fault_code);
+    }
 }
 
 /// No telemetry.

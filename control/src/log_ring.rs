@@ -2,7 +2,7 @@
 //! events into a lock-free single-producer ring; a logger thread drains it and emits `tracing`
 //! events (filtered by RUST_LOG like every other log).
 
-use super::supervisor::{ControllerState, Fault};
+use crate::supervisor::{ControllerState, Fault};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;

@@ -5,8 +5,7 @@
 //! drives the actuators) -> `Faulted` (latched: zero force until a deliberate reset or a
 //! restart) -> `Stopped` (after the last zero-force write).
 
-use crate::config::{AxisConfig, SupervisorConfig};
-use crate::control::AxisOutput;
+use crate::law::AxisOutput;
 use lathe_hal::{AXES, Axis, HalError, Reading};
 use std::fmt;
 
@@ -140,11 +139,34 @@ pub struct AxisLimits {
     pub probe_range_m: f64,
 }
 
-impl AxisLimits {
-    /// From an axis's configuration.
-    pub fn from_config(axis: &AxisConfig) -> Self {
+/// The supervisor's thresholds (the app fills them from `[supervisor]`; the defaults are the
+/// configuration's).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SupervisorSettings {
+    /// Cycles in a row without a fresh probe reading that count as a fault.
+    pub probe_stale_cycles: u32,
+    /// Cycles in a row with an identical probe value that count as a fault.
+    pub probe_stuck_cycles: u32,
+    /// Cycles in a row at the force or stroke limit that count as a fault.
+    pub limit_exceeded_cycles: u32,
+    /// Missed deadlines in a row that count as a fault.
+    pub missed_deadline_streak: u32,
+    /// m RMS; while the law drives, the probe's dynamic displacement RMS above this is a fault.
+    /// 0 turns the check off.
+    pub vibration_limit_m: f64,
+    /// Cycles, the time constant of the running mean and RMS the vibration check uses.
+    pub vibration_window_cycles: u32,
+}
+
+impl Default for SupervisorSettings {
+    fn default() -> Self {
         Self {
-            probe_range_m: axis.probe.range_m,
+            probe_stale_cycles: 5,
+            probe_stuck_cycles: 200,
+            limit_exceeded_cycles: 1000,
+            missed_deadline_streak: 50,
+            vibration_limit_m: 1e-6,
+            vibration_window_cycles: 1000,
         }
     }
 }
@@ -190,7 +212,7 @@ impl RunningRms {
 /// The state machine and its counters.
 #[derive(Debug, Clone)]
 pub struct Supervisor {
-    config: SupervisorConfig,
+    config: SupervisorSettings,
     limits: [AxisLimits; AXES],
     state: ControllerState,
     axes: [AxisCounters; AXES],
@@ -199,7 +221,7 @@ pub struct Supervisor {
 
 impl Supervisor {
     /// An idle supervisor.
-    pub fn new(config: SupervisorConfig, limits: [AxisLimits; AXES]) -> Self {
+    pub fn new(config: SupervisorSettings, limits: [AxisLimits; AXES]) -> Self {
         Self {
             config,
             limits,
@@ -355,10 +377,10 @@ mod tests {
     use super::*;
 
     fn supervisor(streak: u32, limit_cycles: u32) -> Supervisor {
-        let config = SupervisorConfig {
+        let config = SupervisorSettings {
             missed_deadline_streak: streak,
             limit_exceeded_cycles: limit_cycles,
-            ..SupervisorConfig::default()
+            ..SupervisorSettings::default()
         };
         Supervisor::new(
             config,
@@ -429,9 +451,9 @@ mod tests {
 
     #[test]
     fn a_limit_of_zero_turns_the_vibration_check_off() {
-        let config = SupervisorConfig {
+        let config = SupervisorSettings {
             vibration_limit_m: 0.0,
-            ..SupervisorConfig::default()
+            ..SupervisorSettings::default()
         };
         let mut s = Supervisor::new(
             config,

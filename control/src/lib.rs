@@ -1,0 +1,35 @@
+//! lathe-control: what runs on the control thread, and nothing else.
+//!
+//! Like LinuxCNC's HAL, the real-time line is explicit: [`ControlLoop::cycle`] and what it calls
+//! (the HAL read/write of a [`lathe_hal::Hal`] backend, the [`Supervisor`], [`Controller::step`],
+//! the [`histogram`]s, the [`log_ring`] and [`TelemetrySink`] pushes) never allocate, lock or
+//! block. The law is built from plain matrices ([`AxisLawMatrices`]) that a design produces;
+//! this crate knows nothing of configurations, designs, files or telemetry transports.
+//!
+//! | module | what it is |
+//! | --- | --- |
+//! | law ([`Controller`], [`AxisLaw`]) | the current-estimator P-LQG law, fixed-size |
+//! | [`control_loop`] | the fixed-rate loop: read, supervise, tick, write, time, record |
+//! | [`supervisor`] | the controller's state machine and per-cycle fault checks |
+//! | [`histogram`] | latency histograms |
+//! | [`log_ring`] | lock-free logging from the control thread, and its logger thread |
+//! | [`clock`] | CLOCK_MONOTONIC/CLOCK_REALTIME, absolute sleeps, the cycle schedule |
+//! | [`sched`] | mlockall, a prefaulted stack, SCHED_FIFO, CPU affinity |
+
+pub mod clock;
+pub mod control_loop;
+pub mod histogram;
+mod law;
+pub mod log_ring;
+pub mod sched;
+pub mod supervisor;
+
+pub use control_loop::{
+    AxisStats, ControlLoop, CycleRecord, Excitation, LoopShared, LoopStats, NoTelemetry,
+    TelemetrySink,
+};
+pub use law::{
+    AxisController, AxisGains, AxisLaw, AxisLawMatrices, AxisOutput, ControlError, Controller,
+    Demand, MAX_STATES,
+};
+pub use supervisor::{AxisLimits, ControllerState, Fault, Supervisor, SupervisorSettings};
