@@ -16,12 +16,12 @@
 //! 10), `TELEMETRY_BENCH_POLL_US` (subscriber poll interval, default 0 = spin with yield),
 //! `TELEMETRY_BENCH_DRAIN_US` (telemetry drain period, default 1000).
 
-use lathe_avc::config::TelemetryConfig;
-use lathe_avc::telemetry::{
-    GapTracker, Received, ReceiverConfig, SyntheticConfig, TelemetryReceiver, TelemetrySample,
-    error_chain, run_synthetic, telemetry_channel,
-};
+use lathe_avc::report::error_chain;
 use lathe_control::clock::{monotonic_ns, realtime_ns};
+use lathe_telemetry::{
+    GapTracker, Received, ReceiverConfig, RingConfig, SyntheticConfig, TelemetryReceiver,
+    TelemetrySample, run_synthetic, telemetry_channel,
+};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -96,7 +96,7 @@ fn percentiles(label: &str, values: &mut [u64], unit: &str) {
 /// Times one million pushes (the consumer drains on another thread), ns per call.
 fn push_cost_ns() -> Vec<u64> {
     let (mut producer, mut consumer) =
-        telemetry_channel(&TelemetryConfig::default()).expect("default telemetry config");
+        telemetry_channel(&RingConfig::default()).expect("default telemetry config");
     let done = Arc::new(AtomicBool::new(false));
     let drainer = {
         let done = Arc::clone(&done);

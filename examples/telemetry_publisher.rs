@@ -9,7 +9,7 @@
 //! Prints the run's report as JSON on stdout at the end; Ctrl-C stops it cleanly.
 
 use clap::Parser;
-use lathe_avc::telemetry::{SyntheticConfig, run_synthetic};
+use lathe_telemetry::{SyntheticConfig, run_synthetic};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -52,7 +52,7 @@ fn main() -> ExitCode {
     config.loop_rate_hz = args.rate_hz;
     config.duration_s = args.duration_s;
     config.fault_after_s = args.fault_after_s;
-    config.telemetry.decimation = args.decimation;
+    config.ring.decimation = args.decimation;
     match run_synthetic(&config, &shutdown) {
         Ok(report) => {
             println!(
@@ -62,7 +62,7 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("error: {}", lathe_avc::telemetry::error_chain(&e));
+            eprintln!("error: {}", lathe_avc::report::error_chain(&e));
             ExitCode::FAILURE
         }
     }

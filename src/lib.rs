@@ -11,7 +11,7 @@
 //! | [`plot`] | PNG + SVG figures of traces (decimated), stacked panels | figures 3, 8-12 |
 //! | [`identify`] | force-model identification: ARX, NARX, Hammerstein-Wiener, subspace; linearization; virtual experiment | section 3, eqs. 19-24, 28, A.1-A.5 |
 //! | [`commands`] | the CLI subcommands' logic, returning their output text | |
-//! | [`telemetry`] | live telemetry over iceoryx2: lock-free ring, publisher thread, subscribers | |
+//! | [`telemetry`] | the `monitor` scope, and `[telemetry]` as `lathe-telemetry` settings (the transport is that crate) | |
 //!
 //! The real-time path is the `lathe-control` crate (the law, the loop, the supervisor) over a
 //! `lathe-hal` backend; everything here runs before the loop starts or in non-real-time threads.

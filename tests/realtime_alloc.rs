@@ -42,8 +42,7 @@ fn counting_allocator_sees_allocations() {
 /// so it fills and every later push takes the drop path too).
 fn loop_with_telemetry(
     config: &lathe_avc::config::LoadedConfig,
-) -> lathe_control::ControlLoop<Box<dyn lathe_hal::Hal + Send>, lathe_avc::telemetry::LoopTelemetry>
-{
+) -> lathe_control::ControlLoop<Box<dyn lathe_hal::Hal + Send>, lathe_telemetry::LoopTelemetry> {
     use lathe_avc::realtime::daemon::{RunOptions, prepare};
     use lathe_control::{ControlLoop, LoopShared, log_ring::spawn_logger};
     use std::sync::Arc;
@@ -51,10 +50,12 @@ fn loop_with_telemetry(
     let p = prepare(config, &RunOptions::default()).unwrap_or_else(|e| panic!("{e}"));
     let (log, _) =
         spawn_logger(64, Arc::new(AtomicBool::new(false))).unwrap_or_else(|e| panic!("{e}"));
-    let (producer, consumer) = lathe_avc::telemetry::telemetry_channel(&config.config.telemetry)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let (producer, consumer) = lathe_telemetry::telemetry_channel(
+        &lathe_avc::telemetry::ring_config(&config.config.telemetry),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
     std::mem::forget(consumer);
-    let sink = lathe_avc::telemetry::LoopTelemetry::new(producer, [365.0, 365.0], 10_000.0);
+    let sink = lathe_telemetry::LoopTelemetry::new(producer, [365.0, 365.0], 10_000.0);
     ControlLoop::new(
         p.hal,
         p.controller,

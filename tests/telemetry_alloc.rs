@@ -8,8 +8,7 @@
 #[path = "../hal/tests/support/counting_alloc.rs"]
 mod counting_alloc;
 use counting_alloc::allocations_in;
-use lathe_avc::config::TelemetryConfig;
-use lathe_avc::telemetry::{PushOutcome, TelemetrySample, telemetry_channel};
+use lathe_telemetry::{PushOutcome, RingConfig, TelemetrySample, telemetry_channel};
 use std::hint::black_box;
 
 #[test]
@@ -23,10 +22,9 @@ fn the_counter_sees_allocations() {
 #[test]
 fn push_and_notify_state_do_not_allocate_even_into_a_full_ring() {
     for decimation in [1, 4] {
-        let config = TelemetryConfig {
+        let config = RingConfig {
             decimation,
             ring_capacity: 256,
-            ..TelemetryConfig::default()
         };
         let (mut producer, consumer) = telemetry_channel(&config).expect("channel");
         let mut sample = TelemetrySample::default();

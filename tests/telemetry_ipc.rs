@@ -8,9 +8,9 @@
 //! cores with each other. No assertion depends on timing: waits are bounded and generous, and
 //! what is asserted is counts (every sample, no gap, no send failure, exit status).
 
-use lathe_avc::telemetry::service::{self, EventService, Ipc, TelemetryService};
-use lathe_avc::telemetry::*;
 use lathe_control::clock::{monotonic_ns, realtime_ns};
+use lathe_telemetry::service::{self, EventService, Ipc, TelemetryService};
+use lathe_telemetry::*;
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader, Read};
 use std::process::{Child, Command, Stdio};
@@ -465,7 +465,7 @@ fn monitor_records_every_sample_to_csv_and_prints_status_lines_without_a_termina
     let mut lines = text.lines();
     assert_eq!(
         lines.next(),
-        Some(lathe_avc::telemetry::record::csv_header().as_str())
+        Some(lathe_telemetry::record::csv_header().as_str())
     );
     let sequences: Vec<u64> = lines
         .map(|l| {

@@ -2,18 +2,16 @@
 //! accounting, records, clock, names.
 
 use iceoryx2::prelude::ZeroCopySend;
-use lathe_avc::config::TelemetryConfig;
-use lathe_avc::telemetry::record::{csv_header, csv_row, json_line};
-use lathe_avc::telemetry::sample::state_name;
-use lathe_avc::telemetry::service::service_names;
-use lathe_avc::telemetry::*;
 use lathe_control::clock::{NS_PER_S, monotonic_ns, realtime_ns, sleep_until_ns};
+use lathe_telemetry::record::{csv_header, csv_row, json_line};
+use lathe_telemetry::sample::state_name;
+use lathe_telemetry::service::service_names;
+use lathe_telemetry::*;
 
-fn config(decimation: u32, ring_capacity: u32) -> TelemetryConfig {
-    TelemetryConfig {
+fn config(decimation: u32, ring_capacity: u32) -> RingConfig {
+    RingConfig {
         decimation,
         ring_capacity,
-        ..TelemetryConfig::default()
     }
 }
 

@@ -45,7 +45,7 @@ pub fn run(loaded: &LoadedConfig) -> Result<String, CheckError> {
         crate::plant::sim_plant_spec(c, c.sim.seed)?;
     }
     if c.telemetry.enabled {
-        crate::telemetry::service::service_names(&c.telemetry.service_name)
+        lathe_telemetry::service::service_names(&c.telemetry.service_name)
             .map_err(|e| CheckError::Telemetry(e.to_string()))?;
     }
     if let Some(cpu) = c.realtime.cpu {

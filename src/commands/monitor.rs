@@ -14,14 +14,14 @@
 
 use crate::cli_args::{output_file, positive_seconds};
 use crate::config::TelemetryConfig;
-use crate::telemetry::record::{CsvRecorder, json_line};
 use crate::telemetry::scope::{LinkStatus, Scope};
-use crate::telemetry::service::event_id;
-use crate::telemetry::{
+use lathe_control::clock::{monotonic_ns, sleep_until_ns};
+use lathe_telemetry::record::{CsvRecorder, json_line};
+use lathe_telemetry::service::event_id;
+use lathe_telemetry::{
     GapTracker, Observation, Received, ReceiverConfig, TelemetryError, TelemetryReceiver,
     TelemetrySample, sample::state_name,
 };
-use lathe_control::clock::{monotonic_ns, sleep_until_ns};
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -93,7 +93,7 @@ enum Mode {
 /// the scope `q`, Esc, Ctrl-C, or the end of its terminal (end-of-file or hangup: exit 0).
 pub fn run(args: &MonitorArgs) -> Result<(), Box<dyn std::error::Error>> {
     let service = service_name(args)?;
-    crate::telemetry::service::service_names(&service)?;
+    lathe_telemetry::service::service_names(&service)?;
     let stop = Arc::new(AtomicBool::new(false));
     install_ctrlc(&stop);
     // The scope needs a terminal to draw on (stdout) and one to read keys from: stdin when it
@@ -174,7 +174,7 @@ fn spawn_receiver(
             if let Err(e) = &result {
                 let _ = tx.send(Message::Log(format!(
                     "the receive thread stopped: {}",
-                    crate::telemetry::error_chain(e)
+                    crate::report::error_chain(e)
                 )));
             }
             result

@@ -278,7 +278,7 @@ pub fn run(loaded: &LoadedConfig, options: &RunOptions) -> Result<RunSummary, Da
 /// The telemetry thread, when it runs: its handle and its stop flag.
 type Publisher = Option<(
     std::thread::JoinHandle<
-        Result<crate::telemetry::PublisherStats, crate::telemetry::TelemetryError>,
+        Result<lathe_telemetry::PublisherStats, lathe_telemetry::TelemetryError>,
     >,
     Arc<AtomicBool>,
 )>;
@@ -290,21 +290,21 @@ type TelemetryStart = (Box<dyn TelemetrySink + Send>, Publisher);
 /// thread's sink. Telemetry is for watching: when it cannot start the daemon says so and runs
 /// without it, except when another daemon already publishes on the service (refused).
 fn start_telemetry(config: &crate::config::Config) -> Result<TelemetryStart, DaemonError> {
-    use crate::telemetry::{
-        LoopTelemetry, PublisherConfig, TelemetryError, spawn_publisher, telemetry_channel,
-    };
+    use crate::telemetry::{publisher_config, ring_config};
+    use lathe_telemetry::{LoopTelemetry, TelemetryError, spawn_publisher, telemetry_channel};
     if !config.telemetry.enabled {
         return Ok((Box::new(NoTelemetry), None));
     }
-    let started = telemetry_channel(&config.telemetry).and_then(|(producer, consumer)| {
-        let stop = Arc::new(AtomicBool::new(false));
-        let handle = spawn_publisher(
-            PublisherConfig::from_config(&config.telemetry),
-            consumer,
-            Arc::clone(&stop),
-        )?;
-        Ok((producer, handle, stop))
-    });
+    let started =
+        telemetry_channel(&ring_config(&config.telemetry)).and_then(|(producer, consumer)| {
+            let stop = Arc::new(AtomicBool::new(false));
+            let handle = spawn_publisher(
+                publisher_config(&config.telemetry),
+                consumer,
+                Arc::clone(&stop),
+            )?;
+            Ok((producer, handle, stop))
+        });
     match started {
         Ok((producer, handle, stop)) => {
             let limits = [
@@ -320,7 +320,7 @@ fn start_telemetry(config: &crate::config::Config) -> Result<TelemetryStart, Dae
         Err(e) => {
             tracing::error!(
                 "telemetry not started, running without it: {}",
-                crate::telemetry::error_chain(&e)
+                crate::report::error_chain(&e)
             );
             Ok((Box::new(NoTelemetry), None))
         }
@@ -348,7 +348,7 @@ fn stop_telemetry(publisher: Publisher) -> Option<TelemetrySummary> {
         Ok(Err(e)) => {
             tracing::error!(
                 "telemetry stopped with an error: {}",
-                crate::telemetry::error_chain(&e)
+                crate::report::error_chain(&e)
             );
             None
         }

@@ -5,8 +5,8 @@
 //! This module only draws: [`Scope`] holds a rolling window of samples plus a status the
 //! monitor fills in, and [`Scope::draw`] renders one frame.
 
-use super::gaps::GapTracker;
-use super::sample::{
+use lathe_telemetry::gaps::GapTracker;
+use lathe_telemetry::sample::{
     AXIS_NAMES, FLAG_FORCE_SATURATED, TELEMETRY_AXES, TelemetrySample, state_name,
 };
 use ratatui::Frame;

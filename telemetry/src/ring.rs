@@ -4,11 +4,10 @@
 //! [`TelemetryProducer::push`] and [`TelemetryProducer::notify_state`] are real-time safe: they
 //! never allocate, lock, block or make a system call (tests/telemetry_alloc.rs counts
 //! allocations over pushes into a full ring). The [`TelemetryConsumer`] is drained by the
-//! telemetry thread ([`crate::telemetry::spawn_publisher`]).
+//! telemetry thread ([`crate::spawn_publisher`]).
 
 use super::TelemetryError;
 use super::sample::{TELEMETRY_SAMPLE_VERSION, TelemetrySample};
-use crate::config::TelemetryConfig;
 use lathe_control::clock::realtime_ns;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -64,7 +63,7 @@ pub struct TelemetryProducer {
     run_id: u64,
 }
 
-/// The telemetry thread's end, handed to [`crate::telemetry::spawn_publisher`].
+/// The telemetry thread's end, handed to [`crate::spawn_publisher`].
 #[derive(Debug)]
 pub struct TelemetryConsumer {
     ring: rtrb::Consumer<TelemetrySample>,
@@ -72,9 +71,29 @@ pub struct TelemetryConsumer {
     capacity: usize,
 }
 
+/// The ring between the control thread and the telemetry thread (`[telemetry]`'s `decimation`
+/// and `ring_capacity`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RingConfig {
+    /// Publish every n-th cycle (1 = every cycle).
+    pub decimation: u32,
+    /// Samples buffered between the control thread and the publisher.
+    pub ring_capacity: u32,
+}
+
+impl Default for RingConfig {
+    /// Every cycle, 16384 samples (the configuration's defaults).
+    fn default() -> Self {
+        Self {
+            decimation: 1,
+            ring_capacity: 16384,
+        }
+    }
+}
+
 /// Makes the ring (this allocates `ring_capacity` samples, once) and its two ends.
 pub fn telemetry_channel(
-    config: &TelemetryConfig,
+    config: &RingConfig,
 ) -> Result<(TelemetryProducer, TelemetryConsumer), TelemetryError> {
     if config.decimation == 0 {
         return Err(TelemetryError::Config {

@@ -10,7 +10,6 @@ use super::sample::state_name;
 use super::service::{
     self, EventService, Ipc, PUBLISHER_MAX_LOANS, TelemetryPublisherPort, event_id, iox_err,
 };
-use crate::config::TelemetryConfig;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use lathe_control::clock::{monotonic_ns, sleep_until_ns};
@@ -35,10 +34,10 @@ pub struct PublisherConfig {
 }
 
 impl PublisherConfig {
-    /// From the `[telemetry]` section, with the default drain period.
-    pub fn from_config(config: &TelemetryConfig) -> Self {
+    /// Publishes on `service_name` (`telemetry.service_name`), with the default drain period.
+    pub fn new(service_name: &str) -> Self {
         Self {
-            service_name: config.service_name.clone(),
+            service_name: service_name.to_string(),
             node_name: "lathe-avc-telemetry".into(),
             drain_period_ns: DEFAULT_DRAIN_PERIOD_NS,
         }

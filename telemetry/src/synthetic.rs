@@ -4,12 +4,11 @@
 
 use super::TelemetryError;
 use super::publisher::{PublisherConfig, PublisherStats, spawn_publisher};
-use super::ring::{PushOutcome, TelemetryProducer, telemetry_channel};
+use super::ring::{PushOutcome, RingConfig, TelemetryProducer, telemetry_channel};
 use super::sample::{
     AxisTelemetry, ControllerState, FLAG_FORCE_SATURATED, FLAG_MEASUREMENT_USED, TELEMETRY_AXES,
     TelemetrySample,
 };
-use crate::config::TelemetryConfig;
 use lathe_control::clock::{NS_PER_S, monotonic_ns, sleep_until_ns};
 use serde::Serialize;
 use std::f64::consts::TAU;
@@ -28,8 +27,10 @@ const FORCE_LIMIT_N: f64 = 60.0;
 /// Settings of the synthetic loop.
 #[derive(Debug, Clone)]
 pub struct SyntheticConfig {
-    /// The `[telemetry]` section (service name, decimation, ring capacity).
-    pub telemetry: TelemetryConfig,
+    /// The iceoryx2 service name.
+    pub service_name: String,
+    /// Decimation and ring capacity.
+    pub ring: RingConfig,
     /// Loop rate, Hz.
     pub loop_rate_hz: f64,
     /// Stop after this long, s (`None`: until shutdown).
@@ -44,10 +45,8 @@ impl SyntheticConfig {
     /// 10 kHz on `service_name`, every cycle published, until shutdown.
     pub fn new(service_name: &str) -> Self {
         Self {
-            telemetry: TelemetryConfig {
-                service_name: service_name.to_string(),
-                ..TelemetryConfig::default()
-            },
+            service_name: service_name.to_string(),
+            ring: RingConfig::default(),
             loop_rate_hz: 10_000.0,
             duration_s: None,
             fault_after_s: None,
@@ -85,8 +84,8 @@ pub fn run_synthetic(
             reason: format!("expected a positive rate, got {}", config.loop_rate_hz),
         });
     }
-    let (producer, consumer) = telemetry_channel(&config.telemetry)?;
-    let mut publisher_config = PublisherConfig::from_config(&config.telemetry);
+    let (producer, consumer) = telemetry_channel(&config.ring)?;
+    let mut publisher_config = PublisherConfig::new(&config.service_name);
     publisher_config.drain_period_ns = config.drain_period_ns;
     let stop_publisher = Arc::new(AtomicBool::new(false));
     let handle = spawn_publisher(publisher_config, consumer, Arc::clone(&stop_publisher))?;
