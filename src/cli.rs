@@ -1,8 +1,9 @@
 //! The command line: one binary, `lathe-avc`, with a subcommand per job. Each subcommand's work
 //! lives in [`crate::commands`]; this module only parses arguments and dispatches.
 
+pub use crate::cli_args::ConfigArg;
 use crate::commands;
-use crate::config::{self, LoadedConfig};
+use crate::config;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
@@ -98,25 +99,6 @@ pub enum Command {
     Experiment(commands::experiment::ExperimentCli),
     /// Watch the daemon's live telemetry: a scope on a terminal, or JSON/CSV/status lines.
     Monitor(commands::monitor::MonitorArgs),
-}
-
-/// `--config FILE` (default: the embedded `configs/sim.toml`).
-#[derive(Debug, Clone, clap::Args)]
-pub struct ConfigArg {
-    /// Configuration file (TOML). Without it, the embedded default (the simulated lathe,
-    /// configs/sim.toml) is used.
-    #[arg(long, short = 'c', value_name = "FILE")]
-    pub config: Option<PathBuf>,
-}
-
-impl ConfigArg {
-    /// Loads and validates the configuration.
-    pub fn load(&self) -> Result<LoadedConfig, config::ConfigError> {
-        match &self.config {
-            Some(path) => config::load_file(path),
-            None => config::embedded_default(),
-        }
-    }
 }
 
 /// `microhardness` arguments (workshop units). The cutting conditions and the hardness

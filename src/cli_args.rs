@@ -1,13 +1,36 @@
-//! Value parsers shared by every subcommand, so that a bad argument is refused while the command
-//! line is parsed, before any work: a duration, and the files and directories a command will
-//! write (checked to be creatable up front, so that an hour of simulation does not end in
-//! "No such file or directory").
+//! The arguments every subcommand shares (`--config`, [`ConfigArg`]) and the value parsers, so
+//! that a bad argument is refused while the command line is parsed, before any work: a duration,
+//! and the files and directories a command will write (checked to be creatable up front, so that
+//! an hour of simulation does not end in "No such file or directory").
+//!
+//! Both [`crate::cli`] and [`crate::commands`] use this module; it uses neither (no
+//! `cli <-> commands` cycle).
 //!
 //! Flags carry their unit in their name (`--duration-s`, `--timeout-s`); see the README's
 //! command table.
 
+use crate::config::{self, LoadedConfig};
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
+
+/// `--config FILE` (default: the embedded `configs/sim.toml`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct ConfigArg {
+    /// Configuration file (TOML). Without it, the embedded default (the simulated lathe,
+    /// configs/sim.toml) is used.
+    #[arg(long, short = 'c', value_name = "FILE")]
+    pub config: Option<PathBuf>,
+}
+
+impl ConfigArg {
+    /// Loads and validates the configuration.
+    pub fn load(&self) -> Result<LoadedConfig, config::ConfigError> {
+        match &self.config {
+            Some(path) => config::load_file(path),
+            None => config::embedded_default(),
+        }
+    }
+}
 
 /// A duration in seconds, finite and > 0 (`--duration-s`, `--timeout-s`).
 pub fn positive_seconds(text: &str) -> Result<f64, String> {

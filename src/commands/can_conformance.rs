@@ -13,7 +13,7 @@
 //! `heartbeat_period_ms`, `heartbeat_timeout_ms`, `amplifier_rpdo_timeout_us`); with
 //! `emulated_bus` (a bus inside a software-emulated machine) only sequence checks are tight.
 
-use crate::cli::ConfigArg;
+use crate::cli_args::ConfigArg;
 use lathe_hal::AXES;
 use lathe_hal::can::{
     AmplifierApply, CanConfig, CanIo, Codec, CounterProducer, CounterSequence, ForceCommand,

@@ -4,7 +4,7 @@
 //! see `lathe_hal::can::device`). Fault options make the nodes misbehave after a number of
 //! SYNCs, for the daemon's fault tests.
 
-use crate::cli::ConfigArg;
+use crate::cli_args::ConfigArg;
 use crate::cli_args::{output_file, positive_seconds};
 use crate::plant::{Spindle, sim_plant_spec_for};
 use lathe_hal::AXES;

@@ -1,7 +1,7 @@
 //! `lathe-avc commission`: measures the machine through the HAL and writes the controller's
 //! model (see [`crate::commission`]).
 
-use crate::cli::ConfigArg;
+use crate::cli_args::ConfigArg;
 use crate::cli_args::{check_output_dir, output_dir, positive_seconds};
 use crate::commission::{
     CommissionError, CommissionOptions, Commissioning, DEFAULT_QUIET_S, Passive, Record,

@@ -3,7 +3,7 @@
 //! off): the narrow-band modes found in its spectrum, and the hardness force and bias from the
 //! configuration.
 
-use crate::cli::ConfigArg;
+use crate::cli_args::ConfigArg;
 use crate::config::{ConfigError, LoadedConfig};
 use crate::identify::disturbance::{DisturbanceFit, FitOptions, ToolCompliance, fit_disturbance};
 use crate::plot::{Panel, Series, write_figure};

@@ -1,6 +1,6 @@
 //! `lathe-avc run`: the controller daemon.
 
-use crate::cli::ConfigArg;
+use crate::cli_args::ConfigArg;
 use crate::cli_args::{output_file, positive_seconds};
 use crate::realtime::EXIT_FAULTED;
 use crate::realtime::daemon::{self, RunOptions};

@@ -1,6 +1,6 @@
 //! `lathe-avc simulate`: the study of section 6 on the simulated lathe.
 
-use crate::cli::ConfigArg;
+use crate::cli_args::ConfigArg;
 use crate::cli_args::{check_output_dir, output_dir, positive_seconds};
 use crate::study::{StudyOptions, Summary, run_study_on, write_outputs};
 use indicatif::{ProgressBar, ProgressStyle};
