@@ -4,7 +4,7 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use lathe_avc::linalg::{solve_dare, zoh};
+use lathe_design::linalg::{solve_dare, zoh};
 use nalgebra::DMatrix;
 
 /// Loop period (s): 10 kHz.

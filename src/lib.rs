@@ -6,7 +6,7 @@
 //! | module | what it is | paper |
 //! | --- | --- | --- |
 //! | [`config`] | the TOML configuration, parsed and validated | all parameters |
-//! | [`linalg`] | matrix exponential/logarithm, DARE, Stein, eigenvalues | design numerics |
+//! | [`model_config`] | the configuration's tables as the models of `lathe-design` (linear algebra and models live there) | eqs. 23-28 |
 //! | [`microhardness`] | sample shape function, sample mean variance, hardness-driven force scatter | section 2, eqs. 1-18 |
 //! | [`plot`] | PNG + SVG figures of traces (decimated), stacked panels | figures 3, 8-12 |
 //! | [`identify`] | force-model identification: ARX, NARX, Hammerstein-Wiener, subspace; linearization; virtual experiment | section 3, eqs. 19-24, 28, A.1-A.5 |
@@ -23,10 +23,9 @@ pub mod commission;
 pub mod config;
 pub mod design;
 pub mod identify;
-pub mod linalg;
 pub mod logging;
 pub mod microhardness;
-pub mod model;
+pub mod model_config;
 pub mod plan;
 pub mod plant;
 pub mod plot;

@@ -188,7 +188,7 @@ pub fn min_loop_rate_hz(config: &Config) -> f64 {
         .iter()
         .iter()
         .map(|(_, a)| {
-            crate::model::ToolActuator::from_config(&a.tool).natural_frequency_hz()
+            crate::model_config::tool_actuator(&a.tool).natural_frequency_hz()
                 * crate::config::MIN_SAMPLES_PER_PERIOD
         })
         .fold(0.0, f64::max)

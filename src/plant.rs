@@ -3,9 +3,9 @@
 //! resonators scaled to their RMS, and the microhardness process of section 2.
 
 use crate::config::{AxisConfig, Config, MachineModeConfig};
-use crate::linalg::{self, LinalgError};
 use crate::microhardness::{self, Correlation, SampleGeometry};
-use crate::model::{ForceModel, ModelError, ToolActuator};
+use lathe_design::linalg::{self, LinalgError};
+use lathe_design::model::{ForceModel, ModelError, ToolActuator};
 use lathe_hal::sim::{
     AxisPlantSpec, ForceModelSpec, MicrohardnessSpec, ModeSpec, ProbeSpec, SimPlantSpec,
 };
@@ -104,7 +104,7 @@ fn rebuild_tool_without_cut(config: &Config, spec: &mut SimPlantSpec) -> Result<
 
 /// The truth's tool-actuator: the model's with the mismatch factors of `[sim]`.
 fn truth_tool(config: &Config, axis: &AxisConfig) -> ToolActuator {
-    let model = ToolActuator::from_config(&axis.tool);
+    let model = crate::model_config::tool_actuator(&axis.tool);
     ToolActuator {
         mass_kg: model.mass_kg * config.sim.mass_factor,
         stiffness_n_per_m: model.stiffness_n_per_m * config.sim.stiffness_factor,
@@ -171,7 +171,7 @@ fn axis_spec(
     };
     // Model mismatch: the truth may differ from the design model.
     let truth = truth_tool(config, axis);
-    let force = ForceModel::for_axis(axis, config.controller.loop_rate_hz)
+    let force = crate::model_config::force_model_of_axis(axis, config.controller.loop_rate_hz)
         .map_err(|source| PlantError::Model { axis: name, source })?;
     // The cutting force's feed-through is a stiffness: when the force acts on the tool, it is
     // integrated with the tool's own, continuously.

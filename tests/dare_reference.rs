@@ -6,7 +6,7 @@
 
 mod common;
 
-use lathe_avc::linalg::{Complex, LinalgError, solve_dare, zoh};
+use lathe_design::linalg::{Complex, LinalgError, solve_dare, zoh};
 use nalgebra::DMatrix;
 use serde_json::Value;
 

@@ -4,9 +4,9 @@
 
 mod common;
 
-use lathe_avc::config::Augmentation;
 use lathe_avc::design::{design, margins};
-use lathe_avc::model::ToolActuator;
+use lathe_design::model::Augmentation;
+use lathe_design::model::ToolActuator;
 use nalgebra::DMatrix;
 use serde_json::Value;
 

@@ -1,7 +1,7 @@
 //! Property tests of the linear-algebra module on random data: DARE on random stabilizable
 //! systems, exp/log round trips, and ZOH against a fine Runge-Kutta integration.
 
-use lathe_avc::linalg::{
+use lathe_design::linalg::{
     Complex, expm, logm, min_symmetric_eigenvalue, solve_dare, spectral_radius, zoh,
 };
 use nalgebra::DMatrix;
@@ -21,7 +21,7 @@ fn cut(pool: &[f64], offset: usize, r: usize, c: usize) -> DMatrix<f64> {
 /// A with |lambda| >= 1 - margin: how far (A, B) is from losing stabilizability.
 fn stabilizability_margin(a: &DMatrix<f64>, b: &DMatrix<f64>, margin: f64) -> f64 {
     let (n, m) = b.shape();
-    lathe_avc::linalg::eigenvalues(a)
+    lathe_design::linalg::eigenvalues(a)
         .expect("eigenvalues")
         .into_iter()
         .filter(|l| l.norm() >= 1.0 - margin)

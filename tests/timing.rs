@@ -7,8 +7,8 @@
 mod common;
 
 use lathe_avc::design::{LoopGain, TruthPerturbation, design, margins, perturbed_truth};
-use lathe_avc::linalg::spectral_radius;
-use lathe_avc::model::{InputDelay, ToolActuator, discretize_delayed};
+use lathe_design::linalg::spectral_radius;
+use lathe_design::model::{InputDelay, ToolActuator, discretize_delayed};
 use nalgebra::DMatrix;
 use serde_json::Value;
 
@@ -459,7 +459,7 @@ fn the_intersample_cost_is_the_integral_of_the_displacement_over_the_tick() {
         let axis = &d.axes[0];
         let model = &axis.model;
         let q_x = 1.0;
-        let tool = lathe_avc::model::coupled_tool(&axis.tool, &axis.force);
+        let tool = lathe_design::model::coupled_tool(&axis.tool, &axis.force);
         let lathe_avc::design::IntersampleWeights { q, s, r } =
             lathe_avc::design::intersample_weights(model, &tool, &axis.force, true, q_x)
                 .unwrap_or_else(|e| panic!("{e}"));
@@ -491,7 +491,7 @@ fn the_intersample_cost_is_the_integral_of_the_displacement_over_the_tick() {
             let steps = 20_000;
             let h = delay.tick_s / steps as f64;
             let (phi, gam) =
-                lathe_avc::linalg::zoh(&a_c, &b_c, h).unwrap_or_else(|e| panic!("{e}"));
+                lathe_design::linalg::zoh(&a_c, &b_c, h).unwrap_or_else(|e| panic!("{e}"));
             let mut z = DMatrix::from_column_slice(2, 1, &[p[(0, 0)], p[(1, 0)]]);
             let mut sum = 0.0;
             for k in 0..steps {

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::DMatrix;
 use serde_json::{Map, Value, json};
 
-use crate::linalg::{DareSolution, LinalgError, solve_dare};
+use lathe_design::linalg::{DareSolution, LinalgError, solve_dare};
 
 /// The matrix keys of an input file; the solver names its matrices by the same letters.
 const KEYS: [&str; 5] = ["A", "B", "Q", "R", "S"];

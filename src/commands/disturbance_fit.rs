@@ -173,7 +173,7 @@ fn compliance(loaded: &LoadedConfig, axis: &str) -> ToolCompliance {
         .force_model()
         .filter(|_| coupled)
         .and_then(|fm| {
-            crate::model::ForceModel::from_config(fm, loaded.config.controller.loop_rate_hz).ok()
+            crate::model_config::force_model(fm, loaded.config.controller.loop_rate_hz).ok()
         })
         .and_then(|f| f.static_stiffness_n_per_m())
         .unwrap_or(0.0);

@@ -11,7 +11,7 @@
 //! s^2 (J'J)^-1 with s^2 the reduced chi-square.
 
 use super::frf::Frf;
-use crate::model::{InputDelay, ToolActuator, discretize_delayed};
+use lathe_design::model::{InputDelay, ToolActuator, discretize_delayed};
 use nalgebra::{Complex, DMatrix, DVector};
 
 /// The scan's step of the delay, in periods.

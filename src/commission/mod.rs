@@ -212,7 +212,7 @@ pub struct AxisCommissioning {
     /// The axis.
     pub axis: Axis,
     /// The model the configuration had (the fit's start).
-    pub configured: crate::model::ToolActuator,
+    pub configured: lathe_design::model::ToolActuator,
     /// The measured response.
     pub frf: Frf,
     /// The fitted tool and delay.
@@ -315,7 +315,7 @@ pub fn commission(
             continue;
         }
         let cfg = if i == 0 { radial } else { tangential };
-        let configured = crate::model::ToolActuator::from_config(&cfg.tool);
+        let configured = crate::model_config::tool_actuator(&cfg.tool);
         let y = &record.y[i];
         let quiet: Vec<f64> = y[..plan.quiet_cycles]
             .iter()
@@ -357,7 +357,7 @@ pub fn commission(
                 let cutting = cfg
                     .force_model()
                     .filter(|_| config.controller.augmentation == Augmentation::Coupled)
-                    .and_then(|fm| crate::model::ForceModel::from_config(fm, rate_hz).ok())
+                    .and_then(|fm| crate::model_config::force_model(fm, rate_hz).ok())
                     .and_then(|f| f.static_stiffness_n_per_m())
                     .unwrap_or(0.0);
                 let tool = ToolCompliance {

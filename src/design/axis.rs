@@ -4,12 +4,12 @@
 use super::intersample::intersample_weights;
 use super::law::LawMatrices;
 use crate::config::{AxisConfig, ControllerConfig};
-use crate::linalg::{self, DareSolution, LinalgError};
-use crate::model::{
+use lathe_control::AxisLawMatrices;
+use lathe_design::linalg::{self, DareSolution, LinalgError};
+use lathe_design::model::{
     AugmentedModel, AugmentedParts, DisturbanceModel, ForceModel, InputDelay, ModelError,
     ToolActuator, coupled_tool,
 };
-use lathe_control::AxisLawMatrices;
 use nalgebra::{Complex, DMatrix};
 
 /// Why an axis could not be designed.
@@ -161,19 +161,20 @@ pub fn design_axis(
 ) -> Result<AxisDesign, DesignError> {
     let model_err = |source| DesignError::Model { axis: name, source };
     let tick_s = 1.0 / controller.loop_rate_hz;
-    let tool = ToolActuator::from_config(&axis.tool);
-    let force = ForceModel::for_axis(axis, controller.loop_rate_hz).map_err(model_err)?;
+    let tool = crate::model_config::tool_actuator(&axis.tool);
+    let force = crate::model_config::force_model_of_axis(axis, controller.loop_rate_hz)
+        .map_err(model_err)?;
     let disturbance = axis
         .disturbance_model
         .as_ref()
-        .map(DisturbanceModel::from_config)
+        .map(crate::model_config::disturbance_model)
         .unwrap_or_default();
     let delay = InputDelay::new(delay_s, tick_s).map_err(model_err)?;
     let discrete = disturbance.discretize(tick_s).map_err(model_err)?;
     let model = AugmentedModel::build(AugmentedParts {
         tool: &tool,
         force: &force,
-        augmentation: controller.augmentation,
+        augmentation: crate::model_config::augmentation(controller.augmentation),
         disturbance: (disturbance.states() > 0).then_some(&discrete),
         delay: &delay,
         process_noise_force_n: axis.lqg.process_noise_force_n,
@@ -287,7 +288,7 @@ fn solve_regulator(
         q += cf.transpose() * &cf * l.cutting_force_weight_per_n2;
     }
     let mut r = DMatrix::from_element(1, 1, l.control_force_weight_per_n2);
-    let coupled = model.augmentation == crate::config::Augmentation::Coupled;
+    let coupled = model.augmentation == lathe_design::model::Augmentation::Coupled;
     let cross = if l.intersample_cost {
         // The displacement weighted over the whole tick, not only at the samples.
         let design_tool = if coupled {

@@ -11,8 +11,8 @@
 
 use super::AxisDesign;
 use crate::config::ProbeConfig;
-use crate::linalg::{self, LinalgError};
-use crate::model::AugmentedModel;
+use lathe_design::linalg::{self, LinalgError};
+use lathe_design::model::AugmentedModel;
 use nalgebra::DMatrix;
 
 /// Fixed-point passes for the relative probe noise (each changes the variance by the

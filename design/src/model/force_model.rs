@@ -3,7 +3,6 @@
 
 use super::state_space::matrix_from_rows;
 use super::{DiscreteStateSpace, ModelError};
-use crate::config::{AxisConfig, ForceModelConfig};
 use crate::linalg;
 
 /// Relative difference of sample rates below which a model counts as identified at the loop rate.
@@ -20,21 +19,41 @@ pub struct ForceModel {
     pub resampled_from_hz: Option<f64>,
 }
 
+/// A force model as identified (`[axes.<name>.force_model]`): its matrices as rows, at its
+/// own sample rate.
+#[derive(Debug, Clone, Copy)]
+pub struct ForceModelRows<'a> {
+    /// The rate the model was identified at, Hz.
+    pub sample_rate_hz: f64,
+    /// A (n rows of n).
+    pub a: &'a [Vec<f64>],
+    /// B (n rows of 1).
+    pub b: &'a [Vec<f64>],
+    /// C (1 row of n).
+    pub c: &'a [Vec<f64>],
+    /// D (1 row of 1).
+    pub d: &'a [Vec<f64>],
+    /// Scale of the output (C and D), to N.
+    pub output_scale: f64,
+    /// The static cutting force, N.
+    pub static_force_n: f64,
+}
+
 impl ForceModel {
     /// Builds the model from its configuration, resampling it to `loop_rate_hz` when it was
     /// identified at another rate (by an exact zero-order-hold d2c/c2d round trip; a model with
     /// a pole on the negative real axis has no such equivalent and is refused).
-    pub fn from_config(c: &ForceModelConfig, loop_rate_hz: f64) -> Result<Self, ModelError> {
+    pub fn from_rows(c: &ForceModelRows<'_>, loop_rate_hz: f64) -> Result<Self, ModelError> {
         let n = c.a.len();
         let shape = |what: &str, rows, cols| ModelError::Shape {
             what: what.to_string(),
             rows,
             cols,
         };
-        let a = matrix_from_rows(&c.a, n, n).ok_or_else(|| shape("force_model.a", n, n))?;
-        let b = matrix_from_rows(&c.b, n, 1).ok_or_else(|| shape("force_model.b", n, 1))?;
-        let c_row = matrix_from_rows(&c.c, 1, n).ok_or_else(|| shape("force_model.c", 1, n))?;
-        let d = matrix_from_rows(&c.d, 1, 1).ok_or_else(|| shape("force_model.d", 1, 1))?;
+        let a = matrix_from_rows(c.a, n, n).ok_or_else(|| shape("force_model.a", n, n))?;
+        let b = matrix_from_rows(c.b, n, 1).ok_or_else(|| shape("force_model.b", n, 1))?;
+        let c_row = matrix_from_rows(c.c, 1, n).ok_or_else(|| shape("force_model.c", 1, n))?;
+        let d = matrix_from_rows(c.d, 1, 1).ok_or_else(|| shape("force_model.d", 1, 1))?;
         let ts_s = 1.0 / loop_rate_hz;
         let same_rate =
             ((c.sample_rate_hz - loop_rate_hz) / loop_rate_hz).abs() < SAME_RATE_TOLERANCE;
@@ -62,12 +81,6 @@ impl ForceModel {
             static_force_n: c.static_force_n,
             resampled_from_hz,
         })
-    }
-
-    /// The force model of a configured axis, at the loop rate.
-    pub fn for_axis(axis: &AxisConfig, loop_rate_hz: f64) -> Result<Self, ModelError> {
-        let config = axis.force_model().ok_or(ModelError::MissingForceModel)?;
-        Self::from_config(config, loop_rate_hz)
     }
 
     /// Number of force-model states.

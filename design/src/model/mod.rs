@@ -10,10 +10,10 @@ mod force_model;
 mod state_space;
 mod tool_actuator;
 
-pub use augmented::{AugmentedModel, AugmentedParts, StateLayout, coupled_tool};
+pub use augmented::{Augmentation, AugmentedModel, AugmentedParts, StateLayout, coupled_tool};
 pub use delay::{DelayedZoh, InputDelay, MAX_DELAY_TICKS, discretize_delayed};
 pub use disturbance::{DiscreteDisturbance, DisturbanceModel, GaussMarkov, Resonator};
 pub use error::ModelError;
-pub use force_model::ForceModel;
+pub use force_model::{ForceModel, ForceModelRows};
 pub use state_space::DiscreteStateSpace;
 pub use tool_actuator::ToolActuator;

@@ -1,7 +1,6 @@
 //! Eq. 25: the tool and its mount on the actuator, a mass-spring-damper.
 
 use super::{DiscreteStateSpace, ModelError};
-use crate::config::ToolConfig;
 use crate::linalg;
 use nalgebra::DMatrix;
 
@@ -17,15 +16,6 @@ pub struct ToolActuator {
 }
 
 impl ToolActuator {
-    /// From the `[axes.<name>.tool]` table.
-    pub fn from_config(c: &ToolConfig) -> Self {
-        Self {
-            mass_kg: c.mass_kg,
-            stiffness_n_per_m: c.stiffness_n_per_m,
-            damping_n_s_per_m: c.damping_n_s_per_m,
-        }
-    }
-
     /// Undamped natural frequency, Hz.
     pub fn natural_frequency_hz(&self) -> f64 {
         (self.stiffness_n_per_m / self.mass_kg).sqrt() / (2.0 * std::f64::consts::PI)

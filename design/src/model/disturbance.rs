@@ -13,7 +13,6 @@
 //! from `[axes.<axis>.disturbance_model]`, never from the truth plant's `machine_mode` tables.
 
 use super::ModelError;
-use crate::config::DisturbanceModelConfig;
 use crate::linalg;
 use nalgebra::DMatrix;
 use std::f64::consts::PI;
@@ -65,29 +64,6 @@ pub struct DiscreteDisturbance {
 }
 
 impl DisturbanceModel {
-    /// From the configuration table.
-    pub fn from_config(c: &DisturbanceModelConfig) -> Self {
-        Self {
-            resonators: c
-                .resonators
-                .iter()
-                .map(|r| Resonator {
-                    frequency_hz: r.frequency_hz,
-                    damping_ratio: r.damping_ratio,
-                    force_rms_n: r.force_rms_n,
-                })
-                .collect(),
-            hardness: match (c.hardness_time_constant_s, c.hardness_force_rms_n) {
-                (Some(time_constant_s), Some(force_rms_n)) => Some(GaussMarkov {
-                    time_constant_s,
-                    force_rms_n,
-                }),
-                _ => None,
-            },
-            bias_drift_n_per_sqrt_s: c.bias_drift_n_per_sqrt_s,
-        }
-    }
-
     /// Number of states.
     pub fn states(&self) -> usize {
         2 * self.resonators.len()

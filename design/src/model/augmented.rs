@@ -22,9 +22,19 @@
 use super::delay::{DelayedZoh, InputDelay, discretize_delayed};
 use super::disturbance::DiscreteDisturbance;
 use super::{DiscreteStateSpace, ForceModel, ModelError, ToolActuator};
-use crate::config::Augmentation;
 use nalgebra::DMatrix;
 use std::ops::Range;
+
+/// How the force model is augmented to the tool-actuator model (`controller.augmentation`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Augmentation {
+    /// The cutting force acts back on the tool: m x'' + b x' + k x = F_a - f_c (physical).
+    #[default]
+    Coupled,
+    /// Eq. 26 as printed: the force model is driven by the tool displacement but does not act
+    /// on the tool, so the regulator cannot see the force it should cancel.
+    Literal,
+}
 
 /// The tool model the coupled augmentation needs: the force model's feed-through D_r is an
 /// instantaneous stiffness acting on the tool, so it joins the actuator's stiffness before the

@@ -1,0 +1,11 @@
+//! lathe-design: the numerics the controller is designed with, run before the control loop
+//! starts (allocation is fine here). Configuration-free: the app turns its TOML tables into the
+//! plain inputs these functions take.
+//!
+//! | module | what it is | paper |
+//! | --- | --- | --- |
+//! | [`linalg`] | matrix exponential/logarithm, ZOH, DARE, Stein, eigenvalues | design numerics |
+//! | [`model`] | eq. 25 tool-actuator, eq. 23/28 force model, the delay, the disturbance model, eq. 26 augmentation | section 4 |
+
+pub mod linalg;
+pub mod model;
