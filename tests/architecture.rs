@@ -1,0 +1,200 @@
+//! The crates' dependency direction, on the graph cargo resolves: what runs on the control
+//! thread (lathe-control) pulls in no plotting, terminal, command-line, configuration-file or
+//! telemetry-transport crate, and the telemetry and design crates stay on their side of the line.
+//! README "How the code is laid out" draws the graph.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+/// Package name -> the names of its normal (not dev, not build) dependencies.
+type Graph = BTreeMap<String, BTreeSet<String>>;
+
+/// A crate and the crates it must never depend on, directly or through others.
+struct Rule {
+    krate: &'static str,
+    never: &'static [&'static str],
+}
+
+const RULES: &[Rule] = &[
+    Rule {
+        krate: "lathe-control",
+        never: &[
+            "plotters",
+            "ratatui",
+            "crossterm",
+            "iceoryx2",
+            "toml",
+            "serde_json",
+            "clap",
+            "lathe-design",
+            "lathe-telemetry",
+            "lathe-avc",
+        ],
+    },
+    Rule {
+        krate: "lathe-telemetry",
+        never: &[
+            "lathe-design",
+            "plotters",
+            "ratatui",
+            "crossterm",
+            "clap",
+            "lathe-avc",
+        ],
+    },
+    Rule {
+        krate: "lathe-design",
+        never: &[
+            "iceoryx2",
+            "ratatui",
+            "crossterm",
+            "clap",
+            "toml",
+            "lathe-telemetry",
+            "lathe-avc",
+        ],
+    },
+    Rule {
+        krate: "lathe-hal",
+        never: &[
+            "lathe-control",
+            "lathe-design",
+            "lathe-telemetry",
+            "lathe-avc",
+        ],
+    },
+];
+
+/// Every package `krate` reaches through normal dependencies, with one path to each.
+fn reachable(graph: &Graph, krate: &str) -> BTreeMap<String, Vec<String>> {
+    let mut seen: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    let mut stack = vec![vec![krate.to_string()]];
+    while let Some(path) = stack.pop() {
+        let last = path.last().cloned().unwrap_or_default();
+        for dep in graph.get(&last).into_iter().flatten() {
+            if !seen.contains_key(dep) {
+                let mut p = path.clone();
+                p.push(dep.clone());
+                seen.insert(dep.clone(), p.clone());
+                stack.push(p);
+            }
+        }
+    }
+    seen
+}
+
+/// What breaks the rules, one line each with the path that does it; a rule about a crate the
+/// graph does not have is a violation too (a renamed crate must not pass silently).
+fn violations(graph: &Graph, rules: &[Rule]) -> Vec<String> {
+    let mut out = Vec::new();
+    for rule in rules {
+        if !graph.contains_key(rule.krate) {
+            out.push(format!("{} is not in the dependency graph", rule.krate));
+            continue;
+        }
+        let reach = reachable(graph, rule.krate);
+        for forbidden in rule.never {
+            if let Some(path) = reach.get(*forbidden) {
+                out.push(format!(
+                    "{} depends on {forbidden}: {}",
+                    rule.krate,
+                    path.join(" -> ")
+                ));
+            }
+        }
+    }
+    out
+}
+
+/// The resolved graph of this workspace, from `cargo metadata`.
+fn workspace_graph() -> Graph {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let manifest = concat!(env!("CARGO_MANIFEST_DIR"), "/Cargo.toml");
+    let out = std::process::Command::new(cargo)
+        .args([
+            "metadata",
+            "--format-version",
+            "1",
+            "--manifest-path",
+            manifest,
+        ])
+        .output()
+        .unwrap_or_else(|e| panic!("cargo metadata: {e}"));
+    assert!(
+        out.status.success(),
+        "cargo metadata failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let meta: serde_json::Value =
+        serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("cargo metadata: {e}"));
+    let name_of: BTreeMap<&str, &str> = meta["packages"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|p| Some((p["id"].as_str()?, p["name"].as_str()?)))
+        .collect();
+    let mut graph = Graph::new();
+    for node in meta["resolve"]["nodes"].as_array().into_iter().flatten() {
+        let Some(name) = node["id"].as_str().and_then(|id| name_of.get(id)) else {
+            continue;
+        };
+        let deps = graph.entry(name.to_string()).or_default();
+        for dep in node["deps"].as_array().into_iter().flatten() {
+            let normal = dep["dep_kinds"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .any(|k| k["kind"].is_null());
+            if let (true, Some(d)) = (normal, dep["pkg"].as_str().and_then(|p| name_of.get(p))) {
+                deps.insert(d.to_string());
+            }
+        }
+    }
+    graph
+}
+
+#[test]
+fn the_crates_depend_only_in_the_allowed_direction() {
+    let graph = workspace_graph();
+    let bad = violations(&graph, RULES);
+    assert!(
+        bad.is_empty(),
+        "dependency rules broken:\n{}",
+        bad.join("\n")
+    );
+    // The app sits on top of all of them.
+    let app = reachable(&graph, "lathe-avc");
+    for krate in ["lathe-control", "lathe-telemetry", "lathe-hal"] {
+        assert!(app.contains_key(krate), "lathe-avc does not use {krate}");
+    }
+}
+
+#[test]
+fn the_check_flags_a_forbidden_dependency_and_names_its_path() {
+    let edge = |a: &str, b: &[&str]| (a.to_string(), b.iter().map(|s| s.to_string()).collect());
+    let graph: Graph = [
+        edge("lathe-control", &["lathe-hal", "helper"]),
+        edge("helper", &["iceoryx2"]),
+        edge("lathe-hal", &[]),
+        edge("iceoryx2", &[]),
+    ]
+    .into_iter()
+    .collect();
+    let rules = [Rule {
+        krate: "lathe-control",
+        never: &["iceoryx2", "ratatui"],
+    }];
+    assert_eq!(
+        violations(&graph, &rules),
+        ["lathe-control depends on iceoryx2: lathe-control -> helper -> iceoryx2"]
+    );
+    // The same graph without the bad edge passes.
+    let mut good = graph.clone();
+    good.insert("helper".into(), BTreeSet::new());
+    assert!(violations(&good, &rules).is_empty());
+    // A rule about a crate that is gone fails rather than passing silently.
+    let missing = [Rule {
+        krate: "lathe-gone",
+        never: &[],
+    }];
+    assert_eq!(violations(&good, &missing).len(), 1);
+}
