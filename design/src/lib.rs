@@ -6,6 +6,8 @@
 //! | --- | --- | --- |
 //! | [`linalg`] | matrix exponential/logarithm, ZOH, DARE, Stein, eigenvalues | design numerics |
 //! | [`model`] | eq. 25 tool-actuator, eq. 23/28 force model, the delay, the disturbance model, eq. 26 augmentation | section 4 |
+//! | [`design`] | LQR with output-regulation feedforward, Kalman gains, the law as matrices, margins, the mismatch screen, covariance predictions | section 4, eq. 27 |
 
+pub mod design;
 pub mod linalg;
 pub mod model;

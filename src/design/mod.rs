@@ -1,28 +1,15 @@
-//! The controller design (section 4): per axis, the augmented model (eq. 26) with the
-//! disturbance model and the actuation delay, the LQR gain K_R and the steady-state Kalman
-//! gains (eq. 27), and the checks that the whole P-LQG loop of figure 7 is stable. Then the
-//! loop's robustness: margins, the mismatch screen, and the variance the loop should reach.
-//! Runs before the loop; allocation is fine here.
+//! The controller design of a configuration: the numerics are `lathe_design::design`
+//! (re-exported here); this module turns `[axes.<name>]` and `[controller]` into its inputs,
+//! designs both axes with the configured delay ([`crate::timing`]), builds the controller and
+//! assesses the design's robustness against the configured probes. Runs before the loop.
 
-mod axis;
-mod intersample;
-mod law;
-mod margins;
-mod performance;
 mod robustness;
-mod screen;
 
-pub use axis::{AxisDesign, DesignError, design_axis};
-pub use intersample::{IntersampleWeights, intersample_weights};
-pub use law::{ControllerSystem, LawMatrices};
-pub use margins::{LoopGain, LoopResponse, Margins, margins, margins_of};
-pub use performance::{Prediction, ProbeNoise, predict};
+pub use lathe_design::design::*;
 pub use robustness::{AxisRobustness, Robustness};
-pub use screen::{
-    Screen, ScreenPoint, ScreenResult, TruthPerturbation, perturbed_truth, screen, screen_points,
-};
 
-use crate::config::Config;
+use crate::config::{AxisConfig, Config, ControllerConfig, ProbeConfig};
+use crate::model_config::{augmentation, disturbance_model, force_model_of_axis, tool_actuator};
 use crate::timing::{ActuationDelay, controller_delay};
 use lathe_control::{ControlError, Controller};
 use lathe_hal::AXES;
@@ -50,11 +37,55 @@ impl Design {
 pub fn design(config: &Config) -> Result<Design, DesignError> {
     let delay = controller_delay(config);
     let [(rn, radial), (tn, tangential)] = config.axes.iter();
-    let radial = design_axis(rn, radial, &config.controller, delay.delay_s)?;
-    let tangential = design_axis(tn, tangential, &config.controller, delay.delay_s)?;
+    let radial = design_configured_axis(rn, radial, &config.controller, delay.delay_s)?;
+    let tangential = design_configured_axis(tn, tangential, &config.controller, delay.delay_s)?;
     Ok(Design {
         loop_rate_hz: config.controller.loop_rate_hz,
         delay,
         axes: [radial, tangential],
     })
+}
+
+/// Designs the configured axis `name` with the sample-to-actuation delay `delay_s`.
+pub fn design_configured_axis(
+    name: &'static str,
+    axis: &AxisConfig,
+    controller: &ControllerConfig,
+    delay_s: f64,
+) -> Result<AxisDesign, DesignError> {
+    let force = force_model_of_axis(axis, controller.loop_rate_hz)
+        .map_err(|source| DesignError::Model { axis: name, source })?;
+    let l = &axis.lqg;
+    let spec = AxisSpec {
+        tool: tool_actuator(&axis.tool),
+        force,
+        disturbance: axis
+            .disturbance_model
+            .as_ref()
+            .map(disturbance_model)
+            .unwrap_or_default(),
+        augmentation: augmentation(controller.augmentation),
+        lqg: LqgWeights {
+            displacement_weight_per_m2: l.displacement_weight_per_m2,
+            velocity_weight_s2_per_m2: l.velocity_weight_s2_per_m2,
+            cutting_force_weight_per_n2: l.cutting_force_weight_per_n2,
+            intersample_cost: l.intersample_cost,
+            control_force_weight_per_n2: l.control_force_weight_per_n2,
+            process_noise_force_n: l.process_noise_force_n,
+            measurement_noise_m: l.measurement_noise_m,
+        },
+        proportional_gain_n_per_m: axis.proportional_gain_n_per_m,
+        force_limit_n: axis.actuator.force_limit_n,
+        stroke_limit_m: axis.actuator.stroke_limit_m(),
+    };
+    design_axis(name, spec, controller.loop_rate_hz, delay_s)
+}
+
+/// The probe error model of `[axes.<axis>.probe]`.
+pub fn probe_noise(p: &ProbeConfig) -> ProbeNoise {
+    ProbeNoise {
+        floor_m: p.noise_floor_m,
+        relative_noise: p.relative_noise,
+        resolution_m: p.resolution_m,
+    }
 }

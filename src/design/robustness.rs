@@ -1,7 +1,7 @@
 //! Robustness as a first-class output: per axis the margins and the mismatch screen, and the
 //! verdict that `design`, `check` and `run` act on.
 
-use super::{Design, DesignError, Margins, ProbeNoise, Screen, margins, screen};
+use super::{Design, DesignError, Margins, Screen, margins, probe_noise, screen};
 use crate::config::Config;
 use lathe_hal::AXES;
 use serde::Serialize;
@@ -28,10 +28,7 @@ impl Robustness {
     /// Margins and screen of both axes of `design` (the probe noise from `config`).
     pub fn assess(design: &Design, config: &Config) -> Result<Self, DesignError> {
         let [(_, r), (_, t)] = config.axes.iter();
-        let probes = [
-            ProbeNoise::from_config(&r.probe),
-            ProbeNoise::from_config(&t.probe),
-        ];
+        let probes = [probe_noise(&r.probe), probe_noise(&t.probe)];
         let axis = |i: usize| -> Result<AxisRobustness, DesignError> {
             let a = &design.axes[i];
             Ok(AxisRobustness {

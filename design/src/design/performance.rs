@@ -10,9 +10,8 @@
 //! equation is solved a few times to a fixed point.
 
 use super::AxisDesign;
-use crate::config::ProbeConfig;
-use lathe_design::linalg::{self, LinalgError};
-use lathe_design::model::AugmentedModel;
+use crate::linalg::{self, LinalgError};
+use crate::model::AugmentedModel;
 use nalgebra::DMatrix;
 
 /// Fixed-point passes for the relative probe noise (each changes the variance by the
@@ -31,15 +30,6 @@ pub struct ProbeNoise {
 }
 
 impl ProbeNoise {
-    /// From `[axes.<axis>.probe]`.
-    pub fn from_config(p: &ProbeConfig) -> Self {
-        Self {
-            floor_m: p.noise_floor_m,
-            relative_noise: p.relative_noise,
-            resolution_m: p.resolution_m,
-        }
-    }
-
     /// The noise variance when the reading's mean square is `signal_m2`, m^2.
     pub fn variance_m2(&self, signal_m2: f64) -> f64 {
         self.floor_m.powi(2)

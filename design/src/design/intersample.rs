@@ -11,8 +11,8 @@
 //! quadrature on each piece, exact to rounding for a tick of at most a few radians of the
 //! tool mode.
 
-use lathe_design::linalg::{self, LinalgError};
-use lathe_design::model::{AugmentedModel, ForceModel, ToolActuator};
+use crate::linalg::{self, LinalgError};
+use crate::model::{AugmentedModel, ForceModel, ToolActuator};
 use nalgebra::DMatrix;
 
 /// Gauss-Legendre nodes and weights on [-1, 1], 8 points.

@@ -3,13 +3,12 @@
 
 use super::intersample::intersample_weights;
 use super::law::LawMatrices;
-use crate::config::{AxisConfig, ControllerConfig};
-use lathe_control::AxisLawMatrices;
-use lathe_design::linalg::{self, DareSolution, LinalgError};
-use lathe_design::model::{
-    AugmentedModel, AugmentedParts, DisturbanceModel, ForceModel, InputDelay, ModelError,
-    ToolActuator, coupled_tool,
+use crate::linalg::{self, DareSolution, LinalgError};
+use crate::model::{
+    Augmentation, AugmentedModel, AugmentedParts, DisturbanceModel, ForceModel, InputDelay,
+    ModelError, ToolActuator, coupled_tool,
 };
+use lathe_control::AxisLawMatrices;
 use nalgebra::{Complex, DMatrix};
 
 /// Why an axis could not be designed.
@@ -152,32 +151,75 @@ impl AxisDesign {
     }
 }
 
-/// Designs one axis with the sample-to-actuation delay `delay_s`.
+/// The LQG weights and noises of one axis (`[axes.<name>.lqg]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LqgWeights {
+    /// Weight on the displacement, 1/m^2.
+    pub displacement_weight_per_m2: f64,
+    /// Weight on the velocity, s^2/m^2.
+    pub velocity_weight_s2_per_m2: f64,
+    /// Weight on the cutting force, 1/N^2.
+    pub cutting_force_weight_per_n2: f64,
+    /// Weight the displacement over the whole tick, not only at the samples.
+    pub intersample_cost: bool,
+    /// Weight on the control force, 1/N^2.
+    pub control_force_weight_per_n2: f64,
+    /// Process noise of the force the filter assumes, N RMS.
+    pub process_noise_force_n: f64,
+    /// Probe noise the filter assumes, m RMS.
+    pub measurement_noise_m: f64,
+}
+
+/// What one axis is designed from: its models, weights, gain and limits (the app fills it from
+/// `[axes.<name>]` and `[controller]`).
+#[derive(Debug, Clone)]
+pub struct AxisSpec {
+    /// Eq. 25 as configured.
+    pub tool: ToolActuator,
+    /// Eq. 23/28 at the loop rate.
+    pub force: ForceModel,
+    /// The disturbance model (empty: none).
+    pub disturbance: DisturbanceModel,
+    /// How the force model joins the tool model.
+    pub augmentation: Augmentation,
+    /// The LQG weights and noises.
+    pub lqg: LqgWeights,
+    /// The proportional gain P, N/m.
+    pub proportional_gain_n_per_m: f64,
+    /// The actuator's force limit, N.
+    pub force_limit_n: f64,
+    /// The stroke guard's limit, m.
+    pub stroke_limit_m: f64,
+}
+
+/// Designs one axis at `loop_rate_hz` with the sample-to-actuation delay `delay_s`.
 pub fn design_axis(
     name: &'static str,
-    axis: &AxisConfig,
-    controller: &ControllerConfig,
+    axis: AxisSpec,
+    loop_rate_hz: f64,
     delay_s: f64,
 ) -> Result<AxisDesign, DesignError> {
     let model_err = |source| DesignError::Model { axis: name, source };
-    let tick_s = 1.0 / controller.loop_rate_hz;
-    let tool = crate::model_config::tool_actuator(&axis.tool);
-    let force = crate::model_config::force_model_of_axis(axis, controller.loop_rate_hz)
-        .map_err(model_err)?;
-    let disturbance = axis
-        .disturbance_model
-        .as_ref()
-        .map(crate::model_config::disturbance_model)
-        .unwrap_or_default();
+    let tick_s = 1.0 / loop_rate_hz;
+    let AxisSpec {
+        tool,
+        force,
+        disturbance,
+        augmentation,
+        lqg,
+        proportional_gain_n_per_m,
+        force_limit_n,
+        stroke_limit_m,
+    } = axis;
     let delay = InputDelay::new(delay_s, tick_s).map_err(model_err)?;
     let discrete = disturbance.discretize(tick_s).map_err(model_err)?;
     let model = AugmentedModel::build(AugmentedParts {
         tool: &tool,
         force: &force,
-        augmentation: crate::model_config::augmentation(controller.augmentation),
+        augmentation,
         disturbance: (disturbance.states() > 0).then_some(&discrete),
         delay: &delay,
-        process_noise_force_n: axis.lqg.process_noise_force_n,
+        process_noise_force_n: lqg.process_noise_force_n,
     })
     .map_err(model_err)?;
 
@@ -188,13 +230,12 @@ pub fn design_axis(
             source,
         }
     };
-    let regulator = solve_regulator(&model, axis, &tool, &force)
+    let regulator = solve_regulator(&model, &lqg, &tool, &force)
         .map_err(riccati("regulator (LQR) Riccati equation"))?;
-    let estimator = solve_estimator(&model, axis.lqg.measurement_noise_m)
+    let estimator = solve_estimator(&model, lqg.measurement_noise_m)
         .map_err(riccati("estimator (Kalman) Riccati equation"))?;
-    let (filter_gain, predictor_gain) =
-        kalman_gains(&model, &estimator.x, axis.lqg.measurement_noise_m);
-    let p_gain = axis.proportional_gain_n_per_m;
+    let (filter_gain, predictor_gain) = kalman_gains(&model, &estimator.x, lqg.measurement_noise_m);
+    let p_gain = proportional_gain_n_per_m;
 
     let poles = |what: &'static str, m: &DMatrix<f64>| {
         linalg::eigenvalues(m).map_err(|source| DesignError::Poles {
@@ -233,9 +274,9 @@ pub fn design_axis(
         predictor_gain,
         error_covariance: estimator.x.clone(),
         proportional_gain_n_per_m: p_gain,
-        force_limit_n: axis.actuator.force_limit_n,
-        stroke_limit_m: axis.actuator.stroke_limit_m(),
-        measurement_noise_m: axis.lqg.measurement_noise_m,
+        force_limit_n,
+        stroke_limit_m,
+        measurement_noise_m: lqg.measurement_noise_m,
         regulator_poles: regulator.poles,
         estimator_poles,
         closed_loop_poles,
@@ -270,7 +311,7 @@ struct Regulator {
 /// leaves no mean deflection: u = -K_p p + (K_p Pi + Gamma) w.
 fn solve_regulator(
     model: &AugmentedModel,
-    axis: &AxisConfig,
+    l: &LqgWeights,
     tool: &ToolActuator,
     force: &ForceModel,
 ) -> Result<Regulator, LinalgError> {
@@ -279,7 +320,6 @@ fn solve_regulator(
     let a = &model.ss.a;
     let a_pp = a.select_rows(&phys).select_columns(&phys);
     let b_p = model.ss.b.select_rows(&phys);
-    let l = &axis.lqg;
     let np = phys.len();
     let mut q = DMatrix::zeros(np, np);
     q[(1, 1)] = l.velocity_weight_s2_per_m2;
@@ -288,7 +328,7 @@ fn solve_regulator(
         q += cf.transpose() * &cf * l.cutting_force_weight_per_n2;
     }
     let mut r = DMatrix::from_element(1, 1, l.control_force_weight_per_n2);
-    let coupled = model.augmentation == lathe_design::model::Augmentation::Coupled;
+    let coupled = model.augmentation == Augmentation::Coupled;
     let cross = if l.intersample_cost {
         // The displacement weighted over the whole tick, not only at the samples.
         let design_tool = if coupled {

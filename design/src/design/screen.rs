@@ -14,8 +14,8 @@
 //! machine is rarely wrong in all three directions at once, and commissioning measures each.
 
 use super::{AxisDesign, DesignError, Prediction, ProbeNoise, predict};
-use lathe_design::linalg;
-use lathe_design::model::{AugmentedModel, AugmentedParts, InputDelay, ToolActuator};
+use crate::linalg;
+use crate::model::{AugmentedModel, AugmentedParts, InputDelay, ToolActuator};
 use serde::Serialize;
 
 /// How a screen point's truth differs from the design model.
