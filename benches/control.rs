@@ -7,7 +7,7 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use lathe_avc::config::{embedded_default, load_str};
 use lathe_avc::design::{Robustness, design};
 use lathe_avc::plant::sim_plant_spec;
-use lathe_control::{AxisOutput, Controller};
+use lathe_control::AxisOutput;
 use lathe_hal::sim::SimPlant;
 use lathe_hal::{AXES, AxisReading, Reading};
 use std::hint::black_box;
