@@ -22,6 +22,7 @@ pub mod commands;
 pub mod commission;
 pub mod config;
 pub mod design;
+pub mod disturbance_table;
 pub mod identify;
 pub mod logging;
 pub mod microhardness;

@@ -149,7 +149,7 @@ pub enum CommissionError {
     },
     /// The passive record file could not be read.
     #[error(transparent)]
-    Record(#[from] crate::commands::disturbance_fit::DisturbanceFitError),
+    Record(#[from] crate::disturbance_table::DisturbanceFitError),
     /// A thread could not be started.
     #[error("{0}")]
     Thread(String),
@@ -603,9 +603,7 @@ fn passive(
             Ok(Some(PassiveRecord { y, rate_hz: rate }))
         }
         Some(Passive::File(path)) => {
-            use crate::commands::disturbance_fit::{
-                DisturbanceFitError, read_record, record_from_text,
-            };
+            use crate::disturbance_table::{DisturbanceFitError, read_record, record_from_text};
             // A monitor record holds both axes (read once); a simulate trace one, named
             // after its axis.
             let text = crate::record_csv::read_bounded(path).map_err(DisturbanceFitError::from)?;

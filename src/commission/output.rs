@@ -4,8 +4,8 @@
 //! disturbance density with the modes found).
 
 use super::{AxisCommissioning, Commissioning};
-use crate::commands::disturbance_fit::{ModelTableOptions, model_table, plot_fit};
 use crate::config::LoadedConfig;
+use crate::disturbance_table::{ModelTableOptions, model_table, plot_fit};
 use crate::plot::{Panel, PlotError, Series, write_figure};
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
