@@ -1,6 +1,7 @@
 //! The crates' dependency direction, on the graph cargo resolves: what runs on the control
 //! thread (lathe-control) pulls in no plotting, terminal, command-line, configuration-file or
-//! telemetry-transport crate, and the telemetry and design crates stay on their side of the line.
+//! telemetry-transport crate, and the telemetry and design crates stay on their side of the line;
+//! inside the app, the top-level modules of src/ use each other without cycles.
 //! README "How the code is laid out" draws the graph.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -197,4 +198,95 @@ fn the_check_flags_a_forbidden_dependency_and_names_its_path() {
         never: &[],
     }];
     assert_eq!(violations(&good, &missing).len(), 1);
+}
+
+/// The app's top-level modules (`src/<name>.rs` or `src/<name>/`) and the others each one names
+/// as `crate::<other>` outside comments.
+fn app_module_graph() -> Graph {
+    fn walk(dir: &std::path::Path, files: &mut Vec<std::path::PathBuf>) {
+        for entry in std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())) {
+            let path = entry.unwrap_or_else(|e| panic!("{e}")).path();
+            if path.is_dir() {
+                walk(&path, files);
+            } else if path.extension().is_some_and(|e| e == "rs") {
+                files.push(path);
+            }
+        }
+    }
+    let src = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/src"));
+    let mut files = Vec::new();
+    walk(src, &mut files);
+    let mut graph = Graph::new();
+    for file in files {
+        let rel = file.strip_prefix(src).unwrap_or(&file);
+        let top = rel
+            .components()
+            .next()
+            .map(|c| {
+                c.as_os_str()
+                    .to_string_lossy()
+                    .trim_end_matches(".rs")
+                    .to_string()
+            })
+            .unwrap_or_default();
+        if top == "lib" || top == "main" {
+            continue;
+        }
+        let text = std::fs::read_to_string(&file).unwrap_or_else(|e| panic!("{e}"));
+        let deps = graph.entry(top.clone()).or_default();
+        for line in text.lines().filter(|l| !l.trim_start().starts_with("//")) {
+            for (i, _) in line.match_indices("crate::") {
+                let name: String = line[i + "crate::".len()..]
+                    .chars()
+                    .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                    .collect();
+                if !name.is_empty() && name != top {
+                    deps.insert(name);
+                }
+            }
+        }
+    }
+    graph
+}
+
+/// The modules that reach themselves, each with one cycle through it.
+fn cycles(graph: &Graph) -> Vec<String> {
+    graph
+        .keys()
+        .filter_map(|m| {
+            let path = reachable(graph, m).remove(m)?;
+            Some(format!("{m} -> {}", path[1..].join(" -> ")))
+        })
+        .collect()
+}
+
+#[test]
+fn the_app_modules_have_no_cycles() {
+    let graph = app_module_graph();
+    assert!(graph.contains_key("cli") && graph.contains_key("commands"));
+    let found = cycles(&graph);
+    assert!(
+        found.is_empty(),
+        "module cycles in src/:\n{}",
+        found.join("\n")
+    );
+}
+
+#[test]
+fn the_cycle_check_finds_a_cycle() {
+    let edge = |a: &str, b: &[&str]| (a.to_string(), b.iter().map(|s| s.to_string()).collect());
+    let graph: Graph = [
+        edge("cli", &["commands", "cli_args"]),
+        edge("commands", &["cli", "cli_args"]),
+        edge("cli_args", &[]),
+    ]
+    .into_iter()
+    .collect();
+    assert_eq!(
+        cycles(&graph),
+        ["cli -> commands -> cli", "commands -> cli -> commands"]
+    );
+    let mut good = graph.clone();
+    good.insert("commands".into(), ["cli_args".to_string()].into());
+    assert!(cycles(&good).is_empty());
 }
