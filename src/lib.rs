@@ -6,18 +6,18 @@
 //! | module | what it is | paper |
 //! | --- | --- | --- |
 //! | [`config`] | the TOML configuration, parsed and validated | all parameters |
-//! | [`linalg`] | matrix exponential/logarithm, DARE, Stein, eigenvalues | design numerics |
+//! | [`model_config`] | the configuration's tables as the models of `lathe-design` (linear algebra and models live there) | eqs. 23-28 |
 //! | [`microhardness`] | sample shape function, sample mean variance, hardness-driven force scatter | section 2, eqs. 1-18 |
 //! | [`plot`] | PNG + SVG figures of traces (decimated), stacked panels | figures 3, 8-12 |
 //! | [`identify`] | force-model identification: ARX, NARX, Hammerstein-Wiener, subspace; linearization; virtual experiment | section 3, eqs. 19-24, 28, A.1-A.5 |
-//! | [`pipelines`] | what a command runs, from its arguments to its outputs (identification) | section 3 |
+//! | [`pipelines`] | what a command runs, from its arguments to its outputs (identification, disturbance fit) | section 3 |
 //! | [`commands`] | the CLI subcommands: thin adapters returning their output text | |
 //! | [`conformance`] | the CAN device conformance kit: the master's side, the checks, the report | |
 //! | [`monitor`] | the `monitor` session: live telemetry as a scope, JSON, status or CSV | |
-//! | [`telemetry`] | live telemetry over iceoryx2: lock-free ring, publisher thread, subscribers | |
+//! | [`telemetry`] | the `monitor` scope, and `[telemetry]` as `lathe-telemetry` settings (the transport is that crate) | |
 //!
-//! The real-time path is [`control`] (one control tick) and the daemon loop; everything
-//! else runs before the loop starts or in non-real-time threads.
+//! The real-time path is the `lathe-control` crate (the law, the loop, the supervisor) over a
+//! `lathe-hal` backend; everything here runs before the loop starts or in non-real-time threads.
 
 pub mod cli;
 pub mod cli_args;
@@ -25,13 +25,11 @@ pub mod commands;
 pub mod commission;
 pub mod config;
 pub mod conformance;
-pub mod control;
 pub mod design;
 pub mod identify;
-pub mod linalg;
 pub mod logging;
 pub mod microhardness;
-pub mod model;
+pub mod model_config;
 pub mod monitor;
 pub mod pipelines;
 pub mod plan;

@@ -3,7 +3,7 @@
 
 mod common;
 
-use lathe_avc::realtime::ControllerState;
+use lathe_control::ControllerState;
 use lathe_hal::Axis;
 use lathe_hal::sim::{ScheduledFault, SimFault};
 
@@ -178,7 +178,7 @@ fn run_late_paced(
     late: impl Fn(u64) -> bool + Send + 'static,
     streak: u32,
     cycles: u64,
-) -> lathe_avc::realtime::LoopStats {
+) -> lathe_control::LoopStats {
     let mut config = common::default_config();
     config.config.supervisor.missed_deadline_streak = streak;
     let p = lathe_avc::realtime::daemon::prepare(&config, &Default::default())
@@ -208,7 +208,7 @@ fn a_device_paced_command_later_than_a_period_is_a_missed_deadline() {
     let stats = run_late_paced(|k| k > 300, 5, 1_000);
     let (cycle, fault) = stats.faults.first().cloned().expect("a deadline fault");
     assert!(
-        matches!(fault, lathe_avc::realtime::Fault::DeadlineStreak(5)),
+        matches!(fault, lathe_control::Fault::DeadlineStreak(5)),
         "{fault:?}"
     );
     assert!((300..=306).contains(&cycle), "latched at cycle {cycle}");

@@ -19,7 +19,6 @@ mod passive;
 mod recording;
 
 use crate::config::{AxisConfig, Config, HalBackend, LoadedConfig};
-use crate::control::Controller;
 use crate::design::design;
 use crate::identify::disturbance::{DisturbanceFit, FitOptions, ToolCompliance, fit_disturbance};
 use crate::pipelines::disturbance_fit::cutting_stiffness_n_per_m;
@@ -100,7 +99,7 @@ pub enum CommissionError {
     Design(#[from] crate::design::DesignError),
     /// The controller could not be built.
     #[error(transparent)]
-    Control(#[from] crate::control::ControlError),
+    Control(#[from] lathe_control::ControlError),
     /// The plant or the backend could not be built.
     #[error(transparent)]
     Daemon(#[from] crate::realtime::DaemonError),
@@ -159,7 +158,7 @@ pub struct AxisCommissioning {
     /// The axis.
     pub axis: Axis,
     /// The model the configuration had (the fit's start).
-    pub configured: crate::model::ToolActuator,
+    pub configured: lathe_design::model::ToolActuator,
     /// The measured response.
     pub frf: Frf,
     /// The fitted tool and delay.
@@ -220,7 +219,7 @@ pub fn commission(
     let plan = excitation_plan(config, options)?;
     // The configuration's controller (its estimator runs; the law's output is used only
     // where the demand says), for the excitation and the passive record alike.
-    let controller = Controller::from_design(&design(config)?)?;
+    let controller = design(config)?.controller()?;
     let Recorded { record, stats } = run_excitation(
         loaded,
         controller.clone(),
@@ -301,7 +300,7 @@ fn commission_axis(
     let rate_hz = config.controller.loop_rate_hz;
     let [(_, radial), (_, tangential)] = config.axes.iter();
     let cfg = if i == 0 { radial } else { tangential };
-    let configured = crate::model::ToolActuator::from_config(&cfg.tool);
+    let configured = crate::model_config::tool_actuator(&cfg.tool);
     let y = &record.y[i];
     let quiet: Vec<f64> = y[..plan.quiet_cycles]
         .iter()

@@ -4,7 +4,7 @@
 use super::recording::RecordingLoop;
 use super::{CommissionError, CommissionOptions, Passive};
 use crate::config::{HalBackend, LoadedConfig};
-use crate::control::Controller;
+use lathe_control::Controller;
 use crate::plant::{Spindle, sim_plant_spec_for};
 use crate::realtime::daemon::period_ns;
 use lathe_hal::AXES;

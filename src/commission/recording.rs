@@ -5,11 +5,11 @@
 use super::CommissionError;
 use super::excitation::ExcitationPlan;
 use crate::config::{HalBackend, LoadedConfig};
-use crate::control::Controller;
+use lathe_control::Controller;
 use crate::plant::{Spindle, sim_plant_spec_for};
 use crate::realtime::daemon::{RunOptions, build_hal, period_ns, supervisor_for};
-use crate::realtime::log_ring::spawn_logger;
-use crate::realtime::{
+use lathe_control::log_ring::spawn_logger;
+use lathe_control::{
     ControlLoop, ControllerState, CycleRecord, Excitation, LoopShared, LoopStats, TelemetrySink,
 };
 use lathe_hal::{AXES, Hal};
@@ -211,7 +211,7 @@ fn realtime_run(
         .stack_size(8 << 20)
         .spawn(move || {
             let status =
-                crate::realtime::sched::setup_current_thread(rt.priority, rt.cpu, rt.lock_memory);
+                lathe_control::sched::setup_current_thread(rt.priority, rt.cpu, rt.lock_memory);
             for problem in &status.problems {
                 tracing::warn!("commission: real-time: {problem}");
             }

@@ -19,7 +19,7 @@ mod terminal;
 
 use crate::cli_args::{output_file, positive_seconds};
 use crate::config::TelemetryConfig;
-use crate::telemetry::{Received, TelemetryError};
+use lathe_telemetry::{Received, TelemetryError};
 use receiver::spawn_receiver;
 use session::Session;
 use std::io::IsTerminal;
@@ -81,7 +81,7 @@ pub(super) enum Mode {
 /// the scope `q`, Esc, Ctrl-C, or the end of its terminal (end-of-file or hangup: exit 0).
 pub fn run(args: &MonitorArgs) -> Result<(), Box<dyn std::error::Error>> {
     let service = service_name(args)?;
-    crate::telemetry::service::service_names(&service)?;
+    lathe_telemetry::service::service_names(&service)?;
     let stop = Arc::new(AtomicBool::new(false));
     install_ctrlc(&stop);
     // The scope needs a terminal to draw on (stdout) and one to read keys from: stdin when it

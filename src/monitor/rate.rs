@@ -1,6 +1,6 @@
 //! The sample rate the status line and the scope show.
 
-use crate::realtime::clock::monotonic_ns;
+use lathe_control::clock::monotonic_ns;
 
 /// Samples per second, measured over one-second windows; until the first window is complete,
 /// over the samples so far (so the first status line does not say 0 while samples arrive).

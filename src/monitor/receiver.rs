@@ -3,8 +3,8 @@
 //! subscriber's shared-memory buffer.
 
 use super::Message;
-use crate::realtime::clock::{monotonic_ns, sleep_until_ns};
-use crate::telemetry::{ReceiverConfig, TelemetryError, TelemetryReceiver};
+use lathe_control::clock::{monotonic_ns, sleep_until_ns};
+use lathe_telemetry::{ReceiverConfig, TelemetryError, TelemetryReceiver};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::Sender;
@@ -29,7 +29,7 @@ pub(super) fn spawn_receiver(
             if let Err(e) = &result {
                 let _ = tx.send(Message::Log(format!(
                     "the receive thread stopped: {}",
-                    crate::telemetry::error_chain(e)
+                    crate::report::error_chain(e)
                 )));
             }
             result
