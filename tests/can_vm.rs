@@ -347,8 +347,7 @@ fn probe_variant(interface: &str) -> String {
 
 fn shipped_table(name: &str) -> toml::Table {
     let path = repo().join("configs").join(name);
-    let text =
-        std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     text.parse()
         .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
@@ -498,7 +497,9 @@ fn check(results: &Path, s: &Scenario) -> Vec<String> {
             );
             let cycles = daemon["cycles"].as_u64().unwrap_or(0);
             expect(cycles > 1_000, format!("only {cycles} cycles"));
-            let late = device["ticks_without_new_rpdo"].as_u64().unwrap_or(u64::MAX);
+            let late = device["ticks_without_new_rpdo"]
+                .as_u64()
+                .unwrap_or(u64::MAX);
             if s.bus == "vcan-probe" {
                 // Real timing: a command that the guest made late misses its tick, rarely.
                 let samples = device["probe_samples"].as_u64().unwrap_or(0);
@@ -919,7 +920,11 @@ struct OverTheBus {
 }
 
 /// The emulator's trace against the simulated study of `config` over as many ticks, at its seed.
-fn over_the_bus(trace: &[[f64; AXES]], config: &lathe_avc::config::LoadedConfig, what: &str) -> Vec<OverTheBus> {
+fn over_the_bus(
+    trace: &[[f64; AXES]],
+    config: &lathe_avc::config::LoadedConfig,
+    what: &str,
+) -> Vec<OverTheBus> {
     let seed = config.config.sim.seed;
     let rate = config.config.controller.loop_rate_hz;
     let ticks = trace.len();

@@ -4,9 +4,9 @@
 use super::recording::RecordingLoop;
 use super::{CommissionError, CommissionOptions, Passive};
 use crate::config::{HalBackend, LoadedConfig};
-use lathe_control::Controller;
 use crate::plant::{Spindle, sim_plant_spec_for};
 use crate::realtime::daemon::period_ns;
+use lathe_control::Controller;
 use lathe_hal::AXES;
 
 /// A passive record: the probe per axis, m, at `rate_hz`.

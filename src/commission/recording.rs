@@ -5,9 +5,9 @@
 use super::CommissionError;
 use super::excitation::ExcitationPlan;
 use crate::config::{HalBackend, LoadedConfig};
-use lathe_control::Controller;
 use crate::plant::{Spindle, sim_plant_spec_for};
 use crate::realtime::daemon::{RunOptions, build_hal, period_ns, supervisor_for};
+use lathe_control::Controller;
 use lathe_control::log_ring::spawn_logger;
 use lathe_control::{
     ControlLoop, ControllerState, CycleRecord, Excitation, LoopShared, LoopStats, TelemetrySink,

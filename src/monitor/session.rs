@@ -4,9 +4,9 @@
 use super::rate::RateMeter;
 use super::terminal::{Input, Key, Keyboard, terminal_gone};
 use super::{Message, Mode, MonitorArgs};
+use crate::telemetry::scope::{LinkStatus, Scope};
 use lathe_control::clock::monotonic_ns;
 use lathe_telemetry::record::{CsvRecorder, json_line};
-use crate::telemetry::scope::{LinkStatus, Scope};
 use lathe_telemetry::service::event_id;
 use lathe_telemetry::{
     GapTracker, Observation, Received, TelemetryError, TelemetrySample, sample::state_name,

@@ -112,7 +112,10 @@ impl<I: CanIo> SocketCanHal<I> {
                     // The probe sampled, then put the TPDO on the wire.
                     self.sample_ns = Some(at.saturating_sub(self.tpdo_wire_ns));
                     self.take_newest_queued(out)?;
-                    let io = self.io.as_mut().ok_or(HalError::Io { errno: libc::EBADF })?;
+                    let io = self
+                        .io
+                        .as_mut()
+                        .ok_or(HalError::Io { errno: libc::EBADF })?;
                     self.session.check_heartbeats(io.now_ns())?;
                     return Ok(());
                 }

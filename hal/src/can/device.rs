@@ -385,7 +385,11 @@ impl DeviceEmulator {
     /// arrived: pass the TPDO's and the RPDO's worst-case wire time, and the emulator is as
     /// late as the real bus (the TPDO's share: the daemon would have heard the sample later).
     pub fn add_wire_time(&mut self, wire_s: f64) {
-        self.added_wire_s = if wire_s.is_finite() { wire_s.max(0.0) } else { 0.0 };
+        self.added_wire_s = if wire_s.is_finite() {
+            wire_s.max(0.0)
+        } else {
+            0.0
+        };
         self.report.added_wire_time_us = self.added_wire_s * 1e6;
     }
 

@@ -560,7 +560,8 @@ impl CanSession {
                 // The missed cycle's window opened here: a TPDO stamped since then is that
                 // cycle's, stamped late or read after the cycle was given up (this thread was
                 // late itself); too late to use, and no sign of a second producer.
-                let previous_window_opened = expected - clock.period_ns * (1.0 + clock.early_fraction);
+                let previous_window_opened =
+                    expected - clock.period_ns * (1.0 + clock.early_fraction);
                 if clock.missed_streak > 0 && now >= previous_window_opened {
                     self.stats.tpdos_late_dropped += 1;
                     return Ok(None);
@@ -765,7 +766,9 @@ mod tests {
             let frame = tpdo(&s, (k % 16) as u8);
             let at = 1_000_000 + k * 100_000;
             assert!(
-                s.handle(&frame, at).expect("punctual frames are no fault").is_some(),
+                s.handle(&frame, at)
+                    .expect("punctual frames are no fault")
+                    .is_some(),
                 "cycle {k}"
             );
         }
@@ -799,14 +802,23 @@ mod tests {
         // Sample 2 (due at 1_200_000) is held up on the bus past its window: the cycle is
         // given up; then it comes, with sample 3 right behind it (a burst after the blockage).
         assert_eq!(s.probe_deadline_ns(), 1_225_000);
-        s.probe_missed(1_225_000, 0).expect("one missed cycle is no fault");
+        s.probe_missed(1_225_000, 0)
+            .expect("one missed cycle is no fault");
         let late = tpdo(&s, 2);
-        assert_eq!(s.handle(&late, 1_305_000), Ok(None), "sample 2 is not cycle 3's");
+        assert_eq!(
+            s.handle(&late, 1_305_000),
+            Ok(None),
+            "sample 2 is not cycle 3's"
+        );
         assert_eq!(s.stats().tpdos_late_dropped, 1);
         let current = tpdo(&s, 3);
         assert!(s.handle(&current, 1_305_100).expect("cycle 3").is_some());
         let next = tpdo(&s, 4);
-        assert!(s.handle(&next, 1_400_000).expect("punctual, not early").is_some());
+        assert!(
+            s.handle(&next, 1_400_000)
+                .expect("punctual, not early")
+                .is_some()
+        );
     }
 
     #[test]

@@ -181,9 +181,7 @@ fn compliance(loaded: &LoadedConfig, axis: &str) -> ToolCompliance {
 pub fn cutting_stiffness_n_per_m(config: &Config, axis: &AxisConfig) -> f64 {
     axis.force_model()
         .filter(|_| config.controller.augmentation == Augmentation::Coupled)
-        .and_then(|fm| {
-            crate::model_config::force_model(fm, config.controller.loop_rate_hz).ok()
-        })
+        .and_then(|fm| crate::model_config::force_model(fm, config.controller.loop_rate_hz).ok())
         .and_then(|f| f.static_stiffness_n_per_m())
         .unwrap_or(0.0)
 }
