@@ -1011,5 +1011,27 @@ fn socketcan_backend_on_a_kernel_can_stack() {
         results.display(),
         problems.join("\n")
     );
+    keep_summaries(&results);
     let _ = std::fs::remove_dir_all(&results);
+}
+
+/// A passing run's summaries (the JSON files and the guest's log) stay in
+/// target/can-vm/last-pass/ for reports; the rest of its folder goes.
+fn keep_summaries(results: &Path) {
+    let keep = cache_dir().join("last-pass");
+    let _ = std::fs::remove_dir_all(&keep);
+    if std::fs::create_dir_all(&keep).is_err() {
+        return;
+    }
+    let Ok(entries) = std::fs::read_dir(results) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        let name = entry.file_name();
+        let wanted = path.extension().is_some_and(|e| e == "json") || name == "guest.log";
+        if wanted && path.is_file() {
+            let _ = std::fs::copy(&path, keep.join(&name));
+        }
+    }
 }
