@@ -23,6 +23,7 @@
 //! is built on them. [`run_synthetic`] runs a fake loop through the real path for tests/demos.
 
 pub mod gaps;
+pub mod layout;
 pub mod publisher;
 pub mod record;
 pub mod ring;
