@@ -8,9 +8,9 @@
 //! cargo run --release -p lathe-telemetry-subscriber -- --duration-s 10 --print-every 1000
 //! ```
 
+use lathe_telemetry::TelemetrySample;
 use lathe_telemetry::sample::{AXIS_NAMES, state_name};
 use lathe_telemetry::{GapTracker, Observation, Received, ReceiverConfig, TelemetryReceiver};
-use lathe_telemetry::{TELEMETRY_AXES, TelemetrySample};
 use std::io::Write;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -158,12 +158,8 @@ fn run(args: &Args) -> Result<bool, Box<dyn std::error::Error>> {
                 }
                 if args.print_every > 0 && gaps.received.is_multiple_of(args.print_every) {
                     let _ = write!(out, "seq={} state={}", s.sequence, state_name(s.state));
-                    for axis in 0..TELEMETRY_AXES {
-                        let _ = write!(
-                            out,
-                            " {}_m={:+.4e}",
-                            AXIS_NAMES[axis], s.axes[axis].measured_m
-                        );
+                    for (name, axis) in AXIS_NAMES.iter().zip(&s.axes) {
+                        let _ = write!(out, " {name}_m={:+.4e}", axis.measured_m);
                     }
                     let _ = writeln!(out);
                 }
