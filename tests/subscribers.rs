@@ -469,12 +469,13 @@ fn both_subscribers_receive_every_sample_beside_a_running_daemon() {
         let first = s["first_sequence"].as_u64().unwrap_or(0);
         let last = s["last_sequence"].as_u64().unwrap_or(0);
         eprintln!(
-            "{who}: received {received} (expected {expected:.0}), sequence {first}..={last}, gaps {}, missing {}, wall {:.3} s, {:.1} samples/s, sample clock {:.3} s",
+            "{who}: received {received} (expected {expected:.0}), sequence {first}..={last}, gaps {}, missing {}, wall {:.3} s, {:.1} samples/s, sample clock {:.3} s, at most {} samples waiting in one drain (buffer 8192)",
             s["gaps"],
             s["missing"],
             s["wall_s"].as_f64().unwrap_or(0.0),
             s["rate_hz"].as_f64().unwrap_or(0.0),
             s["sample_clock_s"].as_f64().unwrap_or(0.0),
+            s["max_batch"],
         );
         assert_eq!(s["gaps"], 0, "{who}: sequence gaps: {s}");
         assert_eq!(s["missing"], 0, "{who}: {s}");

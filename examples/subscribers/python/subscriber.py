@@ -145,6 +145,7 @@ def main():
     first = last = None
     version_warned = False
     interrupted = False
+    max_batch = 0
     while True:
         now = time.monotonic()
         if first_wall is None and deadline is not None and now > deadline:
@@ -153,10 +154,12 @@ def main():
             break
         if args.count is not None and gaps.received >= args.count:
             break
+        batch = 0
         while args.count is None or gaps.received < args.count:
             sample = subscriber.receive()
             if sample is None:
                 break
+            batch += 1
             # One copy out of shared memory, then the sample goes back to the publisher.
             s = TelemetrySample.from_buffer_copy(ctypes.string_at(sample.payload_ptr, size))
             del sample
@@ -173,6 +176,7 @@ def main():
             if every and gaps.received % every == 0:
                 axes = " ".join(f"{AXIS_NAMES[i]}_m={s.axes[i].measured_m:+.4e}" for i in range(len(AXIS_NAMES)))
                 out.write(f"seq={s.sequence} state={state_name(s.state)} {axes}\n")
+        max_batch = max(max_batch, batch)
         last_wall = time.monotonic()
         try:
             node.wait(poll)
@@ -200,6 +204,7 @@ def main():
         "wall_s": span_s,
         "rate_hz": gaps.received / span_s if span_s > 0 else 0.0,
         "sample_clock_s": stamped_s,
+        "max_batch": max_batch,
         "interrupted": interrupted,
         "gap_ranges": gaps.ranges[:20],
     }

@@ -95,6 +95,8 @@ fn main() -> ExitCode {
 /// What the run saw, for the summary.
 #[derive(Default)]
 struct Seen {
+    /// Most samples found waiting in one drain (the buffer holds 8192).
+    max_batch: usize,
     first: Option<(Instant, TelemetrySample)>,
     last: Option<(Instant, TelemetrySample)>,
 }
@@ -131,7 +133,7 @@ fn run(args: &Args) -> Result<bool, Box<dyn std::error::Error>> {
         if args.count.is_some_and(|n| gaps.received >= n) {
             break;
         }
-        receiver.poll(&mut |r| match r {
+        let batch = receiver.poll(&mut |r| match r {
             Received::Attached => eprintln!("attached to {:?}", args.service),
             Received::Event(_) => {}
             Received::Sample(s) => {
@@ -165,6 +167,7 @@ fn run(args: &Args) -> Result<bool, Box<dyn std::error::Error>> {
                 }
             }
         })?;
+        seen.max_batch = seen.max_batch.max(batch);
         out.flush()?;
         std::thread::sleep(args.poll_period);
     }
@@ -206,7 +209,7 @@ fn summary_json(args: &Args, gaps: &GapTracker, seen: &Seen) -> String {
         0.0
     };
     format!(
-        "{{\n  \"subscriber\": \"rust-minimal\",\n  \"service\": {:?},\n  \"received\": {},\n  \"gaps\": {},\n  \"missing\": {},\n  \"restarts\": {},\n  \"duplicates\": {},\n  \"first_sequence\": {},\n  \"last_sequence\": {},\n  \"decimation\": {},\n  \"loop_rate_hz\": {},\n  \"ring_dropped\": {},\n  \"wall_s\": {},\n  \"rate_hz\": {},\n  \"sample_clock_s\": {}\n}}\n",
+        "{{\n  \"subscriber\": \"rust-minimal\",\n  \"service\": {:?},\n  \"received\": {},\n  \"gaps\": {},\n  \"missing\": {},\n  \"restarts\": {},\n  \"duplicates\": {},\n  \"first_sequence\": {},\n  \"last_sequence\": {},\n  \"decimation\": {},\n  \"loop_rate_hz\": {},\n  \"ring_dropped\": {},\n  \"wall_s\": {},\n  \"rate_hz\": {},\n  \"sample_clock_s\": {},\n  \"max_batch\": {}\n}}\n",
         args.service,
         gaps.received,
         gaps.gaps,
@@ -220,6 +223,7 @@ fn summary_json(args: &Args, gaps: &GapTracker, seen: &Seen) -> String {
         ring,
         wall_s,
         rate_hz,
-        clock_s
+        clock_s,
+        seen.max_batch
     )
 }
