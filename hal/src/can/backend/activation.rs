@@ -1,0 +1,106 @@
+//! Activation and the safe command: the nodes' heartbeats awaited, NMT start, the disabled
+//! zero-force RPDO.
+
+use super::SocketCanHal;
+use crate::can::codec::{NmtCommand, NmtState, Node};
+use crate::can::io::CanIo;
+use crate::can::session::CanSession;
+use crate::{Command, HalError};
+
+impl<I: CanIo> SocketCanHal<I> {
+    /// Non-real-time: handles frames until `done` holds or `timeout_ns` has passed; whether
+    /// `done` came.
+    fn wait_for(
+        &mut self,
+        timeout_ns: u64,
+        done: impl Fn(&CanSession) -> bool,
+    ) -> Result<bool, HalError> {
+        let Some(io) = self.io.as_mut() else {
+            return Ok(false);
+        };
+        let deadline = io.now_ns().saturating_add(timeout_ns);
+        loop {
+            while let Some(received) = io.try_recv().map_err(|errno| HalError::Io { errno })? {
+                self.session.handle(&received, io.now_ns())?;
+            }
+            if done(&self.session) {
+                return Ok(true);
+            }
+            if io.now_ns() >= deadline {
+                return Ok(false);
+            }
+            io.wait_until(deadline)
+                .map_err(|errno| HalError::Io { errno })?;
+        }
+    }
+
+    fn describe_node(&self, node: Node) -> String {
+        let (node, id) = self.session.describe(node);
+        format!("{node} node {id:#04x}")
+    }
+
+    /// Activation step 1: every node must be heard (any state) within the heartbeat timeout.
+    pub(super) fn await_heartbeats(&mut self) -> Result<(), HalError> {
+        let nodes = [Node::Probe, Node::Amplifier];
+        let heard = self.wait_for(self.heartbeat_timeout_ns, |s| {
+            nodes.iter().all(|&n| s.heard_from(n))
+        })?;
+        if heard {
+            return Ok(());
+        }
+        let silent = nodes
+            .into_iter()
+            .find(|&n| !self.session.heard_from(n))
+            .unwrap_or(Node::Probe);
+        Err(self.setup_error(&format!(
+            "no heartbeat from the {} within heartbeat_timeout_ms = {} ms: is it powered, on this bus, and its heartbeat producer time set?",
+            self.describe_node(silent),
+            self.config.heartbeat_timeout_ms
+        )))
+    }
+
+    /// Activation step 2: NMT start to each node, then both must report operational.
+    pub(super) fn start_nodes(&mut self) -> Result<(), HalError> {
+        for node in [Node::Probe, Node::Amplifier] {
+            let frame = self.session.nmt_frame(NmtCommand::Start, node);
+            let sent = match self.io.as_mut() {
+                Some(io) => Self::send(io, &frame),
+                None => Err(HalError::Io { errno: libc::EBADF }),
+            };
+            sent.map_err(|e| {
+                self.setup_error(&format!(
+                    "sending NMT start to the {}: {e}",
+                    self.describe_node(node)
+                ))
+            })?;
+        }
+        let operational = |s: &CanSession, n| s.node_state(n) == Some(NmtState::Operational);
+        let started = self.wait_for(self.heartbeat_timeout_ns, |s| {
+            operational(s, Node::Probe) && operational(s, Node::Amplifier)
+        })?;
+        if started {
+            return Ok(());
+        }
+        let node = [Node::Probe, Node::Amplifier]
+            .into_iter()
+            .find(|&n| !operational(&self.session, n))
+            .unwrap_or(Node::Probe);
+        Err(self.setup_error(&format!(
+            "the {} did not report operational within {} ms of NMT start (its last heartbeat said {:?})",
+            self.describe_node(node),
+            self.config.heartbeat_timeout_ms,
+            self.session.node_state(node)
+        )))
+    }
+
+    /// Sends the disabled zero-force RPDO.
+    pub(super) fn send_safe_command(&mut self) -> Result<(), HalError> {
+        let frame = self.session.rpdo_frame(&Command::ZERO)?;
+        let Some(io) = self.io.as_mut() else {
+            return Ok(());
+        };
+        Self::send(io, &frame)?;
+        self.session.rpdo_sent();
+        Ok(())
+    }
+}
