@@ -19,10 +19,10 @@ use std::collections::VecDeque;
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use super::RawFrame;
-use super::bus_load;
 use super::config::CanConfig;
 use super::device::{DeviceAction, DeviceEmulator};
 use super::io::{CanIo, ErrorFrame, Received, SendError};
+use super::wire;
 
 /// Frames the bus holds for the backend at most (more is a test bug: they are dropped).
 const QUEUE_CAPACITY: usize = 256;
@@ -159,7 +159,7 @@ impl EmulatedBus {
             return 0;
         }
         let len = frame.len;
-        let bits = bus_load::frame_bits(len, self.fd);
+        let bits = wire::frame_bits(len, self.fd);
         let data = if self.fd {
             self.data_bit_per_s
         } else {

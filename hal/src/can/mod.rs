@@ -10,7 +10,8 @@
 //! | --- | --- |
 //! | [`config`] | [`CanConfig`]: ids, node ids, bit rates, scaling, byte layout, timeouts; validation |
 //! | [`codec`] | [`Codec`]: encode/decode of SYNC, PDOs, heartbeat, NMT, EMCY; [`CounterCheck`] |
-//! | [`bus_load`] | worst-case frame lengths with bit stuffing, bus load of one control cycle |
+//! | [`wire`] | worst-case frame lengths with bit stuffing, the bus time of one control cycle |
+//! | [`bus_load`] | a config's cycle on the bus: its load at a loop rate, the timeouts that rate allows |
 //! | [`session`] | [`CanSession`]: the daemon's protocol state machine (counters, heartbeats, EMCY, error frames), no sockets |
 //! | [`io`] | [`CanIo`]: non-blocking frame I/O with a bounded wait; [`SocketIo`] on a SocketCAN raw socket |
 //! | [`backend`] | [`SocketCanHal`]: the [`crate::Hal`] backend on top of the two |
@@ -30,6 +31,7 @@ pub mod device;
 pub mod emulated_bus;
 pub mod io;
 pub mod session;
+pub mod wire;
 
 pub use backend::SocketCanHal;
 pub use bus_load::{BusLoadError, CycleBudget, CycleMode, FrameBits};

@@ -128,10 +128,8 @@ impl<I: CanIo> SocketCanHal<I> {
 
 /// The worst-case wire time of one of the cycle's frames, ns.
 fn wire_ns(config: &CanConfig, which: fn(&super::CycleBudget) -> super::FrameBits) -> u64 {
-    let budget = super::bus_load::cycle_budget(config);
-    let nominal = f64::from(budget.rates.nominal_bit_per_s);
-    let data = budget.rates.data_bit_per_s.map_or(nominal, f64::from);
-    (which(&budget).duration_s(nominal, data) * 1e9).round() as u64
+    let budget = config.cycle_budget();
+    (budget.duration_s(which(&budget)) * 1e9).round() as u64
 }
 
 /// Opens the socket of `config` receiving exactly `receive_ids` and the error frames the

@@ -64,12 +64,12 @@ pub(crate) use test_plant::still_plant_spec;
 use report::RunningStats;
 
 use super::RawFrame;
-use super::bus_load::CycleMode;
 use super::codec::{
     Codec, CounterCheck, CounterProducer, CounterSequence, ForceCommand, Message, NmtState, Node,
 };
 use super::config::{AmplifierApply, CanConfig, ConfigErrors};
 use super::io::ErrorFrame;
+use super::wire::CycleMode;
 use crate::AXES;
 use crate::sim::{SimPlant, SimPlantSpec};
 

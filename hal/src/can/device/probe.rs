@@ -3,8 +3,8 @@
 
 use super::{DeviceAction, DeviceEmulator};
 use crate::AXES;
-use crate::can::bus_load::CycleMode;
 use crate::can::codec::{NmtState, Node, ProbeSample, ProbeStatus};
+use crate::can::wire::CycleMode;
 
 impl DeviceEmulator {
     /// Probe-timed cycle: the probe samples every `period_ns` (the loop period) off by

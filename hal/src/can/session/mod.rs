@@ -39,9 +39,9 @@ pub use receive::reading_from;
 use heartbeat::NodeWatch;
 use probe_clock::ProbeClock;
 
-use super::bus_load::CycleMode;
 use super::codec::{Codec, CounterCheck, CounterProducer, CounterSequence, MessageKind, Node};
 use super::config::{CanConfig, ConfigErrors};
+use super::wire::CycleMode;
 
 /// What the session has seen (for the end-of-run report; never read by the loop).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
