@@ -1,0 +1,108 @@
+//! The kernel's receive timestamps (`SO_TIMESTAMPNS`), brought onto CLOCK_MONOTONIC.
+
+use socketcan::CanRawFrame;
+
+use super::{SocketIo, monotonic_now_ns};
+
+impl SocketIo {
+    /// Whether frames come with the kernel's receive timestamp.
+    pub fn kernel_timestamps(&self) -> bool {
+        self.timestamps
+    }
+
+    pub(super) fn enable_timestamps(&mut self) -> std::io::Result<()> {
+        let on: libc::c_int = 1;
+        // SAFETY: a valid fd and a c_int option value of the size given.
+        let rc = unsafe {
+            libc::setsockopt(
+                self.raw_fd(),
+                libc::SOL_SOCKET,
+                libc::SO_TIMESTAMPNS,
+                (&on as *const libc::c_int).cast(),
+                std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+            )
+        };
+        if rc != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        self.timestamps = true;
+        Ok(())
+    }
+
+    /// One `recvmsg(2)`, non-blocking: the frame (classic by its size, else FD) and the
+    /// kernel's receive time (CLOCK_REALTIME, from the `SCM_TIMESTAMPNS` control message).
+    /// Stack buffers only.
+    pub(super) fn recv_timestamped(
+        &self,
+    ) -> std::io::Result<(CanRawFrame, Option<libc::timespec>)> {
+        // SAFETY: all-zero is a valid canfd_frame (plain integers and bytes).
+        let mut frame: libc::canfd_frame = unsafe { std::mem::zeroed() };
+        let mut iov = libc::iovec {
+            iov_base: (&mut frame as *mut libc::canfd_frame).cast(),
+            iov_len: std::mem::size_of::<libc::canfd_frame>(),
+        };
+        // Room for one timespec control message, 8-byte aligned.
+        let mut control = [0_u64; 8];
+        // SAFETY: all-zero is a valid msghdr (null pointers, zero lengths), filled in below.
+        let mut msg: libc::msghdr = unsafe { std::mem::zeroed() };
+        msg.msg_iov = &mut iov;
+        msg.msg_iovlen = 1;
+        msg.msg_control = control.as_mut_ptr().cast();
+        msg.msg_controllen = std::mem::size_of_val(&control) as _;
+        // SAFETY: msg points at live stack buffers of the sizes it states.
+        let n = unsafe { libc::recvmsg(self.raw_fd(), &mut msg, libc::MSG_DONTWAIT) };
+        if n < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        let mut stamp = None;
+        // SAFETY: the CMSG macros walk the control buffer recvmsg filled, within its length.
+        unsafe {
+            let mut cmsg = libc::CMSG_FIRSTHDR(&msg);
+            while !cmsg.is_null() {
+                if (*cmsg).cmsg_level == libc::SOL_SOCKET
+                    && (*cmsg).cmsg_type == libc::SCM_TIMESTAMPNS
+                {
+                    stamp = Some(std::ptr::read_unaligned(
+                        libc::CMSG_DATA(cmsg).cast::<libc::timespec>(),
+                    ));
+                }
+                cmsg = libc::CMSG_NXTHDR(&msg, cmsg);
+            }
+        }
+        let raw = if n as usize == std::mem::size_of::<libc::can_frame>() {
+            // SAFETY: all-zero is a valid can_frame; the kernel wrote a can_frame's bytes.
+            let mut classic: libc::can_frame = unsafe { std::mem::zeroed() };
+            // SAFETY: both are plain-old-data; the first 16 bytes of `frame` hold the frame.
+            unsafe {
+                std::ptr::copy_nonoverlapping(
+                    (&frame as *const libc::canfd_frame).cast::<u8>(),
+                    (&mut classic as *mut libc::can_frame).cast::<u8>(),
+                    std::mem::size_of::<libc::can_frame>(),
+                );
+            }
+            CanRawFrame::Classic(classic)
+        } else if n as usize == std::mem::size_of::<libc::canfd_frame>() {
+            CanRawFrame::Fd(frame)
+        } else {
+            return Err(std::io::Error::from_raw_os_error(libc::EMSGSIZE));
+        };
+        Ok((raw, stamp))
+    }
+}
+
+/// A CLOCK_REALTIME instant (a kernel receive timestamp) on CLOCK_MONOTONIC: now on the
+/// monotonic clock minus its age on the realtime clock.
+pub(super) fn monotonic_from_realtime(stamp: libc::timespec) -> u64 {
+    let mut real = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec to a valid pointer.
+    unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut real) };
+    let ns = |t: &libc::timespec| -> i128 {
+        i128::from(t.tv_sec) * 1_000_000_000 + i128::from(t.tv_nsec)
+    };
+    let age = (ns(&real) - ns(&stamp)).max(0);
+    let mono = i128::from(monotonic_now_ns());
+    u64::try_from(mono - age).unwrap_or(0)
+}
