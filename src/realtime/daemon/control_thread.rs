@@ -1,0 +1,142 @@
+//! The threads around the loop: the real-time control thread's setup, the supervisor (systemd
+//! notification, watchdog, duration, fault reset on SIGUSR1), the logger's stop.
+
+use super::DaemonError;
+use crate::config::RealtimeConfig;
+use lathe_control::sched::{RealtimeStatus, setup_current_thread};
+use lathe_control::{ControlLoop, ControllerState, LoopShared, LoopStats, TelemetrySink};
+use lathe_hal::Hal;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::SyncSender;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// The control thread, set up for real time and waiting to be told whether to run the loop.
+pub(super) struct ControlThread {
+    /// Joins to the HAL and the loop's statistics (`None`: told not to run).
+    pub(super) handle: JoinHandle<Option<(Box<dyn Hal + Send>, LoopStats)>>,
+    /// Run the loop (true) or stop the HAL safely (false).
+    pub(super) go: SyncSender<bool>,
+    /// What the thread's real-time setup achieved.
+    pub(super) status: RealtimeStatus,
+}
+
+/// The loop the daemon runs: over the activated backend, into the telemetry sink.
+pub(super) type DaemonLoop = ControlLoop<Box<dyn Hal + Send>, Box<dyn TelemetrySink + Send>>;
+
+/// Spawns the control thread: it sets itself up for real time as `rt` asks and reports how
+/// that went, then waits for the word (the daemon may refuse to run without real time).
+pub(super) fn spawn_control_thread(
+    control_loop: DaemonLoop,
+    rt: RealtimeConfig,
+) -> Result<ControlThread, DaemonError> {
+    let (status_tx, status_rx) = std::sync::mpsc::sync_channel::<RealtimeStatus>(1);
+    let (go, go_rx) = std::sync::mpsc::sync_channel::<bool>(1);
+    let handle = std::thread::Builder::new()
+        .name("lathe-avc-rt".into())
+        .stack_size(8 << 20)
+        .spawn(move || -> Option<(Box<dyn Hal + Send>, LoopStats)> {
+            let status = setup_current_thread(rt.priority, rt.cpu, rt.lock_memory);
+            let _ = status_tx.send(status);
+            if !go_rx.recv().unwrap_or(false) {
+                let mut hal = control_loop.into_hal();
+                let _ = hal.safe_stop();
+                let _ = hal.deactivate();
+                return None;
+            }
+            let (hal, stats) = control_loop.run(None);
+            Some((hal, stats))
+        })
+        .map_err(|e| DaemonError::Thread(format!("starting the control thread: {e}")))?;
+    let status = status_rx.recv().map_err(|_| {
+        DaemonError::Thread("the control thread died during real-time setup".into())
+    })?;
+    Ok(ControlThread { handle, go, status })
+}
+
+/// SIGUSR1 asks for a fault reset; the handler only stores a flag.
+static RESET_SIGNAL: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_sigusr1(_: libc::c_int) {
+    RESET_SIGNAL.store(true, Ordering::Release);
+}
+
+pub(super) fn install_signals(shared: &Arc<LoopShared>) -> Result<(), DaemonError> {
+    let s = Arc::clone(shared);
+    ctrlc::set_handler(move || s.stop.store(true, Ordering::Release))
+        .map_err(|e| DaemonError::Signals(e.to_string()))?;
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    let rc = unsafe { libc::signal(libc::SIGUSR1, on_sigusr1 as *const () as libc::sighandler_t) };
+    if rc == libc::SIG_ERR {
+        return Err(DaemonError::Signals("SIGUSR1 handler".into()));
+    }
+    Ok(())
+}
+
+pub(super) fn report_realtime(status: &RealtimeStatus, rate_hz: f64) {
+    if status.is_realtime() {
+        tracing::info!(
+            "real time granted: SCHED_FIFO priority {}, memory locked, cpu {:?}",
+            status.priority,
+            status.cpu
+        );
+    } else {
+        tracing::warn!(
+            "NOT REAL TIME: the control loop at {rate_hz} Hz will run, but its deadlines are not protected"
+        );
+    }
+    for p in &status.problems {
+        tracing::warn!("real-time setup: {p}");
+    }
+}
+
+/// The non-real-time supervisor: systemd READY / WATCHDOG / STOPPING, the duration, SIGUSR1
+/// resets. Returns when the loop has been told to stop.
+pub(super) fn supervise(shared: &LoopShared, duration_s: Option<f64>, started: Instant) {
+    let watchdog = sd_notify::watchdog_enabled();
+    let tick = watchdog.map_or(Duration::from_millis(100), |w| {
+        (w / 4).clamp(Duration::from_millis(10), Duration::from_millis(100))
+    });
+    let mut ready_sent = false;
+    let mut last_cycles = 0;
+    let mut last_state = u32::MAX;
+    loop {
+        std::thread::sleep(tick);
+        let cycles = shared.cycles.load(Ordering::Acquire);
+        if !ready_sent && cycles > 0 {
+            let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
+            ready_sent = true;
+        }
+        // The watchdog is fed only while the control thread makes progress.
+        if watchdog.is_some() && cycles > last_cycles {
+            let _ = sd_notify::notify(&[sd_notify::NotifyState::Watchdog]);
+        }
+        last_cycles = cycles;
+        let state = shared.state.load(Ordering::Acquire);
+        if state != last_state {
+            let text = format!(
+                "state {:?}, fault code {}",
+                ControllerState::from_u32(state),
+                shared.fault_code.load(Ordering::Acquire)
+            );
+            let _ = sd_notify::notify(&[sd_notify::NotifyState::Status(&text)]);
+            last_state = state;
+        }
+        if RESET_SIGNAL.swap(false, Ordering::AcqRel) {
+            shared.reset_request.store(true, Ordering::Release);
+        }
+        if duration_s.is_some_and(|d| started.elapsed().as_secs_f64() >= d) {
+            shared.stop.store(true, Ordering::Release);
+        }
+        if shared.stop.load(Ordering::Acquire) {
+            let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
+            return;
+        }
+    }
+}
+
+pub(super) fn stop_logger(stop: &AtomicBool, handle: std::thread::JoinHandle<()>) {
+    stop.store(true, Ordering::Release);
+    let _ = handle.join();
+}

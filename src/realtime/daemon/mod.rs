@@ -1,0 +1,185 @@
+//! The daemon (`lathe-avc run`): design, HAL lifecycle, the real-time control thread, the
+//! non-real-time supervisor thread (systemd notification, watchdog, duration, fault reset),
+//! signals, and the summary at the end.
+
+mod control_thread;
+mod prepare;
+mod summary;
+mod telemetry;
+
+pub use prepare::{
+    Prepared, build_hal, period_ns, prepare, prepare_with, robust_controller, supervisor_for,
+};
+pub use summary::{AxisRunSummary, FaultRecord, RunSummary, TelemetrySummary};
+
+use control_thread::{
+    install_signals, report_realtime, spawn_control_thread, stop_logger, supervise,
+};
+use prepare::guards_of;
+use summary::{summarize, write_summary};
+use telemetry::{start_telemetry, stop_telemetry};
+
+use crate::config::{HalBackend, LoadedConfig};
+use lathe_control::log_ring::spawn_logger;
+use lathe_control::{ControlLoop, LoopShared};
+use lathe_hal::HalError;
+use lathe_hal::sim::ScheduledFault;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+/// Exit code when the run ended with a latched fault.
+pub const EXIT_FAULTED: u8 = 2;
+
+/// How to run.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Stop by itself after this long, s.
+    pub duration_s: Option<f64>,
+    /// Write the JSON summary here at the end.
+    pub summary: Option<PathBuf>,
+    /// Faults the simulated devices show (testing).
+    pub sim_faults: Vec<ScheduledFault>,
+    /// Observe only: the loop, the estimator, the supervisor and telemetry run, the command
+    /// stays zero (a passive record of a cut, for `commission --passive-record FILE`).
+    pub passive: bool,
+}
+
+/// Why the daemon could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    /// The design failed.
+    #[error(transparent)]
+    Design(#[from] crate::design::DesignError),
+    /// The controller could not be built.
+    #[error(transparent)]
+    Control(#[from] lathe_control::ControlError),
+    /// The simulated plant could not be built.
+    #[error(transparent)]
+    Plant(#[from] crate::plant::PlantError),
+    /// The HAL failed to configure or activate.
+    #[error("HAL {backend}: {stage} failed: {source}")]
+    Hal {
+        /// Backend name.
+        backend: &'static str,
+        /// Lifecycle step.
+        stage: &'static str,
+        /// The error.
+        source: HalError,
+    },
+    /// The chosen backend is not available in this build.
+    #[error("hal.backend = {0:?} is not available: {1}")]
+    Backend(HalBackend, &'static str),
+    /// Real time was demanded and not granted.
+    #[error("realtime.require_realtime = true, but real-time scheduling was not granted: {0}")]
+    RealtimeRefused(String),
+    /// A thread could not be started or died.
+    #[error("{0}")]
+    Thread(String),
+    /// The duration is not usable.
+    #[error("--duration {0}: expected seconds, finite and > 0")]
+    Duration(f64),
+    /// Signal handlers could not be installed.
+    #[error("installing signal handlers: {0}")]
+    Signals(String),
+    /// Another daemon already runs on this CAN interface or telemetry service.
+    #[error("{0}")]
+    AlreadyRunning(String),
+    /// The summary could not be written.
+    #[error("writing the summary {path}: {source}")]
+    Summary {
+        /// The file.
+        path: String,
+        /// The error.
+        source: std::io::Error,
+    },
+}
+
+/// Runs the daemon until a signal, the duration, or forever. Returns the summary.
+pub fn run(loaded: &LoadedConfig, options: &RunOptions) -> Result<RunSummary, DaemonError> {
+    if let Some(d) = options.duration_s
+        && !(d.is_finite() && d > 0.0)
+    {
+        return Err(DaemonError::Duration(d));
+    }
+    let config = &loaded.config;
+    // Held until the end: one daemon per CAN interface and per telemetry service.
+    let _guards = guards_of(config).map_err(DaemonError::AlreadyRunning)?;
+    let (telemetry, publisher) = start_telemetry(config)?;
+    let prepared = match prepare(loaded, options) {
+        Ok(prepared) => prepared,
+        Err(e) => {
+            let _ = stop_telemetry(publisher);
+            return Err(e);
+        }
+    };
+    let Prepared {
+        hal,
+        controller,
+        supervisor,
+        period_ns,
+    } = prepared;
+    let backend = hal.name();
+    let shared = Arc::new(LoopShared::default());
+    install_signals(&shared)?;
+    let log_stop = Arc::new(AtomicBool::new(false));
+    let (log, log_thread) = spawn_logger(1024, Arc::clone(&log_stop))
+        .map_err(|e| DaemonError::Thread(format!("starting the logger thread: {e}")))?;
+    let mut control_loop = ControlLoop::new(
+        hal,
+        controller,
+        supervisor,
+        telemetry,
+        log,
+        Arc::clone(&shared),
+        period_ns,
+        64,
+    );
+    if options.passive {
+        tracing::info!("passive: the loop observes, the command stays zero");
+        control_loop.set_output_enabled(false);
+    }
+
+    let rt = spawn_control_thread(control_loop, config.realtime.clone())?;
+    report_realtime(&rt.status, config.controller.loop_rate_hz);
+    let refuse = config.realtime.require_realtime && !rt.status.is_realtime();
+    let _ = rt.go.send(!refuse);
+    if refuse {
+        let _ = rt.handle.join();
+        stop_logger(&log_stop, log_thread);
+        let _ = stop_telemetry(publisher);
+        return Err(DaemonError::RealtimeRefused(rt.status.missing().join("; ")));
+    }
+    let started = Instant::now();
+    supervise(&shared, options.duration_s, started);
+    let joined = rt.handle.join();
+    let wall_s = started.elapsed().as_secs_f64();
+    stop_logger(&log_stop, log_thread);
+    let telemetry_stats = stop_telemetry(publisher);
+    let (mut hal, stats) = joined
+        .ok()
+        .flatten()
+        .ok_or_else(|| DaemonError::Thread("the control thread panicked".into()))?;
+    let _ = hal.deactivate();
+    let mut summary = summarize(loaded, backend, wall_s, &stats, rt.status);
+    summary.telemetry = telemetry_stats;
+    if let Some(path) = &options.summary {
+        write_summary(path, &summary)?;
+    }
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::prepare::supervisor_settings;
+    use lathe_control::SupervisorSettings;
+
+    #[test]
+    fn supervisor_defaults_agree_with_the_configuration_defaults() {
+        assert_eq!(
+            supervisor_settings(&crate::config::SupervisorConfig::default()),
+            SupervisorSettings::default()
+        );
+    }
+}

@@ -1,0 +1,151 @@
+//! Everything before the loop: the design and its robustness screen, the supervisor's limits,
+//! the instance locks, the backend built and activated.
+
+use super::{DaemonError, RunOptions};
+use crate::config::{HalBackend, LoadedConfig};
+use crate::design::design;
+use crate::plant::sim_plant_spec;
+use lathe_control::{AxisLimits, Controller, Supervisor, SupervisorSettings};
+use lathe_hal::Hal;
+use lathe_hal::can::SocketCanHal;
+use lathe_hal::sim::SimHal;
+
+/// Everything the control loop needs, built and activated.
+pub struct Prepared {
+    /// The activated backend.
+    pub hal: Box<dyn Hal + Send>,
+    /// Both axes' laws.
+    pub controller: Controller,
+    /// The safety supervisor.
+    pub supervisor: Supervisor,
+    /// The loop period, ns.
+    pub period_ns: u64,
+}
+
+/// Designs the controller, builds the backend and takes it through configure and activate.
+pub fn prepare(loaded: &LoadedConfig, options: &RunOptions) -> Result<Prepared, DaemonError> {
+    prepare_with(loaded, build_hal(loaded, options)?)
+}
+
+/// [`prepare`] with a backend built elsewhere (tests: the SocketCAN backend over an in-memory
+/// bus); it is taken through configure and activate here.
+pub fn prepare_with(
+    loaded: &LoadedConfig,
+    mut hal: Box<dyn Hal + Send>,
+) -> Result<Prepared, DaemonError> {
+    let config = &loaded.config;
+    let controller = robust_controller(config)?;
+    let backend = hal.name();
+    hal.configure().map_err(|source| DaemonError::Hal {
+        backend,
+        stage: "configure",
+        source,
+    })?;
+    hal.activate().map_err(|source| DaemonError::Hal {
+        backend,
+        stage: "activate",
+        source,
+    })?;
+    Ok(Prepared {
+        hal,
+        controller,
+        supervisor: supervisor_for(config),
+        period_ns: period_ns(config),
+    })
+}
+
+/// The controller the daemon runs: the design of `config`, refused when some point of its
+/// mismatch screen is unstable ([`crate::design::Robustness`]).
+pub fn robust_controller(config: &crate::config::Config) -> Result<Controller, DaemonError> {
+    let d = design(config)?;
+    crate::design::Robustness::assess(&d, config)?.require_stable()?;
+    Ok(d.controller()?)
+}
+
+/// The safety supervisor of `config`.
+pub fn supervisor_for(config: &crate::config::Config) -> Supervisor {
+    let limits = |a: &crate::config::AxisConfig| AxisLimits {
+        probe_range_m: a.probe.range_m,
+    };
+    let limits = [limits(&config.axes.radial), limits(&config.axes.tangential)];
+    Supervisor::new(supervisor_settings(&config.supervisor), limits)
+}
+
+/// The supervisor's thresholds from `[supervisor]`.
+pub(super) fn supervisor_settings(c: &crate::config::SupervisorConfig) -> SupervisorSettings {
+    SupervisorSettings {
+        probe_stale_cycles: c.probe_stale_cycles,
+        probe_stuck_cycles: c.probe_stuck_cycles,
+        limit_exceeded_cycles: c.limit_exceeded_cycles,
+        missed_deadline_streak: c.missed_deadline_streak,
+        vibration_limit_m: c.vibration_limit_m,
+        vibration_window_cycles: c.vibration_window_cycles,
+    }
+}
+
+/// The loop period of `config`, ns.
+pub fn period_ns(config: &crate::config::Config) -> u64 {
+    (1e9 / config.controller.loop_rate_hz).round() as u64
+}
+
+/// The single-instance guards of `config`: its CAN interface (SocketCAN backend) and its
+/// telemetry service (when enabled); the error names the other instance.
+pub(super) fn guards_of(
+    config: &crate::config::Config,
+) -> Result<Vec<crate::realtime::instance::InstanceLock>, String> {
+    let mut guards = Vec::new();
+    if config.hal.backend == HalBackend::Socketcan {
+        let iface = config.can_config().interface;
+        let what =
+            format!("CAN interface {iface:?} (two masters on one bus both drive the amplifier)");
+        guards.push(crate::realtime::instance::acquire("can", &iface, &what)?);
+    }
+    if config.telemetry.enabled {
+        let service = &config.telemetry.service_name;
+        let what = format!("telemetry service {service:?}");
+        guards.push(crate::realtime::instance::acquire(
+            "telemetry",
+            service,
+            &what,
+        )?);
+    }
+    Ok(guards)
+}
+
+/// The backend `loaded` names (the simulated lathe with `options.sim_faults`, or SocketCAN),
+/// built but not configured.
+pub fn build_hal(
+    loaded: &LoadedConfig,
+    options: &RunOptions,
+) -> Result<Box<dyn Hal + Send>, DaemonError> {
+    let config = &loaded.config;
+    match config.hal.backend {
+        HalBackend::Sim => {
+            let spec = sim_plant_spec(config, config.sim.seed)?;
+            Ok(Box::new(SimHal::new(spec, options.sim_faults.clone())))
+        }
+        HalBackend::Socketcan => {
+            if !options.sim_faults.is_empty() {
+                return Err(DaemonError::Backend(
+                    HalBackend::Socketcan,
+                    "--sim-fault applies to the simulated backend only (CAN faults: `lathe-avc can-device --silent-after N` and its other fault options)",
+                ));
+            }
+            let can = config.can_config();
+            tracing::info!(
+                "SocketCAN backend on {} ({}), probe node {:#04x}, amplifier node {:#04x}",
+                can.interface,
+                if can.fd { "CAN FD" } else { "classic CAN" },
+                can.probe_node_id,
+                can.amplifier_node_id
+            );
+            let mut hal = SocketCanHal::new(&can).map_err(|source| DaemonError::Hal {
+                backend: "socketcan",
+                stage: "construct",
+                source,
+            })?;
+            hal.set_loop_rate_hz(config.controller.loop_rate_hz);
+            Ok(Box::new(hal))
+        }
+    }
+}
