@@ -9,7 +9,7 @@ pub(super) fn push(errors: &mut Vec<ConfigError>, key: impl Into<String>, proble
     });
 }
 
-/// One problem in a [`CanConfig`], with the key (relative to the CAN table) it concerns.
+/// One problem in a [`CanConfig`](super::CanConfig), with the key (relative to the CAN table) it concerns.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ConfigError {
     /// Key path inside the CAN config, e.g. `tpdo_classic.len_byte`.
@@ -24,7 +24,7 @@ impl fmt::Display for ConfigError {
     }
 }
 
-/// Every problem [`CanConfig::validate`] found (never empty).
+/// Every problem [`CanConfig::validate`](super::CanConfig::validate) found (never empty).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ConfigErrors(pub Vec<ConfigError>);
 

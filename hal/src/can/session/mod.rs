@@ -26,6 +26,15 @@
 //! - Anything on a subscribed id that does not decode is [`HalError::Decode`] with its id.
 //!
 //! Nothing here allocates; every error is `Copy` data.
+//!
+//! [`HalError::Bus`]: crate::HalError::Bus
+//! [`HalError::Counter`]: crate::HalError::Counter
+//! [`HalError::Decode`]: crate::HalError::Decode
+//! [`HalError::Emergency`]: crate::HalError::Emergency
+//! [`HalError::ForeignMaster`]: crate::HalError::ForeignMaster
+//! [`HalError::HeartbeatLost`]: crate::HalError::HeartbeatLost
+//! [`HalError::NodeState`]: crate::HalError::NodeState
+//! [`HalError::TpdoOutsideWindow`]: crate::HalError::TpdoOutsideWindow
 
 mod error_frames;
 mod heartbeat;

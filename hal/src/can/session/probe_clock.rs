@@ -114,7 +114,7 @@ impl CanSession {
     }
 
     /// Probe-timed cycle: a sample taken was superseded by a newer one (see
-    /// [`SessionStats::samples_superseded`]).
+    /// [`super::SessionStats::samples_superseded`]).
     pub fn note_superseded_sample(&mut self) {
         self.stats.samples_superseded += 1;
     }
