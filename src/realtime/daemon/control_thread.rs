@@ -1,8 +1,9 @@
 //! The threads around the loop: the real-time control thread's setup, the supervisor (systemd
 //! notification, watchdog, duration, fault reset on SIGUSR1), the logger's stop.
 
-use super::DaemonError;
+use super::{DaemonError, Prepared};
 use crate::config::RealtimeConfig;
+use lathe_control::log_ring::LogProducer;
 use lathe_control::sched::{RealtimeStatus, setup_current_thread};
 use lathe_control::{ControlLoop, ControllerState, LoopShared, LoopStats, TelemetrySink};
 use lathe_hal::Hal;
@@ -24,6 +25,38 @@ pub(super) struct ControlThread {
 
 /// The loop the daemon runs: over the activated backend, into the telemetry sink.
 pub(super) type DaemonLoop = ControlLoop<Box<dyn Hal + Send>, Box<dyn TelemetrySink + Send>>;
+
+/// The loop over the prepared backend and law, into `telemetry`; `passive`: it observes and
+/// the command stays zero.
+pub(super) fn daemon_loop(
+    prepared: Prepared,
+    telemetry: Box<dyn TelemetrySink + Send>,
+    log: LogProducer,
+    shared: &Arc<LoopShared>,
+    passive: bool,
+) -> DaemonLoop {
+    let Prepared {
+        hal,
+        controller,
+        supervisor,
+        period_ns,
+    } = prepared;
+    let mut control_loop = ControlLoop::new(
+        hal,
+        controller,
+        supervisor,
+        telemetry,
+        log,
+        Arc::clone(shared),
+        period_ns,
+        64,
+    );
+    if passive {
+        tracing::info!("passive: the loop observes, the command stays zero");
+        control_loop.set_output_enabled(false);
+    }
+    control_loop
+}
 
 /// Spawns the control thread: it sets itself up for real time as `rt` asks and reports how
 /// that went, then waits for the word (the daemon may refuse to run without real time).

@@ -13,15 +13,15 @@ pub use prepare::{
 pub use summary::{AxisRunSummary, FaultRecord, RunSummary, TelemetrySummary};
 
 use control_thread::{
-    install_signals, report_realtime, spawn_control_thread, stop_logger, supervise,
+    daemon_loop, install_signals, report_realtime, spawn_control_thread, stop_logger, supervise,
 };
 use prepare::guards_of;
 use summary::{summarize, write_summary};
 use telemetry::{start_telemetry, stop_telemetry};
 
 use crate::config::{HalBackend, LoadedConfig};
+use lathe_control::LoopShared;
 use lathe_control::log_ring::spawn_logger;
-use lathe_control::{ControlLoop, LoopShared};
 use lathe_hal::HalError;
 use lathe_hal::sim::ScheduledFault;
 use std::path::PathBuf;
@@ -114,32 +114,13 @@ pub fn run(loaded: &LoadedConfig, options: &RunOptions) -> Result<RunSummary, Da
             return Err(e);
         }
     };
-    let Prepared {
-        hal,
-        controller,
-        supervisor,
-        period_ns,
-    } = prepared;
-    let backend = hal.name();
+    let backend = prepared.hal.name();
     let shared = Arc::new(LoopShared::default());
     install_signals(&shared)?;
     let log_stop = Arc::new(AtomicBool::new(false));
     let (log, log_thread) = spawn_logger(1024, Arc::clone(&log_stop))
         .map_err(|e| DaemonError::Thread(format!("starting the logger thread: {e}")))?;
-    let mut control_loop = ControlLoop::new(
-        hal,
-        controller,
-        supervisor,
-        telemetry,
-        log,
-        Arc::clone(&shared),
-        period_ns,
-        64,
-    );
-    if options.passive {
-        tracing::info!("passive: the loop observes, the command stays zero");
-        control_loop.set_output_enabled(false);
-    }
+    let control_loop = daemon_loop(prepared, telemetry, log, &shared, options.passive);
 
     let rt = spawn_control_thread(control_loop, config.realtime.clone())?;
     report_realtime(&rt.status, config.controller.loop_rate_hz);
