@@ -1,0 +1,233 @@
+//! The tables of one axis: `[axes]`, `[axes.<axis>]` and the tool, actuator, force model,
+//! probe, LQG, disturbance-model and machine-mode tables under it.
+
+use super::*;
+
+/// `[axes]`: radial (depth of cut, x) and tangential (y).
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxesConfig {
+    /// `[axes.radial]`
+    pub radial: AxisConfig,
+    /// `[axes.tangential]`
+    pub tangential: AxisConfig,
+}
+
+impl AxesConfig {
+    /// Both axes with their TOML names, in the order the daemon uses (radial = 0).
+    pub fn iter(&self) -> [(&'static str, &AxisConfig); 2] {
+        [("radial", &self.radial), ("tangential", &self.tangential)]
+    }
+}
+
+/// `[axes.<name>]`: one axis of the active tool holder.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisConfig {
+    /// `proportional_gain_N_per_m`: P of figure 7, N/m.
+    #[serde(rename = "proportional_gain_N_per_m")]
+    pub proportional_gain_n_per_m: f64,
+    /// `[axes.<name>.tool]`: eq. 25.
+    pub tool: ToolConfig,
+    /// `[axes.<name>.actuator]`
+    pub actuator: ActuatorConfig,
+    /// `[axes.<name>.force_model]`: eq. 23/28, inline ...
+    #[serde(default)]
+    pub force_model: Option<ForceModelConfig>,
+    /// ... or `force_model_file`: a TOML file holding the same keys (what `identify --out`
+    /// writes), relative to this configuration file.
+    #[serde(default)]
+    pub force_model_file: Option<PathBuf>,
+    /// `[axes.<name>.probe]`
+    pub probe: ProbeConfig,
+    /// `[axes.<name>.lqg]`
+    pub lqg: LqgConfig,
+    /// `[axes.<name>.disturbance_model]`: the controller's model of the forces it cannot
+    /// measure (absent: none, the estimator sees only its white process noise).
+    #[serde(default)]
+    pub disturbance_model: Option<DisturbanceModelConfig>,
+    /// `[[axes.<name>.machine_mode]]`: the truth plant's machine-structure modes (figure 8).
+    /// The controller never reads them.
+    #[serde(default, rename = "machine_mode")]
+    pub machine_modes: Vec<MachineModeConfig>,
+}
+
+/// `[axes.<name>.disturbance_model]`: what the Kalman filter assumes about the forces on the
+/// tool that it cannot measure, as shaping filters whose states it estimates and the regulator
+/// cancels (the internal-model principle). Separate from the truth plant's `machine_mode`
+/// tables: `lathe-avc disturbance-fit` fills it from a recorded passive probe signal.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct DisturbanceModelConfig {
+    /// `source`: where the values came from (free text, for reports).
+    #[serde(default)]
+    pub source: String,
+    /// `[[...resonator]]`: narrow-band forces (machine-structure modes, figure 8).
+    #[serde(default, rename = "resonator")]
+    pub resonators: Vec<ResonatorConfig>,
+    /// `hardness_time_constant_s`: correlation time of the random hardness force (section 2),
+    /// s; with `hardness_force_rms_N`, adds a first-order Gauss-Markov force state.
+    #[serde(default)]
+    pub hardness_time_constant_s: Option<f64>,
+    /// `hardness_force_rms_N`: its stationary RMS, N.
+    #[serde(rename = "hardness_force_rms_N", default)]
+    pub hardness_force_rms_n: Option<f64>,
+    /// `bias_drift_N_per_sqrt_s`: adds an integrating (random-walk) force state that takes up
+    /// the mean force, so the mean deflection goes to zero; its drift intensity, N/sqrt(s).
+    #[serde(rename = "bias_drift_N_per_sqrt_s", default)]
+    pub bias_drift_n_per_sqrt_s: Option<f64>,
+}
+
+/// `[[axes.<name>.disturbance_model.resonator]]`: a force with a narrow-band spectrum, white
+/// noise through s'' + 2 zeta w s' + w^2 s = w^2 e.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResonatorConfig {
+    /// `frequency_hz`: natural frequency, Hz.
+    pub frequency_hz: f64,
+    /// `damping_ratio`: dimensionless (wider than the true mode's keeps the filter robust to a
+    /// frequency error).
+    pub damping_ratio: f64,
+    /// `force_rms_N`: stationary RMS of the force, N.
+    #[serde(rename = "force_rms_N")]
+    pub force_rms_n: f64,
+}
+
+impl AxisConfig {
+    /// The force model after loading (`force_model_file` is resolved by the loader, so this is
+    /// always present in a [`super::LoadedConfig`]).
+    pub fn force_model(&self) -> Option<&ForceModelConfig> {
+        self.force_model.as_ref()
+    }
+}
+
+/// `[axes.<name>.tool]`: the tool-actuator assembly, eq. 25.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ToolConfig {
+    /// `mass_kg`: moving mass of tool and mount, kg.
+    pub mass_kg: f64,
+    /// `stiffness_N_per_m`: actuator elastic stiffness k_ac, N/m.
+    #[serde(rename = "stiffness_N_per_m")]
+    pub stiffness_n_per_m: f64,
+    /// `damping_N_s_per_m`: actuator damping b_ac, N s/m (= kg/s).
+    #[serde(rename = "damping_N_s_per_m")]
+    pub damping_n_s_per_m: f64,
+}
+
+/// `[axes.<name>.actuator]`: the ETREMA magnetostrictive actuator's limits.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActuatorConfig {
+    /// `stroke_peak_to_peak_m`: total excursion, m (symmetric about the nominal position).
+    pub stroke_peak_to_peak_m: f64,
+    /// `force_limit_N`: largest force magnitude the amplifier may command, N.
+    #[serde(rename = "force_limit_N")]
+    pub force_limit_n: f64,
+}
+
+impl ActuatorConfig {
+    /// Half the stroke: the largest displacement from nominal, m.
+    pub fn stroke_limit_m(&self) -> f64 {
+        0.5 * self.stroke_peak_to_peak_m
+    }
+}
+
+/// `[axes.<name>.force_model]`: the linearized dynamic cutting-force model (eq. 23, 28), a
+/// discrete state-space model driven by the tool displacement (m) giving the dynamic cutting
+/// force (N): X[k+1] = A X[k] + B x[k], f[k] = output_scale (C X[k] + D x[k]).
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ForceModelConfig {
+    /// `sample_rate_hz`: the rate the model was identified at, Hz.
+    pub sample_rate_hz: f64,
+    /// `a`: n x n state matrix (per sample).
+    pub a: Vec<Vec<f64>>,
+    /// `b`: n x 1 input matrix (input: tool displacement, m).
+    pub b: Vec<Vec<f64>>,
+    /// `c`: 1 x n output matrix (output: dynamic cutting force, N, before `output_scale`).
+    pub c: Vec<Vec<f64>>,
+    /// `d`: 1 x 1 feed-through, N/m (before `output_scale`).
+    pub d: Vec<Vec<f64>>,
+    /// `output_scale`: factor on the output row (the paper prints `1500 x [...]`).
+    #[serde(default = "default_one")]
+    pub output_scale: f64,
+    /// `static_force_N`: the mean cutting force at the operating point, N (pushes the tool out
+    /// of the cut; the truth plant applies it, the controller must hold against it).
+    #[serde(rename = "static_force_N", default)]
+    pub static_force_n: f64,
+    /// `mean_displacement_m`: tool displacement at the operating point the model was identified
+    /// about, m (informational; written by `identify`).
+    #[serde(default)]
+    pub mean_displacement_m: f64,
+}
+
+/// `[axes.<name>.probe]`: the displacement probe on the tool.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProbeConfig {
+    /// `range_m`: measuring range, +/- m about the nominal position; readings beyond it are
+    /// a fault.
+    pub range_m: f64,
+    /// `relative_noise`: measurement noise as a fraction of the measured value (uniform in
+    /// +/- this fraction; the paper's section 5 uses 0.10).
+    pub relative_noise: f64,
+    /// `noise_floor_m`: standard deviation of the additive (white, Gaussian) noise, m.
+    pub noise_floor_m: f64,
+    /// `resolution_m`: quantization step of the reading, m (0 = none).
+    #[serde(default)]
+    pub resolution_m: f64,
+}
+
+/// `[axes.<name>.lqg]`: LQG weights and noise models.
+///
+/// Cost J = sum( q_x x^2 + q_v v^2 + q_f f_c^2 + r u^2 ); the Kalman filter assumes a white force
+/// noise entering with the control force, the disturbance state's driving noise and a white
+/// measurement noise.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct LqgConfig {
+    /// `displacement_weight_per_m2`: q_x, 1/m^2.
+    pub displacement_weight_per_m2: f64,
+    /// `velocity_weight_s2_per_m2`: q_v, s^2/m^2.
+    #[serde(default)]
+    pub velocity_weight_s2_per_m2: f64,
+    /// `cutting_force_weight_per_N2`: q_f on the modelled dynamic cutting force (eq. 26's output
+    /// C_a), 1/N^2.
+    #[serde(rename = "cutting_force_weight_per_N2", default)]
+    pub cutting_force_weight_per_n2: f64,
+    /// `intersample_cost`: weight the displacement over the whole tick (q_x / T int x^2 dt,
+    /// with the actuation delay's pieces) instead of at the samples only; for low loop rates,
+    /// where the tool moves a lot between samples.
+    #[serde(default)]
+    pub intersample_cost: bool,
+    /// `control_force_weight_per_N2`: r, 1/N^2.
+    #[serde(rename = "control_force_weight_per_N2")]
+    pub control_force_weight_per_n2: f64,
+    /// `process_noise_force_N`: standard deviation of the white force noise per tick, N.
+    #[serde(rename = "process_noise_force_N")]
+    pub process_noise_force_n: f64,
+    /// Removed key (now `[axes.<axis>.disturbance_model]`); refused with a message.
+    #[serde(default, skip_serializing)]
+    pub disturbance_time_constant_s: Option<toml::Value>,
+    /// Removed key (now `[axes.<axis>.disturbance_model]`); refused with a message.
+    #[serde(rename = "disturbance_sigma_N", default, skip_serializing)]
+    pub disturbance_sigma_n: Option<toml::Value>,
+    /// `measurement_noise_m`: standard deviation of the probe noise the filter assumes, m.
+    pub measurement_noise_m: f64,
+}
+
+/// `[[axes.<name>.machine_mode]]`: one low-frequency mode of the machine-tool structure whose
+/// vibration reaches the tool as a force through the actuator (figure 8). The truth plant
+/// makes it a narrow-band random force: white noise through a resonator.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct MachineModeConfig {
+    /// `frequency_hz`: natural frequency, Hz.
+    pub frequency_hz: f64,
+    /// `damping_ratio`: dimensionless.
+    pub damping_ratio: f64,
+    /// `force_rms_N`: RMS of the force it transmits, N.
+    #[serde(rename = "force_rms_N")]
+    pub force_rms_n: f64,
+}

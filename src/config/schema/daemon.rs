@@ -1,0 +1,214 @@
+//! The truth plant's and the daemon's tables: `[hal]`, `[sim]`, `[realtime]`, `[supervisor]`,
+//! `[telemetry]`, with their defaults.
+
+use super::*;
+
+/// `[hal]`
+#[derive(Debug, Clone, Deserialize, Serialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct HalConfig {
+    /// `backend`: "sim" (the simulated lathe, in lockstep with the loop) or "socketcan".
+    #[serde(default)]
+    pub backend: HalBackend,
+}
+
+/// Which hardware the daemon drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HalBackend {
+    /// The simulated lathe plant.
+    #[default]
+    Sim,
+    /// Actuator amplifiers and probes on a CAN bus.
+    Socketcan,
+}
+
+/// `[sim]`: the truth plant of the simulated lathe.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimConfig {
+    /// `oversample`: truth-plant integration steps per control tick.
+    #[serde(default = "default_oversample")]
+    pub oversample: u32,
+    /// `seed`: seed of every random source (same seed, same bits).
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// `cutting_force_feedback`: whether the dynamic cutting force acts back on the tool.
+    #[serde(default = "default_true")]
+    pub cutting_force_feedback: bool,
+    /// `stiffness_factor`: truth stiffness / model stiffness (model mismatch), dimensionless.
+    #[serde(default = "default_one")]
+    pub stiffness_factor: f64,
+    /// `mass_factor`: truth mass / model mass, dimensionless.
+    #[serde(default = "default_one")]
+    pub mass_factor: f64,
+    /// `actuation_delay_s`: the truth's sample-to-actuation delay, s (absent: the
+    /// controller's, so that a mismatch is a deliberate choice).
+    #[serde(default)]
+    pub actuation_delay_s: Option<f64>,
+    /// `probe_noise_factor`: truth / configured probe noise floor (mismatch studies).
+    #[serde(default = "default_one")]
+    pub probe_noise_factor: f64,
+    /// `idle_vibration_factor`: the machine modes' force with the spindle stopped, as a
+    /// fraction of the cut's (commissioning runs with the spindle stopped).
+    #[serde(default = "default_idle_vibration")]
+    pub idle_vibration_factor: f64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            oversample: default_oversample(),
+            seed: default_seed(),
+            cutting_force_feedback: true,
+            stiffness_factor: 1.0,
+            mass_factor: 1.0,
+            actuation_delay_s: None,
+            probe_noise_factor: 1.0,
+            idle_vibration_factor: default_idle_vibration(),
+        }
+    }
+}
+
+/// `[realtime]`
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RealtimeConfig {
+    /// `priority`: SCHED_FIFO priority of the control thread, 1..=99.
+    #[serde(default = "default_priority")]
+    pub priority: i32,
+    /// `cpu`: CPU the control thread is pinned to (none: not pinned).
+    #[serde(default)]
+    pub cpu: Option<usize>,
+    /// `lock_memory`: mlockall(MCL_CURRENT | MCL_FUTURE) before the loop.
+    #[serde(default = "default_true")]
+    pub lock_memory: bool,
+    /// `require_realtime`: refuse to run when SCHED_FIFO or mlockall is not granted.
+    #[serde(default)]
+    pub require_realtime: bool,
+}
+
+impl Default for RealtimeConfig {
+    fn default() -> Self {
+        Self {
+            priority: default_priority(),
+            cpu: None,
+            lock_memory: true,
+            require_realtime: false,
+        }
+    }
+}
+
+/// `[supervisor]`
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SupervisorConfig {
+    /// `probe_stale_cycles`: cycles in a row without a fresh probe reading that count as a fault.
+    #[serde(default = "default_stale")]
+    pub probe_stale_cycles: u32,
+    /// `probe_stuck_cycles`: cycles in a row with an identical probe value that count as a fault
+    /// (a live probe's noise changes the value; keep this well above the chance of equal
+    /// quantized readings in a row).
+    #[serde(default = "default_stuck")]
+    pub probe_stuck_cycles: u32,
+    /// `limit_exceeded_cycles`: cycles in a row at the force or stroke limit that count as a fault.
+    #[serde(default = "default_limit_cycles")]
+    pub limit_exceeded_cycles: u32,
+    /// `missed_deadline_streak`: missed deadlines in a row that count as a fault.
+    #[serde(default = "default_missed_streak")]
+    pub missed_deadline_streak: u32,
+    /// `vibration_limit_m`: m RMS; while the law drives, the probe's dynamic displacement RMS
+    /// over `vibration_window_cycles` above this is a fault (an unstable or badly mismatched
+    /// loop oscillating within the force and stroke limits). 0 turns the check off.
+    #[serde(default = "default_vibration_limit")]
+    pub vibration_limit_m: f64,
+    /// `vibration_window_cycles`: cycles, the time constant of the running mean and RMS the
+    /// vibration check uses.
+    #[serde(default = "default_vibration_window")]
+    pub vibration_window_cycles: u32,
+}
+
+impl Default for SupervisorConfig {
+    fn default() -> Self {
+        Self {
+            probe_stale_cycles: default_stale(),
+            probe_stuck_cycles: default_stuck(),
+            limit_exceeded_cycles: default_limit_cycles(),
+            missed_deadline_streak: default_missed_streak(),
+            vibration_limit_m: default_vibration_limit(),
+            vibration_window_cycles: default_vibration_window(),
+        }
+    }
+}
+
+/// `[telemetry]`
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct TelemetryConfig {
+    /// `enabled`: publish telemetry over iceoryx2.
+    #[serde(default = "default_true")]
+    pub enabled: bool,
+    /// `service_name`: the iceoryx2 service name.
+    #[serde(default = "default_service")]
+    pub service_name: String,
+    /// `decimation`: publish every n-th cycle (1 = every cycle).
+    #[serde(default = "default_one_u32")]
+    pub decimation: u32,
+    /// `ring_capacity`: samples buffered between the control thread and the publisher.
+    #[serde(default = "default_ring")]
+    pub ring_capacity: u32,
+}
+
+impl Default for TelemetryConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            service_name: default_service(),
+            decimation: 1,
+            ring_capacity: default_ring(),
+        }
+    }
+}
+
+fn default_true() -> bool {
+    true
+}
+fn default_one_u32() -> u32 {
+    1
+}
+fn default_idle_vibration() -> f64 {
+    0.1
+}
+fn default_oversample() -> u32 {
+    4
+}
+fn default_seed() -> u64 {
+    1
+}
+fn default_priority() -> i32 {
+    80
+}
+fn default_stale() -> u32 {
+    5
+}
+fn default_stuck() -> u32 {
+    200
+}
+fn default_limit_cycles() -> u32 {
+    1000
+}
+fn default_missed_streak() -> u32 {
+    50
+}
+fn default_vibration_limit() -> f64 {
+    1e-6
+}
+fn default_vibration_window() -> u32 {
+    1000
+}
+fn default_service() -> String {
+    "lathe-avc/telemetry".to_string()
+}
+fn default_ring() -> u32 {
+    16384
+}
