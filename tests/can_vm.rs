@@ -865,7 +865,7 @@ fn compare_with_simulation(results: &Path) -> Vec<String> {
 
     for axis in over_the_bus(&trace, &config, "SYNC cycle") {
         // Same law, plant and seed, one tick per SYNC: only the wire format's quantization
-        // differs (see tests/can_loop.rs), which moves the RMS by well under 0.1 %.
+        // differs (see tests/it/can_loop.rs), which moves the RMS by well under 0.1 %.
         if axis.reduction_percent < 60.0 {
             problems.push(format!(
                 "{}: {:.2} % reduction over the bus, the target is 60 %",

@@ -11,7 +11,7 @@
 //! built against its own nalgebra release, which would put a second nalgebra into the build
 //! beside this project's 0.35. This solver is about 150 lines, checked on Rosenbrock's valley
 //! and an exponential fit with an inadmissible region (the tests below) and by every NARX and
-//! Hammerstein-Wiener fit of tests/identify.rs, and the only one the project has.
+//! Hammerstein-Wiener fit of tests/it/identify.rs, and the only one the project has.
 
 use nalgebra::{DMatrix, DVector};
 

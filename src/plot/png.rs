@@ -8,7 +8,7 @@
 //! exactly as plotters writes it: the legend text sits above its marker (plotters' SVG
 //! baseline attributes), the dense 2 px traces come out as thin hatching rather than a
 //! filled envelope, and the file is about 6 times larger (818 KB against 136 KB for the
-//! figure of tests/plot.rs). The PNG would look worse and the fixes would move into the SVG,
+//! figure of tests/it/plot.rs). The PNG would look worse and the fixes would move into the SVG,
 //! so this backend stays.
 
 use ab_glyph::{Font, FontRef, Glyph, GlyphId, PxScale, ScaleFont, point};

@@ -203,7 +203,7 @@ pub fn force_pole_moduli(axis: &lathe_avc::design::AxisDesign) -> Vec<f64> {
 
 /// The 50-digit reference cases (`../shared/reference/dare_cases.json`, the project's shared
 /// reference, read from beside the checkout or from an ancestor folder; a verbatim copy is
-/// kept in tests/reference/ for checkouts without it, and `tests/design.rs` checks the two
+/// kept in tests/reference/ for checkouts without it, and `tests/it/design.rs` checks the two
 /// are identical when both exist).
 pub fn reference_path() -> std::path::PathBuf {
     let manifest = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));

@@ -2,12 +2,13 @@
 //! default and meaning, as TOML that loads.
 //!
 //! The documentation is data: [`TABLES`] (one entry per table, in file order) and [`KEYS`] (one
-//! entry per key). The values printed are those of the embedded default (`configs/sim.toml`)
-//! and, for tables it leaves out, of the code's defaults ([`lathe_hal::can::CanConfig`]);
-//! optional keys that are absent by default are printed commented out, with an example. To add
-//! a key to the schema, add one [`KeyDoc`] line here (and a [`TableDoc`] for a new table): the
-//! tests in `tests/config.rs` fail for a serialized key of the schema that has no entry, for an
-//! entry that is not in the schema, and for a documented default the code does not have.
+//! entry per key, one file per section: `controller`, `axes`, `daemon`, `can`). The values
+//! printed are those of the embedded default (`configs/sim.toml`) and, for tables it leaves out,
+//! of the code's defaults ([`lathe_hal::can::CanConfig`]); optional keys that are absent by
+//! default are printed commented out, with an example. To add a key to the schema, add one
+//! [`KeyDoc`] line to its section's file (and a [`TableDoc`] here for a new table): the tests in
+//! `tests/it/config.rs` fail for a serialized key of the schema that has no entry, for an entry
+//! that is not in the schema, and for a documented default the code does not have.
 
 use super::load::{ConfigError, EMBEDDED_DEFAULT_NAME, embedded_default};
 use std::fmt::Write as _;

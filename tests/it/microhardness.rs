@@ -346,7 +346,7 @@ fn the_command_reads_cutting_and_microhardness_from_the_config_and_flags_overrid
     assert_eq!(v["samples_per_rev"], 100);
     // Another file: its tables are read.
     let dir = tempfile::tempdir().expect("tmp");
-    let text = include_str!("../configs/sim.toml")
+    let text = include_str!("../../configs/sim.toml")
         .replacen(
             "correlation = \"exponential\"",
             "correlation = \"gaussian\"",

@@ -245,7 +245,12 @@ impl Drop for ChildGuard {
 fn spawn_publisher_process(service: &str, duration_s: f64) -> ChildGuard {
     let exe = std::env::current_exe().expect("test binary path");
     let child = Command::new(exe)
-        .args(["--ignored", "--exact", "child_publisher", "--nocapture"])
+        .args([
+            "--ignored",
+            "--exact",
+            "telemetry_ipc::child_publisher",
+            "--nocapture",
+        ])
         .env("LATHE_TEST_CHILD_SERVICE", service)
         .env("LATHE_TEST_CHILD_DURATION_S", duration_s.to_string())
         .stdout(Stdio::piped())

@@ -3,7 +3,7 @@
 //! for tick (the SYNC/TPDO lockstep), and every device fault ends in a latched fault with
 //! zero force on the wire. The same over a real kernel CAN stack is tests/can_vm.rs.
 
-mod common;
+use crate::common;
 
 use lathe_avc::study::{StudyOptions, dynamic_rms, run_study};
 use lathe_control::{ControllerState, Fault};

@@ -3,8 +3,8 @@
 
 #[test]
 fn the_readme_carries_the_can_protocol_verbatim() {
-    let readme = include_str!("../README.md");
-    let protocol = include_str!("../hal/src/can/PROTOCOL.md").trim();
+    let readme = include_str!("../../README.md");
+    let protocol = include_str!("../../hal/src/can/PROTOCOL.md").trim();
     assert!(
         readme.contains(protocol),
         "README.md's CAN section differs from hal/src/can/PROTOCOL.md: paste it again"
@@ -13,7 +13,7 @@ fn the_readme_carries_the_can_protocol_verbatim() {
 
 #[test]
 fn the_readme_documents_every_subcommand() {
-    let readme = include_str!("../README.md");
+    let readme = include_str!("../../README.md");
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
         .arg("--help")
         .output()

@@ -1,6 +1,6 @@
 //! The daemon as a process: signals, duration, summaries, bad configurations, faults.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};

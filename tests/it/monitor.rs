@@ -2,8 +2,7 @@
 //! file, hangup) instead of spinning, SIGHUP ends it with exit 0, and `--timeout-s` holds in
 //! every mode. No daemon is needed: the monitor waits for a service that never comes.
 
-#[path = "common/pty.rs"]
-mod pty;
+use crate::pty;
 
 use std::io::Read;
 use std::process::{Child, Command, Stdio};

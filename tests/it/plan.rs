@@ -1,7 +1,7 @@
 //! The rate planner (`lathe-avc plan`): its predictions against the simulated lathe, and its
 //! bus figures against the bus budget.
 
-mod common;
+use crate::common;
 
 use lathe_avc::config::LoadedConfig;
 use lathe_avc::plan::{DEFAULT_STEP_HZ, config_at, plan};

@@ -5,7 +5,7 @@
 //! moves, SocketCAN only with the spindle stopped, a fault aborts with zero force and keeps
 //! the partial record).
 
-mod common;
+use crate::common;
 
 use common::{load_text, sim_text_with};
 use lathe_avc::commission::{
@@ -203,7 +203,7 @@ fn commissioned_config(dir: &std::path::Path, name: &str) -> LoadedConfig {
     let text = format!(
         "include = [{:?}]\n{}",
         plant.display().to_string(),
-        include_str!("../configs/sim.toml")
+        include_str!("../../configs/sim.toml")
     );
     let path = dir.join(name);
     std::fs::write(&path, text).unwrap_or_else(|e| panic!("{e}"));

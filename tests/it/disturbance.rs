@@ -2,7 +2,7 @@
 //! record; the controller never reads the truth's tables; the design holds with the truth's
 //! modes 5 % away from its model; and `design --json` is the law the daemon runs.
 
-mod common;
+use crate::common;
 
 use lathe_avc::study::{StudyOptions, run_study};
 use std::process::Command;
@@ -69,7 +69,7 @@ fn disturbance_fit_finds_the_machine_modes_of_a_passive_record() {
         }
         // The fragment is a disturbance-model table the loader takes in place of the shipped one.
         let fragment = std::fs::read_to_string(&fragment_path).unwrap_or_else(|e| panic!("{e}"));
-        let text = common::without_disturbance_model(include_str!("../configs/sim.toml"));
+        let text = common::without_disturbance_model(include_str!("../../configs/sim.toml"));
         let other = common::default_config().config;
         let other_axis = if axis == "radial" {
             &other.axes.tangential
@@ -96,7 +96,7 @@ fn disturbance_fit_finds_the_machine_modes_of_a_passive_record() {
 fn truth_modes_scaled(factor: f64) -> String {
     let mut out = Vec::new();
     let mut in_mode = false;
-    for line in include_str!("../configs/sim.toml").lines() {
+    for line in include_str!("../../configs/sim.toml").lines() {
         let t = line.trim_start();
         if t.starts_with('[') {
             in_mode = t.contains("machine_mode");

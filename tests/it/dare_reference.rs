@@ -4,7 +4,7 @@
 //! Accuracy measures: relative error ||X - X_ref||_F / ||X_ref||_F, the same for K, and the
 //! largest distance between matched closed-loop eigenvalues.
 
-mod common;
+use crate::common;
 
 use lathe_design::linalg::{Complex, LinalgError, solve_dare, zoh};
 use nalgebra::DMatrix;

@@ -2,7 +2,7 @@
 //! 10 kHz (computed at 50 digits, ../shared/reference/dare_cases.json), the published force
 //! model's poles, and the structure of the literal and coupled augmentations.
 
-mod common;
+use crate::common;
 
 use lathe_avc::design::{design, margins};
 use lathe_design::model::Augmentation;
@@ -16,7 +16,7 @@ fn reference() -> Value {
 
 #[test]
 fn the_vendored_reference_copy_matches_the_shared_one() {
-    let vendored = include_str!("reference/dare_cases.json");
+    let vendored = include_str!("../reference/dare_cases.json");
     let shared = common::reference_path();
     if !shared.ends_with("tests/reference/dare_cases.json") {
         let text = std::fs::read_to_string(&shared).unwrap_or_else(|e| panic!("{e}"));

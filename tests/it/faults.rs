@@ -1,7 +1,7 @@
 //! Fault injection through the simulated backend: each fault latches and the actuator command is
 //! zero within the stated number of cycles; the fault stays latched until a reset.
 
-mod common;
+use crate::common;
 
 use lathe_control::ControllerState;
 use lathe_hal::Axis;

@@ -1,12 +1,12 @@
 //! Configuration: the shipped files load, and bad files are refused with the file, the line and
 //! column, the key and what was expected.
 
-mod common;
+use crate::common;
 
 use lathe_avc::config::{ConfigError, load_str};
 use std::path::Path;
 
-const SIM: &str = include_str!("../configs/sim.toml");
+const SIM: &str = include_str!("../../configs/sim.toml");
 
 fn load(text: &str) -> Result<lathe_avc::config::LoadedConfig, ConfigError> {
     load_str(
@@ -230,7 +230,7 @@ fn a_loop_rate_the_can_bus_cannot_carry_is_refused_with_the_highest_it_can() {
     );
 }
 
-const CAN: &str = include_str!("../configs/lathe-can-sync.toml");
+const CAN: &str = include_str!("../../configs/lathe-can-sync.toml");
 
 #[test]
 fn the_can_production_config_loads_and_fits_its_bus() {
@@ -620,7 +620,7 @@ fn the_documented_defaults_are_the_code_defaults() {
 
 #[test]
 fn every_key_of_the_readme_configuration_reference_is_in_the_template() {
-    let readme = include_str!("../README.md");
+    let readme = include_str!("../../README.md");
     let section = |start: &str, end: &str| -> &str {
         let a = readme
             .find(start)

@@ -2,9 +2,8 @@
 //! a terminal, arguments and output paths are refused before any work, and flags carry their
 //! unit in their name (`--duration-s`, with `--duration` still accepted).
 
-mod common;
-#[path = "common/pty.rs"]
-mod pty;
+use crate::common;
+use crate::pty;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -286,7 +285,7 @@ fn flags_carry_their_unit_and_the_old_spelling_still_works() {
             "{command} --help:\n{help}"
         );
     }
-    let readme = include_str!("../README.md");
+    let readme = include_str!("../../README.md");
     let commands = readme
         .split("## Commands")
         .nth(1)

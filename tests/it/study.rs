@@ -1,7 +1,7 @@
 //! The study of section 6 on the default configuration: what the controller achieves, what the
 //! summary holds, and that the same seed gives the same result.
 
-mod common;
+use crate::common;
 
 use lathe_avc::study::{StudyOptions, run_study, write_outputs};
 

@@ -4,7 +4,7 @@
 //! continuously, against closed-form solutions; the delay margin against the loop with that
 //! much more delay, modelled exactly; and the fragile-design refusals of `design` and `run`.
 
-mod common;
+use crate::common;
 
 use lathe_avc::design::{LoopGain, TruthPerturbation, design, margins, perturbed_truth};
 use lathe_design::linalg::spectral_radius;
@@ -73,7 +73,7 @@ fn the_vendored_delay_cases_match_the_shared_ones() {
         let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(
             text,
-            include_str!("reference/delay_cases.json"),
+            include_str!("../reference/delay_cases.json"),
             "tests/reference/delay_cases.json differs from {}",
             path.display()
         );

@@ -2,7 +2,7 @@
 //! static cutting force, the microhardness process of section 2, the probe's noise model, the
 //! machine modes' RMS, reproducibility.
 
-mod common;
+use crate::common;
 
 use lathe_avc::config::{LoadedConfig, load_str};
 use lathe_avc::plant::sim_plant_spec;
@@ -33,7 +33,7 @@ fn column(v: &[[f64; 2]], i: usize) -> Vec<f64> {
 
 /// No machine modes, no hardness scatter: only the static force remains.
 fn quiet(extra: &[(&str, &str)]) -> LoadedConfig {
-    let mut text = include_str!("../configs/sim.toml").to_string();
+    let mut text = include_str!("../../configs/sim.toml").to_string();
     // Drop every machine mode.
     while let Some(start) = text.find("[[axes.") {
         let end = text[start..]

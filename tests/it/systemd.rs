@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::process::Command;
 
-const UNIT: &str = include_str!("../systemd/lathe-avc.service");
+const UNIT: &str = include_str!("../../systemd/lathe-avc.service");
 
 fn settings() -> Vec<(String, String)> {
     UNIT.lines()

@@ -17,8 +17,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
-#[path = "common/pty.rs"]
-mod pty;
+use crate::pty;
 
 fn gaussian(rng: &mut ChaCha8Rng, n: usize, sd: f64) -> Vec<f64> {
     (0..n)
