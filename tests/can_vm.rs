@@ -811,9 +811,16 @@ fn check_sample_to_command(results: &Path, name: &str) -> Vec<String> {
     let count = s["count"].as_u64().unwrap_or(0);
     let p50 = s["p50"].as_f64().unwrap_or(0.0);
     let mut problems = Vec::new();
-    if cycles == 0 || count + 1 < cycles || p50 <= 0.0 {
+    // A probe-timed cycle missed (its TPDO out of its window) has no sample to measure from:
+    // allow 1 % of them there (the SYNC cycle has one figure per cycle but the first).
+    let allowed_missing = if name.starts_with("probe") {
+        cycles / 100
+    } else {
+        1
+    };
+    if cycles == 0 || count + allowed_missing < cycles || p50 <= 0.0 {
         problems.push(format!(
-            "{name}: sample_to_command_us in the clean run: {s} over {cycles} cycles (expected one positive figure per cycle)"
+            "{name}: sample_to_command_us in the clean run: {s} over {cycles} cycles (expected one positive figure per cycle, {allowed_missing} missing at most)"
         ));
     }
     problems
