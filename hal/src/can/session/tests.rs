@@ -41,8 +41,8 @@ fn cycle(s: &mut CanSession, counter: u8) -> Result<Option<ProbeSample>, HalErro
     s.handle(&frame, 0)
 }
 
-#[test]
-fn a_late_first_tpdo_does_not_make_the_punctual_ones_early() {
+/// A probe-timed session with a 100 us loop period, both nodes operational, running from 0.
+fn probe_timed_session() -> CanSession {
     let config = CanConfig {
         cycle: crate::can::CycleMode::Probe,
         amplifier_apply: crate::can::AmplifierApply::Arrival,
@@ -55,6 +55,12 @@ fn a_late_first_tpdo_does_not_make_the_punctual_ones_early() {
         s.handle(&hb, 0).expect("heartbeat");
     }
     s.start(0);
+    s
+}
+
+#[test]
+fn a_late_first_tpdo_does_not_make_the_punctual_ones_early() {
+    let mut s = probe_timed_session();
     // The first frame waited 40 % of a period for the bus; the probe's schedule is
     // 1_000_000 + k x 100_000.
     let first = tpdo(&s, 0);
@@ -80,18 +86,7 @@ fn a_late_first_tpdo_does_not_make_the_punctual_ones_early() {
 
 #[test]
 fn a_missed_cycles_sample_that_comes_late_is_not_taken_for_the_current_one() {
-    let config = CanConfig {
-        cycle: crate::can::CycleMode::Probe,
-        amplifier_apply: crate::can::AmplifierApply::Arrival,
-        ..CanConfig::default()
-    };
-    let mut s = CanSession::new(&config).expect("valid");
-    s.set_loop_period_ns(100_000);
-    for node in [Node::Probe, Node::Amplifier] {
-        let hb = heartbeat(&s, node, NmtState::Operational);
-        s.handle(&hb, 0).expect("heartbeat");
-    }
-    s.start(0);
+    let mut s = probe_timed_session();
     for (counter, at) in [(0u8, 1_000_000u64), (1, 1_100_000)] {
         let frame = tpdo(&s, counter);
         assert!(s.handle(&frame, at).expect("on time").is_some());
@@ -120,18 +115,7 @@ fn a_missed_cycles_sample_that_comes_late_is_not_taken_for_the_current_one() {
 
 #[test]
 fn a_probe_timed_tpdo_stamped_after_its_window_is_a_missed_cycle() {
-    let config = CanConfig {
-        cycle: crate::can::CycleMode::Probe,
-        amplifier_apply: crate::can::AmplifierApply::Arrival,
-        ..CanConfig::default()
-    };
-    let mut s = CanSession::new(&config).expect("valid");
-    s.set_loop_period_ns(100_000);
-    for node in [Node::Probe, Node::Amplifier] {
-        let hb = heartbeat(&s, node, NmtState::Operational);
-        s.handle(&hb, 0).expect("heartbeat");
-    }
-    s.start(0);
+    let mut s = probe_timed_session();
     let first = tpdo(&s, 0);
     assert!(s.handle(&first, 1_000_000).expect("first").is_some());
     let on_time = tpdo(&s, 1);
