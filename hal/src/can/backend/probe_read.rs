@@ -11,29 +11,14 @@ impl<I: CanIo> SocketCanHal<I> {
     /// missed cycle: the readings are not fresh, and a streak is the loss of the probe's
     /// clock).
     pub(super) fn read_probe_timed(&mut self, out: &mut Reading) -> Result<(), HalError> {
-        let Some(io) = self.io.as_mut() else {
-            return Err(HalError::Io { errno: libc::EBADF });
-        };
         let mut drained_at_deadline = false;
         loop {
-            while let Some(received) = io.try_recv().map_err(|errno| HalError::Io { errno })? {
-                // The kernel's receive time where there is one: the TPDO's arrival, not the
-                // time this thread got to it.
-                let at = io.last_rx_timestamp_ns().unwrap_or_else(|| io.now_ns());
-                if let Some(sample) = self.session.handle(&received, at)? {
-                    *out = session::reading_from(&sample);
-                    // The probe sampled, then put the TPDO on the wire.
-                    self.sample_ns = Some(at.saturating_sub(self.tpdo_wire_ns));
-                    self.take_newest_queued(out)?;
-                    let io = self
-                        .io
-                        .as_mut()
-                        .ok_or(HalError::Io { errno: libc::EBADF })?;
-                    self.session.check_heartbeats(io.now_ns())?;
-                    return Ok(());
-                }
+            if self.take_queued_samples(out)? {
+                let now = self.open_io()?.now_ns();
+                self.session.check_heartbeats(now)?;
+                return Ok(());
             }
-            let now = io.now_ns();
+            let now = self.open_io()?.now_ns();
             let deadline = self.session.probe_deadline_ns();
             if now >= deadline && !drained_at_deadline {
                 // The TPDO may have come between the drain above and the clock read (this
@@ -49,27 +34,40 @@ impl<I: CanIo> SocketCanHal<I> {
                 }
                 return Ok(());
             }
-            io.wait_until(deadline)
+            self.open_io()?
+                .wait_until(deadline)
                 .map_err(|errno| HalError::Io { errno })?;
         }
     }
 
-    /// Probe-timed cycle, a sample just taken: frames still queued behind it are handled too,
-    /// and a newer sample among them replaces it. After this thread was late (a TPDO that
+    /// Handles every frame queued; returns whether one was a sample taken. When a newer sample
+    /// is queued behind the one taken, it replaces it: after this thread was late (a TPDO that
     /// waited in the socket), the law answers the newest sample, not a backlog of stale ones
     /// one cycle each.
-    fn take_newest_queued(&mut self, out: &mut Reading) -> Result<(), HalError> {
+    fn take_queued_samples(&mut self, out: &mut Reading) -> Result<bool, HalError> {
         let Some(io) = self.io.as_mut() else {
             return Err(HalError::Io { errno: libc::EBADF });
         };
+        let mut taken = false;
         while let Some(received) = io.try_recv().map_err(|errno| HalError::Io { errno })? {
+            // The kernel's receive time where there is one: the TPDO's arrival, not the
+            // time this thread got to it.
             let at = io.last_rx_timestamp_ns().unwrap_or_else(|| io.now_ns());
             if let Some(sample) = self.session.handle(&received, at)? {
+                if taken {
+                    self.session.note_superseded_sample();
+                }
+                taken = true;
                 *out = session::reading_from(&sample);
+                // The probe sampled, then put the TPDO on the wire.
                 self.sample_ns = Some(at.saturating_sub(self.tpdo_wire_ns));
-                self.session.note_superseded_sample();
             }
         }
-        Ok(())
+        Ok(taken)
+    }
+
+    /// The open socket.
+    fn open_io(&mut self) -> Result<&mut I, HalError> {
+        self.io.as_mut().ok_or(HalError::Io { errno: libc::EBADF })
     }
 }
