@@ -9,7 +9,6 @@
 
 mod common;
 
-use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output};
 use std::sync::OnceLock;
@@ -197,50 +196,9 @@ fn rust_subscriber() -> PathBuf {
     .unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// Package name -> (its direct normal dependencies, all it reaches through normal ones).
-fn dependency_graph() -> BTreeMap<String, BTreeSet<String>> {
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let out = Command::new(cargo)
-        .args(["metadata", "--format-version", "1", "--manifest-path"])
-        .arg(Path::new(MANIFEST_DIR).join("Cargo.toml"))
-        .output()
-        .unwrap_or_else(|e| panic!("cargo metadata: {e}"));
-    assert!(
-        out.status.success(),
-        "cargo metadata: {}",
-        output_text(&out)
-    );
-    let meta: serde_json::Value =
-        serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("cargo metadata: {e}"));
-    let name_of: BTreeMap<&str, &str> = meta["packages"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .filter_map(|p| Some((p["id"].as_str()?, p["name"].as_str()?)))
-        .collect();
-    let mut graph = BTreeMap::new();
-    for node in meta["resolve"]["nodes"].as_array().into_iter().flatten() {
-        let Some(name) = node["id"].as_str().and_then(|id| name_of.get(id)) else {
-            continue;
-        };
-        let deps: &mut BTreeSet<String> = graph.entry(name.to_string()).or_default();
-        for dep in node["deps"].as_array().into_iter().flatten() {
-            let normal = dep["dep_kinds"]
-                .as_array()
-                .into_iter()
-                .flatten()
-                .any(|k| k["kind"].is_null());
-            if let (true, Some(d)) = (normal, dep["pkg"].as_str().and_then(|p| name_of.get(p))) {
-                deps.insert(d.to_string());
-            }
-        }
-    }
-    graph
-}
-
 #[test]
 fn the_rust_subscriber_depends_on_lathe_telemetry_alone() {
-    let graph = dependency_graph();
+    let graph = common::cargo_graph::workspace_graph();
     let direct = graph
         .get(RUST_SUBSCRIBER)
         .unwrap_or_else(|| panic!("{RUST_SUBSCRIBER} is not in the workspace"));
@@ -250,20 +208,15 @@ fn the_rust_subscriber_depends_on_lathe_telemetry_alone() {
         "{RUST_SUBSCRIBER}'s direct dependencies"
     );
     // Everything it reaches is lathe-telemetry's: never the app or the design.
-    let mut reach = BTreeSet::new();
-    let mut stack = vec![RUST_SUBSCRIBER.to_string()];
-    while let Some(p) = stack.pop() {
-        for d in graph.get(&p).into_iter().flatten() {
-            if reach.insert(d.clone()) {
-                stack.push(d.clone());
-            }
-        }
-    }
+    let reach = common::cargo_graph::reachable(&graph, RUST_SUBSCRIBER);
     for never in ["lathe-avc", "lathe-design", "clap", "ratatui", "plotters"] {
-        assert!(!reach.contains(never), "{RUST_SUBSCRIBER} reaches {never}");
+        assert!(
+            !reach.contains_key(never),
+            "{RUST_SUBSCRIBER} reaches {never}"
+        );
     }
     assert!(
-        reach.contains("iceoryx2"),
+        reach.contains_key("iceoryx2"),
         "iceoryx2 comes through lathe-telemetry"
     );
 }

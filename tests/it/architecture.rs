@@ -4,10 +4,8 @@
 //! inside the app, the top-level modules of src/ use each other without cycles.
 //! README "How the code is laid out" draws the graph.
 
-use std::collections::{BTreeMap, BTreeSet};
-
-/// Package name -> the names of its normal (not dev, not build) dependencies.
-type Graph = BTreeMap<String, BTreeSet<String>>;
+use crate::common::cargo_graph::{Graph, reachable, workspace_graph};
+use std::collections::BTreeSet;
 
 /// A crate and the crates it must never depend on, directly or through others.
 struct Rule {
@@ -65,24 +63,6 @@ const RULES: &[Rule] = &[
     },
 ];
 
-/// Every package `krate` reaches through normal dependencies, with one path to each.
-fn reachable(graph: &Graph, krate: &str) -> BTreeMap<String, Vec<String>> {
-    let mut seen: BTreeMap<String, Vec<String>> = BTreeMap::new();
-    let mut stack = vec![vec![krate.to_string()]];
-    while let Some(path) = stack.pop() {
-        let last = path.last().cloned().unwrap_or_default();
-        for dep in graph.get(&last).into_iter().flatten() {
-            if !seen.contains_key(dep) {
-                let mut p = path.clone();
-                p.push(dep.clone());
-                seen.insert(dep.clone(), p.clone());
-                stack.push(p);
-            }
-        }
-    }
-    seen
-}
-
 /// What breaks the rules, one line each with the path that does it; a rule about a crate the
 /// graph does not have is a violation too (a renamed crate must not pass silently).
 fn violations(graph: &Graph, rules: &[Rule]) -> Vec<String> {
@@ -104,53 +84,6 @@ fn violations(graph: &Graph, rules: &[Rule]) -> Vec<String> {
         }
     }
     out
-}
-
-/// The resolved graph of this workspace, from `cargo metadata`.
-fn workspace_graph() -> Graph {
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let manifest = concat!(env!("CARGO_MANIFEST_DIR"), "/Cargo.toml");
-    let out = std::process::Command::new(cargo)
-        .args([
-            "metadata",
-            "--format-version",
-            "1",
-            "--manifest-path",
-            manifest,
-        ])
-        .output()
-        .unwrap_or_else(|e| panic!("cargo metadata: {e}"));
-    assert!(
-        out.status.success(),
-        "cargo metadata failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let meta: serde_json::Value =
-        serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("cargo metadata: {e}"));
-    let name_of: BTreeMap<&str, &str> = meta["packages"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .filter_map(|p| Some((p["id"].as_str()?, p["name"].as_str()?)))
-        .collect();
-    let mut graph = Graph::new();
-    for node in meta["resolve"]["nodes"].as_array().into_iter().flatten() {
-        let Some(name) = node["id"].as_str().and_then(|id| name_of.get(id)) else {
-            continue;
-        };
-        let deps = graph.entry(name.to_string()).or_default();
-        for dep in node["deps"].as_array().into_iter().flatten() {
-            let normal = dep["dep_kinds"]
-                .as_array()
-                .into_iter()
-                .flatten()
-                .any(|k| k["kind"].is_null());
-            if let (true, Some(d)) = (normal, dep["pkg"].as_str().and_then(|p| name_of.get(p))) {
-                deps.insert(d.to_string());
-            }
-        }
-    }
-    graph
 }
 
 #[test]

@@ -132,6 +132,43 @@ fn check_scale(
     }
 }
 
+/// The configuration keys of one PDO kind's fields (TPDO: displacements and status; RPDO: forces
+/// and control byte).
+struct PdoKeys {
+    width: &'static str,
+    offsets: [&'static str; 2],
+    flag_offset: &'static str,
+    lsb: &'static str,
+    unit: &'static str,
+}
+
+const TPDO_KEYS: PdoKeys = PdoKeys {
+    width: "displacement_width_byte",
+    offsets: ["displacement_offset_byte[0]", "displacement_offset_byte[1]"],
+    flag_offset: "status_offset_byte",
+    lsb: "displacement_lsb_m",
+    unit: "m",
+};
+
+const RPDO_KEYS: PdoKeys = PdoKeys {
+    width: "force_width_byte",
+    offsets: ["force_offset_byte[0]", "force_offset_byte[1]"],
+    flag_offset: "control_offset_byte",
+    lsb: "force_lsb_n",
+    unit: "N",
+};
+
+/// What TPDO and RPDO layouts have in common: two scaled integer values (one per axis) and a
+/// one-byte flag field in a frame of `len_byte`.
+struct PdoShape {
+    len_byte: u8,
+    value_offset_byte: [u8; 2],
+    value_width_byte: u8,
+    lsb: f64,
+    full_scale: f64,
+    flag_offset_byte: u8,
+}
+
 fn check_tpdo(
     errors: &mut Vec<ConfigError>,
     table: &str,
@@ -139,37 +176,15 @@ fn check_tpdo(
     fd: bool,
     required_m: f64,
 ) {
-    let width = layout.displacement_width_byte;
-    check_width(errors, format!("{table}.displacement_width_byte"), width);
-    let fields = [
-        Field {
-            key: "displacement_offset_byte[0]",
-            offset_byte: layout.displacement_offset_byte[0],
-            width_byte: width,
-        },
-        Field {
-            key: "displacement_offset_byte[1]",
-            offset_byte: layout.displacement_offset_byte[1],
-            width_byte: width,
-        },
-        Field {
-            key: "status_offset_byte",
-            offset_byte: layout.status_offset_byte,
-            width_byte: 1,
-        },
-    ];
-    check_pdo_geometry(errors, table, layout.len_byte, fd, &fields);
-    let lsb = layout.displacement_lsb_m;
-    let full_scale = layout.full_scale_m();
-    check_scale(
-        errors,
-        table,
-        "displacement_lsb_m",
-        lsb,
-        full_scale,
-        required_m,
-        "m",
-    );
+    let shape = PdoShape {
+        len_byte: layout.len_byte,
+        value_offset_byte: layout.displacement_offset_byte,
+        value_width_byte: layout.displacement_width_byte,
+        lsb: layout.displacement_lsb_m,
+        full_scale: layout.full_scale_m(),
+        flag_offset_byte: layout.status_offset_byte,
+    };
+    check_pdo(errors, table, &shape, &TPDO_KEYS, fd, required_m);
 }
 
 fn check_rpdo(
@@ -179,36 +194,52 @@ fn check_rpdo(
     fd: bool,
     required_n: f64,
 ) {
-    let width = layout.force_width_byte;
-    check_width(errors, format!("{table}.force_width_byte"), width);
+    let shape = PdoShape {
+        len_byte: layout.len_byte,
+        value_offset_byte: layout.force_offset_byte,
+        value_width_byte: layout.force_width_byte,
+        lsb: layout.force_lsb_n,
+        full_scale: layout.full_scale_n(),
+        flag_offset_byte: layout.control_offset_byte,
+    };
+    check_pdo(errors, table, &shape, &RPDO_KEYS, fd, required_n);
+}
+
+/// Width, geometry and scale of one PDO layout; `required` is the range (in `keys.unit`) its
+/// full scale must cover.
+fn check_pdo(
+    errors: &mut Vec<ConfigError>,
+    table: &str,
+    shape: &PdoShape,
+    keys: &PdoKeys,
+    fd: bool,
+    required: f64,
+) {
+    let width = shape.value_width_byte;
+    check_width(errors, format!("{table}.{}", keys.width), width);
+    let value_field = |axis: usize| Field {
+        key: keys.offsets[axis],
+        offset_byte: shape.value_offset_byte[axis],
+        width_byte: width,
+    };
     let fields = [
+        value_field(0),
+        value_field(1),
         Field {
-            key: "force_offset_byte[0]",
-            offset_byte: layout.force_offset_byte[0],
-            width_byte: width,
-        },
-        Field {
-            key: "force_offset_byte[1]",
-            offset_byte: layout.force_offset_byte[1],
-            width_byte: width,
-        },
-        Field {
-            key: "control_offset_byte",
-            offset_byte: layout.control_offset_byte,
+            key: keys.flag_offset,
+            offset_byte: shape.flag_offset_byte,
             width_byte: 1,
         },
     ];
-    check_pdo_geometry(errors, table, layout.len_byte, fd, &fields);
-    let lsb = layout.force_lsb_n;
-    let full_scale = layout.full_scale_n();
+    check_pdo_geometry(errors, table, shape.len_byte, fd, &fields);
     check_scale(
         errors,
         table,
-        "force_lsb_n",
-        lsb,
-        full_scale,
-        required_n,
-        "N",
+        keys.lsb,
+        shape.lsb,
+        shape.full_scale,
+        required,
+        keys.unit,
     );
 }
 
