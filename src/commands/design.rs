@@ -338,159 +338,178 @@ fn opt(v: Option<f64>, unit: &str) -> String {
 /// `design --plot DIR`: per axis, the loop's Bode plot, |S| and |T| (`loop-<axis>`) and its
 /// Nyquist plot near -1 (`nyquist-<axis>`), with the margins marked. Returns the files.
 pub fn plot(a: &Assessed, dir: &std::path::Path) -> Result<Vec<std::path::PathBuf>, String> {
-    use crate::design::LoopGain;
-    use crate::plot::{Panel, Series, write_figure};
     let mut files = Vec::new();
     for (axis, r) in a.design.axes.iter().zip(&a.robustness.axes) {
-        let resp = LoopGain::new(axis).response();
-        let f = &resp.frequency_hz;
-        let db = |v: &[nalgebra::Complex<f64>]| -> Vec<f64> {
-            v.iter().map(|z| 20.0 * z.norm().log10()).collect()
-        };
-        let l_db = db(&resp.loop_gain);
-        let phase: Vec<f64> = resp
-            .loop_gain
-            .iter()
-            .map(|z| z.arg().to_degrees())
-            .collect();
-        let s_db = db(&resp.sensitivity());
-        let t_db = db(&resp.complementary());
-        let m = &r.margins;
-        let pm_label = format!(
-            "gain crossover: phase margin {:.1} deg, delay margin {:.0} us",
-            m.phase_margin_deg.unwrap_or(f64::NAN),
-            m.delay_margin_s.unwrap_or(f64::NAN) * 1e6
-        );
-        let gm_label = format!(
-            "phase crossover: gain margin {:.1} dB",
-            m.gain_margin_db.unwrap_or(f64::NAN)
-        );
-        let s_label = format!("|S| peak {:.1} dB", m.sensitivity_peak_db);
-        let crossovers = |with_s: bool| {
-            let mut v = vec![
-                (m.phase_margin_hz.unwrap_or(f64::NAN), pm_label.as_str()),
-                (m.gain_margin_hz.unwrap_or(f64::NAN), gm_label.as_str()),
-            ];
-            if with_s {
-                v.push((m.modulus_margin_hz, s_label.as_str()));
-            }
-            v
-        };
-        let panels = [
-            Panel {
-                title: "loop gain L = -K(z) G(z) at the plant input: magnitude",
-                x_label: "frequency [Hz]",
-                y_label: "|L| [dB]",
-                series: vec![Series {
-                    label: "|L|",
-                    x: f,
-                    y: &l_db,
-                }],
-                hlines: vec![(0.0, "")],
-                vlines: crossovers(false),
-                log_x: true,
-                ..Panel::default()
-            },
-            Panel {
-                title: "loop gain: phase",
-                x_label: "frequency [Hz]",
-                y_label: "arg L [deg]",
-                series: vec![Series {
-                    label: "arg L",
-                    x: f,
-                    y: &phase,
-                }],
-                hlines: vec![(-180.0, ""), (180.0, "")],
-                vlines: crossovers(false),
-                log_x: true,
-                ..Panel::default()
-            },
-            Panel {
-                title: "sensitivity S = 1/(1+L) and complementary sensitivity T = L/(1+L)",
-                x_label: "frequency [Hz]",
-                y_label: "[dB]",
-                series: vec![
-                    Series {
-                        label: "|S|",
-                        x: f,
-                        y: &s_db,
-                    },
-                    Series {
-                        label: "|T|",
-                        x: f,
-                        y: &t_db,
-                    },
-                ],
-                hlines: vec![(0.0, "")],
-                vlines: crossovers(true),
-                log_x: true,
-                ..Panel::default()
-            },
+        let resp = crate::design::LoopGain::new(axis).response();
+        files.extend(plot_loop(axis, &resp, &r.margins, dir)?);
+        files.extend(plot_nyquist(axis, &resp, &r.margins, dir)?);
+    }
+    Ok(files)
+}
+
+/// `loop-<axis>`: |L| and arg L with the crossovers marked, and |S|, |T|.
+fn plot_loop(
+    axis: &AxisDesign,
+    resp: &crate::design::LoopResponse,
+    m: &crate::design::Margins,
+    dir: &std::path::Path,
+) -> Result<[std::path::PathBuf; 2], String> {
+    use crate::plot::{Panel, Series, write_figure};
+    let f = &resp.frequency_hz;
+    let db = |v: &[nalgebra::Complex<f64>]| -> Vec<f64> {
+        v.iter().map(|z| 20.0 * z.norm().log10()).collect()
+    };
+    let l_db = db(&resp.loop_gain);
+    let phase: Vec<f64> = resp
+        .loop_gain
+        .iter()
+        .map(|z| z.arg().to_degrees())
+        .collect();
+    let s_db = db(&resp.sensitivity());
+    let t_db = db(&resp.complementary());
+    let pm_label = format!(
+        "gain crossover: phase margin {:.1} deg, delay margin {:.0} us",
+        m.phase_margin_deg.unwrap_or(f64::NAN),
+        m.delay_margin_s.unwrap_or(f64::NAN) * 1e6
+    );
+    let gm_label = format!(
+        "phase crossover: gain margin {:.1} dB",
+        m.gain_margin_db.unwrap_or(f64::NAN)
+    );
+    let s_label = format!("|S| peak {:.1} dB", m.sensitivity_peak_db);
+    let crossovers = |with_s: bool| {
+        let mut v = vec![
+            (m.phase_margin_hz.unwrap_or(f64::NAN), pm_label.as_str()),
+            (m.gain_margin_hz.unwrap_or(f64::NAN), gm_label.as_str()),
         ];
-        let title = format!(
-            "{} axis: loop with the modelled {:.1} µs delay",
-            axis.name,
-            axis.delay().delay_s * 1e6
-        );
-        let (png, svg) = write_figure(&dir.join(format!("loop-{}", axis.name)), &title, &panels)
-            .map_err(|e| e.to_string())?;
-        files.extend([png, svg]);
-        // Nyquist near -1: points with |L| > 4 are left out (the low-frequency gain is huge).
-        let near = |z: &nalgebra::Complex<f64>| z.norm() <= 4.0;
-        let re: Vec<f64> = resp
-            .loop_gain
-            .iter()
-            .map(|z| if near(z) { z.re } else { f64::NAN })
-            .collect();
-        let im: Vec<f64> = resp
-            .loop_gain
-            .iter()
-            .map(|z| if near(z) { z.im } else { f64::NAN })
-            .collect();
-        let circle = |radius: f64| -> (Vec<f64>, Vec<f64>) {
-            (0..=360)
-                .map(|d| {
-                    let t = f64::from(d).to_radians();
-                    (-1.0 + radius * t.cos(), radius * t.sin())
-                })
-                .unzip()
-        };
-        let (mx, my) = circle(m.modulus_margin);
-        let (ux, uy) = circle(0.02);
-        let mm_label = format!("modulus margin {:.3} around -1", m.modulus_margin);
-        let panel = Panel {
-            title: "Nyquist plot of L (|L| <= 4)",
-            x_label: "Re L",
-            y_label: "Im L",
+        if with_s {
+            v.push((m.modulus_margin_hz, s_label.as_str()));
+        }
+        v
+    };
+    let panels = [
+        Panel {
+            title: "loop gain L = -K(z) G(z) at the plant input: magnitude",
+            x_label: "frequency [Hz]",
+            y_label: "|L| [dB]",
+            series: vec![Series {
+                label: "|L|",
+                x: f,
+                y: &l_db,
+            }],
+            hlines: vec![(0.0, "")],
+            vlines: crossovers(false),
+            log_x: true,
+            ..Panel::default()
+        },
+        Panel {
+            title: "loop gain: phase",
+            x_label: "frequency [Hz]",
+            y_label: "arg L [deg]",
+            series: vec![Series {
+                label: "arg L",
+                x: f,
+                y: &phase,
+            }],
+            hlines: vec![(-180.0, ""), (180.0, "")],
+            vlines: crossovers(false),
+            log_x: true,
+            ..Panel::default()
+        },
+        Panel {
+            title: "sensitivity S = 1/(1+L) and complementary sensitivity T = L/(1+L)",
+            x_label: "frequency [Hz]",
+            y_label: "[dB]",
             series: vec![
                 Series {
-                    label: "L(e^{j w T}), 0.1 Hz to Nyquist",
-                    x: &re,
-                    y: &im,
+                    label: "|S|",
+                    x: f,
+                    y: &s_db,
                 },
                 Series {
-                    label: &mm_label,
-                    x: &mx,
-                    y: &my,
-                },
-                Series {
-                    label: "-1",
-                    x: &ux,
-                    y: &uy,
+                    label: "|T|",
+                    x: f,
+                    y: &t_db,
                 },
             ],
             hlines: vec![(0.0, "")],
-            vlines: vec![(0.0, "")],
-            log_x: false,
+            vlines: crossovers(true),
+            log_x: true,
             ..Panel::default()
-        };
-        let (png, svg) = write_figure(
-            &dir.join(format!("nyquist-{}", axis.name)),
-            &format!("{} axis: Nyquist plot", axis.name),
-            &[panel],
-        )
+        },
+    ];
+    let title = format!(
+        "{} axis: loop with the modelled {:.1} µs delay",
+        axis.name,
+        axis.delay().delay_s * 1e6
+    );
+    let (png, svg) = write_figure(&dir.join(format!("loop-{}", axis.name)), &title, &panels)
         .map_err(|e| e.to_string())?;
-        files.extend([png, svg]);
-    }
-    Ok(files)
+    Ok([png, svg])
+}
+
+/// `nyquist-<axis>`: L near -1 with the modulus-margin circle.
+fn plot_nyquist(
+    axis: &AxisDesign,
+    resp: &crate::design::LoopResponse,
+    m: &crate::design::Margins,
+    dir: &std::path::Path,
+) -> Result<[std::path::PathBuf; 2], String> {
+    use crate::plot::{Panel, Series, write_figure};
+    // Nyquist near -1: points with |L| > 4 are left out (the low-frequency gain is huge).
+    let near = |z: &nalgebra::Complex<f64>| z.norm() <= 4.0;
+    let re: Vec<f64> = resp
+        .loop_gain
+        .iter()
+        .map(|z| if near(z) { z.re } else { f64::NAN })
+        .collect();
+    let im: Vec<f64> = resp
+        .loop_gain
+        .iter()
+        .map(|z| if near(z) { z.im } else { f64::NAN })
+        .collect();
+    let circle = |radius: f64| -> (Vec<f64>, Vec<f64>) {
+        (0..=360)
+            .map(|d| {
+                let t = f64::from(d).to_radians();
+                (-1.0 + radius * t.cos(), radius * t.sin())
+            })
+            .unzip()
+    };
+    let (mx, my) = circle(m.modulus_margin);
+    let (ux, uy) = circle(0.02);
+    let mm_label = format!("modulus margin {:.3} around -1", m.modulus_margin);
+    let panel = Panel {
+        title: "Nyquist plot of L (|L| <= 4)",
+        x_label: "Re L",
+        y_label: "Im L",
+        series: vec![
+            Series {
+                label: "L(e^{j w T}), 0.1 Hz to Nyquist",
+                x: &re,
+                y: &im,
+            },
+            Series {
+                label: &mm_label,
+                x: &mx,
+                y: &my,
+            },
+            Series {
+                label: "-1",
+                x: &ux,
+                y: &uy,
+            },
+        ],
+        hlines: vec![(0.0, "")],
+        vlines: vec![(0.0, "")],
+        log_x: false,
+        ..Panel::default()
+    };
+    let (png, svg) = write_figure(
+        &dir.join(format!("nyquist-{}", axis.name)),
+        &format!("{} axis: Nyquist plot", axis.name),
+        &[panel],
+    )
+    .map_err(|e| e.to_string())?;
+    Ok([png, svg])
 }

@@ -2,7 +2,7 @@
 
 use crate::cli_args::ConfigArg;
 use crate::cli_args::{check_output_dir, output_dir, positive_seconds};
-use crate::study::{StudyOptions, Summary, run_study_on, write_outputs};
+use crate::study::{AxisSummary, StudyOptions, Summary, run_study_on, write_outputs};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::fmt::Write;
 use std::path::PathBuf;
@@ -122,80 +122,7 @@ fn render(s: &Summary) -> String {
         s.microhardness_hold_s * 1e6
     );
     for a in &s.axes {
-        let _ = writeln!(out, "{}:", a.name);
-        let _ = writeln!(
-            out,
-            "  dynamic displacement RMS  {:>10.3} nm open  {:>10.3} nm closed   reduction {:.1} %",
-            a.dynamic_displacement_rms_open_m * 1e9,
-            a.dynamic_displacement_rms_closed_m * 1e9,
-            a.reduction_percent
-        );
-        let _ = writeln!(
-            out,
-            "  between samples (RMS)     {:>10.3} nm open  {:>10.3} nm closed   reduction {:.1} %",
-            a.intersample_rms_open_m * 1e9,
-            a.intersample_rms_closed_m * 1e9,
-            a.intersample_reduction_percent
-        );
-        let _ = writeln!(
-            out,
-            "  design: {}",
-            crate::commands::design::margins_line(&a.margins)
-        );
-        if let Some((label, worst, radius)) = &a.screen_worst {
-            let worst = match worst {
-                Some(w) => format!("{w:.1} %"),
-                None if *radius >= 1.0 => format!("UNSTABLE (spectral radius {radius:.5})"),
-                None => format!(
-                    "stable (spectral radius {radius:.5}; no disturbance model to predict with)"
-                ),
-            };
-            let _ = writeln!(
-                out,
-                "  design: predicted {}, mismatch screen worst {worst} at {label}",
-                a.predicted_reduction_percent
-                    .map_or("n/a".into(), |p| format!("{p:.1} %")),
-            );
-        }
-        for (cycle, code, reason) in &a.faults {
-            let _ = writeln!(out, "  FAULT at cycle {cycle} (code {code}): {reason}");
-        }
-        let _ = writeln!(
-            out,
-            "  peak-to-peak              {:>10.3} nm open  {:>10.3} nm closed",
-            a.dynamic_displacement_pp_open_m * 1e9,
-            a.dynamic_displacement_pp_closed_m * 1e9
-        );
-        let _ = writeln!(
-            out,
-            "  mean displacement         {:>10.3} nm open  {:>10.3} nm closed",
-            a.mean_displacement_open_m * 1e9,
-            a.mean_displacement_closed_m * 1e9
-        );
-        let _ = writeln!(
-            out,
-            "  control force peak {:.2} N (limit {:.0} N), RMS {:.2} N, saturated {:.3} % of ticks",
-            a.control_force_peak_N,
-            a.control_force_limit_N,
-            a.control_force_rms_N,
-            100.0 * a.saturated_fraction
-        );
-        let _ = writeln!(
-            out,
-            "  dynamic cutting force RMS {:.4} N open, {:.4} N closed",
-            a.cutting_force_dynamic_rms_open_N, a.cutting_force_dynamic_rms_closed_N
-        );
-        if let (Some(o), Some(c)) = (a.surface_open, a.surface_closed) {
-            let _ = writeln!(
-                out,
-                "  surface profile Ra {:.2} nm -> {:.2} nm, Rz {:.2} nm -> {:.2} nm ({} revolutions)",
-                o.ra_m * 1e9,
-                c.ra_m * 1e9,
-                o.rz_m * 1e9,
-                c.rz_m * 1e9,
-                c.revolutions
-            );
-        }
+        render_axis(&mut out, a);
     }
     let t = &s.timing;
     let _ = writeln!(
@@ -204,4 +131,92 @@ fn render(s: &Summary) -> String {
         t.closed_loop_ticks_per_s, t.closed_loop_wall_s, t.closed_loop_ticks
     );
     out
+}
+
+/// One axis's block of the study's text summary.
+fn render_axis(out: &mut String, a: &AxisSummary) {
+    let _ = writeln!(out, "{}:", a.name);
+    let _ = writeln!(
+        out,
+        "  dynamic displacement RMS  {:>10.3} nm open  {:>10.3} nm closed   reduction {:.1} %",
+        a.dynamic_displacement_rms_open_m * 1e9,
+        a.dynamic_displacement_rms_closed_m * 1e9,
+        a.reduction_percent
+    );
+    let _ = writeln!(
+        out,
+        "  between samples (RMS)     {:>10.3} nm open  {:>10.3} nm closed   reduction {:.1} %",
+        a.intersample_rms_open_m * 1e9,
+        a.intersample_rms_closed_m * 1e9,
+        a.intersample_reduction_percent
+    );
+    render_design(out, a);
+    for (cycle, code, reason) in &a.faults {
+        let _ = writeln!(out, "  FAULT at cycle {cycle} (code {code}): {reason}");
+    }
+    let _ = writeln!(
+        out,
+        "  peak-to-peak              {:>10.3} nm open  {:>10.3} nm closed",
+        a.dynamic_displacement_pp_open_m * 1e9,
+        a.dynamic_displacement_pp_closed_m * 1e9
+    );
+    let _ = writeln!(
+        out,
+        "  mean displacement         {:>10.3} nm open  {:>10.3} nm closed",
+        a.mean_displacement_open_m * 1e9,
+        a.mean_displacement_closed_m * 1e9
+    );
+    render_forces_and_surface(out, a);
+}
+
+/// The axis's design figures: margins, predicted reduction, the mismatch screen's worst.
+fn render_design(out: &mut String, a: &AxisSummary) {
+    let _ = writeln!(
+        out,
+        "  design: {}",
+        crate::commands::design::margins_line(&a.margins)
+    );
+    if let Some((label, worst, radius)) = &a.screen_worst {
+        let worst = match worst {
+            Some(w) => format!("{w:.1} %"),
+            None if *radius >= 1.0 => format!("UNSTABLE (spectral radius {radius:.5})"),
+            None => format!(
+                "stable (spectral radius {radius:.5}; no disturbance model to predict with)"
+            ),
+        };
+        let _ = writeln!(
+            out,
+            "  design: predicted {}, mismatch screen worst {worst} at {label}",
+            a.predicted_reduction_percent
+                .map_or("n/a".into(), |p| format!("{p:.1} %")),
+        );
+    }
+}
+
+/// The axis's control force, cutting force and surface profile.
+fn render_forces_and_surface(out: &mut String, a: &AxisSummary) {
+    let _ = writeln!(
+        out,
+        "  control force peak {:.2} N (limit {:.0} N), RMS {:.2} N, saturated {:.3} % of ticks",
+        a.control_force_peak_N,
+        a.control_force_limit_N,
+        a.control_force_rms_N,
+        100.0 * a.saturated_fraction
+    );
+    let _ = writeln!(
+        out,
+        "  dynamic cutting force RMS {:.4} N open, {:.4} N closed",
+        a.cutting_force_dynamic_rms_open_N, a.cutting_force_dynamic_rms_closed_N
+    );
+    if let (Some(o), Some(c)) = (a.surface_open, a.surface_closed) {
+        let _ = writeln!(
+            out,
+            "  surface profile Ra {:.2} nm -> {:.2} nm, Rz {:.2} nm -> {:.2} nm ({} revolutions)",
+            o.ra_m * 1e9,
+            c.ra_m * 1e9,
+            o.rz_m * 1e9,
+            c.rz_m * 1e9,
+            c.revolutions
+        );
+    }
 }
