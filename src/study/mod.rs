@@ -10,7 +10,7 @@ pub use metrics::{Roughness, dynamic_rms, mean, peak_abs, peak_to_peak, roughnes
 pub use output::{FigureSpec, StudyFiles, figure_specs, write_outputs};
 pub use run::{AxisTrace, RunTrace, run};
 
-use crate::config::LoadedConfig;
+use crate::config::{Config, LoadedConfig};
 use crate::design::{Design, DesignError, Margins, Robustness, design};
 use crate::plant::{PlantError, sim_plant_spec};
 use lathe_control::ControlError;
@@ -234,17 +234,7 @@ pub fn run_study_on(
 ) -> Result<Study, StudyError> {
     let config = &loaded.config;
     let truth_config = truth.map_or(config, |t| &t.config);
-    if truth_config.controller.loop_rate_hz != config.controller.loop_rate_hz {
-        return Err(StudyError::TruthRate {
-            truth: truth.map_or_else(String::new, |t| t.source_name.clone()),
-            truth_hz: truth_config.controller.loop_rate_hz,
-            controller_hz: config.controller.loop_rate_hz,
-        });
-    }
-    if !(options.duration_s.is_finite() && options.duration_s > 0.0 && options.duration_s <= 3600.0)
-    {
-        return Err(StudyError::Duration(options.duration_s));
-    }
+    check_study(loaded, truth, &options)?;
     let design = design(config)?;
     let robustness = Robustness::assess(&design, config)?;
     let fragile_points = robustness.unstable_points();
@@ -290,7 +280,81 @@ pub fn run_study_on(
     };
     let skip = metrics_start(settle_s, tick_s);
     let ticks_per_rev = (60.0 / truth_config.cutting.spindle_speed_rpm / tick_s).round() as usize;
-    let axes = (0..AXES)
+    let axes = axis_summaries(
+        &design,
+        &robustness,
+        [&open, &closed, &random_only],
+        skip,
+        ticks_per_rev,
+    );
+    let summary = Summary {
+        config: loaded.source_name.clone(),
+        truth_config: truth.map(|t| t.source_name.clone()),
+        duration_s: options.duration_s,
+        settle_s,
+        seed: options.seed,
+        loop_rate_hz: config.controller.loop_rate_hz,
+        actuation_delay_s: design.delay.delay_s,
+        actuation_delay_source: design.delay.source.clone(),
+        truth_actuation_delay_s: spec.actuation_delay_s,
+        fragile_points,
+        augmentation: format!("{:?}", config.controller.augmentation).to_lowercase(),
+        disturbance_model: config
+            .axes
+            .iter()
+            .iter()
+            .any(|(_, a)| a.disturbance_model.is_some()),
+        microhardness_sigma_s_hv: spec.microhardness.sigma_s_hv,
+        microhardness_hold_s: spec.microhardness.hold_s,
+        axes,
+        timing,
+    };
+    let marks = spectral_marks(&spec, truth_config, &design);
+    Ok(Study {
+        tick_s,
+        open,
+        closed,
+        random_only,
+        design,
+        marks,
+        summary,
+    })
+}
+
+/// The study's inputs that `run_study_on` refuses: a truth at another loop rate, a duration
+/// outside (0, 3600] s.
+fn check_study(
+    loaded: &LoadedConfig,
+    truth: Option<&LoadedConfig>,
+    options: &StudyOptions,
+) -> Result<(), StudyError> {
+    let controller_hz = loaded.config.controller.loop_rate_hz;
+    let truth_hz = truth.map_or(controller_hz, |t| t.config.controller.loop_rate_hz);
+    if truth_hz != controller_hz {
+        return Err(StudyError::TruthRate {
+            truth: truth.map_or_else(String::new, |t| t.source_name.clone()),
+            truth_hz,
+            controller_hz,
+        });
+    }
+    if !(options.duration_s.is_finite() && options.duration_s > 0.0 && options.duration_s <= 3600.0)
+    {
+        return Err(StudyError::Duration(options.duration_s));
+    }
+    Ok(())
+}
+
+/// Each axis's summary of the three runs (`runs`: open, closed, random-only), with its design's
+/// margins, prediction and mismatch screen, and the closed run's faults.
+fn axis_summaries(
+    design: &Design,
+    robustness: &Robustness,
+    runs: [&RunTrace; 3],
+    skip: usize,
+    ticks_per_rev: usize,
+) -> Vec<AxisSummary> {
+    let [open, closed, random_only] = runs;
+    (0..AXES)
         .map(|i| {
             let mut a = axis_summary(
                 &design.axes[i],
@@ -319,30 +383,16 @@ pub fn run_study_on(
                 .collect();
             a
         })
-        .collect();
-    let summary = Summary {
-        config: loaded.source_name.clone(),
-        truth_config: truth.map(|t| t.source_name.clone()),
-        duration_s: options.duration_s,
-        settle_s,
-        seed: options.seed,
-        loop_rate_hz: config.controller.loop_rate_hz,
-        actuation_delay_s: design.delay.delay_s,
-        actuation_delay_source: design.delay.source.clone(),
-        truth_actuation_delay_s: spec.actuation_delay_s,
-        fragile_points,
-        augmentation: format!("{:?}", config.controller.augmentation).to_lowercase(),
-        disturbance_model: config
-            .axes
-            .iter()
-            .iter()
-            .any(|(_, a)| a.disturbance_model.is_some()),
-        microhardness_sigma_s_hv: spec.microhardness.sigma_s_hv,
-        microhardness_hold_s: spec.microhardness.hold_s,
-        axes,
-        timing,
-    };
-    let marks = (0..AXES)
+        .collect()
+}
+
+/// The frequencies the spectra mark: the truth's tool and machine modes, the model's resonators.
+fn spectral_marks(
+    spec: &lathe_hal::sim::SimPlantSpec,
+    truth_config: &Config,
+    design: &Design,
+) -> Vec<SpectralMarks> {
+    (0..AXES)
         .map(|i| SpectralMarks {
             // The truth's continuous tool model is [[0, 1], [-k/m, -b/m]].
             tool_hz: (-spec.axes[i].tool_a_c[1][0]).max(0.0).sqrt() / (2.0 * std::f64::consts::PI),
@@ -359,16 +409,7 @@ pub fn run_study_on(
                 .map(|r| r.frequency_hz)
                 .collect(),
         })
-        .collect();
-    Ok(Study {
-        tick_s,
-        open,
-        closed,
-        random_only,
-        design,
-        marks,
-        summary,
-    })
+        .collect()
 }
 
 fn axis_summary(
