@@ -175,63 +175,7 @@ fn summary(c: &Commissioning, files: &[PathBuf]) -> String {
         ci * 1e6
     );
     for a in &c.axes {
-        let f = &a.fit;
-        let _ = writeln!(
-            s,
-            "{} (fit: {} lines, reduced chi-square {:.2}):",
-            a.axis.name(),
-            f.lines,
-            f.reduced_chi_square
-        );
-        let row = |s: &mut String,
-                   what: &str,
-                   unit: &str,
-                   e: crate::commission::fit::Estimate,
-                   was: f64| {
-            let _ = writeln!(
-                s,
-                "  {what:<20} {:>12.6e} {unit:<6} +/- {:.2} %   configured {was:.6e} ({:+.1} %)",
-                e.value,
-                100.0 * e.ci95 / e.value.abs().max(f64::MIN_POSITIVE),
-                100.0 * (e.value / was - 1.0)
-            );
-        };
-        row(&mut s, "mass", "kg", f.mass_kg, a.configured.mass_kg);
-        row(
-            &mut s,
-            "stiffness",
-            "N/m",
-            f.stiffness_N_per_m,
-            a.configured.stiffness_n_per_m,
-        );
-        row(
-            &mut s,
-            "damping",
-            "N s/m",
-            f.damping_N_s_per_m,
-            a.configured.damping_n_s_per_m,
-        );
-        let _ = writeln!(
-            s,
-            "  delay (this axis)    {:>12.3} us  +/- {:.3} us",
-            f.delay_s.value * 1e6,
-            f.delay_s.ci95 * 1e6
-        );
-        let _ = writeln!(
-            s,
-            "  probe noise floor    {:>12.3} nm  +/- {:.3} nm",
-            a.noise.floor_m * 1e9,
-            a.noise.floor_ci95_m * 1e9
-        );
-        if let Some(d) = &a.disturbance {
-            for m in &d.modes {
-                let _ = writeln!(
-                    s,
-                    "  disturbance mode     {:>12.3} Hz  {:.3} N RMS, damping {:.4}",
-                    m.frequency_hz, m.force_rms_N, m.damping_ratio
-                );
-            }
-        }
+        axis_summary(&mut s, a);
     }
     let _ = writeln!(s, "wrote {} files:", files.len());
     for f in files {
@@ -246,6 +190,64 @@ fn summary(c: &Commissioning, files: &[PathBuf]) -> String {
         plant.map_or("plant.toml".into(), |p| p.display().to_string())
     );
     s
+}
+
+/// One axis's lines of the summary: the fitted values against the configured ones.
+fn axis_summary(s: &mut String, a: &crate::commission::AxisCommissioning) {
+    let f = &a.fit;
+    let _ = writeln!(
+        s,
+        "{} (fit: {} lines, reduced chi-square {:.2}):",
+        a.axis.name(),
+        f.lines,
+        f.reduced_chi_square
+    );
+    let row =
+        |s: &mut String, what: &str, unit: &str, e: crate::commission::fit::Estimate, was: f64| {
+            let _ = writeln!(
+                s,
+                "  {what:<20} {:>12.6e} {unit:<6} +/- {:.2} %   configured {was:.6e} ({:+.1} %)",
+                e.value,
+                100.0 * e.ci95 / e.value.abs().max(f64::MIN_POSITIVE),
+                100.0 * (e.value / was - 1.0)
+            );
+        };
+    row(s, "mass", "kg", f.mass_kg, a.configured.mass_kg);
+    row(
+        s,
+        "stiffness",
+        "N/m",
+        f.stiffness_N_per_m,
+        a.configured.stiffness_n_per_m,
+    );
+    row(
+        s,
+        "damping",
+        "N s/m",
+        f.damping_N_s_per_m,
+        a.configured.damping_n_s_per_m,
+    );
+    let _ = writeln!(
+        s,
+        "  delay (this axis)    {:>12.3} us  +/- {:.3} us",
+        f.delay_s.value * 1e6,
+        f.delay_s.ci95 * 1e6
+    );
+    let _ = writeln!(
+        s,
+        "  probe noise floor    {:>12.3} nm  +/- {:.3} nm",
+        a.noise.floor_m * 1e9,
+        a.noise.floor_ci95_m * 1e9
+    );
+    if let Some(d) = &a.disturbance {
+        for m in &d.modes {
+            let _ = writeln!(
+                s,
+                "  disturbance mode     {:>12.3} Hz  {:.3} N RMS, damping {:.4}",
+                m.frequency_hz, m.force_rms_N, m.damping_ratio
+            );
+        }
+    }
 }
 
 /// The partial record of an aborted run: cycle, force commanded and probe reading per axis.

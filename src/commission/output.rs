@@ -328,15 +328,18 @@ fn db_nm2(density_m2_per_hz: f64) -> f64 {
     10.0 * (density_m2_per_hz * 1e18).max(1e-30).log10()
 }
 
-/// Measured H1 against the fitted and the configured model, and the coherence (the lines'
-/// uncertainty: near the resonance the excitation is small, as the resonance could be
-/// anywhere in its band).
-fn bode(
-    dir: &Path,
-    c: &Commissioning,
-    a: &AxisCommissioning,
-) -> Result<(PathBuf, PathBuf), PlotError> {
-    let axis = a.axis.name();
+/// The measured, fitted and configured responses of one axis, dB (re 1 m/N) and degrees.
+struct BodeCurves {
+    measured_db: Vec<f64>,
+    measured_deg: Vec<f64>,
+    fitted_db: Vec<f64>,
+    fitted_deg: Vec<f64>,
+    configured_db: Vec<f64>,
+    configured_deg: Vec<f64>,
+}
+
+/// The curves of [`bode`]: the configured model is evaluated at the measured delay.
+fn bode_curves(c: &Commissioning, a: &AxisCommissioning) -> BodeCurves {
     let f = &a.frf.frequency_hz;
     let tick_s = 1.0 / c.plan.rate_hz;
     let (delay, _) = c.delay_s();
@@ -353,6 +356,34 @@ fn bode(
     // The measured phase is drawn on the fitted one's branch: unwrapping it on its own jumps
     // by whole turns where the coherence is low.
     let measured_ph = phase_near(&fitted_ph, &a.frf.h1);
+    BodeCurves {
+        measured_db: measured,
+        measured_deg: measured_ph,
+        fitted_db,
+        fitted_deg: fitted_ph,
+        configured_db,
+        configured_deg: configured_ph,
+    }
+}
+
+/// Measured H1 against the fitted and the configured model, and the coherence (the lines'
+/// uncertainty: near the resonance the excitation is small, as the resonance could be
+/// anywhere in its band).
+fn bode(
+    dir: &Path,
+    c: &Commissioning,
+    a: &AxisCommissioning,
+) -> Result<(PathBuf, PathBuf), PlotError> {
+    let axis = a.axis.name();
+    let f = &a.frf.frequency_hz;
+    let BodeCurves {
+        measured_db: measured,
+        measured_deg: measured_ph,
+        fitted_db,
+        fitted_deg: fitted_ph,
+        configured_db,
+        configured_deg: configured_ph,
+    } = bode_curves(c, a);
     let fit = &a.fit;
     let fitted_label = format!(
         "fitted: m {:.4} kg, k {:.4e} N/m, b {:.1} N s/m, delay {:.1} µs",
