@@ -3,7 +3,7 @@
 //! each, and the best of them ([`crate::plan`] does the work).
 
 use crate::config::LoadedConfig;
-use crate::plan::{Plan, PlanError, plan};
+use crate::plan::{Candidate, Plan, PlanError, plan};
 use std::fmt::Write;
 
 /// Plans `loaded`'s loop rate; JSON or text.
@@ -61,48 +61,63 @@ pub fn render(source: &str, configured_hz: f64, p: &Plan) -> String {
     );
     for (i, c) in p.candidates.iter().enumerate() {
         let mark = if p.best == Some(i) { "  <- best" } else { "" };
-        if let Some(e) = &c.error {
-            let _ = writeln!(
-                s,
-                "{:<5} {:>8.0} {:>6.1} {:>9.1} {:>6.3}  design failed: {e}",
-                c.cycle.as_str(),
-                c.loop_rate_hz,
-                100.0 * c.bus_load_fraction,
-                c.actuation_delay_s * 1e6,
-                c.actuation_delay_ticks
-            );
-            continue;
-        }
-        let axis = |i: usize| {
-            c.axes.get(i).map_or("n/a".to_string(), |a| {
-                format!(
-                    "{} ({})",
-                    pct(a.predicted_reduction_percent),
-                    pct(a.worst_reduction_percent)
-                )
-            })
-        };
-        let worst: Vec<String> = c.axes.iter().map(|a| a.worst_point.clone()).collect();
-        let corners: Vec<String> = c
-            .axes
-            .iter()
-            .map(|a| format!("{}/8", a.unstable_corners))
-            .collect();
+        candidate_row(&mut s, c, mark);
+    }
+    best_line(&mut s, p);
+    let _ = writeln!(
+        s,
+        "(the design at each rate uses the configuration's weights; percentages are the RMS reduction the loop's covariance predicts against the disturbance model, in parentheses the mismatch screen's worst point; corners: unstable corners of the screen per axis (k, m and delay at their extremes together), reported, not part of the pick)"
+    );
+    s
+}
+
+/// One candidate's row of the table (`mark` flags the pick).
+fn candidate_row(s: &mut String, c: &Candidate, mark: &str) {
+    if let Some(e) = &c.error {
         let _ = writeln!(
             s,
-            "{:<5} {:>8.0} {:>6.1} {:>9.1} {:>6.3}  {:>16}  {:>16}  {:>7}  {:>7}  {}{mark}",
+            "{:<5} {:>8.0} {:>6.1} {:>9.1} {:>6.3}  design failed: {e}",
             c.cycle.as_str(),
             c.loop_rate_hz,
             100.0 * c.bus_load_fraction,
             c.actuation_delay_s * 1e6,
-            c.actuation_delay_ticks,
-            axis(0),
-            axis(1),
-            if c.robust { "yes" } else { "NO" },
-            corners.join(","),
-            worst.join(", ")
+            c.actuation_delay_ticks
         );
+        return;
     }
+    let axis = |i: usize| {
+        c.axes.get(i).map_or("n/a".to_string(), |a| {
+            format!(
+                "{} ({})",
+                pct(a.predicted_reduction_percent),
+                pct(a.worst_reduction_percent)
+            )
+        })
+    };
+    let worst: Vec<String> = c.axes.iter().map(|a| a.worst_point.clone()).collect();
+    let corners: Vec<String> = c
+        .axes
+        .iter()
+        .map(|a| format!("{}/8", a.unstable_corners))
+        .collect();
+    let _ = writeln!(
+        s,
+        "{:<5} {:>8.0} {:>6.1} {:>9.1} {:>6.3}  {:>16}  {:>16}  {:>7}  {:>7}  {}{mark}",
+        c.cycle.as_str(),
+        c.loop_rate_hz,
+        100.0 * c.bus_load_fraction,
+        c.actuation_delay_s * 1e6,
+        c.actuation_delay_ticks,
+        axis(0),
+        axis(1),
+        if c.robust { "yes" } else { "NO" },
+        corners.join(","),
+        worst.join(", ")
+    );
+}
+
+/// The pick, or why there is none.
+fn best_line(s: &mut String, p: &Plan) {
     match p.best() {
         Some(b) => {
             let _ = writeln!(
@@ -126,9 +141,4 @@ pub fn render(source: &str, configured_hz: f64, p: &Plan) -> String {
             );
         }
     }
-    let _ = writeln!(
-        s,
-        "(the design at each rate uses the configuration's weights; percentages are the RMS reduction the loop's covariance predicts against the disturbance model, in parentheses the mismatch screen's worst point; corners: unstable corners of the screen per axis (k, m and delay at their extremes together), reported, not part of the pick)"
-    );
-    s
 }
