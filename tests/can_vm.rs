@@ -50,10 +50,9 @@ const PROBE_TIME_DILATION: i64 = 128;
 /// The probe's clock in the clean probe-timed run is this far off the loop period, ppm (a
 /// crystal's tolerance plus ageing, well inside `can.probe_drift_tolerance_ppm`).
 const PROBE_NORMAL_DRIFT_PPM: f64 = 200.0;
-/// The probe samples from NMT start on; the daemon's cycles count from its running phase, which
-/// the guest reaches 40-100 samples later (slowed-down clocks, a slow guest): a fault injected at
-/// probe sample N latches at most this many cycles before daemon cycle N.
-const PROBE_SAMPLES_BEFORE_RUN: u64 = 150;
+/// Probe-timed: how many probe samples the mapping from a daemon cycle to the probe's sample may
+/// be short by (the first sample's index, the fault's own cycle).
+const PROBE_SAMPLE_SLACK: u64 = 2;
 /// Set to a prefix (e.g. `probe`) to run only the scenarios whose name starts with it (a
 /// developer's shortcut; CI runs them all).
 const ONLY_ENV: &str = "LATHE_CAN_VM_ONLY";
@@ -78,9 +77,12 @@ enum Latch {
     Exactly(u64),
     /// At or after cycle FAULT_AFTER (a timeout: some time later).
     After,
-    /// Probe-timed: within these many cycles before or after cycle FAULT_AFTER. The daemon's
-    /// cycles are the probe's samples less those it sent before the daemon's running phase.
-    Around { before: u64, after: u64 },
+    /// Probe-timed: at the probe's sample FAULT_AFTER, or at most `after` samples later. The
+    /// daemon's cycle `c` answers the probe's sample `c + tpdos_before_start` plus the samples
+    /// superseded by then (the backlog queued from NMT start to the first cycle, and those of a
+    /// stall: the read answers only the newest queued), from the summary's `can_session`; the
+    /// run's total of superseded samples bounds those before the fault.
+    Around { after: u64 },
     /// By this cycle (a fault from the start, e.g. a drifting probe clock).
     By(u64),
 }
@@ -261,10 +263,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             16,
             format!("--probe-clock-stop-after {n}"),
             "probe clock lost",
-            Latch::Around {
-                before: PROBE_SAMPLES_BEFORE_RUN,
-                after: 5,
-            },
+            Latch::Around { after: 5 },
             true,
         ),
         fault(
@@ -282,10 +281,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             16,
             format!("--duplicate-tpdo-after {n}"),
             "came twice",
-            Latch::Around {
-                before: PROBE_SAMPLES_BEFORE_RUN,
-                after: 2,
-            },
+            Latch::Around { after: 2 },
             true,
         ),
         fault(
@@ -294,10 +290,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             16,
             format!("--early-tpdo-after {n}"),
             "before it was due",
-            Latch::Around {
-                before: PROBE_SAMPLES_BEFORE_RUN,
-                after: 2,
-            },
+            Latch::Around { after: 2 },
             true,
         ),
     ]
@@ -550,12 +543,25 @@ fn check(results: &Path, s: &Scenario) -> Vec<String> {
                     cycle >= FAULT_AFTER,
                     format!("fault latched at cycle {cycle}, before the device misbehaved"),
                 ),
-                (_, Latch::Around { before, after }) => expect(
-                    cycle + before >= FAULT_AFTER && cycle <= FAULT_AFTER + after,
-                    format!(
-                        "fault latched at cycle {cycle}, the probe misbehaved from its sample {FAULT_AFTER} (expected within -{before}/+{after} cycles)"
-                    ),
-                ),
+                (_, Latch::Around { after }) => {
+                    let session = &daemon["can_session"];
+                    let before_start = session["tpdos_before_start"].as_u64().unwrap_or(0);
+                    let superseded = session["samples_superseded"].as_u64().unwrap_or(0);
+                    let earliest = cycle + before_start;
+                    expect(
+                        earliest <= FAULT_AFTER + after
+                            && earliest + superseded + PROBE_SAMPLE_SLACK >= FAULT_AFTER,
+                        format!(
+                            "fault latched at cycle {cycle}, which answers the probe's sample {earliest} to {} ({before_start} samples before the running phase, {superseded} superseded); the probe misbehaved from its sample {FAULT_AFTER} (expected within -{PROBE_SAMPLE_SLACK}/+{after})",
+                            earliest + superseded
+                        ),
+                    );
+                    eprintln!(
+                        "{}: latched at cycle {cycle} = probe sample {earliest}..{} (fault from sample {FAULT_AFTER})",
+                        s.name,
+                        earliest + superseded
+                    );
+                }
                 (_, Latch::By(last)) => expect(
                     cycle <= last,
                     format!("fault latched at cycle {cycle}, later than cycle {last}"),

@@ -348,6 +348,12 @@ pub trait Hal {
     fn sample_to_command_ns(&self) -> Option<u64> {
         None
     }
+
+    /// Non-real-time (after the loop): the CAN session's counters for the run summary; `None`
+    /// for a backend without a CAN session.
+    fn can_session_stats(&self) -> Option<can::SessionStats> {
+        None
+    }
 }
 
 /// A boxed backend is a backend (the daemon picks one at run time).
@@ -381,5 +387,8 @@ impl<H: Hal + ?Sized> Hal for Box<H> {
     #[inline]
     fn sample_to_command_ns(&self) -> Option<u64> {
         (**self).sample_to_command_ns()
+    }
+    fn can_session_stats(&self) -> Option<can::SessionStats> {
+        (**self).can_session_stats()
     }
 }

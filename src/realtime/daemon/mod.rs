@@ -145,6 +145,7 @@ pub fn run(loaded: &LoadedConfig, options: &RunOptions) -> Result<RunSummary, Da
     let _ = hal.deactivate();
     let mut summary = summarize(loaded, backend, wall_s, &stats, rt.status);
     summary.telemetry = telemetry_stats;
+    summary.can_session = hal.can_session_stats();
     if let Some(path) = &options.summary {
         write_summary(path, &summary)?;
     }

@@ -219,6 +219,10 @@ impl<I: CanIo> Hal for SocketCanHal<I> {
         self.sample_to_command_ns
     }
 
+    fn can_session_stats(&self) -> Option<super::SessionStats> {
+        Some(self.stats())
+    }
+
     fn safe_stop(&mut self) -> Result<(), HalError> {
         // Without a socket there is nothing to stop; before activation the nodes ignore PDOs
         // anyway, so the frame is harmless in any state.

@@ -53,7 +53,7 @@ use super::config::{CanConfig, ConfigErrors};
 use super::wire::CycleMode;
 
 /// What the session has seen (for the end-of-run report; never read by the loop).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
 pub struct SessionStats {
     /// SYNC frames sent.
     pub syncs_sent: u64,
