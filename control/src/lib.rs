@@ -11,6 +11,7 @@
 //! | law ([`Controller`], [`AxisLaw`]) | the current-estimator P-LQG law, fixed-size |
 //! | [`control_loop`] | the fixed-rate loop: read, supervise, tick, write, time, record |
 //! | [`supervisor`] | the controller's state machine and per-cycle fault checks |
+//! | [`fault_code_reason`] | a short text for each fault code (4xx: the HAL error's kind) |
 //! | [`histogram`] | latency histograms |
 //! | [`log_ring`] | lock-free logging from the control thread, and its logger thread |
 //! | [`clock`] | CLOCK_MONOTONIC/CLOCK_REALTIME, absolute sleeps, the cycle schedule |
@@ -18,6 +19,7 @@
 
 pub mod clock;
 pub mod control_loop;
+mod fault_code;
 pub mod histogram;
 mod law;
 pub mod log_ring;
@@ -28,6 +30,7 @@ pub use control_loop::{
     AxisStats, ControlLoop, CycleRecord, Excitation, LoopShared, LoopStats, NoTelemetry,
     TelemetrySink,
 };
+pub use fault_code::fault_code_reason;
 pub use law::{
     AxisController, AxisGains, AxisLaw, AxisLawMatrices, AxisOutput, ControlError, Controller,
     Demand, MAX_STATES,

@@ -6,7 +6,7 @@
 //! restart) -> `Stopped` (after the last zero-force write).
 
 use crate::law::AxisOutput;
-use lathe_hal::{AXES, Axis, HalError, Reading};
+use lathe_hal::{AXES, Axis, Reading, RtError};
 use std::fmt;
 
 /// The controller's state, as published in telemetry (the numbers are part of the telemetry
@@ -52,6 +52,11 @@ impl ControllerState {
     }
 }
 
+/// The code of a HAL read failure of kind index 0; the kind's index is added (below 50).
+pub const HAL_READ_CODE: u32 = 400;
+/// The code of a HAL write failure of kind index 0; the kind's index is added (below 50).
+pub const HAL_WRITE_CODE: u32 = 450;
+
 /// A reason to stop driving the actuators.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Fault {
@@ -72,15 +77,32 @@ pub enum Fault {
     /// Deadlines missed in this many cycles in a row.
     DeadlineStreak(u32),
     /// The HAL's read failed.
-    HalRead(HalError),
+    HalRead(RtError),
     /// The HAL's write failed.
-    HalWrite(HalError),
+    HalWrite(RtError),
 }
 
 impl Fault {
-    /// A stable numeric code for telemetry: 1xx probe, 2xx limits, 3xx timing, 4xx HAL; the
-    /// last digit is the axis (0 radial, 1 tangential) where there is one (140, the probe's
-    /// sensor fault, concerns both axes).
+    /// A stable numeric code for telemetry: 1xx probe, 2xx limits, 3xx timing, 4xx HAL.
+    /// [`fault_code_reason`](crate::fault_code_reason) gives each a short text.
+    ///
+    /// | code | fault |
+    /// | --- | --- |
+    /// | 100 + axis | probe reading not finite |
+    /// | 110 + axis | probe reading out of range (or flagged by the device) |
+    /// | 120 + axis | probe reading missing (no fresh one for too many cycles) |
+    /// | 130 + axis | probe reading stuck |
+    /// | 140 | probe sensor fault (both axes) |
+    /// | 200 + axis | actuator at its force or stroke limit too long |
+    /// | 210 + axis | vibration above its limit |
+    /// | 300 | deadline streak |
+    /// | 400 + kind | HAL read failed, kind = [`lathe_hal::ErrorKind::index`] (0..50) |
+    /// | 450 + kind | HAL write failed, kind as for read |
+    ///
+    /// Axis 0 is radial, 1 tangential. The kinds: 0 other, 1 lifecycle, 2 timeout, 3 stale
+    /// data, 4 invalid command, 5 device fault, 6 link lost, 7 bus, 8 overrun, 9 protocol,
+    /// 10 bus intruder, 11 clock, 12 I/O, 13 configuration (so 402 is a probe timeout on
+    /// read, 458 a full transmit queue on write).
     pub fn code(&self) -> u32 {
         let axis = |a: &Axis| a.index() as u32;
         match self {
@@ -92,8 +114,8 @@ impl Fault {
             Fault::LimitExceeded(a, _) => 200 + axis(a),
             Fault::Vibration(a, _, _) => 210 + axis(a),
             Fault::DeadlineStreak(_) => 300,
-            Fault::HalRead(_) => 400,
-            Fault::HalWrite(_) => 410,
+            Fault::HalRead(e) => HAL_READ_CODE + u32::from(e.kind().index()),
+            Fault::HalWrite(e) => HAL_WRITE_CODE + u32::from(e.kind().index()),
         }
     }
 }

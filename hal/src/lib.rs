@@ -14,9 +14,16 @@
 //! - [`sim`]: the simulated lathe plant, advanced one control tick per `write`.
 //! - [`can`]: the CAN protocol (frame codec, bus budget) for the actuator amplifiers and probes,
 //!   and [`can::SocketCanHal`], the backend on a Linux SocketCAN interface.
+//!
+//! Errors are split by where they happen: the real-time calls return [`RtError`] (`Copy`, no
+//! heap; the CAN backend's own faults in [`RtError::Can`]), the others [`SetupError`] (text
+//! naming the device, file or key). Both have an [`ErrorKind`].
 
 pub mod can;
+mod error;
 pub mod sim;
+
+pub use error::{ErrorKind, HalCall, RtError, SetupError};
 
 use std::fmt;
 
@@ -109,204 +116,11 @@ pub enum Lifecycle {
 
 impl Lifecycle {
     /// `Ok` when the backend is in `expected`, else the error naming `call` and the state.
-    pub fn require(self, call: &'static str, expected: Lifecycle) -> Result<(), HalError> {
+    pub fn require(self, call: HalCall, expected: Lifecycle) -> Result<(), RtError> {
         if self == expected {
             Ok(())
         } else {
-            Err(HalError::Lifecycle { call, state: self })
-        }
-    }
-}
-
-/// An error from the hardware. Every variant is `Copy` data (no heap), so the real-time path can
-/// return one without allocating; `Setup` (with text) only comes from the non-real-time calls.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum HalError {
-    /// A call that the lifecycle state does not allow.
-    #[error("{call} is not allowed in the {state:?} state")]
-    Lifecycle {
-        /// The call made.
-        call: &'static str,
-        /// The state the backend was in.
-        state: Lifecycle,
-    },
-    /// The probe's reading for this cycle did not arrive within the bounded wait.
-    #[error("no probe reading within {waited_us} us")]
-    ProbeTimeout {
-        /// How long `read` waited, us.
-        waited_us: u32,
-    },
-    /// The device's counter did not advance (stale data) or jumped.
-    #[error("probe counter {got} where {expected} was expected")]
-    Counter {
-        /// The counter expected.
-        expected: u32,
-        /// The counter received.
-        got: u32,
-    },
-    /// A node stopped sending heartbeats.
-    #[error("heartbeat of node {node_id:#04x} lost ({silent_ms} ms silent)")]
-    HeartbeatLost {
-        /// The node.
-        node_id: u8,
-        /// How long it has been silent, ms.
-        silent_ms: u32,
-    },
-    /// The node reported an emergency.
-    #[error("EMCY from node {node_id:#04x}: error code {code:#06x}, register {register:#04x}")]
-    Emergency {
-        /// The node.
-        node_id: u8,
-        /// CiA 301 error code.
-        code: u16,
-        /// Error register.
-        register: u8,
-    },
-    /// The bus reported an error (error passive, bus off, ...).
-    #[error("CAN bus error: {0}")]
-    Bus(BusFault),
-    /// The write queue is full (ENOBUFS): the frame (SYNC in `read`, the command in `write`)
-    /// was not sent.
-    #[error("CAN transmit queue full (ENOBUFS): this cycle's frame was not sent")]
-    TxQueueFull,
-    /// A node's heartbeat reports it left the operational state (it rebooted, or something
-    /// stopped it): its process data are no longer to be trusted.
-    #[error(
-        "node {node_id:#04x} is no longer operational: its heartbeat reports NMT state {state:#04x}"
-    )]
-    NodeState {
-        /// The node.
-        node_id: u8,
-        /// The NMT state byte of its heartbeat (0x00 boot-up, 0x04 stopped, 0x7f pre-operational).
-        state: u8,
-    },
-    /// The command cannot be put on the wire (a force is NaN); a zero-force, disabled command
-    /// was sent instead.
-    #[error("force command of axis {axis} is not a number: sent zero force, amplifier disabled")]
-    InvalidCommand {
-        /// Axis index (0 radial, 1 tangential).
-        axis: u8,
-    },
-    /// A frame arrived that cannot be decoded.
-    #[error("undecodable frame id {id:#05x}")]
-    Decode {
-        /// The CAN identifier.
-        id: u32,
-    },
-    /// A probe sample arrived that no SYNC of this daemon awaited: a second producer of the
-    /// probe's TPDO on the bus (a spoofing node, or the probe answering someone else's SYNC).
-    #[error(
-        "probe TPDO (counter {counter}) outside its window: no SYNC of this daemon awaited it (a second TPDO producer, or another SYNC source, on the bus)"
-    )]
-    TpdoOutsideWindow {
-        /// The counter the unexpected TPDO carried.
-        counter: u8,
-    },
-    /// A frame only the master sends (SYNC, RPDO, NMT) arrived that this daemon did not send:
-    /// another master (a second daemon, a tool) is on the bus and drives the nodes too.
-    #[error(
-        "{frame} (COB-ID {id:#05x}) on the bus that this daemon did not send: another master is driving the nodes"
-    )]
-    ForeignMaster {
-        /// What kind of frame it was.
-        frame: MasterFrame,
-        /// Its identifier.
-        id: u16,
-    },
-    /// Probe-timed cycle: a TPDO came earlier than `can.probe_early_fraction` of the period
-    /// before it was due (a second producer, or the probe's clock jumped).
-    #[error(
-        "probe TPDO (counter {counter}) {early_us} us before it was due: early beyond can.probe_early_fraction (a second TPDO producer, or the probe's clock jumped)"
-    )]
-    TpdoEarly {
-        /// The counter the early TPDO carried.
-        counter: u8,
-        /// How early, us.
-        early_us: u32,
-    },
-    /// Probe-timed cycle: a second TPDO with the counter of the sample already taken.
-    #[error("probe TPDO counter {counter} came twice: a duplicated sample")]
-    TpdoDuplicate {
-        /// The repeated counter.
-        counter: u8,
-    },
-    /// Probe-timed cycle: `can.probe_lost_cycles` cycles in a row without a TPDO in its window.
-    #[error(
-        "probe clock lost: no TPDO within its window for {missed} cycles in a row (can.probe_lost_cycles)"
-    )]
-    ProbeClockLost {
-        /// Missed cycles in a row.
-        missed: u32,
-    },
-    /// Probe-timed cycle: the probe's period differs from the loop period by more than
-    /// `can.probe_drift_tolerance_ppm`.
-    #[error(
-        "probe clock drift {drift_ppm} ppm beyond the tolerance of {tolerance_ppm} ppm (can.probe_drift_tolerance_ppm): the probe's period is not the loop's"
-    )]
-    ProbeClockDrift {
-        /// Measured (probe period / loop period - 1), ppm.
-        drift_ppm: i32,
-        /// The configured tolerance, ppm.
-        tolerance_ppm: u32,
-    },
-    /// An operating-system error (errno).
-    #[error("device I/O error: errno {errno}")]
-    Io {
-        /// The errno value.
-        errno: i32,
-    },
-    /// A problem found while configuring or activating (non-real-time; carries text).
-    #[error("{0}")]
-    Setup(String),
-}
-
-/// The frames only a bus master sends (what [`HalError::ForeignMaster`] saw).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum MasterFrame {
-    /// SYNC.
-    Sync,
-    /// The amplifier's RPDO (force command).
-    Rpdo,
-    /// An NMT command.
-    Nmt,
-    /// A probe TPDO before this daemon sent any SYNC: the probe answers another master's.
-    SyncAnswer,
-}
-
-impl fmt::Display for MasterFrame {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            MasterFrame::Sync => "a SYNC",
-            MasterFrame::Rpdo => "an RPDO (force command)",
-            MasterFrame::Nmt => "an NMT command",
-            MasterFrame::SyncAnswer => "a probe TPDO answering a SYNC",
-        })
-    }
-}
-
-/// Bus-level faults a CAN controller reports.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum BusFault {
-    /// The controller went error passive.
-    ErrorPassive,
-    /// The controller went bus off.
-    BusOff,
-    /// The controller's receive or transmit buffer overflowed: frames were lost.
-    Overflow,
-    /// A frame could not be transmitted in time (the driver's TX timeout).
-    TxTimeout,
-    /// Another controller error (the raw error class bits).
-    Other(u32),
-}
-
-impl fmt::Display for BusFault {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            BusFault::ErrorPassive => f.write_str("error passive"),
-            BusFault::BusOff => f.write_str("bus off"),
-            BusFault::Overflow => f.write_str("controller buffer overflow (frames lost)"),
-            BusFault::TxTimeout => f.write_str("transmit timeout"),
-            BusFault::Other(bits) => write!(f, "controller error class {bits:#x}"),
+            Err(RtError::Lifecycle { call, state: self })
         }
     }
 }
@@ -317,24 +131,24 @@ pub trait Hal {
     fn name(&self) -> &'static str;
 
     /// Non-real-time: open devices, allocate buffers, check the devices are there.
-    fn configure(&mut self) -> Result<(), HalError>;
+    fn configure(&mut self) -> Result<(), SetupError>;
 
     /// Non-real-time: arm the hardware (start the nodes, enable the amplifiers at zero force).
-    fn activate(&mut self) -> Result<(), HalError>;
+    fn activate(&mut self) -> Result<(), SetupError>;
 
     /// Real-time: the probe readings of this cycle. Never allocates or blocks (a backend may wait
     /// a bounded time for a reading that is due).
-    fn read(&mut self, out: &mut Reading) -> Result<(), HalError>;
+    fn read(&mut self, out: &mut Reading) -> Result<(), RtError>;
 
     /// Real-time: the actuator commands of this cycle. Never allocates or blocks.
-    fn write(&mut self, command: &Command) -> Result<(), HalError>;
+    fn write(&mut self, command: &Command) -> Result<(), RtError>;
 
     /// Real-time and idempotent: actuators to zero force, amplifiers disabled. Callable in any
     /// state; called on every fault and at every stop.
-    fn safe_stop(&mut self) -> Result<(), HalError>;
+    fn safe_stop(&mut self) -> Result<(), RtError>;
 
     /// Non-real-time: disarm and close.
-    fn deactivate(&mut self) -> Result<(), HalError>;
+    fn deactivate(&mut self) -> Result<(), SetupError>;
 
     /// Whether `read` waits for the device's own sampling clock (a probe-timed CAN cycle): the
     /// control loop then runs each cycle as soon as the last one ended, locked to the device's
@@ -355,24 +169,24 @@ impl<H: Hal + ?Sized> Hal for Box<H> {
     fn name(&self) -> &'static str {
         (**self).name()
     }
-    fn configure(&mut self) -> Result<(), HalError> {
+    fn configure(&mut self) -> Result<(), SetupError> {
         (**self).configure()
     }
-    fn activate(&mut self) -> Result<(), HalError> {
+    fn activate(&mut self) -> Result<(), SetupError> {
         (**self).activate()
     }
     #[inline]
-    fn read(&mut self, out: &mut Reading) -> Result<(), HalError> {
+    fn read(&mut self, out: &mut Reading) -> Result<(), RtError> {
         (**self).read(out)
     }
     #[inline]
-    fn write(&mut self, command: &Command) -> Result<(), HalError> {
+    fn write(&mut self, command: &Command) -> Result<(), RtError> {
         (**self).write(command)
     }
-    fn safe_stop(&mut self) -> Result<(), HalError> {
+    fn safe_stop(&mut self) -> Result<(), RtError> {
         (**self).safe_stop()
     }
-    fn deactivate(&mut self) -> Result<(), HalError> {
+    fn deactivate(&mut self) -> Result<(), SetupError> {
         (**self).deactivate()
     }
     fn device_paced(&self) -> bool {

@@ -112,7 +112,7 @@ pub enum CommissionError {
         /// What was being done.
         stage: &'static str,
         /// The error.
-        source: lathe_hal::HalError,
+        source: lathe_hal::SetupError,
     },
     /// The supervisor stopped the run.
     #[error(

@@ -8,13 +8,13 @@ mod run;
 pub use crate::plot::PanelSpec;
 pub use metrics::{Roughness, dynamic_rms, mean, peak_abs, peak_to_peak, roughness};
 pub use output::{FigureSpec, StudyFiles, figure_specs, write_outputs};
-pub use run::{AxisTrace, RunTrace, run};
+pub use run::{AxisTrace, RunError, RunTrace, run};
 
 use crate::config::LoadedConfig;
 use crate::design::{Design, DesignError, Margins, Robustness, design};
 use crate::plant::{PlantError, sim_plant_spec};
 use lathe_control::ControlError;
-use lathe_hal::{AXES, HalError};
+use lathe_hal::AXES;
 use serde::Serialize;
 
 /// Why a study could not run.
@@ -32,9 +32,9 @@ pub enum StudyError {
     /// The plant could not be built.
     #[error(transparent)]
     Plant(#[from] PlantError),
-    /// The simulated HAL refused a call.
-    #[error("simulated plant: {0}")]
-    Hal(#[from] HalError),
+    /// A closed-loop run could not be made.
+    #[error(transparent)]
+    Run(#[from] RunError),
     /// Writing results failed.
     #[error("writing {path}: {source}")]
     Write {

@@ -8,7 +8,7 @@ use lathe_control::Controller;
 use lathe_control::log_ring::spawn_logger;
 use lathe_control::{ControlLoop, Fault, LoopShared, NoTelemetry};
 use lathe_hal::sim::{AxisTruth, SimHal, SimPlantSpec};
-use lathe_hal::{AXES, Hal, HalError};
+use lathe_hal::{AXES, Hal, SetupError};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -16,6 +16,17 @@ use std::sync::atomic::{AtomicBool, Ordering};
 const LOG_CAPACITY: usize = 1024;
 /// Faults a run records at most.
 const MAX_FAULTS: usize = 64;
+
+/// Why a closed-loop run could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The simulated backend refused a lifecycle call.
+    #[error("simulated plant: {0}")]
+    Hal(#[from] SetupError),
+    /// The run's logger thread could not be started.
+    #[error("starting the study's logger thread: {0}")]
+    LoggerThread(#[source] std::io::Error),
+}
 
 /// Per-tick traces of one axis in one run.
 #[derive(Debug, Clone, Default)]
@@ -82,13 +93,13 @@ pub fn run(
     controlled: bool,
     ticks: u64,
     progress: &mut dyn FnMut(u64),
-) -> Result<RunTrace, HalError> {
+) -> Result<RunTrace, RunError> {
     let mut hal = SimHal::new(spec, Vec::new());
     hal.configure()?;
     hal.activate()?;
     let log_stop = Arc::new(AtomicBool::new(false));
-    let (log, log_thread) = spawn_logger(LOG_CAPACITY, Arc::clone(&log_stop))
-        .map_err(|e| HalError::Setup(format!("starting the study's logger thread: {e}")))?;
+    let (log, log_thread) =
+        spawn_logger(LOG_CAPACITY, Arc::clone(&log_stop)).map_err(RunError::LoggerThread)?;
     let period = period_ns(config);
     let mut control = ControlLoop::new(
         hal,

@@ -142,23 +142,23 @@ impl<F: Fn(u64) -> bool> lathe_hal::Hal for LatePaced<F> {
     fn name(&self) -> &'static str {
         "late-paced"
     }
-    fn configure(&mut self) -> Result<(), lathe_hal::HalError> {
+    fn configure(&mut self) -> Result<(), lathe_hal::SetupError> {
         self.inner.configure()
     }
-    fn activate(&mut self) -> Result<(), lathe_hal::HalError> {
+    fn activate(&mut self) -> Result<(), lathe_hal::SetupError> {
         self.inner.activate()
     }
-    fn read(&mut self, out: &mut lathe_hal::Reading) -> Result<(), lathe_hal::HalError> {
+    fn read(&mut self, out: &mut lathe_hal::Reading) -> Result<(), lathe_hal::RtError> {
         self.cycle += 1;
         self.inner.read(out)
     }
-    fn write(&mut self, command: &lathe_hal::Command) -> Result<(), lathe_hal::HalError> {
+    fn write(&mut self, command: &lathe_hal::Command) -> Result<(), lathe_hal::RtError> {
         self.inner.write(command)
     }
-    fn safe_stop(&mut self) -> Result<(), lathe_hal::HalError> {
+    fn safe_stop(&mut self) -> Result<(), lathe_hal::RtError> {
         self.inner.safe_stop()
     }
-    fn deactivate(&mut self) -> Result<(), lathe_hal::HalError> {
+    fn deactivate(&mut self) -> Result<(), lathe_hal::SetupError> {
         self.inner.deactivate()
     }
     fn device_paced(&self) -> bool {

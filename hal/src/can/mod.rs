@@ -29,6 +29,7 @@ pub mod codec;
 pub mod config;
 pub mod device;
 pub mod emulated_bus;
+mod fault;
 pub mod io;
 pub mod session;
 pub mod wire;
@@ -43,6 +44,7 @@ pub use codec::{
 pub use config::{AmplifierApply, CanConfig, ConfigError, ConfigErrors, RpdoLayout, TpdoLayout};
 pub use device::{DelayStats, DeviceAction, DeviceEmulator, DeviceFaults, DeviceReport};
 pub use emulated_bus::{BusTiming, EmulatedBus};
+pub use fault::{BusFault, CanFault, MasterFrame};
 pub use io::{CanIo, ErrorFrame, Received, SendError, SocketIo, SocketSetup};
 pub use session::{CanSession, SessionStats};
 

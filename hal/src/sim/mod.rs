@@ -11,7 +11,7 @@ pub use spec::{
     AxisPlantSpec, ForceModelSpec, MicrohardnessSpec, ModeSpec, ProbeSpec, SimPlantSpec,
 };
 
-use crate::{AXES, Axis, Command, Hal, HalError, Lifecycle, Reading};
+use crate::{AXES, Axis, Command, Hal, HalCall, Lifecycle, Reading, RtError, SetupError};
 
 /// A fault the simulated devices can be told to show, from a given cycle on.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -96,7 +96,7 @@ impl SimHal {
     }
 
     /// Applies the faults active at this cycle to a fresh reading.
-    fn inject(&self, reading: &mut Reading) -> Result<(), HalError> {
+    fn inject(&self, reading: &mut Reading) -> Result<(), RtError> {
         for f in self
             .faults
             .iter()
@@ -118,7 +118,7 @@ impl SimHal {
                     reading.axes[axis.index()].displacement_m = 2.0 * range;
                     reading.axes[axis.index()].device_fault = true;
                 }
-                SimFault::ReadError => return Err(HalError::Io { errno: libc::EIO }),
+                SimFault::ReadError => return Err(RtError::Io { errno: libc::EIO }),
             }
         }
         Ok(())
@@ -130,20 +130,21 @@ impl Hal for SimHal {
         "sim"
     }
 
-    fn configure(&mut self) -> Result<(), HalError> {
-        self.state.require("configure", Lifecycle::Unconfigured)?;
+    fn configure(&mut self) -> Result<(), SetupError> {
+        self.state
+            .require(HalCall::Configure, Lifecycle::Unconfigured)?;
         self.state = Lifecycle::Inactive;
         Ok(())
     }
 
-    fn activate(&mut self) -> Result<(), HalError> {
-        self.state.require("activate", Lifecycle::Inactive)?;
+    fn activate(&mut self) -> Result<(), SetupError> {
+        self.state.require(HalCall::Activate, Lifecycle::Inactive)?;
         self.state = Lifecycle::Active;
         Ok(())
     }
 
-    fn read(&mut self, out: &mut Reading) -> Result<(), HalError> {
-        self.state.require("read", Lifecycle::Active)?;
+    fn read(&mut self, out: &mut Reading) -> Result<(), RtError> {
+        self.state.require(HalCall::Read, Lifecycle::Active)?;
         let mut reading = Reading {
             axes: std::array::from_fn(|i| self.plant.probe(i)),
             counter: self.cycle as u32,
@@ -157,8 +158,8 @@ impl Hal for SimHal {
         Ok(())
     }
 
-    fn write(&mut self, command: &Command) -> Result<(), HalError> {
-        self.state.require("write", Lifecycle::Active)?;
+    fn write(&mut self, command: &Command) -> Result<(), RtError> {
+        self.state.require(HalCall::Write, Lifecycle::Active)?;
         let force: [f64; AXES] = if command.enable {
             command.force_n
         } else {
@@ -172,7 +173,7 @@ impl Hal for SimHal {
         Ok(())
     }
 
-    fn safe_stop(&mut self) -> Result<(), HalError> {
+    fn safe_stop(&mut self) -> Result<(), RtError> {
         self.last_command = Command::ZERO;
         if self.state == Lifecycle::Active {
             self.schedule([0.0; AXES]);
@@ -180,7 +181,7 @@ impl Hal for SimHal {
         Ok(())
     }
 
-    fn deactivate(&mut self) -> Result<(), HalError> {
+    fn deactivate(&mut self) -> Result<(), SetupError> {
         self.last_command = Command::ZERO;
         self.state = Lifecycle::Inactive;
         Ok(())

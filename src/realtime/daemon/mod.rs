@@ -22,7 +22,7 @@ use telemetry::{start_telemetry, stop_telemetry};
 use crate::config::{HalBackend, LoadedConfig};
 use lathe_control::LoopShared;
 use lathe_control::log_ring::spawn_logger;
-use lathe_hal::HalError;
+use lathe_hal::SetupError;
 use lathe_hal::sim::ScheduledFault;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -66,7 +66,7 @@ pub enum DaemonError {
         /// Lifecycle step.
         stage: &'static str,
         /// The error.
-        source: HalError,
+        source: SetupError,
     },
     /// The chosen backend is not available in this build.
     #[error("hal.backend = {0:?} is not available: {1}")]

@@ -5,7 +5,7 @@ use super::SocketCanHal;
 use crate::can::codec::{NmtCommand, NmtState, Node};
 use crate::can::io::CanIo;
 use crate::can::session::CanSession;
-use crate::{Command, HalError};
+use crate::{Command, ErrorKind, RtError, SetupError};
 
 impl<I: CanIo> SocketCanHal<I> {
     /// Non-real-time: handles frames until `done` holds or `timeout_ns` has passed; whether
@@ -14,13 +14,13 @@ impl<I: CanIo> SocketCanHal<I> {
         &mut self,
         timeout_ns: u64,
         done: impl Fn(&CanSession) -> bool,
-    ) -> Result<bool, HalError> {
+    ) -> Result<bool, RtError> {
         let Some(io) = self.io.as_mut() else {
             return Ok(false);
         };
         let deadline = io.now_ns().saturating_add(timeout_ns);
         loop {
-            while let Some(received) = io.try_recv().map_err(|errno| HalError::Io { errno })? {
+            while let Some(received) = io.try_recv().map_err(|errno| RtError::Io { errno })? {
                 self.session.handle(&received, io.now_ns())?;
             }
             if done(&self.session) {
@@ -30,7 +30,7 @@ impl<I: CanIo> SocketCanHal<I> {
                 return Ok(false);
             }
             io.wait_until(deadline)
-                .map_err(|errno| HalError::Io { errno })?;
+                .map_err(|errno| RtError::Io { errno })?;
         }
     }
 
@@ -40,7 +40,7 @@ impl<I: CanIo> SocketCanHal<I> {
     }
 
     /// Activation step 1: every node must be heard (any state) within the heartbeat timeout.
-    pub(super) fn await_heartbeats(&mut self) -> Result<(), HalError> {
+    pub(super) fn await_heartbeats(&mut self) -> Result<(), SetupError> {
         let nodes = [Node::Probe, Node::Amplifier];
         let heard = self.wait_for(self.heartbeat_timeout_ns, |s| {
             nodes.iter().all(|&n| s.heard_from(n))
@@ -52,26 +52,27 @@ impl<I: CanIo> SocketCanHal<I> {
             .into_iter()
             .find(|&n| !self.session.heard_from(n))
             .unwrap_or(Node::Probe);
-        Err(self.setup_error(&format!(
+        Err(self.setup_error(
+            ErrorKind::LinkLost,
+            &format!(
             "no heartbeat from the {} within heartbeat_timeout_ms = {} ms: is it powered, on this bus, and its heartbeat producer time set?",
             self.describe_node(silent),
             self.config.heartbeat_timeout_ms
-        )))
+        ),
+        ))
     }
 
     /// Activation step 2: NMT start to each node, then both must report operational.
-    pub(super) fn start_nodes(&mut self) -> Result<(), HalError> {
+    pub(super) fn start_nodes(&mut self) -> Result<(), SetupError> {
         for node in [Node::Probe, Node::Amplifier] {
             let frame = self.session.nmt_frame(NmtCommand::Start, node);
             let sent = match self.io.as_mut() {
                 Some(io) => Self::send(io, &frame),
-                None => Err(HalError::Io { errno: libc::EBADF }),
+                None => Err(RtError::Io { errno: libc::EBADF }),
             };
             sent.map_err(|e| {
-                self.setup_error(&format!(
-                    "sending NMT start to the {}: {e}",
-                    self.describe_node(node)
-                ))
+                let what = format!("sending NMT start to the {}", self.describe_node(node));
+                self.setup_error_from(e, &what)
             })?;
         }
         let operational = |s: &CanSession, n| s.node_state(n) == Some(NmtState::Operational);
@@ -85,16 +86,19 @@ impl<I: CanIo> SocketCanHal<I> {
             .into_iter()
             .find(|&n| !operational(&self.session, n))
             .unwrap_or(Node::Probe);
-        Err(self.setup_error(&format!(
+        Err(self.setup_error(
+            ErrorKind::LinkLost,
+            &format!(
             "the {} did not report operational within {} ms of NMT start (its last heartbeat said {:?})",
             self.describe_node(node),
             self.config.heartbeat_timeout_ms,
             self.session.node_state(node)
-        )))
+        ),
+        ))
     }
 
     /// Sends the disabled zero-force RPDO.
-    pub(super) fn send_safe_command(&mut self) -> Result<(), HalError> {
+    pub(super) fn send_safe_command(&mut self) -> Result<(), RtError> {
         let frame = self.session.rpdo_frame(&Command::ZERO)?;
         let Some(io) = self.io.as_mut() else {
             return Ok(());

@@ -6,7 +6,7 @@
 //! | `configure` | nothing: opens the raw socket (CAN FD when `fd`), non-blocking, not receiving its own frames, receive filters for exactly the TPDO, both heartbeats, both EMCYs and the master's frames (SYNC, RPDO, NMT: another master's), error frames for bus off, controller problems and TX timeouts | - |
 //! | `activate` | waits for a heartbeat of each node, NMT start to each, waits for both to report operational, then a disabled zero-force RPDO (also when activation fails) | `heartbeat_timeout_ms` per wait |
 //! | `read` | handles what is queued, sends SYNC, waits for the TPDO, then checks the heartbeats | `tpdo_timeout_us` after the SYNC |
-//! | `write` | the RPDO (force, enable, counter) | never waits: a full queue is [`HalError::TxQueueFull`] |
+//! | `write` | the RPDO (force, enable, counter) | never waits: a full queue is [`CanFault::TxQueueFull`](crate::can::CanFault::TxQueueFull) |
 //! | `safe_stop` | a disabled zero-force RPDO | never waits |
 //! | `deactivate` | a disabled zero-force RPDO, NMT stop to each node, closes the socket | - |
 //!
@@ -24,11 +24,12 @@ mod activation;
 mod probe_read;
 mod sync_read;
 
+use super::CanFault;
 use super::codec::{NmtCommand, Node};
 use super::config::CanConfig;
 use super::io::{CanIo, SendError, SocketIo, SocketSetup};
 use super::session::{self, CanSession, SessionStats};
-use crate::{Command, Hal, HalError, Lifecycle, Reading};
+use crate::{Command, ErrorKind, Hal, HalCall, Lifecycle, Reading, RtError, SetupError};
 
 /// How a backend gets its [`CanIo`] at `configure`.
 type Opener<I> = fn(&CanConfig, &[u32]) -> Result<I, String>;
@@ -56,7 +57,7 @@ pub struct SocketCanHal<I: CanIo = SocketIo> {
 impl SocketCanHal<SocketIo> {
     /// A backend for `config` (validated here; the errors name the `can.` keys). Nothing is
     /// opened until `configure`.
-    pub fn new(config: &CanConfig) -> Result<Self, HalError> {
+    pub fn new(config: &CanConfig) -> Result<Self, SetupError> {
         Self::build(config, None, open_socket)
     }
 }
@@ -64,15 +65,15 @@ impl SocketCanHal<SocketIo> {
 impl<I: CanIo> SocketCanHal<I> {
     /// A backend over an I/O that is already open (tests: an in-memory bus). `configure`
     /// uses it as it is; after `deactivate` it is gone and `configure` fails.
-    pub fn with_io(config: &CanConfig, io: I) -> Result<Self, HalError> {
+    pub fn with_io(config: &CanConfig, io: I) -> Result<Self, SetupError> {
         Self::build(config, Some(io), |_, _| {
             Err("this backend was given its I/O and cannot reopen it".to_owned())
         })
     }
 
-    fn build(config: &CanConfig, io: Option<I>, open: Opener<I>) -> Result<Self, HalError> {
+    fn build(config: &CanConfig, io: Option<I>, open: Opener<I>) -> Result<Self, SetupError> {
         let session =
-            CanSession::new(config).map_err(|e| HalError::Setup(format!("CAN config: {e}")))?;
+            CanSession::new(config).map_err(|e| SetupError::config(format!("CAN config: {e}")))?;
         Ok(SocketCanHal {
             config: config.clone(),
             session,
@@ -113,15 +114,24 @@ impl<I: CanIo> SocketCanHal<I> {
         self.io.as_mut()
     }
 
-    fn setup_error(&self, what: &str) -> HalError {
-        HalError::Setup(format!("CAN interface {:?}: {what}", self.config.interface))
+    /// `what` went wrong on this backend's interface (the text names it).
+    fn setup_error(&self, kind: ErrorKind, what: &str) -> SetupError {
+        SetupError::new(
+            kind,
+            format!("CAN interface {:?}: {what}", self.config.interface),
+        )
+    }
+
+    /// The real-time error `e` while doing `what` on this backend's interface.
+    fn setup_error_from(&self, e: RtError, what: &str) -> SetupError {
+        SetupError::from(e).context(format!("CAN interface {:?}: {what}", self.config.interface))
     }
 
     /// Sends `frame` without waiting; a full queue is `TxQueueFull`.
-    fn send(io: &mut I, frame: &super::RawFrame) -> Result<(), HalError> {
+    fn send(io: &mut I, frame: &super::RawFrame) -> Result<(), RtError> {
         io.send(frame).map_err(|e| match e {
-            SendError::QueueFull => HalError::TxQueueFull,
-            SendError::Io(errno) => HalError::Io { errno },
+            SendError::QueueFull => RtError::Can(CanFault::TxQueueFull),
+            SendError::Io(errno) => RtError::Io { errno },
         })
     }
 }
@@ -153,31 +163,35 @@ impl<I: CanIo> Hal for SocketCanHal<I> {
         self.session.probe_timed()
     }
 
-    fn configure(&mut self) -> Result<(), HalError> {
-        self.state.require("configure", Lifecycle::Unconfigured)?;
+    fn configure(&mut self) -> Result<(), SetupError> {
+        self.state
+            .require(HalCall::Configure, Lifecycle::Unconfigured)?;
         if self.io.is_none() {
             let ids = self.session.receive_ids();
-            self.io = Some((self.open)(&self.config, &ids).map_err(HalError::Setup)?);
+            let io =
+                (self.open)(&self.config, &ids).map_err(|e| SetupError::new(ErrorKind::Io, e))?;
+            self.io = Some(io);
         }
         self.state = Lifecycle::Inactive;
         Ok(())
     }
 
-    fn activate(&mut self) -> Result<(), HalError> {
-        self.state.require("activate", Lifecycle::Inactive)?;
+    fn activate(&mut self) -> Result<(), SetupError> {
+        self.state.require(HalCall::Activate, Lifecycle::Inactive)?;
         if self.session.probe_timed() && self.session.loop_period_ns() == 0 {
             return Err(self.setup_error(
+                ErrorKind::Config,
                 "can.cycle = \"probe\" needs the loop rate the probe's clock keeps (SocketCanHal::set_loop_rate_hz)",
             ));
         }
         if let Err(e) = self.await_heartbeats().and_then(|()| self.start_nodes()) {
             // Leave a zero command on the bus: a node that did start drives nothing, and
-            // another master (HalError::ForeignMaster) sees a second one and stops too.
+            // another master (CanFault::ForeignMaster) sees a second one and stops too.
             let _ = self.send_safe_command();
             return Err(e);
         }
         self.send_safe_command()
-            .map_err(|e| self.setup_error(&format!("sending the first (zero-force) RPDO: {e}")))?;
+            .map_err(|e| self.setup_error_from(e, "sending the first (zero-force) RPDO"))?;
         let now = self.io.as_ref().map_or(0, |io| io.now_ns());
         self.session.start(now);
         self.started_ns = now;
@@ -185,8 +199,8 @@ impl<I: CanIo> Hal for SocketCanHal<I> {
         Ok(())
     }
 
-    fn read(&mut self, out: &mut Reading) -> Result<(), HalError> {
-        self.state.require("read", Lifecycle::Active)?;
+    fn read(&mut self, out: &mut Reading) -> Result<(), RtError> {
+        self.state.require(HalCall::Read, Lifecycle::Active)?;
         self.sample_ns = None;
         if self.session.probe_timed() {
             return self.read_probe_timed(out);
@@ -194,8 +208,8 @@ impl<I: CanIo> Hal for SocketCanHal<I> {
         self.read_sync_cycle(out)
     }
 
-    fn write(&mut self, command: &Command) -> Result<(), HalError> {
-        self.state.require("write", Lifecycle::Active)?;
+    fn write(&mut self, command: &Command) -> Result<(), RtError> {
+        self.state.require(HalCall::Write, Lifecycle::Active)?;
         self.sample_to_command_ns = None;
         let frame = match self.session.rpdo_frame(command) {
             Ok(frame) => frame,
@@ -205,10 +219,7 @@ impl<I: CanIo> Hal for SocketCanHal<I> {
                 return Err(e);
             }
         };
-        let io = self
-            .io
-            .as_mut()
-            .ok_or(HalError::Io { errno: libc::EBADF })?;
+        let io = self.io.as_mut().ok_or(RtError::Io { errno: libc::EBADF })?;
         Self::send(io, &frame)?;
         self.sample_to_command_ns = self.sample_ns.take().map(|t| io.now_ns().saturating_sub(t));
         self.session.rpdo_sent();
@@ -219,13 +230,13 @@ impl<I: CanIo> Hal for SocketCanHal<I> {
         self.sample_to_command_ns
     }
 
-    fn safe_stop(&mut self) -> Result<(), HalError> {
+    fn safe_stop(&mut self) -> Result<(), RtError> {
         // Without a socket there is nothing to stop; before activation the nodes ignore PDOs
         // anyway, so the frame is harmless in any state.
         self.send_safe_command()
     }
 
-    fn deactivate(&mut self) -> Result<(), HalError> {
+    fn deactivate(&mut self) -> Result<(), SetupError> {
         let safe = self.send_safe_command();
         let mut stopped = Ok(());
         if self.state == Lifecycle::Active {
@@ -239,7 +250,7 @@ impl<I: CanIo> Hal for SocketCanHal<I> {
         self.session.stop();
         self.io = None;
         self.state = Lifecycle::Unconfigured;
-        safe.and(stopped)
+        Ok(safe.and(stopped)?)
     }
 }
 

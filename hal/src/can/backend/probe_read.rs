@@ -4,13 +4,13 @@
 use super::SocketCanHal;
 use crate::can::io::CanIo;
 use crate::can::session;
-use crate::{HalError, Reading};
+use crate::{Reading, RtError};
 
 impl<I: CanIo> SocketCanHal<I> {
     /// Probe-timed cycle: handle frames until this cycle's TPDO, or its window closes (a
     /// missed cycle: the readings are not fresh, and a streak is the loss of the probe's
     /// clock).
-    pub(super) fn read_probe_timed(&mut self, out: &mut Reading) -> Result<(), HalError> {
+    pub(super) fn read_probe_timed(&mut self, out: &mut Reading) -> Result<(), RtError> {
         let mut drained_at_deadline = false;
         loop {
             if self.take_queued_samples(out)? {
@@ -36,7 +36,7 @@ impl<I: CanIo> SocketCanHal<I> {
             }
             self.open_io()?
                 .wait_until(deadline)
-                .map_err(|errno| HalError::Io { errno })?;
+                .map_err(|errno| RtError::Io { errno })?;
         }
     }
 
@@ -44,12 +44,12 @@ impl<I: CanIo> SocketCanHal<I> {
     /// is queued behind the one taken, it replaces it: after this thread was late (a TPDO that
     /// waited in the socket), the law answers the newest sample, not a backlog of stale ones
     /// one cycle each.
-    fn take_queued_samples(&mut self, out: &mut Reading) -> Result<bool, HalError> {
+    fn take_queued_samples(&mut self, out: &mut Reading) -> Result<bool, RtError> {
         let Some(io) = self.io.as_mut() else {
-            return Err(HalError::Io { errno: libc::EBADF });
+            return Err(RtError::Io { errno: libc::EBADF });
         };
         let mut taken = false;
-        while let Some(received) = io.try_recv().map_err(|errno| HalError::Io { errno })? {
+        while let Some(received) = io.try_recv().map_err(|errno| RtError::Io { errno })? {
             // The kernel's receive time where there is one: the TPDO's arrival, not the
             // time this thread got to it.
             let at = io.last_rx_timestamp_ns().unwrap_or_else(|| io.now_ns());
@@ -67,7 +67,7 @@ impl<I: CanIo> SocketCanHal<I> {
     }
 
     /// The open socket.
-    fn open_io(&mut self) -> Result<&mut I, HalError> {
-        self.io.as_mut().ok_or(HalError::Io { errno: libc::EBADF })
+    fn open_io(&mut self) -> Result<&mut I, RtError> {
+        self.io.as_mut().ok_or(RtError::Io { errno: libc::EBADF })
     }
 }

@@ -1,9 +1,10 @@
 use super::*;
-use crate::BusFault;
 use crate::can::codec::MessageKind;
 use crate::can::codec::NmtState;
 use crate::can::device::{DeviceEmulator, DeviceFaults, still_plant_spec};
 use crate::can::emulated_bus::{BusTiming, EmulatedBus};
+use crate::can::{BusFault, CanFault, MasterFrame};
+use crate::{ErrorKind, HalCall, RtError};
 
 /// 2800 Hz in ns.
 const TICK_NS: u64 = 357_143;
@@ -37,7 +38,7 @@ fn hal_with(
 fn run_until_error(
     hal: &mut SocketCanHal<EmulatedBus>,
     max_cycles: u32,
-) -> Option<(u32, &'static str, HalError)> {
+) -> Option<(u32, &'static str, RtError)> {
     let mut reading = Reading::default();
     let command = Command {
         force_n: [1.0, -1.0],
@@ -92,7 +93,7 @@ fn probe_hal(faults: DeviceFaults, drift_ppm: f64) -> SocketCanHal<EmulatedBus> 
 fn run_probe_timed(
     hal: &mut SocketCanHal<EmulatedBus>,
     max_cycles: u32,
-) -> (u32, Option<(u32, HalError)>) {
+) -> (u32, Option<(u32, RtError)>) {
     let mut reading = Reading::default();
     let mut stale = 0;
     let command = Command {
@@ -147,10 +148,10 @@ fn a_probe_clock_beyond_the_drift_tolerance_is_a_fault() {
     let mut hal = probe_hal(DeviceFaults::default(), 3_000.0);
     let (_, fault) = run_probe_timed(&mut hal, 3_000);
     let (cycle, e) = fault.expect("a drift fault");
-    let HalError::ProbeClockDrift {
+    let RtError::Can(CanFault::ProbeClockDrift {
         drift_ppm,
         tolerance_ppm,
-    } = e
+    }) = e
     else {
         panic!("drift, got {e:?}")
     };
@@ -167,7 +168,7 @@ fn a_probe_clock_beyond_the_drift_tolerance_is_a_fault() {
     let mut hal = probe_hal(DeviceFaults::default(), -3_000.0);
     let (_, fault) = run_probe_timed(&mut hal, 3_000);
     assert!(
-        matches!(fault, Some((_, HalError::ProbeClockDrift { drift_ppm, .. })) if drift_ppm < -2_900),
+        matches!(fault, Some((_, RtError::Can(CanFault::ProbeClockDrift { drift_ppm, .. }))) if drift_ppm < -2_900),
         "{fault:?}"
     );
 }
@@ -185,7 +186,10 @@ fn a_stopped_probe_clock_is_missed_cycles_then_lost() {
     let lost = CanConfig::default().probe_lost_cycles;
     assert_eq!(
         fault,
-        Some((100 + lost - 1, HalError::ProbeClockLost { missed: lost }))
+        Some((
+            100 + lost - 1,
+            RtError::Can(CanFault::ProbeClockLost { missed: lost })
+        ))
     );
     assert_eq!(
         stale,
@@ -209,7 +213,10 @@ fn a_duplicated_tpdo_is_a_fault() {
     // handles what is queued behind it (`take_newest_queued`), so cycle 40 latches.
     assert_eq!(
         fault,
-        Some((40, HalError::TpdoDuplicate { counter: 40 % 16 }))
+        Some((
+            40,
+            RtError::Can(CanFault::TpdoDuplicate { counter: 40 % 16 })
+        ))
     );
 }
 
@@ -223,7 +230,7 @@ fn an_early_tpdo_is_a_fault() {
         0.0,
     );
     let (_, fault) = run_probe_timed(&mut hal, 1_000);
-    let Some((cycle, HalError::TpdoEarly { counter, early_us })) = fault else {
+    let Some((cycle, RtError::Can(CanFault::TpdoEarly { counter, early_us }))) = fault else {
         panic!("an early TPDO, got {fault:?}")
     };
     assert_eq!((cycle, counter), (41, 41 % 16));
@@ -271,7 +278,7 @@ fn a_silent_node_is_a_probe_timeout_after_exactly_the_timeout() {
     assert_eq!((cycle, call), (50, "read"));
     assert_eq!(
         e,
-        HalError::ProbeTimeout {
+        RtError::ProbeTimeout {
             waited_us: CanConfig::default().tpdo_timeout_us
         }
     );
@@ -285,7 +292,7 @@ fn a_lost_heartbeat_is_heartbeat_lost_for_that_node() {
     });
     let (_, call, e) = run_until_error(&mut hal, 10_000).expect("a fault");
     assert_eq!(call, "read");
-    let HalError::HeartbeatLost { node_id, silent_ms } = e else {
+    let RtError::Can(CanFault::HeartbeatLost { node_id, silent_ms }) = e else {
         panic!("heartbeat loss, got {e:?}")
     };
     assert_eq!(node_id, 0x20);
@@ -306,7 +313,7 @@ fn a_stale_counter_is_a_counter_fault() {
     assert_eq!(cycle, 20);
     assert_eq!(
         e,
-        HalError::Counter {
+        RtError::Counter {
             expected: 4,
             got: 3
         },
@@ -322,16 +329,16 @@ fn bus_off_is_a_bus_fault_and_an_emcy_when_error_frames_are_refused() {
     };
     let mut hal = hal_over_bus(faults);
     let (_, _, e) = run_until_error(&mut hal, 100).expect("a fault");
-    assert_eq!(e, HalError::Bus(BusFault::BusOff));
+    assert_eq!(e, RtError::Can(CanFault::Bus(BusFault::BusOff)));
     let mut hal = hal_with(faults, EmulatedBus::refuse_error_frames);
     let (_, _, e) = run_until_error(&mut hal, 100).expect("a fault");
     assert_eq!(
         e,
-        HalError::Emergency {
+        RtError::Can(CanFault::Emergency {
             node_id: 0x20,
             code: 0x8100,
             register: 0x11
-        }
+        })
     );
 }
 
@@ -344,11 +351,11 @@ fn an_emcy_is_an_emergency() {
     let (_, _, e) = run_until_error(&mut hal, 100).expect("a fault");
     assert_eq!(
         e,
-        HalError::Emergency {
+        RtError::Can(CanFault::Emergency {
             node_id: 0x20,
             code: 0x2310,
             register: 0x03
-        }
+        })
     );
 }
 
@@ -359,10 +366,13 @@ fn a_full_transmit_queue_is_tx_queue_full_and_never_blocks() {
         ..DeviceFaults::default()
     });
     let (cycle, call, e) = run_until_error(&mut hal, 100).expect("a fault");
-    assert_eq!((cycle, call, e), (9, "write", HalError::TxQueueFull));
+    assert_eq!(
+        (cycle, call, e),
+        (9, "write", RtError::Can(CanFault::TxQueueFull))
+    );
     assert_eq!(
         hal.safe_stop(),
-        Err(HalError::TxQueueFull),
+        Err(RtError::Can(CanFault::TxQueueFull)),
         "safe_stop reports it too, without waiting"
     );
 }
@@ -377,7 +387,7 @@ fn a_spoofed_tpdo_before_the_real_one_is_caught_at_the_next_cycle() {
     // The spoof (counter 30 mod 16) was taken at cycle 30; the real answer, which came
     // after it, is outside any window.
     assert_eq!((cycle, call), (31, "read"));
-    assert_eq!(e, HalError::TpdoOutsideWindow { counter: 14 });
+    assert_eq!(e, RtError::Can(CanFault::TpdoOutsideWindow { counter: 14 }));
     assert_eq!(hal.stats().tpdos_outside_window, 1);
 }
 
@@ -391,10 +401,10 @@ fn a_second_sync_source_is_another_master() {
     assert_eq!((cycle, call), (31, "read"));
     assert_eq!(
         e,
-        HalError::ForeignMaster {
-            frame: crate::MasterFrame::Sync,
+        RtError::Can(CanFault::ForeignMaster {
+            frame: MasterFrame::Sync,
             id: 0x080
-        }
+        })
     );
 }
 
@@ -418,10 +428,10 @@ fn another_masters_rpdo_is_a_fault_and_the_amplifier_drops_it() {
     assert_eq!((cycle, call), (0, "read"));
     assert_eq!(
         e,
-        HalError::ForeignMaster {
-            frame: crate::MasterFrame::Rpdo,
+        RtError::Can(CanFault::ForeignMaster {
+            frame: MasterFrame::Rpdo,
             id: 0x220
-        }
+        })
     );
     let report = device.lock().expect("not poisoned").report();
     assert_eq!(report.rpdo_counter_errors, 1, "counter 0 after 40");
@@ -439,10 +449,10 @@ fn a_third_party_nmt_reset_of_the_amplifier_is_a_fault_and_zero_force() {
     assert_eq!((cycle, call), (31, "read"));
     assert_eq!(
         e,
-        HalError::ForeignMaster {
-            frame: crate::MasterFrame::Nmt,
+        RtError::Can(CanFault::ForeignMaster {
+            frame: MasterFrame::Nmt,
             id: 0x000
-        }
+        })
     );
     let _ = hal.safe_stop();
     let device = hal.io().expect("open").device();
@@ -470,11 +480,11 @@ fn activation_beside_another_master_is_refused() {
     let mut hal = SocketCanHal::with_io(&config, bus).expect("valid");
     hal.configure().expect("configure");
     assert_eq!(
-        hal.activate(),
-        Err(HalError::ForeignMaster {
-            frame: crate::MasterFrame::Sync,
+        hal.activate().map_err(|e| e.rt_error()),
+        Err(Some(RtError::Can(CanFault::ForeignMaster {
+            frame: MasterFrame::Sync,
             id: 0x080
-        })
+        })))
     );
     let device = hal.io().expect("open").device();
     let device = device.lock().expect("not poisoned");
@@ -536,9 +546,11 @@ fn activation_needs_both_heartbeats() {
     let bus = EmulatedBus::new(device, &config, Some(&ids), BusTiming::of(&config, TICK_NS));
     let mut hal = SocketCanHal::with_io(&config, bus).expect("valid");
     hal.configure().expect("configure");
-    let Err(HalError::Setup(text)) = hal.activate() else {
+    let Err(e) = hal.activate() else {
         panic!("activation must fail")
     };
+    assert_eq!(e.kind(), ErrorKind::LinkLost);
+    let text = e.to_string();
     assert!(
         text.contains("no heartbeat from the probe node 0x10"),
         "{text}"
@@ -553,7 +565,10 @@ fn lifecycle_is_enforced_and_safe_stop_is_idempotent() {
     let mut reading = Reading::default();
     assert!(matches!(
         hal.read(&mut reading),
-        Err(HalError::Lifecycle { call: "read", .. })
+        Err(RtError::Lifecycle {
+            call: HalCall::Read,
+            ..
+        })
     ));
     assert_eq!(hal.safe_stop(), Ok(()), "nothing open, nothing to stop");
     let mut hal = hal_over_bus(DeviceFaults::default());
@@ -561,7 +576,7 @@ fn lifecycle_is_enforced_and_safe_stop_is_idempotent() {
     assert_eq!(hal.safe_stop(), Ok(()));
     hal.deactivate().expect("deactivate");
     assert!(
-        matches!(hal.configure(), Err(HalError::Setup(_))),
+        matches!(hal.configure(), Err(e) if e.kind() == ErrorKind::Io && e.rt_error().is_none()),
         "a given I/O cannot be reopened"
     );
 }

@@ -1,8 +1,9 @@
 //! Error frames: which bus faults the daemon acts on, and which it only counts.
 
 use super::CanSession;
+use crate::RtError;
 use crate::can::io::ErrorFrame;
-use crate::{BusFault, HalError};
+use crate::can::{BusFault, CanFault};
 
 /// The error classes the backend subscribes to: exactly the ones [`bus_fault`] acts on.
 pub const ERROR_MASK: u32 = libc::CAN_ERR_TX_TIMEOUT | libc::CAN_ERR_CRTL | libc::CAN_ERR_BUSOFF;
@@ -31,9 +32,9 @@ pub fn bus_fault(frame: &ErrorFrame) -> Option<BusFault> {
 }
 
 impl CanSession {
-    pub(super) fn handle_error_frame(&mut self, frame: &ErrorFrame) -> Result<(), HalError> {
+    pub(super) fn handle_error_frame(&mut self, frame: &ErrorFrame) -> Result<(), RtError> {
         match bus_fault(frame) {
-            Some(fault) => Err(HalError::Bus(fault)),
+            Some(fault) => Err(RtError::Can(CanFault::Bus(fault))),
             None => {
                 self.stats.error_frames_ignored += 1;
                 Ok(())

@@ -1,7 +1,8 @@
 //! The heartbeat watch: when each node was last heard, and the NMT state it reported.
 
 use super::CanSession;
-use crate::HalError;
+use crate::RtError;
+use crate::can::CanFault;
 use crate::can::codec::{NmtState, Node};
 
 /// One node's heartbeat as the consumer sees it.
@@ -33,35 +34,35 @@ impl CanSession {
         node: Node,
         state: NmtState,
         now_ns: u64,
-    ) -> Result<(), HalError> {
+    ) -> Result<(), RtError> {
         self.stats.heartbeats += 1;
         let running = self.running;
         let watch = &mut self.nodes[node as usize];
         watch.last_seen_ns = Some(now_ns);
         watch.state = Some(state);
         if running && state != NmtState::Operational {
-            return Err(HalError::NodeState {
+            return Err(RtError::Can(CanFault::NodeState {
                 node_id: watch.node_id,
                 state: state.code(),
-            });
+            }));
         }
         Ok(())
     }
 
     /// Whether every node's last heartbeat is younger than `heartbeat_timeout_ms` at
-    /// `now_ns`; the first one silent too long is [`HalError::HeartbeatLost`]. A node never
+    /// `now_ns`; the first one silent too long is [`CanFault::HeartbeatLost`]. A node never
     /// heard counts as silent since the session started (see [`CanSession::start`]).
-    pub fn check_heartbeats(&self, now_ns: u64) -> Result<(), HalError> {
+    pub fn check_heartbeats(&self, now_ns: u64) -> Result<(), RtError> {
         for watch in &self.nodes {
             let Some(seen) = watch.last_seen_ns else {
                 continue;
             };
             let silent_ns = now_ns.saturating_sub(seen);
             if silent_ns > self.heartbeat_timeout_ns {
-                return Err(HalError::HeartbeatLost {
+                return Err(RtError::Can(CanFault::HeartbeatLost {
                     node_id: watch.node_id,
                     silent_ms: u32::try_from(silent_ns / 1_000_000).unwrap_or(u32::MAX),
-                });
+                }));
             }
         }
         Ok(())

@@ -4,37 +4,37 @@
 //!
 //! What it decides, frame by frame:
 //! - **TPDO**: accepted only while a SYNC is outstanding (one sample per SYNC); its 4-bit
-//!   counter must follow the previous one ([`HalError::Counter`] for a stale or skipped
-//!   counter). A TPDO that comes when none is awaited is [`HalError::TpdoOutsideWindow`]: a
+//!   counter must follow the previous one ([`RtError::Counter`] for a stale or skipped
+//!   counter). A TPDO that comes when none is awaited is [`CanFault::TpdoOutsideWindow`]: a
 //!   second producer (a spoofed sample that came first would otherwise make the real one look
 //!   late, and dropping it would let the spoof through with the counter check disarmed), or
 //!   the probe answering a SYNC this daemon did not send. Before the running phase (no SYNC
-//!   of this daemon yet) a TPDO is another master's ([`HalError::ForeignMaster`]). After a TPDO timeout (itself a
+//!   of this daemon yet) a TPDO is another master's ([`CanFault::ForeignMaster`]). After a TPDO timeout (itself a
 //!   fault) the next awaited TPDO's counter is taken as is.
 //! - **SYNC, RPDO, NMT**: only the master sends these, and the socket does not receive its
-//!   own frames, so one that arrives is another master's ([`HalError::ForeignMaster`]): a
+//!   own frames, so one that arrives is another master's ([`CanFault::ForeignMaster`]): a
 //!   second daemon, or a tool commanding the nodes.
 //! - **Heartbeat**: records when each node was last heard and its NMT state; once running,
-//!   a node that reports anything but operational is a fault ([`HalError::NodeState`]),
+//!   a node that reports anything but operational is a fault ([`CanFault::NodeState`]),
 //!   and one silent longer than `heartbeat_timeout_ms` is lost
-//!   ([`HalError::HeartbeatLost`], from [`CanSession::check_heartbeats`]).
-//! - **EMCY**: an error (code not 0x00xx) is [`HalError::Emergency`]; an "error reset"
+//!   ([`CanFault::HeartbeatLost`], from [`CanSession::check_heartbeats`]).
+//! - **EMCY**: an error (code not 0x00xx) is [`CanFault::Emergency`]; an "error reset"
 //!   EMCY only says the node's errors cleared.
-//! - **Error frames**: bus off and error passive are [`HalError::Bus`], as are controller
+//! - **Error frames**: bus off and error passive are [`CanFault::Bus`], as are controller
 //!   buffer overflows (frames lost) and transmit timeouts; warnings ("error counter above
 //!   96") and "back to error active" are counted, not faults.
-//! - Anything on a subscribed id that does not decode is [`HalError::Decode`] with its id.
+//! - Anything on a subscribed id that does not decode is [`CanFault::Decode`] with its id.
 //!
 //! Nothing here allocates; every error is `Copy` data.
 //!
-//! [`HalError::Bus`]: crate::HalError::Bus
-//! [`HalError::Counter`]: crate::HalError::Counter
-//! [`HalError::Decode`]: crate::HalError::Decode
-//! [`HalError::Emergency`]: crate::HalError::Emergency
-//! [`HalError::ForeignMaster`]: crate::HalError::ForeignMaster
-//! [`HalError::HeartbeatLost`]: crate::HalError::HeartbeatLost
-//! [`HalError::NodeState`]: crate::HalError::NodeState
-//! [`HalError::TpdoOutsideWindow`]: crate::HalError::TpdoOutsideWindow
+//! [`CanFault::Bus`]: crate::can::CanFault::Bus
+//! [`RtError::Counter`]: crate::RtError::Counter
+//! [`CanFault::Decode`]: crate::can::CanFault::Decode
+//! [`CanFault::Emergency`]: crate::can::CanFault::Emergency
+//! [`CanFault::ForeignMaster`]: crate::can::CanFault::ForeignMaster
+//! [`CanFault::HeartbeatLost`]: crate::can::CanFault::HeartbeatLost
+//! [`CanFault::NodeState`]: crate::can::CanFault::NodeState
+//! [`CanFault::TpdoOutsideWindow`]: crate::can::CanFault::TpdoOutsideWindow
 
 mod error_frames;
 mod heartbeat;

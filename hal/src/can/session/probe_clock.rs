@@ -2,7 +2,8 @@
 //! a TPDO only within its window, counts missed cycles and measures the probe's drift.
 
 use super::CanSession;
-use crate::HalError;
+use crate::RtError;
+use crate::can::CanFault;
 use crate::can::codec::{CounterSequence, ProbeSample};
 use crate::can::config::{CanConfig, PROBE_DRIFT_WINDOW_CYCLES};
 
@@ -126,13 +127,13 @@ impl CanSession {
 
     /// Probe-timed cycle: the TPDO did not come by [`CanSession::probe_deadline_ns`] (at
     /// `now_ns`): a missed cycle, the next one due a period later, its counter taken as is.
-    /// `can.probe_lost_cycles` in a row is [`HalError::ProbeClockLost`]; no first TPDO at all
-    /// is [`HalError::ProbeTimeout`].
-    pub fn probe_missed(&mut self, now_ns: u64, started_ns: u64) -> Result<(), HalError> {
+    /// `can.probe_lost_cycles` in a row is [`CanFault::ProbeClockLost`]; no first TPDO at all
+    /// is [`RtError::ProbeTimeout`].
+    pub fn probe_missed(&mut self, now_ns: u64, started_ns: u64) -> Result<(), RtError> {
         self.stats.probe_missed_cycles += 1;
         let clock = &mut self.probe;
         let Some(expected) = clock.expected_ns else {
-            return Err(HalError::ProbeTimeout {
+            return Err(RtError::ProbeTimeout {
                 waited_us: u32::try_from(now_ns.saturating_sub(started_ns) / 1_000)
                     .unwrap_or(u32::MAX),
             });
@@ -142,17 +143,17 @@ impl CanSession {
 
     /// The cycle whose TPDO was expected at `expected` is missed: the next is due a period
     /// later, and its counter is taken as is. `can.probe_lost_cycles` in a row is
-    /// [`HalError::ProbeClockLost`].
-    fn miss_cycle(&mut self, expected: f64) -> Result<(), HalError> {
+    /// [`CanFault::ProbeClockLost`].
+    fn miss_cycle(&mut self, expected: f64) -> Result<(), RtError> {
         let clock = &mut self.probe;
         clock.expected_ns = Some(expected + clock.period_ns);
         clock.slot += 1;
         clock.missed_streak += 1;
         self.resync = true;
         if clock.missed_streak >= clock.lost_cycles {
-            return Err(HalError::ProbeClockLost {
+            return Err(RtError::Can(CanFault::ProbeClockLost {
                 missed: clock.missed_streak,
-            });
+            }));
         }
         Ok(())
     }
@@ -163,7 +164,7 @@ impl CanSession {
         &mut self,
         sample: ProbeSample,
         now_ns: u64,
-    ) -> Result<Option<ProbeSample>, HalError> {
+    ) -> Result<Option<ProbeSample>, RtError> {
         if !self.running {
             // The probe samples on its own clock from NMT start on.
             self.stats.tpdos_before_start += 1;
@@ -184,7 +185,7 @@ impl CanSession {
 
     /// A TPDO stamped after its window closed (the kernel's receive time, while this thread
     /// was late to read it): the cycles it passed were missed, as if their wait had ended.
-    fn miss_passed_cycles(&mut self, now: f64) -> Result<(), HalError> {
+    fn miss_passed_cycles(&mut self, now: f64) -> Result<(), RtError> {
         while let Some(expected) = self.probe.expected_ns {
             if now <= expected + self.probe.late_fraction * self.probe.period_ns {
                 break;
@@ -196,17 +197,17 @@ impl CanSession {
     }
 
     /// Whether a TPDO at `now` is this cycle's sample (false: a missed cycle's, come late, to
-    /// drop); a repeated counter is [`HalError::TpdoDuplicate`], one too early (after the
-    /// acquisition) [`HalError::TpdoEarly`].
-    fn in_window(&self, sample: &ProbeSample, now: f64) -> Result<bool, HalError> {
+    /// drop); a repeated counter is [`CanFault::TpdoDuplicate`], one too early (after the
+    /// acquisition) [`CanFault::TpdoEarly`].
+    fn in_window(&self, sample: &ProbeSample, now: f64) -> Result<bool, RtError> {
         let clock = &self.probe;
         let Some(expected) = clock.expected_ns else {
             return Ok(true);
         };
         if clock.last_counter == Some(sample.counter) {
-            return Err(HalError::TpdoDuplicate {
+            return Err(RtError::Can(CanFault::TpdoDuplicate {
                 counter: sample.counter,
-            });
+            }));
         }
         if clock.is_from_a_missed_cycle(sample.counter) {
             // The probe counts every sample it takes: this counter is one of the cycles
@@ -226,10 +227,10 @@ impl CanSession {
             return Ok(false);
         }
         if clock.taken >= ACQUIRE_CYCLES {
-            return Err(HalError::TpdoEarly {
+            return Err(RtError::Can(CanFault::TpdoEarly {
                 counter: sample.counter,
                 early_us: (early_ns / 1e3) as u32,
-            });
+            }));
         }
         Ok(true)
     }
@@ -261,8 +262,8 @@ impl CanSession {
     }
 
     /// Once a drift window is full, the probe's period as measured from the `locked` arrival
-    /// times; off the loop's by more than the tolerance is [`HalError::ProbeClockDrift`].
-    fn measure_drift(&mut self, locked: f64) -> Result<(), HalError> {
+    /// times; off the loop's by more than the tolerance is [`CanFault::ProbeClockDrift`].
+    fn measure_drift(&mut self, locked: f64) -> Result<(), RtError> {
         // The drift is measured between locked times, not raw arrivals: one late frame at
         // either end of the window would otherwise read as drift.
         let clock = &mut self.probe;
@@ -278,10 +279,10 @@ impl CanSession {
         self.stats.probe_drift_ppm = ppm;
         clock.window = Some((locked, clock.slot));
         if ppm.abs() > clock.tolerance_ppm {
-            return Err(HalError::ProbeClockDrift {
+            return Err(RtError::Can(CanFault::ProbeClockDrift {
                 drift_ppm: ppm.round() as i32,
                 tolerance_ppm: clock.tolerance_ppm.round() as u32,
-            });
+            }));
         }
         clock.period_ns = measured_ns;
         Ok(())

@@ -3,7 +3,8 @@
 use super::CanSession;
 use crate::can::codec::{CounterError, CounterSequence, Message, MessageKind, ProbeSample};
 use crate::can::io::Received;
-use crate::{AxisReading, HalError, MasterFrame, Reading};
+use crate::can::{CanFault, MasterFrame};
+use crate::{AxisReading, Reading, RtError};
 
 impl CanSession {
     /// Handles one received frame at `now_ns`; returns the probe sample when it is the TPDO
@@ -12,14 +13,14 @@ impl CanSession {
         &mut self,
         received: &Received,
         now_ns: u64,
-    ) -> Result<Option<ProbeSample>, HalError> {
+    ) -> Result<Option<ProbeSample>, RtError> {
         match received {
             Received::Error(frame) => self.handle_error_frame(frame).map(|()| None),
             Received::Frame(frame) => {
                 let message = self
                     .codec
                     .decode(frame)
-                    .map_err(|e| HalError::Decode { id: e.id })?;
+                    .map_err(|e| RtError::Can(CanFault::Decode { id: e.id }))?;
                 self.handle_message(&message, now_ns)
             }
         }
@@ -29,7 +30,7 @@ impl CanSession {
         &mut self,
         message: &Message,
         now_ns: u64,
-    ) -> Result<Option<ProbeSample>, HalError> {
+    ) -> Result<Option<ProbeSample>, RtError> {
         match *message {
             Message::Tpdo(sample) if self.probe_timed => self.handle_probe_tpdo(sample, now_ns),
             Message::Tpdo(sample) => self.handle_tpdo(sample),
@@ -41,11 +42,11 @@ impl CanSession {
                     self.stats.emcy_resets += 1;
                     return Ok(None);
                 }
-                Err(HalError::Emergency {
+                Err(RtError::Can(CanFault::Emergency {
                     node_id: self.codec.node_id(node),
                     code: emcy.error_code,
                     register: emcy.error_register,
-                })
+                }))
             }
             // The master's frames: the socket does not receive its own, so another master
             // sent this one.
@@ -59,27 +60,27 @@ impl CanSession {
         &mut self,
         frame: MasterFrame,
         kind: MessageKind,
-    ) -> Result<Option<ProbeSample>, HalError> {
+    ) -> Result<Option<ProbeSample>, RtError> {
         self.stats.foreign_master_frames += 1;
-        Err(HalError::ForeignMaster {
+        Err(RtError::Can(CanFault::ForeignMaster {
             frame,
             id: u16::try_from(self.codec.cob_id(kind)).unwrap_or(u16::MAX),
-        })
+        }))
     }
 
     pub(super) fn handle_tpdo(
         &mut self,
         sample: ProbeSample,
-    ) -> Result<Option<ProbeSample>, HalError> {
+    ) -> Result<Option<ProbeSample>, RtError> {
         if !self.running {
             // Activation sends no SYNC, so the probe is answering another master's.
             return self.foreign(MasterFrame::SyncAnswer, MessageKind::Tpdo);
         }
         if !self.awaiting_tpdo {
             self.stats.tpdos_outside_window += 1;
-            return Err(HalError::TpdoOutsideWindow {
+            return Err(RtError::Can(CanFault::TpdoOutsideWindow {
                 counter: sample.counter,
-            });
+            }));
         }
         self.awaiting_tpdo = false;
         self.check_tpdo_counter(sample.counter)?;
@@ -89,7 +90,7 @@ impl CanSession {
 
     /// The TPDO's counter must follow the previous one, unless the session lost track (a
     /// timeout, a missed cycle, a start), when it is taken as is.
-    pub(super) fn check_tpdo_counter(&mut self, counter: u8) -> Result<(), HalError> {
+    pub(super) fn check_tpdo_counter(&mut self, counter: u8) -> Result<(), RtError> {
         if self.resync {
             self.tpdo_check.reset();
             self.resync = false;
@@ -98,17 +99,17 @@ impl CanSession {
     }
 }
 
-fn counter_error(e: CounterError) -> HalError {
+fn counter_error(e: CounterError) -> RtError {
     match e {
-        CounterError::Stale { counter } => HalError::Counter {
+        CounterError::Stale { counter } => RtError::Counter {
             expected: u32::from(CounterSequence::PDO.successor(counter)),
             got: u32::from(counter),
         },
-        CounterError::Skipped { expected, got, .. } => HalError::Counter {
+        CounterError::Skipped { expected, got, .. } => RtError::Counter {
             expected: u32::from(expected),
             got: u32::from(got),
         },
-        CounterError::OutOfRange { counter, first, .. } => HalError::Counter {
+        CounterError::OutOfRange { counter, first, .. } => RtError::Counter {
             expected: u32::from(first),
             got: u32::from(counter),
         },

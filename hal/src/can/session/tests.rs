@@ -3,7 +3,8 @@ use crate::can::RawFrame;
 use crate::can::codec::{Emcy, ProbeStatus};
 use crate::can::codec::{NmtCommand, NmtState, ProbeSample};
 use crate::can::io::{ErrorFrame, Received};
-use crate::{BusFault, Command, HalError, MasterFrame};
+use crate::can::{BusFault, CanFault, MasterFrame};
+use crate::{Command, RtError};
 
 const MS: u64 = 1_000_000;
 
@@ -35,7 +36,7 @@ fn running() -> CanSession {
 }
 
 /// Sends SYNC and hands the session a TPDO with `counter`.
-fn cycle(s: &mut CanSession, counter: u8) -> Result<Option<ProbeSample>, HalError> {
+fn cycle(s: &mut CanSession, counter: u8) -> Result<Option<ProbeSample>, RtError> {
     s.sync_sent();
     let frame = tpdo(s, counter);
     s.handle(&frame, 0)
@@ -80,7 +81,7 @@ fn a_late_first_tpdo_does_not_make_the_punctual_ones_early() {
     let early = tpdo(&s, 8);
     assert!(matches!(
         s.handle(&early, 1_000_000 + 40 * 100_000 - 30_000),
-        Err(HalError::TpdoEarly { .. })
+        Err(RtError::Can(CanFault::TpdoEarly { .. }))
     ));
 }
 
@@ -133,7 +134,7 @@ fn a_probe_timed_tpdo_stamped_after_its_window_is_a_missed_cycle() {
     let after_gap = tpdo(&s, 7);
     assert_eq!(
         s.handle(&after_gap, 1_700_000),
-        Err(HalError::ProbeClockLost { missed: 3 })
+        Err(RtError::Can(CanFault::ProbeClockLost { missed: 3 }))
     );
 }
 
@@ -155,7 +156,7 @@ fn a_repeated_counter_is_stale() {
     cycle(&mut s, 3).expect("first is taken as is");
     assert_eq!(
         cycle(&mut s, 3),
-        Err(HalError::Counter {
+        Err(RtError::Counter {
             expected: 4,
             got: 3
         })
@@ -170,7 +171,7 @@ fn a_skipped_counter_is_a_fault_then_followed() {
     cycle(&mut s, 3).expect("first");
     assert_eq!(
         cycle(&mut s, 6),
-        Err(HalError::Counter {
+        Err(RtError::Counter {
             expected: 4,
             got: 6
         })
@@ -187,7 +188,7 @@ fn a_tpdo_nobody_awaits_is_a_fault() {
     let second = tpdo(&s, 4);
     assert_eq!(
         s.handle(&second, 0),
-        Err(HalError::TpdoOutsideWindow { counter: 4 })
+        Err(RtError::Can(CanFault::TpdoOutsideWindow { counter: 4 }))
     );
     assert_eq!(s.stats().tpdos_outside_window, 1);
     // After a timeout (a fault of its own) the late answer is outside the window too, and
@@ -197,7 +198,7 @@ fn a_tpdo_nobody_awaits_is_a_fault() {
     let late = tpdo(&s, 5);
     assert_eq!(
         s.handle(&late, 0),
-        Err(HalError::TpdoOutsideWindow { counter: 5 })
+        Err(RtError::Can(CanFault::TpdoOutsideWindow { counter: 5 }))
     );
     assert!(cycle(&mut s, 9).expect("resynchronised").is_some());
 }
@@ -208,10 +209,10 @@ fn a_tpdo_during_activation_answers_another_masters_sync() {
     let answer = tpdo(&s, 3);
     assert_eq!(
         s.handle(&answer, 0),
-        Err(HalError::ForeignMaster {
+        Err(RtError::Can(CanFault::ForeignMaster {
             frame: MasterFrame::SyncAnswer,
             id: 0x190
-        })
+        }))
     );
     assert_eq!(s.stats().foreign_master_frames, 1);
     assert_eq!(s.stats().tpdos_outside_window, 0);
@@ -224,28 +225,28 @@ fn a_master_frame_is_another_masters() {
     let sync = Received::Frame(codec.encode_sync(None).expect("valid"));
     assert_eq!(
         s.handle(&sync, 0),
-        Err(HalError::ForeignMaster {
+        Err(RtError::Can(CanFault::ForeignMaster {
             frame: MasterFrame::Sync,
             id: 0x080
-        })
+        }))
     );
     let rpdo = s.rpdo_frame(&Command::ZERO).expect("valid");
     assert_eq!(
         s.handle(&Received::Frame(rpdo), 0),
-        Err(HalError::ForeignMaster {
+        Err(RtError::Can(CanFault::ForeignMaster {
             frame: MasterFrame::Rpdo,
             id: 0x220
-        })
+        }))
     );
     let nmt = codec
         .encode_nmt(NmtCommand::ResetNode, 0x20)
         .expect("valid");
     assert_eq!(
         s.handle(&Received::Frame(nmt), 0),
-        Err(HalError::ForeignMaster {
+        Err(RtError::Can(CanFault::ForeignMaster {
             frame: MasterFrame::Nmt,
             id: 0x000
-        })
+        }))
     );
     assert_eq!(s.stats().foreign_master_frames, 3);
     let ids = s.receive_ids();
@@ -263,10 +264,10 @@ fn heartbeat_silence_beyond_the_timeout_is_lost() {
     s.handle(&hb, 200 * MS).expect("heartbeat");
     assert_eq!(
         s.check_heartbeats(timeout_ms * MS + 1),
-        Err(HalError::HeartbeatLost {
+        Err(RtError::Can(CanFault::HeartbeatLost {
             node_id: 0x20,
             silent_ms: timeout_ms as u32
-        })
+        }))
     );
 }
 
@@ -287,10 +288,10 @@ fn a_node_leaving_operational_is_a_fault_only_when_running() {
     let boot = heartbeat(&s, Node::Probe, NmtState::BootUp);
     assert_eq!(
         s.handle(&boot, 0),
-        Err(HalError::NodeState {
+        Err(RtError::Can(CanFault::NodeState {
             node_id: 0x10,
             state: 0x00
-        })
+        }))
     );
 }
 
@@ -305,11 +306,11 @@ fn emcy_errors_are_faults_and_resets_are_not() {
     let frame = Received::Frame(s.codec().encode_emcy(Node::Amplifier, &emcy(0x2310)));
     assert_eq!(
         s.handle(&frame, 0),
-        Err(HalError::Emergency {
+        Err(RtError::Can(CanFault::Emergency {
             node_id: 0x20,
             code: 0x2310,
             register: 0x03
-        })
+        }))
     );
     let reset = Received::Frame(s.codec().encode_emcy(Node::Amplifier, &emcy(0x0000)));
     assert_eq!(s.handle(&reset, 0), Ok(None));
@@ -351,7 +352,10 @@ fn error_frames_map_to_bus_faults() {
     let warning = Received::Error(frame(crtl, libc::CAN_ERR_CRTL_TX_WARNING as u8));
     assert_eq!(s.handle(&warning, 0), Ok(None));
     let off = Received::Error(frame(libc::CAN_ERR_BUSOFF, 0));
-    assert_eq!(s.handle(&off, 0), Err(HalError::Bus(BusFault::BusOff)));
+    assert_eq!(
+        s.handle(&off, 0),
+        Err(RtError::Can(CanFault::Bus(BusFault::BusOff)))
+    );
 }
 
 #[test]
@@ -360,7 +364,7 @@ fn undecodable_frames_name_their_id() {
     let short = RawFrame::from_payload(0x190, false, &[1, 2, 3]).expect("3 bytes");
     assert_eq!(
         s.handle(&Received::Frame(short), 0),
-        Err(HalError::Decode { id: 0x190 })
+        Err(RtError::Can(CanFault::Decode { id: 0x190 }))
     );
 }
 
@@ -400,10 +404,7 @@ fn disabled_commands_go_out_as_zero_force_and_nan_is_refused() {
         force_n: [0.0, f64::NAN],
         enable: true,
     };
-    assert_eq!(
-        s.rpdo_frame(&nan),
-        Err(HalError::InvalidCommand { axis: 1 })
-    );
+    assert_eq!(s.rpdo_frame(&nan), Err(RtError::InvalidCommand { axis: 1 }));
 }
 
 #[test]

@@ -3,7 +3,7 @@
 use super::CanSession;
 use crate::can::RawFrame;
 use crate::can::codec::{ForceCommand, MessageKind, NmtCommand, Node};
-use crate::{AXES, Command, HalError};
+use crate::{AXES, Command, RtError};
 
 impl CanSession {
     /// The NMT command frame `command` for `node`.
@@ -41,15 +41,15 @@ impl CanSession {
 
     /// The RPDO for `command` (zero force when the command is disabled); call
     /// [`CanSession::rpdo_sent`] once it is on the bus. A NaN force is
-    /// [`HalError::InvalidCommand`].
-    pub fn rpdo_frame(&self, command: &Command) -> Result<RawFrame, HalError> {
+    /// [`RtError::InvalidCommand`].
+    pub fn rpdo_frame(&self, command: &Command) -> Result<RawFrame, RtError> {
         let force_n = if command.enable {
             command.force_n
         } else {
             [0.0; AXES]
         };
         if let Some(axis) = force_n.iter().position(|f| f.is_nan()) {
-            return Err(HalError::InvalidCommand { axis: axis as u8 });
+            return Err(RtError::InvalidCommand { axis: axis as u8 });
         }
         let mut producer = self.rpdo_counter;
         let counter = producer.next_value();
@@ -62,7 +62,7 @@ impl CanSession {
         self.codec
             .encode_rpdo(&command)
             .map(|encoded| encoded.frame)
-            .map_err(|_| HalError::InvalidCommand { axis: 0 })
+            .map_err(|_| RtError::InvalidCommand { axis: 0 })
     }
 
     /// The RPDO went out: step its counter.

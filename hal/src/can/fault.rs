@@ -1,0 +1,192 @@
+//! The CAN backend's own real-time faults: its nodes, its bus, its protocol. They reach the
+//! [`Hal`](crate::Hal) caller as [`RtError::Can`](crate::RtError::Can); `Copy` data like every
+//! real-time error.
+
+use crate::ErrorKind;
+use std::fmt;
+
+/// A fault of the CAN bus, its nodes or the protocol on it.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum CanFault {
+    /// A node stopped sending heartbeats.
+    #[error("heartbeat of node {node_id:#04x} lost ({silent_ms} ms silent)")]
+    HeartbeatLost {
+        /// The node.
+        node_id: u8,
+        /// How long it has been silent, ms.
+        silent_ms: u32,
+    },
+    /// The node reported an emergency.
+    #[error("EMCY from node {node_id:#04x}: error code {code:#06x}, register {register:#04x}")]
+    Emergency {
+        /// The node.
+        node_id: u8,
+        /// CiA 301 error code.
+        code: u16,
+        /// Error register.
+        register: u8,
+    },
+    /// The bus reported an error (error passive, bus off, ...).
+    #[error("CAN bus error: {0}")]
+    Bus(BusFault),
+    /// The write queue is full (ENOBUFS): the frame (SYNC in `read`, the command in `write`)
+    /// was not sent.
+    #[error("CAN transmit queue full (ENOBUFS): this cycle's frame was not sent")]
+    TxQueueFull,
+    /// A node's heartbeat reports it left the operational state (it rebooted, or something
+    /// stopped it): its process data are no longer to be trusted.
+    #[error(
+        "node {node_id:#04x} is no longer operational: its heartbeat reports NMT state {state:#04x}"
+    )]
+    NodeState {
+        /// The node.
+        node_id: u8,
+        /// The NMT state byte of its heartbeat (0x00 boot-up, 0x04 stopped, 0x7f pre-operational).
+        state: u8,
+    },
+    /// A frame arrived that cannot be decoded.
+    #[error("undecodable frame id {id:#05x}")]
+    Decode {
+        /// The CAN identifier.
+        id: u32,
+    },
+    /// A probe sample arrived that no SYNC of this daemon awaited: a second producer of the
+    /// probe's TPDO on the bus (a spoofing node, or the probe answering someone else's SYNC).
+    #[error(
+        "probe TPDO (counter {counter}) outside its window: no SYNC of this daemon awaited it (a second TPDO producer, or another SYNC source, on the bus)"
+    )]
+    TpdoOutsideWindow {
+        /// The counter the unexpected TPDO carried.
+        counter: u8,
+    },
+    /// A frame only the master sends (SYNC, RPDO, NMT) arrived that this daemon did not send:
+    /// another master (a second daemon, a tool) is on the bus and drives the nodes too.
+    #[error(
+        "{frame} (COB-ID {id:#05x}) on the bus that this daemon did not send: another master is driving the nodes"
+    )]
+    ForeignMaster {
+        /// What kind of frame it was.
+        frame: MasterFrame,
+        /// Its identifier.
+        id: u16,
+    },
+    /// Probe-timed cycle: a TPDO came earlier than `can.probe_early_fraction` of the period
+    /// before it was due (a second producer, or the probe's clock jumped).
+    #[error(
+        "probe TPDO (counter {counter}) {early_us} us before it was due: early beyond can.probe_early_fraction (a second TPDO producer, or the probe's clock jumped)"
+    )]
+    TpdoEarly {
+        /// The counter the early TPDO carried.
+        counter: u8,
+        /// How early, us.
+        early_us: u32,
+    },
+    /// Probe-timed cycle: a second TPDO with the counter of the sample already taken.
+    #[error("probe TPDO counter {counter} came twice: a duplicated sample")]
+    TpdoDuplicate {
+        /// The repeated counter.
+        counter: u8,
+    },
+    /// Probe-timed cycle: `can.probe_lost_cycles` cycles in a row without a TPDO in its window.
+    #[error(
+        "probe clock lost: no TPDO within its window for {missed} cycles in a row (can.probe_lost_cycles)"
+    )]
+    ProbeClockLost {
+        /// Missed cycles in a row.
+        missed: u32,
+    },
+    /// Probe-timed cycle: the probe's period differs from the loop period by more than
+    /// `can.probe_drift_tolerance_ppm`.
+    #[error(
+        "probe clock drift {drift_ppm} ppm beyond the tolerance of {tolerance_ppm} ppm (can.probe_drift_tolerance_ppm): the probe's period is not the loop's"
+    )]
+    ProbeClockDrift {
+        /// Measured (probe period / loop period - 1), ppm.
+        drift_ppm: i32,
+        /// The configured tolerance, ppm.
+        tolerance_ppm: u32,
+    },
+}
+
+impl CanFault {
+    /// What kind of problem this is. A TPDO too early is counted as an intruder (a second
+    /// producer) rather than a clock fault: the clock checks have their own variants.
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            CanFault::HeartbeatLost { .. } | CanFault::NodeState { .. } => ErrorKind::LinkLost,
+            CanFault::Emergency { .. } => ErrorKind::DeviceFault,
+            CanFault::Bus(fault) => fault.kind(),
+            CanFault::TxQueueFull => ErrorKind::Overrun,
+            CanFault::Decode { .. } => ErrorKind::Protocol,
+            CanFault::TpdoOutsideWindow { .. }
+            | CanFault::ForeignMaster { .. }
+            | CanFault::TpdoEarly { .. }
+            | CanFault::TpdoDuplicate { .. } => ErrorKind::BusIntruder,
+            CanFault::ProbeClockLost { .. } | CanFault::ProbeClockDrift { .. } => ErrorKind::Clock,
+        }
+    }
+}
+
+/// The frames only a bus master sends (what [`CanFault::ForeignMaster`] saw).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MasterFrame {
+    /// SYNC.
+    Sync,
+    /// The amplifier's RPDO (force command).
+    Rpdo,
+    /// An NMT command.
+    Nmt,
+    /// A probe TPDO before this daemon sent any SYNC: the probe answers another master's.
+    SyncAnswer,
+}
+
+impl fmt::Display for MasterFrame {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            MasterFrame::Sync => "a SYNC",
+            MasterFrame::Rpdo => "an RPDO (force command)",
+            MasterFrame::Nmt => "an NMT command",
+            MasterFrame::SyncAnswer => "a probe TPDO answering a SYNC",
+        })
+    }
+}
+
+/// Bus-level faults a CAN controller reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BusFault {
+    /// The controller went error passive.
+    ErrorPassive,
+    /// The controller went bus off.
+    BusOff,
+    /// The controller's receive or transmit buffer overflowed: frames were lost.
+    Overflow,
+    /// A frame could not be transmitted in time (the driver's TX timeout).
+    TxTimeout,
+    /// Another controller error (the raw error class bits).
+    Other(u32),
+}
+
+impl fmt::Display for BusFault {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            BusFault::ErrorPassive => f.write_str("error passive"),
+            BusFault::BusOff => f.write_str("bus off"),
+            BusFault::Overflow => f.write_str("controller buffer overflow (frames lost)"),
+            BusFault::TxTimeout => f.write_str("transmit timeout"),
+            BusFault::Other(bits) => write!(f, "controller error class {bits:#x}"),
+        }
+    }
+}
+
+impl BusFault {
+    /// What kind of problem this is: lost frames are an overrun, the rest a bus error.
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            BusFault::Overflow => ErrorKind::Overrun,
+            BusFault::ErrorPassive
+            | BusFault::BusOff
+            | BusFault::TxTimeout
+            | BusFault::Other(_) => ErrorKind::Bus,
+        }
+    }
+}
