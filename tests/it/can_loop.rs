@@ -310,11 +310,12 @@ fn each_probe_clock_fault_latches_with_zero_force() {
             },
             0.0,
             "probe clock lost: no TPDO within its window for 3 cycles",
+            411,
         ),
         // The drift reads about 2 % low over the first window (the phase lock's lag grows
         // into it): 4 9xx ppm.
-        (none, 5_000.0, "probe clock drift 49"),
-        (none, -5_000.0, "probe clock drift -49"),
+        (none, 5_000.0, "probe clock drift 49", 411),
+        (none, -5_000.0, "probe clock drift -49", 411),
         (
             DeviceFaults {
                 duplicate_tpdo_after: Some(500),
@@ -322,6 +323,7 @@ fn each_probe_clock_fault_latches_with_zero_force() {
             },
             0.0,
             "came twice",
+            410,
         ),
         (
             DeviceFaults {
@@ -330,11 +332,13 @@ fn each_probe_clock_fault_latches_with_zero_force() {
             },
             0.0,
             "before it was due",
+            410,
         ),
     ];
-    for (faults, drift_ppm, expected) in cases {
+    // 4xx: a read failure, 400 + the error's kind (11 clock, 10 bus intruder).
+    for (faults, drift_ppm, expected, expected_code) in cases {
         let (code, reason) = fault_reason_on(&config, faults, true, 5_000, drift_ppm);
-        assert_eq!(code, 400, "{reason}");
+        assert_eq!(code, expected_code, "{reason}");
         assert!(
             reason.contains(expected),
             "{faults:?}, {drift_ppm} ppm: reason {reason:?} should say {expected:?}"

@@ -96,7 +96,8 @@ fn stuck_probe_latches_after_the_stuck_limit() {
 
 #[test]
 fn hal_read_error_latches() {
-    assert_eq!(latch_cycle(SimFault::ReadError), (FAULT_AT, 400));
+    // 400 + the kind: 12 an I/O error (EIO).
+    assert_eq!(latch_cycle(SimFault::ReadError), (FAULT_AT, 412));
 }
 
 #[test]
