@@ -6,7 +6,7 @@
 //! | `configure` | nothing: opens the raw socket (CAN FD when `fd`), non-blocking, not receiving its own frames, receive filters for exactly the TPDO, both heartbeats, both EMCYs and the master's frames (SYNC, RPDO, NMT: another master's), error frames for bus off, controller problems and TX timeouts | - |
 //! | `activate` | waits for a heartbeat of each node, NMT start to each, waits for both to report operational, then a disabled zero-force RPDO (also when activation fails) | `heartbeat_timeout_ms` per wait |
 //! | `read` | handles what is queued, sends SYNC, waits for the TPDO, then checks the heartbeats | `tpdo_timeout_us` after the SYNC |
-//! | `write` | the RPDO (force, enable, counter) | never waits: a full queue is [`CanFault::TxQueueFull`](crate::can::CanFault::TxQueueFull) |
+//! | `write` | the RPDO (force, enable, counter) | never waits: a full queue is [`CanFault::TxQueueFull`] |
 //! | `safe_stop` | a disabled zero-force RPDO | never waits |
 //! | `deactivate` | a disabled zero-force RPDO, NMT stop to each node, closes the socket | - |
 //!
