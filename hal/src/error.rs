@@ -1,7 +1,7 @@
 //! The HAL's errors, split by where they happen (as embedded-hal does):
 //!
 //! - [`RtError`]: what `read`, `write` and `safe_stop` return on the control thread. `Copy`,
-//!   no heap, at most 16 bytes, so the real-time path returns one without allocating. The
+//!   no heap, at most 12 bytes, so the real-time path returns one without allocating. The
 //!   backend-neutral variants are here; the CAN backend's own are in [`RtError::Can`].
 //! - [`SetupError`]: what `configure`, `activate` and `deactivate` return outside the loop.
 //!   It carries text naming the device, file or key, and the [`RtError`] behind it if there
@@ -224,10 +224,12 @@ impl RtError {
 /// An error of the non-real-time calls (`configure`, `activate`, `deactivate`, building a
 /// backend): text that names the device, file or key, and the real-time error behind it if
 /// there was one.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}", Joined(.context, .source.as_ref()))]
 pub struct SetupError {
     kind: ErrorKind,
     context: String,
+    #[source]
     source: Option<RtError>,
 }
 
@@ -284,23 +286,17 @@ impl From<RtError> for SetupError {
     }
 }
 
-impl fmt::Display for SetupError {
-    /// "context: real-time error", or either alone: callers print no chain, so the real-time
-    /// error's figures are in the text itself.
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match (self.context.is_empty(), &self.source) {
-            (_, None) => f.write_str(&self.context),
-            (true, Some(e)) => write!(f, "{e}"),
-            (false, Some(e)) => write!(f, "{}: {e}", self.context),
-        }
-    }
-}
+/// "context: real-time error", or either alone. Callers print no error chain, so the real-time
+/// error's figures go into the text itself.
+struct Joined<'a>(&'a str, Option<&'a RtError>);
 
-impl std::error::Error for SetupError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        self.source
-            .as_ref()
-            .map(|e| e as &(dyn std::error::Error + 'static))
+impl fmt::Display for Joined<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match (self.0.is_empty(), self.1) {
+            (_, None) => f.write_str(self.0),
+            (true, Some(e)) => write!(f, "{e}"),
+            (false, Some(e)) => write!(f, "{}: {e}", self.0),
+        }
     }
 }
 

@@ -12,8 +12,10 @@ const _: () = {
 
 #[test]
 fn the_realtime_error_is_small() {
+    // 12 today: the largest CAN fault is two 32-bit figures and a tag, and RtError puts its
+    // own tag in that tag's spare values (the lifecycle call is a byte, not a &str, for this).
     assert!(
-        std::mem::size_of::<RtError>() <= 16,
+        std::mem::size_of::<RtError>() <= 12,
         "RtError is {} bytes",
         std::mem::size_of::<RtError>()
     );

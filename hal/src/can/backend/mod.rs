@@ -250,7 +250,8 @@ impl<I: CanIo> Hal for SocketCanHal<I> {
         self.session.stop();
         self.io = None;
         self.state = Lifecycle::Unconfigured;
-        Ok(safe.and(stopped)?)
+        safe.and(stopped)
+            .map_err(|e| self.setup_error_from(e, "deactivating (zero-force RPDO, NMT stop)"))
     }
 }
 
