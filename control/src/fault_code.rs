@@ -4,9 +4,11 @@
 //! [`Fault::code`]: crate::Fault::code
 
 use crate::supervisor::{HAL_READ_CODE, HAL_WRITE_CODE};
+use lathe_hal::ErrorKind;
 
-/// Per kind index ([`lathe_hal::ErrorKind::index`]), what a failed HAL read means.
-const HAL_READ_REASONS: [&str; 14] = [
+/// Per kind index ([`ErrorKind::index`]), what a failed HAL read means (one per kind: a new
+/// kind does not compile until it has its text).
+const HAL_READ_REASONS: [&str; ErrorKind::ALL.len()] = [
     "HAL read failed: other error",
     "HAL read failed: call not allowed in the backend's lifecycle state",
     "HAL read failed: probe reading not in time",
@@ -24,7 +26,7 @@ const HAL_READ_REASONS: [&str; 14] = [
 ];
 
 /// Per kind index, what a failed HAL write means.
-const HAL_WRITE_REASONS: [&str; 14] = [
+const HAL_WRITE_REASONS: [&str; ErrorKind::ALL.len()] = [
     "HAL write failed: other error",
     "HAL write failed: call not allowed in the backend's lifecycle state",
     "HAL write failed: device not in time",
@@ -77,7 +79,7 @@ fn hal_reason(code: u32) -> Option<&'static str> {
 mod tests {
     use super::*;
     use crate::supervisor::Fault;
-    use lathe_hal::{Axis, ErrorKind, HalCall, Lifecycle, RtError, can::BusFault, can::CanFault};
+    use lathe_hal::{Axis, HalCall, Lifecycle, RtError, can::BusFault, can::CanFault};
     use std::collections::HashMap;
 
     /// An error of each kind (the kinds only real-time errors can have; `Config` and `Other`
@@ -157,8 +159,6 @@ mod tests {
 
     #[test]
     fn every_kind_has_a_reason_on_read_and_on_write() {
-        assert_eq!(HAL_READ_REASONS.len(), ErrorKind::ALL.len());
-        assert_eq!(HAL_WRITE_REASONS.len(), ErrorKind::ALL.len());
         for kind in ErrorKind::ALL {
             let index = u32::from(kind.index());
             let read = fault_code_reason(HAL_READ_CODE + index);

@@ -52,14 +52,12 @@ impl<I: CanIo> SocketCanHal<I> {
             .into_iter()
             .find(|&n| !self.session.heard_from(n))
             .unwrap_or(Node::Probe);
-        Err(self.setup_error(
-            ErrorKind::LinkLost,
-            &format!(
+        let what = format!(
             "no heartbeat from the {} within heartbeat_timeout_ms = {} ms: is it powered, on this bus, and its heartbeat producer time set?",
             self.describe_node(silent),
             self.config.heartbeat_timeout_ms
-        ),
-        ))
+        );
+        Err(self.setup_error(ErrorKind::LinkLost, &what))
     }
 
     /// Activation step 2: NMT start to each node, then both must report operational.
@@ -86,15 +84,13 @@ impl<I: CanIo> SocketCanHal<I> {
             .into_iter()
             .find(|&n| !operational(&self.session, n))
             .unwrap_or(Node::Probe);
-        Err(self.setup_error(
-            ErrorKind::LinkLost,
-            &format!(
+        let what = format!(
             "the {} did not report operational within {} ms of NMT start (its last heartbeat said {:?})",
             self.describe_node(node),
             self.config.heartbeat_timeout_ms,
             self.session.node_state(node)
-        ),
-        ))
+        );
+        Err(self.setup_error(ErrorKind::LinkLost, &what))
     }
 
     /// Sends the disabled zero-force RPDO.
