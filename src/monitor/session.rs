@@ -265,10 +265,16 @@ impl Session {
             l.state != s.state || l.fault_code != s.fault_code || l.run_id != s.run_id
         });
         if changed {
+            let fault = match s.fault_code {
+                0 => "fault code 0".to_string(),
+                code => format!(
+                    "fault code {code}: {}",
+                    lathe_control::fault_code_reason(code)
+                ),
+            };
             self.notice(format!(
-                "controller {} (fault code {}) at cycle {}",
+                "controller {} ({fault}) at cycle {}",
                 state_name(s.state),
-                s.fault_code,
                 s.cycle
             ));
         }

@@ -136,7 +136,7 @@ impl Scope {
                 Style::default().add_modifier(Modifier::BOLD),
             ),
             Span::raw("  "),
-            Span::styled(format!("fault {fault}"), fault_style),
+            Span::styled(fault_text(fault), fault_style),
             Span::raw(format!(
                 "  |  {link}  |  {:.0} samples/s{}  |  q quit, p pause, +/- window",
                 self.rate_per_s,
@@ -357,5 +357,14 @@ mod tests {
         assert_eq!(traces.len(), 3);
         // Before any sample.
         assert_eq!(force_traces(Vec::new(), Vec::new()).1, "no limit yet");
+    }
+}
+
+/// The header's fault field: the code, and while one is latched its reason.
+fn fault_text(code: u32) -> String {
+    if code == 0 {
+        "fault 0".to_string()
+    } else {
+        format!("fault {code}: {}", lathe_control::fault_code_reason(code))
     }
 }

@@ -148,10 +148,15 @@ pub(super) fn supervise(shared: &LoopShared, duration_s: Option<f64>, started: I
         last_cycles = cycles;
         let state = shared.state.load(Ordering::Acquire);
         if state != last_state {
+            let code = shared.fault_code.load(Ordering::Acquire);
             let text = format!(
-                "state {:?}, fault code {}",
+                "state {:?}, fault code {code} ({})",
                 ControllerState::from_u32(state),
-                shared.fault_code.load(Ordering::Acquire)
+                if code == 0 {
+                    "none"
+                } else {
+                    lathe_control::fault_code_reason(code)
+                }
             );
             let _ = sd_notify::notify(&[sd_notify::NotifyState::Status(&text)]);
             last_state = state;
