@@ -4,6 +4,11 @@
 //! alignments, and the iceoryx2 type name. `examples/subscribers/python/check_layout.py`
 //! compares a ctypes mirror against it (the app's `tests/subscribers.rs` runs both);
 //! `cargo run -p lathe-telemetry --example sample_layout` prints it as JSON.
+//!
+//! `AxisTelemetry::flags` bits (the `FLAG_*` constants of `sample.rs`): 0 measurement used,
+//! 1 force saturated, 2 stroke limited, 3 probe fault, 4 passive (the daemon runs `run
+//! --passive`; bit 4 was added without a layout change, the layout version stays 1). The other
+//! bits are zero.
 
 use super::sample::{
     AxisTelemetry, TELEMETRY_SAMPLE_VERSION, TELEMETRY_TYPE_NAME, TelemetrySample,

@@ -26,6 +26,7 @@ pub mod gaps;
 pub mod layout;
 pub mod publisher;
 pub mod record;
+pub mod request;
 pub mod ring;
 pub mod sample;
 pub mod service;
@@ -35,6 +36,7 @@ pub mod synthetic;
 
 pub use gaps::{GapRange, GapTracker, Observation};
 pub use publisher::{PublisherConfig, PublisherStats, spawn_publisher};
+pub use request::{ControlRequest, RequestKind, RequestReceiver, RequestSender};
 pub use ring::{
     PushOutcome, RingConfig, StateReport, TelemetryConsumer, TelemetryProducer, telemetry_channel,
 };

@@ -35,6 +35,9 @@ pub const FLAG_FORCE_SATURATED: u32 = 1 << 1;
 pub const FLAG_STROKE_LIMITED: u32 = 1 << 2;
 /// [`AxisTelemetry::flags`] bit 3: the probe reported a fault (missing, stale, out of range).
 pub const FLAG_PROBE_FAULT: u32 = 1 << 3;
+/// [`AxisTelemetry::flags`] bit 4: the daemon runs passive (`run --passive`: the loop observes,
+/// the command stays zero), so this sample belongs to a passive baseline.
+pub const FLAG_PASSIVE: u32 = 1 << 4;
 
 /// Controller state as carried in [`TelemetrySample::state`] (the supervisor's numbering).
 pub use lathe_control::ControllerState;
@@ -59,7 +62,7 @@ pub struct AxisTelemetry {
     /// Number of used entries in `states`.
     pub n_states: u32,
     /// Status bits: [`FLAG_MEASUREMENT_USED`], [`FLAG_FORCE_SATURATED`], [`FLAG_STROKE_LIMITED`],
-    /// [`FLAG_PROBE_FAULT`].
+    /// [`FLAG_PROBE_FAULT`], [`FLAG_PASSIVE`].
     pub flags: u32,
     /// LQG part of the control force, N.
     #[serde(rename = "force_lqg_N")]

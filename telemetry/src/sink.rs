@@ -3,7 +3,7 @@
 
 use super::ring::TelemetryProducer;
 use super::sample::{
-    AxisTelemetry, FLAG_FORCE_SATURATED, FLAG_MEASUREMENT_USED, FLAG_PROBE_FAULT,
+    AxisTelemetry, FLAG_FORCE_SATURATED, FLAG_MEASUREMENT_USED, FLAG_PASSIVE, FLAG_PROBE_FAULT,
     FLAG_STROKE_LIMITED, TELEMETRY_AXES, TELEMETRY_MAX_STATES, TelemetrySample,
 };
 use lathe_control::{ControllerState, CycleRecord, TelemetrySink};
@@ -13,6 +13,7 @@ pub struct LoopTelemetry {
     producer: TelemetryProducer,
     force_limits_n: [f64; TELEMETRY_AXES],
     loop_rate_hz: f64,
+    passive: bool,
     sample: TelemetrySample,
 }
 
@@ -27,8 +28,15 @@ impl LoopTelemetry {
             producer,
             force_limits_n,
             loop_rate_hz,
+            passive: false,
             sample: TelemetrySample::default(),
         }
+    }
+
+    /// Marks every sample as passive ([`FLAG_PASSIVE`]): the daemon runs with the output off.
+    pub fn passive(mut self, passive: bool) -> Self {
+        self.passive = passive;
+        self
     }
 }
 
@@ -46,6 +54,7 @@ impl TelemetrySink for LoopTelemetry {
         s.loop_rate_hz = self.loop_rate_hz;
         for (i, axis) in s.axes.iter_mut().enumerate() {
             fill_axis(axis, r, i, self.force_limits_n[i]);
+            axis.flags |= flag(self.passive, FLAG_PASSIVE);
         }
         self.producer.notify_state(s.state, s.fault_code);
         let _ = self.producer.push(s);

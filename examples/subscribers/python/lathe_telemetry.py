@@ -31,6 +31,7 @@ FLAG_MEASUREMENT_USED = 1 << 0
 FLAG_FORCE_SATURATED = 1 << 1
 FLAG_STROKE_LIMITED = 1 << 2
 FLAG_PROBE_FAULT = 1 << 3
+FLAG_PASSIVE = 1 << 4  # the daemon runs `run --passive` (zero command: a baseline)
 
 
 def state_name(value):

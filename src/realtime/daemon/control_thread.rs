@@ -125,8 +125,14 @@ pub(super) fn report_realtime(status: &RealtimeStatus, rate_hz: f64) {
 }
 
 /// The non-real-time supervisor: systemd READY / WATCHDOG / STOPPING, the duration, SIGUSR1
-/// resets. Returns when the loop has been told to stop.
-pub(super) fn supervise(shared: &LoopShared, duration_s: Option<f64>, started: Instant) {
+/// resets, the requests of `<service_name>/requests` (the gateway's ResetFault and
+/// RequestStop). Returns when the loop has been told to stop.
+pub(super) fn supervise(
+    shared: &LoopShared,
+    duration_s: Option<f64>,
+    started: Instant,
+    requests: Option<&lathe_telemetry::RequestReceiver>,
+) {
     let watchdog = sd_notify::watchdog_enabled();
     let tick = watchdog.map_or(Duration::from_millis(100), |w| {
         (w / 4).clamp(Duration::from_millis(10), Duration::from_millis(100))
@@ -159,6 +165,9 @@ pub(super) fn supervise(shared: &LoopShared, duration_s: Option<f64>, started: I
         if RESET_SIGNAL.swap(false, Ordering::AcqRel) {
             shared.reset_request.store(true, Ordering::Release);
         }
+        if let Some(requests) = requests {
+            poll_requests(shared, requests);
+        }
         if duration_s.is_some_and(|d| started.elapsed().as_secs_f64() >= d) {
             shared.stop.store(true, Ordering::Release);
         }
@@ -169,7 +178,80 @@ pub(super) fn supervise(shared: &LoopShared, duration_s: Option<f64>, started: I
     }
 }
 
+/// Applies every waiting request: ResetFault as SIGUSR1 (`reset_request`), RequestStop as
+/// SIGTERM (`stop`); each logged with the user who asked.
+fn poll_requests(shared: &LoopShared, requests: &lathe_telemetry::RequestReceiver) {
+    use lathe_telemetry::RequestKind;
+    loop {
+        let request = match requests.try_receive() {
+            Ok(Some(r)) => r,
+            Ok(None) => return,
+            Err(e) => {
+                tracing::warn!("control requests: {}", crate::report::error_chain(&e));
+                return;
+            }
+        };
+        let user = request.user_name();
+        match RequestKind::from_u32(request.kind) {
+            Some(RequestKind::ResetFault) => {
+                tracing::info!(
+                    "fault reset requested by {user:?} (request {})",
+                    request.sequence
+                );
+                shared.reset_request.store(true, Ordering::Release);
+            }
+            Some(RequestKind::RequestStop) => {
+                tracing::info!("stop requested by {user:?} (request {})", request.sequence);
+                shared.stop.store(true, Ordering::Release);
+            }
+            None => tracing::warn!(
+                "control request of unknown kind {} from {user:?} ignored",
+                request.kind
+            ),
+        }
+    }
+}
+
 pub(super) fn stop_logger(stop: &AtomicBool, handle: std::thread::JoinHandle<()>) {
     stop.store(true, Ordering::Release);
     let _ = handle.join();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lathe_telemetry::{RequestKind, RequestReceiver, RequestSender};
+
+    fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
+        let until = Instant::now() + Duration::from_secs(5);
+        while !done() {
+            assert!(Instant::now() < until, "timed out waiting for {what}");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    /// A ResetFault request sets `reset_request` (as SIGUSR1), a RequestStop sets `stop` (as
+    /// SIGTERM) and the supervisor returns.
+    #[test]
+    fn requests_reset_the_fault_and_stop_the_loop() {
+        let service = format!("lathe-avc-test/requests-{}", std::process::id());
+        let shared = Arc::new(LoopShared::default());
+        let s = Arc::clone(&shared);
+        let name = service.clone();
+        let supervisor = std::thread::spawn(move || {
+            let receiver = RequestReceiver::open(&name, "lathe-avc-test-daemon").unwrap();
+            supervise(&s, None, Instant::now(), Some(&receiver));
+        });
+        let mut sender = RequestSender::open(&service, "lathe-avc-test-gateway").unwrap();
+        wait_for("the daemon's subscriber", || sender.subscribers() > 0);
+        assert_eq!(sender.send(RequestKind::ResetFault, "alice").unwrap(), 1);
+        wait_for("the reset request", || {
+            shared.reset_request.load(Ordering::Acquire)
+        });
+        assert!(!shared.stop.load(Ordering::Acquire));
+        sender.send(RequestKind::RequestStop, "alice").unwrap();
+        wait_for("the stop", || supervisor.is_finished());
+        assert!(shared.stop.load(Ordering::Acquire));
+        supervisor.join().unwrap();
+    }
 }

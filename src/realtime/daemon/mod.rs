@@ -17,7 +17,7 @@ use control_thread::{
 };
 use prepare::guards_of;
 use summary::{summarize, write_summary};
-use telemetry::{start_telemetry, stop_telemetry};
+use telemetry::{open_requests, start_telemetry, stop_telemetry};
 
 use crate::config::{HalBackend, LoadedConfig};
 use lathe_control::LoopShared;
@@ -106,7 +106,7 @@ pub fn run(loaded: &LoadedConfig, options: &RunOptions) -> Result<RunSummary, Da
     let config = &loaded.config;
     // Held until the end: one daemon per CAN interface and per telemetry service.
     let _guards = guards_of(config).map_err(DaemonError::AlreadyRunning)?;
-    let (telemetry, publisher) = start_telemetry(config)?;
+    let (telemetry, publisher) = start_telemetry(config, options.passive)?;
     let prepared = match prepare(loaded, options) {
         Ok(prepared) => prepared,
         Err(e) => {
@@ -132,8 +132,9 @@ pub fn run(loaded: &LoadedConfig, options: &RunOptions) -> Result<RunSummary, Da
         let _ = stop_telemetry(publisher);
         return Err(DaemonError::RealtimeRefused(rt.status.missing().join("; ")));
     }
+    let requests = open_requests(config);
     let started = Instant::now();
-    supervise(&shared, options.duration_s, started);
+    supervise(&shared, options.duration_s, started, requests.as_ref());
     let joined = rt.handle.join();
     let wall_s = started.elapsed().as_secs_f64();
     stop_logger(&log_stop, log_thread);

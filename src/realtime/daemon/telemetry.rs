@@ -20,8 +20,10 @@ pub(super) type TelemetryStart = (Box<dyn TelemetrySink + Send>, Publisher);
 /// Starts the iceoryx2 publisher thread when `telemetry.enabled`, and returns the control
 /// thread's sink. Telemetry is for watching: when it cannot start the daemon says so and runs
 /// without it, except when another daemon already publishes on the service (refused).
+/// `passive`: the run's samples carry `FLAG_PASSIVE` (a baseline for the gateway).
 pub(super) fn start_telemetry(
     config: &crate::config::Config,
+    passive: bool,
 ) -> Result<TelemetryStart, DaemonError> {
     use crate::telemetry::{publisher_config, ring_config};
     use lathe_telemetry::{LoopTelemetry, TelemetryError, spawn_publisher, telemetry_channel};
@@ -44,7 +46,8 @@ pub(super) fn start_telemetry(
                 config.axes.radial.actuator.force_limit_n,
                 config.axes.tangential.actuator.force_limit_n,
             ];
-            let sink = LoopTelemetry::new(producer, limits, config.controller.loop_rate_hz);
+            let sink = LoopTelemetry::new(producer, limits, config.controller.loop_rate_hz)
+                .passive(passive);
             Ok((Box::new(sink), Some((handle, stop))))
         }
         Err(e @ TelemetryError::ServiceTaken { .. }) => {
@@ -87,6 +90,28 @@ pub(super) fn stop_telemetry(publisher: Publisher) -> Option<TelemetrySummary> {
         }
         Err(_) => {
             tracing::error!("the telemetry thread panicked");
+            None
+        }
+    }
+}
+
+/// The supervisor's end of `<service_name>/requests` (the gateway's ResetFault and
+/// RequestStop), when telemetry is on. Requests are a convenience: when the service cannot be
+/// opened the daemon says so and runs without them (SIGUSR1 and SIGTERM still work).
+pub(super) fn open_requests(
+    config: &crate::config::Config,
+) -> Option<lathe_telemetry::RequestReceiver> {
+    if !config.telemetry.enabled {
+        return None;
+    }
+    let node = format!("lathe-avc-requests-{}", std::process::id());
+    match lathe_telemetry::RequestReceiver::open(&config.telemetry.service_name, &node) {
+        Ok(r) => Some(r),
+        Err(e) => {
+            tracing::error!(
+                "control requests (ResetFault, RequestStop) not available: {}",
+                crate::report::error_chain(&e)
+            );
             None
         }
     }
