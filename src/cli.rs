@@ -103,6 +103,13 @@ pub enum Command {
     Experiment(commands::experiment::ExperimentArgs),
     /// Watch the daemon's live telemetry: a scope on a terminal, or JSON/CSV/status lines.
     Monitor(commands::monitor::MonitorArgs),
+    /// The OPC UA gateway for the shop floor: subscribes to the daemon's telemetry and serves
+    /// the machine's state, windowed vibration figures, loop health and configuration, with
+    /// the operator methods ResetFault and RequestStop (a separate process, never on the
+    /// real-time path; README "Shop-floor integration").
+    Gateway(commands::gateway::GatewayArgs),
+    /// Manage the gateway's operators' file (salted password hashes): `gateway-user add NAME`.
+    GatewayUser(commands::gateway::GatewayUserArgs),
 }
 
 /// Runs a parsed command line; the text to print goes to stdout. Returns the exit code.
@@ -152,6 +159,8 @@ pub fn run(cli: Cli) -> Result<u8, Box<dyn std::error::Error>> {
             println!("{}", commands::experiment::run(&args)?.trim_end())
         }
         Command::Monitor(args) => commands::monitor::run(&args)?,
+        Command::Gateway(args) => commands::gateway::run(&args)?,
+        Command::GatewayUser(args) => println!("{}", commands::gateway::run_user(&args)?),
     }
     Ok(0)
 }

@@ -13,6 +13,7 @@ pub mod dare;
 pub mod design;
 pub mod disturbance_fit;
 pub mod experiment;
+pub mod gateway;
 pub mod identify;
 pub mod microhardness;
 pub mod monitor;

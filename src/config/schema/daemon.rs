@@ -170,6 +170,62 @@ impl Default for TelemetryConfig {
     }
 }
 
+/// `[gateway]`: the OPC UA gateway, a separate process (`lathe-avc gateway`).
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct GatewayConfig {
+    /// `endpoint`: where the OPC UA server listens, `opc.tcp://HOST:PORT`.
+    #[serde(default = "default_gateway_endpoint")]
+    pub endpoint: String,
+    /// `pki_dir`: the OPC UA PKI directory (own certificate generated on first start, trusted
+    /// and rejected client certificates).
+    #[serde(default = "default_gateway_pki")]
+    pub pki_dir: PathBuf,
+    /// `state_dir`: where the passive baseline is kept across restarts.
+    #[serde(default = "default_gateway_state")]
+    pub state_dir: PathBuf,
+    /// `users_file`: the operators' file (salted PBKDF2 hashes, mode 0600); absent: nobody may
+    /// call the methods.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub users_file: Option<PathBuf>,
+    /// `allow_insecure_none`: also offer the None security policy (anonymous reads only).
+    #[serde(default)]
+    pub allow_insecure_none: bool,
+    /// `trust_all_client_certificates`: trust every client certificate (commissioning only).
+    #[serde(default)]
+    pub trust_all_client_certificates: bool,
+    /// `offline_timeout_s`: no telemetry sample for this long: the machine is offline, s.
+    #[serde(default = "default_gateway_offline")]
+    pub offline_timeout_s: f64,
+}
+
+impl Default for GatewayConfig {
+    fn default() -> Self {
+        Self {
+            endpoint: default_gateway_endpoint(),
+            pki_dir: default_gateway_pki(),
+            state_dir: default_gateway_state(),
+            users_file: None,
+            allow_insecure_none: false,
+            trust_all_client_certificates: false,
+            offline_timeout_s: default_gateway_offline(),
+        }
+    }
+}
+
+fn default_gateway_endpoint() -> String {
+    "opc.tcp://0.0.0.0:4840".to_string()
+}
+fn default_gateway_pki() -> PathBuf {
+    PathBuf::from("/var/lib/lathe-avc/gateway/pki")
+}
+fn default_gateway_state() -> PathBuf {
+    PathBuf::from("/var/lib/lathe-avc/gateway")
+}
+fn default_gateway_offline() -> f64 {
+    1.0
+}
+
 fn default_true() -> bool {
     true
 }

@@ -43,6 +43,9 @@ pub struct Config {
     /// Live telemetry over iceoryx2 shared memory.
     #[serde(default)]
     pub telemetry: TelemetryConfig,
+    /// The OPC UA gateway (`lathe-avc gateway`): endpoint, PKI, users, state.
+    #[serde(default)]
+    pub gateway: GatewayConfig,
     /// The CAN bus of the `socketcan` backend (node ids, COB-IDs, scaling, bit rates); see the
     /// README's protocol section. Defaults apply when the table is absent.
     #[serde(default)]

@@ -1,4 +1,4 @@
-//! The keys of `[sim]`, `[hal]`, `[realtime]`, `[supervisor]` and `[telemetry]`: the truth
+//! The keys of `[sim]`, `[hal]`, `[realtime]`, `[supervisor]`, `[telemetry]` and `[gateway]`: the truth
 //! plant and the daemon.
 
 use super::{KeyDoc, absent, key};
@@ -137,5 +137,47 @@ pub(super) const KEYS: &[KeyDoc] = &[
         "samples",
         "16384",
         "samples buffered between the control thread and the publisher, 16..4194304",
+    ),
+    key(
+        "gateway.endpoint",
+        "text",
+        "\"opc.tcp://0.0.0.0:4840\"",
+        "where the OPC UA gateway listens, opc.tcp://HOST:PORT (`gateway --endpoint` overrides)",
+    ),
+    key(
+        "gateway.pki_dir",
+        "path",
+        "\"/var/lib/lathe-avc/gateway/pki\"",
+        "the gateway's OPC UA PKI: own certificate generated on first start; clients trusted from trusted/certs/, unknown ones land in rejected/certs/",
+    ),
+    key(
+        "gateway.state_dir",
+        "path",
+        "\"/var/lib/lathe-avc/gateway\"",
+        "where the gateway keeps the last passive baseline across restarts (`gateway --state-dir` overrides)",
+    ),
+    absent(
+        "gateway.users_file",
+        "path",
+        "\"/etc/lathe-avc/gateway-users\"",
+        "the operators' file: NAME ROLE PBKDF2-HASH lines (`gateway-user add`), mode 0600 or 0640, refused when others may read it; absent: nobody may call the methods",
+    ),
+    key(
+        "gateway.allow_insecure_none",
+        "bool",
+        "false",
+        "also offer the None security policy (no signing, no encryption; anonymous reads only)",
+    ),
+    key(
+        "gateway.trust_all_client_certificates",
+        "bool",
+        "false",
+        "trust every client certificate (commissioning only; otherwise copy a client's certificate from rejected/certs/ to trusted/certs/)",
+    ),
+    key(
+        "gateway.offline_timeout_s",
+        "s",
+        "1.0",
+        "no telemetry sample for this long: Online = false, State = offline, > 0.1",
     ),
 ];

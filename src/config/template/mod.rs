@@ -155,6 +155,10 @@ pub const TABLES: &[TableDoc] = &[
     ),
     table("telemetry", "live telemetry over iceoryx2 shared memory"),
     table(
+        "gateway",
+        "the OPC UA gateway (`lathe-avc gateway`, a separate process): endpoint, PKI, users, state",
+    ),
+    table(
         "can",
         "the CAN bus of the socketcan backend (the README's protocol section); absent: these defaults",
     ),

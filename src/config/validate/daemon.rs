@@ -146,4 +146,20 @@ pub(super) fn check_runtime(v: &mut Checks, c: &Config) {
             ),
         );
     }
+    let g = &c.gateway;
+    if !g.endpoint.starts_with("opc.tcp://") {
+        v.fail(
+            "gateway.endpoint",
+            format!("expected opc.tcp://HOST:PORT, got {:?}", g.endpoint),
+        );
+    }
+    if !(g.offline_timeout_s.is_finite() && g.offline_timeout_s > 0.1) {
+        v.fail(
+            "gateway.offline_timeout_s",
+            format!(
+                "expected seconds > 0.1 (the update period), got {}",
+                g.offline_timeout_s
+            ),
+        );
+    }
 }

@@ -1,0 +1,192 @@
+#!/usr/bin/env python3
+"""A small OPC UA client of the lathe-avc gateway on asyncua (PyPI), used by tests/gateway.rs
+and as an example. Every command prints JSON (one object, or one per line for `watch`).
+
+  lathe_client.py cert  --dir D                      make the client certificate (D/client.der, D/client.pem)
+  lathe_client.py read  --url U --dir D              browse Machine, read every variable
+  lathe_client.py call  --url U --dir D METHOD [--user NAME --password PW]
+  lathe_client.py watch --url U --dir D --seconds S  data changes of Online/State and the events
+  lathe_client.py endpoints --url U                  the server's endpoints
+
+Sessions are Basic256Sha256 SignAndEncrypt with the certificate of `cert` (the gateway must
+trust it: copy D/client.der into the gateway's <pki_dir>/trusted/certs/)."""
+
+import argparse
+import asyncio
+import json
+import sys
+import time
+from pathlib import Path
+
+from asyncua import Client, ua
+from asyncua.crypto.security_policies import SecurityPolicyBasic256Sha256
+
+NAMESPACE = "urn:lathe-avc:machine"
+APP_URI = "urn:lathe-avc:example-client"
+
+
+def status_name(code):
+    try:
+        return ua.status_codes.get_name_and_doc(code)[0]
+    except Exception:  # noqa: BLE001 - an unknown code is shown as a number
+        return hex(code)
+
+
+def client_for(args, user=None, password=None):
+    client = Client(args.url, timeout=10)
+    client.application_uri = APP_URI
+    if user:
+        client.set_user(user)
+        client.set_password(password or "")
+    return client
+
+
+async def secure(client, args):
+    d = Path(args.dir)
+    await client.set_security(
+        SecurityPolicyBasic256Sha256,
+        str(d / "client.der"),
+        str(d / "client.pem"),
+        mode=ua.MessageSecurityMode.SignAndEncrypt,
+    )
+
+
+async def cmd_cert(args):
+    d = Path(args.dir)
+    client = Client("opc.tcp://localhost:4840")
+    client.application_uri = APP_URI
+    await client.setup_self_signed_certificate(d / "client.pem", d / "client.der")
+    print(json.dumps({"cert": str(d / "client.der"), "key": str(d / "client.pem")}))
+
+
+async def walk(node, path, out):
+    for child in await node.get_children():
+        name = (await child.read_browse_name()).Name
+        cls = await child.read_node_class()
+        p = f"{path}.{name}" if path else name
+        if cls == ua.NodeClass.Variable and name != "EngineeringUnits":
+            dv = await child.read_data_value(raise_on_bad_status=False)
+            value = dv.Value.Value if dv.Value is not None else None
+            if isinstance(value, float) and value != value:
+                value = None
+            entry = {
+                "value": value,
+                "status": status_name(dv.StatusCode.value),
+                "source_timestamp": dv.SourceTimestamp.timestamp() if dv.SourceTimestamp else None,
+                "node_id": child.nodeid.to_string(),
+            }
+            for prop in await child.get_properties():
+                if (await prop.read_browse_name()).Name == "EngineeringUnits":
+                    eu = await prop.read_value()
+                    entry["unit"] = eu.DisplayName.Text
+                    entry["unit_id"] = eu.UnitId
+            out[p] = entry
+        elif cls == ua.NodeClass.Method:
+            out[p] = {"method": True, "node_id": child.nodeid.to_string()}
+        elif cls == ua.NodeClass.Object:
+            await walk(child, p, out)
+
+
+async def cmd_read(args):
+    client = client_for(args, args.user, args.password)
+    await secure(client, args)
+    async with client:
+        ns = await client.get_namespace_index(NAMESPACE)
+        machine = client.get_node(f"ns={ns};s=Machine")
+        out = {}
+        await walk(machine, "", out)
+        notifier = await machine.read_attribute(ua.AttributeIds.EventNotifier)
+        print(json.dumps({"namespace_index": ns, "event_notifier": notifier.Value.Value, "nodes": out}))
+
+
+async def cmd_call(args):
+    client = client_for(args, args.user, args.password)
+    await secure(client, args)
+    async with client:
+        ns = await client.get_namespace_index(NAMESPACE)
+        machine = client.get_node(f"ns={ns};s=Machine")
+        try:
+            await machine.call_method(f"{ns}:{args.method}")
+            status = "Good"
+        except ua.UaStatusCodeError as e:
+            status = status_name(e.code)
+        print(json.dumps({"method": args.method, "status": status, "user": args.user}))
+
+
+class Printer:
+    def datachange_notification(self, node, val, data):
+        name = node.nodeid.Identifier
+        print(json.dumps({"t": time.time(), "node": name, "value": val}), flush=True)
+
+    def event_notification(self, event):
+        message = event.Message.Text if event.Message else None
+        print(json.dumps({"t": time.time(), "event": message, "severity": event.Severity}), flush=True)
+
+    def status_change_notification(self, status):
+        print(json.dumps({"t": time.time(), "subscription_status": str(status)}), flush=True)
+
+
+async def cmd_watch(args):
+    client = client_for(args)
+    await secure(client, args)
+    async with client:
+        ns = await client.get_namespace_index(NAMESPACE)
+        machine = client.get_node(f"ns={ns};s=Machine")
+        sub = await client.create_subscription(100, Printer())
+        await sub.subscribe_data_change(
+            [client.get_node(f"ns={ns};s=Machine.{n}") for n in ("Online", "State")]
+        )
+        await sub.subscribe_events(machine)
+        print(json.dumps({"t": time.time(), "subscribed": True}), flush=True)
+        await asyncio.sleep(args.seconds)
+
+
+async def cmd_endpoints(args):
+    client = Client(args.url, timeout=10)
+    endpoints = await client.connect_and_get_server_endpoints()
+    print(json.dumps([
+        {
+            "url": e.EndpointUrl,
+            "policy": e.SecurityPolicyUri.rsplit("#", 1)[-1],
+            "mode": e.SecurityMode.name,
+            "tokens": [t.TokenType.name for t in e.UserIdentityTokens],
+            "has_certificate": bool(e.ServerCertificate),
+        }
+        for e in endpoints
+    ]))
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True)
+    c = sub.add_parser("cert")
+    c.add_argument("--dir", required=True)
+    for name in ("read", "call", "watch"):
+        s = sub.add_parser(name)
+        s.add_argument("--url", required=True)
+        s.add_argument("--dir", required=True)
+        s.add_argument("--user")
+        s.add_argument("--password")
+        if name == "call":
+            s.add_argument("method")
+        if name == "watch":
+            s.add_argument("--seconds", type=float, default=10.0)
+    e = sub.add_parser("endpoints")
+    e.add_argument("--url", required=True)
+    args = p.parse_args()
+    command = {
+        "cert": cmd_cert,
+        "read": cmd_read,
+        "call": cmd_call,
+        "watch": cmd_watch,
+        "endpoints": cmd_endpoints,
+    }[args.command]
+    try:
+        asyncio.run(command(args))
+    except Exception as e:  # noqa: BLE001 - the test reads the message
+        print(json.dumps({"error": f"{type(e).__name__}: {e}"}))
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()

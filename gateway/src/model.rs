@@ -1,0 +1,403 @@
+//! The information model: one `Machine` object under Objects in namespace
+//! [`MACHINE_NAMESPACE_URI`], string node ids `Machine.<path>` (README, "Shop-floor
+//! integration", has the table).
+
+use crate::feed::{Figure, Quality, Snapshot};
+use crate::{AxisMargins, MachineIdentity};
+use opcua::server::address_space::{
+    AccessLevel, AddressSpace, EventNotifier, MethodBuilder, ObjectBuilder, VariableBuilder,
+};
+use opcua::types::{
+    DataTypeId, DataValue, DateTime, EUInformation, ExtensionObject, LocalizedText, NodeId,
+    ObjectId, ObjectTypeId, QualifiedName, StatusCode, UAString, VariableTypeId, Variant,
+};
+
+/// The namespace of the machine's nodes.
+pub const MACHINE_NAMESPACE_URI: &str = "urn:lathe-avc:machine";
+/// Period of the value updates, s (10 Hz: the 10 kHz stream is never pushed to clients).
+pub const UPDATE_PERIOD_S: f64 = 0.1;
+
+/// An engineering unit: UNECE common code, symbol, description.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Unit(&'static str, &'static str, &'static str);
+
+pub(crate) const METRE: Unit = Unit("MTR", "m", "metre");
+pub(crate) const NEWTON: Unit = Unit("NEW", "N", "newton");
+pub(crate) const PERCENT: Unit = Unit("P1", "%", "percent");
+pub(crate) const HERTZ: Unit = Unit("HTZ", "Hz", "hertz");
+pub(crate) const SECOND: Unit = Unit("SEC", "s", "second");
+pub(crate) const MICROSECOND: Unit = Unit("4H", "us", "microsecond");
+pub(crate) const DECIBEL: Unit = Unit("2N", "dB", "decibel");
+pub(crate) const DEGREE: Unit = Unit("DD", "deg", "degree (unit of angle)");
+
+/// OPC UA's UnitId of a UNECE common code: its characters packed as bytes (Part 8, 5.6.3).
+pub(crate) fn unit_id(code: &str) -> i32 {
+    code.bytes().fold(0i32, |acc, b| (acc << 8) | i32::from(b))
+}
+
+fn eu_information(u: Unit) -> EUInformation {
+    EUInformation {
+        namespace_uri: UAString::from("http://www.opcfoundation.org/UA/units/un/cefact"),
+        unit_id: unit_id(u.0),
+        display_name: LocalizedText::new("en", u.1),
+        description: LocalizedText::new("en", u.2),
+    }
+}
+
+/// The node id of `Machine.<path>` (or `Machine` itself for an empty path).
+pub(crate) fn node(ns: u16, path: &str) -> NodeId {
+    if path.is_empty() {
+        NodeId::new(ns, "Machine")
+    } else {
+        NodeId::new(ns, format!("Machine.{path}"))
+    }
+}
+
+/// The axes' object names, indexed like the telemetry's axes.
+pub(crate) const AXIS_OBJECTS: [&str; 2] = ["Radial", "Tangential"];
+
+/// The per-axis analog values: browse name and unit.
+pub(crate) const AXIS_VALUES: [(&str, Unit); 6] = [
+    ("DisplacementRms1s", METRE),
+    ("DisplacementRms10s", METRE),
+    ("VibrationReduction", PERCENT),
+    ("ControlForceRms", NEWTON),
+    ("ControlForcePeak", NEWTON),
+    ("SaturatedFraction", PERCENT),
+];
+
+/// A browse name in the machine's namespace (clients browse `<ns>:Name`).
+fn qn(id: &NodeId, name: &str) -> QualifiedName {
+    QualifiedName::new(id.namespace, name)
+}
+
+fn object(space: &mut AddressSpace, id: &NodeId, name: &str, parent: &NodeId) {
+    ObjectBuilder::new(id, qn(id, name), name)
+        .component_of(parent.clone())
+        .has_type_definition(ObjectTypeId::BaseObjectType)
+        .insert(space);
+}
+
+fn variable(
+    space: &mut AddressSpace,
+    id: &NodeId,
+    name: &str,
+    parent: &NodeId,
+    data_type: DataTypeId,
+    value: impl Into<Variant>,
+) {
+    VariableBuilder::new(id, qn(id, name), name)
+        .component_of(parent.clone())
+        .has_type_definition(VariableTypeId::BaseDataVariableType)
+        .data_type(data_type)
+        .value(value)
+        .access_level(AccessLevel::CURRENT_READ)
+        .user_access_level(AccessLevel::CURRENT_READ)
+        .insert(space);
+}
+
+fn analog(
+    space: &mut AddressSpace,
+    id: &NodeId,
+    name: &str,
+    parent: &NodeId,
+    unit: Unit,
+    value: f64,
+) {
+    VariableBuilder::new(id, qn(id, name), name)
+        .component_of(parent.clone())
+        .has_type_definition(VariableTypeId::BaseAnalogType)
+        .data_type(DataTypeId::Double)
+        .value(value)
+        .access_level(AccessLevel::CURRENT_READ)
+        .user_access_level(AccessLevel::CURRENT_READ)
+        .insert(space);
+    let eu_id = NodeId::new(
+        id.namespace,
+        format!("{}.EngineeringUnits", id.identifier_text()),
+    );
+    VariableBuilder::new(&eu_id, "EngineeringUnits", "EngineeringUnits")
+        .property_of(id.clone())
+        .has_type_definition(VariableTypeId::PropertyType)
+        .data_type(DataTypeId::EUInformation)
+        .value(ExtensionObject::from_message(eu_information(unit)))
+        .access_level(AccessLevel::CURRENT_READ)
+        .user_access_level(AccessLevel::CURRENT_READ)
+        .insert(space);
+}
+
+/// A string node id's text.
+trait IdentifierText {
+    fn identifier_text(&self) -> String;
+}
+
+impl IdentifierText for NodeId {
+    fn identifier_text(&self) -> String {
+        match &self.identifier {
+            opcua::types::Identifier::String(s) => s.as_ref().to_string(),
+            other => other.to_string(),
+        }
+    }
+}
+
+/// Builds the model into `space`.
+pub(crate) fn build(space: &mut AddressSpace, ns: u16, identity: &MachineIdentity) {
+    let machine = node(ns, "");
+    ObjectBuilder::new(&machine, qn(&machine, "Machine"), "Machine")
+        .organized_by(ObjectId::ObjectsFolder)
+        .has_type_definition(ObjectTypeId::BaseObjectType)
+        .event_notifier(EventNotifier::SUBSCRIBE_TO_EVENTS)
+        .insert(space);
+    variable(
+        space,
+        &node(ns, "Online"),
+        "Online",
+        &machine,
+        DataTypeId::Boolean,
+        false,
+    );
+    variable(
+        space,
+        &node(ns, "State"),
+        "State",
+        &machine,
+        DataTypeId::String,
+        "offline",
+    );
+    variable(
+        space,
+        &node(ns, "StateCode"),
+        "StateCode",
+        &machine,
+        DataTypeId::UInt32,
+        0u32,
+    );
+    variable(
+        space,
+        &node(ns, "FaultCode"),
+        "FaultCode",
+        &machine,
+        DataTypeId::UInt32,
+        0u32,
+    );
+    variable(
+        space,
+        &node(ns, "FaultReason"),
+        "FaultReason",
+        &machine,
+        DataTypeId::String,
+        "",
+    );
+
+    for axis in AXIS_OBJECTS {
+        let id = node(ns, axis);
+        object(space, &id, axis, &machine);
+        for (name, unit) in AXIS_VALUES {
+            analog(
+                space,
+                &node(ns, &format!("{axis}.{name}")),
+                name,
+                &id,
+                unit,
+                f64::NAN,
+            );
+        }
+    }
+
+    let health = node(ns, "LoopHealth");
+    object(space, &health, "LoopHealth", &machine);
+    variable(
+        space,
+        &node(ns, "LoopHealth.Cycles"),
+        "Cycles",
+        &health,
+        DataTypeId::UInt64,
+        0u64,
+    );
+    variable(
+        space,
+        &node(ns, "LoopHealth.MissedDeadlines"),
+        "MissedDeadlines",
+        &health,
+        DataTypeId::UInt64,
+        0u64,
+    );
+    analog(
+        space,
+        &node(ns, "LoopHealth.WakeLatencyP99"),
+        "WakeLatencyP99",
+        &health,
+        MICROSECOND,
+        f64::NAN,
+    );
+
+    let cfg = node(ns, "Configuration");
+    object(space, &cfg, "Configuration", &machine);
+    variable(
+        space,
+        &node(ns, "Configuration.File"),
+        "File",
+        &cfg,
+        DataTypeId::String,
+        identity.config_file.as_str(),
+    );
+    variable(
+        space,
+        &node(ns, "Configuration.Hash"),
+        "Hash",
+        &cfg,
+        DataTypeId::String,
+        identity.config_sha256.as_str(),
+    );
+    analog(
+        space,
+        &node(ns, "Configuration.LoopRate"),
+        "LoopRate",
+        &cfg,
+        HERTZ,
+        identity.loop_rate_hz,
+    );
+    analog(
+        space,
+        &node(ns, "Configuration.ActuationDelay"),
+        "ActuationDelay",
+        &cfg,
+        SECOND,
+        identity.actuation_delay_s,
+    );
+    for (axis, m) in AXIS_OBJECTS.iter().zip(identity.margins) {
+        let id = node(ns, &format!("Configuration.{axis}"));
+        object(space, &id, axis, &cfg);
+        let AxisMargins {
+            gain_margin_db,
+            phase_margin_deg,
+            delay_margin_s,
+        } = m;
+        for (name, unit, value) in [
+            ("GainMargin", DECIBEL, gain_margin_db),
+            ("PhaseMargin", DEGREE, phase_margin_deg),
+            ("DelayMargin", SECOND, delay_margin_s),
+        ] {
+            analog(
+                space,
+                &node(ns, &format!("Configuration.{axis}.{name}")),
+                name,
+                &id,
+                unit,
+                value,
+            );
+        }
+    }
+
+    for name in ["ResetFault", "RequestStop"] {
+        let id = node(ns, name);
+        MethodBuilder::new(&id, qn(&id, name), name)
+            .component_of(machine.clone())
+            .executable(true)
+            .user_executable(true)
+            .insert(space);
+    }
+}
+
+/// UTC OPC UA time of a CLOCK_MONOTONIC instant, with the gateway's realtime-minus-monotonic
+/// offset (same host as the daemon).
+pub(crate) fn utc_of_monotonic(monotonic_ns: u64, utc_offset_ns: i128) -> DateTime {
+    /// 100 ns ticks from 1601-01-01 to 1970-01-01.
+    const UNIX_EPOCH_TICKS: i128 = 116_444_736_000_000_000;
+    let unix_ns = i128::from(monotonic_ns) + utc_offset_ns;
+    DateTime::from((unix_ns / 100 + UNIX_EPOCH_TICKS).clamp(0, i128::from(i64::MAX - 1)) as i64)
+}
+
+fn status(q: Quality) -> StatusCode {
+    match q {
+        Quality::Good => StatusCode::Good,
+        Quality::Uncertain => StatusCode::Uncertain,
+        Quality::NoData => StatusCode::BadNoData,
+        Quality::NoCommunication => StatusCode::BadNoCommunication,
+    }
+}
+
+/// The values of a snapshot, as (node, data value) pairs.
+pub(crate) fn values(ns: u16, s: &Snapshot, utc_offset_ns: i128) -> Vec<(NodeId, DataValue)> {
+    let now = DateTime::now();
+    let source = if s.source_monotonic_ns == 0 {
+        now
+    } else {
+        utc_of_monotonic(s.source_monotonic_ns, utc_offset_ns)
+    };
+    let comm = if s.online {
+        StatusCode::Good
+    } else {
+        StatusCode::BadNoCommunication
+    };
+    let dv = |v: Variant, status: StatusCode, source: DateTime| DataValue {
+        value: Some(v),
+        status: Some(status),
+        source_timestamp: Some(source),
+        source_picoseconds: None,
+        server_timestamp: Some(now),
+        server_picoseconds: None,
+    };
+    let fig = |f: Figure| dv(Variant::from(f.value), status(f.quality), source);
+    let mut out = vec![
+        (
+            node(ns, "Online"),
+            dv(s.online.into(), StatusCode::Good, now),
+        ),
+        (
+            node(ns, "State"),
+            dv(s.state.as_str().into(), StatusCode::Good, source),
+        ),
+        (node(ns, "StateCode"), dv(s.state_code.into(), comm, source)),
+        (node(ns, "FaultCode"), dv(s.fault_code.into(), comm, source)),
+        (
+            node(ns, "FaultReason"),
+            dv(s.fault_reason.into(), comm, source),
+        ),
+        (
+            node(ns, "LoopHealth.Cycles"),
+            dv(s.cycles.into(), comm, source),
+        ),
+        (
+            node(ns, "LoopHealth.MissedDeadlines"),
+            dv(s.missed_deadlines.into(), comm, source),
+        ),
+        (
+            node(ns, "LoopHealth.WakeLatencyP99"),
+            fig(s.wake_latency_p99_us),
+        ),
+    ];
+    for (axis, a) in AXIS_OBJECTS.iter().zip(&s.axes) {
+        let figures = [
+            a.displacement_rms_1s_m,
+            a.displacement_rms_10s_m,
+            a.vibration_reduction_percent,
+            a.control_force_rms_n,
+            a.control_force_peak_n,
+            a.saturated_percent,
+        ];
+        for ((name, _), f) in AXIS_VALUES.iter().zip(figures) {
+            out.push((node(ns, &format!("{axis}.{name}")), fig(f)));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unece_codes_pack_as_opc_ua_unit_ids() {
+        // Part 8's example: "MTR" (metre) is 5067858.
+        assert_eq!(unit_id("MTR"), 5_067_858);
+        assert_eq!(unit_id("4H"), (0x34 << 8) | 0x48);
+    }
+
+    #[test]
+    fn monotonic_times_map_to_utc() {
+        // 2026-01-01T00:00:00Z is 1767225600 s after the Unix epoch.
+        let t = utc_of_monotonic(5_000_000_000, 1_767_225_600_000_000_000 - 5_000_000_000);
+        assert_eq!(t.as_chrono().timestamp(), 1_767_225_600);
+    }
+}
