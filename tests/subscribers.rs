@@ -9,6 +9,8 @@
 
 mod common;
 
+use common::python::{self, output_text, spawn, target_and_profile, wait_for};
+
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output};
@@ -23,24 +25,6 @@ const LISTEN_S: f64 = 10.0;
 
 fn python_dir() -> PathBuf {
     Path::new(MANIFEST_DIR).join("examples/subscribers/python")
-}
-
-/// The target directory this test binary runs from (`<target>/<profile>/deps/<test>`), and the
-/// profile directory's name (`release`, `debug`).
-fn target_and_profile() -> (PathBuf, String) {
-    let exe = std::env::current_exe().unwrap_or_else(|e| panic!("current_exe: {e}"));
-    let profile_dir = exe
-        .parent()
-        .and_then(Path::parent)
-        .unwrap_or_else(|| panic!("{} is not in <target>/<profile>/deps", exe.display()));
-    let target = profile_dir
-        .parent()
-        .unwrap_or_else(|| panic!("no target dir above {}", profile_dir.display()));
-    let profile = profile_dir
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    (target.to_path_buf(), profile)
 }
 
 fn scratch(name: &str) -> PathBuf {
@@ -78,21 +62,7 @@ fn rust_iceoryx2_version() -> String {
 
 /// The iceoryx2 pin of requirements.txt (`iceoryx2==X`).
 fn python_iceoryx2_pin() -> String {
-    let path = python_dir().join("requirements.txt");
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    text.lines()
-        .find_map(|l| l.trim().strip_prefix("iceoryx2=="))
-        .map(|v| v.trim().to_string())
-        .unwrap_or_else(|| panic!("{}: no `iceoryx2==X` line", path.display()))
-}
-
-fn output_text(out: &Output) -> String {
-    format!(
-        "exit {:?}\nstdout:\n{}\nstderr:\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    )
+    python::pin(&python_dir().join("requirements.txt"), "iceoryx2")
 }
 
 /// A Python with iceoryx2 of the pinned version: the venv `<target>/python-iceoryx2-X`, made and
@@ -113,46 +83,13 @@ fn install_python() -> Result<PathBuf, String> {
             "examples/subscribers/python/requirements.txt pins iceoryx2=={version} but the Rust side (Cargo.lock) has iceoryx2 {rust}: the Python binding must be the same iceoryx2 release (the shared-memory protocol is not stable across releases)"
         ));
     }
-    let (target, _) = target_and_profile();
-    let venv = target.join(format!("python-iceoryx2-{version}"));
-    let py = venv.join("bin/python");
-    let has_it = |py: &Path| {
-        Command::new(py)
-            .args([
-                "-c",
-                "import importlib.metadata as m, sys; import iceoryx2; print(m.version('iceoryx2'))",
-            ])
-            .output()
-            .is_ok_and(|o| o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == version)
-    };
-    if has_it(&py) {
-        return Ok(py);
-    }
-    let made = Command::new("python3")
-        .args(["-m", "venv"])
-        .arg(&venv)
-        .output()
-        .map_err(|e| format!("cannot run python3 to make a venv for the iceoryx2 Python binding (install python3 and its venv module): {e}"))?;
-    if !made.status.success() {
-        return Err(format!(
-            "python3 -m venv {} failed (install python3-venv):\n{}",
-            venv.display(),
-            output_text(&made)
-        ));
-    }
-    let pip = Command::new(&py)
-        .args(["-m", "pip", "install", "--disable-pip-version-check", "-q"])
-        .arg(format!("iceoryx2=={version}"))
-        .output()
-        .map_err(|e| format!("cannot run {}: {e}", py.display()))?;
-    if !pip.status.success() || !has_it(&py) {
-        return Err(format!(
-            "cannot install the iceoryx2 Python binding iceoryx2=={version} from PyPI into {}: the Python subscriber tests need it (pip install iceoryx2=={version}).\n{}",
-            venv.display(),
-            output_text(&pip)
-        ));
-    }
-    Ok(py)
+    python::venv_with(
+        &format!("python-iceoryx2-{version}"),
+        "iceoryx2",
+        &version,
+        "iceoryx2",
+        "the Python subscriber tests",
+    )
 }
 
 /// The Rust subscriber's binary, built by cargo for this test's profile (a no-op when it is up to
@@ -353,31 +290,6 @@ fn the_ctypes_structure_is_the_rust_layout() {
         "{}",
         output_text(&out)
     );
-}
-
-fn spawn(mut c: Command, what: &str, dir: &Path) -> Child {
-    let stem = what.replace(' ', "-");
-    let log = |suffix: &str| {
-        std::fs::File::create(dir.join(format!("{stem}.{suffix}")))
-            .unwrap_or_else(|e| panic!("{e}"))
-    };
-    c.stdout(log("out"))
-        .stderr(log("err"))
-        .spawn()
-        .unwrap_or_else(|e| panic!("cannot start the {what}: {e}"))
-}
-
-fn wait_for(child: &mut Child, what: &str, timeout: Duration) -> Option<i32> {
-    let deadline = Instant::now() + timeout;
-    while Instant::now() < deadline {
-        if let Ok(Some(status)) = child.try_wait() {
-            return status.code();
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let _ = child.kill();
-    let _ = child.wait();
-    panic!("the {what} did not finish within {timeout:?}");
 }
 
 /// Both subscribers beside a real daemon (the embedded default configuration: the simulated

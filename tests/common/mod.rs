@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod python;
+
 use lathe_avc::config::{LoadedConfig, embedded_default, load_file};
 use lathe_avc::realtime::daemon::{RunOptions, prepare};
 use lathe_control::log_ring::spawn_logger;

@@ -529,6 +529,7 @@ fn the_config_template_documents_exactly_the_keys_of_the_schema() {
     config.include = vec!["plant.toml".into()];
     config.sim.actuation_delay_s = Some(30e-6);
     config.axes.radial.force_model_file = Some("x.toml".into());
+    config.gateway.users_file = Some("/etc/lathe-avc/gateway-users".into());
     config.can = Some(lathe_hal::can::CanConfig {
         tpdo_cob_id: Some(0x190),
         rpdo_cob_id: Some(0x220),
