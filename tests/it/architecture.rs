@@ -29,10 +29,31 @@ const RULES: &[Rule] = &[
             "lathe-design",
             "lathe-telemetry",
             "lathe-avc",
+            "lathe-gateway",
+            "async-opcua",
+            "tokio",
         ],
     },
     Rule {
         krate: "lathe-telemetry",
+        never: &[
+            "lathe-design",
+            "plotters",
+            "ratatui",
+            "crossterm",
+            "clap",
+            "lathe-avc",
+            "lathe-gateway",
+            "async-opcua",
+            "tokio",
+        ],
+    },
+    // The OPC UA gateway: off the control thread's side of the line, no design numerics, no
+    // terminal or command line (the app's `gateway` command is thin). It reaches lathe-hal only
+    // through lathe-telemetry's and lathe-control's types (the sample, the states), never
+    // directly (DIRECT_RULES): it never opens the CAN bus or drives an actuator.
+    Rule {
+        krate: "lathe-gateway",
         never: &[
             "lathe-design",
             "plotters",
@@ -61,9 +82,18 @@ const RULES: &[Rule] = &[
             "lathe-design",
             "lathe-telemetry",
             "lathe-avc",
+            "lathe-gateway",
+            "async-opcua",
+            "tokio",
         ],
     },
 ];
+
+/// A crate and the crates it must not name as its own dependencies.
+const DIRECT_RULES: &[Rule] = &[Rule {
+    krate: "lathe-gateway",
+    never: &["lathe-hal", "socketcan"],
+}];
 
 /// Every package `krate` reaches through normal dependencies, with one path to each.
 fn reachable(graph: &Graph, krate: &str) -> BTreeMap<String, Vec<String>> {
@@ -156,7 +186,16 @@ fn workspace_graph() -> Graph {
 #[test]
 fn the_crates_depend_only_in_the_allowed_direction() {
     let graph = workspace_graph();
-    let bad = violations(&graph, RULES);
+    let mut bad = violations(&graph, RULES);
+    for rule in DIRECT_RULES {
+        let direct = graph.get(rule.krate);
+        assert!(direct.is_some(), "{} is not in the dependency graph", rule.krate);
+        for forbidden in rule.never {
+            if direct.is_some_and(|d| d.contains(*forbidden)) {
+                bad.push(format!("{} depends directly on {forbidden}", rule.krate));
+            }
+        }
+    }
     assert!(
         bad.is_empty(),
         "dependency rules broken:\n{}",
