@@ -42,7 +42,11 @@ pub(crate) fn spawn_feed(
         .name("lathe-gateway-feed".into())
         .spawn(move || -> Result<(), GatewayError> {
             let node = format!("lathe-avc-gateway-{}", std::process::id());
-            let mut receiver = TelemetryReceiver::new(ReceiverConfig::new(&service_name, &node))?;
+            // Retry a missing service every 50 ms: the service keeps no history, so what the
+            // daemon publishes before the subscriber attaches is not seen.
+            let mut config = ReceiverConfig::new(&service_name, &node);
+            config.retry_period_ns = 50_000_000;
+            let mut receiver = TelemetryReceiver::new(config)?;
             // Opened up front so the daemon's subscriber is connected long before a request.
             let mut sender = RequestSender::open(&service_name, &format!("{node}-requests"))
                 .map_err(|e| {

@@ -189,7 +189,11 @@ fn the_crates_depend_only_in_the_allowed_direction() {
     let mut bad = violations(&graph, RULES);
     for rule in DIRECT_RULES {
         let direct = graph.get(rule.krate);
-        assert!(direct.is_some(), "{} is not in the dependency graph", rule.krate);
+        assert!(
+            direct.is_some(),
+            "{} is not in the dependency graph",
+            rule.krate
+        );
         for forbidden in rule.never {
             if direct.is_some_and(|d| d.contains(*forbidden)) {
                 bad.push(format!("{} depends directly on {forbidden}", rule.krate));
