@@ -87,12 +87,25 @@ async def walk(node, path, out):
             await walk(child, p, out)
 
 
+class MachineSession:
+    """A SignAndEncrypt session; `async with` gives (client, namespace index, Machine node)."""
+
+    def __init__(self, args, user=None, password=None):
+        self.args = args
+        self.client = client_for(args, user, password)
+
+    async def __aenter__(self):
+        await secure(self.client, self.args)
+        await self.client.connect()
+        ns = await self.client.get_namespace_index(NAMESPACE)
+        return self.client, ns, self.client.get_node(f"ns={ns};s=Machine")
+
+    async def __aexit__(self, *exc):
+        await self.client.disconnect()
+
+
 async def cmd_read(args):
-    client = client_for(args, args.user, args.password)
-    await secure(client, args)
-    async with client:
-        ns = await client.get_namespace_index(NAMESPACE)
-        machine = client.get_node(f"ns={ns};s=Machine")
+    async with MachineSession(args, args.user, args.password) as (client, ns, machine):
         out = {}
         await walk(machine, "", out)
         notifier = await machine.read_attribute(ua.AttributeIds.EventNotifier)
@@ -100,11 +113,7 @@ async def cmd_read(args):
 
 
 async def cmd_call(args):
-    client = client_for(args, args.user, args.password)
-    await secure(client, args)
-    async with client:
-        ns = await client.get_namespace_index(NAMESPACE)
-        machine = client.get_node(f"ns={ns};s=Machine")
+    async with MachineSession(args, args.user, args.password) as (client, ns, machine):
         try:
             await machine.call_method(f"{ns}:{args.method}")
             status = "Good"
@@ -127,11 +136,7 @@ class Printer:
 
 
 async def cmd_watch(args):
-    client = client_for(args)
-    await secure(client, args)
-    async with client:
-        ns = await client.get_namespace_index(NAMESPACE)
-        machine = client.get_node(f"ns={ns};s=Machine")
+    async with MachineSession(args) as (client, ns, machine):
         sub = await client.create_subscription(100, Printer())
         await sub.subscribe_data_change(
             [client.get_node(f"ns={ns};s=Machine.{n}") for n in ("Online", "State")]

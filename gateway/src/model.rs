@@ -71,21 +71,31 @@ fn qn(id: &NodeId, name: &str) -> QualifiedName {
     QualifiedName::new(id.namespace, name)
 }
 
-fn object(space: &mut AddressSpace, id: &NodeId, name: &str, parent: &NodeId) {
+fn object(space: &mut AddressSpace, parent: &NodeId, name: &str) -> NodeId {
+    let id = &child(parent, name);
     ObjectBuilder::new(id, qn(id, name), name)
         .component_of(parent.clone())
         .has_type_definition(ObjectTypeId::BaseObjectType)
         .insert(space);
+    id.clone()
+}
+
+/// The node id of `name` under `parent`: `<parent's id>.<name>`.
+fn child(parent: &NodeId, name: &str) -> NodeId {
+    NodeId::new(
+        parent.namespace,
+        format!("{}.{name}", parent.identifier_text()),
+    )
 }
 
 fn variable(
     space: &mut AddressSpace,
-    id: &NodeId,
-    name: &str,
     parent: &NodeId,
+    name: &str,
     data_type: DataTypeId,
     value: impl Into<Variant>,
 ) {
+    let id = &child(parent, name);
     VariableBuilder::new(id, qn(id, name), name)
         .component_of(parent.clone())
         .has_type_definition(VariableTypeId::BaseDataVariableType)
@@ -96,14 +106,8 @@ fn variable(
         .insert(space);
 }
 
-fn analog(
-    space: &mut AddressSpace,
-    id: &NodeId,
-    name: &str,
-    parent: &NodeId,
-    unit: Unit,
-    value: f64,
-) {
+fn analog(space: &mut AddressSpace, parent: &NodeId, name: &str, unit: Unit, value: f64) {
+    let id = &child(parent, name);
     VariableBuilder::new(id, qn(id, name), name)
         .component_of(parent.clone())
         .has_type_definition(VariableTypeId::BaseAnalogType)
@@ -112,10 +116,7 @@ fn analog(
         .access_level(AccessLevel::CURRENT_READ)
         .user_access_level(AccessLevel::CURRENT_READ)
         .insert(space);
-    let eu_id = NodeId::new(
-        id.namespace,
-        format!("{}.EngineeringUnits", id.identifier_text()),
-    );
+    let eu_id = child(id, "EngineeringUnits");
     VariableBuilder::new(&eu_id, "EngineeringUnits", "EngineeringUnits")
         .property_of(id.clone())
         .has_type_definition(VariableTypeId::PropertyType)
@@ -142,151 +143,50 @@ impl IdentifierText for NodeId {
 
 /// Builds the model into `space`.
 pub(crate) fn build(space: &mut AddressSpace, ns: u16, identity: &MachineIdentity) {
+    use DataTypeId::{Boolean, String as Text, UInt32, UInt64};
     let machine = node(ns, "");
     ObjectBuilder::new(&machine, qn(&machine, "Machine"), "Machine")
         .organized_by(ObjectId::ObjectsFolder)
         .has_type_definition(ObjectTypeId::BaseObjectType)
         .event_notifier(EventNotifier::SUBSCRIBE_TO_EVENTS)
         .insert(space);
-    variable(
-        space,
-        &node(ns, "Online"),
-        "Online",
-        &machine,
-        DataTypeId::Boolean,
-        false,
-    );
-    variable(
-        space,
-        &node(ns, "State"),
-        "State",
-        &machine,
-        DataTypeId::String,
-        "offline",
-    );
-    variable(
-        space,
-        &node(ns, "StateCode"),
-        "StateCode",
-        &machine,
-        DataTypeId::UInt32,
-        0u32,
-    );
-    variable(
-        space,
-        &node(ns, "FaultCode"),
-        "FaultCode",
-        &machine,
-        DataTypeId::UInt32,
-        0u32,
-    );
-    variable(
-        space,
-        &node(ns, "FaultReason"),
-        "FaultReason",
-        &machine,
-        DataTypeId::String,
-        "",
-    );
-
+    variable(space, &machine, "Online", Boolean, false);
+    variable(space, &machine, "State", Text, "offline");
+    variable(space, &machine, "StateCode", UInt32, 0u32);
+    variable(space, &machine, "FaultCode", UInt32, 0u32);
+    variable(space, &machine, "FaultReason", Text, "");
     for axis in AXIS_OBJECTS {
-        let id = node(ns, axis);
-        object(space, &id, axis, &machine);
+        let id = object(space, &machine, axis);
         for (name, unit) in AXIS_VALUES {
-            analog(
-                space,
-                &node(ns, &format!("{axis}.{name}")),
-                name,
-                &id,
-                unit,
-                f64::NAN,
-            );
+            analog(space, &id, name, unit, f64::NAN);
         }
     }
+    let health = object(space, &machine, "LoopHealth");
+    variable(space, &health, "Cycles", UInt64, 0u64);
+    variable(space, &health, "MissedDeadlines", UInt64, 0u64);
+    analog(space, &health, "WakeLatencyP99", MICROSECOND, f64::NAN);
 
-    let health = node(ns, "LoopHealth");
-    object(space, &health, "LoopHealth", &machine);
-    variable(
-        space,
-        &node(ns, "LoopHealth.Cycles"),
-        "Cycles",
-        &health,
-        DataTypeId::UInt64,
-        0u64,
-    );
-    variable(
-        space,
-        &node(ns, "LoopHealth.MissedDeadlines"),
-        "MissedDeadlines",
-        &health,
-        DataTypeId::UInt64,
-        0u64,
-    );
+    let cfg = object(space, &machine, "Configuration");
+    variable(space, &cfg, "File", Text, identity.config_file.as_str());
+    variable(space, &cfg, "Hash", Text, identity.config_sha256.as_str());
+    analog(space, &cfg, "LoopRate", HERTZ, identity.loop_rate_hz);
     analog(
         space,
-        &node(ns, "LoopHealth.WakeLatencyP99"),
-        "WakeLatencyP99",
-        &health,
-        MICROSECOND,
-        f64::NAN,
-    );
-
-    let cfg = node(ns, "Configuration");
-    object(space, &cfg, "Configuration", &machine);
-    variable(
-        space,
-        &node(ns, "Configuration.File"),
-        "File",
         &cfg,
-        DataTypeId::String,
-        identity.config_file.as_str(),
-    );
-    variable(
-        space,
-        &node(ns, "Configuration.Hash"),
-        "Hash",
-        &cfg,
-        DataTypeId::String,
-        identity.config_sha256.as_str(),
-    );
-    analog(
-        space,
-        &node(ns, "Configuration.LoopRate"),
-        "LoopRate",
-        &cfg,
-        HERTZ,
-        identity.loop_rate_hz,
-    );
-    analog(
-        space,
-        &node(ns, "Configuration.ActuationDelay"),
         "ActuationDelay",
-        &cfg,
         SECOND,
         identity.actuation_delay_s,
     );
     for (axis, m) in AXIS_OBJECTS.iter().zip(identity.margins) {
-        let id = node(ns, &format!("Configuration.{axis}"));
-        object(space, &id, axis, &cfg);
+        let id = object(space, &cfg, axis);
         let AxisMargins {
             gain_margin_db,
             phase_margin_deg,
             delay_margin_s,
         } = m;
-        for (name, unit, value) in [
-            ("GainMargin", DECIBEL, gain_margin_db),
-            ("PhaseMargin", DEGREE, phase_margin_deg),
-            ("DelayMargin", SECOND, delay_margin_s),
-        ] {
-            analog(
-                space,
-                &node(ns, &format!("Configuration.{axis}.{name}")),
-                name,
-                &id,
-                unit,
-                value,
-            );
-        }
+        analog(space, &id, "GainMargin", DECIBEL, gain_margin_db);
+        analog(space, &id, "PhaseMargin", DEGREE, phase_margin_deg);
+        analog(space, &id, "DelayMargin", SECOND, delay_margin_s);
     }
 
     for name in ["ResetFault", "RequestStop"] {

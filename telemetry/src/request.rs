@@ -108,6 +108,17 @@ impl ControlRequest {
 
 type RequestService = publish_subscribe::PortFactory<Ipc, ControlRequest, ()>;
 
+/// A node named `node_name` and the request service of `telemetry_service` on it.
+fn open_with_node(
+    telemetry_service: &str,
+    node_name: &str,
+) -> Result<(Node<Ipc>, RequestService), TelemetryError> {
+    service::bridge_log_level();
+    let node = service::create_node(node_name)?;
+    let service = open_or_create(&node, telemetry_service)?;
+    Ok((node, service))
+}
+
 fn open_or_create(
     node: &Node<Ipc>,
     telemetry_service: &str,
@@ -147,9 +158,7 @@ impl std::fmt::Debug for RequestReceiver {
 impl RequestReceiver {
     /// Opens (or creates) `<telemetry_service>/requests` with its own node `node_name`.
     pub fn open(telemetry_service: &str, node_name: &str) -> Result<Self, TelemetryError> {
-        service::bridge_log_level();
-        let node = service::create_node(node_name)?;
-        let service = open_or_create(&node, telemetry_service)?;
+        let (node, service) = open_with_node(telemetry_service, node_name)?;
         let subscriber = service
             .subscriber_builder()
             .buffer_size(REQUEST_BUFFER)
@@ -193,9 +202,7 @@ impl std::fmt::Debug for RequestSender {
 impl RequestSender {
     /// Opens (or creates) `<telemetry_service>/requests` with its own node `node_name`.
     pub fn open(telemetry_service: &str, node_name: &str) -> Result<Self, TelemetryError> {
-        service::bridge_log_level();
-        let node = service::create_node(node_name)?;
-        let service = open_or_create(&node, telemetry_service)?;
+        let (node, service) = open_with_node(telemetry_service, node_name)?;
         let publisher = service
             .publisher_builder()
             .create()
