@@ -13,9 +13,9 @@ use common::python::{self, output_text, spawn, target_and_profile, wait_for};
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output};
+use std::process::Command;
 use std::sync::OnceLock;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const MANIFEST_DIR: &str = env!("CARGO_MANIFEST_DIR");
 /// The Rust subscriber's package and binary.

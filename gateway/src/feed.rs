@@ -297,10 +297,11 @@ impl Feed {
                 }
             }
         }
-        if changed && let Some(path) = &self.settings.baseline_path {
-            if let Err(e) = save_baseline(path, &self.baseline) {
-                self.baseline_errors.push(e.to_string());
-            }
+        if changed
+            && let Some(path) = &self.settings.baseline_path
+            && let Err(e) = save_baseline(path, &self.baseline)
+        {
+            self.baseline_errors.push(e.to_string());
         }
     }
 
@@ -374,7 +375,7 @@ mod tests {
             ..Default::default()
         };
         for a in &mut s.axes {
-            a.measured_m = if k % 2 == 0 {
+            a.measured_m = if k.is_multiple_of(2) {
                 amplitude_m
             } else {
                 -amplitude_m
