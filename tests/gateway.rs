@@ -88,19 +88,7 @@ impl Guard {
 impl Drop for Guard {
     fn drop(&mut self) {
         if let Some(mut c) = self.child.take() {
-            // SAFETY: kill(2) on our own child's pid.
-            unsafe {
-                libc::kill(c.id() as libc::pid_t, libc::SIGTERM);
-            }
-            let until = Instant::now() + Duration::from_secs(3);
-            while Instant::now() < until {
-                if let Ok(Some(_)) = c.try_wait() {
-                    return;
-                }
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            let _ = c.kill();
-            let _ = c.wait();
+            python::signal_and_reap(&mut c, libc::SIGTERM, Duration::from_secs(3));
         }
     }
 }
@@ -132,14 +120,7 @@ impl Rig {
             std::env::temp_dir().join(format!("lathe-avc-gateway-{}-{name}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
-        let service = format!("lathe-avc-test/{}/{name}", std::process::id());
-        let config = dir.join("sim.toml");
-        let text = common::sim_text_with(&[
-            // A loaded, non-real-time test host misses deadlines; they must not fault the loop.
-            ("missed_deadline_streak", "1000000"),
-            ("service_name", &format!("\"{service}\"")),
-        ]);
-        std::fs::write(&config, text).unwrap_or_else(|e| panic!("{e}"));
+        let (config, _service) = common::sim_config_on_own_service(&dir, name);
         let users = dir.join("users");
         for ((user, password), role) in [(OPERATOR, "operator"), (VIEWER, "viewer")] {
             let mut add = lathe()

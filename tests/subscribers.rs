@@ -300,13 +300,7 @@ fn both_subscribers_receive_every_sample_beside_a_running_daemon() {
     let py = python();
     let rust = rust_subscriber();
     let dir = scratch("daemon");
-    let service = format!("lathe-avc-test/{}/subscribers", std::process::id());
-    let config = dir.join("sim.toml");
-    let text = common::sim_text_with(&[
-        ("missed_deadline_streak", "1000000"),
-        ("service_name", &format!("\"{service}\"")),
-    ]);
-    std::fs::write(&config, text).unwrap_or_else(|e| panic!("{e}"));
+    let (config, service) = common::sim_config_on_own_service(&dir, "subscribers");
     let listen = LISTEN_S.to_string();
     let common_args = [
         "--service",

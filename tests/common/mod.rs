@@ -223,3 +223,20 @@ pub fn reference_json() -> serde_json::Value {
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
+
+/// configs/sim.toml on the iceoryx2 service `lathe-avc-test/<pid>/<name>`, with the
+/// missed-deadline fault off (a loaded, non-real-time test host misses deadlines), written to
+/// `dir/sim.toml`; the file and the service name.
+pub fn sim_config_on_own_service(
+    dir: &std::path::Path,
+    name: &str,
+) -> (std::path::PathBuf, String) {
+    let service = format!("lathe-avc-test/{}/{name}", std::process::id());
+    let config = dir.join("sim.toml");
+    let text = sim_text_with(&[
+        ("missed_deadline_streak", "1000000"),
+        ("service_name", &format!("\"{service}\"")),
+    ]);
+    std::fs::write(&config, text).unwrap_or_else(|e| panic!("{}: {e}", config.display()));
+    (config, service)
+}

@@ -124,3 +124,20 @@ pub fn wait_for(child: &mut Child, what: &str, timeout: Duration) -> Option<i32>
     let _ = child.wait();
     panic!("the {what} did not finish within {timeout:?}");
 }
+
+/// Sends `signal` to `child`, waits up to `timeout` for it to exit, then kills it; reaped.
+pub fn signal_and_reap(child: &mut Child, signal: i32, timeout: Duration) {
+    // SAFETY: kill(2) on our own child's pid with a valid signal number.
+    unsafe {
+        libc::kill(child.id() as libc::pid_t, signal);
+    }
+    let deadline = Instant::now() + timeout;
+    while Instant::now() < deadline {
+        if let Ok(Some(_)) = child.try_wait() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+}
