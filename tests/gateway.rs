@@ -137,18 +137,7 @@ impl Rig {
             assert!(status.success(), "gateway-user add {user} failed");
         }
         let url = format!("opc.tcp://127.0.0.1:{}", free_port());
-        let mut gw = lathe();
-        gw.arg("gateway")
-            .arg("--config")
-            .arg(&config)
-            .args(["--endpoint", &url])
-            .arg("--state-dir")
-            .arg(dir.join("state"))
-            .arg("--pki-dir")
-            .arg(dir.join("pki"))
-            .arg("--users-file")
-            .arg(&users);
-        let gateway = Guard::new(spawn(gw, "gateway", &dir));
+        let gateway = Self::start_gateway(&dir, &config, &url, "gateway");
         let rig = Self {
             dir,
             config,
@@ -158,6 +147,28 @@ impl Rig {
         rig.client(&["cert", "--dir", &rig.client_dir()]);
         rig.trust_client();
         rig
+    }
+
+    fn start_gateway(dir: &Path, config: &Path, url: &str, log: &str) -> Guard {
+        let mut gw = lathe();
+        gw.arg("gateway")
+            .arg("--config")
+            .arg(config)
+            .args(["--endpoint", url])
+            .arg("--state-dir")
+            .arg(dir.join("state"))
+            .arg("--pki-dir")
+            .arg(dir.join("pki"))
+            .arg("--users-file")
+            .arg(dir.join("users"));
+        Guard::new(spawn(gw, log, dir))
+    }
+
+    /// Stops the gateway (SIGTERM) and starts a new one on the same state, PKI and port.
+    fn restart_gateway(&mut self) {
+        let old = std::mem::replace(&mut self.gateway, Guard { child: None });
+        drop(old);
+        self.gateway = Self::start_gateway(&self.dir, &self.config, &self.url, "gateway-again");
     }
 
     fn client_dir(&self) -> String {
@@ -656,4 +667,64 @@ fn offline_within_2_s_of_kill_9_and_online_again_when_the_daemon_restarts() {
             .as_str()
             .is_some_and(|e| e.contains("-> offline"))
     });
+}
+
+/// The passive baseline end to end: `run --passive` flags its samples, the gateway keeps the
+/// 10 s RMS of a full passive window in its state file, a restarted gateway reads it back, and
+/// the controlled run that follows reports its reduction against it.
+#[test]
+fn a_passive_run_sets_the_baseline_that_survives_a_gateway_restart() {
+    let _serial = serial();
+    let started = Instant::now();
+    let mut rig = Rig::new("baseline");
+    let mut passive = rig.daemon("passive", &["--passive", "--duration-s", "11.5"]);
+    assert_eq!(
+        passive.wait("passive daemon", Duration::from_secs(40)),
+        Some(0),
+        "{}",
+        rig.log("passive.err")
+    );
+    let state = rig.dir.join("state");
+    let file = std::fs::read_dir(&state)
+        .unwrap_or_else(|e| panic!("{}: {e}\n{}", state.display(), rig.log("gateway.err")))
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|x| x == "json"))
+        .unwrap_or_else(|| panic!("no baseline in {}", state.display()));
+    let baseline = read_json(&file);
+    let passive_rms = [
+        number(&baseline["radial"]["displacement_rms_m"], "radial baseline"),
+        number(
+            &baseline["tangential"]["displacement_rms_m"],
+            "tangential baseline",
+        ),
+    ];
+    rig.restart_gateway();
+    let _controlled = rig.daemon("controlled", &["--duration-s", "8"]);
+    std::thread::sleep(Duration::from_secs(4));
+    let model = rig.session("read", &[]);
+    assert!(
+        model.get("error").is_none(),
+        "read: {model}\n{}",
+        rig.log("gateway-again.err")
+    );
+    for (i, axis) in ["Radial", "Tangential"].iter().enumerate() {
+        let r = &model["nodes"][format!("{axis}.VibrationReduction")];
+        let rms = number(
+            &model["nodes"][format!("{axis}.DisplacementRms10s")]["value"],
+            "rms",
+        );
+        let reduction = number(&r["value"], "reduction");
+        eprintln!(
+            "{axis}: passive baseline {:.1} nm, controlled {:.1} nm, reduction {reduction:.1} % ({})",
+            passive_rms[i] * 1e9,
+            rms * 1e9,
+            r["status"]
+        );
+        assert!((reduction - 100.0 * (1.0 - rms / passive_rms[i])).abs() < 1e-6);
+        // The shipped design reaches about 93 % (README, Results).
+        assert!(reduction > 80.0, "{axis}: reduction {reduction} %");
+        assert_eq!(r["status"], "Uncertain", "less than a full 10 s window");
+    }
+    eprintln!("test wall {:.1} s", started.elapsed().as_secs_f64());
 }
