@@ -43,10 +43,12 @@ const HAL_WRITE_REASONS: [&str; ErrorKind::ALL.len()] = [
     "HAL write failed: configuration or setup error",
 ];
 
-/// A short human reason for a fault code of [`Fault::code`](crate::Fault::code); "unknown fault code" for a
-/// number the supervisor does not produce (a newer build's, or not a fault code).
+/// A short human reason for a fault code of [`Fault::code`](crate::Fault::code); "no fault" for
+/// 0 (telemetry's code while none is latched), "unknown fault code" for a number the supervisor
+/// does not produce (a newer build's, or not a fault code).
 pub fn fault_code_reason(code: u32) -> &'static str {
     match code {
+        0 => "no fault",
         100 => "radial probe reading not finite",
         101 => "tangential probe reading not finite",
         110 => "radial probe reading out of range or flagged by the device",
@@ -182,7 +184,8 @@ mod tests {
 
     #[test]
     fn other_numbers_are_unknown() {
-        for code in [0, 99, 102, 141, 212, 301, 399, 414, 449, 464, 500, u32::MAX] {
+        assert_eq!(fault_code_reason(0), "no fault");
+        for code in [99, 102, 141, 212, 301, 399, 414, 449, 464, 500, u32::MAX] {
             assert_eq!(fault_code_reason(code), "unknown fault code", "{code}");
         }
     }
