@@ -328,6 +328,15 @@ fn y_bounds(traces: &[Trace<'_>]) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// The header's fault field: the code, and while one is latched its reason.
+fn fault_text(code: u32) -> String {
+    if code == 0 {
+        "fault 0".to_string()
+    } else {
+        format!("fault {code}: {}", lathe_control::fault_code_reason(code))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -357,14 +366,5 @@ mod tests {
         assert_eq!(traces.len(), 3);
         // Before any sample.
         assert_eq!(force_traces(Vec::new(), Vec::new()).1, "no limit yet");
-    }
-}
-
-/// The header's fault field: the code, and while one is latched its reason.
-fn fault_text(code: u32) -> String {
-    if code == 0 {
-        "fault 0".to_string()
-    } else {
-        format!("fault {code}: {}", lathe_control::fault_code_reason(code))
     }
 }
