@@ -562,7 +562,10 @@ fn a_fault_is_seen_and_an_operator_resets_it_over_sign_and_encrypt() {
     });
     assert_eq!(
         event["event"],
-        "running -> faulted: radial probe reading is not a finite number (code 100)"
+        format!(
+            "running -> faulted: {} (code 100)",
+            lathe_control::fault_code_reason(100)
+        )
     );
     assert!(number(&event["severity"], "severity") >= 700.0);
 

@@ -479,8 +479,12 @@ mod tests {
         let last = s.events.last().unwrap();
         assert_eq!(
             last.message,
-            "running -> faulted: radial tool vibrates above the supervisor's limit (code 210)"
+            format!(
+                "running -> faulted: {} (code 210)",
+                lathe_control::fault_code_reason(210)
+            )
         );
+        assert!(last.message.contains("radial"), "{}", last.message);
         assert_eq!(last.severity, 800);
         assert_eq!(s.fault_code, 210);
         assert_eq!(s.state, "faulted");
