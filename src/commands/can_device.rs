@@ -29,6 +29,12 @@ pub struct CanDeviceArgs {
     pub iface: String,
     #[command(flatten)]
     pub config: ConfigArg,
+    /// Run the emulator under SCHED_FIFO at this priority (1-99). It stands for the nodes' own
+    /// hardware, which the daemon's real-time thread never delays: where both share a machine
+    /// (the CAN VM test), give it a priority above the daemon's `realtime.priority`. When the
+    /// system refuses, it says so and runs as it is.
+    #[arg(long, value_name = "PRIORITY", value_parser = clap::value_parser!(i32).range(1..=99))]
+    pub realtime_priority: Option<i32>,
     /// Seed of the simulated plant (default: the config's sim.seed).
     #[arg(long, value_name = "N")]
     pub seed: Option<u64>,
@@ -380,6 +386,12 @@ pub fn run(args: &CanDeviceArgs) -> Result<u8, Box<dyn std::error::Error>> {
         can.probe_node_id,
         can.amplifier_node_id
     );
+    if let Some(priority) = args.realtime_priority {
+        match lathe_control::sched::set_fifo(priority) {
+            Ok(()) => tracing::info!("emulator under SCHED_FIFO priority {priority}"),
+            Err(e) => tracing::warn!("--realtime-priority: {e}; running without it"),
+        }
+    }
     serve(&mut runner, &stop, args.duration, can.time_dilation)?;
     runner.finish_tc();
     let report = runner.emulator.report();

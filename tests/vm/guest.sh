@@ -63,7 +63,11 @@ device_up() {
     shift 2
     t0=$(now)
     bus_up "$bus" || { echo "$name: the bus would not come up" > "$R/$name.error"; return 1; }
+    # The emulator stands for the nodes' own hardware: above the daemon's FIFO priority (80),
+    # so the daemon's real-time thread cannot hold back the probe's clock (a stalled emulator
+    # sends the samples it owes in a burst, which the daemon rightly calls a lost clock).
     RUST_LOG=info "$BIN" can-device --iface "$DEVICE_IFACE" --config "$CONFIG" \
+        --realtime-priority 90 \
         --summary "$R/$name.device.json" "$@" > "$R/$name.device.log" 2>&1 &
     device=$!
     # The daemon's activation waits up to heartbeat_timeout_ms for the nodes' heartbeats.
