@@ -48,7 +48,7 @@ pub(crate) fn spawn_feed(
             config.retry_period_ns = 50_000_000;
             let mut receiver = TelemetryReceiver::new(config)?;
             // Opened up front so the daemon's subscriber is connected long before a request.
-            let mut sender = RequestSender::open(&service_name, &format!("{node}-requests"))
+            let mut sender = open_requests(&service_name, &node)
                 .map_err(|e| {
                     warn!("request service not open yet (retried at the first request): {e}")
                 })
@@ -90,20 +90,23 @@ pub(crate) fn spawn_feed(
         })
 }
 
+/// The gateway's end of the daemon's request service (its own iceoryx2 node).
+fn open_requests(
+    service_name: &str,
+    node: &str,
+) -> Result<RequestSender, lathe_telemetry::TelemetryError> {
+    RequestSender::open(service_name, &format!("{node}-requests"))
+}
+
 fn send_request(
     sender: &mut Option<RequestSender>,
     service_name: &str,
     node: &str,
     cmd: &Command,
 ) -> Result<usize, String> {
-    if sender.is_none() {
-        *sender = Some(
-            RequestSender::open(service_name, &format!("{node}-requests"))
-                .map_err(|e| e.to_string())?,
-        );
-    }
-    let Some(s) = sender.as_mut() else {
-        return Err("no request sender".into());
+    let s = match sender {
+        Some(s) => s,
+        None => sender.insert(open_requests(service_name, node).map_err(|e| e.to_string())?),
     };
     let reached = s.send(cmd.kind, &cmd.user).map_err(|e| e.to_string())?;
     info!(

@@ -73,16 +73,18 @@ pub fn render(source: &str, configured_hz: f64, p: &Plan) -> String {
 
 /// One candidate's row of the table (`mark` flags the pick).
 fn candidate_row(s: &mut String, c: &Candidate, mark: &str) {
+    // The columns every row has: cycle, rate, bus load, delay in us and in ticks.
+    let _ = write!(
+        s,
+        "{:<5} {:>8.0} {:>6.1} {:>9.1} {:>6.3}  ",
+        c.cycle.as_str(),
+        c.loop_rate_hz,
+        100.0 * c.bus_load_fraction,
+        c.actuation_delay_s * 1e6,
+        c.actuation_delay_ticks
+    );
     if let Some(e) = &c.error {
-        let _ = writeln!(
-            s,
-            "{:<5} {:>8.0} {:>6.1} {:>9.1} {:>6.3}  design failed: {e}",
-            c.cycle.as_str(),
-            c.loop_rate_hz,
-            100.0 * c.bus_load_fraction,
-            c.actuation_delay_s * 1e6,
-            c.actuation_delay_ticks
-        );
+        let _ = writeln!(s, "design failed: {e}");
         return;
     }
     let axis = |i: usize| {
@@ -102,12 +104,7 @@ fn candidate_row(s: &mut String, c: &Candidate, mark: &str) {
         .collect();
     let _ = writeln!(
         s,
-        "{:<5} {:>8.0} {:>6.1} {:>9.1} {:>6.3}  {:>16}  {:>16}  {:>7}  {:>7}  {}{mark}",
-        c.cycle.as_str(),
-        c.loop_rate_hz,
-        100.0 * c.bus_load_fraction,
-        c.actuation_delay_s * 1e6,
-        c.actuation_delay_ticks,
+        "{:>16}  {:>16}  {:>7}  {:>7}  {}{mark}",
         axis(0),
         axis(1),
         if c.robust { "yes" } else { "NO" },

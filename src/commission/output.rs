@@ -343,26 +343,26 @@ fn bode_curves(c: &Commissioning, a: &AxisCommissioning) -> BodeCurves {
     let f = &a.frf.frequency_hz;
     let tick_s = 1.0 / c.plan.rate_hz;
     let (delay, _) = c.delay_s();
-    let db = |h: f64| 20.0 * h.max(1e-300).log10();
-    let measured: Vec<f64> = a.frf.h1.iter().map(|h| db(h.norm())).collect();
+    let db = |v: &[nalgebra::Complex<f64>]| {
+        v.iter()
+            .map(|h| 20.0 * h.norm().max(1e-300).log10())
+            .collect::<Vec<_>>()
+    };
     let fitted = super::fit::model_response(&a.fit.tool(), a.fit.delay_s.value, tick_s, f)
         .unwrap_or_default();
     let configured =
         super::fit::model_response(&a.configured, delay, tick_s, f).unwrap_or_default();
-    let mag = |v: &[nalgebra::Complex<f64>]| v.iter().map(|h| db(h.norm())).collect::<Vec<_>>();
-    let (fitted_db, configured_db) = (mag(&fitted), mag(&configured));
     let phase = |v: &[nalgebra::Complex<f64>]| unwrap_deg(v.iter().map(|h| h.arg()));
-    let (fitted_ph, configured_ph) = (phase(&fitted), phase(&configured));
-    // The measured phase is drawn on the fitted one's branch: unwrapping it on its own jumps
-    // by whole turns where the coherence is low.
-    let measured_ph = phase_near(&fitted_ph, &a.frf.h1);
+    let fitted_deg = phase(&fitted);
     BodeCurves {
-        measured_db: measured,
-        measured_deg: measured_ph,
-        fitted_db,
-        fitted_deg: fitted_ph,
-        configured_db,
-        configured_deg: configured_ph,
+        measured_db: db(&a.frf.h1),
+        // The measured phase is drawn on the fitted one's branch: unwrapping it on its own
+        // jumps by whole turns where the coherence is low.
+        measured_deg: phase_near(&fitted_deg, &a.frf.h1),
+        fitted_db: db(&fitted),
+        fitted_deg,
+        configured_db: db(&configured),
+        configured_deg: phase(&configured),
     }
 }
 
@@ -376,14 +376,7 @@ fn bode(
 ) -> Result<(PathBuf, PathBuf), PlotError> {
     let axis = a.axis.name();
     let f = &a.frf.frequency_hz;
-    let BodeCurves {
-        measured_db: measured,
-        measured_deg: measured_ph,
-        fitted_db,
-        fitted_deg: fitted_ph,
-        configured_db,
-        configured_deg: configured_ph,
-    } = bode_curves(c, a);
+    let curves = bode_curves(c, a);
     let fit = &a.fit;
     let fitted_label = format!(
         "fitted: m {:.4} kg, k {:.4e} N/m, b {:.1} N s/m, delay {:.1} µs",
@@ -416,7 +409,12 @@ fn bode(
             },
         ]
     };
-    let magnitude = series("measured H1", &measured, &configured_db, &fitted_db);
+    let magnitude = series(
+        "measured H1",
+        &curves.measured_db,
+        &curves.configured_db,
+        &curves.fitted_db,
+    );
     let panels = [
         Panel {
             title: "frequency response, force command to probe: magnitude",
@@ -430,7 +428,12 @@ fn bode(
             title: "phase (the delay is its slope at high frequency)",
             x_label: "frequency [Hz]",
             y_label: "arg H [deg]",
-            series: series("measured H1", &measured_ph, &configured_ph, &fitted_ph),
+            series: series(
+                "measured H1",
+                &curves.measured_deg,
+                &curves.configured_deg,
+                &curves.fitted_deg,
+            ),
             log_x: true,
             ..Panel::default()
         },
