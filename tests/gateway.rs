@@ -434,6 +434,24 @@ fn values_match_the_daemons_summary_and_killing_the_gateway_costs_the_loop_nothi
         (source - read_at).abs() < 2.0,
         "source timestamp {source} vs read at {read_at}"
     );
+    // One update, one snapshot: every node the telemetry window feeds carries the update's
+    // SourceTimestamp, so values read in one request are of one window.
+    let mut fed = 0;
+    for (name, entry) in nodes.as_object().into_iter().flatten() {
+        let windowed = ["Radial.", "Tangential.", "LoopHealth."]
+            .iter()
+            .any(|p| name.starts_with(p))
+            || ["State", "StateCode", "FaultCode", "FaultReason"].contains(&name.as_str());
+        if windowed {
+            fed += 1;
+            assert_eq!(
+                number(&entry["source_timestamp"], name),
+                source,
+                "{name} is of another update than Radial.DisplacementRms10s"
+            );
+        }
+    }
+    assert!(fed >= 16, "{fed} windowed nodes read");
 
     for (i, axis) in ["Radial", "Tangential"].iter().enumerate() {
         let a = &s["axes"][i];
@@ -718,6 +736,14 @@ fn a_passive_run_sets_the_baseline_that_survives_a_gateway_restart() {
             "rms",
         );
         let reduction = number(&r["value"], "reduction");
+        // One Read request sees one update: the reduction and the RMS it was computed from
+        // carry the same SourceTimestamp (README, Shop-floor integration).
+        let rms_time = &model["nodes"][format!("{axis}.DisplacementRms10s")]["source_timestamp"];
+        assert!(
+            rms_time.is_number() && *rms_time == r["source_timestamp"],
+            "{axis}: the reduction ({}) and the RMS ({rms_time}) come from different updates",
+            r["source_timestamp"]
+        );
         eprintln!(
             "{axis}: passive baseline {:.1} nm, controlled {:.1} nm, reduction {reduction:.1} % ({})",
             passive_rms[i] * 1e9,

@@ -3,7 +3,7 @@
 and as an example. Every command prints JSON (one object, or one per line for `watch`).
 
   lathe_client.py cert  --dir D                      make the client certificate (D/client.der, D/client.pem)
-  lathe_client.py read  --url U --dir D              browse Machine, read every variable
+  lathe_client.py read  --url U --dir D              browse Machine, read every variable in one Read
   lathe_client.py call  --url U --dir D METHOD [--user NAME --password PW]
   lathe_client.py watch --url U --dir D --seconds S  data changes of Online/State and the events
   lathe_client.py endpoints --url U                  the server's endpoints
@@ -59,32 +59,41 @@ async def cmd_cert(args):
     print(json.dumps({"cert": str(d / "client.der"), "key": str(d / "client.pem")}))
 
 
-async def walk(node, path, out):
+async def browse(node, path, variables, out):
+    """Collects Machine's variables (path, node) and properties; methods go straight to `out`."""
     for child in await node.get_children():
         name = (await child.read_browse_name()).Name
         cls = await child.read_node_class()
         p = f"{path}.{name}" if path else name
         if cls == ua.NodeClass.Variable and name != "EngineeringUnits":
-            dv = await child.read_data_value(raise_on_bad_status=False)
-            value = dv.Value.Value if dv.Value is not None else None
-            if isinstance(value, float) and value != value:
-                value = None
-            entry = {
-                "value": value,
-                "status": status_name(dv.StatusCode.value),
-                "source_timestamp": dv.SourceTimestamp.timestamp() if dv.SourceTimestamp else None,
-                "node_id": child.nodeid.to_string(),
-            }
+            entry = {"node_id": child.nodeid.to_string()}
             for prop in await child.get_properties():
                 if (await prop.read_browse_name()).Name == "EngineeringUnits":
                     eu = await prop.read_value()
                     entry["unit"] = eu.DisplayName.Text
                     entry["unit_id"] = eu.UnitId
             out[p] = entry
+            variables.append((p, child))
         elif cls == ua.NodeClass.Method:
             out[p] = {"method": True, "node_id": child.nodeid.to_string()}
         elif cls == ua.NodeClass.Object:
-            await walk(child, p, out)
+            await browse(child, p, variables, out)
+
+
+async def walk(client, machine, out):
+    """Every variable under Machine, its values read in ONE Read request: the gateway writes
+    each update's nodes together, so one request sees one update (a value and the figure
+    derived from it never come from two different windows)."""
+    variables = []
+    await browse(machine, "", variables, out)
+    values = await client.read_attributes([n for _, n in variables], ua.AttributeIds.Value)
+    for (p, _), dv in zip(variables, values):
+        value = dv.Value.Value if dv.Value is not None else None
+        if isinstance(value, float) and value != value:
+            value = None
+        out[p]["value"] = value
+        out[p]["status"] = status_name(dv.StatusCode.value)
+        out[p]["source_timestamp"] = dv.SourceTimestamp.timestamp() if dv.SourceTimestamp else None
 
 
 class MachineSession:
@@ -107,7 +116,7 @@ class MachineSession:
 async def cmd_read(args):
     async with MachineSession(args, args.user, args.password) as (client, ns, machine):
         out = {}
-        await walk(machine, "", out)
+        await walk(client, machine, out)
         notifier = await machine.read_attribute(ua.AttributeIds.EventNotifier)
         print(json.dumps({"namespace_index": ns, "event_notifier": notifier.Value.Value, "nodes": out}))
 

@@ -1,5 +1,5 @@
 //! The README carries the CAN protocol verbatim (hal/src/can/PROTOCOL.md is its source, also
-//! shown in the rustdoc), and names every subcommand the binary has.
+//! shown in the rustdoc), names every subcommand the binary has, and gives the test command .ci/run runs.
 
 #[test]
 fn the_readme_carries_the_can_protocol_verbatim() {
@@ -34,4 +34,26 @@ fn the_readme_documents_every_subcommand() {
             "README's command table lacks `{c}`"
         );
     }
+}
+
+/// CI runs exactly the test command the README gives a new user (its Quick start block).
+#[test]
+fn ci_runs_the_readme_test_command() {
+    let readme = include_str!("../../README.md");
+    let ci = include_str!("../../.ci/run");
+    let command = readme
+        .lines()
+        .find(|l| l.starts_with("cargo test "))
+        .unwrap_or_else(|| panic!("README has no `cargo test` line"));
+    let ci_commands: Vec<&str> = ci
+        .lines()
+        .map(str::trim)
+        .filter(|l| l.starts_with("cargo "))
+        .collect();
+    assert_eq!(
+        ci_commands,
+        [command],
+        ".ci/run runs {ci_commands:?}, README says {command:?}"
+    );
+    assert!(command.contains("--no-fail-fast"), "{command}");
 }
