@@ -338,6 +338,7 @@ fn values_match_the_daemons_summary_and_killing_the_gateway_costs_the_loop_nothi
     std::thread::sleep(Duration::from_secs(8).saturating_sub(t0.elapsed()));
     let read_at = now_s();
     let model = rig.session("read", &[]);
+    let read_done = now_s();
     rig.gateway.kill9();
     let killed_after_s = t0.elapsed().as_secs_f64();
     let rc = daemon.wait("daemon", Duration::from_secs(30));
@@ -425,14 +426,16 @@ fn values_match_the_daemons_summary_and_killing_the_gateway_costs_the_loop_nothi
             );
         }
     }
-    // Source timestamps are the samples' times, in UTC: within a second of the read.
+    // Source timestamps are the samples' times, in UTC: those of the update the Read saw,
+    // made while the client ran (its start-up takes seconds on a loaded machine) or at most one
+    // update period (100 ms, with slack) before it started.
     let source = number(
         &nodes["Radial.DisplacementRms10s"]["source_timestamp"],
         "source timestamp",
     );
     assert!(
-        (source - read_at).abs() < 2.0,
-        "source timestamp {source} vs read at {read_at}"
+        source > read_at - 0.5 && source < read_done + 0.05,
+        "source timestamp {source} outside the read, {read_at} .. {read_done}"
     );
     // One update, one snapshot: every node the telemetry window feeds carries the update's
     // SourceTimestamp, so values read in one request are of one window.
