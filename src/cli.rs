@@ -87,6 +87,10 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The stability lobes per axis: the chatter-free depth of cut over spindle speed for the
+    /// passive tool and with the P-LQG loop closed, and the configured cut's margin; figures,
+    /// JSON and the compliances as FRF files.
+    Lobes(commands::lobes::LobesArgs),
     /// The sample mean variance of section 2 (eq. 17) for a set of cutting conditions, and the
     /// cutting-force scatter it causes.
     Microhardness(commands::microhardness::MicrohardnessArgs),
@@ -145,6 +149,7 @@ pub fn run(cli: Cli) -> Result<u8, Box<dyn std::error::Error>> {
             print!("{}", commands::plan::run(&loaded, json, step_hz)?);
         }
         Command::Simulate(args) => commands::simulate::run(&args)?,
+        Command::Lobes(args) => commands::lobes::run(&args)?,
         Command::DisturbanceFit(args) => {
             print!("{}", commands::disturbance_fit::run(&args)?)
         }

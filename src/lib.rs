@@ -8,6 +8,7 @@
 //! | [`config`] | the TOML configuration, parsed and validated | all parameters |
 //! | [`model_config`] | the configuration's tables as the models of `lathe-design` (linear algebra and models live there) | eqs. 23-28 |
 //! | [`microhardness`] | sample shape function, sample mean variance, hardness-driven force scatter | section 2, eqs. 1-18 |
+//! | [`chatter`] | the stability lobes of a configuration, passive and controlled, and the configured cut against them | beyond the paper |
 //! | [`plot`] | PNG + SVG figures of traces (decimated), stacked panels | figures 3, 8-12 |
 //! | [`identify`] | force-model identification: ARX, NARX, Hammerstein-Wiener, subspace; linearization; virtual experiment | section 3, eqs. 19-24, 28, A.1-A.5 |
 //! | [`pipelines`] | what a command runs, from its arguments to its outputs (identification, disturbance fit) | section 3 |
@@ -19,6 +20,7 @@
 //! The real-time path is the `lathe-control` crate (the law, the loop, the supervisor) over a
 //! `lathe-hal` backend; everything here runs before the loop starts or in non-real-time threads.
 
+pub mod chatter;
 pub mod cli;
 pub mod cli_args;
 pub mod commands;

@@ -1,11 +1,11 @@
 //! The configuration's tables turned into the models of `lathe-design` (which knows no
-//! configuration): the tool-actuator, the force model at the loop rate, the disturbance model
-//! and the augmentation.
+//! configuration): the tool-actuator and the structure around it, the force model at the loop
+//! rate, the disturbance model and the augmentation.
 
 use crate::config::{self, AxisConfig, DisturbanceModelConfig, ForceModelConfig, ToolConfig};
 use lathe_design::model::{
-    Augmentation, DisturbanceModel, ForceModel, ForceModelRows, GaussMarkov, ModelError, Resonator,
-    ToolActuator,
+    Augmentation, DisturbanceModel, ForceModel, ForceModelRows, GaussMarkov, ModelError,
+    ProbeResonator, Resonator, Structure, ToolActuator, ToolMode,
 };
 
 /// From the `[axes.<name>.tool]` table.
@@ -15,6 +15,28 @@ pub fn tool_actuator(c: &ToolConfig) -> ToolActuator {
         stiffness_n_per_m: c.stiffness_n_per_m,
         damping_n_s_per_m: c.damping_n_s_per_m,
     }
+}
+
+/// The structure the design models: eq. 25 and the amplifier's bandwidth (the tool's own modes
+/// are the truth's, which the controller never reads).
+pub fn design_structure(axis: &AxisConfig) -> Structure {
+    Structure {
+        actuator_bandwidth_hz: axis.actuator.bandwidth_hz,
+        ..Structure::rigid(tool_actuator(&axis.tool))
+    }
+}
+
+/// The configured `[[axes.<name>.tool_mode]]` tables.
+pub fn tool_modes(axis: &AxisConfig) -> Vec<ToolMode> {
+    axis.tool_modes
+        .iter()
+        .map(|m| ToolMode {
+            frequency_hz: m.frequency_hz,
+            damping_ratio: m.damping_ratio,
+            mass_kg: m.mass_kg,
+            probe_fraction: m.probe_fraction,
+        })
+        .collect()
 }
 
 /// The force model of a `[force_model]` table at `loop_rate_hz` (resampled when it was
@@ -48,6 +70,15 @@ pub fn disturbance_model(c: &DisturbanceModelConfig) -> DisturbanceModel {
                 frequency_hz: r.frequency_hz,
                 damping_ratio: r.damping_ratio,
                 force_rms_n: r.force_rms_n,
+            })
+            .collect(),
+        probe_resonators: c
+            .probe_resonators
+            .iter()
+            .map(|r| ProbeResonator {
+                frequency_hz: r.frequency_hz,
+                damping_ratio: r.damping_ratio,
+                rms_m: r.rms_m,
             })
             .collect(),
         hardness: match (c.hardness_time_constant_s, c.hardness_force_rms_n) {

@@ -1,13 +1,16 @@
 //! Builds the simulated lathe (the truth plant of `lathe_hal::sim`) from a configuration:
-//! exact discretizations at the truth step, the force model at the loop rate, the base-force
-//! resonators scaled to their RMS, and the microhardness process of section 2.
+//! the tool holder's structure (eq. 25 with the `[sim]` mismatch factors, the tool's own modes,
+//! the amplifier's lag) discretized exactly at the truth step, the force model at the loop
+//! rate scaled to the depth of cut run, the regenerative cut, the base-force resonators scaled
+//! to their RMS, and the microhardness process of section 2.
 
 use crate::config::{AxisConfig, Config, MachineModeConfig};
 use crate::microhardness::{self, Correlation, SampleGeometry};
 use lathe_design::linalg::{self, LinalgError};
-use lathe_design::model::{ForceModel, ModelError, ToolActuator};
+use lathe_design::model::{ContinuousStructure, ForceModel, ModelError, Structure, ToolActuator};
 use lathe_hal::sim::{
-    AxisPlantSpec, ForceModelSpec, MicrohardnessSpec, ModeSpec, ProbeSpec, SimPlantSpec,
+    AxisPlantSpec, ForceModelSpec, MAX_STRUCTURE_STATES, MicrohardnessSpec, ModeSpec, ProbeSpec,
+    RegenerationSpec, SimPlantSpec, StructureSpec,
 };
 use nalgebra::DMatrix;
 
@@ -35,6 +38,9 @@ pub enum PlantError {
     /// The microhardness statistics could not be computed.
     #[error("microhardness: {0}")]
     Microhardness(#[from] microhardness::MicrohardnessError),
+    /// The operation run is not one the lathe can cut.
+    #[error("the cut: {0}")]
+    Cut(String),
 }
 
 /// Whether the simulated lathe cuts.
@@ -48,9 +54,64 @@ pub enum Spindle {
     Stopped,
 }
 
-/// The truth plant of `config`, cutting, seeded with `seed`.
+/// The operation the simulated lathe runs: `[cutting]`'s, or another depth, speed or overlap
+/// (the force model stays the one identified at `cutting.depth_of_cut_mm`, scaled with the
+/// depth).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Cut {
+    /// Depth of cut, mm.
+    pub depth_of_cut_mm: f64,
+    /// Spindle speed, rev/min.
+    pub spindle_speed_rpm: f64,
+    /// Overlap factor mu, 0..1.
+    pub overlap_factor: f64,
+}
+
+impl Cut {
+    /// The configured operation.
+    pub fn configured(config: &Config) -> Self {
+        Self {
+            depth_of_cut_mm: config.cutting.depth_of_cut_mm,
+            spindle_speed_rpm: config.cutting.spindle_speed_rpm,
+            overlap_factor: config.cutting.overlap_factor,
+        }
+    }
+
+    /// Checks the values: a depth and a speed > 0, an overlap in [0, 1].
+    pub fn check(&self) -> Result<(), PlantError> {
+        let ok = self.depth_of_cut_mm.is_finite()
+            && self.depth_of_cut_mm > 0.0
+            && self.spindle_speed_rpm.is_finite()
+            && self.spindle_speed_rpm > 0.0
+            && (0.0..=1.0).contains(&self.overlap_factor);
+        if ok {
+            Ok(())
+        } else {
+            Err(PlantError::Cut(format!(
+                "expected a depth of cut > 0 mm, a spindle speed > 0 rev/min and an overlap factor in [0, 1], got {} mm, {} rev/min, {}",
+                self.depth_of_cut_mm, self.spindle_speed_rpm, self.overlap_factor
+            )))
+        }
+    }
+
+    /// The spindle period, s.
+    pub fn spindle_period_s(&self) -> f64 {
+        60.0 / self.spindle_speed_rpm
+    }
+}
+
+/// The truth plant of `config`, cutting as configured, seeded with `seed`.
 pub fn sim_plant_spec(config: &Config, seed: u64) -> Result<SimPlantSpec, PlantError> {
-    sim_plant_spec_for(config, seed, Spindle::Cutting)
+    cutting_spec(config, seed, &Cut::configured(config))
+}
+
+/// The truth plant of `config` cutting `cut`, seeded with `seed`.
+pub fn sim_plant_spec_cutting(
+    config: &Config,
+    seed: u64,
+    cut: &Cut,
+) -> Result<SimPlantSpec, PlantError> {
+    cutting_spec(config, seed, cut)
 }
 
 /// The truth plant of `config` with the spindle `spindle`, seeded with `seed`.
@@ -59,88 +120,90 @@ pub fn sim_plant_spec_for(
     seed: u64,
     spindle: Spindle,
 ) -> Result<SimPlantSpec, PlantError> {
-    let mut spec = cutting_spec(config, seed)?;
-    if spindle == Spindle::Stopped {
-        for axis in &mut spec.axes {
-            axis.static_force_n = 0.0;
-            axis.operating_point_m = 0.0;
-            axis.cutting_force_feedback = false;
-            axis.stiffness_in_tool_n_per_m = 0.0;
-            axis.force_model = lathe_hal::sim::ForceModelSpec {
-                a: vec![vec![0.0]],
-                b: vec![0.0],
-                c: vec![0.0],
-                d: 0.0,
-            };
-            for m in &mut axis.modes {
-                m.gain *= config.sim.idle_vibration_factor;
-            }
+    let cut = Cut::configured(config);
+    if spindle == Spindle::Cutting {
+        return cutting_spec(config, seed, &cut);
+    }
+    let idle = Cut {
+        overlap_factor: 0.0,
+        ..cut
+    };
+    let mut spec = cutting_spec(config, seed, &idle)?;
+    spec.spindle_period_s = 0.0;
+    let substep_s = spec.tick_s / f64::from(spec.oversample.max(1));
+    for ((name, axis), a) in config.axes.iter().into_iter().zip(spec.axes.iter_mut()) {
+        // Without the cut the tool has only the holder's own stiffness.
+        let truth = Structure {
+            actuator_gain: 1.0,
+            ..truth_structure(config, axis)
+        };
+        a.structure = structure_spec(name, &truth, &truth.continuous(), substep_s)?;
+        a.static_force_n = 0.0;
+        a.operating_state = [0.0; MAX_STRUCTURE_STATES];
+        a.cutting_force_feedback = false;
+        a.edge_stiffness_n_per_m = 0.0;
+        a.force_model = ForceModelSpec {
+            a: vec![vec![0.0]],
+            b: vec![0.0],
+            c: vec![0.0],
+            d: 0.0,
+        };
+        for m in &mut a.modes {
+            m.gain *= config.sim.idle_vibration_factor;
         }
-        // Without the cut the tool has only the actuator's stiffness.
-        rebuild_tool_without_cut(config, &mut spec)?;
     }
     Ok(spec)
 }
 
-/// The tool matrices of every axis, for the actuator's stiffness alone.
-fn rebuild_tool_without_cut(config: &Config, spec: &mut SimPlantSpec) -> Result<(), PlantError> {
-    let substep_s = spec.tick_s / f64::from(spec.oversample.max(1));
-    for ((name, axis), a) in config.axes.iter().into_iter().zip(spec.axes.iter_mut()) {
-        let truth = truth_tool(config, axis);
-        let (a_c, b_c) = truth.continuous();
-        let (ad, bd) =
-            linalg::zoh(&a_c, &b_c, substep_s).map_err(|source| PlantError::Numerics {
-                axis: name,
-                what: "discretizing the truth tool model".into(),
-                source,
-            })?;
-        a.tool_a_c = [[a_c[(0, 0)], a_c[(0, 1)]], [a_c[(1, 0)], a_c[(1, 1)]]];
-        a.tool_b_c = [b_c[(0, 0)], b_c[(1, 0)]];
-        a.tool_a = [[ad[(0, 0)], ad[(0, 1)]], [ad[(1, 0)], ad[(1, 1)]]];
-        a.tool_b = [bd[(0, 0)], bd[(1, 0)]];
-    }
-    Ok(())
-}
-
-/// The truth's tool-actuator: the model's with the mismatch factors of `[sim]`.
-fn truth_tool(config: &Config, axis: &AxisConfig) -> ToolActuator {
+/// The truth's tool holder: the model's eq. 25 with the mismatch factors of `[sim]`, the
+/// configured tool modes, the amplifier's bandwidth and, for linear analysis, the small-signal
+/// gain of the actuator's hysteresis (the truth plant steps the hysteresis itself and takes
+/// the structure at gain 1).
+pub fn truth_structure(config: &Config, axis: &AxisConfig) -> Structure {
     let model = crate::model_config::tool_actuator(&axis.tool);
-    ToolActuator {
-        mass_kg: model.mass_kg * config.sim.mass_factor,
-        stiffness_n_per_m: model.stiffness_n_per_m * config.sim.stiffness_factor,
-        damping_n_s_per_m: model.damping_n_s_per_m,
+    Structure {
+        tool: ToolActuator {
+            mass_kg: model.mass_kg * config.sim.mass_factor,
+            stiffness_n_per_m: model.stiffness_n_per_m * config.sim.stiffness_factor,
+            damping_n_s_per_m: model.damping_n_s_per_m,
+        },
+        modes: crate::model_config::tool_modes(axis),
+        actuator_bandwidth_hz: axis.actuator.bandwidth_hz,
+        actuator_gain: 1.0 - axis.actuator.hysteresis_fraction,
     }
 }
 
-fn cutting_spec(config: &Config, seed: u64) -> Result<SimPlantSpec, PlantError> {
+fn cutting_spec(config: &Config, seed: u64, cut: &Cut) -> Result<SimPlantSpec, PlantError> {
+    cut.check()?;
     let tick_s = 1.0 / config.controller.loop_rate_hz;
     let oversample = config.sim.oversample.max(1);
     let substep_s = tick_s / f64::from(oversample);
     let actuation_delay_s = crate::timing::truth_delay(config).delay_s;
     let [(rn, r), (tn, t)] = config.axes.iter();
     let axes = [
-        axis_spec(config, rn, r, substep_s)?,
-        axis_spec(config, tn, t, substep_s)?,
+        axis_spec(config, rn, r, substep_s, cut)?,
+        axis_spec(config, tn, t, substep_s, cut)?,
     ];
     Ok(SimPlantSpec {
         tick_s,
         oversample,
         seed,
         actuation_delay_s,
+        spindle_period_s: cut.spindle_period_s(),
         axes,
-        microhardness: microhardness_spec(config)?,
+        microhardness: microhardness_spec(config, cut)?,
     })
 }
 
 /// Section 2: sigma_s from eq. 17 for the sample box of the cutting conditions, and the time
 /// one sample takes to pass under the tool.
-pub fn microhardness_spec(config: &Config) -> Result<MicrohardnessSpec, PlantError> {
+pub fn microhardness_spec(config: &Config, cut: &Cut) -> Result<MicrohardnessSpec, PlantError> {
     let m = &config.microhardness;
     let c = &config.cutting;
     let geom = SampleGeometry::from_cutting(
         c.workpiece_diameter_mm * 1e-3,
         c.feed_mm_per_rev * 1e-3,
-        c.depth_of_cut_mm * 1e-3,
+        cut.depth_of_cut_mm * 1e-3,
         m.samples_per_rev,
     )?;
     let correlation = match m.correlation {
@@ -151,7 +214,7 @@ pub fn microhardness_spec(config: &Config) -> Result<MicrohardnessSpec, PlantErr
     Ok(MicrohardnessSpec {
         mean_hv: m.mean_hv,
         sigma_s_hv: m.sigma_hv * ratio.sqrt(),
-        hold_s: microhardness::sample_hold_time_s(c.spindle_speed_rpm, m.samples_per_rev)?,
+        hold_s: microhardness::sample_hold_time_s(cut.spindle_speed_rpm, m.samples_per_rev)?,
     })
 }
 
@@ -160,6 +223,7 @@ fn axis_spec(
     name: &'static str,
     axis: &AxisConfig,
     substep_s: f64,
+    cut: &Cut,
 ) -> Result<AxisPlantSpec, PlantError> {
     let numerics = |what: &str| {
         let what = what.to_string();
@@ -169,42 +233,59 @@ fn axis_spec(
             source,
         }
     };
-    // Model mismatch: the truth may differ from the design model.
-    let truth = truth_tool(config, axis);
+    let model_err = |source| PlantError::Model { axis: name, source };
+    // Model mismatch: the truth may differ from the design model. The hysteresis is stepped
+    // by the plant, so its structure has the actuator's full gain.
+    let truth = Structure {
+        actuator_gain: 1.0,
+        ..truth_structure(config, axis)
+    };
+    truth.check().map_err(model_err)?;
     let force = crate::model_config::force_model_of_axis(axis, config.controller.loop_rate_hz)
-        .map_err(|source| PlantError::Model { axis: name, source })?;
+        .map_err(model_err)?;
+    // The force model was identified at the configured depth; the force grows with the depth.
+    let depth_ratio = cut.depth_of_cut_mm / config.cutting.depth_of_cut_mm;
+    let static_force_n = force.static_force_n * depth_ratio;
     // The cutting force's feed-through is a stiffness: when the force acts on the tool, it is
-    // integrated with the tool's own, continuously.
-    let stiffness_in_tool_n_per_m = if config.sim.cutting_force_feedback {
-        force.ss.d[(0, 0)]
+    // integrated with the structure's own, continuously.
+    let edge_stiffness_n_per_m = if config.sim.cutting_force_feedback {
+        force.ss.d[(0, 0)] * depth_ratio
     } else {
         0.0
     };
-    let with_cut = ToolActuator {
-        stiffness_n_per_m: truth.stiffness_n_per_m + stiffness_in_tool_n_per_m,
-        ..truth
-    };
-    let (a_c, b_c) = with_cut.continuous();
-    let (a, b) = linalg::zoh(&a_c, &b_c, substep_s)
-        .map_err(numerics("discretizing the truth tool model"))?;
+    let continuous = truth
+        .continuous()
+        .with_edge_stiffness(edge_stiffness_n_per_m);
+    let structure = structure_spec(name, &truth, &continuous, substep_s)?;
     let modes = axis
         .machine_modes
         .iter()
         .map(|m| mode_spec(m, substep_s).map_err(numerics("discretizing a machine mode")))
         .collect::<Result<Vec<_>, _>>()?;
+    // At rest under the static force the dynamic force is zero.
+    let rest = truth
+        .static_state(-static_force_n, 0.0)
+        .map_err(model_err)?;
+    let mut operating_state = [0.0; MAX_STRUCTURE_STATES];
+    operating_state[..rest.len()].copy_from_slice(&rest);
+    let chip_reserve_m = match force.static_stiffness_n_per_m() {
+        Some(k) if k > 0.0 && force.static_force_n > 0.0 => force.static_force_n / k,
+        _ => f64::INFINITY,
+    };
     Ok(AxisPlantSpec {
-        tool_a_c: [[a_c[(0, 0)], a_c[(0, 1)]], [a_c[(1, 0)], a_c[(1, 1)]]],
-        tool_b_c: [b_c[(0, 0)], b_c[(1, 0)]],
-        tool_a: [[a[(0, 0)], a[(0, 1)]], [a[(1, 0)], a[(1, 1)]]],
-        tool_b: [b[(0, 0)], b[(1, 0)]],
-        stiffness_in_tool_n_per_m,
+        structure,
+        edge_stiffness_n_per_m,
         stroke_limit_m: axis.actuator.stroke_limit_m(),
         force_limit_n: axis.actuator.force_limit_n,
-        force_model: force_spec(&force),
-        static_force_n: force.static_force_n,
-        // At rest under the static force the dynamic force is zero: x_op = -F0 / k.
-        operating_point_m: -force.static_force_n / truth.stiffness_n_per_m,
+        hysteresis_fraction: axis.actuator.hysteresis_fraction,
+        force_model: force_spec(&force, depth_ratio),
+        static_force_n,
+        operating_state,
         cutting_force_feedback: config.sim.cutting_force_feedback,
+        regeneration: RegenerationSpec {
+            overlap: cut.overlap_factor * axis.regeneration_factor,
+            chip_reserve_m,
+        },
         modes,
         probe: ProbeSpec {
             relative_noise: axis.probe.relative_noise,
@@ -215,7 +296,77 @@ fn axis_spec(
     })
 }
 
-fn force_spec(force: &ForceModel) -> ForceModelSpec {
+/// The truth's fixed-size structure: `continuous` (the structure `truth` with the cut's
+/// stiffness, or without) and its exact step over `substep_s`.
+fn structure_spec(
+    name: &'static str,
+    truth: &Structure,
+    continuous: &ContinuousStructure,
+    substep_s: f64,
+) -> Result<StructureSpec, PlantError> {
+    let n = continuous.states();
+    if n > MAX_STRUCTURE_STATES {
+        return Err(PlantError::Model {
+            axis: name,
+            source: ModelError::Structure {
+                reason: format!(
+                    "{n} states; the simulated lathe steps at most {MAX_STRUCTURE_STATES}"
+                ),
+            },
+        });
+    }
+    let mut b_c = DMatrix::zeros(n, 3);
+    b_c.set_column(0, &continuous.b_command.column(0));
+    b_c.set_column(1, &continuous.b_edge.column(0));
+    b_c.set_column(2, &continuous.b_holder.column(0));
+    let (a, b) =
+        linalg::zoh(&continuous.a, &b_c, substep_s).map_err(|source| PlantError::Numerics {
+            axis: name,
+            what: "discretizing the truth's tool holder".into(),
+            source,
+        })?;
+    let square = |m: &DMatrix<f64>| {
+        std::array::from_fn(|i| {
+            std::array::from_fn(|j| if i < n && j < n { m[(i, j)] } else { 0.0 })
+        })
+    };
+    let by_input = |m: &DMatrix<f64>| {
+        std::array::from_fn(|k| std::array::from_fn(|i| if i < n { m[(i, k)] } else { 0.0 }))
+    };
+    let row = |m: &DMatrix<f64>| std::array::from_fn(|j| if j < n { m[(0, j)] } else { 0.0 });
+    // The velocity rows: each body's velocity sits right after its displacement.
+    let velocity = |m: &DMatrix<f64>| {
+        std::array::from_fn(|j| {
+            if j < n && j % 2 == 1 && Some(j) != actuator_state(truth) {
+                m[(0, j - 1)]
+            } else {
+                0.0
+            }
+        })
+    };
+    Ok(StructureSpec {
+        states: n,
+        a_c: square(&continuous.a),
+        b_c: by_input(&b_c),
+        a: square(&a),
+        b: by_input(&b),
+        c_probe: row(&continuous.c_probe),
+        c_probe_velocity: velocity(&continuous.c_probe),
+        c_edge: row(&continuous.c_edge),
+        c_edge_velocity: velocity(&continuous.c_edge),
+        actuator_state: actuator_state(truth),
+        natural_frequency_rad_s: 2.0 * std::f64::consts::PI * truth.tool.natural_frequency_hz(),
+    })
+}
+
+/// The amplifier's force state of `s`, if it has a lag (the last state).
+fn actuator_state(s: &Structure) -> Option<usize> {
+    s.actuator_bandwidth_hz.map(|_| s.states() - 1)
+}
+
+/// The force model for the truth, its output scaled by `depth_ratio` (the force grows with the
+/// width of the chip).
+fn force_spec(force: &ForceModel, depth_ratio: f64) -> ForceModelSpec {
     let ss = &force.ss;
     let n = ss.states();
     ForceModelSpec {
@@ -223,8 +374,8 @@ fn force_spec(force: &ForceModel) -> ForceModelSpec {
             .map(|i| (0..n).map(|j| ss.a[(i, j)]).collect())
             .collect(),
         b: (0..n).map(|i| ss.b[(i, 0)]).collect(),
-        c: (0..n).map(|j| ss.c[(0, j)]).collect(),
-        d: ss.d[(0, 0)],
+        c: (0..n).map(|j| ss.c[(0, j)] * depth_ratio).collect(),
+        d: ss.d[(0, 0)] * depth_ratio,
     }
 }
 

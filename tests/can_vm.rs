@@ -946,6 +946,7 @@ fn over_the_bus(
         StudyOptions {
             duration_s: ticks as f64 / rate,
             seed,
+            cut: None,
         },
         &mut |_, _| {},
     )

@@ -123,8 +123,8 @@ fn axis_summary(s: &mut String, a: &AxisDesign, r: &AxisRobustness) {
         s,
         "{}: tool {:.1} Hz, damping ratio {:.4}; cutting-force model {} states, static stiffness {stiffness}{}; force limit {} N, stroke +/-{:.1} µm",
         a.name,
-        a.tool.natural_frequency_hz(),
-        a.tool.damping_ratio(),
+        a.tool().natural_frequency_hz(),
+        a.tool().damping_ratio(),
         a.force.states(),
         a.force
             .resampled_from_hz

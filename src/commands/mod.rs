@@ -15,6 +15,7 @@ pub mod disturbance_fit;
 pub mod experiment;
 pub mod gateway;
 pub mod identify;
+pub mod lobes;
 pub mod microhardness;
 pub mod monitor;
 pub mod plan;

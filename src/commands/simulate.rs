@@ -31,6 +31,29 @@ pub struct SimulateArgs {
     /// Print summary.json to stdout instead of the text report.
     #[arg(long)]
     pub json: bool,
+    /// Cut at this spindle speed, rev/min (default: `cutting.spindle_speed_rpm`).
+    #[arg(long, value_name = "RPM")]
+    pub spindle_speed_rpm: Option<f64>,
+    /// Cut this deep, mm (default: `cutting.depth_of_cut_mm`, the depth the force model was
+    /// identified at; the cutting force scales with the depth).
+    #[arg(long, value_name = "MM")]
+    pub depth_of_cut_mm: Option<f64>,
+    /// The overlap factor mu, 0..1 (default: `cutting.overlap_factor`; 0 turns the
+    /// regeneration off).
+    #[arg(long, value_name = "MU")]
+    pub overlap: Option<f64>,
+}
+
+impl SimulateArgs {
+    /// The operation to cut: the configuration's, with the flags given.
+    fn cut(&self, config: &crate::config::Config) -> crate::plant::Cut {
+        let c = crate::plant::Cut::configured(config);
+        crate::plant::Cut {
+            depth_of_cut_mm: self.depth_of_cut_mm.unwrap_or(c.depth_of_cut_mm),
+            spindle_speed_rpm: self.spindle_speed_rpm.unwrap_or(c.spindle_speed_rpm),
+            overlap_factor: self.overlap.unwrap_or(c.overlap_factor),
+        }
+    }
 }
 
 /// Runs the study and writes its files. The output directory is checked before the
@@ -57,6 +80,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
         StudyOptions {
             duration_s: args.duration,
             seed,
+            cut: Some(args.cut(&truth.as_ref().unwrap_or(&loaded).config)),
         },
         &mut |done, total| {
             bar.set_length(total);

@@ -9,7 +9,7 @@ pub use lathe_design::design::*;
 pub use robustness::{AxisRobustness, Robustness};
 
 use crate::config::{AxisConfig, Config, ControllerConfig, ProbeConfig};
-use crate::model_config::{augmentation, disturbance_model, force_model_of_axis, tool_actuator};
+use crate::model_config::{augmentation, design_structure, disturbance_model, force_model_of_axis};
 use crate::timing::{ActuationDelay, controller_delay};
 use lathe_control::{ControlError, Controller};
 use lathe_hal::AXES;
@@ -57,7 +57,7 @@ pub fn design_configured_axis(
         .map_err(|source| DesignError::Model { axis: name, source })?;
     let l = &axis.lqg;
     let spec = AxisSpec {
-        tool: tool_actuator(&axis.tool),
+        structure: design_structure(axis),
         force,
         disturbance: axis
             .disturbance_model
@@ -73,6 +73,8 @@ pub fn design_configured_axis(
             control_force_weight_per_n2: l.control_force_weight_per_n2,
             process_noise_force_n: l.process_noise_force_n,
             measurement_noise_m: l.measurement_noise_m,
+            control_rolloff_hz: l.control_rolloff_hz,
+            control_rolloff_weight_per_n2: l.control_rolloff_weight_per_n2,
         },
         proportional_gain_n_per_m: axis.proportional_gain_n_per_m,
         force_limit_n: axis.actuator.force_limit_n,

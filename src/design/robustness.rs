@@ -1,7 +1,7 @@
 //! Robustness as a first-class output: per axis the margins and the mismatch screen, and the
 //! verdict that `design`, `check` and `run` act on.
 
-use super::{Design, DesignError, Margins, Screen, margins, probe_noise, screen};
+use super::{Design, DesignError, Margins, Screen, ScreenTruth, margins, probe_noise, screen};
 use crate::config::Config;
 use lathe_hal::AXES;
 use serde::Serialize;
@@ -29,12 +29,16 @@ impl Robustness {
     pub fn assess(design: &Design, config: &Config) -> Result<Self, DesignError> {
         let [(_, r), (_, t)] = config.axes.iter();
         let probes = [probe_noise(&r.probe), probe_noise(&t.probe)];
+        let machines = [r, t].map(|a| ScreenTruth {
+            tool_modes: crate::model_config::tool_modes(a),
+            actuator_gain: 1.0 - a.actuator.hysteresis_fraction,
+        });
         let axis = |i: usize| -> Result<AxisRobustness, DesignError> {
             let a = &design.axes[i];
             Ok(AxisRobustness {
                 axis: a.name,
                 margins: margins(a),
-                screen: screen(a, &probes[i])?,
+                screen: screen(a, &probes[i], &machines[i])?,
             })
         };
         Ok(Self {

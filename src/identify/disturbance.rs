@@ -5,8 +5,9 @@
 //! 1. Welch PSD of the displacement about its mean ([`crate::spectrum`]).
 //! 2. A baseline: the median density in bands a twelfth of a decade wide, interpolated.
 //! 3. Candidates: local maxima standing at least `min_prominence_db` above the baseline,
-//!    below 0.45 fs, away from the tool's own resonance (which the broadband forces excite and
-//!    which the tool model already carries).
+//!    below 0.45 fs and below 0.9 times the tool's own resonance (which the broadband forces
+//!    excite and which the tool model already carries; above it lie the tool's own modes and
+//!    the cut's dynamics, not machine modes the controller could cancel).
 //! 4. Per candidate, the density near the peak is fitted by
 //!    S_x(f) = sigma^2 |G(f)|^2 S_1(f; f0, zeta) (*) W + B:
 //!    S_1 the unit-variance one-sided density of s'' + 2 zeta w0 s' + w0^2 s = w0^2 e,
@@ -69,6 +70,10 @@ pub struct FitOptions {
     pub min_prominence_db: f64,
     /// The resolution to aim for, Hz (the record's length may not allow it).
     pub target_resolution_hz: f64,
+    /// Peaks are looked for below this multiple of the tool's natural frequency: the machine's
+    /// modes that the controller can cancel lie below the tool's; above it the spectrum shows
+    /// the tool's own modes and the cut's dynamics, which are not a disturbance to model.
+    pub max_frequency_per_tool_mode: f64,
 }
 
 impl Default for FitOptions {
@@ -77,6 +82,7 @@ impl Default for FitOptions {
             max_modes: 4,
             min_prominence_db: 10.0,
             target_resolution_hz: 0.25,
+            max_frequency_per_tool_mode: 0.9,
         }
     }
 }
@@ -222,7 +228,8 @@ fn candidates(
     tool_mode_hz: f64,
     options: &FitOptions,
 ) -> Vec<(usize, f64)> {
-    let f_max = 0.45 * 2.0 * psd.frequency_hz.last().copied().unwrap_or(0.0);
+    let f_max = (0.45 * 2.0 * psd.frequency_hz.last().copied().unwrap_or(0.0))
+        .min(options.max_frequency_per_tool_mode * tool_mode_hz);
     let reach = SMOOTH_HALF_WIDTH + 1;
     let mut peaks: Vec<(usize, f64)> = (reach..smooth.len().saturating_sub(reach))
         .filter(|&k| {

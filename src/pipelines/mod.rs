@@ -5,3 +5,4 @@
 
 pub mod disturbance_fit;
 pub mod identify;
+pub mod lobes;

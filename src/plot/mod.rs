@@ -95,6 +95,8 @@ pub struct Panel<'a> {
     pub vlines: Vec<(f64, &'a str)>,
     /// A logarithmic x axis (decades; points with x <= 0 are left out).
     pub log_x: bool,
+    /// A logarithmic y axis (decades; points with y <= 0 are left out).
+    pub log_y: bool,
     /// Limits `(y, label)` (e.g. an actuator's force limits): drawn dashed like `hlines`, but
     /// only when they fall inside the range of the data ([`visible_limits`]); unlike `hlines`
     /// they never widen the axis, so a trace far inside its limits is not a flat line.
@@ -132,6 +134,8 @@ pub struct PanelSpec {
     pub vlines: Vec<(f64, String)>,
     /// Logarithmic frequency axis.
     pub log_x: bool,
+    /// Logarithmic y axis.
+    pub log_y: bool,
     /// Draw the largest series first (see [`Panel::largest_first`]).
     pub largest_first: bool,
     /// A fixed y range (see [`Panel::y_fixed`]).
@@ -159,6 +163,7 @@ impl PanelSpec {
             limits: self.limits.iter().map(|(y, l)| (*y, l.as_str())).collect(),
             vlines: self.vlines.iter().map(|(x, l)| (*x, l.as_str())).collect(),
             log_x: self.log_x,
+            log_y: self.log_y,
             largest_first: self.largest_first,
             y_fixed: self.y_fixed,
             legend_lower_left: self.legend_lower_left,

@@ -8,47 +8,69 @@ use super::axes::{Axis, TickedRange, decade_label, panel_bounds, visible_limits}
 use super::decimate::drawable_runs;
 use super::{FONT, HLINE_COLOR, PALETTE, Panel, Series};
 
-/// Draws one panel: axes, traces, reference lines and legend. A logarithmic x axis is drawn
-/// as a linear one over log10 x, with its ticks labelled in x.
+/// Draws one panel: axes, traces, reference lines and legend. A logarithmic axis is drawn as
+/// a linear one over log10 of the value, with its ticks labelled in the value.
 pub(super) fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     panel: &Panel,
 ) -> Result<(), String> {
-    if panel.log_x {
-        let logs: Vec<Vec<f64>> = panel
+    if !(panel.log_x || panel.log_y) {
+        return draw_linear_panel(area, panel, (false, false));
+    }
+    let log = |v: f64| if v > 0.0 { v.log10() } else { f64::NAN };
+    let maybe = |on: bool, v: &[f64]| -> Vec<f64> {
+        v.iter().map(|&x| if on { log(x) } else { x }).collect()
+    };
+    let xs: Vec<Vec<f64>> = panel
+        .series
+        .iter()
+        .map(|s| maybe(panel.log_x, s.x))
+        .collect();
+    let ys: Vec<Vec<f64>> = panel
+        .series
+        .iter()
+        .map(|s| maybe(panel.log_y, s.y))
+        .collect();
+    let lines = |on: bool, v: &[(f64, &'_ str)]| -> Vec<(f64, String)> {
+        v.iter()
+            .filter(|(x, _)| !on || *x > 0.0)
+            .map(|&(x, l)| (if on { x.log10() } else { x }, l.to_string()))
+            .collect()
+    };
+    let vlines = lines(panel.log_x, &panel.vlines);
+    let hlines = lines(panel.log_y, &panel.hlines);
+    let limits = lines(panel.log_y, &panel.limits);
+    fn borrowed(v: &[(f64, String)]) -> Vec<(f64, &str)> {
+        v.iter().map(|(x, l)| (*x, l.as_str())).collect()
+    }
+    let log_panel = Panel {
+        series: panel
             .series
             .iter()
-            .map(|s| {
-                s.x.iter()
-                    .map(|&x| if x > 0.0 { x.log10() } else { f64::NAN })
-                    .collect()
-            })
-            .collect();
-        let log_panel = Panel {
-            series: panel
-                .series
-                .iter()
-                .zip(&logs)
-                .map(|(s, x)| Series { x, ..*s })
-                .collect(),
-            vlines: panel
-                .vlines
-                .iter()
-                .filter(|(x, _)| *x > 0.0)
-                .map(|&(x, l)| (x.log10(), l))
-                .collect(),
-            log_x: false,
-            ..panel.clone()
-        };
-        return draw_linear_panel(area, &log_panel, true);
-    }
-    draw_linear_panel(area, panel, false)
+            .zip(xs.iter().zip(&ys))
+            .map(|(s, (x, y))| Series { x, y, ..*s })
+            .collect(),
+        vlines: borrowed(&vlines),
+        hlines: borrowed(&hlines),
+        limits: borrowed(&limits),
+        y_fixed: panel.y_fixed.map(|(lo, hi)| {
+            if panel.log_y {
+                (log(lo), log(hi))
+            } else {
+                (lo, hi)
+            }
+        }),
+        log_x: false,
+        log_y: false,
+        ..panel.clone()
+    };
+    draw_linear_panel(area, &log_panel, (panel.log_x, panel.log_y))
 }
 
 fn draw_linear_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     panel: &Panel,
-    x_is_log: bool,
+    (x_is_log, y_is_log): (bool, bool),
 ) -> Result<(), String> {
     let ((x_lo, x_hi), (y_lo, y_hi)) = panel_bounds(panel);
     let x_axis = if x_is_log {
@@ -56,7 +78,11 @@ fn draw_linear_panel<DB: DrawingBackend>(
     } else {
         Axis::new(x_lo, x_hi, 10)
     };
-    let y_axis = Axis::new(y_lo, y_hi, 6);
+    let y_axis = if y_is_log {
+        Axis::decades(y_lo, y_hi)
+    } else {
+        Axis::new(y_lo, y_hi, 6)
+    };
     let mut chart = ChartBuilder::on(area)
         .caption(panel.title, (FONT, 20))
         .margin(12)
@@ -71,7 +97,13 @@ fn draw_linear_panel<DB: DrawingBackend>(
             x_axis.format(*v)
         }
     };
-    let y_fmt = |v: &f64| y_axis.format(*v);
+    let y_fmt = |v: &f64| {
+        if y_is_log {
+            decade_label(*v)
+        } else {
+            y_axis.format(*v)
+        }
+    };
     chart
         .configure_mesh()
         .x_desc(x_axis.describe(panel.x_label))

@@ -1,6 +1,7 @@
 //! The study of section 6: the passive tool and the controlled tool on the same disturbance
 //! realization, both axes, with the figures of the paper (8-12) and a summary.
 
+pub mod chatter;
 mod metrics;
 mod output;
 mod run;
@@ -12,7 +13,7 @@ pub use run::{AxisTrace, RunError, RunTrace, run};
 
 use crate::config::{Config, LoadedConfig};
 use crate::design::{Design, DesignError, Margins, Robustness, design};
-use crate::plant::{PlantError, sim_plant_spec};
+use crate::plant::{Cut, PlantError, sim_plant_spec_cutting};
 use lathe_control::ControlError;
 use lathe_hal::AXES;
 use serde::Serialize;
@@ -67,6 +68,8 @@ pub struct StudyOptions {
     pub duration_s: f64,
     /// Seed of the disturbance realization.
     pub seed: u64,
+    /// The operation cut (None: the truth configuration's `[cutting]`).
+    pub cut: Option<Cut>,
 }
 
 /// The three runs and their summary.
@@ -119,6 +122,8 @@ pub struct Summary {
     pub settle_s: f64,
     /// Seed.
     pub seed: u64,
+    /// The operation the simulated lathe cut: depth, spindle speed, overlap.
+    pub cut: Cut,
     /// Loop rate, Hz.
     pub loop_rate_hz: f64,
     /// The sample-to-actuation delay the controller is designed for, s.
@@ -149,7 +154,7 @@ pub struct Summary {
 pub struct AxisSummary {
     /// "radial" or "tangential".
     pub name: &'static str,
-    /// RMS of the displacement about its mean, passive tool, m.
+    /// RMS of the displacement at the probe about its mean, passive tool, m.
     pub dynamic_displacement_rms_open_m: f64,
     /// Same, controlled tool, m.
     pub dynamic_displacement_rms_closed_m: f64,
@@ -200,6 +205,18 @@ pub struct AxisSummary {
     pub corner_worst: Option<(String, Option<f64>, f64)>,
     /// Faults the supervisor latched in the controlled run: (cycle, code, reason).
     pub faults: Vec<(u64, u32, String)>,
+    /// RMS of the cutting edge's displacement about its mean (what the surface sees),
+    /// passive, m.
+    pub edge_rms_open_m: f64,
+    /// Same, controlled, m.
+    pub edge_rms_closed_m: f64,
+    /// Reduction of the edge's RMS, percent.
+    pub edge_reduction_percent: f64,
+    /// Whether the passive tool chattered, from the truth's edge trace
+    /// ([`chatter`]'s criterion).
+    pub chatter_open: Option<chatter::Chatter>,
+    /// Whether the controlled tool did.
+    pub chatter_closed: Option<chatter::Chatter>,
 }
 
 /// Simulation speed.
@@ -247,7 +264,8 @@ pub fn run_study_on(
     let controller = design.controller()?;
     let tick_s = 1.0 / config.controller.loop_rate_hz;
     let ticks = (options.duration_s / tick_s).round().max(1.0) as u64;
-    let spec = sim_plant_spec(truth_config, options.seed)?;
+    let cut = options.cut.unwrap_or_else(|| Cut::configured(truth_config));
+    let spec = sim_plant_spec_cutting(truth_config, options.seed, &cut)?;
     let mut random_spec = spec.clone();
     random_spec.axes.iter_mut().for_each(|a| a.modes.clear());
     let total = 3 * ticks;
@@ -279,20 +297,36 @@ pub fn run_study_on(
         closed_loop_ticks_per_s: ticks as f64 / wall_s.max(1e-12),
     };
     let skip = metrics_start(settle_s, tick_s);
-    let ticks_per_rev = (60.0 / truth_config.cutting.spindle_speed_rpm / tick_s).round() as usize;
-    let axes = axis_summaries(
+    let ticks_per_rev = (cut.spindle_period_s() / tick_s).round() as usize;
+    let mut axes = axis_summaries(
         &design,
         &robustness,
         [&open, &closed, &random_only],
         skip,
         ticks_per_rev,
     );
+    for (i, a) in axes.iter_mut().enumerate() {
+        let verdict = |t: &AxisTrace| {
+            chatter::detect(
+                &chatter::EdgeTrace {
+                    edge_m: t.edge_m.get(skip..).unwrap_or(&[]),
+                    out_of_cut: t.out_of_cut.get(skip..).unwrap_or(&[]),
+                    end_stop: t.end_stop.get(skip..).unwrap_or(&[]),
+                },
+                tick_s,
+                cut.spindle_period_s(),
+            )
+        };
+        a.chatter_open = Some(verdict(&open.axes[i]));
+        a.chatter_closed = Some(verdict(&closed.axes[i]));
+    }
     let summary = Summary {
         config: loaded.source_name.clone(),
         truth_config: truth.map(|t| t.source_name.clone()),
         duration_s: options.duration_s,
         settle_s,
         seed: options.seed,
+        cut,
         loop_rate_hz: config.controller.loop_rate_hz,
         actuation_delay_s: design.delay.delay_s,
         actuation_delay_source: design.delay.source.clone(),
@@ -394,8 +428,14 @@ fn spectral_marks(
 ) -> Vec<SpectralMarks> {
     (0..AXES)
         .map(|i| SpectralMarks {
-            // The truth's continuous tool model is [[0, 1], [-k/m, -b/m]].
-            tool_hz: (-spec.axes[i].tool_a_c[1][0]).max(0.0).sqrt() / (2.0 * std::f64::consts::PI),
+            // Eq. 25's mode in the truth, with the cut's stiffness.
+            tool_hz: {
+                let tool =
+                    crate::plant::truth_structure(truth_config, truth_config.axes.iter()[i].1).tool;
+                ((tool.stiffness_n_per_m + spec.axes[i].edge_stiffness_n_per_m) / tool.mass_kg)
+                    .sqrt()
+                    / (2.0 * std::f64::consts::PI)
+            },
             machine_modes_hz: truth_config.axes.iter()[i]
                 .1
                 .machine_modes
@@ -459,6 +499,14 @@ fn axis_summary(
         screen_worst: None,
         corner_worst: None,
         faults: Vec::new(),
+        edge_rms_open_m: dynamic_rms(&tail(&open.edge_m)),
+        edge_rms_closed_m: dynamic_rms(&tail(&closed.edge_m)),
+        edge_reduction_percent: reduction(
+            dynamic_rms(&tail(&open.edge_m)),
+            dynamic_rms(&tail(&closed.edge_m)),
+        ),
+        chatter_open: None,
+        chatter_closed: None,
     }
 }
 

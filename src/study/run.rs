@@ -31,8 +31,14 @@ pub enum RunError {
 /// Per-tick traces of one axis in one run.
 #[derive(Debug, Clone, Default)]
 pub struct AxisTrace {
-    /// True tool displacement at the tick (the sampling instant), m.
+    /// True displacement at the probe at the tick (the sampling instant), m.
     pub displacement_m: Vec<f64>,
+    /// True displacement of the cutting edge at the tick, m.
+    pub edge_m: Vec<f64>,
+    /// The part of the tick's truth steps with the edge out of the cut.
+    pub out_of_cut: Vec<f64>,
+    /// Whether the holder sat on an actuator end stop during the tick.
+    pub end_stop: Vec<bool>,
     /// Mean of the true displacement over the tick's truth steps, m.
     pub substep_mean_m: Vec<f64>,
     /// Mean square of the same, m^2.
@@ -60,6 +66,9 @@ impl AxisTrace {
         let v = || Vec::with_capacity(n);
         Self {
             displacement_m: v(),
+            edge_m: v(),
+            out_of_cut: v(),
+            end_stop: Vec::with_capacity(n),
             substep_mean_m: v(),
             substep_mean_square_m2: v(),
             measured_m: v(),
@@ -140,6 +149,9 @@ fn record(trace: &mut RunTrace, control: &ControlLoop<SimHal, NoTelemetry>, cont
     for i in 0..AXES {
         let t = &mut trace.axes[i];
         t.displacement_m.push(truth[i].displacement_m);
+        t.edge_m.push(truth[i].edge_displacement_m);
+        t.out_of_cut.push(truth[i].out_of_cut_fraction);
+        t.end_stop.push(truth[i].at_end_stop);
         t.substep_mean_m.push(truth[i].substep_mean_m);
         t.substep_mean_square_m2
             .push(truth[i].substep_mean_square_m2);

@@ -75,10 +75,11 @@ fn loop_over(p: lathe_avc::realtime::daemon::Prepared) -> (CanLoop, Arc<LoopShar
     (control, shared)
 }
 
-/// configs/sim.toml with every line `key = ...` (in every table) set to `key = value`; panics
-/// when a key is not in the file, so a renamed key cannot silently leave a test untouched.
+/// configs/sim.toml as the paper's lathe ([`classic`]: the tests of one mechanism each) with
+/// every line `key = ...` (in every table) set to `key = value`; panics when a key is not in
+/// the file, so a renamed key cannot silently leave a test untouched.
 pub fn sim_text_with(settings: &[(&str, &str)]) -> String {
-    let mut text = include_str!("../../configs/sim.toml").to_string();
+    let mut text = classic(include_str!("../../configs/sim.toml"));
     for (key, value) in settings {
         let mut found = false;
         text = text
@@ -240,4 +241,44 @@ pub fn sim_config_on_own_service(
     ]);
     std::fs::write(&config, text).unwrap_or_else(|e| panic!("{}: {e}", config.display()));
     (config, service)
+}
+
+/// `text` (a shipped configuration) as the paper's lathe: one tool mode (eq. 25), an ideal
+/// actuator (no bandwidth, no hysteresis), no regeneration (overlap 0), and no roll-off in the
+/// design, for the tests of that physics (the harsher truth has tests of its own).
+pub fn classic(text: &str) -> String {
+    let mut out = Vec::new();
+    let mut skipping = false;
+    for line in text.lines() {
+        let t = line.trim_start();
+        if t.starts_with("[[") || t.starts_with('[') {
+            skipping = t.contains(".tool_mode]]");
+        }
+        let dropped = ["bandwidth_hz", "hysteresis_fraction", "control_rolloff_"]
+            .iter()
+            .any(|k| t.starts_with(k));
+        if skipping || dropped {
+            continue;
+        }
+        if t.starts_with("overlap_factor") {
+            out.push("overlap_factor = 0.0".to_string());
+        } else {
+            out.push(line.to_string());
+        }
+    }
+    out.join("\n")
+}
+
+/// The embedded default as the paper's lathe ([`classic`]).
+pub fn classic_sim() -> LoadedConfig {
+    load_text(&classic(include_str!("../../configs/sim.toml")))
+}
+
+/// `config`'s cut without regeneration (overlap 0): the forced vibration the paper's figure
+/// measures, not chatter.
+pub fn without_regeneration(config: &lathe_avc::config::Config) -> Option<lathe_avc::plant::Cut> {
+    Some(lathe_avc::plant::Cut {
+        overlap_factor: 0.0,
+        ..lathe_avc::plant::Cut::configured(config)
+    })
 }

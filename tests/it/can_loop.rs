@@ -41,6 +41,7 @@ fn the_closed_loop_over_can_is_the_simulated_one() {
         StudyOptions {
             duration_s: ticks as f64 / rate,
             seed: SEED,
+            cut: None,
         },
         &mut |_, _| {},
     )
@@ -272,6 +273,7 @@ fn the_probe_timed_closed_loop_over_can_is_the_simulated_one() {
         StudyOptions {
             duration_s: trace.len() as f64 / rate,
             seed: SEED,
+            cut: None,
         },
         &mut |_, _| {},
     )

@@ -203,7 +203,7 @@ fn commissioned_config(dir: &std::path::Path, name: &str) -> LoadedConfig {
     let text = format!(
         "include = [{:?}]\n{}",
         plant.display().to_string(),
-        include_str!("../../configs/sim.toml")
+        common::classic(include_str!("../../configs/sim.toml"))
     );
     let path = dir.join(name);
     std::fs::write(&path, text).unwrap_or_else(|e| panic!("{e}"));
@@ -218,6 +218,7 @@ fn on_the_mismatched_machine_the_commissioned_design_beats_the_nominal_one() {
     let options = StudyOptions {
         duration_s: 2.0,
         seed: 7,
+        cut: None,
     };
     let study = |cfg: &LoadedConfig| {
         run_study_on(cfg, Some(&c.truth), options, &mut |_, _| {})

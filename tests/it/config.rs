@@ -530,6 +530,15 @@ fn the_config_template_documents_exactly_the_keys_of_the_schema() {
     config.sim.actuation_delay_s = Some(30e-6);
     config.axes.radial.force_model_file = Some("x.toml".into());
     config.gateway.users_file = Some("/etc/lathe-avc/gateway-users".into());
+    config.axes.radial.lqg.control_rolloff_hz = Some(4000.0);
+    if let Some(d) = config.axes.radial.disturbance_model.as_mut() {
+        d.probe_resonators
+            .push(lathe_avc::config::ProbeResonatorConfig {
+                frequency_hz: 3500.0,
+                damping_ratio: 0.3,
+                rms_m: 1e-8,
+            });
+    }
     config.can = Some(lathe_hal::can::CanConfig {
         tpdo_cob_id: Some(0x190),
         rpdo_cob_id: Some(0x220),
@@ -573,6 +582,24 @@ fn the_documented_defaults_are_the_code_defaults() {
             t.get_mut(p).and_then(toml::Value::as_table_mut)
         })
     }
+    // The tables at `path`, into every element of an array of tables on the way.
+    fn tables_at<'a>(tree: &'a mut toml::Table, path: &str) -> Vec<&'a mut toml::Table> {
+        let mut found = vec![tree];
+        for p in path.split('.').filter(|p| !p.is_empty()) {
+            found = found
+                .into_iter()
+                .filter_map(|t| t.get_mut(p))
+                .flat_map(|v| match v {
+                    toml::Value::Table(t) => vec![t],
+                    toml::Value::Array(a) => {
+                        a.iter_mut().filter_map(toml::Value::as_table_mut).collect()
+                    }
+                    _ => Vec::new(),
+                })
+                .collect();
+        }
+        found
+    }
     for t in template::TABLES.iter().filter(|t| t.complete && !t.array) {
         for name in expand(t.table) {
             let (parent, leaf) = name.rsplit_once('.').unwrap_or(("", &name));
@@ -587,7 +614,7 @@ fn the_documented_defaults_are_the_code_defaults() {
         .collect();
     for k in &with_default {
         for name in expand(template::table_of(k.key)) {
-            if let Some(t) = table_at(&mut tree, &name) {
+            for t in tables_at(&mut tree, &name) {
                 t.remove(template::leaf_of(k.key));
             }
         }
@@ -604,17 +631,19 @@ fn the_documented_defaults_are_the_code_defaults() {
             .unwrap_or_else(|e| panic!("{}: default {} is not TOML: {e}", k.key, k.default));
         for name in expand(k.key) {
             let (parent, leaf) = name.rsplit_once('.').unwrap_or(("", &name));
-            let value = parent
-                .split('.')
-                .filter(|p| !p.is_empty())
-                .try_fold(&values, |t, p| t.get(p).and_then(toml::Value::as_table))
-                .and_then(|t| t.get(leaf));
-            assert_eq!(
-                value,
-                Some(&literal["v"]),
-                "{name}: documented default {} is not the code's",
-                k.default
+            let parents = tables_at(&mut values, parent);
+            assert!(
+                !parents.is_empty(),
+                "{name}: no table {parent} in the loaded configuration"
             );
+            for t in parents {
+                assert_eq!(
+                    t.get(leaf),
+                    Some(&literal["v"]),
+                    "{name}: documented default {} is not the code's",
+                    k.default
+                );
+            }
         }
     }
 }

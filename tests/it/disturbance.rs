@@ -21,7 +21,16 @@ const TANGENTIAL_MODES: [(f64, f64, f64); 3] =
 fn disturbance_fit_finds_the_machine_modes_of_a_passive_record() {
     let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
     let out = Command::new(bin())
-        .args(["simulate", "--duration-s", "20", "--seed", "3", "--out"])
+        .args([
+            "simulate",
+            "--duration-s",
+            "20",
+            "--seed",
+            "3",
+            "--overlap",
+            "0",
+            "--out",
+        ])
         .arg(dir.path())
         .output()
         .unwrap_or_else(|e| panic!("{e}"));
@@ -144,6 +153,7 @@ fn the_design_holds_with_the_truths_modes_five_percent_off() {
             StudyOptions {
                 duration_s: 10.0,
                 seed: 1,
+                cut: common::without_regeneration(&loaded.config),
             },
             &mut |_, _| {},
         )

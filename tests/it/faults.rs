@@ -102,7 +102,10 @@ fn hal_read_error_latches() {
 
 #[test]
 fn the_fault_stays_latched_until_a_reset_rearms() {
-    let config = common::default_config();
+    // The paper's lathe: in the default cut the tool chatters while the latched fault holds
+    // the force at zero, and a reset 90 ms later meets a tool that the vibration check may
+    // rightly stop again; the latch and the reset are what this test is about.
+    let config = common::classic_sim();
     let fault = ScheduledFault {
         from_cycle: 100,
         until_cycle: Some(110),
@@ -125,7 +128,12 @@ fn the_fault_stays_latched_until_a_reset_rearms() {
     for k in 1_002..3_000 {
         control.cycle(k, 0);
     }
-    assert_eq!(control.state(), ControllerState::Running);
+    assert_eq!(
+        control.state(),
+        ControllerState::Running,
+        "{:?}",
+        control.stats().faults
+    );
     assert_eq!(control.stats().faults.len(), 1);
 }
 

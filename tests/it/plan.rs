@@ -14,7 +14,11 @@ const DURATION_S: f64 = 6.0;
 
 #[test]
 fn the_planner_predicts_what_simulate_measures_at_three_rates() {
-    let loaded = common::shipped("lathe-can-sync.toml");
+    // On the paper's lathe, where the planner's model is the truth (on the harsher one the
+    // tool modes and the hysteresis, which the model leaves out, cost up to 4 points more).
+    let loaded = common::load_text(&common::classic(include_str!(
+        "../../configs/lathe-can-sync.toml"
+    )));
     let p = plan(&loaded.config, DEFAULT_STEP_HZ).unwrap_or_else(|e| panic!("{e}"));
     // Both modes, a slow and a fast rate, one tick of delay and a fraction of one.
     let picks = [
@@ -44,6 +48,7 @@ fn the_planner_predicts_what_simulate_measures_at_three_rates() {
             StudyOptions {
                 duration_s: DURATION_S,
                 seed: 3,
+                cut: common::without_regeneration(&variant.config),
             },
             &mut |_, _| {},
         )

@@ -192,6 +192,7 @@ fn round_trip(dir: &Path, csv: &Path, kind: &str, bounds: &Bounds, kienzle_n_per
         StudyOptions {
             duration_s: STUDY_DURATION_S,
             seed: loaded.config.sim.seed,
+            cut: None,
         },
         &mut |_, _| {},
     )

@@ -33,7 +33,7 @@ fn column(v: &[[f64; 2]], i: usize) -> Vec<f64> {
 
 /// No machine modes, no hardness scatter: only the static force remains.
 fn quiet(extra: &[(&str, &str)]) -> LoadedConfig {
-    let mut text = include_str!("../../configs/sim.toml").to_string();
+    let mut text = common::classic(include_str!("../../configs/sim.toml"));
     // Drop every machine mode.
     while let Some(start) = text.find("[[axes.") {
         let end = text[start..]

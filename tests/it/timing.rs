@@ -221,9 +221,9 @@ fn the_cutting_stiffness_acts_continuously_with_no_negative_damping() {
     let loaded = common::load_text(&text);
     let spec =
         lathe_avc::plant::sim_plant_spec(&loaded.config, 1).unwrap_or_else(|e| panic!("{e}"));
-    let d = spec.axes[0].stiffness_in_tool_n_per_m;
+    let d = spec.axes[0].edge_stiffness_n_per_m;
     assert!((d / 6.73e6 - 1.0).abs() < 1e-3, "D = {d}");
-    let op = spec.axes[0].operating_point_m;
+    let op = spec.axes[0].operating_probe_m();
     let mut plant = lathe_hal::sim::SimPlant::new(spec);
     plant.step(&[100.0, 0.0]);
     let mut peaks = Vec::new();
@@ -267,7 +267,7 @@ fn the_delay_margin_is_the_extra_delay_the_loop_survives() {
                     delay_factor: (delay + extra_s) / delay,
                     ..TruthPerturbation::NOMINAL
                 };
-                let truth = perturbed_truth(axis, &p).unwrap_or_else(|e| panic!("{e}"));
+                let truth = perturbed_truth(axis, &p, &[]).unwrap_or_else(|e| panic!("{e}"));
                 let (a, b, c) = truth.physical();
                 spectral_radius(&axis.law().loop_matrix(&a, &b, &c))
                     .unwrap_or_else(|e| panic!("{e}"))
@@ -420,6 +420,7 @@ fn over_the_in_memory_bus_an_arrival_amplifier_acts_after_the_bus_times_the_desi
         lathe_avc::study::StudyOptions {
             duration_s: trace.len() as f64 / rate,
             seed: 1,
+            cut: None,
         },
         &mut |_, _| {},
     )
@@ -459,46 +460,51 @@ fn the_intersample_cost_is_the_integral_of_the_displacement_over_the_tick() {
         let axis = &d.axes[0];
         let model = &axis.model;
         let q_x = 1.0;
-        let tool = lathe_design::model::coupled_tool(&axis.tool, &axis.force);
+        let structure = lathe_design::model::coupled_structure(&axis.structure, &axis.force);
         let lathe_avc::design::IntersampleWeights { q, s, r } =
-            lathe_avc::design::intersample_weights(model, &tool, &axis.force, true, q_x)
+            lathe_avc::design::intersample_weights(model, &structure, &axis.force, true, q_x)
                 .unwrap_or_else(|e| panic!("{e}"));
         let np = q.nrows();
+        let ns = structure.states();
         let delay = axis.delay();
         assert!(delay.has_fraction());
         let nf = model.layout.force.len();
-        let past = np - 2 - nf;
+        let past = np - ns - nf;
         let dw = delay.whole_ticks as usize;
         for _ in 0..5 {
-            // p = [x, v, X_r (nf), u[k-1], ...], u = u[k].
+            // p = [structure (x, v, ...), X_r (nf), u[k-1], ...], u = u[k].
             let mut p = DMatrix::zeros(np, 1);
             p[(0, 0)] = 1e-7 * rnd();
             p[(1, 0)] = 1e-3 * rnd();
             for j in 0..nf {
-                p[(2 + j, 0)] = 1e-7 * rnd();
+                p[(ns + j, 0)] = 1e-7 * rnd();
             }
             for j in 0..past {
-                p[(2 + nf + j, 0)] = 50.0 * rnd();
+                p[(ns + nf + j, 0)] = 50.0 * rnd();
             }
             let u = 50.0 * rnd();
             let w = (p.transpose() * &q * &p)[(0, 0)]
                 + 2.0 * (p.transpose() * &s)[(0, 0)] * u
                 + r[(0, 0)] * u * u;
-            let older = p[(2 + nf + dw, 0)];
-            let newer = if dw == 0 { u } else { p[(2 + nf + dw - 1, 0)] };
-            let held = -(axis.force.ss.c.clone() * p.view((2, 0), (nf, 1)))[(0, 0)];
-            let (a_c, b_c) = tool.continuous();
+            let older = p[(ns + nf + dw, 0)];
+            let newer = if dw == 0 { u } else { p[(ns + nf + dw - 1, 0)] };
+            let held = -(axis.force.ss.c.clone() * p.view((ns, 0), (nf, 1)))[(0, 0)];
+            let mut b_c = DMatrix::zeros(ns, 2);
+            b_c.set_column(0, &structure.b_command.column(0));
+            b_c.set_column(1, &structure.b_edge.column(0));
             let steps = 20_000;
             let h = delay.tick_s / steps as f64;
             let (phi, gam) =
-                lathe_design::linalg::zoh(&a_c, &b_c, h).unwrap_or_else(|e| panic!("{e}"));
-            let mut z = DMatrix::from_column_slice(2, 1, &[p[(0, 0)], p[(1, 0)]]);
+                lathe_design::linalg::zoh(&structure.a, &b_c, h).unwrap_or_else(|e| panic!("{e}"));
+            let mut z = p.rows(0, ns).into_owned();
             let mut sum = 0.0;
+            let x = |z: &DMatrix<f64>| (&structure.c_probe * z)[(0, 0)];
             for k in 0..steps {
                 let t0 = (k as f64 + 0.5) * h;
-                let force = held + if t0 < delay.fraction_s { older } else { newer };
-                let z1 = &phi * &z + &gam * force;
-                sum += 0.5 * (z[(0, 0)].powi(2) + z1[(0, 0)].powi(2)) * h;
+                let command = if t0 < delay.fraction_s { older } else { newer };
+                let inputs = DMatrix::from_column_slice(2, 1, &[command, held]);
+                let z1 = &phi * &z + &gam * inputs;
+                sum += 0.5 * (x(&z).powi(2) + x(&z1).powi(2)) * h;
                 z = z1;
             }
             let want = q_x / delay.tick_s * sum;

@@ -6,7 +6,7 @@ use super::law::LawMatrices;
 use crate::linalg::{self, DareSolution, LinalgError};
 use crate::model::{
     Augmentation, AugmentedModel, AugmentedParts, DisturbanceModel, ForceModel, InputDelay,
-    ModelError, ToolActuator, coupled_tool,
+    ModelError, Structure, ToolActuator, coupled_structure,
 };
 use lathe_control::AxisLawMatrices;
 use nalgebra::{Complex, DMatrix};
@@ -75,8 +75,9 @@ pub enum DesignError {
 pub struct AxisDesign {
     /// "radial" or "tangential".
     pub name: &'static str,
-    /// Eq. 25 as configured (before the coupled augmentation adds the cutting stiffness).
-    pub tool: ToolActuator,
+    /// Eq. 25 and the amplifier's bandwidth as configured (before the coupled augmentation
+    /// adds the cutting stiffness).
+    pub structure: Structure,
     /// Eq. 23/28 at the loop rate.
     pub force: ForceModel,
     /// The disturbance model the filter assumes.
@@ -112,6 +113,11 @@ pub struct AxisDesign {
 }
 
 impl AxisDesign {
+    /// Eq. 25 as configured.
+    pub fn tool(&self) -> &ToolActuator {
+        &self.structure.tool
+    }
+
     /// The law as the control loop runs it.
     pub fn law(&self) -> LawMatrices<'_> {
         LawMatrices {
@@ -168,14 +174,19 @@ pub struct LqgWeights {
     pub process_noise_force_n: f64,
     /// Probe noise the filter assumes, m RMS.
     pub measurement_noise_m: f64,
+    /// The roll-off: the corner of the command's high-pass whose output the regulator
+    /// weights, Hz (None: no roll-off).
+    pub control_rolloff_hz: Option<f64>,
+    /// Its weight, 1/N^2.
+    pub control_rolloff_weight_per_n2: f64,
 }
 
 /// What one axis is designed from: its models, weights, gain and limits (the app fills it from
 /// `[axes.<name>]` and `[controller]`).
 #[derive(Debug, Clone)]
 pub struct AxisSpec {
-    /// Eq. 25 as configured.
-    pub tool: ToolActuator,
+    /// Eq. 25 and the amplifier's bandwidth as configured.
+    pub structure: Structure,
     /// Eq. 23/28 at the loop rate.
     pub force: ForceModel,
     /// The disturbance model (empty: none).
@@ -202,7 +213,7 @@ pub fn design_axis(
     let model_err = |source| DesignError::Model { axis: name, source };
     let tick_s = 1.0 / loop_rate_hz;
     let AxisSpec {
-        tool,
+        structure,
         force,
         disturbance,
         augmentation,
@@ -214,12 +225,13 @@ pub fn design_axis(
     let delay = InputDelay::new(delay_s, tick_s).map_err(model_err)?;
     let discrete = disturbance.discretize(tick_s).map_err(model_err)?;
     let model = AugmentedModel::build(AugmentedParts {
-        tool: &tool,
+        structure: &structure,
         force: &force,
         augmentation,
         disturbance: (disturbance.states() > 0).then_some(&discrete),
         delay: &delay,
         process_noise_force_n: lqg.process_noise_force_n,
+        rolloff_hz: lqg.control_rolloff_hz,
     })
     .map_err(model_err)?;
 
@@ -230,7 +242,7 @@ pub fn design_axis(
             source,
         }
     };
-    let regulator = solve_regulator(&model, &lqg, &tool, &force)
+    let regulator = solve_regulator(&model, &lqg, &structure, &force)
         .map_err(riccati("regulator (LQR) Riccati equation"))?;
     let estimator = solve_estimator(&model, lqg.measurement_noise_m)
         .map_err(riccati("estimator (Kalman) Riccati equation"))?;
@@ -266,7 +278,7 @@ pub fn design_axis(
     }
     Ok(AxisDesign {
         name,
-        tool,
+        structure,
         force,
         disturbance,
         regulator_gain: regulator.gain,
@@ -312,7 +324,7 @@ struct Regulator {
 fn solve_regulator(
     model: &AugmentedModel,
     l: &LqgWeights,
-    tool: &ToolActuator,
+    structure: &Structure,
     force: &ForceModel,
 ) -> Result<Regulator, LinalgError> {
     let phys = model.layout.physical();
@@ -331,14 +343,14 @@ fn solve_regulator(
     let coupled = model.augmentation == Augmentation::Coupled;
     let cross = if l.intersample_cost {
         // The displacement weighted over the whole tick, not only at the samples.
-        let design_tool = if coupled {
-            coupled_tool(tool, force)
+        let design_structure = if coupled {
+            coupled_structure(structure, force)
         } else {
-            *tool
+            structure.continuous()
         };
         let weights = intersample_weights(
             model,
-            &design_tool,
+            &design_structure,
             force,
             coupled,
             l.displacement_weight_per_m2,
@@ -347,8 +359,22 @@ fn solve_regulator(
         r += weights.r;
         Some(weights.s)
     } else {
-        q[(0, 0)] += l.displacement_weight_per_m2;
+        // The displacement the probe measures (the holder's, in the design model).
+        let x = model.measurement_row().select_columns(&phys);
+        q += x.transpose() * &x * l.displacement_weight_per_m2;
         None
+    };
+    // The roll-off: control above its corner costs more.
+    let cross = match &model.rolloff {
+        Some(h) if l.control_rolloff_weight_per_n2 > 0.0 => {
+            let w = l.control_rolloff_weight_per_n2;
+            let c = h.c.select_columns(&phys);
+            q += c.transpose() * &c * w;
+            r[(0, 0)] += w * h.d * h.d;
+            let s = c.transpose() * (w * h.d);
+            Some(cross.map_or(s.clone(), |x| x + s))
+        }
+        _ => cross,
     };
     let plant: DareSolution = linalg::solve_dare(&a_pp, &b_p, &q, &r, cross.as_ref())?;
     let mut gain = DMatrix::zeros(1, model.states());
@@ -418,8 +444,8 @@ fn solve_estimator(
     model: &AugmentedModel,
     measurement_noise_m: f64,
 ) -> Result<DareSolution, LinalgError> {
-    let past = model.layout.past_inputs.clone();
-    let keep: Vec<usize> = (0..model.states()).filter(|i| !past.contains(i)).collect();
+    let known = model.layout.known();
+    let keep: Vec<usize> = (0..model.states()).filter(|i| !known.contains(i)).collect();
     let a = model.ss.a.select_rows(&keep).select_columns(&keep);
     let w = model.process_noise.select_rows(&keep).select_columns(&keep);
     let w = 0.5 * (&w + w.transpose());

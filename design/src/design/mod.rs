@@ -17,5 +17,6 @@ pub use law::{ControllerSystem, LawMatrices};
 pub use margins::{LoopGain, LoopResponse, Margins, margins, margins_of};
 pub use performance::{Prediction, ProbeNoise, predict};
 pub use screen::{
-    Screen, ScreenPoint, ScreenResult, TruthPerturbation, perturbed_truth, screen, screen_points,
+    Screen, ScreenPoint, ScreenResult, ScreenTruth, TruthPerturbation, machine_points,
+    perturbed_truth, screen, screen_points,
 };

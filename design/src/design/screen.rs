@@ -2,7 +2,10 @@
 //!
 //! Each point changes one thing about the truth, as a real machine differs from its model:
 //! the actuator's stiffness x0.8 and x1.2, the moving mass x0.8 and x1.2, the actuation delay
-//! x0.5 and x1.5, and the frequencies of the disturbance's narrow-band modes -5 % and +5 %.
+//! x0.5 and x1.5, and the frequencies of the disturbance's narrow-band modes -5 % and +5 %;
+//! and what the machine has that the model leaves out ([`ScreenTruth`]): the tool's own modes
+//! beyond the actuator (as configured, and their frequencies -10 % and +10 %), the amplifier's
+//! bandwidth x0.5, and the actuator's hysteresis (its small-signal gain).
 //! At each point it computes the spectral radius of the feedback loop (the physical plant and
 //! the controller; the disturbance is outside the loop) and, when the loop is stable, the
 //! displacement RMS the loop reaches against the disturbance model's forces
@@ -15,7 +18,7 @@
 
 use super::{AxisDesign, DesignError, Prediction, ProbeNoise, predict};
 use crate::linalg;
-use crate::model::{AugmentedModel, AugmentedParts, InputDelay, ToolActuator};
+use crate::model::{AugmentedModel, AugmentedParts, InputDelay, Structure, ToolActuator, ToolMode};
 use serde::Serialize;
 
 /// How a screen point's truth differs from the design model.
@@ -29,6 +32,13 @@ pub struct TruthPerturbation {
     pub delay_factor: f64,
     /// Truth / model frequency of every disturbance resonator.
     pub mode_frequency_factor: f64,
+    /// The machine's tool modes ([`ScreenTruth::tool_modes`]) with their frequencies times
+    /// this; `None`: the truth has none, as the model.
+    pub tool_mode_frequency_factor: Option<f64>,
+    /// Truth / model bandwidth of the amplifier.
+    pub bandwidth_factor: f64,
+    /// The actuator's small-signal gain in the truth (its hysteresis).
+    pub actuator_gain: f64,
 }
 
 impl TruthPerturbation {
@@ -38,7 +48,19 @@ impl TruthPerturbation {
         mass_factor: 1.0,
         delay_factor: 1.0,
         mode_frequency_factor: 1.0,
+        tool_mode_frequency_factor: None,
+        bandwidth_factor: 1.0,
+        actuator_gain: 1.0,
     };
+}
+
+/// What the machine has beyond the design model (the truth's tables), for the screen.
+#[derive(Debug, Clone, PartialEq, Default, Serialize)]
+pub struct ScreenTruth {
+    /// The tool's modes beyond the actuator (`[[axes.<axis>.tool_mode]]`).
+    pub tool_modes: Vec<ToolMode>,
+    /// The actuator's small-signal gain (1 - `actuator.hysteresis_fraction`).
+    pub actuator_gain: f64,
 }
 
 /// One point of the screen.
@@ -52,6 +74,11 @@ pub struct ScreenPoint {
 
 /// The screen's points: the nominal one, then each factor alone.
 pub fn screen_points() -> Vec<ScreenPoint> {
+    model_points()
+}
+
+/// The points that change the model's own values.
+fn model_points() -> Vec<ScreenPoint> {
     let n = TruthPerturbation::NOMINAL;
     let p = |label, truth| ScreenPoint { label, truth };
     vec![
@@ -115,6 +142,49 @@ pub fn screen_points() -> Vec<ScreenPoint> {
     ]
 }
 
+/// The screen's points for a machine with `truth` beyond the model and an amplifier bandwidth
+/// in the model or not: the model's points, then the machine's tool modes (as configured, -10 %,
+/// +10 %), the bandwidth x0.5 and the hysteresis, where the machine has them.
+pub fn machine_points(truth: &ScreenTruth, model_has_bandwidth: bool) -> Vec<ScreenPoint> {
+    let n = TruthPerturbation::NOMINAL;
+    let p = |label, truth| ScreenPoint { label, truth };
+    let mut points = model_points();
+    if !truth.tool_modes.is_empty() {
+        for (label, f) in [
+            ("tool modes", 1.0),
+            ("tool modes -10 %", 0.9),
+            ("tool modes +10 %", 1.1),
+        ] {
+            points.push(p(
+                label,
+                TruthPerturbation {
+                    tool_mode_frequency_factor: Some(f),
+                    ..n
+                },
+            ));
+        }
+    }
+    if model_has_bandwidth {
+        points.push(p(
+            "bandwidth x0.5",
+            TruthPerturbation {
+                bandwidth_factor: 0.5,
+                ..n
+            },
+        ));
+    }
+    if truth.actuator_gain != 1.0 {
+        points.push(p(
+            "hysteresis",
+            TruthPerturbation {
+                actuator_gain: truth.actuator_gain,
+                ..n
+            },
+        ));
+    }
+    points
+}
+
 /// The corners of the tool's factors: every combination of stiffness x0.8/x1.2, mass
 /// x0.8/x1.2 and delay x0.5/x1.5.
 pub fn corner_points() -> Vec<ScreenPoint> {
@@ -136,7 +206,7 @@ pub fn corner_points() -> Vec<ScreenPoint> {
                 stiffness_factor: k,
                 mass_factor: m,
                 delay_factor: d,
-                mode_frequency_factor: 1.0,
+                ..TruthPerturbation::NOMINAL
             },
         })
         .collect()
@@ -230,15 +300,21 @@ fn worst_of(results: &[ScreenResult]) -> Option<&ScreenResult> {
     })
 }
 
-/// Runs the screen of `axis` with the probe noise `noise`.
-pub fn screen(axis: &AxisDesign, noise: &ProbeNoise) -> Result<Screen, DesignError> {
+/// Runs the screen of `axis` with the probe noise `noise` on a machine with `truth` beyond
+/// the model.
+pub fn screen(
+    axis: &AxisDesign,
+    noise: &ProbeNoise,
+    truth: &ScreenTruth,
+) -> Result<Screen, DesignError> {
     let mut results: Vec<ScreenResult> = Vec::new();
-    for point in screen_points() {
+    let points = machine_points(truth, axis.structure.actuator_bandwidth_hz.is_some());
+    for point in points {
         let nominal = results
             .first()
             .and_then(|r| r.prediction)
             .and_then(|p| p.passive_rms_m);
-        results.push(screen_point(axis, noise, point, nominal)?);
+        results.push(screen_point(axis, noise, truth, point, nominal)?);
     }
     let nominal = results
         .first()
@@ -246,7 +322,7 @@ pub fn screen(axis: &AxisDesign, noise: &ProbeNoise) -> Result<Screen, DesignErr
         .and_then(|p| p.passive_rms_m);
     let corners = corner_points()
         .into_iter()
-        .map(|point| screen_point(axis, noise, point, nominal))
+        .map(|point| screen_point(axis, noise, truth, point, nominal))
         .collect::<Result<_, _>>()?;
     Ok(Screen {
         axis: axis.name,
@@ -258,10 +334,11 @@ pub fn screen(axis: &AxisDesign, noise: &ProbeNoise) -> Result<Screen, DesignErr
 fn screen_point(
     axis: &AxisDesign,
     noise: &ProbeNoise,
+    machine: &ScreenTruth,
     point: ScreenPoint,
     nominal_passive_rms_m: Option<f64>,
 ) -> Result<ScreenResult, DesignError> {
-    let truth = perturbed_truth(axis, &point.truth)?;
+    let truth = perturbed_truth(axis, &point.truth, &machine.tool_modes)?;
     let (a_p, b_p, c_p) = truth.physical();
     let cl = axis.law().loop_matrix(&a_p, &b_p, &c_p);
     let spectral_radius = linalg::spectral_radius(&cl).map_err(|source| DesignError::Poles {
@@ -292,20 +369,40 @@ fn screen_point(
     })
 }
 
-/// The design model with the truth changed as `p` says, its disturbance model the stationary
-/// part of the design's (the forces the filter expects), and no fictitious white force.
+/// The design model with the truth changed as `p` says (with the machine's `tool_modes` where
+/// `p` has them), its disturbance model the stationary part of the design's (the forces the
+/// filter expects), and no fictitious white force.
 pub fn perturbed_truth(
     axis: &AxisDesign,
     p: &TruthPerturbation,
+    tool_modes: &[ToolMode],
 ) -> Result<AugmentedModel, DesignError> {
     let model_err = |source| DesignError::Model {
         axis: axis.name,
         source,
     };
     let tool = ToolActuator {
-        stiffness_n_per_m: axis.tool.stiffness_n_per_m * p.stiffness_factor,
-        mass_kg: axis.tool.mass_kg * p.mass_factor,
-        ..axis.tool
+        stiffness_n_per_m: axis.tool().stiffness_n_per_m * p.stiffness_factor,
+        mass_kg: axis.tool().mass_kg * p.mass_factor,
+        ..*axis.tool()
+    };
+    let modes = p.tool_mode_frequency_factor.map_or_else(Vec::new, |f| {
+        tool_modes
+            .iter()
+            .map(|m| ToolMode {
+                frequency_hz: m.frequency_hz * f,
+                ..*m
+            })
+            .collect()
+    });
+    let structure = Structure {
+        tool,
+        modes,
+        actuator_bandwidth_hz: axis
+            .structure
+            .actuator_bandwidth_hz
+            .map(|b| b * p.bandwidth_factor),
+        actuator_gain: axis.structure.actuator_gain * p.actuator_gain,
     };
     let d = axis.delay();
     let delay = InputDelay::new(d.delay_s * p.delay_factor, d.tick_s).map_err(model_err)?;
@@ -315,12 +412,13 @@ pub fn perturbed_truth(
         .with_frequencies_scaled(p.mode_frequency_factor);
     let discrete = disturbance.discretize(d.tick_s).map_err(model_err)?;
     AugmentedModel::build(AugmentedParts {
-        tool: &tool,
+        structure: &structure,
         force: &axis.force,
         augmentation: axis.model.augmentation,
         disturbance: (disturbance.states() > 0).then_some(&discrete),
         delay: &delay,
         process_noise_force_n: 0.0,
+        rolloff_hz: None,
     })
     .map_err(model_err)
 }

@@ -9,8 +9,17 @@
 //! - a **bias**: a random walk b[k+1] = b[k] + w that takes up the mean force (the static
 //!   cutting force), so the mean deflection goes to zero.
 //!
-//! Each force acts on the tool like the actuator's, held over the tick. The parameters come
-//! from `[axes.<axis>.disturbance_model]`, never from the truth plant's `machine_mode` tables.
+//! Each force acts on the tool like the actuator's, held over the tick. And on the probe's side:
+//!
+//! - a **probe resonator** per band of the probe signal the filter is to treat as noise rather
+//!   than as the tool's motion (the same shaping filter, its output added to the reading, in
+//!   m): the tool's own structural modes beyond the model, whose motion the controller must not
+//!   feed back (spillover). The filter explains that band by the noise state, so the law's
+//!   gain there falls: a roll-off that holds whatever the mode's exact frequency within the
+//!   band.
+//!
+//! The parameters come from `[axes.<axis>.disturbance_model]`, never from the truth plant's
+//! `machine_mode` or `tool_mode` tables.
 
 use super::ModelError;
 use crate::linalg;
@@ -28,6 +37,17 @@ pub struct Resonator {
     pub force_rms_n: f64,
 }
 
+/// A band of the probe signal modelled as noise (m), not as motion of the tool.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProbeResonator {
+    /// Centre frequency, Hz.
+    pub frequency_hz: f64,
+    /// Damping ratio (the band's width: about 2 zeta f).
+    pub damping_ratio: f64,
+    /// Stationary RMS, m.
+    pub rms_m: f64,
+}
+
 /// A first-order Gauss-Markov force.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GaussMarkov {
@@ -42,6 +62,8 @@ pub struct GaussMarkov {
 pub struct DisturbanceModel {
     /// Narrow-band forces.
     pub resonators: Vec<Resonator>,
+    /// Bands of the probe signal treated as noise.
+    pub probe_resonators: Vec<ProbeResonator>,
     /// The random hardness force.
     pub hardness: Option<GaussMarkov>,
     /// Drift intensity of the bias (random walk), N/sqrt(s).
@@ -57,6 +79,8 @@ pub struct DiscreteDisturbance {
     pub q: DMatrix<f64>,
     /// The force on the tool, N (1 x states).
     pub output: DMatrix<f64>,
+    /// What adds to the probe's reading, m (1 x states; the probe resonators).
+    pub measurement: DMatrix<f64>,
     /// State names (for reports), with units.
     pub names: Vec<String>,
     /// Index of the bias state, when there is one.
@@ -66,7 +90,7 @@ pub struct DiscreteDisturbance {
 impl DisturbanceModel {
     /// Number of states.
     pub fn states(&self) -> usize {
-        2 * self.resonators.len()
+        2 * (self.resonators.len() + self.probe_resonators.len())
             + usize::from(self.hardness.is_some())
             + usize::from(self.bias_drift_n_per_sqrt_s.is_some())
     }
@@ -80,10 +104,13 @@ impl DisturbanceModel {
         m
     }
 
-    /// The stationary part: without the bias, whose random walk has no stationary variance.
+    /// The stationary forces on the tool: without the bias, whose random walk has no
+    /// stationary variance, and without the probe resonators, which are the filter's device,
+    /// not forces (the truth the screen and the predictions drive).
     pub fn stationary(&self) -> Self {
         Self {
             bias_drift_n_per_sqrt_s: None,
+            probe_resonators: Vec::new(),
             ..self.clone()
         }
     }
@@ -94,15 +121,26 @@ impl DisturbanceModel {
         let mut a = DMatrix::zeros(n, n);
         let mut q = DMatrix::zeros(n, n);
         let mut output = DMatrix::zeros(1, n);
+        let mut measurement = DMatrix::zeros(1, n);
         let mut names = Vec::with_capacity(n);
         let mut i = 0;
         for r in &self.resonators {
-            let (ad, qd) = resonator_at_tick(r, tick_s)?;
+            let (ad, qd) =
+                resonator_at_tick(r.frequency_hz, r.damping_ratio, r.force_rms_n, tick_s)?;
             a.view_mut((i, i), (2, 2)).copy_from(&ad);
             q.view_mut((i, i), (2, 2)).copy_from(&qd);
             output[(0, i)] = 1.0;
             names.push(format!("resonator_{:.1}Hz_N", r.frequency_hz));
             names.push(format!("resonator_{:.1}Hz_N_per_s", r.frequency_hz));
+            i += 2;
+        }
+        for r in &self.probe_resonators {
+            let (ad, qd) = resonator_at_tick(r.frequency_hz, r.damping_ratio, r.rms_m, tick_s)?;
+            a.view_mut((i, i), (2, 2)).copy_from(&ad);
+            q.view_mut((i, i), (2, 2)).copy_from(&qd);
+            measurement[(0, i)] = 1.0;
+            names.push(format!("probe_resonator_{:.1}Hz_m", r.frequency_hz));
+            names.push(format!("probe_resonator_{:.1}Hz_m_per_s", r.frequency_hz));
             i += 2;
         }
         if let Some(h) = self.hardness {
@@ -125,23 +163,25 @@ impl DisturbanceModel {
             a,
             q,
             output,
+            measurement,
             names,
             bias_index,
         })
     }
 }
 
-/// A resonator at the tick: A_d = e^(A T) and the covariance of its driving noise per tick,
-/// from continuous white noise of the intensity that gives the configured stationary RMS
-/// (var s = q w / (4 zeta), so q = 4 zeta rms^2 / w).
+/// A resonator of `frequency_hz`, `zeta` and stationary RMS `rms` at the tick: A_d = e^(A T) and
+/// the covariance of its driving noise per tick, from continuous white noise of the intensity
+/// that gives that RMS (var s = q w / (4 zeta), so q = 4 zeta rms^2 / w).
 fn resonator_at_tick(
-    r: &Resonator,
+    frequency_hz: f64,
+    zeta: f64,
+    rms: f64,
     tick_s: f64,
 ) -> Result<(DMatrix<f64>, DMatrix<f64>), ModelError> {
-    let w = 2.0 * PI * r.frequency_hz;
-    let zeta = r.damping_ratio;
+    let w = 2.0 * PI * frequency_hz;
     let a_c = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -w * w, -2.0 * zeta * w]);
-    let intensity = 4.0 * zeta * r.force_rms_n.powi(2) / w;
+    let intensity = 4.0 * zeta * rms.powi(2) / w;
     let g = DMatrix::from_row_slice(2, 1, &[0.0, w * w]);
     let gqg = &g * g.transpose() * intensity;
     // Van Loan: expm([[-A, G q G'], [0, A']] T) = [[., F12], [0, F22]]; A_d = F22', Q_d = A_d F12.
@@ -151,7 +191,7 @@ fn resonator_at_tick(
     m.view_mut((2, 2), (2, 2))
         .copy_from(&(a_c.transpose() * tick_s));
     let e = linalg::expm(&m).map_err(|source| ModelError::Numerics {
-        what: format!("discretizing the {:.1} Hz resonator", r.frequency_hz),
+        what: format!("discretizing the {frequency_hz:.1} Hz resonator"),
         source,
     })?;
     let a_d = e.view((2, 2), (2, 2)).transpose();
@@ -196,6 +236,7 @@ mod tests {
     fn gauss_markov_and_bias_blocks() {
         let m = DisturbanceModel {
             resonators: vec![],
+            probe_resonators: vec![],
             hardness: Some(GaussMarkov {
                 time_constant_s: 1e-3,
                 force_rms_n: 0.5,

@@ -47,6 +47,12 @@ pub enum ModelError {
         /// What is wrong with it.
         reason: &'static str,
     },
+    /// The tool holder's structure is not physical.
+    #[error("the tool holder's structure: {reason}")]
+    Structure {
+        /// What is wrong with it.
+        reason: String,
+    },
     /// The augmented model has more states than the fixed-size controller supports.
     #[error("the augmented model has {states} states; the controller supports at most {max}")]
     TooManyStates {

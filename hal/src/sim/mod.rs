@@ -3,12 +3,16 @@
 //! study), with fault injection for tests. `read` samples the tool at the tick's start; the
 //! command `write` takes acts the truth's actuation delay later, at its exact instant.
 
+mod cut;
+mod exact;
 mod plant;
 mod spec;
 
+pub use exact::step as exact_step;
 pub use plant::{AxisTruth, MAX_FORCE_STATES, SimPlant};
 pub use spec::{
-    AxisPlantSpec, ForceModelSpec, MicrohardnessSpec, ModeSpec, ProbeSpec, SimPlantSpec,
+    AxisPlantSpec, ForceModelSpec, MAX_STRUCTURE_STATES, MicrohardnessSpec, ModeSpec, ProbeSpec,
+    RegenerationSpec, STRUCTURE_INPUTS, SimPlantSpec, StructureSpec,
 };
 
 use crate::{AXES, Axis, Command, Hal, HalCall, Lifecycle, Reading, RtError, SetupError};

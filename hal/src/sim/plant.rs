@@ -1,9 +1,14 @@
-//! The truth plant: the tool-actuator dynamics integrated exactly over piecewise-constant forces,
-//! the cutting force (static + dynamic model + microhardness), the machine-structure base force
-//! and the probe. Stepping never allocates.
+//! The truth plant: the tool holder's structure (eq. 25, the tool's own modes, the amplifier's
+//! lag) integrated exactly over piecewise-constant forces; the cutting force (static + dynamic
+//! model + microhardness) on the edge, driven by the regenerative chip thickness
+//! h0 + x(t) - mu x(t - T) and zero out of the cut; the actuator's hysteresis; the
+//! machine-structure base force; the probe. Stepping never allocates.
 
+use super::cut::{Hysteresis, SurfaceMemory};
+use super::exact::PieceCache;
 use super::spec::{
-    AxisPlantSpec, ForceModelSpec, MicrohardnessSpec, ModeSpec, ProbeSpec, SimPlantSpec,
+    AxisPlantSpec, ForceModelSpec, MAX_STRUCTURE_STATES, MicrohardnessSpec, ModeSpec, ProbeSpec,
+    STRUCTURE_INPUTS, SimPlantSpec, StructureSpec,
 };
 use crate::{AXES, AxisReading};
 use rand::{Rng, SeedableRng};
@@ -22,15 +27,23 @@ const STREAM_MICROHARDNESS: u64 = 1;
 const STREAM_MODES: u64 = 10; // + axis
 const STREAM_PROBE: u64 = 20; // + axis
 
+const INPUT_COMMAND: usize = 0;
+const INPUT_EDGE: usize = 1;
+const INPUT_HOLDER: usize = 2;
+
+type State = [f64; MAX_STRUCTURE_STATES];
+
 /// What happened on one axis during the last tick (for traces and studies; not visible to the
 /// controller).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct AxisTruth {
-    /// True tool displacement at the start of the tick (the sampling instant), m.
+    /// True displacement at the probe at the start of the tick (the sampling instant), m.
     pub displacement_m: f64,
-    /// True tool velocity at the start of the tick, m/s.
+    /// True velocity at the probe at the start of the tick, m/s.
     pub velocity_m_s: f64,
-    /// Actuator force (after the amplifier's limit), mean over the tick, N.
+    /// True displacement of the cutting edge at the start of the tick, m.
+    pub edge_displacement_m: f64,
+    /// Actuator force (after the amplifier's limit, lag and hysteresis), mean over the tick, N.
     pub actuator_force_n: f64,
     /// Cutting force (static + dynamic, scaled by the hardness), mean over the tick, N.
     pub cutting_force_n: f64,
@@ -38,10 +51,16 @@ pub struct AxisTruth {
     pub cutting_force_on_tool_n: f64,
     /// Base force from the machine structure, mean over the tick, N.
     pub base_force_n: f64,
-    /// Mean of the displacement over the tick's truth steps (at each step's start), m.
+    /// Mean of the probe-point displacement over the tick's truth steps (at each step's
+    /// start), m.
     pub substep_mean_m: f64,
     /// Mean square of the same, m^2 (with the mean: the motion between samples).
     pub substep_mean_square_m2: f64,
+    /// Chip thickness h0 + dh at the start of the tick, m (h0 the static chip reserve; in the
+    /// force model's units).
+    pub chip_thickness_m: f64,
+    /// Share of the tick's truth steps with the edge out of the cut (chip thickness <= 0).
+    pub out_of_cut_fraction: f64,
     /// Whether the tool sat on an actuator end stop during the tick.
     pub at_end_stop: bool,
 }
@@ -98,34 +117,6 @@ impl ActuatorSchedule {
     }
 }
 
-/// A small cache of exact ZOH discretizations of one axis's tool for step lengths other than
-/// the truth step (the pieces of a step that a command splits).
-#[derive(Debug, Clone)]
-struct PieceCache {
-    entries: [(u64, [[f64; 2]; 2], [f64; 2]); 4],
-    next: usize,
-}
-
-impl PieceCache {
-    fn new() -> Self {
-        Self {
-            entries: [(u64::MAX, [[0.0; 2]; 2], [0.0; 2]); 4],
-            next: 0,
-        }
-    }
-
-    fn get(&mut self, spec: &AxisPlantSpec, h_s: f64) -> ([[f64; 2]; 2], [f64; 2]) {
-        let key = h_s.to_bits();
-        if let Some(e) = self.entries.iter().find(|e| e.0 == key) {
-            return (e.1, e.2);
-        }
-        let (a, b) = zoh2(&spec.tool_a_c, &spec.tool_b_c, h_s);
-        self.entries[self.next] = (key, a, b);
-        self.next = (self.next + 1) % self.entries.len();
-        (a, b)
-    }
-}
-
 /// The state of both axes and the random sources.
 #[derive(Debug, Clone)]
 pub struct SimPlant {
@@ -140,12 +131,400 @@ pub struct SimPlant {
 
 #[derive(Debug, Clone)]
 struct AxisState {
-    tool: [f64; 2],
+    structure: State,
     force_states: [f64; MAX_FORCE_STATES],
+    /// The force model's input at this tick's start (the chip-thickness deviation), m.
+    chip_at_tick_m: f64,
     modes: Vec<[f64; 2]>,
     mode_rng: ChaCha8Rng,
     probe_rng: ChaCha8Rng,
     pieces: PieceCache,
+    surface: Option<SurfaceMemory>,
+    hysteresis: Hysteresis,
+}
+
+/// The forces of one truth step besides the command, per axis, held over the step.
+#[derive(Debug, Clone, Copy, Default)]
+struct StepForces {
+    /// On the edge, on top of the continuous cutting stiffness of A, N.
+    edge_n: f64,
+    /// On the holder: the base force and the hysteresis' share, N.
+    holder_n: f64,
+    cutting_n: f64,
+    on_tool_n: f64,
+    base_n: f64,
+    actuator_n: f64,
+    /// The force the hysteresis was driven with (the lag's output, or the command), N.
+    drive_n: f64,
+    chip_m: f64,
+    out_of_cut: bool,
+}
+
+impl SimPlant {
+    /// A plant cutting at rest at its operating point (the static deflection under the static
+    /// cutting force, so a run starts in steady cutting on a round workpiece), random sources
+    /// seeded from `spec.seed`.
+    pub fn new(spec: SimPlantSpec) -> Self {
+        let substep_s = spec.tick_s / f64::from(spec.oversample.clamp(1, MAX_OVERSAMPLE));
+        let axes = std::array::from_fn(|i| {
+            AxisState::new(
+                &spec.axes[i],
+                spec.seed,
+                i as u64,
+                spec.spindle_period_s,
+                substep_s,
+            )
+        });
+        let hardness = HeldHardness::new(spec.microhardness, spec.seed);
+        Self {
+            spec,
+            axes,
+            hardness,
+            actuator: ActuatorSchedule::new(),
+            tick: 0,
+            substep_s,
+            last: [AxisTruth::default(); AXES],
+        }
+    }
+
+    /// The specification the plant was built from.
+    pub fn spec(&self) -> &SimPlantSpec {
+        &self.spec
+    }
+
+    /// Ticks advanced so far.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// Simulated time, s.
+    pub fn time_s(&self) -> f64 {
+        self.tick as f64 * self.spec.tick_s
+    }
+
+    /// What happened during the last tick, per axis.
+    pub fn last_truth(&self) -> &[AxisTruth; AXES] {
+        &self.last
+    }
+
+    /// True displacement at the probe now, m.
+    pub fn displacement_m(&self, axis: usize) -> f64 {
+        let s = &self.spec.axes[axis].structure;
+        s.dot(&s.c_probe, &self.axes[axis].structure)
+    }
+
+    /// True displacement of the cutting edge now, m.
+    pub fn edge_displacement_m(&self, axis: usize) -> f64 {
+        let s = &self.spec.axes[axis].structure;
+        s.dot(&s.c_edge, &self.axes[axis].structure)
+    }
+
+    /// The force the amplifier is commanded now (the last command whose instant has come), N.
+    pub fn actuator_force_n(&self) -> [f64; AXES] {
+        self.actuator.current
+    }
+
+    /// Commands that found the queue full and were applied early (should stay 0).
+    pub fn schedule_overflows(&self) -> u64 {
+        self.actuator.overflows
+    }
+
+    /// The probe's reading of the current displacement (draws from the probe's noise stream).
+    pub fn probe(&mut self, axis: usize) -> AxisReading {
+        let x = self.displacement_m(axis);
+        let spec = self.spec.axes[axis].probe;
+        let value = probe_reading(&spec, x, &mut self.axes[axis].probe_rng);
+        AxisReading {
+            displacement_m: value,
+            fresh: true,
+            device_fault: value.abs() > spec.range_m,
+        }
+    }
+
+    /// The actuators take `force_n` (clipped to the amplifier's limit) from the simulated time
+    /// `at_s` on, exactly, between truth steps if need be. Commands must come in time order;
+    /// one for a time already past acts at the start of the next tick.
+    pub fn schedule_force(&mut self, at_s: f64, force_n: [f64; AXES]) {
+        let applied =
+            std::array::from_fn(|i| clamp_force(force_n[i], self.spec.axes[i].force_limit_n));
+        self.actuator.push(at_s, applied);
+    }
+
+    /// Advances one tick with the actuator forces `force_n`, acting from the start of the tick
+    /// (no delay; the simulated backend schedules with its delay instead).
+    pub fn step(&mut self, force_n: &[f64; AXES]) {
+        self.schedule_force(self.time_s(), *force_n);
+        self.advance();
+    }
+
+    /// Advances one tick, applying each scheduled command at its instant.
+    pub fn advance(&mut self) {
+        let t0 = self.time_s();
+        let n_sub = self.spec.oversample.clamp(1, MAX_OVERSAMPLE);
+        let mut truth: [AxisTruth; AXES] = std::array::from_fn(|i| AxisTruth {
+            displacement_m: self.displacement_m(i),
+            velocity_m_s: {
+                let s = &self.spec.axes[i].structure;
+                s.dot(&s.c_probe_velocity, &self.axes[i].structure)
+            },
+            edge_displacement_m: self.edge_displacement_m(i),
+            ..AxisTruth::default()
+        });
+        for sub in 0..n_sub {
+            let t_start = t0 + f64::from(sub) * self.substep_s;
+            // Both axes cut the same material: one hardness per truth step, shared.
+            let ratio = self.hardness.ratio_at(t_start);
+            let forces: [StepForces; AXES] =
+                std::array::from_fn(|i| self.step_forces(i, ratio, sub == 0));
+            for (i, f) in forces.iter().enumerate() {
+                let x = self.displacement_m(i);
+                let t = &mut truth[i];
+                t.substep_mean_m += x;
+                t.substep_mean_square_m2 += x * x;
+                t.cutting_force_n += f.cutting_n;
+                t.cutting_force_on_tool_n += f.on_tool_n;
+                t.base_force_n += f.base_n;
+                t.out_of_cut_fraction += f64::from(u8::from(f.out_of_cut));
+                if sub == 0 {
+                    t.chip_thickness_m = f.chip_m;
+                }
+            }
+            self.integrate_step(t_start, &forces, &mut truth);
+            for i in 0..AXES {
+                self.record_surface(i);
+            }
+        }
+        let inv = 1.0 / f64::from(n_sub);
+        for (i, t) in truth.iter_mut().enumerate() {
+            t.cutting_force_n *= inv;
+            t.cutting_force_on_tool_n *= inv;
+            t.base_force_n *= inv;
+            t.actuator_force_n /= self.spec.tick_s;
+            t.substep_mean_m *= inv;
+            t.substep_mean_square_m2 *= inv;
+            t.out_of_cut_fraction *= inv;
+            // The force model's states change once per tick (its sample rate), driven by the
+            // chip-thickness deviation at the tick's start, as identified.
+            let state = &mut self.axes[i];
+            advance_force_model(
+                &self.spec.axes[i].force_model,
+                &mut state.force_states,
+                state.chip_at_tick_m,
+            );
+        }
+        self.last = truth;
+        self.tick += 1;
+    }
+
+    /// One truth step of every axis's structure from `t_start`, in pieces split at the
+    /// commands' instants.
+    fn integrate_step(
+        &mut self,
+        t_start: f64,
+        forces: &[StepForces; AXES],
+        truth: &mut [AxisTruth; AXES],
+    ) {
+        let h = self.substep_s;
+        let t_end = t_start + h;
+        // The time within which two instants count as the same (rounding of t_k + delay).
+        let eps = 1e-9 * h;
+        let mut cursor = t_start;
+        loop {
+            while self.actuator.next_time().is_some_and(|t| t <= cursor + eps) {
+                self.actuator.apply_next();
+            }
+            let piece_end = match self.actuator.next_time() {
+                Some(t) if t < t_end - eps => t,
+                _ => t_end,
+            };
+            let whole = cursor == t_start && piece_end == t_end;
+            for (i, f) in forces.iter().enumerate() {
+                let spec = &self.spec.axes[i];
+                let state = &mut self.axes[i];
+                let mut inputs = [0.0; STRUCTURE_INPUTS];
+                inputs[INPUT_COMMAND] = self.actuator.current[i];
+                inputs[INPUT_EDGE] = f.edge_n;
+                inputs[INPUT_HOLDER] = f.holder_n;
+                let s = &spec.structure;
+                let hit = if whole {
+                    step_structure(
+                        s,
+                        &s.a,
+                        &s.b,
+                        inputs,
+                        &mut state.structure,
+                        spec.stroke_limit_m,
+                    )
+                } else {
+                    let (a, b) = *state.pieces.get(s, piece_end - cursor);
+                    step_structure(s, &a, &b, inputs, &mut state.structure, spec.stroke_limit_m)
+                };
+                truth[i].at_end_stop |= hit;
+                // The force on the holder over the piece: the lag's output, or the command.
+                let acting = match s.actuator_state {
+                    Some(_) => f.actuator_n,
+                    None => self.actuator.current[i] + f.actuator_n - f.drive_n,
+                };
+                truth[i].actuator_force_n += acting * (piece_end - cursor);
+            }
+            if piece_end >= t_end {
+                break;
+            }
+            cursor = piece_end;
+        }
+    }
+
+    /// The forces of one truth step besides the command, at the step's start: the cutting
+    /// force on the edge (static + dynamic, scaled by the hardness `ratio`, zero out of the
+    /// cut, never pulling the tool in), the base force of the machine modes and the
+    /// actuator's hysteresis on the holder. `tick_start`: this step starts a tick (the force
+    /// model samples the chip thickness).
+    fn step_forces(&mut self, axis: usize, ratio: f64, tick_start: bool) -> StepForces {
+        let spec = &self.spec.axes[axis];
+        let state = &mut self.axes[axis];
+        let s = &spec.structure;
+        let x_edge = s.dot(&s.c_edge, &state.structure);
+        let deviation = x_edge - spec.operating_edge_m();
+        let mu = spec.regeneration.overlap;
+        // The surface one revolution back: at this instant (the chip thickness, the force
+        // model's sample) and over the step (the force held over it).
+        let (surface_now, surface_mean) = match &state.surface {
+            Some(m) => (m.delayed(0.0).0, m.delayed_mean_over_step()),
+            None => (0.0, 0.0),
+        };
+        let chip_m = spec.regeneration.chip_reserve_m + deviation - mu * surface_now;
+        if tick_start {
+            state.chip_at_tick_m = deviation - mu * surface_now;
+        }
+        let out_of_cut = chip_m <= 0.0;
+        let f_states = force_model_states_output(&spec.force_model, &state.force_states);
+        let f_dyn = f_states + spec.force_model.d * (deviation - mu * surface_mean);
+        let cutting = if out_of_cut {
+            0.0
+        } else {
+            ((spec.static_force_n + f_dyn) * ratio).max(0.0)
+        };
+        let on_tool = if spec.cutting_force_feedback {
+            cutting
+        } else {
+            (spec.static_force_n * ratio).max(0.0)
+        };
+        let base = state.step_modes(&spec.modes);
+        let drive = match s.actuator_state {
+            Some(k) => state.structure[k],
+            None => self.actuator.current[axis],
+        };
+        let actuator_n = state.hysteresis.apply(drive);
+        // Positive force pushes the tool into the workpiece; the cutting force pushes it out.
+        // The structure's A already applies -D x_edge continuously: hold +D x_edge here so that
+        // the cutting force's feed-through acts as a true stiffness within the step.
+        StepForces {
+            edge_n: -on_tool + spec.edge_stiffness_n_per_m * x_edge,
+            holder_n: base + actuator_n - drive,
+            cutting_n: cutting,
+            on_tool_n: on_tool,
+            base_n: base,
+            actuator_n,
+            drive_n: drive,
+            chip_m,
+            out_of_cut,
+        }
+    }
+
+    /// Records the surface the edge leaves at the end of the step just taken: its position
+    /// where it cut, the surface before, one feed deeper, where it was out of the cut.
+    fn record_surface(&mut self, axis: usize) {
+        let spec = &self.spec.axes[axis];
+        let state = &mut self.axes[axis];
+        let Some(memory) = state.surface.as_mut() else {
+            return;
+        };
+        let s = &spec.structure;
+        let deviation = s.dot(&s.c_edge, &state.structure) - spec.operating_edge_m();
+        let rate = s.dot(&s.c_edge_velocity, &state.structure);
+        let (before, before_rate) = memory.delayed(1.0);
+        let h0 = spec.regeneration.chip_reserve_m;
+        let chip = h0 + deviation - spec.regeneration.overlap * before;
+        if chip > 0.0 {
+            memory.push(deviation, rate);
+        } else {
+            memory.push(before - h0, before_rate);
+        }
+    }
+}
+
+impl AxisState {
+    fn new(spec: &AxisPlantSpec, seed: u64, axis: u64, period_s: f64, step_s: f64) -> Self {
+        let mut mode_rng = ChaCha8Rng::seed_from_u64(seed);
+        mode_rng.set_stream(STREAM_MODES + axis);
+        let mut probe_rng = ChaCha8Rng::seed_from_u64(seed);
+        probe_rng.set_stream(STREAM_PROBE + axis);
+        let regenerates = spec.regeneration.overlap > 0.0 && spec.static_force_n > 0.0;
+        Self {
+            structure: spec.operating_state,
+            force_states: [0.0; MAX_FORCE_STATES],
+            chip_at_tick_m: 0.0,
+            modes: vec![[0.0; 2]; spec.modes.len()],
+            mode_rng,
+            probe_rng,
+            pieces: PieceCache::new(),
+            surface: if regenerates {
+                SurfaceMemory::new(period_s, step_s)
+            } else {
+                None
+            },
+            hysteresis: Hysteresis::new(spec.hysteresis_fraction, spec.force_limit_n),
+        }
+    }
+
+    /// One truth step of the base-force resonators; returns their summed force, N.
+    fn step_modes(&mut self, modes: &[ModeSpec]) -> f64 {
+        let mut force = 0.0;
+        for (m, s) in modes.iter().zip(self.modes.iter_mut()) {
+            force += m.gain * s[0];
+            let e: f64 = self.mode_rng.sample(StandardNormal);
+            *s = [
+                m.a[0][0] * s[0] + m.a[0][1] * s[1] + m.b[0] * e,
+                m.a[1][0] * s[0] + m.a[1][1] * s[1] + m.b[1] * e,
+            ];
+        }
+        force
+    }
+}
+
+/// One exact step of the structure (matrices `a`, `b` of its length) under the held `inputs`
+/// [command, edge force, holder force]; returns true when an end stop (the holder at +/-
+/// `stroke_limit_m`) was hit.
+fn step_structure(
+    s: &StructureSpec,
+    a: &[[f64; MAX_STRUCTURE_STATES]; MAX_STRUCTURE_STATES],
+    b: &[[f64; MAX_STRUCTURE_STATES]; STRUCTURE_INPUTS],
+    inputs: [f64; STRUCTURE_INPUTS],
+    x: &mut State,
+    stroke_limit_m: f64,
+) -> bool {
+    let n = s.states;
+    let mut next = [0.0; MAX_STRUCTURE_STATES];
+    for (i, out) in next.iter_mut().enumerate().take(n) {
+        let mut v = 0.0;
+        for j in 0..n {
+            v += a[i][j] * x[j];
+        }
+        for (k, u) in inputs.iter().enumerate() {
+            v += b[k][i] * u;
+        }
+        *out = v;
+    }
+    // The actuator's end stops: an inelastic stop of the holder at +/- half the stroke.
+    let hit = next[0].abs() > stroke_limit_m;
+    if hit {
+        next[0] = next[0].clamp(-stroke_limit_m, stroke_limit_m);
+        if next[0] * next[1] > 0.0 {
+            next[1] = 0.0;
+        }
+    }
+    *x = next;
+    hit
 }
 
 /// Section 2's random process: a Gaussian sample mean held for the time one sample takes to pass.
@@ -186,320 +565,12 @@ impl HeldHardness {
     }
 }
 
-/// What the forces other than the actuator's do over one truth step, per axis.
-#[derive(Debug, Clone, Copy, Default)]
-struct StepForces {
-    /// Held over the step on top of the actuator force, N.
-    held_n: f64,
-    cutting_n: f64,
-    on_tool_n: f64,
-    base_n: f64,
-}
-
-impl SimPlant {
-    /// A plant cutting at rest at its operating point (the static deflection under the static
-    /// cutting force, so a run starts in steady cutting), random sources seeded from `spec.seed`.
-    pub fn new(spec: SimPlantSpec) -> Self {
-        let axes = std::array::from_fn(|i| AxisState::new(&spec.axes[i], spec.seed, i as u64));
-        let hardness = HeldHardness::new(spec.microhardness, spec.seed);
-        let substep_s = spec.tick_s / f64::from(spec.oversample.clamp(1, MAX_OVERSAMPLE));
-        Self {
-            spec,
-            axes,
-            hardness,
-            actuator: ActuatorSchedule::new(),
-            tick: 0,
-            substep_s,
-            last: [AxisTruth::default(); AXES],
-        }
-    }
-
-    /// The specification the plant was built from.
-    pub fn spec(&self) -> &SimPlantSpec {
-        &self.spec
-    }
-
-    /// Ticks advanced so far.
-    pub fn tick(&self) -> u64 {
-        self.tick
-    }
-
-    /// Simulated time, s.
-    pub fn time_s(&self) -> f64 {
-        self.tick as f64 * self.spec.tick_s
-    }
-
-    /// What happened during the last tick, per axis.
-    pub fn last_truth(&self) -> &[AxisTruth; AXES] {
-        &self.last
-    }
-
-    /// True tool displacement now, m.
-    pub fn displacement_m(&self, axis: usize) -> f64 {
-        self.axes[axis].tool[0]
-    }
-
-    /// The force the amplifier outputs now (the last command whose instant has come), N.
-    pub fn actuator_force_n(&self) -> [f64; AXES] {
-        self.actuator.current
-    }
-
-    /// Commands that found the queue full and were applied early (should stay 0).
-    pub fn schedule_overflows(&self) -> u64 {
-        self.actuator.overflows
-    }
-
-    /// The probe's reading of the current displacement (draws from the probe's noise stream).
-    pub fn probe(&mut self, axis: usize) -> AxisReading {
-        let spec = self.spec.axes[axis].probe;
-        let state = &mut self.axes[axis];
-        let value = probe_reading(&spec, state.tool[0], &mut state.probe_rng);
-        AxisReading {
-            displacement_m: value,
-            fresh: true,
-            device_fault: value.abs() > spec.range_m,
-        }
-    }
-
-    /// The actuators take `force_n` (clipped to the amplifier's limit) from the simulated time
-    /// `at_s` on, exactly, between truth steps if need be. Commands must come in time order;
-    /// one for a time already past acts at the start of the next tick.
-    pub fn schedule_force(&mut self, at_s: f64, force_n: [f64; AXES]) {
-        let applied =
-            std::array::from_fn(|i| clamp_force(force_n[i], self.spec.axes[i].force_limit_n));
-        self.actuator.push(at_s, applied);
-    }
-
-    /// Advances one tick with the actuator forces `force_n`, acting from the start of the tick
-    /// (no delay; the simulated backend schedules with its delay instead).
-    pub fn step(&mut self, force_n: &[f64; AXES]) {
-        self.schedule_force(self.time_s(), *force_n);
-        self.advance();
-    }
-
-    /// Advances one tick, applying each scheduled command at its instant.
-    pub fn advance(&mut self) {
-        let t0 = self.time_s();
-        let n_sub = self.spec.oversample.clamp(1, MAX_OVERSAMPLE);
-        let h = self.substep_s;
-        // The time within which two instants count as the same (rounding of t_k + delay).
-        let eps = 1e-9 * h;
-        let mut truth: [AxisTruth; AXES] = std::array::from_fn(|i| AxisTruth {
-            displacement_m: self.axes[i].tool[0],
-            velocity_m_s: self.axes[i].tool[1],
-            ..AxisTruth::default()
-        });
-        for sub in 0..n_sub {
-            let t_start = t0 + f64::from(sub) * h;
-            let t_end = t_start + h;
-            // Both axes cut the same material: one hardness per truth step, shared.
-            let ratio = self.hardness.ratio_at(t_start);
-            let forces: [StepForces; AXES] = std::array::from_fn(|i| self.step_forces(i, ratio));
-            for (i, f) in forces.iter().enumerate() {
-                let x = self.axes[i].tool[0];
-                truth[i].substep_mean_m += x;
-                truth[i].substep_mean_square_m2 += x * x;
-                truth[i].cutting_force_n += f.cutting_n;
-                truth[i].cutting_force_on_tool_n += f.on_tool_n;
-                truth[i].base_force_n += f.base_n;
-            }
-            let mut cursor = t_start;
-            loop {
-                while self.actuator.next_time().is_some_and(|t| t <= cursor + eps) {
-                    self.actuator.apply_next();
-                }
-                let piece_end = match self.actuator.next_time() {
-                    Some(t) if t < t_end - eps => t,
-                    _ => t_end,
-                };
-                let whole = cursor == t_start && piece_end == t_end;
-                for (i, f) in forces.iter().enumerate() {
-                    let applied = self.actuator.current[i];
-                    let spec = &self.spec.axes[i];
-                    let state = &mut self.axes[i];
-                    let (a, b) = if whole {
-                        (spec.tool_a, spec.tool_b)
-                    } else {
-                        state.pieces.get(spec, piece_end - cursor)
-                    };
-                    truth[i].at_end_stop |=
-                        state.step_tool(&a, &b, spec.stroke_limit_m, applied + f.held_n);
-                    truth[i].actuator_force_n += applied * (piece_end - cursor);
-                }
-                if piece_end >= t_end {
-                    break;
-                }
-                cursor = piece_end;
-            }
-        }
-        let inv = 1.0 / f64::from(n_sub);
-        for (i, t) in truth.iter_mut().enumerate() {
-            t.actuator_force_n /= self.spec.tick_s;
-            t.cutting_force_n *= inv;
-            t.cutting_force_on_tool_n *= inv;
-            t.base_force_n *= inv;
-            t.substep_mean_m *= inv;
-            t.substep_mean_square_m2 *= inv;
-            // The force model's states change once per tick (its sample rate), driven by the
-            // displacement at the tick's start about the operating point, as identified.
-            let spec = &self.spec.axes[i];
-            let deviation = t.displacement_m - spec.operating_point_m;
-            advance_force_model(&spec.force_model, &mut self.axes[i].force_states, deviation);
-        }
-        self.last = truth;
-        self.tick += 1;
-    }
-
-    /// The forces of one truth step besides the actuator's, at the step's start: the cutting
-    /// force (static + dynamic, scaled by the hardness `ratio`, never pulling the tool into the
-    /// cut), the base force of the machine modes, and the stiffness the tool matrices carry.
-    fn step_forces(&mut self, axis: usize, ratio: f64) -> StepForces {
-        let spec = &self.spec.axes[axis];
-        let state = &mut self.axes[axis];
-        let x = state.tool[0];
-        let f_states = force_model_states_output(&spec.force_model, &state.force_states);
-        let f_dyn = f_states + spec.force_model.d * (x - spec.operating_point_m);
-        let cutting = ((spec.static_force_n + f_dyn) * ratio).max(0.0);
-        let on_tool = if spec.cutting_force_feedback {
-            cutting
-        } else {
-            (spec.static_force_n * ratio).max(0.0)
-        };
-        let base = state.step_modes(&spec.modes);
-        // Positive force pushes the tool into the workpiece; the cutting force pushes it out.
-        // The tool matrices already apply -D x continuously: hold +D x here so that the
-        // cutting force's feed-through acts as a true stiffness within the step.
-        StepForces {
-            held_n: -on_tool + base + spec.stiffness_in_tool_n_per_m * x,
-            cutting_n: cutting,
-            on_tool_n: on_tool,
-            base_n: base,
-        }
-    }
-}
-
-impl AxisState {
-    fn new(spec: &AxisPlantSpec, seed: u64, axis: u64) -> Self {
-        let mut mode_rng = ChaCha8Rng::seed_from_u64(seed);
-        mode_rng.set_stream(STREAM_MODES + axis);
-        let mut probe_rng = ChaCha8Rng::seed_from_u64(seed);
-        probe_rng.set_stream(STREAM_PROBE + axis);
-        Self {
-            tool: [spec.operating_point_m, 0.0],
-            force_states: [0.0; MAX_FORCE_STATES],
-            modes: vec![[0.0; 2]; spec.modes.len()],
-            mode_rng,
-            probe_rng,
-            pieces: PieceCache::new(),
-        }
-    }
-
-    /// One truth step of the base-force resonators; returns their summed force, N.
-    fn step_modes(&mut self, modes: &[ModeSpec]) -> f64 {
-        let mut force = 0.0;
-        for (m, s) in modes.iter().zip(self.modes.iter_mut()) {
-            force += m.gain * s[0];
-            let e: f64 = self.mode_rng.sample(StandardNormal);
-            *s = [
-                m.a[0][0] * s[0] + m.a[0][1] * s[1] + m.b[0] * e,
-                m.a[1][0] * s[0] + m.a[1][1] * s[1] + m.b[1] * e,
-            ];
-        }
-        force
-    }
-
-    /// One exact step of the tool (matrices `a`, `b` of its length) under `force_n`; returns
-    /// true when an end stop (at +/- `stroke_limit_m`) was hit.
-    fn step_tool(
-        &mut self,
-        a: &[[f64; 2]; 2],
-        b: &[f64; 2],
-        stroke_limit_m: f64,
-        force_n: f64,
-    ) -> bool {
-        let [x, v] = self.tool;
-        let mut next = [
-            a[0][0] * x + a[0][1] * v + b[0] * force_n,
-            a[1][0] * x + a[1][1] * v + b[1] * force_n,
-        ];
-        // The actuator's end stops: an inelastic stop at +/- half the stroke.
-        let limit = stroke_limit_m;
-        let hit = next[0].abs() > limit;
-        if hit {
-            next[0] = next[0].clamp(-limit, limit);
-            if next[0] * next[1] > 0.0 {
-                next[1] = 0.0;
-            }
-        }
-        self.tool = next;
-        hit
-    }
-}
-
 fn clamp_force(force_n: f64, limit_n: f64) -> f64 {
     if force_n.is_finite() {
         force_n.clamp(-limit_n, limit_n)
     } else {
         0.0
     }
-}
-
-/// Exact zero-order hold of x' = A x + B u over `h_s`, without allocating: the exponential of
-/// [[A, B], [0, 0]] h by scaling and squaring of a Taylor series, on the velocity scaled by
-/// sqrt(|a10 / a01|) (for the tool, its natural frequency) so that the matrix is balanced.
-pub fn zoh2(a: &[[f64; 2]; 2], b: &[f64; 2], h_s: f64) -> ([[f64; 2]; 2], [f64; 2]) {
-    let s = if a[0][1] != 0.0 && a[1][0] != 0.0 {
-        (a[1][0] / a[0][1]).abs().sqrt()
-    } else {
-        1.0
-    };
-    // Balanced: x_hat = [x, v / s].
-    let m = [
-        [a[0][0] * h_s, a[0][1] * s * h_s, b[0] * h_s],
-        [a[1][0] / s * h_s, a[1][1] * h_s, b[1] / s * h_s],
-        [0.0, 0.0, 0.0],
-    ];
-    let e = expm3(m);
-    (
-        [[e[0][0], e[0][1] / s], [e[1][0] * s, e[1][1]]],
-        [e[0][2], e[1][2] * s],
-    )
-}
-
-/// e^M for a 3 x 3 matrix: scale by 2^-j to a norm below 1/4, Taylor to degree 14 (error below
-/// 1e-20 relative), square j times.
-fn expm3(m: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
-    let norm = m
-        .iter()
-        .map(|r| r.iter().map(|x| x.abs()).sum::<f64>())
-        .fold(0.0, f64::max);
-    let mut squarings = 0;
-    let mut scale = 1.0;
-    while norm * scale > 0.25 && squarings < 60 {
-        scale *= 0.5;
-        squarings += 1;
-    }
-    let ms = m.map(|r| r.map(|x| x * scale));
-    let mut sum = IDENTITY3;
-    let mut term = IDENTITY3;
-    for k in 1..=14 {
-        term = mul3(&term, &ms).map(|r| r.map(|x| x / f64::from(k)));
-        for i in 0..3 {
-            for j in 0..3 {
-                sum[i][j] += term[i][j];
-            }
-        }
-    }
-    for _ in 0..squarings {
-        sum = mul3(&sum, &sum);
-    }
-    sum
-}
-
-const IDENTITY3: [[f64; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-
-fn mul3(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
-    std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| a[i][k] * b[k][j]).sum()))
 }
 
 /// C X of the force model (its output without the feed-through).

@@ -2,6 +2,15 @@
 //! crate computes them from the configuration (exact discretizations, resampled force models,
 //! microhardness statistics), so this crate needs no numerics beyond stepping.
 
+/// The most states of a tool holder's structure: eq. 25's mass, two tool modes and the
+/// amplifier's lag (the app refuses more).
+pub const MAX_STRUCTURE_STATES: usize = 7;
+
+/// The structure's inputs, in the order of [`StructureSpec::b`]: the actuator command (into
+/// the amplifier's lag, or straight onto the holder), a force on the cutting edge, a force on
+/// the holder.
+pub const STRUCTURE_INPUTS: usize = 3;
+
 /// A simulated plant: both axes and the shared workpiece material.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimPlantSpec {
@@ -14,45 +23,112 @@ pub struct SimPlantSpec {
     /// Time from a command's sampling instant to the force acting, s (the truth's
     /// sample-to-actuation delay; the simulated backend schedules each command that late).
     pub actuation_delay_s: f64,
+    /// One spindle revolution, s (the regenerative delay; 0 with the spindle stopped).
+    pub spindle_period_s: f64,
     /// Per axis, indexed by [`crate::Axis::index`].
     pub axes: [AxisPlantSpec; crate::AXES],
     /// The random microhardness under the tool, shared by both axes' cutting forces.
     pub microhardness: MicrohardnessSpec,
 }
 
+/// The tool holder's linear dynamics: x' = A x + B [u, F_edge, F_holder], in fixed-size arrays
+/// of which the first `states` rows and columns are used (the app builds it from
+/// `lathe_design::model::Structure`; states x_0, v_0, then each tool mode's x, v, then the
+/// amplifier's force).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StructureSpec {
+    /// Number of states used.
+    pub states: usize,
+    /// Continuous A (with the cut's feed-through stiffness at the edge when it acts on the
+    /// tool).
+    pub a_c: [[f64; MAX_STRUCTURE_STATES]; MAX_STRUCTURE_STATES],
+    /// Continuous B, one column per input ([`STRUCTURE_INPUTS`]), stored by input.
+    pub b_c: [[f64; MAX_STRUCTURE_STATES]; STRUCTURE_INPUTS],
+    /// e^(A h) over one truth step h.
+    pub a: [[f64; MAX_STRUCTURE_STATES]; MAX_STRUCTURE_STATES],
+    /// int_0^h e^(A s) ds B, by input.
+    pub b: [[f64; MAX_STRUCTURE_STATES]; STRUCTURE_INPUTS],
+    /// The probe's reading, m.
+    pub c_probe: [f64; MAX_STRUCTURE_STATES],
+    /// The probe point's velocity, m/s.
+    pub c_probe_velocity: [f64; MAX_STRUCTURE_STATES],
+    /// The cutting edge's displacement, m.
+    pub c_edge: [f64; MAX_STRUCTURE_STATES],
+    /// The cutting edge's velocity, m/s.
+    pub c_edge_velocity: [f64; MAX_STRUCTURE_STATES],
+    /// The amplifier's force state (with a bandwidth), or `None`: the force is the command.
+    pub actuator_state: Option<usize>,
+    /// The holder's natural frequency, rad/s (the scale that balances the step exponentials).
+    pub natural_frequency_rad_s: f64,
+}
+
+/// The regenerative cut of one axis: the chip thickness h0 + x(t) - mu x(t - T).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RegenerationSpec {
+    /// mu: the overlap factor times the axis's regeneration factor (0: no regeneration).
+    pub overlap: f64,
+    /// h0: the chip-thickness reserve in the force model's units, the edge displacement out of
+    /// the cut that unloads the static force (static force / static cutting stiffness), m;
+    /// infinite when the cut has no static stiffness.
+    pub chip_reserve_m: f64,
+}
+
 /// One axis of the truth plant.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AxisPlantSpec {
-    /// Tool-actuator dynamics (eq. 25) in continuous time, x' = A x + B F, state [x m, v m/s],
-    /// force N, with the cutting force's feed-through stiffness in A when it acts on the tool.
-    pub tool_a_c: [[f64; 2]; 2],
-    /// Input vector of the continuous model, 1/kg.
-    pub tool_b_c: [f64; 2],
-    /// The continuous model over one truth step (exact zero-order hold).
-    pub tool_a: [[f64; 2]; 2],
-    /// Input vector of the same discretization.
-    pub tool_b: [f64; 2],
-    /// The part of the force model's feed-through D that `tool_a_c` carries as a stiffness,
-    /// N/m (D when the cutting force acts on the tool, else 0): the truth steps subtract it
-    /// from the force they hold over a step, so that it acts continuously, not once per step.
-    pub stiffness_in_tool_n_per_m: f64,
-    /// Half stroke, m: the actuator's end stops.
+    /// The tool holder: eq. 25, the tool's own modes, the amplifier's lag.
+    pub structure: StructureSpec,
+    /// The force model's feed-through D that the structure's A carries as a stiffness at the
+    /// edge, N/m (D when the cutting force acts on the tool, else 0): the truth steps hold
+    /// +D x_edge with the force, so that it acts continuously, not once per step.
+    pub edge_stiffness_n_per_m: f64,
+    /// Half stroke, m: the actuator's end stops (on the holder).
     pub stroke_limit_m: f64,
     /// The amplifier's force limit, N.
     pub force_limit_n: f64,
-    /// The dynamic cutting-force model at the tick rate.
+    /// The part of the force through the actuator's rate-independent play (Prandtl-Ishlinskii;
+    /// 0: none).
+    pub hysteresis_fraction: f64,
+    /// The dynamic cutting-force model at the tick rate, at the depth of cut run.
     pub force_model: ForceModelSpec,
-    /// Static cutting force at the operating point, N.
+    /// Static cutting force at the operating point, at the depth of cut run, N.
     pub static_force_n: f64,
-    /// Tool displacement at the operating point (the static deflection under the static force),
-    /// m. The force model works in deviation variables about it, as it was identified.
-    pub operating_point_m: f64,
+    /// The structure's state at the operating point (at rest under the static force). The force
+    /// model works in deviation variables about the edge's displacement there, as identified.
+    pub operating_state: [f64; MAX_STRUCTURE_STATES],
     /// Whether the dynamic cutting force acts back on the tool.
     pub cutting_force_feedback: bool,
+    /// The regenerative chip thickness.
+    pub regeneration: RegenerationSpec,
     /// Machine-structure modes transmitting a base force (figure 8).
     pub modes: Vec<ModeSpec>,
     /// The displacement probe.
     pub probe: ProbeSpec,
+}
+
+impl StructureSpec {
+    /// `row` . `x` over the used states.
+    pub fn dot(&self, row: &[f64; MAX_STRUCTURE_STATES], x: &[f64; MAX_STRUCTURE_STATES]) -> f64 {
+        row[..self.states]
+            .iter()
+            .zip(&x[..self.states])
+            .map(|(r, v)| r * v)
+            .sum()
+    }
+}
+
+impl AxisPlantSpec {
+    /// The edge's displacement at the operating point, m.
+    pub fn operating_edge_m(&self) -> f64 {
+        self.structure
+            .dot(&self.structure.c_edge, &self.operating_state)
+    }
+
+    /// The probe's true reading at the operating point, m.
+    pub fn operating_probe_m(&self) -> f64 {
+        self.structure
+            .dot(&self.structure.c_probe, &self.operating_state)
+    }
 }
 
 /// A discrete state-space cutting-force model at the tick rate: X[k+1] = A X[k] + B x[k],

@@ -50,6 +50,34 @@ pub struct AxisConfig {
     /// The controller never reads them.
     #[serde(default, rename = "machine_mode")]
     pub machine_modes: Vec<MachineModeConfig>,
+    /// `[[axes.<name>.tool_mode]]`: the truth plant's structural modes of the tool beyond the
+    /// actuator (shank, insert holder). The controller never reads them; the design's screen and
+    /// `lobes --truth` do.
+    #[serde(default, rename = "tool_mode", skip_serializing_if = "Vec::is_empty")]
+    pub tool_modes: Vec<ToolModeConfig>,
+    /// `regeneration_factor`: the part of this axis's displacement that changes the chip
+    /// thickness (the directional factor, 0..1; 1 when absent). The force model's input is
+    /// x(t) - overlap_factor regeneration_factor x(t - T).
+    #[serde(default = "default_one")]
+    pub regeneration_factor: f64,
+}
+
+/// `[[axes.<name>.tool_mode]]`: a structural mode of the tool beyond the actuator's: the mass
+/// beyond a spring of the tool (shank, insert holder), the last of them carrying the cutting
+/// edge.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ToolModeConfig {
+    /// `frequency_hz`: natural frequency with the body before it held still, Hz.
+    pub frequency_hz: f64,
+    /// `damping_ratio`: dimensionless.
+    pub damping_ratio: f64,
+    /// `mass_kg`: the mass beyond the mode's spring (part of eq. 25's moving mass), kg.
+    pub mass_kg: f64,
+    /// `probe_fraction`: how much of the mode's motion the probe reads (0: the probe on the
+    /// holder side of the spring, 1: on the mode's mass; 0 when absent).
+    #[serde(default)]
+    pub probe_fraction: f64,
 }
 
 /// `[axes.<name>.disturbance_model]`: what the Kalman filter assumes about the forces on the
@@ -65,6 +93,14 @@ pub struct DisturbanceModelConfig {
     /// `[[...resonator]]`: narrow-band forces (machine-structure modes, figure 8).
     #[serde(default, rename = "resonator")]
     pub resonators: Vec<ResonatorConfig>,
+    /// `[[...probe_resonator]]`: bands of the probe signal the filter treats as noise, not as
+    /// the tool's motion (the tool's own modes beyond the model: a roll-off against spillover).
+    #[serde(
+        default,
+        rename = "probe_resonator",
+        skip_serializing_if = "Vec::is_empty"
+    )]
+    pub probe_resonators: Vec<ProbeResonatorConfig>,
     /// `hardness_time_constant_s`: correlation time of the random hardness force (section 2),
     /// s; with `hardness_force_rms_N`, adds a first-order Gauss-Markov force state.
     #[serde(default)]
@@ -91,6 +127,20 @@ pub struct ResonatorConfig {
     /// `force_rms_N`: stationary RMS of the force, N.
     #[serde(rename = "force_rms_N")]
     pub force_rms_n: f64,
+}
+
+/// `[[axes.<name>.disturbance_model.probe_resonator]]`: a band of the probe signal, white noise
+/// through s'' + 2 zeta w s' + w^2 s = w^2 e added to the reading, that the filter explains as
+/// noise.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProbeResonatorConfig {
+    /// `frequency_hz`: centre frequency, Hz.
+    pub frequency_hz: f64,
+    /// `damping_ratio`: dimensionless (the band is about 2 zeta f wide).
+    pub damping_ratio: f64,
+    /// `rms_m`: stationary RMS of the modelled noise, m.
+    pub rms_m: f64,
 }
 
 impl AxisConfig {
@@ -124,6 +174,15 @@ pub struct ActuatorConfig {
     /// `force_limit_N`: largest force magnitude the amplifier may command, N.
     #[serde(rename = "force_limit_N")]
     pub force_limit_n: f64,
+    /// `bandwidth_hz`: the amplifier and coil's bandwidth, a first-order lag from the command to
+    /// the force, Hz (absent: the force follows the command at once). The design models it.
+    #[serde(default)]
+    pub bandwidth_hz: Option<f64>,
+    /// `hysteresis_fraction`: the part of the force that passes through a rate-independent
+    /// play (Prandtl-Ishlinskii, play widths spread evenly up to the force limit), 0..1; the
+    /// small-signal gain is 1 - this. Truth plant only (0 when absent).
+    #[serde(default)]
+    pub hysteresis_fraction: f64,
 }
 
 impl ActuatorConfig {
@@ -215,6 +274,14 @@ pub struct LqgConfig {
     pub disturbance_sigma_n: Option<toml::Value>,
     /// `measurement_noise_m`: standard deviation of the probe noise the filter assumes, m.
     pub measurement_noise_m: f64,
+    /// `control_rolloff_hz`: the corner of a second-order high-pass of the command whose output
+    /// the regulator weights (absent: none), Hz: the law's gain rolls off above it, against
+    /// spillover into the tool's own modes.
+    #[serde(default)]
+    pub control_rolloff_hz: Option<f64>,
+    /// `control_rolloff_weight_per_N2`: that output's weight, 1/N^2 (0 when absent).
+    #[serde(rename = "control_rolloff_weight_per_N2", default)]
+    pub control_rolloff_weight_per_n2: f64,
 }
 
 /// `[[axes.<name>.machine_mode]]`: one low-frequency mode of the machine-tool structure whose

@@ -145,6 +145,11 @@ pub struct CuttingConfig {
     pub depth_of_cut_mm: f64,
     /// `spindle_speed_rpm`, revolutions per minute.
     pub spindle_speed_rpm: f64,
+    /// `overlap_factor`: mu of the regenerative chip thickness h0 + x(t) - mu x(t - T), the part
+    /// of the surface left one revolution ago that the tool cuts again (0: none, 1: all of it,
+    /// plunge and face turning; 1 when absent, the worst case).
+    #[serde(default = "default_one")]
+    pub overlap_factor: f64,
 }
 
 /// `[microhardness]`: the population statistics of section 2.

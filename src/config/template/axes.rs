@@ -11,6 +11,12 @@ pub(super) const KEYS: &[KeyDoc] = &[
         REQUIRED,
         "P of figure 7, >= 0 (the paper's 1e6)",
     ),
+    key(
+        "axes.<axis>.regeneration_factor",
+        "-",
+        "1.0",
+        "the part of this axis's displacement that changes the chip thickness (the directional factor), 0..1: the force model's input is x(t) - overlap_factor regeneration_factor x(t - T)",
+    ),
     absent(
         "axes.<axis>.force_model_file",
         "path",
@@ -46,6 +52,18 @@ pub(super) const KEYS: &[KeyDoc] = &[
         "N",
         REQUIRED,
         "largest force command (saturation), > 0 and at most 1e5 N (above any magnetostrictive actuator); with socketcan at most the RPDO's full scale",
+    ),
+    absent(
+        "axes.<axis>.actuator.bandwidth_hz",
+        "Hz",
+        "2500.0",
+        "the amplifier and coil's bandwidth, a first-order lag from the command to the force (absent: the force follows the command at once); the design models it, > 0",
+    ),
+    key(
+        "axes.<axis>.actuator.hysteresis_fraction",
+        "-",
+        "0.0",
+        "truth plant only: the part of the force through the actuator's rate-independent play (Prandtl-Ishlinskii, widths spread evenly up to the force limit), 0..0.5; the small-signal gain is 1 - this",
     ),
     key(
         "axes.<axis>.force_model.sample_rate_hz",
@@ -161,6 +179,18 @@ pub(super) const KEYS: &[KeyDoc] = &[
         REQUIRED,
         "RMS of the probe noise the filter assumes, > 0",
     ),
+    absent(
+        "axes.<axis>.lqg.control_rolloff_hz",
+        "Hz",
+        "4000.0",
+        "the corner of a second-order high-pass of the command whose output the regulator weights: the law's gain rolls off above it (against spillover into the tool's own modes), > 0 and below Nyquist",
+    ),
+    key(
+        "axes.<axis>.lqg.control_rolloff_weight_per_N2",
+        "1/N^2",
+        "0.0",
+        "that output's weight, >= 0 (0: no roll-off)",
+    ),
     key(
         "axes.<axis>.disturbance_model.source",
         "text",
@@ -204,6 +234,24 @@ pub(super) const KEYS: &[KeyDoc] = &[
         "stationary RMS of the force, > 0",
     ),
     key(
+        "axes.<axis>.disturbance_model.probe_resonator.frequency_hz",
+        "Hz",
+        REQUIRED,
+        "centre of a band of the probe signal treated as noise, below 0.9 x Nyquist",
+    ),
+    key(
+        "axes.<axis>.disturbance_model.probe_resonator.damping_ratio",
+        "-",
+        REQUIRED,
+        "damping ratio of its shaping filter, 1e-4..1 (the band is about 2 zeta f wide)",
+    ),
+    key(
+        "axes.<axis>.disturbance_model.probe_resonator.rms_m",
+        "m",
+        REQUIRED,
+        "stationary RMS of the modelled noise, > 0",
+    ),
+    key(
         "axes.<axis>.machine_mode.frequency_hz",
         "Hz",
         REQUIRED,
@@ -220,5 +268,29 @@ pub(super) const KEYS: &[KeyDoc] = &[
         "N",
         REQUIRED,
         "RMS of the force it transmits, >= 0",
+    ),
+    key(
+        "axes.<axis>.tool_mode.frequency_hz",
+        "Hz",
+        REQUIRED,
+        "natural frequency with the body before it held still, > 0",
+    ),
+    key(
+        "axes.<axis>.tool_mode.damping_ratio",
+        "-",
+        REQUIRED,
+        "damping ratio, 0..1",
+    ),
+    key(
+        "axes.<axis>.tool_mode.mass_kg",
+        "kg",
+        REQUIRED,
+        "the mass beyond the mode's spring (part of tool.mass_kg, which must keep some for the holder), > 0",
+    ),
+    key(
+        "axes.<axis>.tool_mode.probe_fraction",
+        "-",
+        "0.0",
+        "how much of the mode's motion the probe reads: 0 on the holder side of the spring, 1 on the mode's mass",
     ),
 ];

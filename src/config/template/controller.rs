@@ -67,6 +67,12 @@ pub(super) const KEYS: &[KeyDoc] = &[
         "spindle speed, > 0",
     ),
     key(
+        "cutting.overlap_factor",
+        "-",
+        "1.0",
+        "mu of the regenerative chip thickness h0 + x(t) - mu x(t - T), 0..1: 0 no overlap, 1 each revolution cuts the whole surface the last one left (plunge, face and orthogonal turning: the worst case)",
+    ),
+    key(
         "microhardness.mean_hv",
         "HV",
         REQUIRED,

@@ -138,10 +138,22 @@ pub const TABLES: &[TableDoc] = &[
         meaning: "repeatable (at most 6): a narrow-band force, white noise through s'' + 2 zeta w s' + w^2 s = w^2 e",
     },
     TableDoc {
+        table: "axes.<axis>.disturbance_model.probe_resonator",
+        array: true,
+        complete: true,
+        meaning: "repeatable (at most 2): a band of the probe signal the filter treats as noise, not as the tool's motion (the tool's own modes beyond the model: a roll-off against spillover), white noise through s'' + 2 zeta w s' + w^2 s = w^2 e added to the reading",
+    },
+    TableDoc {
         table: "axes.<axis>.machine_mode",
         array: true,
         complete: true,
         meaning: "truth plant only, repeatable (default none): a machine-structure mode transmitting a narrow-band base force (figure 8)",
+    },
+    TableDoc {
+        table: "axes.<axis>.tool_mode",
+        array: true,
+        complete: true,
+        meaning: "truth plant, design screen and `lobes --truth` only, repeatable (at most 2, default none): a structural mode of the tool beyond the actuator, a mass on a spring of the chain holder -> shank -> insert, the last carrying the cutting edge",
     },
     table(
         "sim",

@@ -75,7 +75,8 @@ pub fn model_table(
 
 /// The hardness force of section 2: (time constant, RMS, how) from the configuration.
 fn hardness(loaded: &LoadedConfig, axis: &str) -> Option<(f64, f64, String)> {
-    let spec = crate::plant::microhardness_spec(&loaded.config).ok()?;
+    let cut = crate::plant::Cut::configured(&loaded.config);
+    let spec = crate::plant::microhardness_spec(&loaded.config, &cut).ok()?;
     let [(_, r), (_, t)] = loaded.config.axes.iter();
     let a = if axis == "radial" { r } else { t };
     let f0 = a.force_model()?.static_force_n;

@@ -1,0 +1,245 @@
+//! A configuration's chatter analysis: per axis the stability lobes of the passive tool and of
+//! the tool with its P-LQG loop closed (the numerics are `lathe_design::chatter`), from the
+//! design model or from the simulated lathe's truth, and the operating point's margin.
+
+use crate::config::{AxisConfig, Config};
+use crate::design::Design;
+use lathe_design::chatter::{
+    ControlledLoop, CutDynamics, DepthLimit, EdgeCompliance, LobeCurve, Lobes,
+};
+use lathe_design::model::{ModelError, Structure};
+use serde::Serialize;
+
+/// What the tool's compliance is taken from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LobeSource {
+    /// The design model: eq. 25 and the amplifier's bandwidth, as the controller knows them.
+    Model,
+    /// The simulated lathe's truth: the `[sim]` mismatch factors, the tool modes, the
+    /// actuator's hysteresis (its small-signal gain) and the truth's delay.
+    Truth,
+}
+
+impl LobeSource {
+    /// Its name in reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Model => "model",
+            Self::Truth => "truth",
+        }
+    }
+}
+
+/// What to compute.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LobeOptions {
+    /// The compliance's source.
+    pub source: LobeSource,
+    /// The overlap factor mu (None: `cutting.overlap_factor`).
+    pub overlap: Option<f64>,
+    /// The speed grid: first, last, points (rev/min).
+    pub speeds_rpm: (f64, f64, usize),
+}
+
+impl LobeOptions {
+    /// The design model's lobes over 300-8000 rev/min at 2000 speeds, at the configured overlap.
+    pub const DEFAULT: LobeOptions = LobeOptions {
+        source: LobeSource::Model,
+        overlap: None,
+        speeds_rpm: (300.0, 8000.0, 2000),
+    };
+
+    /// The speed grid.
+    pub fn speeds(&self) -> Vec<f64> {
+        let (lo, hi, n) = self.speeds_rpm;
+        if n < 2 {
+            return vec![lo];
+        }
+        (0..n)
+            .map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
+            .collect()
+    }
+}
+
+/// The configured cut against the lobes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct OperatingPoint {
+    /// `cutting.spindle_speed_rpm`, rev/min.
+    pub spindle_speed_rpm: f64,
+    /// `cutting.depth_of_cut_mm`, mm.
+    pub depth_of_cut_mm: f64,
+    /// The passive tool's limit at that speed, mm.
+    pub depth_limit_passive_mm: f64,
+    /// The controlled tool's, mm.
+    pub depth_limit_controlled_mm: f64,
+    /// The passive chatter frequency there, Hz.
+    pub chatter_frequency_passive_hz: f64,
+    /// The controlled one, Hz.
+    pub chatter_frequency_controlled_hz: f64,
+    /// depth_limit_passive_mm / depth_of_cut_mm (below 1: the passive tool chatters).
+    pub margin_passive: f64,
+    /// depth_limit_controlled_mm / depth_of_cut_mm.
+    pub margin_controlled: f64,
+}
+
+/// One axis's lobes.
+#[derive(Debug, Clone)]
+pub struct AxisLobes {
+    /// "radial" or "tangential".
+    pub name: &'static str,
+    /// mu of the chip thickness (overlap factor x regeneration factor).
+    pub overlap: f64,
+    /// The axis's `regeneration_factor`.
+    pub regeneration_factor: f64,
+    /// The passive tool's lobes.
+    pub passive: Lobes,
+    /// With the P-LQG loop closed.
+    pub controlled: Lobes,
+    /// The configured cut.
+    pub operating_point: OperatingPoint,
+}
+
+/// Why the lobes could not be computed.
+#[derive(Debug, thiserror::Error)]
+#[error("axis {axis}: the stability lobes: {source}")]
+pub struct ChatterError {
+    /// Axis name.
+    pub axis: &'static str,
+    /// The model error.
+    pub source: ModelError,
+}
+
+/// The lobes of both axes of `config`, designed as `design`.
+pub fn lobes(
+    config: &Config,
+    design: &Design,
+    opts: &LobeOptions,
+) -> Result<Vec<AxisLobes>, ChatterError> {
+    let speeds = opts.speeds();
+    config
+        .axes
+        .iter()
+        .into_iter()
+        .zip(&design.axes)
+        .map(|((name, axis), d)| {
+            axis_lobes(config, design, name, axis, d, opts, &speeds)
+                .map_err(|source| ChatterError { axis: name, source })
+        })
+        .collect()
+}
+
+/// The two lobe curves of one axis (passive, controlled), ready for any speed, and the
+/// compliances they come from.
+pub struct AxisCurves {
+    /// mu used.
+    pub overlap: f64,
+    /// The chatter frequencies searched, Hz.
+    pub band_hz: (f64, f64),
+    /// The passive tool's edge compliance.
+    pub passive_compliance: EdgeCompliance,
+    /// The controlled tool's.
+    pub controlled_compliance: EdgeCompliance,
+    /// The passive tool.
+    pub passive: LobeCurve,
+    /// The controlled tool.
+    pub controlled: LobeCurve,
+}
+
+/// The passive and controlled lobe curves of one axis.
+pub fn axis_curves(
+    config: &Config,
+    design: &Design,
+    axis: &AxisConfig,
+    d: &crate::design::AxisDesign,
+    opts: &LobeOptions,
+) -> Result<AxisCurves, ModelError> {
+    let (structure, delay_s) = match opts.source {
+        LobeSource::Model => (
+            crate::model_config::design_structure(axis),
+            design.delay.delay_s,
+        ),
+        LobeSource::Truth => (
+            crate::plant::truth_structure(config, axis),
+            crate::timing::truth_delay(config).delay_s,
+        ),
+    };
+    let tick_s = 1.0 / config.controller.loop_rate_hz;
+    let overlap = opts.overlap.unwrap_or(config.cutting.overlap_factor) * axis.regeneration_factor;
+    let cut = CutDynamics {
+        force: &d.force,
+        tick_s,
+        identified_depth_mm: config.cutting.depth_of_cut_mm,
+        overlap,
+    };
+    let band = frequency_band(&structure, config.controller.loop_rate_hz);
+    let controller = d.law().controller();
+    let passive = EdgeCompliance::passive(&structure, tick_s)?;
+    let controlled = EdgeCompliance::controlled(
+        &structure,
+        tick_s,
+        &ControlledLoop {
+            controller: &controller,
+            delay_s,
+        },
+    )?;
+    Ok(AxisCurves {
+        overlap,
+        band_hz: band,
+        passive: LobeCurve::new(&passive, &cut, band),
+        controlled: LobeCurve::new(&controlled, &cut, band),
+        passive_compliance: passive,
+        controlled_compliance: controlled,
+    })
+}
+
+fn axis_lobes(
+    config: &Config,
+    design: &Design,
+    name: &'static str,
+    axis: &AxisConfig,
+    d: &crate::design::AxisDesign,
+    opts: &LobeOptions,
+    speeds: &[f64],
+) -> Result<AxisLobes, ModelError> {
+    let curves = axis_curves(config, design, axis, d, opts)?;
+    let c = &config.cutting;
+    let passive_at = curves.passive.at(c.spindle_speed_rpm);
+    let controlled_at = curves.controlled.at(c.spindle_speed_rpm);
+    Ok(AxisLobes {
+        name,
+        overlap: curves.overlap,
+        regeneration_factor: axis.regeneration_factor,
+        passive: curves.passive.envelope(speeds),
+        controlled: curves.controlled.envelope(speeds),
+        operating_point: operating_point(c.depth_of_cut_mm, &passive_at, &controlled_at),
+    })
+}
+
+/// The configured cut against the limits at its speed.
+pub fn operating_point(
+    depth_of_cut_mm: f64,
+    passive: &DepthLimit,
+    controlled: &DepthLimit,
+) -> OperatingPoint {
+    OperatingPoint {
+        spindle_speed_rpm: passive.spindle_speed_rpm,
+        depth_of_cut_mm,
+        depth_limit_passive_mm: passive.depth_limit_mm,
+        depth_limit_controlled_mm: controlled.depth_limit_mm,
+        chatter_frequency_passive_hz: passive.chatter_frequency_hz,
+        chatter_frequency_controlled_hz: controlled.chatter_frequency_hz,
+        margin_passive: passive.depth_limit_mm / depth_of_cut_mm,
+        margin_controlled: controlled.depth_limit_mm / depth_of_cut_mm,
+    }
+}
+
+/// The chatter frequencies searched: from 20 Hz to well above the structure's highest mode and
+/// the loop rate (a controlled loop can chatter near its crossover or at an alias).
+fn frequency_band(structure: &Structure, loop_rate_hz: f64) -> (f64, f64) {
+    let highest = structure
+        .modes
+        .iter()
+        .map(|m| m.frequency_hz)
+        .fold(structure.tool.natural_frequency_hz(), f64::max);
+    (20.0, (3.0 * highest).max(1.5 * loop_rate_hz))
+}

@@ -1,0 +1,157 @@
+//! `lathe-avc lobes`: per axis the stability lobes, the limiting depth of cut over spindle
+//! speed, of the passive tool and of the tool with its P-LQG loop closed, and the configured
+//! cut against them.
+
+use crate::chatter::{LobeOptions, LobeSource, lobes};
+use crate::cli_args::{ConfigArg, output_dir};
+use crate::pipelines::lobes::{LobesReport, report};
+use std::fmt::Write;
+use std::path::PathBuf;
+
+/// `lathe-avc lobes`.
+#[derive(Debug, clap::Args)]
+pub struct LobesArgs {
+    #[command(flatten)]
+    pub config: ConfigArg,
+    /// Take the tool from the simulated lathe's truth (the `[sim]` mismatch factors, the tool
+    /// modes, the actuator's hysteresis and the truth's delay) instead of the design model.
+    #[arg(long)]
+    pub truth: bool,
+    /// The overlap factor mu, 0..1 (default: `cutting.overlap_factor`).
+    #[arg(long, value_name = "MU", value_parser = overlap)]
+    pub overlap: Option<f64>,
+    /// The spindle speeds, FIRST:LAST in rev/min.
+    #[arg(long, value_name = "FIRST:LAST", default_value = "300:8000", value_parser = speed_range)]
+    pub speeds_rpm: (f64, f64),
+    /// Speeds in the grid (evenly spaced, at least 2).
+    #[arg(long, value_name = "N", default_value_t = 2000, value_parser = clap::value_parser!(u32).range(2..=200_000))]
+    pub points: u32,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Write lobes.json, the figures (lobes.png, lobes.svg) and each axis's compliance as a
+    /// tab-separated FRF (frf-<axis>-<state>.tsv: frequency Hz, real and imaginary m/N) into
+    /// DIR (created when missing).
+    #[arg(long, value_name = "DIR", value_parser = output_dir)]
+    pub out: Option<PathBuf>,
+}
+
+fn overlap(text: &str) -> Result<f64, String> {
+    let mu: f64 = text
+        .trim()
+        .parse()
+        .map_err(|e| format!("{text:?} is not a number: {e}"))?;
+    if (0.0..=1.0).contains(&mu) {
+        Ok(mu)
+    } else {
+        Err(format!(
+            "{mu} is outside 0..1 (0: no overlap, 1: each revolution cuts the whole surface)"
+        ))
+    }
+}
+
+fn speed_range(text: &str) -> Result<(f64, f64), String> {
+    let (a, b) = text
+        .split_once(':')
+        .ok_or_else(|| format!("{text:?}: expected FIRST:LAST in rev/min, e.g. 300:8000"))?;
+    let parse = |s: &str| {
+        s.trim()
+            .parse::<f64>()
+            .map_err(|e| format!("{s:?} is not a speed in rev/min: {e}"))
+    };
+    let (lo, hi) = (parse(a)?, parse(b)?);
+    if lo.is_finite() && hi.is_finite() && lo > 0.0 && hi > lo {
+        Ok((lo, hi))
+    } else {
+        Err(format!("{text}: expected 0 < FIRST < LAST rev/min"))
+    }
+}
+
+/// The text summary.
+pub fn render(r: &LobesReport, elapsed_s: f64) -> String {
+    let mut out = String::new();
+    let (first, last, n) = r.axes.first().map_or((0.0, 0.0, 0), |a| {
+        let s = &a.passive.spindle_speed_rpm;
+        (s[0], s[s.len() - 1], s.len())
+    });
+    let _ = writeln!(
+        out,
+        "stability lobes of {} ({}), {n} speeds {first:.0}-{last:.0} rev/min, in {:.1} ms",
+        r.config,
+        r.source,
+        elapsed_s * 1e3
+    );
+    for a in &r.axes {
+        let o = &a.operating_point;
+        let _ = writeln!(
+            out,
+            "{}: mu = {:.2} (regeneration factor {:.2})",
+            a.name, a.overlap, a.regeneration_factor
+        );
+        for (label, s) in [("passive", &a.passive), ("controlled", &a.controlled)] {
+            let _ = writeln!(
+                out,
+                "  {label:<10} b_lim min {:.4} mm over the grid, floor {:.4} mm at {:.1} Hz",
+                s.min_depth_limit_mm, s.floor_depth_mm, s.floor_frequency_hz
+            );
+        }
+        let _ = writeln!(
+            out,
+            "  the loop buys {:.1}x the passive tool's least chatter-free depth",
+            a.gain_in_min_depth
+        );
+        let _ = writeln!(
+            out,
+            "  at {:.0} rev/min and {} mm: passive limit {:.4} mm ({}), controlled {:.4} mm ({}, margin {:.2})",
+            o.spindle_speed_rpm,
+            o.depth_of_cut_mm,
+            o.depth_limit_passive_mm,
+            if o.margin_passive < 1.0 {
+                "chatters"
+            } else {
+                "stable"
+            },
+            o.depth_limit_controlled_mm,
+            if o.margin_controlled < 1.0 {
+                "chatters"
+            } else {
+                "stable"
+            },
+            o.margin_controlled
+        );
+    }
+    out
+}
+
+/// Computes and prints the lobes, and writes the files of `--out`.
+pub fn run(args: &LobesArgs) -> Result<(), Box<dyn std::error::Error>> {
+    let loaded = args.config.load()?;
+    let design = crate::design::design(&loaded.config)?;
+    let source = if args.truth {
+        LobeSource::Truth
+    } else {
+        LobeSource::Model
+    };
+    let opts = LobeOptions {
+        source,
+        overlap: args.overlap,
+        speeds_rpm: (args.speeds_rpm.0, args.speeds_rpm.1, args.points as usize),
+    };
+    let started = std::time::Instant::now();
+    let axes = lobes(&loaded.config, &design, &opts)?;
+    let elapsed = started.elapsed().as_secs_f64();
+    let r = report(&loaded.source_name.clone(), source, &axes);
+    if let Some(dir) = &args.out {
+        let written =
+            crate::pipelines::lobes::write_outputs(&r, &axes, &loaded.config, &design, &opts, dir)?;
+        for f in written {
+            eprintln!("wrote {}", f.display());
+        }
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        print!("{}", render(&r, elapsed));
+    }
+    Ok(())
+}

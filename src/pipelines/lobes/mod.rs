@@ -1,0 +1,185 @@
+//! `lathe-avc lobes --out DIR`: the report as lobes.json, the lobes of both tool states per
+//! axis as a figure (log depth over speed, the configured cut marked), and each compliance as a
+//! tab-separated FRF (frequency Hz, real m/N, imaginary m/N: the columns CutPro and the MAL
+//! tools read).
+
+use crate::chatter::{AxisLobes, LobeOptions, LobeSource, OperatingPoint, axis_curves};
+use crate::config::Config;
+use crate::design::Design;
+use crate::plot::{PanelSpec, write_figure};
+use lathe_design::chatter::{EdgeCompliance, Lobes};
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// The JSON document of `lobes --json` (and `lobes.json`).
+#[derive(Debug, Serialize)]
+pub struct LobesReport {
+    /// The configuration file.
+    pub config: String,
+    /// "model" or "truth".
+    pub source: &'static str,
+    /// How the lobes were computed, in words.
+    pub method: &'static str,
+    /// Per axis.
+    pub axes: Vec<AxisReport>,
+}
+
+/// One axis of [`LobesReport`].
+#[derive(Debug, Serialize)]
+pub struct AxisReport {
+    /// "radial" or "tangential".
+    pub name: &'static str,
+    /// mu of the chip thickness: the overlap factor times the regeneration factor.
+    pub overlap: f64,
+    /// The axis's regeneration (directional) factor.
+    pub regeneration_factor: f64,
+    /// The passive tool.
+    pub passive: StateReport,
+    /// The tool with its loop closed.
+    pub controlled: StateReport,
+    /// controlled min_depth_limit_mm / passive min_depth_limit_mm.
+    pub gain_in_min_depth: f64,
+    /// The configured cut.
+    pub operating_point: OperatingPoint,
+}
+
+/// One tool state's lobes.
+#[derive(Debug, Serialize)]
+pub struct StateReport {
+    /// The speeds, rev/min.
+    pub spindle_speed_rpm: Vec<f64>,
+    /// The limiting depth at each, mm (null: stable at any depth).
+    pub depth_limit_mm: Vec<Option<f64>>,
+    /// The chatter frequency at each, Hz.
+    pub chatter_frequency_hz: Vec<Option<f64>>,
+    /// The least limit over the grid, mm.
+    pub min_depth_limit_mm: f64,
+    /// The floor over every speed (the lobes' asymptote at low speed), mm.
+    pub floor_depth_mm: f64,
+    /// The chatter frequency at the floor, Hz.
+    pub floor_frequency_hz: f64,
+}
+
+/// The method, as `--json` reports it.
+pub const METHOD: &str = "the characteristic equation 1 + b K(jw) G(jw) (1 - mu e^(-jwT)) = 0 swept over the chatter frequency, for each lobe; G the edge's compliance, passive or with the sampled-data P-LQG loop closed (the law K(z), the delayed hold, the exact pulse transfer of the plant; the fundamental of the response), K the force model's stiffness per mm (its feed-through and its sampled states)";
+
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+fn state_report(l: &Lobes) -> StateReport {
+    StateReport {
+        spindle_speed_rpm: l.spindle_speed_rpm.clone(),
+        depth_limit_mm: l.depth_limit_mm.iter().map(|v| finite(*v)).collect(),
+        chatter_frequency_hz: l.chatter_frequency_hz.iter().map(|v| finite(*v)).collect(),
+        min_depth_limit_mm: l.min_depth_limit_mm,
+        floor_depth_mm: l.floor_depth_mm,
+        floor_frequency_hz: l.floor_frequency_hz,
+    }
+}
+
+/// The report of computed lobes.
+pub fn report(config: &str, source: LobeSource, axes: &[AxisLobes]) -> LobesReport {
+    LobesReport {
+        config: config.to_string(),
+        source: source.as_str(),
+        method: METHOD,
+        axes: axes
+            .iter()
+            .map(|a| AxisReport {
+                name: a.name,
+                overlap: a.overlap,
+                regeneration_factor: a.regeneration_factor,
+                passive: state_report(&a.passive),
+                controlled: state_report(&a.controlled),
+                gain_in_min_depth: a.controlled.min_depth_limit_mm / a.passive.min_depth_limit_mm,
+                operating_point: a.operating_point,
+            })
+            .collect(),
+    }
+}
+
+/// Points of the written FRFs (log-spaced over the chatter band).
+const FRF_POINTS: usize = 2000;
+
+/// Writes lobes.json, lobes.png/svg and the FRFs into `dir`; returns the files written.
+pub fn write_outputs(
+    report: &LobesReport,
+    axes: &[AxisLobes],
+    config: &Config,
+    design: &Design,
+    opts: &LobeOptions,
+    dir: &Path,
+) -> Result<Vec<PathBuf>, Box<dyn std::error::Error>> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut written = Vec::new();
+    let json = dir.join("lobes.json");
+    std::fs::write(&json, serde_json::to_string_pretty(report)?)
+        .map_err(|e| format!("{}: {e}", json.display()))?;
+    written.push(json);
+    let specs: Vec<PanelSpec> = axes.iter().map(panel).collect();
+    let panels: Vec<_> = specs.iter().map(PanelSpec::panel).collect();
+    let title = format!(
+        "Stability lobes ({}): chatter-free depth of cut, passive and controlled",
+        opts.source.as_str()
+    );
+    let (png, svg) = write_figure(&dir.join("lobes"), &title, &panels)?;
+    written.extend([png, svg]);
+    for ((name, axis), d) in config.axes.iter().into_iter().zip(&design.axes) {
+        let curves = axis_curves(config, design, axis, d, opts)?;
+        for (state, g) in [
+            ("passive", &curves.passive_compliance),
+            ("controlled", &curves.controlled_compliance),
+        ] {
+            let path = dir.join(format!("frf-{name}-{state}.tsv"));
+            std::fs::write(&path, frf_tsv(g, curves.band_hz))
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+            written.push(path);
+        }
+    }
+    Ok(written)
+}
+
+/// One axis's panel: both states' limits on a log depth axis, the configured cut marked.
+fn panel(a: &AxisLobes) -> PanelSpec {
+    let o = &a.operating_point;
+    PanelSpec {
+        title: format!(
+            "{}: mu = {:.2}; passive floor {:.3} mm, controlled {:.3} mm",
+            a.name, a.overlap, a.passive.floor_depth_mm, a.controlled.floor_depth_mm
+        ),
+        x_label: "spindle speed [rev/min]".into(),
+        y_label: "limiting depth of cut b_lim [mm]".into(),
+        x: a.passive.spindle_speed_rpm.clone(),
+        series: vec![
+            ("passive tool".into(), a.passive.depth_limit_mm.clone()),
+            (
+                "with the P-LQG loop".into(),
+                a.controlled.depth_limit_mm.clone(),
+            ),
+        ],
+        limits: vec![(
+            o.depth_of_cut_mm,
+            format!("configured depth {} mm", o.depth_of_cut_mm),
+        )],
+        vlines: vec![(
+            o.spindle_speed_rpm,
+            format!("configured speed {:.0} rev/min", o.spindle_speed_rpm),
+        )],
+        log_y: true,
+        legend_lower_left: true,
+        ..PanelSpec::default()
+    }
+}
+
+/// The compliance as tab-separated frequency [Hz], real [m/N], imaginary [m/N].
+pub fn frf_tsv(g: &EdgeCompliance, (lo, hi): (f64, f64)) -> String {
+    let mut out = String::from("# frequency_Hz\treal_m_per_N\timaginary_m_per_N\n");
+    for i in 0..FRF_POINTS {
+        let f = lo * (hi / lo).powf(i as f64 / (FRF_POINTS - 1) as f64);
+        let v = g.at(f);
+        let _ = writeln!(out, "{f:.6}\t{:.9e}\t{:.9e}", v.re, v.im);
+    }
+    out
+}

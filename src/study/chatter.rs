@@ -1,0 +1,193 @@
+//! Whether a run chattered, from the simulated lathe's own trace of the cutting edge (the truth,
+//! not the probe): the criterion `simulate --json` reports as `chatter_open` and
+//! `chatter_closed`.
+//!
+//! Regenerative chatter is a self-excited vibration: it grows from the forced level until the
+//! cut's nonlinearities bound it (the edge leaves the cut, the holder hits the actuator's end
+//! stops). A run chattered when, after the start-up transient,
+//!
+//! - the edge's vibration grew: the RMS about its own mean per spindle revolution, over the
+//!   last fifth of the run, is more than twice that over the second fifth; or
+//! - the edge left the cut (chip thickness <= 0) in more than 0.1 % of the truth steps; or
+//! - the holder sat on an end stop in more than 0.1 % of the ticks.
+//!
+//! Its frequency is the highest peak of the edge's spectrum over the last half of the run away
+//! from the spindle's harmonics (forced vibration and runout sit on them; chatter does not),
+//! and its growth per revolution the exponential fitted to the per-revolution RMS.
+
+use crate::spectrum::{segment_len_for, welch};
+use serde::Serialize;
+
+/// The part of the truth steps out of the cut, or of the ticks on an end stop, above which a
+/// run chattered.
+const NONLINEAR_FRACTION: f64 = 1e-3;
+/// The growth of the per-revolution RMS from the second to the last fifth above which a run
+/// chattered.
+const GROWTH_RATIO: f64 = 2.0;
+
+/// The verdict on one run of one axis.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Chatter {
+    /// Whether the run chattered (module documentation).
+    pub detected: bool,
+    /// The chatter frequency: the edge spectrum's highest peak away from the spindle
+    /// harmonics over the last half of the run, Hz.
+    pub frequency_hz: Option<f64>,
+    /// The fitted growth of the per-revolution RMS, per revolution (1: steady).
+    pub growth_per_rev: f64,
+    /// RMS over the last fifth / over the second fifth.
+    pub growth_ratio: f64,
+    /// The part of the truth steps with the edge out of the cut.
+    pub out_of_cut_fraction: f64,
+    /// The part of the ticks with the holder on an end stop.
+    pub end_stop_fraction: f64,
+}
+
+/// What the detector reads of one run of one axis, from the tick after the transient on.
+#[derive(Debug, Clone, Copy)]
+pub struct EdgeTrace<'a> {
+    /// The edge's true displacement per tick, m.
+    pub edge_m: &'a [f64],
+    /// Per tick, the part of its truth steps out of the cut.
+    pub out_of_cut: &'a [f64],
+    /// Per tick, whether the holder hit an end stop.
+    pub end_stop: &'a [bool],
+}
+
+/// The verdict on `trace` at the tick `tick_s`, the spindle turning once per `period_s`.
+pub fn detect(trace: &EdgeTrace<'_>, tick_s: f64, period_s: f64) -> Chatter {
+    let n = trace.edge_m.len();
+    let per_rev = ((period_s / tick_s).round() as usize).max(1);
+    let rms: Vec<f64> = trace
+        .edge_m
+        .chunks_exact(per_rev)
+        .map(dynamic_rms)
+        .collect();
+    let fifth = |k: usize| {
+        let (a, b) = (k * rms.len() / 5, (k + 1) * rms.len() / 5);
+        let part = &rms[a..b.max(a + 1).min(rms.len())];
+        (part.iter().map(|r| r * r).sum::<f64>() / part.len().max(1) as f64).sqrt()
+    };
+    let growth_ratio = if rms.len() >= 5 {
+        fifth(4) / fifth(1)
+    } else {
+        1.0
+    };
+    let out_of_cut_fraction = trace.out_of_cut.iter().sum::<f64>() / n.max(1) as f64;
+    let end_stop_fraction = trace.end_stop.iter().filter(|h| **h).count() as f64 / n.max(1) as f64;
+    let detected = growth_ratio > GROWTH_RATIO
+        || out_of_cut_fraction > NONLINEAR_FRACTION
+        || end_stop_fraction > NONLINEAR_FRACTION;
+    Chatter {
+        detected,
+        frequency_hz: detected
+            .then(|| peak_off_harmonics(&trace.edge_m[n / 2..], tick_s, period_s))
+            .flatten(),
+        growth_per_rev: growth_per_rev(&rms),
+        growth_ratio,
+        out_of_cut_fraction,
+        end_stop_fraction,
+    }
+}
+
+/// RMS about the mean.
+fn dynamic_rms(x: &[f64]) -> f64 {
+    let mean = x.iter().sum::<f64>() / x.len() as f64;
+    (x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / x.len() as f64).sqrt()
+}
+
+/// exp of the least-squares slope of ln(rms) over the revolutions.
+fn growth_per_rev(rms: &[f64]) -> f64 {
+    let points: Vec<(f64, f64)> = rms
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| **r > 0.0)
+        .map(|(j, r)| (j as f64, r.ln()))
+        .collect();
+    let m = points.len() as f64;
+    if m < 2.0 {
+        return 1.0;
+    }
+    let (sx, sy) = points
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y));
+    let (mx, my) = (sx / m, sy / m);
+    let (sxy, sxx) = points.iter().fold((0.0, 0.0), |(a, b), (x, y)| {
+        (a + (x - mx) * (y - my), b + (x - mx).powi(2))
+    });
+    (sxy / sxx).exp()
+}
+
+/// The highest peak of the spectrum of `x` more than 3 bins (and 2 % of the frequency) from
+/// every harmonic of the spindle.
+fn peak_off_harmonics(x: &[f64], tick_s: f64, period_s: f64) -> Option<f64> {
+    let fs = 1.0 / tick_s;
+    let psd = welch(x, fs, segment_len_for(x.len(), fs, 1.0)).ok()?;
+    let spindle_hz = 1.0 / period_s;
+    psd.frequency_hz
+        .iter()
+        .zip(&psd.density)
+        .filter(|(f, _)| {
+            let k = (*f / spindle_hz).round();
+            let off = (*f - k * spindle_hz).abs();
+            **f > 0.0 && off > (3.0 * psd.resolution_hz).max(0.02 * spindle_hz)
+        })
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .map(|(f, _)| *f)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trace(f: impl Fn(f64) -> f64, seconds: f64) -> Vec<f64> {
+        (0..(seconds * 1e4) as usize)
+            .map(|k| f(k as f64 * 1e-4))
+            .collect()
+    }
+
+    #[test]
+    fn a_growing_vibration_off_the_harmonics_is_chatter_at_its_frequency() {
+        let x = trace(
+            |t| 1e-9 * (2.0 * t).exp() * (2.0 * std::f64::consts::PI * 833.0 * t).sin(),
+            2.0,
+        );
+        let none = vec![0.0; x.len()];
+        let stops = vec![false; x.len()];
+        let c = detect(
+            &EdgeTrace {
+                edge_m: &x,
+                out_of_cut: &none,
+                end_stop: &stops,
+            },
+            1e-4,
+            60.0 / 2200.0,
+        );
+        assert!(c.detected, "{c:?}");
+        let f = c.frequency_hz.unwrap_or(0.0);
+        assert!((f - 833.0).abs() < 3.0, "{f}");
+        // e^(2 t) over one revolution of 27.3 ms.
+        assert!((c.growth_per_rev / (2.0 * 60.0 / 2200.0f64).exp() - 1.0).abs() < 0.01);
+    }
+
+    #[test]
+    fn a_steady_forced_vibration_is_not() {
+        let x = trace(
+            |t| 1e-7 * (2.0 * std::f64::consts::PI * 833.0 * t).sin(),
+            2.0,
+        );
+        let none = vec![0.0; x.len()];
+        let stops = vec![false; x.len()];
+        let c = detect(
+            &EdgeTrace {
+                edge_m: &x,
+                out_of_cut: &none,
+                end_stop: &stops,
+            },
+            1e-4,
+            60.0 / 2200.0,
+        );
+        assert!(!c.detected && c.frequency_hz.is_none(), "{c:?}");
+        assert!((c.growth_per_rev - 1.0).abs() < 1e-3);
+    }
+}
