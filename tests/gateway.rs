@@ -333,6 +333,7 @@ fn values_match_the_daemons_summary_and_killing_the_gateway_costs_the_loop_nothi
     let mut rig = Rig::new("values");
     let summary = rig.dir.join("summary.json");
     let summary_arg = summary.display().to_string();
+    let started_utc = now_s();
     let mut daemon = rig.daemon("daemon", &["--duration-s", "10", "--summary", &summary_arg]);
     let t0 = Instant::now();
     std::thread::sleep(Duration::from_secs(8).saturating_sub(t0.elapsed()));
@@ -493,11 +494,16 @@ fn values_match_the_daemons_summary_and_killing_the_gateway_costs_the_loop_nothi
             get("SaturatedFraction"),
             100.0 * number(&a["saturated_fraction"], "saturated")
         );
-        assert_eq!(
-            status("DisplacementRms10s"),
-            "Uncertain",
-            "the 10 s window is not full at 8 s"
-        );
+        // The 10 s window is short of full until the update the Read saw is 10 s into the
+        // run (the read is meant for 8 s in; on a loaded machine the client may start late).
+        let into_run_s = source - started_utc;
+        if into_run_s < 9.5 {
+            assert_eq!(
+                status("DisplacementRms10s"),
+                "Uncertain",
+                "the 10 s window is not full {into_run_s:.1} s into the run"
+            );
+        }
         assert_eq!(status("DisplacementRms1s"), "Good");
         assert_eq!(
             status("VibrationReduction"),

@@ -118,22 +118,39 @@ fn growth_per_rev(rms: &[f64]) -> f64 {
     (sxy / sxx).exp()
 }
 
-/// The highest peak of the spectrum of `x` more than 3 bins (and 2 % of the frequency) from
-/// every harmonic of the spindle.
+/// The highest peak of the spectrum of `x` more than 2 bins (and 2 % of the spindle frequency)
+/// from every harmonic of the spindle, refined between its bins by the parabola through the
+/// log densities of the peak and its neighbours.
 fn peak_off_harmonics(x: &[f64], tick_s: f64, period_s: f64) -> Option<f64> {
     let fs = 1.0 / tick_s;
     let psd = welch(x, fs, segment_len_for(x.len(), fs, 1.0)).ok()?;
     let spindle_hz = 1.0 / period_s;
-    psd.frequency_hz
+    let clear = (2.0 * psd.resolution_hz).max(0.02 * spindle_hz);
+    let (k, _) = psd
+        .frequency_hz
         .iter()
         .zip(&psd.density)
-        .filter(|(f, _)| {
-            let k = (*f / spindle_hz).round();
-            let off = (*f - k * spindle_hz).abs();
-            **f > 0.0 && off > (3.0 * psd.resolution_hz).max(0.02 * spindle_hz)
+        .enumerate()
+        .filter(|(_, (f, _))| {
+            let off = (*f - (*f / spindle_hz).round() * spindle_hz).abs();
+            **f > 0.0 && off > clear
         })
-        .max_by(|a, b| a.1.total_cmp(b.1))
-        .map(|(f, _)| *f)
+        .max_by(|a, b| a.1.1.total_cmp(b.1.1))?;
+    let f = psd.frequency_hz[k];
+    let (Some(lo), Some(hi)) = (
+        k.checked_sub(1).map(|j| psd.density[j]),
+        psd.density.get(k + 1),
+    ) else {
+        return Some(f);
+    };
+    let (a, b, c) = (lo.ln(), psd.density[k].ln(), hi.ln());
+    let denom = a - 2.0 * b + c;
+    let shift = if denom < 0.0 {
+        0.5 * (a - c) / denom
+    } else {
+        0.0
+    };
+    Some(f + shift.clamp(-0.5, 0.5) * psd.resolution_hz)
 }
 
 #[cfg(test)]

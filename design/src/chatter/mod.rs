@@ -11,7 +11,9 @@
 //!   one tick (the sampled-data loop and the delay line, all harmonics included).
 
 pub mod compliance;
+pub mod lifted;
 pub mod lobes;
 
 pub use compliance::{ControlledLoop, EdgeCompliance};
+pub use lifted::{LiftedCheck, LiftedLoop};
 pub use lobes::{CutDynamics, DepthLimit, LobeCurve, Lobes, depth_limit_at, lobes};

@@ -45,13 +45,12 @@ impl Segment {
             + (3.0 * t2 - 2.0 * t) * self.m1
     }
 
-    /// The antiderivative from 0 to `t`.
-    fn integral(&self, t: f64) -> f64 {
-        let (t2, t3, t4) = (t * t, t * t * t, t * t * t * t);
-        (t - t3 + 0.5 * t4) * self.p0
-            + (0.5 * t2 - 2.0 * t3 / 3.0 + 0.25 * t4) * self.m0
-            + (t3 - 0.5 * t4) * self.p1
-            + (-t3 / 3.0 + 0.25 * t4) * self.m1
+    /// d^2/dtau^2.
+    fn second(&self, t: f64) -> f64 {
+        (12.0 * t - 6.0) * self.p0
+            + (6.0 * t - 4.0) * self.m0
+            + (-12.0 * t + 6.0) * self.p1
+            + (6.0 * t - 2.0) * self.m1
     }
 }
 
@@ -103,15 +102,14 @@ impl SurfaceMemory {
         (seg.value(t), seg.slope(t) / self.step_s)
     }
 
-    /// The mean of the surface one revolution before the next truth step, m.
-    pub fn delayed_mean_over_step(&self) -> f64 {
-        // From `D` steps back to `D - 1`: the end of one segment and the start of the next.
-        let back = self.delay_steps;
-        let (first, t0) = self.segment(back);
-        let (second, t1) = self.segment(back - 1.0);
-        let head = first.integral(1.0) - first.integral(t0);
-        // The later segment from tau 0 (its early point is the first's late point).
-        head + second.integral(t1)
+    /// The value to hold over the next truth step for the surface one revolution before it,
+    /// m: the mid-step value minus h^2 / 24 of its second derivative. A held value v stands for
+    /// the continuous signal through its fundamental sinc(w h / 2) v; this one is the mid-step
+    /// value divided by that sinc to fourth order, so that the held regeneration neither lags
+    /// (an end value would, by h / 2) nor weakens (a mean would, by (w h)^2 / 12).
+    pub fn delayed_held_over_step(&self) -> f64 {
+        let (seg, t) = self.segment(self.delay_steps - 0.5);
+        seg.value(t) - seg.second(t) / 24.0
     }
 
     /// Records the surface at the new instant (one step after the newest).
@@ -197,9 +195,16 @@ mod tests {
             assert!((v - (w * t).sin()).abs() < 1e-6, "{ahead}: {v}");
             assert!((r / w - (w * t).cos()).abs() < 1e-4, "{ahead}: {r}");
         }
-        let (t0, t1) = (now - period, now + h - period);
-        let mean = ((w * t0).cos() - (w * t1).cos()) / (w * h);
-        assert!((m.delayed_mean_over_step() - mean).abs() < 1e-6);
+        // Held over a step, the value whose fundamental is the signal's: the mid-step value
+        // over sinc(w h / 2), to the cubic's accuracy in its second derivative ((w h)^4 = 3e-4
+        // here, so a few 1e-6).
+        let mid = now + 0.5 * h - period;
+        let x = 0.5 * w * h;
+        let want = (w * mid).sin() * x / x.sin();
+        let held = m.delayed_held_over_step();
+        assert!((held - want).abs() < 5e-6, "{held} vs {want}");
+        // A mean or an end value would be off by (w h)^2 / 12 = 1.4e-3 or by the phase w h / 2.
+        assert!((held - (w * mid).sin()).abs() > 1e-4);
     }
 
     #[test]

@@ -387,9 +387,9 @@ impl SimPlant {
         let deviation = x_edge - spec.operating_edge_m();
         let mu = spec.regeneration.overlap;
         // The surface one revolution back: at this instant (the chip thickness, the force
-        // model's sample) and over the step (the force held over it).
-        let (surface_now, surface_mean) = match &state.surface {
-            Some(m) => (m.delayed(0.0).0, m.delayed_mean_over_step()),
+        // model's sample) and as held over the step (the force on it).
+        let (surface_now, surface_held) = match &state.surface {
+            Some(m) => (m.delayed(0.0).0, m.delayed_held_over_step()),
             None => (0.0, 0.0),
         };
         let chip_m = spec.regeneration.chip_reserve_m + deviation - mu * surface_now;
@@ -398,7 +398,7 @@ impl SimPlant {
         }
         let out_of_cut = chip_m <= 0.0;
         let f_states = force_model_states_output(&spec.force_model, &state.force_states);
-        let f_dyn = f_states + spec.force_model.d * (deviation - mu * surface_mean);
+        let f_dyn = f_states + spec.force_model.d * (deviation - mu * surface_held);
         let cutting = if out_of_cut {
             0.0
         } else {
