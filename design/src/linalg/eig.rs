@@ -1,8 +1,8 @@
 //! Eigenvalues of real matrices, spectral radius, and a scale-free positive-semidefinite test.
 
-use nalgebra::{Complex, DMatrix, DVector, Schur, SymmetricEigen};
+use nalgebra::{Complex, DMatrix, DVector, Hessenberg, Schur, SymmetricEigen};
 
-use super::{LinalgError, balance, check};
+use super::{LinalgError, balance, check, hqr};
 
 /// QR sweeps allowed per unit of matrix order before giving up (LAPACK allows 30 per
 /// eigenvalue; nalgebra counts total sweeps).
@@ -13,7 +13,9 @@ const SWEEPS_PER_ORDER: usize = 60;
 /// The matrix is first balanced by a power-of-two diagonal similarity (as LAPACK `dgeev`
 /// does), then reduced to real Schur form by nalgebra's Francis QR. Balancing matters here:
 /// a badly scaled closed loop such as the tool plant's A - BK (entries from 1e-4 to 1e3)
-/// would otherwise lose digits of its small eigenvalues to the large entries.
+/// would otherwise lose digits of its small eigenvalues to the large entries. When that QR
+/// stalls (it has no exceptional shifts), the Hessenberg QR of [`super::hqr`], which has
+/// them, finishes the job.
 pub fn eigenvalues(a: &DMatrix<f64>) -> Result<Vec<Complex<f64>>, LinalgError> {
     eigenvalues_of(a, "A")
 }
@@ -26,14 +28,10 @@ pub(crate) fn eigenvalues_of(
     let n = check::square(a, matrix)?;
     let balanced = balance::similarity(a, &balance::balance(a));
     let max_sweeps = SWEEPS_PER_ORDER * n.max(2);
-    let schur =
-        Schur::try_new(balanced, f64::EPSILON, max_sweeps).ok_or(LinalgError::NotConverged {
-            algorithm: "real Schur (Francis QR)",
-            iterations: max_sweeps,
-            residual: f64::NAN,
-        })?;
-    let (_, t) = schur.unpack();
-    Ok(quasi_triangular_eigenvalues(&t))
+    match Schur::try_new(balanced.clone(), f64::EPSILON, max_sweeps) {
+        Some(schur) => Ok(quasi_triangular_eigenvalues(&schur.unpack().1)),
+        None => hqr::hessenberg_eigenvalues(Hessenberg::new(balanced).unpack_h()),
+    }
 }
 
 /// Eigenvalues read off the 1x1 and 2x2 diagonal blocks of a real quasi-triangular matrix.
@@ -57,7 +55,7 @@ fn quasi_triangular_eigenvalues(t: &DMatrix<f64>) -> Vec<Complex<f64>> {
 
 /// Eigenvalues of [[a, b], [c, d]], real or a conjugate pair, without cancellation in the
 /// real case (the smaller root comes from the determinant).
-fn block_2x2(a: f64, b: f64, c: f64, d: f64) -> (Complex<f64>, Complex<f64>) {
+pub(crate) fn block_2x2(a: f64, b: f64, c: f64, d: f64) -> (Complex<f64>, Complex<f64>) {
     let half_trace = 0.5 * (a + d);
     let half_gap = 0.5 * (a - d);
     let disc = half_gap * half_gap + b * c;
@@ -234,5 +232,106 @@ mod tests {
             min_symmetric_eigenvalue(&asym),
             Err(LinalgError::NotSymmetric { .. })
         ));
+    }
+
+    /// The cyclic shift of order n: its eigenvalues are the n-th roots of unity.
+    fn cyclic(n: usize) -> DMatrix<f64> {
+        DMatrix::from_fn(n, n, |i, j| if (j + 1) % n == i { 1.0 } else { 0.0 })
+    }
+
+    /// Day's matrix H(n) + eta E(n) (Sandia 96-0913), on which a QR without exceptional shifts
+    /// cycles.
+    fn day(n: usize, eta: f64) -> DMatrix<f64> {
+        DMatrix::from_fn(2 * n, 2 * n, |i, j| {
+            let pair = if i / 2 == j / 2 && i != j { 1.0 } else { 0.0 };
+            let link = if (i % 2 == 0 && i > 0 && j == i - 1) || (i == 0 && j == 2 * n - 1) {
+                eta
+            } else {
+                0.0
+            };
+            pair + link
+        })
+    }
+
+    /// The smallest singular value of A - lambda I relative to ||A||: each eigenvalue must make
+    /// it vanish to rounding (a check that needs no reference spectrum).
+    fn backward_error(a: &DMatrix<f64>, lambda: Complex<f64>) -> f64 {
+        let n = a.nrows();
+        let shifted = DMatrix::from_fn(n, n, |i, j| {
+            Complex::new(a[(i, j)], 0.0)
+                - if i == j {
+                    lambda
+                } else {
+                    Complex::new(0.0, 0.0)
+                }
+        });
+        let smallest = shifted
+            .singular_values()
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
+        smallest / a.norm()
+    }
+
+    #[test]
+    fn cyclic_shift_of_order_six_gives_the_roots_of_unity() {
+        let a = cyclic(6);
+        // nalgebra's QR alone stalls on it; the fallback must finish.
+        assert!(Schur::try_new(a.clone(), f64::EPSILON, SWEEPS_PER_ORDER * 6).is_none());
+        let want: Vec<Complex<f64>> = (0..6)
+            .map(|k| Complex::from_polar(1.0, std::f64::consts::PI * k as f64 / 3.0))
+            .collect();
+        assert_same_spectrum(&eigenvalues(&a).unwrap(), &want, 1e-13);
+    }
+
+    /// Every wanted eigenvalue matched by a distinct computed one within `tol`.
+    fn assert_same_spectrum(got: &[Complex<f64>], want: &[Complex<f64>], tol: f64) {
+        assert_eq!(got.len(), want.len(), "{got:?}");
+        let mut unused: Vec<Complex<f64>> = got.to_vec();
+        for w in want {
+            let (at, distance) = unused
+                .iter()
+                .enumerate()
+                .map(|(i, g)| (i, (g - w).norm()))
+                .min_by(|x, y| x.1.total_cmp(&y.1))
+                .unwrap();
+            assert!(distance < tol, "{w} not in {got:?}");
+            unused.remove(at);
+        }
+    }
+
+    #[test]
+    fn days_matrices_converge_with_a_rounding_level_backward_error() {
+        for eta in [1e-3, 1e-9] {
+            let a = day(4, eta);
+            assert!(Schur::try_new(a.clone(), f64::EPSILON, SWEEPS_PER_ORDER * 8).is_none());
+            let eigs = eigenvalues(&a).unwrap();
+            assert_eq!(eigs.len(), 8);
+            let trace: f64 = eigs.iter().map(|l| l.re).sum();
+            assert!(trace.abs() < 1e-14, "trace {trace}");
+            for l in &eigs {
+                assert!(backward_error(&a, *l) < 1e-14, "eta {eta}: {l}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_fallback_agrees_with_nalgebra_where_both_converge() {
+        let a = DMatrix::from_fn(7, 7, |i, j| {
+            ((3 * i + 5 * j) % 11) as f64 - 5.0 + 0.1 * i as f64
+        });
+        let want = eigenvalues(&a).unwrap();
+        let got = hqr::hessenberg_eigenvalues(Hessenberg::new(a.clone()).unpack_h()).unwrap();
+        assert_same_spectrum(&got, &want, 1e-12 * a.norm());
+        // Conjugate pairs adjacent, + first.
+        let mut i = 0;
+        while i < got.len() {
+            if got[i].im == 0.0 {
+                i += 1;
+            } else {
+                assert!(got[i].im > 0.0 && got[i + 1] == got[i].conj(), "{got:?}");
+                i += 2;
+            }
+        }
     }
 }

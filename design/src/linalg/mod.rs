@@ -23,6 +23,7 @@ pub mod dare;
 pub mod eig;
 pub mod error;
 pub mod expm;
+mod hqr;
 pub mod logm;
 pub mod stein;
 
