@@ -401,7 +401,8 @@ mod tests {
         );
         let text = error_of(r#"{"A": [[2.0]], "B": [[0.0]], "Q": [[1.0]], "R": [[1.0]]}"#);
         assert!(
-            text.contains("no stabilizing solution") && text.contains("radius 2"),
+            text.contains("no stabilizing solution exists")
+                && text.contains("(A, B) is not stabilizable: the mode at z = 2.000000"),
             "{text}"
         );
     }

@@ -242,15 +242,15 @@ fn m1(v: f64) -> DMatrix<f64> {
 fn unstabilizable_unstable_mode_is_reported_not_solved() {
     let err = solve_dare(&m1(2.0), &m1(0.0), &m1(1.0), &m1(1.0), None).unwrap_err();
     match err {
-        LinalgError::NoStabilizingSolution { spectral_radius } => {
-            assert!((spectral_radius - 2.0).abs() < 1e-12, "{spectral_radius}")
+        LinalgError::NotStabilizable { eigenvalue, .. } => {
+            assert!((eigenvalue.re - 2.0).abs() < 1e-12, "{eigenvalue}")
         }
-        other => panic!("expected NoStabilizingSolution, got {other}"),
+        other => panic!("expected NotStabilizable, got {other}"),
     }
     // A mode on the unit circle that the input cannot move: no strictly stable loop either.
     let err = solve_dare(&m1(1.0), &m1(0.0), &m1(1.0), &m1(1.0), None).unwrap_err();
     assert!(
-        matches!(err, LinalgError::NoStabilizingSolution { .. }),
+        matches!(err, LinalgError::NotStabilizable { eigenvalue, .. } if eigenvalue.re == 1.0),
         "{err}"
     );
 }

@@ -14,7 +14,7 @@
 
 use nalgebra::{Cholesky, Complex, DMatrix, DVector};
 
-use super::{LinalgError, balance, check, eig, stein};
+use super::{DareAssumptions, LinalgError, balance, check, eig, pbh, stein};
 
 /// The SDA stops when ||H_{k+1} - H_k||_F <= SDA_RTOL ||H_{k+1}||_F (scaled coordinates).
 const SDA_RTOL: f64 = 1e-15;
@@ -92,11 +92,55 @@ pub fn solve_dare(
     let data = Data { a, b, q, r, s };
     data.validate()?;
     let scaled = Scaled::new(&data)?;
-    let (x_hat, sda_iterations) = stabilizing_start(&scaled)?;
-    let (x_hat, newton_iterations) = newton_polish(&scaled, x_hat);
+    solve_scaled(&data, &scaled).map_err(|e| match e {
+        LinalgError::NoStabilizingSolution {
+            spectral_radius, ..
+        } => diagnose(&scaled, spectral_radius),
+        other => other,
+    })
+}
+
+/// Steps 5 to 8 of [`solve_dare`].
+fn solve_scaled(data: &Data<'_>, scaled: &Scaled) -> Result<DareSolution, LinalgError> {
+    let (x_hat, sda_iterations) = stabilizing_start(scaled)?;
+    let (x_hat, newton_iterations) = newton_polish(scaled, x_hat);
     let d_inv = scaled.d.map(|v| 1.0 / v);
     let x = balance::scale_rows_cols(&x_hat, &d_inv, &d_inv);
-    verify(&data, x, sda_iterations + newton_iterations, &scaled.q)
+    verify(data, x, sda_iterations + newton_iterations, &scaled.q)
+}
+
+/// Why no stabilizing solution was found: the equation's assumptions checked by PBH tests on
+/// the scaled data with the cross term removed (A - B R^-1 S' has the same unreachable modes
+/// as A, and Q - S R^-1 S' is the weight of that problem). An error of the tests themselves
+/// is returned as it is.
+fn diagnose(p: &Scaled, spectral_radius: f64) -> LinalgError {
+    let no_solution = |assumptions| LinalgError::NoStabilizingSolution {
+        spectral_radius,
+        assumptions,
+    };
+    match pbh::unreachable_mode(&p.a, &p.b, 1.0 - MARGINAL_RADIUS) {
+        Ok(Some(m)) => {
+            return LinalgError::NotStabilizable {
+                eigenvalue: m.eigenvalue,
+                pbh_residual: m.residual,
+            };
+        }
+        Ok(None) => {}
+        Err(e) => return e,
+    }
+    match eig::equilibrated_min_eigenvalue_of(&p.q, "Q - S R^-1 S'") {
+        Ok(min) if min >= -PSD_CLASSIFY_RTOL => {}
+        Ok(_) => return no_solution(DareAssumptions::IndefiniteWeight),
+        Err(e) => return e,
+    }
+    match pbh::unweighted_circle_mode(&p.a, &p.q, MARGINAL_RADIUS) {
+        Ok(Some(m)) => LinalgError::UnweightedUnitCircleMode {
+            eigenvalue: m.eigenvalue,
+            pbh_residual: m.residual,
+        },
+        Ok(None) => no_solution(DareAssumptions::Hold),
+        Err(e) => e,
+    }
 }
 
 /// The data of one DARE (S = None: no cross term).
@@ -249,27 +293,25 @@ impl Scaled {
         }
     }
 
-    /// Spectral radius of A - B K(X), infinity when it cannot be formed.
-    fn closed_loop_radius(&self, x: &DMatrix<f64>) -> f64 {
-        self.data()
-            .gain(x)
-            .and_then(|k| eig::eigenvalues_of(&(&self.a - &self.b * k), "A - BK"))
-            .map(|eigs| eig::max_modulus(&eigs))
-            .unwrap_or(f64::INFINITY)
+    /// Spectral radius of A - B K(X); an error when the gain or the eigenvalues cannot be
+    /// computed (never a made-up radius).
+    fn closed_loop_radius(&self, x: &DMatrix<f64>) -> Result<f64, LinalgError> {
+        let k = self.data().gain(x)?;
+        eig::eigenvalues_of(&(&self.a - &self.b * k), "A - BK").map(|e| eig::max_modulus(&e))
     }
 
-    /// The error for a doubling that broke down or diverged at iterate `h`: the closed loop
-    /// of `h`, or the open loop when no gain can be formed from it.
+    /// The error for a doubling that broke down or diverged at iterate `h`: no stabilizing
+    /// solution with the closed loop of `h`, or of the open loop when no finite closed loop can
+    /// be formed from it; an eigenvalue failure of the open loop as itself.
     fn no_stabilizing_solution(&self, h: &DMatrix<f64>) -> LinalgError {
-        let radius = self.closed_loop_radius(h);
-        let spectral_radius = if radius.is_finite() {
-            radius
-        } else {
-            eig::eigenvalues_of(&self.a, "A")
-                .map(|e| eig::max_modulus(&e))
-                .unwrap_or(f64::INFINITY)
+        let radius = match self.closed_loop_radius(h) {
+            Ok(r) if r.is_finite() => Ok(r),
+            _ => eig::eigenvalues_of(&self.a, "A").map(|e| eig::max_modulus(&e)),
         };
-        LinalgError::NoStabilizingSolution { spectral_radius }
+        match radius {
+            Ok(spectral_radius) => unchecked(spectral_radius),
+            Err(e) => e,
+        }
     }
 }
 
@@ -297,7 +339,7 @@ fn input_scaling(r: &DMatrix<f64>) -> DVector<f64> {
 /// itself. If even that gives no stabilizing X, none exists: its error is returned.
 fn stabilizing_start(p: &Scaled) -> Result<(DMatrix<f64>, usize), LinalgError> {
     if let Ok((x, iterations)) = sda(p, &p.q)
-        && p.closed_loop_radius(&x) < 1.0
+        && p.closed_loop_radius(&x).is_ok_and(|r| r < 1.0)
     {
         return Ok((x, iterations));
     }
@@ -311,11 +353,11 @@ fn stabilizing_start(p: &Scaled) -> Result<(DMatrix<f64>, usize), LinalgError> {
     };
     let h0 = &p.q + DMatrix::<f64>::identity(n, n) * (REGULARIZATION * scale);
     let (x, iterations) = sda(p, &h0)?;
-    let spectral_radius = p.closed_loop_radius(&x);
+    let spectral_radius = p.closed_loop_radius(&x)?;
     if spectral_radius < 1.0 {
         Ok((x, iterations))
     } else {
-        Err(LinalgError::NoStabilizingSolution { spectral_radius })
+        Err(unchecked(spectral_radius))
     }
 }
 
@@ -349,11 +391,19 @@ fn sda(p: &Scaled, h0: &DMatrix<f64>) -> Result<(DMatrix<f64>, usize), LinalgErr
         (a, g) = (a_next, g_next);
     }
     // Not converged to full accuracy: still usable if it stabilizes (Newton then finishes).
-    let spectral_radius = p.closed_loop_radius(&h);
+    let spectral_radius = p.closed_loop_radius(&h)?;
     if spectral_radius < 1.0 {
         Ok((h, SDA_MAX_ITERATIONS))
     } else {
-        Err(LinalgError::NoStabilizingSolution { spectral_radius })
+        Err(unchecked(spectral_radius))
+    }
+}
+
+/// No stabilizing solution, its assumptions still to check ([`diagnose`] does).
+fn unchecked(spectral_radius: f64) -> LinalgError {
+    LinalgError::NoStabilizingSolution {
+        spectral_radius,
+        assumptions: DareAssumptions::Unchecked,
     }
 }
 
@@ -412,14 +462,14 @@ fn verify(
     let closed_loop_eigenvalues = eig::eigenvalues_of(&(data.a - data.b * &k), "A - BK")?;
     let spectral_radius = eig::max_modulus(&closed_loop_eigenvalues);
     if spectral_radius.is_nan() || spectral_radius >= 1.0 {
-        return Err(LinalgError::NoStabilizingSolution { spectral_radius });
+        return Err(unchecked(spectral_radius));
     }
     let (_, relative_residual) = data.residual(&x, &k);
     if relative_residual.is_nan() || relative_residual > RESIDUAL_TOL {
         // Iterates whose closed loop creeps up to the unit circle while the residual stalls
         // are the signature of a mode on the circle that no gain can move.
         if 1.0 - spectral_radius < MARGINAL_RADIUS {
-            return Err(LinalgError::NoStabilizingSolution { spectral_radius });
+            return Err(unchecked(spectral_radius));
         }
         return Err(LinalgError::NotConverged {
             algorithm: "SDA + Newton (Riccati)",
@@ -470,31 +520,113 @@ mod tests {
     }
 
     #[test]
-    fn mode_on_the_unit_circle_that_nothing_moves_has_no_stabilizing_solution() {
-        // a = 1, q = 0: the only solution is x = 0 with closed loop 1.
+    fn mode_on_the_unit_circle_that_nothing_moves_is_named() {
+        // a = 1, q = 0: the only solution is x = 0 with closed loop 1; the weight misses z = 1.
         let err = solve_dare(&m1(1.0), &m1(1.0), &m1(0.0), &m1(1.0), None).unwrap_err();
-        assert!(
-            matches!(err, LinalgError::NoStabilizingSolution { .. }),
-            "{err}"
-        );
+        match err {
+            LinalgError::UnweightedUnitCircleMode { eigenvalue, .. } => {
+                assert!(
+                    (eigenvalue - Complex::new(1.0, 0.0)).norm() < 1e-12,
+                    "{err}"
+                )
+            }
+            other => panic!("expected an unweighted unit-circle mode, got {other}"),
+        }
         // An undamped rotation that Q does not see, though B reaches it.
         let rot = DMatrix::from_row_slice(2, 2, &[0.0, -1.0, 1.0, 0.0]);
         let b = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
         let err = solve_dare(&rot, &b, &DMatrix::zeros(2, 2), &m1(1.0), None).unwrap_err();
         assert!(
-            matches!(err, LinalgError::NoStabilizingSolution { .. }),
+            matches!(err, LinalgError::UnweightedUnitCircleMode { eigenvalue, .. }
+                if (eigenvalue.norm() - 1.0).abs() < 1e-12 && eigenvalue.im.abs() > 0.99),
+            "{err}"
+        );
+        assert!(
+            err.to_string().contains("not seen by the weight Q"),
             "{err}"
         );
     }
 
     #[test]
-    fn an_overflowing_plant_is_refused_with_a_readable_radius() {
-        let err = solve_dare(&m1(1e200), &m1(1.0), &m1(1.0), &m1(1.0), None).unwrap_err();
+    fn an_unstable_mode_the_input_misses_is_named() {
+        let a = DMatrix::from_row_slice(2, 2, &[2.0, 0.0, 0.0, 0.5]);
+        let b = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
+        let err = solve_dare(&a, &b, &DMatrix::identity(2, 2), &m1(1.0), None).unwrap_err();
         assert!(
-            matches!(err, LinalgError::NoStabilizingSolution { .. }),
+            matches!(err, LinalgError::NotStabilizable { eigenvalue, pbh_residual }
+                if (eigenvalue.re - 2.0).abs() < 1e-12 && pbh_residual < 1e-12),
             "{err}"
         );
-        assert!(err.to_string().contains("e199"), "{err}");
+        let text = err.to_string();
+        assert!(
+            text.contains("(A, B) is not stabilizable") && text.contains("z = 2.000000"),
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn a_kalman_filter_that_cannot_see_an_unstable_mode_is_named_undetectable() {
+        // x+ = A x + w, y = C x + v with C blind to the mode at 1.5: the dual (A', C', W, V).
+        let a = DMatrix::from_row_slice(2, 2, &[1.5, 0.0, 0.0, 0.5]);
+        let c = DMatrix::from_row_slice(1, 2, &[0.0, 1.0]);
+        let err = solve_dare(
+            &a.transpose(),
+            &c.transpose(),
+            &DMatrix::identity(2, 2),
+            &m1(1.0),
+            None,
+        )
+        .unwrap_err();
+        assert!(
+            matches!(err, LinalgError::NotStabilizable { eigenvalue, .. } if (eigenvalue.re - 1.5).abs() < 1e-12),
+            "{err}"
+        );
+        assert!(
+            err.to_string().contains("(A, C) is not detectable"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn an_overflowing_plant_is_refused_readably() {
+        // b = 1 reaches a = 1e200 only with 1e-200 of the data's norm: numerically out of
+        // reach (the relative distance to an uncontrollable pair), and the numbers stay short.
+        let err = solve_dare(&m1(1e200), &m1(1.0), &m1(1.0), &m1(1.0), None).unwrap_err();
+        assert!(
+            matches!(err, LinalgError::NotStabilizable { pbh_residual, .. } if pbh_residual < 1e-190),
+            "{err}"
+        );
+        let text = err.to_string();
+        assert!(
+            text.contains("z = 1.000000e200") && text.len() < 600,
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn a_stabilizable_weighted_problem_the_iteration_misses_says_the_assumptions_hold() {
+        let err = diagnose(
+            &Scaled::new(&Data {
+                a: &m1(0.5),
+                b: &m1(1.0),
+                q: &m1(1.0),
+                r: &m1(1.0),
+                s: None,
+            })
+            .unwrap(),
+            1.5,
+        );
+        assert!(
+            matches!(
+                err,
+                LinalgError::NoStabilizingSolution {
+                    assumptions: DareAssumptions::Hold,
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        assert!(err.to_string().contains("ill-conditioned"), "{err}");
     }
 
     #[test]

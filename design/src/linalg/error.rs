@@ -106,18 +106,50 @@ pub enum LinalgError {
     },
 
     /// No solution of the Riccati equation that makes the closed loop strictly stable was
-    /// found: typically an unstable mode that the input cannot reach (unstabilizable), or a
-    /// mode on the unit circle that neither input nor weight can move. For extremely
-    /// ill-conditioned data (entries of X spanning more than ~1e12, e.g. long integrator
-    /// chains) it can also mean the solution is not computable in double precision.
+    /// found, though the assumptions were checked and hold (the data are then too
+    /// ill-conditioned for double precision, e.g. entries of X spanning more than ~1e12 as in
+    /// long integrator chains) or cannot be checked (Q - S R^-1 S' indefinite). A failed
+    /// assumption is reported as [`LinalgError::NotStabilizable`] or
+    /// [`LinalgError::UnweightedUnitCircleMode`] instead.
     #[error(
-        "no stabilizing solution found: the closed loop A - B K of the best iterate has spectral radius {} (needs to be < 1, with a margin the iteration can resolve)",
-        readable(*.spectral_radius)
+        "no stabilizing solution found: the closed loop A - B K of the best iterate has spectral radius {} (needs to be < 1, with a margin the iteration can resolve){}",
+        readable(*.spectral_radius), .assumptions.text()
     )]
     NoStabilizingSolution {
         /// Spectral radius of the closed loop of the best iterate (or of A when no gain
         /// could be formed).
         spectral_radius: f64,
+        /// What is known of the equation's assumptions.
+        assumptions: DareAssumptions,
+    },
+
+    /// No stabilizing solution exists: a mode of A on or outside the unit circle is out of
+    /// the input's reach ((A, B) is not stabilizable). In a Kalman filter's dual equation
+    /// (A', C', W, V) this reads: the measurement does not see the mode, (A, C) is not
+    /// detectable.
+    #[error(
+        "no stabilizing solution exists: (A, B) is not stabilizable: the mode at z = {} (|z| = {}) is not inside the unit circle and the input does not reach it (smallest singular value of [A - zI, B] {:.1e} of the norm of [A, B]); in a Kalman filter's dual equation (A', C'): (A, C) is not detectable, the measurement does not see that mode",
+        complex_text(*.eigenvalue), fixed(.eigenvalue.norm()), .pbh_residual
+    )]
+    NotStabilizable {
+        /// The mode (an eigenvalue of A - B R^-1 S').
+        eigenvalue: Complex<f64>,
+        /// The PBH test's smallest singular value relative to the data's norm.
+        pbh_residual: f64,
+    },
+
+    /// No stabilizing solution exists: a mode on the unit circle is unseen by the weight
+    /// ((A, Q) has an unobservable mode on the unit circle), so the cost does not move it off
+    /// the circle. In a Kalman filter's dual equation: the process noise does not excite it.
+    #[error(
+        "no stabilizing solution exists: the mode at z = {} on the unit circle (|z| = {:.9}) is not seen by the weight Q (smallest singular value of [A - zI; Q] {:.1e} of the norm of [A; Q]), so the optimal gain leaves it there; in a Kalman filter's dual equation (A', C', W, V): the process noise W does not excite that mode",
+        complex_text(*.eigenvalue), .eigenvalue.norm(), .pbh_residual
+    )]
+    UnweightedUnitCircleMode {
+        /// The mode (an eigenvalue of A - B R^-1 S').
+        eigenvalue: Complex<f64>,
+        /// The PBH test's smallest singular value relative to the data's norm.
+        pbh_residual: f64,
     },
 
     /// An iteration stopped before meeting its accuracy target. For the Riccati solver a
@@ -207,5 +239,50 @@ fn readable(x: f64) -> String {
         format!("{x:e}")
     } else {
         format!("{x}")
+    }
+}
+
+/// z as `re` or `re +/- im i`, each with 6 decimals ([`fixed`]).
+fn complex_text(z: Complex<f64>) -> String {
+    if z.im == 0.0 {
+        fixed(z.re)
+    } else {
+        format!("{} +/- {}i", fixed(z.re), fixed(z.im.abs()))
+    }
+}
+
+/// 6 decimals when moderate, exponent notation when huge (as [`readable`]).
+fn fixed(x: f64) -> String {
+    if x.is_finite() && x.abs() >= 1e6 {
+        format!("{x:.6e}")
+    } else {
+        format!("{x:.6}")
+    }
+}
+
+/// What is known of a DARE's assumptions when no stabilizing solution was found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DareAssumptions {
+    /// Not checked yet (inside the solver only; every error it returns has them checked).
+    Unchecked,
+    /// (A, B) is stabilizable and Q sees every mode on the unit circle: a stabilizing
+    /// solution exists, the iteration did not resolve it.
+    Hold,
+    /// (A, B) is stabilizable; Q - S R^-1 S' is indefinite, so the unit-circle condition does
+    /// not decide existence.
+    IndefiniteWeight,
+}
+
+impl DareAssumptions {
+    fn text(self) -> &'static str {
+        match self {
+            DareAssumptions::Unchecked => "",
+            DareAssumptions::Hold => {
+                "; (A, B) is stabilizable and Q sees every mode on the unit circle, so one exists: the data are too ill-conditioned for the iteration in double precision"
+            }
+            DareAssumptions::IndefiniteWeight => {
+                "; (A, B) is stabilizable, but Q - S R^-1 S' is indefinite, so a stabilizing solution need not exist"
+            }
+        }
     }
 }

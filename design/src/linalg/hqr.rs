@@ -118,11 +118,11 @@ fn deflation_point(h: &DMatrix<f64>, i: usize, small: f64, ulp: f64) -> usize {
 /// deflation an exceptional pair built from the subdiagonal, which breaks the cycles the
 /// standard shifts can fall into.
 fn shifts(h: &DMatrix<f64>, l: usize, i: usize, since_deflation: usize) -> [(f64, f64); 2] {
-    let (h11, h12, h21, h22) = if since_deflation % (2 * EXCEPTIONAL_EVERY) == 0 {
+    let (h11, h12, h21, h22) = if since_deflation.is_multiple_of(2 * EXCEPTIONAL_EVERY) {
         let s = h[(i, i - 1)].abs() + h[(i - 1, i - 2)].abs();
         let d = EXCEPTIONAL_DIAGONAL * s + h[(i, i)];
         (d, EXCEPTIONAL_OFF_DIAGONAL * s, s, d)
-    } else if since_deflation % EXCEPTIONAL_EVERY == 0 {
+    } else if since_deflation.is_multiple_of(EXCEPTIONAL_EVERY) {
         let s = h[(l + 1, l)].abs() + h[(l + 2, l + 1)].abs();
         let d = EXCEPTIONAL_DIAGONAL * s + h[(l, l)];
         (d, EXCEPTIONAL_OFF_DIAGONAL * s, s, d)

@@ -25,6 +25,7 @@ pub mod error;
 pub mod expm;
 mod hqr;
 pub mod logm;
+mod pbh;
 pub mod stein;
 
 pub use dare::{DareSolution, solve_dare};
@@ -32,7 +33,7 @@ pub use eig::{
     eigenvalues, ensure_positive_semidefinite, equilibrated_min_eigenvalue,
     min_symmetric_eigenvalue, spectral_radius,
 };
-pub use error::LinalgError;
+pub use error::{DareAssumptions, LinalgError};
 pub use expm::{expm, zoh};
 pub use logm::{d2c_zoh, logm, resample_zoh};
 pub use nalgebra::Complex;
