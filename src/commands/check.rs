@@ -119,6 +119,7 @@ fn axis_summary(s: &mut String, a: &AxisDesign, r: &AxisRobustness) {
         .force
         .static_stiffness_n_per_m()
         .map_or("n/a".into(), |k| format!("{k:.3e} N/m"));
+    let reduction = crate::design::force_reduction_text(a);
     let _ = writeln!(
         s,
         "{}: tool {:.1} Hz, damping ratio {:.4}; cutting-force model {} states, static stiffness {stiffness}{}; force limit {} N, stroke +/-{:.1} µm",
@@ -132,6 +133,9 @@ fn axis_summary(s: &mut String, a: &AxisDesign, r: &AxisRobustness) {
         a.force_limit_n,
         a.stroke_limit_m * 1e6
     );
+    if let Some(text) = reduction {
+        let _ = writeln!(s, "  force model reduced to a minimal realization: {text}");
+    }
     let dm = &a.disturbance;
     let resonators: Vec<String> = dm
         .resonators

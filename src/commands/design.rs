@@ -100,6 +100,15 @@ pub struct AxisReport {
     pub force_model_poles: Vec<[f64; 2]>,
     /// The rate the force model was resampled from, when it was.
     pub force_model_resampled_from_hz: Option<f64>,
+    /// States of the force model as given (at the loop rate).
+    pub force_model_states_given: usize,
+    /// States of the force model the design uses: its minimal realization (README, `design`).
+    pub force_model_states_used: usize,
+    /// The given model's Hankel singular values, largest first, N/m.
+    pub force_model_hankel_singular_values_N_per_m: Vec<f64>,
+    /// The bound on how much the reduction changed the force model's frequency response, N/m
+    /// (0 when nothing was removed).
+    pub force_model_reduction_error_bound_N_per_m: f64,
 }
 
 /// A design, its robustness and the report of both.
@@ -165,6 +174,7 @@ pub fn report(loaded: &LoadedConfig, a: &Assessed) -> DesignReport {
 }
 
 fn axis_report(a: &AxisDesign, r: &AxisRobustness) -> AxisReport {
+    let realization = a.force.realization.as_ref();
     AxisReport {
         name: a.name,
         augmentation: format!("{:?}", a.model.augmentation).to_lowercase(),
@@ -194,6 +204,13 @@ fn axis_report(a: &AxisDesign, r: &AxisRobustness) -> AxisReport {
         force_model_static_stiffness_N_per_m: a.force.static_stiffness_n_per_m(),
         force_model_poles: a.force.ss.poles().map(|p| pairs(&p)).unwrap_or_default(),
         force_model_resampled_from_hz: a.force.resampled_from_hz,
+        force_model_states_given: realization.map_or(a.force.states(), |r| r.states_given),
+        force_model_states_used: a.force.states(),
+        force_model_hankel_singular_values_N_per_m: realization
+            .map(|r| r.hankel_singular_values.clone())
+            .unwrap_or_default(),
+        force_model_reduction_error_bound_N_per_m: realization
+            .map_or(0.0, |r| r.error_bound_n_per_m),
     }
 }
 
@@ -238,6 +255,13 @@ fn render_text(r: &DesignReport, delay: &ActuationDelay) -> String {
                 "force model: static stiffness {k:.4e} N/m, pole moduli {}",
                 moduli(&a.force_model_poles)
             );
+        }
+        if let Some(text) = crate::design::reduction_text(
+            a.force_model_states_given,
+            a.force_model_states_used,
+            a.force_model_reduction_error_bound_N_per_m,
+        ) {
+            let _ = writeln!(s, "force model reduced to a minimal realization: {text}");
         }
         let _ = writeln!(s, "K_R  = {}", vector(&a.regulator_gain.concat()));
         let _ = writeln!(s, "M    = {}", vector(&a.filter_gain.concat()));

@@ -89,3 +89,22 @@ pub fn probe_noise(p: &ProbeConfig) -> ProbeNoise {
         resolution_m: p.resolution_m,
     }
 }
+
+/// The force model's reduction in words, when the design removed states from it (`given`
+/// states as configured, `used` after the reduction, `bound_n_per_m` the bound on the change
+/// of its response): what `check`, `design` and `run` say.
+pub fn reduction_text(given: usize, used: usize, bound_n_per_m: f64) -> Option<String> {
+    (used < given).then(|| {
+        format!(
+            "{given} states as given, {used} used: {} removed as uncontrollable, unobservable or cancelled by a zero (Hankel singular value at most {:e} of the largest; the response changes by at most {bound_n_per_m:.3e} N/m)",
+            given - used,
+            lathe_design::model::MINIMAL_REALIZATION_RTOL,
+        )
+    })
+}
+
+/// [`reduction_text`] of a designed axis's force model.
+pub fn force_reduction_text(axis: &AxisDesign) -> Option<String> {
+    let r = axis.force.realization.as_ref()?;
+    reduction_text(r.states_given, axis.force.states(), r.error_bound_n_per_m)
+}

@@ -25,6 +25,7 @@ mod faults;
 mod identify;
 mod linalg_props;
 mod microhardness;
+mod minimal;
 mod monitor;
 mod plan;
 mod plot;

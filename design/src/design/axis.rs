@@ -77,7 +77,8 @@ pub struct AxisDesign {
     pub name: &'static str,
     /// Eq. 25 as configured (before the coupled augmentation adds the cutting stiffness).
     pub tool: ToolActuator,
-    /// Eq. 23/28 at the loop rate.
+    /// Eq. 23/28 at the loop rate, as a minimal realization (see [`ForceModel::minimal`]):
+    /// the model the law is designed on.
     pub force: ForceModel,
     /// The disturbance model the filter assumes.
     pub disturbance: DisturbanceModel,
@@ -211,6 +212,9 @@ pub fn design_axis(
         force_limit_n,
         stroke_limit_m,
     } = axis;
+    // Non-minimal parts (an identified model of too high an order) only make the equations
+    // ill-conditioned: the law is designed on the minimal realization.
+    let force = force.minimal().map_err(model_err)?;
     let delay = InputDelay::new(delay_s, tick_s).map_err(model_err)?;
     let discrete = disturbance.discretize(tick_s).map_err(model_err)?;
     let model = AugmentedModel::build(AugmentedParts {

@@ -11,6 +11,7 @@
 //! | [`eigenvalues`], [`spectral_radius`], [`min_symmetric_eigenvalue`] | spectra and definiteness |
 //! | [`solve_stein`] | discrete Lyapunov (Stein) equation X = A'XA + Q |
 //! | [`solve_dare`] | discrete algebraic Riccati equation, LQR / Kalman gains |
+//! | [`balanced_truncation`] | Hankel singular values, a minimal (balanced) realization |
 //!
 //! Physical models here mix units (tool displacement in metres, velocity in m/s, force in
 //! newtons), so matrices are routinely scaled over 10+ orders of magnitude. The algorithms
@@ -18,6 +19,7 @@
 //! `balance`), and judge accuracy by scale-invariant (componentwise) measures.
 
 mod balance;
+mod balanced;
 mod check;
 pub mod dare;
 pub mod eig;
@@ -28,6 +30,7 @@ pub mod logm;
 mod pbh;
 pub mod stein;
 
+pub use balanced::{Truncation, balanced_truncation};
 pub use dare::{DareSolution, solve_dare};
 pub use eig::{
     eigenvalues, ensure_positive_semidefinite, equilibrated_min_eigenvalue,

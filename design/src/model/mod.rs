@@ -14,6 +14,6 @@ pub use augmented::{Augmentation, AugmentedModel, AugmentedParts, StateLayout, c
 pub use delay::{DelayedZoh, InputDelay, MAX_DELAY_TICKS, discretize_delayed};
 pub use disturbance::{DiscreteDisturbance, DisturbanceModel, GaussMarkov, Resonator};
 pub use error::ModelError;
-pub use force_model::{ForceModel, ForceModelRows};
+pub use force_model::{ForceModel, ForceModelRows, MINIMAL_REALIZATION_RTOL, Realization};
 pub use state_space::DiscreteStateSpace;
 pub use tool_actuator::ToolActuator;

@@ -58,6 +58,14 @@ pub fn prepare_with(
 /// mismatch screen is unstable ([`crate::design::Robustness`]).
 pub fn robust_controller(config: &crate::config::Config) -> Result<Controller, DaemonError> {
     let d = design(config)?;
+    for axis in &d.axes {
+        if let Some(text) = crate::design::force_reduction_text(axis) {
+            tracing::info!(
+                "{}: force model reduced to a minimal realization: {text}",
+                axis.name
+            );
+        }
+    }
     crate::design::Robustness::assess(&d, config)?.require_stable()?;
     Ok(d.controller()?)
 }
