@@ -226,3 +226,26 @@ fn a_near_cancelling_pole_zero_pair_is_reduced_and_a_real_mode_is_kept() {
     let summary = lathe_avc::commands::check::run(&apart).unwrap_or_else(|e| panic!("{e}"));
     assert!(!summary.contains("minimal realization"), "{summary}");
 }
+
+/// A ring of six delays, x_(i+1)[k+1] = 0.9 x_i[k]: nalgebra's own eigenvalue routine loops for
+/// ever on it; validation must finish (and the design too).
+#[test]
+fn a_force_model_that_is_a_ring_of_delays_is_checked_in_bounded_time() {
+    let ring: Vec<Vec<f64>> = (0..6)
+        .map(|i| {
+            (0..6)
+                .map(|j| if (j + 1) % 6 == i { 0.9 } else { 0.0 })
+                .collect()
+        })
+        .collect();
+    let mut b = [0.0; 6];
+    b[0] = 1.0;
+    let loaded = sim_with_force_model(&model_body(&ring, &b, &b));
+    let d = design(&loaded.config).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(d.axes[0].force.states(), 6, "the ring is minimal");
+    let poles = d.axes[0].force.ss.poles().unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        poles.iter().all(|z| (z.norm() - 0.9).abs() < 1e-12),
+        "{poles:?}"
+    );
+}

@@ -300,18 +300,17 @@ pub(super) fn check_shape(
 }
 
 /// A force model is a discrete-time model: all its poles must lie strictly inside the unit circle.
+/// (The design's eigenvalue routine, bounded: nalgebra's own loops for ever on some matrices,
+/// such as a ring of delays.)
 pub(super) fn check_discrete_stable(v: &mut Checks, key: &str, rows: &[Vec<f64>]) {
     let n = rows.len();
     let a = DMatrix::from_fn(n, n, |i, j| rows[i][j]);
-    let radius = a
-        .complex_eigenvalues()
-        .iter()
-        .map(|z| z.norm())
-        .fold(0.0_f64, f64::max);
-    if radius.is_nan() || radius >= 1.0 {
-        v.fail(
+    match lathe_design::linalg::spectral_radius(&a) {
+        Ok(radius) if radius < 1.0 => {}
+        Ok(radius) => v.fail(
             key,
             format!("the force model is not stable as a discrete-time model: its largest pole modulus is {radius:.6} (must be < 1)"),
-        );
+        ),
+        Err(e) => v.fail(key, format!("the force model's poles cannot be computed: {e}")),
     }
 }
