@@ -111,9 +111,8 @@ fn nine_identical_modes_reach_the_reduction_of_their_minimal_form_within_a_tenth
         duration_s: 5.0,
         seed: 1,
     };
-    let run = |c: &LoadedConfig| {
-        run_study(c, options, &mut |_, _| {}).unwrap_or_else(|e| panic!("{e}"))
-    };
+    let run =
+        |c: &LoadedConfig| run_study(c, options, &mut |_, _| {}).unwrap_or_else(|e| panic!("{e}"));
     let (s9, s1) = (run(&nine), run(&one));
     for (a9, a1) in s9.summary.axes.iter().zip(&s1.summary.axes) {
         println!(
