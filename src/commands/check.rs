@@ -67,6 +67,17 @@ pub fn summary(loaded: &LoadedConfig, a: &Assessed) -> String {
         "{}: ok (everything `run` checks before starting passed)",
         loaded.source_name
     );
+    if !loaded.warnings.is_empty() {
+        let n = loaded.warnings.len();
+        let _ = writeln!(
+            s,
+            "{n} warning{} (values that load but look wrong, keys this mode ignores):",
+            if n == 1 { "" } else { "s" }
+        );
+        for w in &loaded.warnings {
+            let _ = writeln!(s, "  {w}");
+        }
+    }
     let _ = writeln!(
         s,
         "loop: {} Hz (period {:.1} us), {}, backend: {}",

@@ -36,6 +36,9 @@ pub struct DesignReport {
     pub law: &'static str,
     /// Per axis.
     pub axes: Vec<AxisReport>,
+    /// The configuration's warnings: implausible values and ignored keys, each with its reason
+    /// (README, "Configuration reference").
+    pub warnings: Vec<crate::config::Warning>,
 }
 
 /// One axis of [`DesignReport`].
@@ -134,6 +137,7 @@ pub fn run(
     allow_fragile: bool,
     plot_dir: Option<&std::path::Path>,
 ) -> Result<String, DesignError> {
+    crate::config::show_warnings(&loaded.warnings);
     let a = assess(loaded)?;
     if let Some(dir) = plot_dir {
         let files = plot(&a, dir).map_err(|message| DesignError::Plot { message })?;
@@ -170,6 +174,7 @@ pub fn report(loaded: &LoadedConfig, a: &Assessed) -> DesignReport {
             .zip(a.robustness.axes.iter())
             .map(|(axis, r)| axis_report(axis, r))
             .collect(),
+        warnings: loaded.warnings.clone(),
     }
 }
 

@@ -97,6 +97,7 @@ pub fn run(args: &RunArgs) -> Result<u8, Box<dyn std::error::Error>> {
         env!("CARGO_PKG_VERSION"),
         loaded.source_name
     );
+    crate::config::show_warnings(&loaded.warnings);
     let options = RunOptions {
         duration_s: args.duration,
         summary: args.summary.clone(),

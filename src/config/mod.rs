@@ -19,5 +19,18 @@ pub use load::{
 };
 pub use schema::*;
 pub use validate::{
-    MAX_FORCE_LIMIT_N, MAX_FORCE_MODEL_STATES, MAX_RESONATORS, MIN_SAMPLES_PER_PERIOD,
+    MAX_FORCE_LIMIT_N, MAX_FORCE_MODEL_STATES, MAX_RESONATORS, MAX_SAMPLES_PER_TOOL_PERIOD,
+    MAX_TOOL_MASS_KG, MIN_SAMPLES_PER_PERIOD, MIN_TIME_CONSTANT_TICKS, MIN_TOOL_MASS_KG, Warning,
+    WarningKind,
 };
+
+/// Logs `warnings` as `run` and `design` show them at start: implausible values as warnings,
+/// ignored keys as information (each with its reason).
+pub fn show_warnings(warnings: &[Warning]) {
+    for w in warnings {
+        match w.kind {
+            WarningKind::Implausible => tracing::warn!("{w}"),
+            WarningKind::Ignored => tracing::info!("{w}"),
+        }
+    }
+}

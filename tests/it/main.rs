@@ -36,3 +36,4 @@ mod systemd;
 mod telemetry_ipc;
 mod telemetry_unit;
 mod timing;
+mod warnings;

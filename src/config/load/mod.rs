@@ -2,7 +2,7 @@
 //! problem into a message that names the file, the line and column, and the key.
 
 use super::schema::{Config, DelayKeyword, DelaySetting};
-use super::validate::validate;
+use super::validate::{Warning, validate, warnings};
 use std::fmt;
 use std::path::{Path, PathBuf};
 use toml::de::{DeTable, DeValue};
@@ -31,6 +31,9 @@ pub struct LoadedConfig {
     /// Where the values that did not come from this file came from: per dotted key, the
     /// included file and, for a commissioned value, its note (`[commissioned.values]`).
     pub sources: Vec<(String, String)>,
+    /// Values that load but look wrong, and keys the configured mode ignores (shown by
+    /// `check`, `design` and `run` at start; README, "Configuration reference").
+    pub warnings: Vec<Warning>,
 }
 
 /// One problem found in a configuration file.
@@ -142,11 +145,13 @@ pub fn load_str(
         )
         .collect();
     if problems.is_empty() {
+        let warnings = located_warnings(&config, merged.as_ref(), text, source_name);
         Ok(LoadedConfig {
             config,
             source_name: source_name.to_string(),
             text: text.to_string(),
             sources,
+            warnings,
         })
     } else {
         Err(ConfigError {
@@ -154,6 +159,27 @@ pub fn load_str(
             problems,
         })
     }
+}
+
+/// The warnings of a validated configuration, each located in the file its key came from.
+fn located_warnings(
+    config: &Config,
+    merged: Option<&Merged>,
+    text: &str,
+    source_name: &str,
+) -> Vec<Warning> {
+    let own_table = text.parse::<toml::Table>().unwrap_or_default();
+    let table = merged.map_or(&own_table, |m| &m.table);
+    let mut list = warnings(config, &|key| lookup(table, key).is_some());
+    for w in &mut list {
+        w.location = match merged.and_then(|m| m.owner(&w.key)) {
+            Some(inc) => {
+                locate_key(&inc.text, &w.key).map(|(l, c)| format!("{}:{l}:{c}", inc.name))
+            }
+            None => locate_key(text, &w.key).map(|(l, c)| format!("{source_name}:{l}:{c}")),
+        };
+    }
+    list
 }
 
 /// Deserializes the merged table; a problem is located in the file its key came from.

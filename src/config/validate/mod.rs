@@ -6,9 +6,14 @@ use nalgebra::DMatrix;
 
 mod axes;
 mod daemon;
+mod warnings;
 
 use axes::check_axis;
 use daemon::{check_can, check_runtime, check_sim};
+pub use warnings::{
+    MAX_SAMPLES_PER_TOOL_PERIOD, MAX_TOOL_MASS_KG, MIN_TIME_CONSTANT_TICKS, MIN_TOOL_MASS_KG,
+    Warning, WarningKind, warnings,
+};
 
 /// The loop must sample the tool mode at least this many times per period (Nyquist is 2; at 3
 /// the mode sits at 0.33 of the sample rate, where a ZOH loop still has phase to spare).
