@@ -731,3 +731,54 @@ fn a_passive_run_sets_the_baseline_that_survives_a_gateway_restart() {
     }
     eprintln!("test wall {:.1} s", started.elapsed().as_secs_f64());
 }
+
+/// The hash the shop's MES watches is the configuration as loaded: a re-commissioned
+/// `plant.toml` pulled in by `include` changes `Configuration.Hash`, and it is the identity
+/// `check` prints (the run summary carries it too: tests/it/identity.rs).
+#[test]
+fn the_configuration_hash_changes_with_an_included_file_as_in_check() {
+    let _serial = serial();
+    let mut rig = Rig::new("hash");
+    let text = std::fs::read_to_string(&rig.config).unwrap_or_else(|e| panic!("{e}"));
+    std::fs::write(&rig.config, format!("include = [\"plant.toml\"]\n{text}"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut hashes = Vec::new();
+    for stiffness in ["1.68e7", "1.69e7"] {
+        let plant = format!("[axes.radial.tool]\nstiffness_N_per_m = {stiffness}\n");
+        std::fs::write(rig.dir.join("plant.toml"), plant).unwrap_or_else(|e| panic!("{e}"));
+        rig.restart_gateway();
+        let check = lathe()
+            .args(["check", "--config"])
+            .arg(&rig.config)
+            .output()
+            .unwrap_or_else(|e| panic!("{e}"));
+        let check = String::from_utf8_lossy(&check.stdout).into_owned();
+        let from_check = check
+            .lines()
+            .find_map(|l| l.strip_prefix("identity: sha256 "))
+            .and_then(|rest| rest.split(' ').next())
+            .unwrap_or_else(|| panic!("no identity in check's output:\n{check}"))
+            .to_string();
+        let until = Instant::now() + Duration::from_secs(20);
+        let model = loop {
+            let m = rig.session("read", &[]);
+            if m.get("error").is_none() || Instant::now() > until {
+                break m;
+            }
+            std::thread::sleep(Duration::from_millis(300));
+        };
+        let served = model["nodes"]["Configuration.Hash"]["value"]
+            .as_str()
+            .unwrap_or_else(|| panic!("no hash: {model}\n{}", rig.log("gateway-again.err")))
+            .to_string();
+        eprintln!("stiffness {stiffness}: Configuration.Hash {served}");
+        assert_eq!(served, from_check, "the gateway and check agree");
+        hashes.push(served);
+    }
+    assert_ne!(hashes[0], hashes[1], "the included file is covered");
+    assert_ne!(
+        hashes[1],
+        lathe_gateway::sha256_hex(format!("include = [\"plant.toml\"]\n{text}").as_bytes()),
+        "not the main file's text alone"
+    );
+}

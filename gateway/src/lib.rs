@@ -40,7 +40,8 @@ pub struct AxisMargins {
 pub struct MachineIdentity {
     /// The configuration file (as given, or the embedded default's name).
     pub config_file: String,
-    /// SHA-256 of the file's bytes, hex.
+    /// SHA-256 of the configuration as loaded, hex: the main file and every file it pulls in
+    /// (the app's `ConfigIdentity`, which `check` prints and the daemon's run summary carries).
     pub config_sha256: String,
     /// Control loop rate, Hz.
     pub loop_rate_hz: f64,

@@ -112,6 +112,7 @@ pub fn summary(loaded: &LoadedConfig, a: &Assessed) -> String {
     for (axis, r) in d.axes.iter().zip(&a.robustness.axes) {
         axis_summary(&mut s, axis, r);
     }
+    identity_summary(&mut s, loaded);
     if !loaded.sources.is_empty() {
         let _ = writeln!(
             s,
@@ -123,6 +124,33 @@ pub fn summary(loaded: &LoadedConfig, a: &Assessed) -> String {
         }
     }
     s
+}
+
+/// The identity of the configuration as loaded, and every path it names, resolved.
+fn identity_summary(s: &mut String, loaded: &LoadedConfig) {
+    let id = &loaded.identity;
+    let _ = writeln!(
+        s,
+        "identity: sha256 {} of {} file{} as loaded ({})",
+        id.sha256,
+        id.files.len(),
+        if id.files.len() == 1 { "" } else { "s" },
+        id.files.join(", ")
+    );
+    let _ = writeln!(s, "paths (each relative to the file that names it):");
+    for p in &loaded.paths {
+        let from = p
+            .named_in
+            .as_ref()
+            .map_or("default".to_string(), |f| format!("in {f}"));
+        let _ = writeln!(
+            s,
+            "  {} = {} -> {} ({from})",
+            p.key,
+            p.written.display(),
+            p.resolved.display()
+        );
+    }
 }
 
 fn axis_summary(s: &mut String, a: &AxisDesign, r: &AxisRobustness) {

@@ -55,8 +55,9 @@ pub enum GatewayUserAction {
     },
 }
 
-/// The configuration's identity: file, SHA-256 of its text, loop rate, delay and the design's
-/// margins per axis (as `design --json`).
+/// The configuration's identity: file, SHA-256 of the configuration as loaded (every file,
+/// [`crate::config::ConfigIdentity`]), loop rate, delay and the design's margins per axis (as
+/// `design --json`).
 pub fn identity(loaded: &LoadedConfig) -> Result<MachineIdentity, crate::design::DesignError> {
     let assessed = crate::commands::design::assess(loaded)?;
     let report = crate::commands::design::report(loaded, &assessed);
@@ -70,7 +71,7 @@ pub fn identity(loaded: &LoadedConfig) -> Result<MachineIdentity, crate::design:
     };
     Ok(MachineIdentity {
         config_file: loaded.source_name.clone(),
-        config_sha256: lathe_gateway::sha256_hex(loaded.text.as_bytes()),
+        config_sha256: loaded.identity.sha256.clone(),
         loop_rate_hz: report.loop_rate_hz,
         actuation_delay_s: report.actuation_delay_s,
         margins: [margins(0), margins(1)],

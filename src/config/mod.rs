@@ -14,8 +14,8 @@ pub mod template;
 mod validate;
 
 pub use load::{
-    ConfigError, EMBEDDED_DEFAULT_NAME, LoadedConfig, MAX_CONFIG_FILE_BYTES, Problem,
-    embedded_default, load_file, load_str,
+    ConfigError, ConfigIdentity, EMBEDDED_DEFAULT_NAME, LoadedConfig, MAX_CONFIG_FILE_BYTES,
+    Problem, ResolvedPath, embedded_default, load_file, load_str,
 };
 pub use schema::*;
 pub use validate::{

@@ -23,6 +23,7 @@ mod disturbance;
 mod docs;
 mod faults;
 mod identify;
+mod identity;
 mod linalg_props;
 mod microhardness;
 mod minimal;

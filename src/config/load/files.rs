@@ -4,25 +4,21 @@
 use super::*;
 
 /// `controller.actuation_delay_s = "measured"`: reads the p99 of `sample_to_command_us` from
-/// the calibration run's summary named by `calibration_summary_file`.
+/// the calibration run's summary named by `calibration_summary_file` (resolved already, see
+/// [`super::paths`]); the file read goes onto `read`.
 pub(super) fn resolve_calibration(
     config: &mut Config,
     text: &str,
     source_name: &str,
-    base_dir: &Path,
+    read: &mut Vec<ReadFile>,
 ) -> Result<(), ConfigError> {
     let measured = Some(DelaySetting::Keyword(DelayKeyword::Measured));
     if config.controller.actuation_delay_s != measured {
         return Ok(());
     }
     // A missing file key is reported by validation, with the other problems.
-    let Some(file) = config.controller.calibration_summary_file.clone() else {
+    let Some(path) = config.controller.calibration_summary_file.clone() else {
         return Ok(());
-    };
-    let path = if file.is_absolute() {
-        file
-    } else {
-        base_dir.join(file)
     };
     let key = "controller.calibration_summary_file";
     let fail = |message: String| {
@@ -62,14 +58,21 @@ pub(super) fn resolve_calibration(
     }
     config.controller.measured_sample_to_command =
         Some((p99_us * 1e-6, format!("{}, {count} cycles", path.display())));
+    read.push(ReadFile {
+        role: "calibration_summary_file".into(),
+        name: path.display().to_string(),
+        text: summary,
+    });
     Ok(())
 }
 
+/// Reads each axis's `force_model_file` (resolved already, see [`super::paths`]) into its
+/// `force_model`; the files read go onto `read`.
 pub(super) fn resolve_force_model_files(
     config: &mut Config,
     text: &str,
     source_name: &str,
-    base_dir: &Path,
+    read: &mut Vec<ReadFile>,
 ) -> Result<(), ConfigError> {
     for (name, axis) in [
         ("radial", &mut config.axes.radial),
@@ -95,11 +98,7 @@ pub(super) fn resolve_force_model_files(
                 }));
             }
             (None, Some(file)) => {
-                let path: PathBuf = if file.is_absolute() {
-                    file.clone()
-                } else {
-                    base_dir.join(file)
-                };
+                let path: PathBuf = file.clone();
                 let file_key = format!("{key}.force_model_file");
                 let pointer = || Problem {
                     location: locate_key(text, &file_key),
@@ -130,6 +129,11 @@ pub(super) fn resolve_force_model_files(
                     },
                 )?;
                 axis.force_model = Some(model);
+                read.push(ReadFile {
+                    role: format!("force_model_file ({name})"),
+                    name: path.display().to_string(),
+                    text: model_text,
+                });
             }
             (Some(_), None) => {}
         }

@@ -7,7 +7,12 @@ pub(super) const MAX_INCLUDES: usize = 8;
 
 /// An included file, parsed.
 pub(super) struct Included {
+    /// The path as shown (the name joined to the main file's directory).
     pub(super) name: String,
+    /// As the main file's `include` writes it.
+    written: String,
+    /// Its directory: the paths it names are relative to it.
+    pub(super) dir: PathBuf,
     pub(super) text: String,
     table: toml::Table,
     /// `[commissioned.values]`: per dotted key, the note on where the value came from.
@@ -27,6 +32,32 @@ impl Merged {
             .iter()
             .rev()
             .find(|inc| lookup(&inc.table, key).is_some())
+    }
+
+    /// The included files, as `include.N` paths named by the main file.
+    pub(super) fn included_paths(&self) -> Vec<ResolvedPath> {
+        self.includes
+            .iter()
+            .enumerate()
+            .map(|(i, inc)| ResolvedPath {
+                key: format!("include.{i}"),
+                written: PathBuf::from(&inc.written),
+                resolved: PathBuf::from(&inc.name),
+                named_in: None,
+            })
+            .collect()
+    }
+
+    /// The included files' texts in order, for the identity.
+    pub(super) fn read_files(&self) -> Vec<ReadFile> {
+        self.includes
+            .iter()
+            .map(|inc| ReadFile {
+                role: "include".into(),
+                name: inc.name.clone(),
+                text: inc.text.clone(),
+            })
+            .collect()
     }
 
     /// Every leaf an include set, with its origin.
@@ -168,6 +199,8 @@ pub(super) fn merge_includes(
         merge_into(&mut table, &inc_table);
         includes.push(Included {
             name: shown,
+            written: name,
+            dir: path.parent().map(Path::to_path_buf).unwrap_or_default(),
             text: inc_text,
             table: inc_table,
             notes,

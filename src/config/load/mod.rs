@@ -9,10 +9,13 @@ use toml::de::{DeTable, DeValue};
 
 mod files;
 mod include;
+mod paths;
 
 pub use files::MAX_CONFIG_FILE_BYTES;
 use files::*;
 use include::*;
+pub use paths::{ConfigIdentity, ResolvedPath};
+use paths::{Origin, ReadFile, resolve_paths};
 
 /// The name under which the embedded default configuration is reported.
 pub const EMBEDDED_DEFAULT_NAME: &str = "<embedded configs/sim.toml>";
@@ -34,6 +37,12 @@ pub struct LoadedConfig {
     /// Values that load but look wrong, and keys the configured mode ignores (shown by
     /// `check`, `design` and `run` at start; README, "Configuration reference").
     pub warnings: Vec<Warning>,
+    /// Every path the configuration names (and the gateway's defaults), each resolved
+    /// relative to the file that names it; `config` holds the resolved ones.
+    pub paths: Vec<ResolvedPath>,
+    /// The configuration as loaded, every file read: what `check` prints, the daemon's run
+    /// summary carries and the gateway serves as `Configuration.Hash`.
+    pub identity: ConfigIdentity,
 }
 
 /// One problem found in a configuration file.
@@ -108,7 +117,8 @@ pub fn load_file(path: &Path) -> Result<LoadedConfig, ConfigError> {
     load_str(&text, &name, &base_dir)
 }
 
-/// Parses and validates configuration text; `base_dir` resolves relative `force_model_file`s.
+/// Parses and validates configuration text; `base_dir` is the directory of the file it is
+/// (the paths it names are relative to it, those of an included file to that file's).
 pub fn load_str(
     text: &str,
     source_name: &str,
@@ -119,8 +129,17 @@ pub fn load_str(
         None => (parse_toml(text, source_name)?, Vec::new()),
         Some(m) => (parse_merged(m, text, source_name)?, m.sources()),
     };
-    resolve_force_model_files(&mut config, text, source_name, base_dir)?;
-    resolve_calibration(&mut config, text, source_name, base_dir)?;
+    let own_table = text.parse::<toml::Table>().unwrap_or_default();
+    let table = merged.as_ref().map_or(&own_table, |m| &m.table);
+    let origin = Origin {
+        source_name,
+        base_dir,
+        merged: merged.as_ref(),
+    };
+    let paths = resolve_paths(&mut config, &origin, &|key| lookup(table, key).is_some());
+    let mut read = merged.as_ref().map(Merged::read_files).unwrap_or_default();
+    resolve_force_model_files(&mut config, text, source_name, &mut read)?;
+    resolve_calibration(&mut config, text, source_name, &mut read)?;
     let problems: Vec<Problem> = validate(&config)
         .into_iter()
         .map(
@@ -145,13 +164,20 @@ pub fn load_str(
         )
         .collect();
     if problems.is_empty() {
-        let warnings = located_warnings(&config, merged.as_ref(), text, source_name);
+        let warnings = located_warnings(&config, merged.as_ref(), table, text, source_name);
+        let main = ReadFile {
+            role: "main".into(),
+            name: source_name.to_string(),
+            text: text.to_string(),
+        };
         Ok(LoadedConfig {
             config,
             source_name: source_name.to_string(),
             text: text.to_string(),
             sources,
             warnings,
+            paths,
+            identity: ConfigIdentity::of(&main, &read),
         })
     } else {
         Err(ConfigError {
@@ -165,11 +191,10 @@ pub fn load_str(
 fn located_warnings(
     config: &Config,
     merged: Option<&Merged>,
+    table: &toml::Table,
     text: &str,
     source_name: &str,
 ) -> Vec<Warning> {
-    let own_table = text.parse::<toml::Table>().unwrap_or_default();
-    let table = merged.map_or(&own_table, |m| &m.table);
     let mut list = warnings(config, &|key| lookup(table, key).is_some());
     for w in &mut list {
         w.location = match merged.and_then(|m| m.owner(&w.key)) {

@@ -14,6 +14,11 @@ use serde::Serialize;
 pub struct RunSummary {
     /// Configuration source.
     pub config: String,
+    /// SHA-256 of the configuration as loaded, every file (what `check` prints and the
+    /// gateway serves as `Configuration.Hash`).
+    pub config_sha256: String,
+    /// The files it covers, in order (`main: ...`, `include: ...`, ...).
+    pub config_files: Vec<String>,
     /// HAL backend.
     pub backend: &'static str,
     /// Loop rate, Hz.
@@ -107,6 +112,8 @@ pub(super) fn summarize(
 ) -> RunSummary {
     RunSummary {
         config: loaded.source_name.clone(),
+        config_sha256: loaded.identity.sha256.clone(),
+        config_files: loaded.identity.files.clone(),
         backend,
         loop_rate_hz: loaded.config.controller.loop_rate_hz,
         duration_s: wall_s,
