@@ -123,6 +123,28 @@ pub fn with_line(text: &str, table: &str, line: &str) -> String {
     text.replacen(&header, &format!("{header}{line}\n"), 1)
 }
 
+/// `text` without the table `header` (its header line, comment and all, up to the next table).
+pub fn without_table(text: &str, header: &str) -> String {
+    let start = text
+        .find(&format!("\n{header}"))
+        .unwrap_or_else(|| panic!("no table {header}"))
+        + 1;
+    let end = text[start + 1..]
+        .find("\n[")
+        .map_or(text.len(), |i| start + i + 2);
+    format!("{}{}", &text[..start], &text[end..])
+}
+
+/// `text` with the table `header` replaced by `header` and `body` (at the same place).
+pub fn with_table(text: &str, header: &str, body: &str) -> String {
+    let start = text
+        .find(&format!("\n{header}"))
+        .unwrap_or_else(|| panic!("no table {header}"))
+        + 1;
+    let rest = without_table(text, header);
+    format!("{}{header}\n{body}\n{}", &rest[..start], &rest[start..])
+}
+
 /// Loads configuration text as a file in configs/ would be.
 pub fn load_text(text: &str) -> LoadedConfig {
     lathe_avc::config::load_str(text, "variant.toml", std::path::Path::new("configs"))

@@ -149,14 +149,7 @@ fn a_force_model_file_is_read_relative_to_the_config() {
     let model = "sample_rate_hz = 10000.0\na = [[0.5]]\nb = [[100.0]]\nc = [[2.0]]\nd = [[0.0]]\nstatic_force_N = 8.0\n";
     std::fs::write(dir.join("radial-force.toml"), model).unwrap_or_else(|e| panic!("{e}"));
     // Replace the inline [axes.radial.force_model] table by a reference to the file.
-    let start = SIM
-        .find("[axes.radial.force_model]")
-        .unwrap_or_else(|| panic!("table"));
-    let end = start
-        + SIM[start..]
-            .find("[axes.radial.probe]")
-            .unwrap_or_else(|| panic!("next table"));
-    let without_table = format!("{}{}", &SIM[..start], &SIM[end..]);
+    let without_table = common::without_table(SIM, "[axes.radial.force_model]");
     let text = without_table.replacen(
         "[axes.radial.tool]",
         "force_model_file = \"radial-force.toml\"\n\n[axes.radial.tool]",

@@ -161,14 +161,7 @@ fn a_force_model_file_is_part_of_the_identity() {
 
 /// sim.toml without its inline radial force-model table.
 fn without_radial_force_table() -> String {
-    let start = SIM
-        .find("[axes.radial.force_model]")
-        .unwrap_or_else(|| panic!("table"));
-    let end = start
-        + SIM[start..]
-            .find("[axes.radial.probe]")
-            .unwrap_or_else(|| panic!("next"));
-    format!("{}{}", &SIM[..start], &SIM[end..])
+    common::without_table(SIM, "[axes.radial.force_model]")
 }
 
 #[test]

@@ -15,18 +15,6 @@ use lathe_design::model::{
 };
 use nalgebra::DMatrix;
 
-/// `text` with the table `header` (its line, comment and all, up to the next table) replaced
-/// by `header` and `body`.
-fn with_table(text: &str, header: &str, body: &str) -> String {
-    let start = text
-        .find(&format!("\n{header}"))
-        .unwrap_or_else(|| panic!("no table {header}"))
-        + 1;
-    let after = &text[start..];
-    let end = after[1..].find("\n[").map_or(text.len(), |i| start + i + 2);
-    format!("{}{header}\n{body}\n{}", &text[..start], &text[end..])
-}
-
 /// The force model table's keys for A, B, C, D as rows, identified at 10 kHz.
 fn model_body(a: &[Vec<f64>], b: &[f64], c: &[f64]) -> String {
     let row = |r: &[f64]| {
@@ -47,7 +35,7 @@ fn model_body(a: &[Vec<f64>], b: &[f64], c: &[f64]) -> String {
 fn sim_with_force_model(body: &str) -> LoadedConfig {
     let mut text = include_str!("../../configs/sim.toml").to_string();
     for axis in ["radial", "tangential"] {
-        text = with_table(&text, &format!("[axes.{axis}.force_model]"), body);
+        text = common::with_table(&text, &format!("[axes.{axis}.force_model]"), body);
     }
     common::load_text(&text)
 }

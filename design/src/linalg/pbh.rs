@@ -31,64 +31,45 @@ pub(crate) fn unreachable_mode(
     b: &DMatrix<f64>,
     min_modulus: f64,
 ) -> Result<Option<MissedMode>, LinalgError> {
-    let scale = a.norm().hypot(b.norm());
-    first_missed(
-        a,
-        |z| z.norm() >= min_modulus,
-        |shifted| {
-            let n = a.nrows();
-            let mut m = DMatrix::zeros(n, n + b.ncols());
-            m.view_mut((0, 0), (n, n)).copy_from(shifted);
-            m.view_mut((0, n), (n, b.ncols()))
-                .copy_from(&b.map(|v| Complex::new(v, 0.0)));
-            smallest_singular_value(m).map(|s| ratio(s, scale))
-        },
-    )
+    first_unreached(a, b, |z| z.norm() >= min_modulus)
 }
 
 /// The first eigenvalue z of `a` within `band` of the unit circle that the weight `q` does not
-/// see.
+/// see. By duality: [A - zI; Q] loses rank exactly when [A' - conj(z) I, Q'] does, and the
+/// spectrum of A' is that of A.
 pub(crate) fn unweighted_circle_mode(
     a: &DMatrix<f64>,
     q: &DMatrix<f64>,
     band: f64,
 ) -> Result<Option<MissedMode>, LinalgError> {
-    let scale = a.norm().hypot(q.norm());
-    first_missed(
-        a,
-        |z| (z.norm() - 1.0).abs() <= band,
-        |shifted| {
-            let n = a.nrows();
-            let mut m = DMatrix::zeros(n + q.nrows(), n);
-            m.view_mut((0, 0), (n, n)).copy_from(shifted);
-            m.view_mut((n, 0), (q.nrows(), n))
-                .copy_from(&q.map(|v| Complex::new(v, 0.0)));
-            smallest_singular_value(m).map(|s| ratio(s, scale))
-        },
-    )
+    first_unreached(&a.transpose(), &q.transpose(), |z| {
+        (z.norm() - 1.0).abs() <= band
+    })
 }
 
-/// The first eigenvalue of `a` that `considered` selects and whose stacked matrix (built by
-/// `residual` from A - zI) is rank deficient.
-fn first_missed(
+/// The first eigenvalue z of `a` that `considered` selects and at which [A - zI, B] is rank
+/// deficient (its smallest singular value at most [`PBH_RTOL`] of the norm of [A, B]).
+fn first_unreached(
     a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
     considered: impl Fn(Complex<f64>) -> bool,
-    residual: impl Fn(&DMatrix<Complex<f64>>) -> Result<f64, LinalgError>,
 ) -> Result<Option<MissedMode>, LinalgError> {
-    let n = a.nrows();
+    let (n, m) = (a.nrows(), b.ncols());
+    let scale = a.norm().hypot(b.norm());
     for eigenvalue in eig::eigenvalues_of(a, "A")? {
         if !considered(eigenvalue) {
             continue;
         }
-        let shifted = DMatrix::from_fn(n, n, |i, j| {
-            let diagonal = if i == j {
-                eigenvalue
+        let stacked = DMatrix::from_fn(n, n + m, |i, j| {
+            if j >= n {
+                Complex::new(b[(i, j - n)], 0.0)
+            } else if i == j {
+                Complex::new(a[(i, j)], 0.0) - eigenvalue
             } else {
-                Complex::new(0.0, 0.0)
-            };
-            Complex::new(a[(i, j)], 0.0) - diagonal
+                Complex::new(a[(i, j)], 0.0)
+            }
         });
-        let residual = residual(&shifted)?;
+        let residual = ratio(smallest_singular_value(stacked)?, scale);
         if residual <= PBH_RTOL {
             return Ok(Some(MissedMode {
                 eigenvalue,
