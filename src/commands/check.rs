@@ -35,8 +35,13 @@ pub enum CheckError {
     },
 }
 
-/// Checks `loaded` as `run` would; the summary to print.
+/// Checks `loaded` as `run` would; the summary to print, which lists the warnings. When a check
+/// fails the warnings are logged first: an implausible value may be why.
 pub fn run(loaded: &LoadedConfig) -> Result<String, CheckError> {
+    checked(loaded).inspect_err(|_| crate::config::show_warnings(&loaded.warnings))
+}
+
+fn checked(loaded: &LoadedConfig) -> Result<String, CheckError> {
     let c = &loaded.config;
     let assessed = assess(loaded)?;
     assessed.robustness.require_stable()?;
@@ -67,14 +72,14 @@ pub fn summary(loaded: &LoadedConfig, a: &Assessed) -> String {
         "{}: ok (everything `run` checks before starting passed)",
         loaded.source_name
     );
-    if !loaded.warnings.is_empty() {
-        let n = loaded.warnings.len();
+    if !a.warnings.is_empty() {
+        let n = a.warnings.len();
         let _ = writeln!(
             s,
             "{n} warning{} (values that load but look wrong, keys this mode ignores):",
             if n == 1 { "" } else { "s" }
         );
-        for w in &loaded.warnings {
+        for w in &a.warnings {
             let _ = writeln!(s, "  {w}");
         }
     }

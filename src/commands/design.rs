@@ -120,13 +120,22 @@ pub struct Assessed {
     pub design: Design,
     /// Its margins and screen.
     pub robustness: Robustness,
+    /// The warnings `check` lists and `design --json` carries: the configuration's, then any
+    /// that need the design (a check of the designed loop pushes its own here, in [`assess`];
+    /// the daemon's start shows the configuration's, and such a check's in
+    /// `realtime::daemon::prepare::robust_controller`).
+    pub warnings: Vec<crate::config::Warning>,
 }
 
 /// Designs and assesses `loaded`.
 pub fn assess(loaded: &LoadedConfig) -> Result<Assessed, DesignError> {
     let design = design(&loaded.config)?;
     let robustness = Robustness::assess(&design, &loaded.config)?;
-    Ok(Assessed { design, robustness })
+    Ok(Assessed {
+        design,
+        robustness,
+        warnings: loaded.warnings.clone(),
+    })
 }
 
 /// Runs the design and renders it as JSON or text. With `allow_fragile` false, a design that
@@ -174,7 +183,7 @@ pub fn report(loaded: &LoadedConfig, a: &Assessed) -> DesignReport {
             .zip(a.robustness.axes.iter())
             .map(|(axis, r)| axis_report(axis, r))
             .collect(),
-        warnings: loaded.warnings.clone(),
+        warnings: a.warnings.clone(),
     }
 }
 

@@ -242,28 +242,39 @@ fn check_and_design_show_the_warnings() {
     assert_eq!(warnings[0]["axis"], "radial");
 }
 
-#[test]
-fn run_shows_the_warnings_at_start() {
-    let dir = std::env::temp_dir().join(format!("lathe-avc-warnings-{}", std::process::id()));
+/// Runs `lathe-avc ARGS --config FILE` on `text` (written as FILE); its exit status and stderr.
+fn lathe_on(name: &str, text: &str, args: &[&str]) -> (std::process::ExitStatus, String) {
+    let dir =
+        std::env::temp_dir().join(format!("lathe-avc-warnings-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
-    let service = format!("\"lathe-avc-test/{}/warnings-run\"", std::process::id());
-    let text = common::sim_text_with(&[
-        ("hardness_time_constant_s", "1e-9"),
-        ("missed_deadline_streak", "1000000"),
-        ("service_name", &service),
-    ]);
     let path = dir.join("warned.toml");
     std::fs::write(&path, text).unwrap_or_else(|e| panic!("{e}"));
     let out = Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
-        .args(["run", "--duration-s", "0.1", "--config"])
+        .args(args)
+        .arg("--config")
         .arg(&path)
         .env("RUST_LOG", "info")
         .env("NO_COLOR", "1")
         .stdin(Stdio::null())
         .output()
         .unwrap_or_else(|e| panic!("spawn: {e}"));
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
+    (
+        out.status,
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn run_shows_the_warnings_at_start() {
+    let service = format!("\"lathe-avc-test/{}/warnings-run\"", std::process::id());
+    let text = common::sim_text_with(&[
+        ("hardness_time_constant_s", "1e-9"),
+        ("missed_deadline_streak", "1000000"),
+        ("service_name", &service),
+    ]);
+    let (status, stderr) = lathe_on("run", &text, &["run", "--duration-s", "0.1"]);
+    assert!(status.success(), "{stderr}");
     let warned = stderr
         .lines()
         .position(|l| l.contains("WARN") && l.contains("hardness_time_constant_s"));
@@ -274,5 +285,22 @@ fn run_shows_the_warnings_at_start() {
         matches!((warned, started), (Some(w), Some(s)) if w < s),
         "the warning before the loop starts: {stderr}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_failing_check_still_shows_the_warnings() {
+    // A CPU this machine does not have fails the check; the warning may be the real problem.
+    let text = common::with_line(
+        &common::sim_text_with(&[("hardness_time_constant_s", "1e-9")]),
+        "[realtime]",
+        "cpu = 4095",
+    );
+    let (status, stderr) = lathe_on("check", &text, &["check"]);
+    assert!(!status.success(), "{stderr}");
+    assert!(
+        stderr.contains("WARN")
+            && stderr.contains("hardness_time_constant_s")
+            && stderr.contains("realtime.cpu"),
+        "{stderr}"
+    );
 }

@@ -5,10 +5,10 @@
 //!
 //! Each subject is one function taking the list and the configuration; to add a warning, write
 //! one (or add to the function of its subject), call it from [`warnings`], and give it a test
-//! that fails without it (`tests/it/warnings.rs`). A warning that needs more than the
-//! configuration (the design, say) is pushed onto [`crate::config::LoadedConfig::warnings`] by
-//! the code that has it, before the list is shown: everything that shows it goes through
-//! [`crate::config::show_warnings`] or the check summary.
+//! that fails without it (`tests/it/warnings.rs`). A warning that needs the designed loop is
+//! pushed where the design is made: onto `Assessed::warnings` in `commands::design::assess`
+//! (what `check` lists and `design --json` carries), and for `run` logged with
+//! [`crate::config::show_warnings`] in `realtime::daemon::prepare::robust_controller`.
 
 use super::super::schema::*;
 use lathe_hal::can::CycleMode;
