@@ -35,8 +35,13 @@ pub enum CheckError {
     },
 }
 
-/// Checks `loaded` as `run` would; the summary to print.
+/// Checks `loaded` as `run` would; the summary to print, which lists the warnings. When a check
+/// fails the warnings are logged first: an implausible value may be why.
 pub fn run(loaded: &LoadedConfig) -> Result<String, CheckError> {
+    checked(loaded).inspect_err(|_| crate::config::show_warnings(&loaded.warnings))
+}
+
+fn checked(loaded: &LoadedConfig) -> Result<String, CheckError> {
     let c = &loaded.config;
     let assessed = assess(loaded)?;
     assessed.robustness.require_stable()?;
@@ -67,6 +72,17 @@ pub fn summary(loaded: &LoadedConfig, a: &Assessed) -> String {
         "{}: ok (everything `run` checks before starting passed)",
         loaded.source_name
     );
+    if !a.warnings.is_empty() {
+        let n = a.warnings.len();
+        let _ = writeln!(
+            s,
+            "{n} warning{} (values that load but look wrong, keys this mode ignores):",
+            if n == 1 { "" } else { "s" }
+        );
+        for w in &a.warnings {
+            let _ = writeln!(s, "  {w}");
+        }
+    }
     let _ = writeln!(
         s,
         "loop: {} Hz (period {:.1} us), {}, backend: {}",
@@ -101,6 +117,7 @@ pub fn summary(loaded: &LoadedConfig, a: &Assessed) -> String {
     for (axis, r) in d.axes.iter().zip(&a.robustness.axes) {
         axis_summary(&mut s, axis, r);
     }
+    identity_summary(&mut s, loaded);
     if !loaded.sources.is_empty() {
         let _ = writeln!(
             s,
@@ -114,11 +131,39 @@ pub fn summary(loaded: &LoadedConfig, a: &Assessed) -> String {
     s
 }
 
+/// The identity of the configuration as loaded, and every path it names, resolved.
+fn identity_summary(s: &mut String, loaded: &LoadedConfig) {
+    let id = &loaded.identity;
+    let _ = writeln!(
+        s,
+        "identity: sha256 {} of {} file{} as loaded ({})",
+        id.sha256,
+        id.files.len(),
+        if id.files.len() == 1 { "" } else { "s" },
+        id.files.join(", ")
+    );
+    let _ = writeln!(s, "paths (each relative to the file that names it):");
+    for p in &loaded.paths {
+        let from = p
+            .named_in
+            .as_ref()
+            .map_or("default".to_string(), |f| format!("in {f}"));
+        let _ = writeln!(
+            s,
+            "  {} = {} -> {} ({from})",
+            p.key,
+            p.written.display(),
+            p.resolved.display()
+        );
+    }
+}
+
 fn axis_summary(s: &mut String, a: &AxisDesign, r: &AxisRobustness) {
     let stiffness = a
         .force
         .static_stiffness_n_per_m()
         .map_or("n/a".into(), |k| format!("{k:.3e} N/m"));
+    let reduction = crate::design::force_reduction_text(a);
     let _ = writeln!(
         s,
         "{}: tool {:.1} Hz, damping ratio {:.4}; cutting-force model {} states, static stiffness {stiffness}{}; force limit {} N, stroke +/-{:.1} µm",
@@ -132,6 +177,9 @@ fn axis_summary(s: &mut String, a: &AxisDesign, r: &AxisRobustness) {
         a.force_limit_n,
         a.stroke_limit_m * 1e6
     );
+    if let Some(text) = reduction {
+        let _ = writeln!(s, "  force model reduced to a minimal realization: {text}");
+    }
     let dm = &a.disturbance;
     let resonators: Vec<String> = dm
         .resonators

@@ -36,6 +36,9 @@ pub struct DesignReport {
     pub law: &'static str,
     /// Per axis.
     pub axes: Vec<AxisReport>,
+    /// The configuration's warnings: implausible values and ignored keys, each with its reason
+    /// (README, "Configuration reference").
+    pub warnings: Vec<crate::config::Warning>,
 }
 
 /// One axis of [`DesignReport`].
@@ -100,6 +103,15 @@ pub struct AxisReport {
     pub force_model_poles: Vec<[f64; 2]>,
     /// The rate the force model was resampled from, when it was.
     pub force_model_resampled_from_hz: Option<f64>,
+    /// States of the force model as given (at the loop rate).
+    pub force_model_states_given: usize,
+    /// States of the force model the design uses: its minimal realization (README, `design`).
+    pub force_model_states_used: usize,
+    /// The given model's Hankel singular values, largest first, N/m.
+    pub force_model_hankel_singular_values_N_per_m: Vec<f64>,
+    /// The bound on how much the reduction changed the force model's frequency response, N/m
+    /// (0 when nothing was removed).
+    pub force_model_reduction_error_bound_N_per_m: f64,
 }
 
 /// A design, its robustness and the report of both.
@@ -108,13 +120,22 @@ pub struct Assessed {
     pub design: Design,
     /// Its margins and screen.
     pub robustness: Robustness,
+    /// The warnings `check` lists and `design --json` carries: the configuration's, then any
+    /// that need the design (a check of the designed loop pushes its own here, in [`assess`];
+    /// the daemon's start shows the configuration's, and such a check's in
+    /// `realtime::daemon::prepare::robust_controller`).
+    pub warnings: Vec<crate::config::Warning>,
 }
 
 /// Designs and assesses `loaded`.
 pub fn assess(loaded: &LoadedConfig) -> Result<Assessed, DesignError> {
     let design = design(&loaded.config)?;
     let robustness = Robustness::assess(&design, &loaded.config)?;
-    Ok(Assessed { design, robustness })
+    Ok(Assessed {
+        design,
+        robustness,
+        warnings: loaded.warnings.clone(),
+    })
 }
 
 /// Runs the design and renders it as JSON or text. With `allow_fragile` false, a design that
@@ -125,6 +146,7 @@ pub fn run(
     allow_fragile: bool,
     plot_dir: Option<&std::path::Path>,
 ) -> Result<String, DesignError> {
+    crate::config::show_warnings(&loaded.warnings);
     let a = assess(loaded)?;
     if let Some(dir) = plot_dir {
         let files = plot(&a, dir).map_err(|message| DesignError::Plot { message })?;
@@ -161,10 +183,12 @@ pub fn report(loaded: &LoadedConfig, a: &Assessed) -> DesignReport {
             .zip(a.robustness.axes.iter())
             .map(|(axis, r)| axis_report(axis, r))
             .collect(),
+        warnings: a.warnings.clone(),
     }
 }
 
 fn axis_report(a: &AxisDesign, r: &AxisRobustness) -> AxisReport {
+    let realization = a.force.realization.as_ref();
     AxisReport {
         name: a.name,
         augmentation: format!("{:?}", a.model.augmentation).to_lowercase(),
@@ -194,6 +218,13 @@ fn axis_report(a: &AxisDesign, r: &AxisRobustness) -> AxisReport {
         force_model_static_stiffness_N_per_m: a.force.static_stiffness_n_per_m(),
         force_model_poles: a.force.ss.poles().map(|p| pairs(&p)).unwrap_or_default(),
         force_model_resampled_from_hz: a.force.resampled_from_hz,
+        force_model_states_given: realization.map_or(a.force.states(), |r| r.states_given),
+        force_model_states_used: a.force.states(),
+        force_model_hankel_singular_values_N_per_m: realization
+            .map(|r| r.hankel_singular_values.clone())
+            .unwrap_or_default(),
+        force_model_reduction_error_bound_N_per_m: realization
+            .map_or(0.0, |r| r.error_bound_n_per_m),
     }
 }
 
@@ -238,6 +269,13 @@ fn render_text(r: &DesignReport, delay: &ActuationDelay) -> String {
                 "force model: static stiffness {k:.4e} N/m, pole moduli {}",
                 moduli(&a.force_model_poles)
             );
+        }
+        if let Some(text) = crate::design::reduction_text(
+            a.force_model_states_given,
+            a.force_model_states_used,
+            a.force_model_reduction_error_bound_N_per_m,
+        ) {
+            let _ = writeln!(s, "force model reduced to a minimal realization: {text}");
         }
         let _ = writeln!(s, "K_R  = {}", vector(&a.regulator_gain.concat()));
         let _ = writeln!(s, "M    = {}", vector(&a.filter_gain.concat()));

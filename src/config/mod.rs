@@ -14,10 +14,23 @@ pub mod template;
 mod validate;
 
 pub use load::{
-    ConfigError, EMBEDDED_DEFAULT_NAME, LoadedConfig, MAX_CONFIG_FILE_BYTES, Problem,
-    embedded_default, load_file, load_str,
+    ConfigError, ConfigIdentity, EMBEDDED_DEFAULT_NAME, LoadedConfig, MAX_CONFIG_FILE_BYTES,
+    Problem, ResolvedPath, embedded_default, load_file, load_str,
 };
 pub use schema::*;
 pub use validate::{
-    MAX_FORCE_LIMIT_N, MAX_FORCE_MODEL_STATES, MAX_RESONATORS, MIN_SAMPLES_PER_PERIOD,
+    MAX_FORCE_LIMIT_N, MAX_FORCE_MODEL_STATES, MAX_RESONATORS, MAX_SAMPLES_PER_TOOL_PERIOD,
+    MAX_TOOL_MASS_KG, MIN_SAMPLES_PER_PERIOD, MIN_TIME_CONSTANT_TICKS, MIN_TOOL_MASS_KG, Warning,
+    WarningKind,
 };
+
+/// Logs `warnings` as `run` and `design` show them at start: implausible values as warnings,
+/// ignored keys as information (each with its reason).
+pub fn show_warnings(warnings: &[Warning]) {
+    for w in warnings {
+        match w.kind {
+            WarningKind::Implausible => tracing::warn!("{w}"),
+            WarningKind::Ignored => tracing::info!("{w}"),
+        }
+    }
+}

@@ -78,7 +78,8 @@ pub struct AxisDesign {
     /// Eq. 25 and the amplifier's bandwidth as configured (before the coupled augmentation
     /// adds the cutting stiffness).
     pub structure: Structure,
-    /// Eq. 23/28 at the loop rate.
+    /// Eq. 23/28 at the loop rate, as a minimal realization (see [`ForceModel::minimal`]):
+    /// the model the law is designed on.
     pub force: ForceModel,
     /// The disturbance model the filter assumes.
     pub disturbance: DisturbanceModel,
@@ -222,6 +223,9 @@ pub fn design_axis(
         force_limit_n,
         stroke_limit_m,
     } = axis;
+    // Non-minimal parts (an identified model of too high an order) only make the equations
+    // ill-conditioned: the law is designed on the minimal realization.
+    let force = force.minimal().map_err(model_err)?;
     let delay = InputDelay::new(delay_s, tick_s).map_err(model_err)?;
     let discrete = disturbance.discretize(tick_s).map_err(model_err)?;
     let model = AugmentedModel::build(AugmentedParts {

@@ -20,7 +20,7 @@ pub use disturbance::{
     DiscreteDisturbance, DisturbanceModel, GaussMarkov, ProbeResonator, Resonator,
 };
 pub use error::ModelError;
-pub use force_model::{ForceModel, ForceModelRows};
+pub use force_model::{ForceModel, ForceModelRows, MINIMAL_REALIZATION_RTOL, Realization};
 pub use state_space::DiscreteStateSpace;
 pub use structure::{
     ContinuousStructure, MAX_STRUCTURE_STATES, MAX_TOOL_MODES, Structure, ToolMode,
