@@ -768,3 +768,65 @@ fn an_included_file_replaces_values_and_says_where_they_came_from() {
         .unwrap_or_default();
     assert!(e.contains("include") && e.contains("plant.toml"), "{e}");
 }
+
+#[test]
+fn the_cut_and_the_harsher_truth_keys_are_checked_by_name() {
+    // Each bad value of what the chatter analysis and the harsher truth add is refused with its
+    // key; the shipped value of the same line loads.
+    let cases = [
+        (
+            "overlap_factor = 1.0 ",
+            "overlap_factor = 1.5 ",
+            "cutting.overlap_factor",
+        ),
+        (
+            "regeneration_factor = 1.0 ",
+            "regeneration_factor = -0.1 ",
+            "axes.radial.regeneration_factor",
+        ),
+        (
+            "bandwidth_hz = 2500.0 ",
+            "bandwidth_hz = 0.0 ",
+            "axes.radial.actuator.bandwidth_hz",
+        ),
+        (
+            "hysteresis_fraction = 0.1 ",
+            "hysteresis_fraction = 0.9 ",
+            "axes.radial.actuator.hysteresis_fraction",
+        ),
+        ("mass_kg = 0.12 ", "mass_kg = 0.6 ", "axes.radial.tool_mode"),
+        (
+            "mass_kg = 0.12 ",
+            "mass_kg = -0.1 ",
+            "axes.radial.tool_mode.0.mass_kg",
+        ),
+        (
+            "probe_fraction = 0.0 ",
+            "probe_fraction = 2.0 ",
+            "axes.radial.tool_mode.0.probe_fraction",
+        ),
+        (
+            "control_rolloff_hz = 3000.0 ",
+            "control_rolloff_hz = 6000.0 ",
+            "axes.radial.lqg.control_rolloff_hz",
+        ),
+        (
+            "control_rolloff_weight_per_N2 = 6e-3 ",
+            "control_rolloff_weight_per_N2 = -1.0 ",
+            "axes.radial.lqg.control_rolloff_weight_per_N2",
+        ),
+    ];
+    for (good, bad, key) in cases {
+        assert!(SIM.contains(good), "{good:?} is not in configs/sim.toml");
+        let msg = problems(&SIM.replacen(good, bad, 1));
+        assert!(msg.contains(key), "{bad:?}: {msg}");
+    }
+    // A roll-off weight needs its corner.
+    let text = SIM.replacen(
+        "control_rolloff_hz = 3000.0 ",
+        "# control_rolloff_hz = 3000.0 ",
+        1,
+    );
+    let msg = problems(&text);
+    assert!(msg.contains("without control_rolloff_hz"), "{msg}");
+}

@@ -33,7 +33,8 @@ fn model_body(a: &[Vec<f64>], b: &[f64], c: &[f64]) -> String {
 
 /// configs/sim.toml with the force model of both axes replaced.
 fn sim_with_force_model(body: &str) -> LoadedConfig {
-    let mut text = include_str!("../../configs/sim.toml").to_string();
+    // The paper's lathe (the mechanism under test is the reduction, not the harsher truth).
+    let mut text = common::classic(include_str!("../../configs/sim.toml"));
     for axis in ["radial", "tangential"] {
         text = common::with_table(&text, &format!("[axes.{axis}.force_model]"), body);
     }
@@ -98,6 +99,7 @@ fn nine_identical_modes_reach_the_reduction_of_their_minimal_form_within_a_tenth
     let options = StudyOptions {
         duration_s: 5.0,
         seed: 1,
+        cut: common::without_regeneration(&nine.config),
     };
     let run =
         |c: &LoadedConfig| run_study(c, options, &mut |_, _| {}).unwrap_or_else(|e| panic!("{e}"));
@@ -155,13 +157,15 @@ fn the_riccati_equation_of_the_model_as_given_converges() {
         damping_n_s_per_m: 10.0,
     };
     let delay = InputDelay::new(30e-6, 1e-4).unwrap_or_else(|e| panic!("{e}"));
+    let structure = lathe_design::model::Structure::rigid(tool);
     let model = AugmentedModel::build(AugmentedParts {
-        tool: &tool,
+        structure: &structure,
         force: &force,
         augmentation: Augmentation::Coupled,
         disturbance: None,
         delay: &delay,
         process_noise_force_n: 0.035,
+        rolloff_hz: None,
     })
     .unwrap_or_else(|e| panic!("{e}"));
     let (a, b, _) = model.physical();

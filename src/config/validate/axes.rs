@@ -45,7 +45,9 @@ pub(super) fn check_axis(v: &mut Checks, key: &str, axis: &AxisConfig, loop_rate
     check_lqg(v, &format!("{key}.lqg"), &axis.lqg);
     if let Some(d) = &axis.disturbance_model {
         check_disturbance_model(v, &format!("{key}.disturbance_model"), d, loop_rate_hz);
+        super::cut::check_probe_resonators(v, &format!("{key}.disturbance_model"), d, loop_rate_hz);
     }
+    super::cut::check_cut_keys(v, key, axis, loop_rate_hz);
     for (i, mode) in axis.machine_modes.iter().enumerate() {
         let k = format!("{key}.machine_mode.{i}");
         v.within(
@@ -178,20 +180,7 @@ pub(super) fn check_disturbance_model(
     }
     for (i, r) in d.resonators.iter().enumerate() {
         let k = format!("{key}.resonator.{i}");
-        v.within(
-            &format!("{k}.frequency_hz"),
-            r.frequency_hz,
-            1e-3,
-            0.45 * loop_rate_hz,
-            "a frequency in Hz below 0.9 x Nyquist",
-        );
-        v.within(
-            &format!("{k}.damping_ratio"),
-            r.damping_ratio,
-            1e-4,
-            1.0,
-            "a damping ratio",
-        );
+        super::cut::check_shaping_filter(v, &k, r.frequency_hz, r.damping_ratio, loop_rate_hz);
         v.positive(
             &format!("{k}.force_rms_N"),
             r.force_rms_n,

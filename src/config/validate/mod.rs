@@ -5,6 +5,7 @@ use super::schema::*;
 use nalgebra::DMatrix;
 
 mod axes;
+mod cut;
 mod daemon;
 mod warnings;
 
@@ -187,6 +188,13 @@ fn check_cutting(v: &mut Checks, c: &CuttingConfig) {
         "cutting.spindle_speed_rpm",
         c.spindle_speed_rpm,
         "a spindle speed in rev/min",
+    );
+    v.within(
+        "cutting.overlap_factor",
+        c.overlap_factor,
+        0.0,
+        1.0,
+        "an overlap factor, 0..1",
     );
 }
 
