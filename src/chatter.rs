@@ -93,8 +93,11 @@ pub struct AxisLobes {
     pub regeneration_factor: f64,
     /// The passive tool's lobes.
     pub passive: Lobes,
-    /// With the P-LQG loop closed.
+    /// With the P-LQG loop closed (every limit 0 when that loop is unstable out of the cut).
     pub controlled: Lobes,
+    /// The largest pole modulus of the controlled loop out of the cut (the law on the tool
+    /// alone): the controlled lobes hold only below 1.
+    pub loop_spectral_radius: f64,
     /// The configured cut.
     pub operating_point: OperatingPoint,
 }
@@ -203,14 +206,28 @@ fn axis_lobes(
 ) -> Result<AxisLobes, ModelError> {
     let curves = axis_curves(config, design, axis, d, opts)?;
     let c = &config.cutting;
+    let radius = curves
+        .controlled_compliance
+        .loop_spectral_radius()
+        .unwrap_or(0.0);
     let passive_at = curves.passive.at(c.spindle_speed_rpm);
-    let controlled_at = curves.controlled.at(c.spindle_speed_rpm);
+    let mut controlled_at = curves.controlled.at(c.spindle_speed_rpm);
+    let mut controlled = curves.controlled.envelope(speeds);
+    if !(radius < 1.0) {
+        // Unstable before any cut: chatter-free at no depth.
+        controlled.depth_limit_mm.fill(0.0);
+        controlled.chatter_frequency_hz.fill(f64::NAN);
+        controlled.min_depth_limit_mm = 0.0;
+        controlled.floor_depth_mm = 0.0;
+        controlled_at.depth_limit_mm = 0.0;
+    }
     Ok(AxisLobes {
         name,
         overlap: curves.overlap,
         regeneration_factor: axis.regeneration_factor,
         passive: curves.passive.envelope(speeds),
-        controlled: curves.controlled.envelope(speeds),
+        controlled,
+        loop_spectral_radius: radius,
         operating_point: operating_point(c.depth_of_cut_mm, &passive_at, &controlled_at),
     })
 }

@@ -95,11 +95,19 @@ pub fn render(r: &LobesReport, elapsed_s: f64) -> String {
                 s.min_depth_limit_mm, s.floor_depth_mm, s.floor_frequency_hz
             );
         }
-        let _ = writeln!(
-            out,
-            "  the loop buys {:.1}x the passive tool's least chatter-free depth",
-            a.gain_in_min_depth
-        );
+        if a.loop_spectral_radius >= 1.0 {
+            let _ = writeln!(
+                out,
+                "  the controlled loop is unstable out of the cut (spectral radius {:.4}): no depth is chatter-free",
+                a.loop_spectral_radius
+            );
+        } else {
+            let _ = writeln!(
+                out,
+                "  the loop buys {:.1}x the passive tool's least chatter-free depth",
+                a.gain_in_min_depth
+            );
+        }
         let _ = writeln!(
             out,
             "  at {:.0} rev/min and {} mm: passive limit {:.4} mm ({}), controlled {:.4} mm ({}, margin {:.2})",

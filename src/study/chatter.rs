@@ -8,7 +8,8 @@
 //!
 //! - the edge's vibration grew: the RMS about its own mean per spindle revolution, over the
 //!   last fifth of the run, is more than twice that over the second fifth; or
-//! - the edge left the cut (chip thickness <= 0) in more than 0.1 % of the truth steps; or
+//! - the edge left the cut (chip thickness <= 0, or the cutting force down to zero) in more
+//!   than 0.1 % of the truth steps; or
 //! - the holder sat on an end stop in more than 0.1 % of the ticks.
 //!
 //! Its frequency is the highest peak of the edge's spectrum over the last half of the run away
@@ -118,14 +119,19 @@ fn growth_per_rev(rms: &[f64]) -> f64 {
     (sxy / sxx).exp()
 }
 
-/// The highest peak of the spectrum of `x` more than 2 bins (and 2 % of the spindle frequency)
-/// from every harmonic of the spindle, refined between its bins by the parabola through the
-/// log densities of the peak and its neighbours.
+/// The highest peak of the spectrum of `x` off the spindle's harmonics (more than 2 bins from
+/// each, where they are at least 8 bins apart: closer, a harmonic cannot be told from a
+/// neighbour), refined between its bins by the parabola through the log densities of the peak
+/// and its neighbours.
 fn peak_off_harmonics(x: &[f64], tick_s: f64, period_s: f64) -> Option<f64> {
     let fs = 1.0 / tick_s;
     let psd = welch(x, fs, segment_len_for(x.len(), fs, 1.0)).ok()?;
     let spindle_hz = 1.0 / period_s;
-    let clear = (2.0 * psd.resolution_hz).max(0.02 * spindle_hz);
+    let clear = if spindle_hz >= 8.0 * psd.resolution_hz {
+        2.0 * psd.resolution_hz
+    } else {
+        0.0
+    };
     let (k, _) = psd
         .frequency_hz
         .iter()
@@ -133,7 +139,7 @@ fn peak_off_harmonics(x: &[f64], tick_s: f64, period_s: f64) -> Option<f64> {
         .enumerate()
         .filter(|(_, (f, _))| {
             let off = (*f - (*f / spindle_hz).round() * spindle_hz).abs();
-            **f > 0.0 && off > clear
+            **f > 0.0 && (clear == 0.0 || off > clear)
         })
         .max_by(|a, b| a.1.1.total_cmp(b.1.1))?;
     let f = psd.frequency_hz[k];

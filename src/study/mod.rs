@@ -306,19 +306,9 @@ pub fn run_study_on(
         ticks_per_rev,
     );
     for (i, a) in axes.iter_mut().enumerate() {
-        let verdict = |t: &AxisTrace| {
-            chatter::detect(
-                &chatter::EdgeTrace {
-                    edge_m: t.edge_m.get(skip..).unwrap_or(&[]),
-                    out_of_cut: t.out_of_cut.get(skip..).unwrap_or(&[]),
-                    end_stop: t.end_stop.get(skip..).unwrap_or(&[]),
-                },
-                tick_s,
-                cut.spindle_period_s(),
-            )
-        };
-        a.chatter_open = Some(verdict(&open.axes[i]));
-        a.chatter_closed = Some(verdict(&closed.axes[i]));
+        let period_s = cut.spindle_period_s();
+        a.chatter_open = Some(verdict(&open.axes[i], skip, tick_s, period_s));
+        a.chatter_closed = Some(verdict(&closed.axes[i], skip, tick_s, period_s));
     }
     let summary = Summary {
         config: loaded.source_name.clone(),
@@ -353,6 +343,48 @@ pub fn run_study_on(
         marks,
         summary,
     })
+}
+
+/// Whether the run of `t` chattered after its first `skip` ticks ([`chatter`]'s criterion).
+fn verdict(t: &AxisTrace, skip: usize, tick_s: f64, period_s: f64) -> chatter::Chatter {
+    chatter::detect(
+        &chatter::EdgeTrace {
+            edge_m: t.edge_m.get(skip..).unwrap_or(&[]),
+            out_of_cut: t.out_of_cut.get(skip..).unwrap_or(&[]),
+            end_stop: t.end_stop.get(skip..).unwrap_or(&[]),
+        },
+        tick_s,
+        period_s,
+    )
+}
+
+/// One run of the simulated lathe of `loaded` cutting `cut` for `duration_s` (the passive
+/// tool, or with the loop closed), seeded with `seed`: per axis whether it chattered, after
+/// the first tenth of the run (at most 0.1 s).
+pub fn chatter_of_cut(
+    loaded: &LoadedConfig,
+    cut: &Cut,
+    controlled: bool,
+    duration_s: f64,
+    seed: u64,
+) -> Result<[chatter::Chatter; AXES], StudyError> {
+    let config = &loaded.config;
+    let design = design(config)?;
+    let tick_s = 1.0 / config.controller.loop_rate_hz;
+    let ticks = (duration_s / tick_s).round().max(1.0) as u64;
+    let spec = sim_plant_spec_cutting(config, seed, cut)?;
+    let trace = run(
+        spec,
+        design.controller()?,
+        config,
+        controlled,
+        ticks,
+        &mut |_| {},
+    )?;
+    let skip = metrics_start((0.1 * duration_s).min(0.1), tick_s);
+    Ok(std::array::from_fn(|i| {
+        verdict(&trace.axes[i], skip, tick_s, cut.spindle_period_s())
+    }))
 }
 
 /// The study's inputs that `run_study_on` refuses: a truth at another loop rate, a duration

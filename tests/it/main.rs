@@ -13,6 +13,7 @@ mod pty;
 
 mod architecture;
 mod can_loop;
+mod chatter;
 mod cli;
 mod commission;
 mod config;

@@ -122,6 +122,9 @@ pub struct EdgeCompliance {
     /// The structure's continuous responses: rows edge, probe; columns edge force, command.
     structure: Resolvent,
     controlled: Option<Sampled>,
+    /// The largest pole modulus of the sampled loop without the cut (the law on the tool out of
+    /// the cut); the lobes hold only where it is below 1.
+    loop_spectral_radius: Option<f64>,
 }
 
 /// The discrete parts of the controlled loop.
@@ -144,7 +147,15 @@ impl EdgeCompliance {
             tick_s,
             structure: structure_resolvent(&structure.continuous()),
             controlled: None,
+            loop_spectral_radius: None,
         })
+    }
+
+    /// The largest pole modulus of the controlled loop without the cut (None for the passive
+    /// tool, which is stable): at or above 1 the loop is unstable before the tool touches the
+    /// workpiece, and no lobe means anything.
+    pub fn loop_spectral_radius(&self) -> Option<f64> {
+        self.loop_spectral_radius
     }
 
     /// The tool's with `lp` closed, the law discrete at `tick_s`.
@@ -161,8 +172,15 @@ impl EdgeCompliance {
         gammas.set_column(0, &zoh.gamma0.column(0));
         gammas.set_column(1, &zoh.gamma1.column(0));
         let k = lp.controller;
+        let radius = crate::linalg::spectral_radius(&sampled_loop(&s, &zoh, &delay, k)).map_err(
+            |source| ModelError::Numerics {
+                what: "the poles of the controlled loop without the cut".into(),
+                source,
+            },
+        )?;
         Ok(Self {
             tick_s,
+            loop_spectral_radius: Some(radius),
             structure: structure_resolvent(&s),
             controlled: Some(Sampled {
                 controller: Resolvent::new(&k.a, &k.b, &k.c),
@@ -203,6 +221,49 @@ impl EdgeCompliance {
         let delay = C64::from_polar(1.0, -w * l.delay_s);
         g_ee + g_eu * delay * hold * k / (1.0 - k * p_d) * g_pe
     }
+}
+
+/// The sampled loop of the structure `s` (discretized with its delay as `zoh`) and the law `k`,
+/// on the states [structure; u[k-1] ... u[k-d-1]; the law's].
+fn sampled_loop(
+    s: &ContinuousStructure,
+    zoh: &crate::model::DelayedZoh,
+    delay: &InputDelay,
+    k: &ControllerSystem,
+) -> DMatrix<f64> {
+    let ns = s.states();
+    let d = delay.whole_ticks as usize;
+    let np = d + 1;
+    let nc = k.a.nrows();
+    let n = ns + np + nc;
+    let (p0, z0) = (ns, ns + np);
+    let mut m = DMatrix::zeros(n, n);
+    // u = C_c z + D_c c_p x: its row over the loop's states.
+    let mut u = DMatrix::zeros(1, n);
+    u.view_mut((0, 0), (1, ns)).copy_from(&(&s.c_probe * k.d));
+    u.view_mut((0, z0), (1, nc)).copy_from(&k.c);
+    m.view_mut((0, 0), (ns, ns)).copy_from(&zoh.phi);
+    // The newer command u[k-d] (u itself when d = 0), the older u[k-d-1].
+    let newer = if d == 0 {
+        u.clone()
+    } else {
+        let mut r = DMatrix::zeros(1, n);
+        r[(0, p0 + d - 1)] = 1.0;
+        r
+    };
+    let mut older = DMatrix::zeros(1, n);
+    older[(0, p0 + d)] = 1.0;
+    let plant_rows = &zoh.gamma0 * newer + &zoh.gamma1 * older;
+    let top = m.view((0, 0), (ns, n)) + plant_rows;
+    m.view_mut((0, 0), (ns, n)).copy_from(&top);
+    m.view_mut((p0, 0), (1, n)).copy_from(&u);
+    for j in 1..np {
+        m[(p0 + j, p0 + j - 1)] = 1.0;
+    }
+    m.view_mut((z0, 0), (nc, ns))
+        .copy_from(&(&k.b * &s.c_probe));
+    m.view_mut((z0, z0), (nc, nc)).copy_from(&k.a);
+    m
 }
 
 /// The structure's responses: rows [edge, probe], columns [edge force, command].

@@ -115,11 +115,13 @@ impl LiftedCheck {
             frac_s - (frac_s / h_s).floor() * h_s,
         );
         let zoh = |t: f64| {
-            linalg::zoh(&s.a, &b, t.max(0.0)).map_err(|source| ModelError::Numerics {
+            linalg::zoh(&s.a, &b, t).map_err(|source| ModelError::Numerics {
                 what: "the lifted check's step".into(),
                 source,
             })
         };
+        // A command's instant on a step boundary splits nothing (the pieces are never used).
+        let piece = |t: f64| if t > 0.0 && t < h_s { zoh(t) } else { zoh(h_s) };
         let mut c_edge_rate = DMatrix::zeros(1, ns);
         let edge = (0..ns).find(|&j| s.c_edge[(0, j)] == 1.0).unwrap_or(0);
         c_edge_rate[(0, edge + 1)] = 1.0;
@@ -127,8 +129,8 @@ impl LiftedCheck {
             n_sub,
             h_s,
             whole: zoh(h_s)?,
-            first: zoh(split.1)?,
-            rest: zoh(h_s - split.1)?,
+            first: piece(split.1)?,
+            rest: piece(h_s - split.1)?,
             split,
             c_probe: s.c_probe.clone(),
             c_edge: s.c_edge.clone(),
@@ -235,14 +237,15 @@ fn step_tick(
         let edge_force = -(f_states - fm.d[(0, 0)] * p.depth_ratio * p.mu * held);
         let mut s = struct_of(&x);
         let command_at = |fraction_done: bool| if fraction_done { newer } else { older };
-        let split_here = delay.has_fraction() && n == p.split.0;
+        let split_here = delay.has_fraction() && n == p.split.0 && p.split.1 > 0.0;
         if split_here {
             s = &p.first.0 * &s
                 + column(&p.first.1, 0) * older
                 + column(&p.first.1, 1) * edge_force;
             s = &p.rest.0 * &s + column(&p.rest.1, 0) * newer + column(&p.rest.1, 1) * edge_force;
         } else {
-            let after = !delay.has_fraction() || n > p.split.0;
+            let after =
+                !delay.has_fraction() || n > p.split.0 || (n == p.split.0 && p.split.1 == 0.0);
             s = &p.whole.0 * &s
                 + column(&p.whole.1, 0) * command_at(after)
                 + column(&p.whole.1, 1) * edge_force;

@@ -59,7 +59,8 @@ pub struct AxisTruth {
     /// Chip thickness h0 + dh at the start of the tick, m (h0 the static chip reserve; in the
     /// force model's units).
     pub chip_thickness_m: f64,
-    /// Share of the tick's truth steps with the edge out of the cut (chip thickness <= 0).
+    /// Share of the tick's truth steps with the edge out of the cut (chip thickness <= 0, or
+    /// the cutting force down to zero).
     pub out_of_cut_fraction: f64,
     /// Whether the tool sat on an actuator end stop during the tick.
     pub at_end_stop: bool,
@@ -396,14 +397,16 @@ impl SimPlant {
         if tick_start {
             state.chip_at_tick_m = deviation - mu * surface_now;
         }
-        let out_of_cut = chip_m <= 0.0;
         let f_states = force_model_states_output(&spec.force_model, &state.force_states);
         let f_dyn = f_states + spec.force_model.d * (deviation - mu * surface_held);
-        let cutting = if out_of_cut {
+        let cutting = if chip_m <= 0.0 {
             0.0
         } else {
             ((spec.static_force_n + f_dyn) * ratio).max(0.0)
         };
+        // Out of the cut: no chip, or a force that would pull the tool in (the tool lifts off:
+        // with a dynamic force model that can come before the chip thickness reaches zero).
+        let out_of_cut = cutting == 0.0 && spec.static_force_n > 0.0;
         let on_tool = if spec.cutting_force_feedback {
             cutting
         } else {

@@ -40,6 +40,9 @@ pub struct AxisReport {
     pub controlled: StateReport,
     /// controlled min_depth_limit_mm / passive min_depth_limit_mm.
     pub gain_in_min_depth: f64,
+    /// The largest pole modulus of the controlled loop out of the cut: the controlled lobes
+    /// hold below 1 (at or above it every controlled limit is 0).
+    pub loop_spectral_radius: f64,
     /// The configured cut.
     pub operating_point: OperatingPoint,
 }
@@ -94,6 +97,7 @@ pub fn report(config: &str, source: LobeSource, axes: &[AxisLobes]) -> LobesRepo
                 passive: state_report(&a.passive),
                 controlled: state_report(&a.controlled),
                 gain_in_min_depth: a.controlled.min_depth_limit_mm / a.passive.min_depth_limit_mm,
+                loop_spectral_radius: a.loop_spectral_radius,
                 operating_point: a.operating_point,
             })
             .collect(),

@@ -1,0 +1,196 @@
+//! The stability lobes against what they stand for: the single-mode floor, an independent
+//! method (the spectral radius of the simulated lathe's own linear map over a tick, every
+//! harmonic included), and the simulated lathe itself (where it starts to chatter).
+
+use crate::common;
+
+use lathe_avc::chatter::{LobeOptions, LobeSource, axis_curves};
+use lathe_design::chatter::{CutDynamics, LiftedCheck, LiftedLoop};
+
+/// The lobes' limit and the lifted map's spectral radius just below and above it, for one
+/// axis of `name` at `speed_rpm`, passive and controlled, on the truth.
+fn lifted_bracket(name: &str, axis: usize, speed_rpm: f64) -> Vec<(String, f64, f64, f64)> {
+    let loaded = common::shipped(name);
+    let config = &loaded.config;
+    let design = lathe_avc::design::design(config).unwrap_or_else(|e| panic!("{e}"));
+    let (axis_name, axis_config) = config.axes.iter()[axis];
+    let d = &design.axes[axis];
+    let opts = LobeOptions {
+        source: LobeSource::Truth,
+        ..LobeOptions::DEFAULT
+    };
+    let curves =
+        axis_curves(config, &design, axis_config, d, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let structure = lathe_avc::plant::truth_structure(config, axis_config);
+    let cut = CutDynamics {
+        force: &d.force,
+        tick_s: 1.0 / config.controller.loop_rate_hz,
+        identified_depth_mm: config.cutting.depth_of_cut_mm,
+        overlap: curves.overlap,
+    };
+    let controller = d.law().controller();
+    let delay_s = lathe_avc::timing::truth_delay(config).delay_s;
+    let lp = LiftedLoop {
+        controller: &controller,
+        delay_s,
+    };
+    let oversample = config.sim.oversample as usize;
+    let mut out = Vec::new();
+    for (state, curve, lp) in [
+        ("passive", &curves.passive, None),
+        ("controlled", &curves.controlled, Some(&lp)),
+    ] {
+        let b = curve.at(speed_rpm).depth_limit_mm;
+        let radius = |depth: f64| {
+            LiftedCheck::new(&structure, &cut, oversample, depth, speed_rpm, lp)
+                .and_then(|c| {
+                    c.spectral_radius().map_err(|source| {
+                        lathe_design::model::ModelError::Numerics {
+                            what: "radius".into(),
+                            source,
+                        }
+                    })
+                })
+                .unwrap_or_else(|e| panic!("{e}"))
+        };
+        let (below, above) = (radius(0.99 * b), radius(1.01 * b));
+        eprintln!(
+            "{name} {axis_name} {state} at {speed_rpm} rev/min: b_lim {b:.5} mm; lifted radius {below:.6} at 0.99 b, {above:.6} at 1.01 b"
+        );
+        out.push((
+            format!("{name} {axis_name} {state} {speed_rpm}"),
+            b,
+            below,
+            above,
+        ));
+    }
+    out
+}
+
+#[test]
+fn the_lobes_agree_with_the_lifted_map_of_the_truth_within_one_percent() {
+    // At three speeds for the 10 kHz and the 3860 Hz configuration, radially, passive and
+    // controlled: the truth's exact linear map is stable 1 % below the lobes' limit and
+    // unstable 1 % above it.
+    let mut report = Vec::new();
+    for (name, speeds) in [
+        ("sim.toml", [5000.0, 6500.0, 8000.0]),
+        ("lathe-can.toml", [5000.0, 6500.0, 8000.0]),
+    ] {
+        for speed in speeds {
+            report.extend(lifted_bracket(name, 0, speed));
+        }
+    }
+    for (what, b, below, above) in &report {
+        assert!(
+            *below < 1.0 && *above > 1.0,
+            "{what}: b_lim {b} mm, radius {below} at 0.99 b and {above} at 1.01 b"
+        );
+    }
+}
+
+/// The simulated lathe of `name` cutting at 0.9 and 1.1 times the lobes' limit (the truth's)
+/// at each speed, passive and controlled, radially: stable below, chattering above. Returns the
+/// report lines.
+fn time_domain_brackets(name: &str, speeds: &[f64]) -> Vec<String> {
+    let mut loaded = common::shipped(name);
+    // Near its limit the cut amplifies the forced vibration many times over, and the
+    // supervisor's vibration check (1 um) would stop the loop and leave a passive tool to
+    // chatter: the experiment is about the loop's own limit, so the check looks away.
+    loaded.config.supervisor.vibration_limit_m = 1e-3;
+    let config = &loaded.config.clone();
+    let design = lathe_avc::design::design(config).unwrap_or_else(|e| panic!("{e}"));
+    let opts = LobeOptions {
+        source: LobeSource::Truth,
+        ..LobeOptions::DEFAULT
+    };
+    let (_, radial) = config.axes.iter()[0];
+    let curves = axis_curves(config, &design, radial, &design.axes[0], &opts)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut report = Vec::new();
+    for &speed in speeds {
+        // The passive tool's damping is 0.2 %: near its limit its forced vibration builds up
+        // over seconds (at 0.9 b_lim it is still growing 8 s in), so its runs are longer.
+        for (state, curve, controlled, seconds) in [
+            ("passive", &curves.passive, false, 20.0),
+            ("controlled", &curves.controlled, true, 5.0),
+        ] {
+            let limit = curve.at(speed);
+            let mut verdicts = Vec::new();
+            for factor in [0.9, 1.1] {
+                let cut = lathe_avc::plant::Cut {
+                    depth_of_cut_mm: factor * limit.depth_limit_mm,
+                    spindle_speed_rpm: speed,
+                    overlap_factor: config.cutting.overlap_factor,
+                };
+                let c = lathe_avc::study::chatter_of_cut(&loaded, &cut, controlled, seconds, 1)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                verdicts.push(c[0]);
+            }
+            let line = format!(
+                "{name} radial {state} {speed:.0} rev/min: b_lim {:.4} mm at {:.0} Hz; at 0.9 b {} (growth {:.2}), at 1.1 b {} (growth {:.2}, {:.0} Hz)",
+                limit.depth_limit_mm,
+                limit.chatter_frequency_hz,
+                if verdicts[0].detected {
+                    "CHATTERS"
+                } else {
+                    "stable"
+                },
+                verdicts[0].growth_ratio,
+                if verdicts[1].detected {
+                    "chatters"
+                } else {
+                    "STABLE"
+                },
+                verdicts[1].growth_ratio,
+                verdicts[1].frequency_hz.unwrap_or(f64::NAN),
+            );
+            eprintln!("{line}");
+            assert!(!verdicts[0].detected && verdicts[1].detected, "{line}");
+            report.push(line);
+        }
+    }
+    report
+}
+
+#[test]
+fn the_simulated_lathe_starts_to_chatter_within_ten_percent_of_the_lobes() {
+    // Six speeds from 600 to 8000 rev/min, the passive and the controlled tool, the 10 kHz and
+    // the 3860 Hz configuration, on their (harsher) truth.
+    let speeds = [600.0, 1500.0, 2200.0, 3500.0, 5000.0, 8000.0];
+    for name in ["sim.toml", "lathe-can.toml"] {
+        time_domain_brackets(name, &speeds);
+    }
+}
+
+#[test]
+fn at_the_papers_cut_the_passive_tool_chatters_and_the_controlled_one_does_not() {
+    // 0.4 mm at 2200 rev/min, mu = 1 (configs/sim.toml as shipped).
+    let loaded = common::default_config();
+    let cut = lathe_avc::plant::Cut::configured(&loaded.config);
+    let passive = lathe_avc::study::chatter_of_cut(&loaded, &cut, false, 2.0, 1)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let controlled = lathe_avc::study::chatter_of_cut(&loaded, &cut, true, 2.0, 1)
+        .unwrap_or_else(|e| panic!("{e}"));
+    for i in 0..2 {
+        assert!(passive[i].detected, "axis {i}: {:?}", passive[i]);
+        assert!(!controlled[i].detected, "axis {i}: {:?}", controlled[i]);
+    }
+}
+
+#[test]
+fn a_pure_cutting_stiffness_has_the_single_mode_floor() {
+    // configs/lathe-can.toml's force model is a stiffness: the passive floor at mu = 1 is
+    // 2 k zeta (1 + zeta) / K_c (K_c the stiffness per mm of depth), within 5 %.
+    let loaded = common::shipped("lathe-can.toml");
+    let config = &loaded.config;
+    let design = lathe_avc::design::design(config).unwrap_or_else(|e| panic!("{e}"));
+    let lobes = lathe_avc::chatter::lobes(config, &design, &LobeOptions::DEFAULT)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let tool = &config.axes.radial.tool;
+    let zeta = tool.damping_n_s_per_m / (2.0 * (tool.stiffness_n_per_m * tool.mass_kg).sqrt());
+    let k_c = design.axes[0].force.ss.d[(0, 0)] / config.cutting.depth_of_cut_mm;
+    let want = 2.0 * tool.stiffness_n_per_m * zeta * (1.0 + zeta) / k_c;
+    let got = lobes[0].passive.min_depth_limit_mm;
+    assert!((got / want - 1.0).abs() < 0.05, "{got} mm vs {want} mm");
+}
