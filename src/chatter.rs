@@ -213,8 +213,8 @@ fn axis_lobes(
     let passive_at = curves.passive.at(c.spindle_speed_rpm);
     let mut controlled_at = curves.controlled.at(c.spindle_speed_rpm);
     let mut controlled = curves.controlled.envelope(speeds);
-    if !(radius < 1.0) {
-        // Unstable before any cut: chatter-free at no depth.
+    // Unstable before any cut (a NaN radius too): chatter-free at no depth.
+    if radius.is_nan() || radius >= 1.0 {
         controlled.depth_limit_mm.fill(0.0);
         controlled.chatter_frequency_hz.fill(f64::NAN);
         controlled.min_depth_limit_mm = 0.0;

@@ -387,6 +387,7 @@ mod tests {
             },
             static_force_n: 8.0,
             resampled_from_hz: None,
+            realization: None,
         }
     }
 
