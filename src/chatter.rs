@@ -2,7 +2,7 @@
 //! the tool with its P-LQG loop closed (the numerics are `lathe_design::chatter`), from the
 //! design model or from the simulated lathe's truth, and the operating point's margin.
 
-use crate::config::{AxisConfig, Config};
+use crate::config::{AxisConfig, Config, Warning, WarningKind};
 use crate::design::Design;
 use lathe_design::chatter::{
     ControlledLoop, CutDynamics, DepthLimit, EdgeCompliance, LobeCurve, Lobes,
@@ -259,4 +259,81 @@ fn frequency_band(structure: &Structure, loop_rate_hz: f64) -> (f64, f64) {
         .map(|m| m.frequency_hz)
         .fold(structure.tool.natural_frequency_hz(), f64::max);
     (20.0, (3.0 * highest).max(1.5 * loop_rate_hz))
+}
+
+/// The chatter figures `design` reports per axis (the design model's lobes at the configured
+/// cut).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ChatterSummary {
+    /// mu of the chip thickness used.
+    pub overlap: f64,
+    /// The passive tool's least limit over the default speed grid (300-8000 rev/min), mm.
+    pub passive_min_depth_mm: f64,
+    /// The controlled tool's, mm.
+    pub controlled_min_depth_mm: f64,
+    /// The controlled limit at `cutting.spindle_speed_rpm`, mm.
+    pub depth_limit_at_operating_speed_mm: f64,
+    /// The passive limit there, mm.
+    pub passive_depth_limit_at_operating_speed_mm: f64,
+    /// Where the controlled tool would chatter there, Hz.
+    pub chatter_frequency_hz: f64,
+    /// The controlled loop's largest pole modulus out of the cut.
+    pub loop_spectral_radius: f64,
+}
+
+impl ChatterSummary {
+    /// The summary of one axis's lobes.
+    pub fn of(a: &AxisLobes) -> Self {
+        let o = &a.operating_point;
+        Self {
+            overlap: a.overlap,
+            passive_min_depth_mm: a.passive.min_depth_limit_mm,
+            controlled_min_depth_mm: a.controlled.min_depth_limit_mm,
+            depth_limit_at_operating_speed_mm: o.depth_limit_controlled_mm,
+            passive_depth_limit_at_operating_speed_mm: o.depth_limit_passive_mm,
+            chatter_frequency_hz: o.chatter_frequency_controlled_hz,
+            loop_spectral_radius: a.loop_spectral_radius,
+        }
+    }
+}
+
+impl ChatterSummary {
+    /// In words, for `design` and `check`.
+    pub fn line(&self) -> String {
+        format!(
+            "chatter-free depth (mu {:.2}): passive {:.4} mm, controlled {:.4} mm least over 300-8000 rev/min; {:.4} mm controlled at the configured speed ({:.4} mm passive)",
+            self.overlap,
+            self.passive_min_depth_mm,
+            self.controlled_min_depth_mm,
+            self.depth_limit_at_operating_speed_mm,
+            self.passive_depth_limit_at_operating_speed_mm
+        )
+    }
+}
+
+/// A warning per axis whose configured cut lies beyond the controlled tool's limit at the
+/// configured speed (it would chatter with the loop closed).
+pub fn chatter_warnings(lobes: &[AxisLobes]) -> Vec<Warning> {
+    lobes
+        .iter()
+        .filter(|a| a.operating_point.margin_controlled < 1.0)
+        .map(|a| {
+            let o = &a.operating_point;
+            Warning {
+                kind: WarningKind::Chatter,
+                key: "cutting.depth_of_cut_mm".into(),
+                axis: Some(a.name),
+                message: format!(
+                    "{} mm at {:.0} rev/min (mu {:.2}) is beyond the controlled tool's chatter-free depth there, {:.4} mm (it would chatter at {:.0} Hz)",
+                    o.depth_of_cut_mm,
+                    o.spindle_speed_rpm,
+                    a.overlap,
+                    o.depth_limit_controlled_mm,
+                    o.chatter_frequency_controlled_hz
+                ),
+                reason: "the stability lobes of the design model (`lathe-avc lobes`): cut shallower, or move the spindle speed into a lobe's pocket".into(),
+                location: None,
+            }
+        })
+        .collect()
 }

@@ -54,10 +54,23 @@ pub fn force_model(c: &ForceModelConfig, loop_rate_hz: f64) -> Result<ForceModel
     ForceModel::from_rows(&rows, loop_rate_hz)
 }
 
-/// The force model of a configured axis, at the loop rate.
-pub fn force_model_of_axis(axis: &AxisConfig, loop_rate_hz: f64) -> Result<ForceModel, ModelError> {
+/// The force model of a configured axis at the loop rate, for a cut `depth_mm` deep: the
+/// identified model's force (static and dynamic) times the depth over the depth it was
+/// identified at (`force_model.identified_depth_of_cut_mm`, or `depth_mm` itself).
+pub fn force_model_of_axis(
+    axis: &AxisConfig,
+    loop_rate_hz: f64,
+    depth_mm: f64,
+) -> Result<ForceModel, ModelError> {
     let config = axis.force_model().ok_or(ModelError::MissingForceModel)?;
-    force_model(config, loop_rate_hz)
+    let mut model = force_model(config, loop_rate_hz)?;
+    let ratio = depth_mm / config.identified_depth_of_cut_mm.unwrap_or(depth_mm);
+    if ratio != 1.0 {
+        model.ss.c *= ratio;
+        model.ss.d *= ratio;
+        model.static_force_n *= ratio;
+    }
+    Ok(model)
 }
 
 /// From the `[axes.<name>.disturbance_model]` table.

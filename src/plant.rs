@@ -241,9 +241,14 @@ fn axis_spec(
         ..truth_structure(config, axis)
     };
     truth.check().map_err(model_err)?;
-    let force = crate::model_config::force_model_of_axis(axis, config.controller.loop_rate_hz)
-        .map_err(model_err)?;
-    // The force model was identified at the configured depth; the force grows with the depth.
+    // The force model at the configured depth (as the design has it); the force grows with
+    // the depth cut.
+    let force = crate::model_config::force_model_of_axis(
+        axis,
+        config.controller.loop_rate_hz,
+        config.cutting.depth_of_cut_mm,
+    )
+    .map_err(model_err)?;
     let depth_ratio = cut.depth_of_cut_mm / config.cutting.depth_of_cut_mm;
     let static_force_n = force.static_force_n * depth_ratio;
     // The cutting force's feed-through is a stiffness: when the force acts on the tool, it is

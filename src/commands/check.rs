@@ -114,8 +114,9 @@ pub fn summary(loaded: &LoadedConfig, a: &Assessed) -> String {
         k.depth_of_cut_mm,
         k.spindle_speed_rpm
     );
-    for (axis, r) in d.axes.iter().zip(&a.robustness.axes) {
+    for ((axis, r), l) in d.axes.iter().zip(&a.robustness.axes).zip(&a.lobes) {
         axis_summary(&mut s, axis, r);
+        let _ = writeln!(s, "  {}", crate::chatter::ChatterSummary::of(l).line());
     }
     identity_summary(&mut s, loaded);
     if !loaded.sources.is_empty() {

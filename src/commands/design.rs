@@ -47,6 +47,8 @@ pub struct DesignReport {
 pub struct AxisReport {
     /// "radial" or "tangential".
     pub name: &'static str,
+    /// The chatter-free depths of the design model at the configured cut (`lathe-avc lobes`).
+    pub chatter: crate::chatter::ChatterSummary,
     /// "coupled" or "literal".
     pub augmentation: String,
     /// State names with units, in order.
@@ -125,16 +127,30 @@ pub struct Assessed {
     /// the daemon's start shows the configuration's, and such a check's in
     /// `realtime::daemon::prepare::robust_controller`).
     pub warnings: Vec<crate::config::Warning>,
+    /// The stability lobes of the design model at the configured cut, per axis.
+    pub lobes: Vec<crate::chatter::AxisLobes>,
 }
 
 /// Designs and assesses `loaded`.
 pub fn assess(loaded: &LoadedConfig) -> Result<Assessed, DesignError> {
     let design = design(&loaded.config)?;
     let robustness = Robustness::assess(&design, &loaded.config)?;
+    let lobes = crate::chatter::lobes(
+        &loaded.config,
+        &design,
+        &crate::chatter::LobeOptions::DEFAULT,
+    )
+    .map_err(|e| DesignError::Model {
+        axis: e.axis,
+        source: e.source,
+    })?;
+    let mut warnings = loaded.warnings.clone();
+    warnings.extend(crate::chatter::chatter_warnings(&lobes));
     Ok(Assessed {
         design,
         robustness,
-        warnings: loaded.warnings.clone(),
+        warnings,
+        lobes,
     })
 }
 
@@ -148,6 +164,8 @@ pub fn run(
 ) -> Result<String, DesignError> {
     crate::config::show_warnings(&loaded.warnings);
     let a = assess(loaded)?;
+    // The design's own (the configured cut against the lobes).
+    crate::config::show_warnings(&a.warnings[loaded.warnings.len()..]);
     if let Some(dir) = plot_dir {
         let files = plot(&a, dir).map_err(|message| DesignError::Plot { message })?;
         for f in files {
@@ -181,15 +199,21 @@ pub fn report(loaded: &LoadedConfig, a: &Assessed) -> DesignReport {
             .axes
             .iter()
             .zip(a.robustness.axes.iter())
-            .map(|(axis, r)| axis_report(axis, r))
+            .zip(&a.lobes)
+            .map(|((axis, r), l)| axis_report(axis, r, l))
             .collect(),
         warnings: a.warnings.clone(),
     }
 }
 
-fn axis_report(a: &AxisDesign, r: &AxisRobustness) -> AxisReport {
+fn axis_report(
+    a: &AxisDesign,
+    r: &AxisRobustness,
+    lobes: &crate::chatter::AxisLobes,
+) -> AxisReport {
     let realization = a.force.realization.as_ref();
     AxisReport {
+        chatter: crate::chatter::ChatterSummary::of(lobes),
         name: a.name,
         augmentation: format!("{:?}", a.model.augmentation).to_lowercase(),
         states: a.model.state_names.clone(),
@@ -292,6 +316,7 @@ fn render_text(r: &DesignReport, delay: &ActuationDelay) -> String {
             "margins at the plant input: {}",
             margins_line(&a.margins)
         );
+        let _ = writeln!(s, "{}", a.chatter.line());
         if let Some(p) = a.predicted {
             let _ = writeln!(
                 s,

@@ -29,7 +29,7 @@ pub use validate::{
 pub fn show_warnings(warnings: &[Warning]) {
     for w in warnings {
         match w.kind {
-            WarningKind::Implausible => tracing::warn!("{w}"),
+            WarningKind::Implausible | WarningKind::Chatter => tracing::warn!("{w}"),
             WarningKind::Ignored => tracing::info!("{w}"),
         }
     }

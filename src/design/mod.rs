@@ -37,8 +37,10 @@ impl Design {
 pub fn design(config: &Config) -> Result<Design, DesignError> {
     let delay = controller_delay(config);
     let [(rn, radial), (tn, tangential)] = config.axes.iter();
-    let radial = design_configured_axis(rn, radial, &config.controller, delay.delay_s)?;
-    let tangential = design_configured_axis(tn, tangential, &config.controller, delay.delay_s)?;
+    let depth = config.cutting.depth_of_cut_mm;
+    let radial = design_configured_axis(rn, radial, &config.controller, depth, delay.delay_s)?;
+    let tangential =
+        design_configured_axis(tn, tangential, &config.controller, depth, delay.delay_s)?;
     Ok(Design {
         loop_rate_hz: config.controller.loop_rate_hz,
         delay,
@@ -46,14 +48,16 @@ pub fn design(config: &Config) -> Result<Design, DesignError> {
     })
 }
 
-/// Designs the configured axis `name` with the sample-to-actuation delay `delay_s`.
+/// Designs the configured axis `name` for a cut `depth_mm` deep with the sample-to-actuation
+/// delay `delay_s`.
 pub fn design_configured_axis(
     name: &'static str,
     axis: &AxisConfig,
     controller: &ControllerConfig,
+    depth_mm: f64,
     delay_s: f64,
 ) -> Result<AxisDesign, DesignError> {
-    let force = force_model_of_axis(axis, controller.loop_rate_hz)
+    let force = force_model_of_axis(axis, controller.loop_rate_hz, depth_mm)
         .map_err(|source| DesignError::Model { axis: name, source })?;
     let l = &axis.lqg;
     let spec = AxisSpec {

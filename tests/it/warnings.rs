@@ -304,3 +304,42 @@ fn a_failing_check_still_shows_the_warnings() {
         "{stderr}"
     );
 }
+
+#[test]
+fn a_cut_beyond_the_controlled_chatter_free_depth_is_questioned() {
+    // configs/sim.toml cut 2 mm deep (its force models identified at 0.4 mm): the controlled
+    // tangential tool's limit at 2200 rev/min is 1.58 mm, the radial's 2.13 mm.
+    let text = include_str!("../../configs/sim.toml")
+        .replacen("depth_of_cut_mm = 0.4 ", "depth_of_cut_mm = 2.0 ", 1)
+        .replace(
+            "static_force_N = 8.0 ",
+            "identified_depth_of_cut_mm = 0.4\nstatic_force_N = 8.0 ",
+        )
+        .replace(
+            "static_force_N = 16.0 ",
+            "identified_depth_of_cut_mm = 0.4\nstatic_force_N = 16.0 ",
+        );
+    let loaded = load(&text);
+    let a = lathe_avc::commands::design::assess(&loaded).unwrap_or_else(|e| panic!("{e}"));
+    let chatter: Vec<_> = a
+        .warnings
+        .iter()
+        .filter(|w| w.kind == WarningKind::Chatter)
+        .collect();
+    assert_eq!(chatter.len(), 1, "{chatter:#?}");
+    assert_eq!(chatter[0].axis, Some("tangential"));
+    assert!(
+        chatter[0].message.contains("2 mm at 2200 rev/min"),
+        "{}",
+        chatter[0]
+    );
+    // The shipped cut, 0.4 mm, is well inside both limits.
+    let shipped = lathe_avc::commands::design::assess(&common::default_config())
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        shipped
+            .warnings
+            .iter()
+            .all(|w| w.kind != WarningKind::Chatter)
+    );
+}

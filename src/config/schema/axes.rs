@@ -219,6 +219,10 @@ pub struct ForceModelConfig {
     /// about, m (informational; written by `identify`).
     #[serde(default)]
     pub mean_displacement_m: f64,
+    /// `identified_depth_of_cut_mm`: the depth of cut the model was identified at, mm (absent:
+    /// `cutting.depth_of_cut_mm`); the force, static and dynamic, scales with the depth cut.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub identified_depth_of_cut_mm: Option<f64>,
 }
 
 /// `[axes.<name>.probe]`: the displacement probe on the tool.

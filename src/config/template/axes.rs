@@ -113,6 +113,12 @@ pub(super) const KEYS: &[KeyDoc] = &[
         "0.0",
         "informational, written by `identify`",
     ),
+    absent(
+        "axes.<axis>.force_model.identified_depth_of_cut_mm",
+        "mm",
+        "0.4",
+        "the depth of cut the model was identified at (absent: cutting.depth_of_cut_mm); the force, static and dynamic, scales with the depth cut, > 0",
+    ),
     key(
         "axes.<axis>.probe.range_m",
         "m",

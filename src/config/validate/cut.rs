@@ -18,6 +18,16 @@ pub(super) fn check_cut_keys(v: &mut Checks, key: &str, axis: &AxisConfig, loop_
         1.0,
         "a directional factor, 0..1",
     );
+    if let Some(depth) = axis
+        .force_model()
+        .and_then(|f| f.identified_depth_of_cut_mm)
+    {
+        v.positive(
+            &format!("{key}.force_model.identified_depth_of_cut_mm"),
+            depth,
+            "a depth of cut in mm",
+        );
+    }
     check_actuator_dynamics(v, &format!("{key}.actuator"), &axis.actuator, loop_rate_hz);
     check_tool_modes(v, key, axis);
     if let Some(hz) = axis.lqg.control_rolloff_hz {

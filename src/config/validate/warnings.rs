@@ -40,6 +40,8 @@ pub enum WarningKind {
     Implausible,
     /// A key the configured mode does not use (it has no effect on the daemon).
     Ignored,
+    /// The configured cut lies beyond the designed loop's chatter-free depth (the lobes).
+    Chatter,
 }
 
 /// One warning of a configuration.
@@ -63,7 +65,7 @@ pub struct Warning {
 impl fmt::Display for Warning {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let kind = match self.kind {
-            WarningKind::Implausible => "warning",
+            WarningKind::Implausible | WarningKind::Chatter => "warning",
             WarningKind::Ignored => "ignored",
         };
         write!(f, "{kind}: ")?;

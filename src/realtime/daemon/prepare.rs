@@ -67,6 +67,10 @@ pub fn robust_controller(config: &crate::config::Config) -> Result<Controller, D
         }
     }
     crate::design::Robustness::assess(&d, config)?.require_stable()?;
+    match crate::chatter::lobes(config, &d, &crate::chatter::LobeOptions::DEFAULT) {
+        Ok(lobes) => crate::config::show_warnings(&crate::chatter::chatter_warnings(&lobes)),
+        Err(e) => tracing::warn!("the configured cut against the lobes could not be checked: {e}"),
+    }
     Ok(d.controller()?)
 }
 
