@@ -1,7 +1,9 @@
-//! Speed of the real-time law and of the simulator (targets: one axis's tick under 100 ns with
-//! 16 augmented states; the closed-loop simulation at 2 million ticks per second or more), of
-//! the whole design for both axes (target under 1 ms), and of its robustness assessment
-//! (margins and mismatch screen; no target, it runs once before the loop).
+//! Speed of the real-time law and of the simulator (targets: one axis's tick under 100 ns; the
+//! closed-loop simulation at 2 million ticks per second or more), of the whole design for both
+//! axes (target under 1 ms), of its robustness assessment (margins and mismatch screen; no
+//! target, it runs once before the loop) and of the stability lobes (both axes, both tool
+//! states, 2000 speeds: target under 50 ms). The law is timed on sim.toml as shipped and on the
+//! paper's lathe (no amplifier lag, no roll-off: the states it had before them), in one run.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use lathe_avc::config::{embedded_default, load_str};
@@ -32,7 +34,18 @@ fn benches(c: &mut Criterion) {
     )
     .unwrap_or_else(|e| panic!("{e}"));
     let d16 = design(&sixteen.config).unwrap_or_else(|e| panic!("{e}"));
-    for (design, label) in [(&d, "sim.toml"), (&d16, "sim.toml, 1.3-tick delay")] {
+    let paper = load_str(
+        &paper_lathe(include_str!("../configs/sim.toml")),
+        "sim-paper-lathe.toml",
+        std::path::Path::new("configs"),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let d_paper = design(&paper.config).unwrap_or_else(|e| panic!("{e}"));
+    for (design, label) in [
+        (&d, "sim.toml"),
+        (&d16, "sim.toml, 1.3-tick delay"),
+        (&d_paper, "sim.toml on the paper's lathe"),
+    ] {
         let states = design.axes[0].model.states();
         let mut controller = design.controller().unwrap_or_else(|e| panic!("{e}"));
         c.bench_function(
@@ -76,10 +89,33 @@ fn benches(c: &mut Criterion) {
         |b| b.iter(|| black_box(design(black_box(&loaded.config)))),
     );
     c.bench_function(
-        "robustness, both axes (margins on 4000 frequencies, 9-point screen and 8 corners with covariances)",
+        "robustness, both axes (margins on 4000 frequencies, the screen and its 8 corners with covariances)",
         |b| b.iter(|| black_box(Robustness::assess(black_box(&d), &loaded.config))),
     );
+    c.bench_function(
+        "stability lobes, both axes, passive and controlled, 2000 speeds (design model)",
+        |b| {
+            b.iter(|| {
+                black_box(lathe_avc::chatter::lobes(
+                    black_box(&loaded.config),
+                    &d,
+                    &lathe_avc::chatter::LobeOptions::DEFAULT,
+                ))
+            })
+        },
+    );
     let _ = AxisReading::default();
+}
+
+/// `text` without the amplifier's lag and the roll-off: the law's states of the paper's lathe.
+fn paper_lathe(text: &str) -> String {
+    text.lines()
+        .filter(|l| {
+            let t = l.trim_start();
+            !(t.starts_with("bandwidth_hz") || t.starts_with("control_rolloff_"))
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 criterion_group!(control, benches);
