@@ -337,3 +337,74 @@ pub fn chatter_warnings(lobes: &[AxisLobes]) -> Vec<Warning> {
         })
         .collect()
 }
+
+/// The least chatter-free depth at one point of the mismatch screen.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScreenFloor {
+    /// The point, e.g. "tool modes -10 %".
+    pub point: &'static str,
+    /// The passive tool's least limit over the speed grid, mm.
+    pub passive_min_depth_mm: f64,
+    /// The controlled tool's, mm (0 where the loop is unstable out of the cut).
+    pub controlled_min_depth_mm: f64,
+}
+
+/// The lobes' least depths of one axis at every point of its mismatch screen (the design's
+/// law on each perturbed truth, the machine's tool modes and hysteresis as the screen has
+/// them), over `opts`'s speeds.
+pub fn screen_floors(
+    config: &Config,
+    design: &Design,
+    axis_index: usize,
+    opts: &LobeOptions,
+) -> Result<Vec<ScreenFloor>, ModelError> {
+    let (_, axis) = config.axes.iter()[axis_index];
+    let d = &design.axes[axis_index];
+    let machine = crate::design::ScreenTruth {
+        tool_modes: crate::model_config::tool_modes(axis),
+        actuator_gain: 1.0 - axis.actuator.hysteresis_fraction,
+    };
+    let tick_s = 1.0 / config.controller.loop_rate_hz;
+    let overlap = opts.overlap.unwrap_or(config.cutting.overlap_factor) * axis.regeneration_factor;
+    let cut = CutDynamics {
+        force: &d.force,
+        tick_s,
+        identified_depth_mm: config.cutting.depth_of_cut_mm,
+        overlap,
+    };
+    let controller = d.law().controller();
+    let speeds = opts.speeds();
+    let points =
+        crate::design::machine_points(&machine, d.structure.actuator_bandwidth_hz.is_some());
+    points
+        .iter()
+        .map(|point| {
+            let structure =
+                crate::design::perturbed_structure(d, &point.truth, &machine.tool_modes);
+            let band = frequency_band(&structure, config.controller.loop_rate_hz);
+            let passive = EdgeCompliance::passive(&structure, tick_s)?;
+            let controlled = EdgeCompliance::controlled(
+                &structure,
+                tick_s,
+                &ControlledLoop {
+                    controller: &controller,
+                    delay_s: design.delay.delay_s * point.truth.delay_factor,
+                },
+            )?;
+            let stable = controlled.loop_spectral_radius().is_some_and(|r| r < 1.0);
+            Ok(ScreenFloor {
+                point: point.label,
+                passive_min_depth_mm: LobeCurve::new(&passive, &cut, band)
+                    .envelope(&speeds)
+                    .min_depth_limit_mm,
+                controlled_min_depth_mm: if stable {
+                    LobeCurve::new(&controlled, &cut, band)
+                        .envelope(&speeds)
+                        .min_depth_limit_mm
+                } else {
+                    0.0
+                },
+            })
+        })
+        .collect()
+}

@@ -63,14 +63,13 @@ pub fn force_model_of_axis(
     depth_mm: f64,
 ) -> Result<ForceModel, ModelError> {
     let config = axis.force_model().ok_or(ModelError::MissingForceModel)?;
-    let mut model = force_model(config, loop_rate_hz)?;
+    let model = force_model(config, loop_rate_hz)?;
     let ratio = depth_mm / config.identified_depth_of_cut_mm.unwrap_or(depth_mm);
-    if ratio != 1.0 {
-        model.ss.c *= ratio;
-        model.ss.d *= ratio;
-        model.static_force_n *= ratio;
-    }
-    Ok(model)
+    Ok(if ratio == 1.0 {
+        model
+    } else {
+        model.scaled(ratio)
+    })
 }
 
 /// From the `[axes.<name>.disturbance_model]` table.

@@ -329,7 +329,7 @@ fn render_text(r: &DesignReport, delay: &ActuationDelay) -> String {
         }
         let _ = writeln!(s, "mismatch screen (each factor alone):");
         for p in &a.screen {
-            let _ = writeln!(s, "  {:<16} {}", p.point.label, screen_line(p));
+            let _ = writeln!(s, "  {:<26} {}", p.point.label, screen_line(p));
         }
         let _ = writeln!(
             s,

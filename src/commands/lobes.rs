@@ -26,6 +26,10 @@ pub struct LobesArgs {
     /// Speeds in the grid (evenly spaced, at least 2).
     #[arg(long, value_name = "N", default_value_t = 2000, value_parser = clap::value_parser!(u32).range(2..=200_000))]
     pub points: u32,
+    /// Also the least chatter-free depths at every point of the design's mismatch screen (the
+    /// law on each perturbed truth).
+    #[arg(long)]
+    pub screen: bool,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
@@ -127,6 +131,16 @@ pub fn render(r: &LobesReport, elapsed_s: f64) -> String {
             },
             o.margin_controlled
         );
+        for f in &a.screen {
+            let _ = writeln!(
+                out,
+                "  screen {:<18} passive {:.4} mm, controlled {:.4} mm ({:.1}x)",
+                f.point,
+                f.passive_min_depth_mm,
+                f.controlled_min_depth_mm,
+                f.controlled_min_depth_mm / f.passive_min_depth_mm
+            );
+        }
     }
     out
 }
@@ -148,7 +162,13 @@ pub fn run(args: &LobesArgs) -> Result<(), Box<dyn std::error::Error>> {
     let started = std::time::Instant::now();
     let axes = lobes(&loaded.config, &design, &opts)?;
     let elapsed = started.elapsed().as_secs_f64();
-    let r = report(&loaded.source_name.clone(), source, &axes);
+    let mut r = report(&loaded.source_name.clone(), source, &axes);
+    if args.screen {
+        for (i, a) in r.axes.iter_mut().enumerate() {
+            a.screen = crate::chatter::screen_floors(&loaded.config, &design, i, &opts)
+                .map_err(|e| format!("{}: the screen's lobes: {e}", a.name))?;
+        }
+    }
     if let Some(dir) = &args.out {
         let written =
             crate::pipelines::lobes::write_outputs(&r, &axes, &loaded.config, &design, &opts, dir)?;

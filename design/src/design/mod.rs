@@ -18,5 +18,5 @@ pub use margins::{LoopGain, LoopResponse, Margins, margins, margins_of};
 pub use performance::{Prediction, ProbeNoise, predict};
 pub use screen::{
     Screen, ScreenPoint, ScreenResult, ScreenTruth, TruthPerturbation, machine_points,
-    perturbed_truth, screen, screen_points,
+    perturbed_structure, perturbed_truth, screen, screen_points,
 };

@@ -5,7 +5,9 @@
 //! x0.5 and x1.5, and the frequencies of the disturbance's narrow-band modes -5 % and +5 %;
 //! and what the machine has that the model leaves out ([`ScreenTruth`]): the tool's own modes
 //! beyond the actuator (as configured, and their frequencies -10 % and +10 %), the amplifier's
-//! bandwidth x0.5, and the actuator's hysteresis (its small-signal gain).
+//! bandwidth x0.5, and the actuator's hysteresis (its small-signal gain); and the tool out of
+//! the cut (no cutting force: the approach, the retract, commissioning with the spindle
+//! stopped), alone and with the tool modes.
 //! At each point it computes the spectral radius of the feedback loop (the physical plant and
 //! the controller; the disturbance is outside the loop) and, when the loop is stable, the
 //! displacement RMS the loop reaches against the disturbance model's forces
@@ -39,6 +41,9 @@ pub struct TruthPerturbation {
     pub bandwidth_factor: f64,
     /// The actuator's small-signal gain in the truth (its hysteresis).
     pub actuator_gain: f64,
+    /// Truth / model cutting force (0: the tool out of the cut, as the approach, the retract
+    /// and commissioning with the spindle stopped have it).
+    pub cut_factor: f64,
 }
 
 impl TruthPerturbation {
@@ -51,6 +56,7 @@ impl TruthPerturbation {
         tool_mode_frequency_factor: None,
         bandwidth_factor: 1.0,
         actuator_gain: 1.0,
+        cut_factor: 1.0,
     };
 }
 
@@ -160,6 +166,26 @@ pub fn machine_points(truth: &ScreenTruth, model_has_bandwidth: bool) -> Vec<Scr
                 TruthPerturbation {
                     tool_mode_frequency_factor: Some(f),
                     ..n
+                },
+            ));
+        }
+    }
+    let out = TruthPerturbation {
+        cut_factor: 0.0,
+        ..n
+    };
+    points.push(p("out of the cut", out));
+    if !truth.tool_modes.is_empty() {
+        for (label, f) in [
+            ("tool modes, no cut", 1.0),
+            ("tool modes -10 %, no cut", 0.9),
+            ("tool modes +10 %, no cut", 1.1),
+        ] {
+            points.push(p(
+                label,
+                TruthPerturbation {
+                    tool_mode_frequency_factor: Some(f),
+                    ..out
                 },
             ));
         }
@@ -369,18 +395,13 @@ fn screen_point(
     })
 }
 
-/// The design model with the truth changed as `p` says (with the machine's `tool_modes` where
-/// `p` has them), its disturbance model the stationary part of the design's (the forces the
-/// filter expects), and no fictitious white force.
-pub fn perturbed_truth(
+/// The design model's structure changed as `p` says (with the machine's `tool_modes` where `p`
+/// has them).
+pub fn perturbed_structure(
     axis: &AxisDesign,
     p: &TruthPerturbation,
     tool_modes: &[ToolMode],
-) -> Result<AugmentedModel, DesignError> {
-    let model_err = |source| DesignError::Model {
-        axis: axis.name,
-        source,
-    };
+) -> Structure {
     let tool = ToolActuator {
         stiffness_n_per_m: axis.tool().stiffness_n_per_m * p.stiffness_factor,
         mass_kg: axis.tool().mass_kg * p.mass_factor,
@@ -395,7 +416,7 @@ pub fn perturbed_truth(
             })
             .collect()
     });
-    let structure = Structure {
+    Structure {
         tool,
         modes,
         actuator_bandwidth_hz: axis
@@ -403,7 +424,22 @@ pub fn perturbed_truth(
             .actuator_bandwidth_hz
             .map(|b| b * p.bandwidth_factor),
         actuator_gain: axis.structure.actuator_gain * p.actuator_gain,
+    }
+}
+
+/// The design model with the truth changed as `p` says (with the machine's `tool_modes` where
+/// `p` has them), its disturbance model the stationary part of the design's (the forces the
+/// filter expects), and no fictitious white force.
+pub fn perturbed_truth(
+    axis: &AxisDesign,
+    p: &TruthPerturbation,
+    tool_modes: &[ToolMode],
+) -> Result<AugmentedModel, DesignError> {
+    let model_err = |source| DesignError::Model {
+        axis: axis.name,
+        source,
     };
+    let structure = perturbed_structure(axis, p, tool_modes);
     let d = axis.delay();
     let delay = InputDelay::new(d.delay_s * p.delay_factor, d.tick_s).map_err(model_err)?;
     let disturbance = axis
@@ -411,9 +447,10 @@ pub fn perturbed_truth(
         .stationary()
         .with_frequencies_scaled(p.mode_frequency_factor);
     let discrete = disturbance.discretize(d.tick_s).map_err(model_err)?;
+    let force = axis.force.scaled(p.cut_factor);
     AugmentedModel::build(AugmentedParts {
         structure: &structure,
-        force: &axis.force,
+        force: &force,
         augmentation: axis.model.augmentation,
         disturbance: (disturbance.states() > 0).then_some(&discrete),
         delay: &delay,

@@ -154,6 +154,16 @@ impl ForceModel {
             .map_or(0, |r| r.states_given - self.states())
     }
 
+    /// The same model with its force (output row, feed-through, static force) times `factor`:
+    /// a cut `factor` times as deep, or none (0).
+    pub fn scaled(&self, factor: f64) -> Self {
+        let mut m = self.clone();
+        m.ss.c *= factor;
+        m.ss.d *= factor;
+        m.static_force_n *= factor;
+        m
+    }
+
     /// Number of force-model states.
     pub fn states(&self) -> usize {
         self.ss.states()

@@ -45,6 +45,9 @@ pub struct AxisReport {
     pub loop_spectral_radius: f64,
     /// The configured cut.
     pub operating_point: OperatingPoint,
+    /// With `--screen`: the least depths at every point of the mismatch screen.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub screen: Vec<crate::chatter::ScreenFloor>,
 }
 
 /// One tool state's lobes.
@@ -99,6 +102,7 @@ pub fn report(config: &str, source: LobeSource, axes: &[AxisLobes]) -> LobesRepo
                 gain_in_min_depth: a.controlled.min_depth_limit_mm / a.passive.min_depth_limit_mm,
                 loop_spectral_radius: a.loop_spectral_radius,
                 operating_point: a.operating_point,
+                screen: Vec::new(),
             })
             .collect(),
     }
