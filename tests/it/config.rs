@@ -809,12 +809,12 @@ fn the_cut_and_the_harsher_truth_keys_are_checked_by_name() {
             "axes.radial.tool_mode.0.probe_fraction",
         ),
         (
-            "control_rolloff_hz = 3000.0 ",
+            "control_rolloff_hz = 2000.0 ",
             "control_rolloff_hz = 6000.0 ",
             "axes.radial.lqg.control_rolloff_hz",
         ),
         (
-            "control_rolloff_weight_per_N2 = 6e-3 ",
+            "control_rolloff_weight_per_N2 = 1.2e-2 ",
             "control_rolloff_weight_per_N2 = -1.0 ",
             "axes.radial.lqg.control_rolloff_weight_per_N2",
         ),
@@ -826,8 +826,8 @@ fn the_cut_and_the_harsher_truth_keys_are_checked_by_name() {
     }
     // A roll-off weight needs its corner.
     let text = SIM.replacen(
-        "control_rolloff_hz = 3000.0 ",
-        "# control_rolloff_hz = 3000.0 ",
+        "control_rolloff_hz = 2000.0 ",
+        "# control_rolloff_hz = 2000.0 ",
         1,
     );
     let msg = problems(&text);
