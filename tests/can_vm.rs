@@ -353,8 +353,13 @@ fn table(config: &toml::Table, name: &str) -> toml::Table {
         .unwrap_or_default()
 }
 
-/// No real-time requirement nor CPU pinning (a guest has neither), telemetry off.
+/// No real-time requirement nor CPU pinning (a guest has neither), telemetry off, and a cut that
+/// does not regenerate (overlap 0: the forced vibration the reduction measures; at the shipped
+/// mu = 1 the passive reference would chatter).
 fn off_the_real_machine(mut config: toml::Table) -> String {
+    let mut cutting = table(&config, "cutting");
+    cutting.insert("overlap_factor".into(), 0.0.into());
+    config.insert("cutting".into(), cutting.into());
     let mut realtime = table(&config, "realtime");
     realtime.insert("require_realtime".into(), false.into());
     realtime.remove("cpu");
@@ -856,7 +861,9 @@ fn read_trace(path: &Path) -> Vec<[f64; AXES]> {
 /// the study.
 fn compare_with_simulation(results: &Path) -> Vec<String> {
     let trace = read_trace(&results.join("normal.trace.csv"));
-    let config = common::shipped("lathe-can-sync.toml");
+    // As the guest runs it: a cut that does not regenerate (`off_the_real_machine`).
+    let mut config = common::shipped("lathe-can-sync.toml");
+    config.config.cutting.overlap_factor = 0.0;
     let seed = config.config.sim.seed;
     let ticks = trace.len();
     let mut problems = Vec::new();
@@ -897,7 +904,9 @@ fn compare_with_simulation(results: &Path) -> Vec<String> {
 
 /// The probe-timed loop over the guest's CAN stack (real timing, slowed down) against the
 /// simulated study of the shipped configs/lathe-can.toml at the same seed and length: at least
-/// the 75 % per axis, and within 3 points (the planner's tolerance) of the simulation,
+/// 72 % per axis (the chatter issue's target on the harsher truth: the tool mode, the lag and
+/// the hysteresis cost 1-2 points of the 75 % it had), and within 3 points (the planner's
+/// tolerance) of the simulation,
 /// whose delay is the modelled one (the guest's is what it really took, and a few per cent of its
 /// commands miss their tick).
 fn compare_probe_with_simulation(results: &Path) -> Vec<String> {
@@ -905,9 +914,9 @@ fn compare_probe_with_simulation(results: &Path) -> Vec<String> {
     let config = common::shipped("lathe-can.toml");
     let mut problems = Vec::new();
     for axis in over_the_bus(&trace, &config, "probe-timed cycle") {
-        if axis.reduction_percent < 75.0 {
+        if axis.reduction_percent < 72.0 {
             problems.push(format!(
-                "probe-normal: {}: {:.2} % reduction over the bus, the target is 75 %",
+                "probe-normal: {}: {:.2} % reduction over the bus, the target is 72 %",
                 axis.name, axis.reduction_percent
             ));
         }
@@ -946,7 +955,7 @@ fn over_the_bus(
         StudyOptions {
             duration_s: ticks as f64 / rate,
             seed,
-            cut: None,
+            cut: common::without_regeneration(&config.config),
         },
         &mut |_, _| {},
     )

@@ -30,6 +30,20 @@ pub struct LobesArgs {
     /// law on each perturbed truth).
     #[arg(long)]
     pub screen: bool,
+    /// With --truth: cut the simulated lathe at 0.9 and 1.1 times the limit at each of
+    /// --check-speeds-rpm, passive (20 s) and controlled (5 s), both axes, and report whether
+    /// it chattered (marked on the figure): where the simulated lathe starts to chatter against
+    /// the lobes.
+    #[arg(long, requires = "truth")]
+    pub time_domain: bool,
+    /// The speeds of --time-domain, rev/min, comma-separated.
+    #[arg(
+        long,
+        value_name = "RPM,...",
+        value_delimiter = ',',
+        default_value = "600,1500,2200,3500,5000,8000"
+    )]
+    pub check_speeds_rpm: Vec<f64>,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
@@ -131,6 +145,25 @@ pub fn render(r: &LobesReport, elapsed_s: f64) -> String {
             },
             o.margin_controlled
         );
+        for t in r.time_domain.iter().filter(|t| t.axis == a.name) {
+            let _ = writeln!(
+                out,
+                "  time domain: {:<10} {:>5.0} rev/min, {:.2} x {:.4} mm: {} (growth {:.2}{})",
+                t.state,
+                t.spindle_speed_rpm,
+                t.factor,
+                t.depth_limit_mm,
+                if t.chatter.detected {
+                    "chatters"
+                } else {
+                    "stable"
+                },
+                t.chatter.growth_ratio,
+                t.chatter
+                    .frequency_hz
+                    .map_or(String::new(), |f| format!(", {f:.0} Hz"))
+            );
+        }
         for f in &a.screen {
             let _ = writeln!(
                 out,
@@ -163,6 +196,18 @@ pub fn run(args: &LobesArgs) -> Result<(), Box<dyn std::error::Error>> {
     let axes = lobes(&loaded.config, &design, &opts)?;
     let elapsed = started.elapsed().as_secs_f64();
     let mut r = report(&loaded.source_name.clone(), source, &axes);
+    if args.time_domain {
+        eprintln!(
+            "cutting the simulated lathe at 0.9 and 1.1 times the limit at {} speeds ...",
+            args.check_speeds_rpm.len()
+        );
+        r.time_domain = crate::chatter::time_domain_check(
+            &loaded,
+            &design,
+            &args.check_speeds_rpm,
+            &[0.9, 1.1],
+        )?;
+    }
     if args.screen {
         for (i, a) in r.axes.iter_mut().enumerate() {
             a.screen = crate::chatter::screen_floors(&loaded.config, &design, i, &opts)

@@ -164,6 +164,14 @@ pub(super) fn panel_bounds(panel: &Panel) -> ((f64, f64), (f64, f64)) {
     for &(h, _) in panel.hlines.iter().filter(|(h, _)| h.is_finite()) {
         y = (y.0.min(h), y.1.max(h));
     }
+    for &(px, py, _, _) in panel
+        .points
+        .iter()
+        .filter(|p| p.0.is_finite() && p.1.is_finite())
+    {
+        x = (x.0.min(px), x.1.max(px));
+        y = (y.0.min(py), y.1.max(py));
+    }
     if let Some((lo, hi)) = panel
         .y_fixed
         .filter(|(lo, hi)| lo.is_finite() && hi.is_finite() && lo < hi)

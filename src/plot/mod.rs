@@ -111,6 +111,19 @@ pub struct Panel<'a> {
     /// Puts the legend in the lower left corner instead of the upper right (e.g. on a
     /// spectrum that falls with frequency).
     pub legend_lower_left: bool,
+    /// Point markers `(x, y, label, shape)` (e.g. measured cuts: stable, chattering); one
+    /// legend entry per label.
+    pub points: Vec<(f64, f64, &'a str, Marker)>,
+}
+
+/// The shape of a point marker.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Marker {
+    /// A circle.
+    #[default]
+    Circle,
+    /// A cross.
+    Cross,
 }
 
 /// A panel that owns its data (every series shares `x`), so that what a figure shows (ranges,
@@ -142,6 +155,8 @@ pub struct PanelSpec {
     pub y_fixed: Option<(f64, f64)>,
     /// The legend in the lower left corner (see [`Panel::legend_lower_left`]).
     pub legend_lower_left: bool,
+    /// Point markers (see [`Panel::points`]).
+    pub points: Vec<(f64, f64, String, Marker)>,
 }
 
 impl PanelSpec {
@@ -167,6 +182,11 @@ impl PanelSpec {
             largest_first: self.largest_first,
             y_fixed: self.y_fixed,
             legend_lower_left: self.legend_lower_left,
+            points: self
+                .points
+                .iter()
+                .map(|(x, y, l, m)| (*x, *y, l.as_str(), *m))
+                .collect(),
             ..Panel::default()
         }
     }

@@ -6,7 +6,7 @@ use plotters::prelude::*;
 
 use super::axes::{Axis, TickedRange, decade_label, panel_bounds, visible_limits};
 use super::decimate::drawable_runs;
-use super::{FONT, HLINE_COLOR, PALETTE, Panel, Series};
+use super::{FONT, HLINE_COLOR, Marker, PALETTE, Panel, Series};
 
 /// Draws one panel: axes, traces, reference lines and legend. A logarithmic axis is drawn as
 /// a linear one over log10 of the value, with its ticks labelled in the value.
@@ -37,6 +37,18 @@ pub(super) fn draw_panel<DB: DrawingBackend>(
             .map(|&(x, l)| (if on { x.log10() } else { x }, l.to_string()))
             .collect()
     };
+    let points: Vec<(f64, f64, &str, Marker)> = panel
+        .points
+        .iter()
+        .map(|&(x, y, l, m)| {
+            (
+                if panel.log_x { log(x) } else { x },
+                if panel.log_y { log(y) } else { y },
+                l,
+                m,
+            )
+        })
+        .collect();
     let vlines = lines(panel.log_x, &panel.vlines);
     let hlines = lines(panel.log_y, &panel.hlines);
     let limits = lines(panel.log_y, &panel.limits);
@@ -53,6 +65,7 @@ pub(super) fn draw_panel<DB: DrawingBackend>(
         vlines: borrowed(&vlines),
         hlines: borrowed(&hlines),
         limits: borrowed(&limits),
+        points,
         y_fixed: panel.y_fixed.map(|(lo, hi)| {
             if panel.log_y {
                 (log(lo), log(hi))
@@ -133,6 +146,7 @@ fn draw_linear_panel<DB: DrawingBackend>(
     hlines.extend(visible_limits(&panel.limits, y_lo, y_hi));
     legend |= draw_hlines(&mut chart, &hlines, x_lo, x_hi)?;
     legend |= draw_vlines(&mut chart, &panel.vlines, y_lo, y_hi)?;
+    legend |= draw_points(&mut chart, &panel.points)?;
     if legend {
         chart
             .configure_series_labels()
@@ -195,6 +209,43 @@ fn draw_hlines<DB: DrawingBackend>(
         }
     }
     Ok(!seen.is_empty())
+}
+
+/// Draws the point markers; returns whether any added a legend entry.
+fn draw_points<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    points: &[(f64, f64, &str, Marker)],
+) -> Result<bool, String> {
+    let mut labels: Vec<(&str, Marker)> = Vec::new();
+    for &(_, _, l, m) in points {
+        if !labels.iter().any(|(x, _)| *x == l) {
+            labels.push((l, m));
+        }
+    }
+    for (i, &(label, marker)) in labels.iter().enumerate() {
+        let color = PALETTE[(i + 2) % PALETTE.len()];
+        let style = color.stroke_width(2);
+        let cross = marker == Marker::Cross;
+        let at: Vec<(f64, f64)> = points
+            .iter()
+            .filter(|p| p.2 == label && p.0.is_finite() && p.1.is_finite())
+            .map(|p| (p.0, p.1))
+            .collect();
+        let drawn = if cross {
+            chart.draw_series(at.iter().map(|&c| Cross::new(c, 6, style)))
+        } else {
+            chart.draw_series(at.iter().map(|&c| Circle::new(c, 5, style)))
+        }
+        .map_err(|e| e.to_string())?;
+        if !label.is_empty() {
+            if cross {
+                drawn.label(label).legend(move |c| Cross::new(c, 6, style));
+            } else {
+                drawn.label(label).legend(move |c| Circle::new(c, 5, style));
+            }
+        }
+    }
+    Ok(labels.iter().any(|(l, _)| !l.is_empty()))
 }
 
 /// Draws the dotted vertical markers; returns whether any added a legend entry.

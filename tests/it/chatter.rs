@@ -89,77 +89,33 @@ fn the_lobes_agree_with_the_lifted_map_of_the_truth_within_one_percent() {
     }
 }
 
-/// The simulated lathe of `name` cutting at 0.9 and 1.1 times the lobes' limit (the truth's)
-/// at each speed, passive and controlled, radially: stable below, chattering above. Returns the
-/// report lines.
-fn time_domain_brackets(name: &str, speeds: &[f64]) -> Vec<String> {
-    let mut loaded = common::shipped(name);
-    // Near its limit the cut amplifies the forced vibration many times over, and the
-    // supervisor's vibration check (1 um) would stop the loop and leave a passive tool to
-    // chatter: the experiment is about the loop's own limit, so the check looks away.
-    loaded.config.supervisor.vibration_limit_m = 1e-3;
-    let config = &loaded.config.clone();
-    let design = lathe_avc::design::design(config).unwrap_or_else(|e| panic!("{e}"));
-    let opts = LobeOptions {
-        source: LobeSource::Truth,
-        ..LobeOptions::DEFAULT
-    };
-    let (_, radial) = config.axes.iter()[0];
-    let curves = axis_curves(config, &design, radial, &design.axes[0], &opts)
-        .unwrap_or_else(|e| panic!("{e}"));
-    let mut report = Vec::new();
-    for &speed in speeds {
-        // The passive tool's damping is 0.2 %: near its limit its forced vibration builds up
-        // over seconds (at 0.9 b_lim it is still growing 8 s in), so its runs are longer.
-        for (state, curve, controlled, seconds) in [
-            ("passive", &curves.passive, false, 20.0),
-            ("controlled", &curves.controlled, true, 5.0),
-        ] {
-            let limit = curve.at(speed);
-            let mut verdicts = Vec::new();
-            for factor in [0.9, 1.1] {
-                let cut = lathe_avc::plant::Cut {
-                    depth_of_cut_mm: factor * limit.depth_limit_mm,
-                    spindle_speed_rpm: speed,
-                    overlap_factor: config.cutting.overlap_factor,
-                };
-                let c = lathe_avc::study::chatter_of_cut(&loaded, &cut, controlled, seconds, 1)
-                    .unwrap_or_else(|e| panic!("{e}"));
-                verdicts.push(c[0]);
-            }
-            let line = format!(
-                "{name} radial {state} {speed:.0} rev/min: b_lim {:.4} mm at {:.0} Hz; at 0.9 b {} (growth {:.2}), at 1.1 b {} (growth {:.2}, {:.0} Hz)",
-                limit.depth_limit_mm,
-                limit.chatter_frequency_hz,
-                if verdicts[0].detected {
-                    "CHATTERS"
-                } else {
-                    "stable"
-                },
-                verdicts[0].growth_ratio,
-                if verdicts[1].detected {
-                    "chatters"
-                } else {
-                    "STABLE"
-                },
-                verdicts[1].growth_ratio,
-                verdicts[1].frequency_hz.unwrap_or(f64::NAN),
-            );
-            eprintln!("{line}");
-            assert!(!verdicts[0].detected && verdicts[1].detected, "{line}");
-            report.push(line);
-        }
-    }
-    report
-}
-
 #[test]
 fn the_simulated_lathe_starts_to_chatter_within_ten_percent_of_the_lobes() {
-    // Six speeds from 600 to 8000 rev/min, the passive and the controlled tool, the 10 kHz and
-    // the 3860 Hz configuration, on their (harsher) truth.
+    // Six speeds from 600 to 8000 rev/min, the passive and the controlled tool, both axes, the
+    // 10 kHz and the 3860 Hz configuration, on their (harsher) truth: stable at 0.9 b_lim,
+    // chattering at 1.1 b_lim (what `lobes --truth --time-domain` runs and marks).
     let speeds = [600.0, 1500.0, 2200.0, 3500.0, 5000.0, 8000.0];
     for name in ["sim.toml", "lathe-can.toml"] {
-        time_domain_brackets(name, &speeds);
+        let loaded = common::shipped(name);
+        let design = lathe_avc::design::design(&loaded.config).unwrap_or_else(|e| panic!("{e}"));
+        let runs = lathe_avc::chatter::time_domain_check(&loaded, &design, &speeds, &[0.9, 1.1])
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(runs.len(), 2 * 2 * speeds.len() * 2);
+        for t in &runs {
+            let line = format!(
+                "{name} {} {} {} rev/min: {:.2} x {:.4} mm: chattered {} (growth {:.2}, {:?} Hz)",
+                t.axis,
+                t.state,
+                t.spindle_speed_rpm,
+                t.factor,
+                t.depth_limit_mm,
+                t.chatter.detected,
+                t.chatter.growth_ratio,
+                t.chatter.frequency_hz
+            );
+            eprintln!("{line}");
+            assert_eq!(t.chatter.detected, t.factor > 1.0, "{line}");
+        }
     }
 }
 

@@ -6,7 +6,7 @@
 use crate::chatter::{AxisLobes, LobeOptions, LobeSource, OperatingPoint, axis_curves};
 use crate::config::Config;
 use crate::design::Design;
-use crate::plot::{PanelSpec, write_figure};
+use crate::plot::{Marker, PanelSpec, write_figure};
 use lathe_design::chatter::{EdgeCompliance, Lobes};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -23,6 +23,9 @@ pub struct LobesReport {
     pub method: &'static str,
     /// Per axis.
     pub axes: Vec<AxisReport>,
+    /// With `--time-domain`: the simulated lathe cut at multiples of the limit.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub time_domain: Vec<crate::chatter::TimeDomainRun>,
 }
 
 /// One axis of [`LobesReport`].
@@ -91,6 +94,7 @@ pub fn report(config: &str, source: LobeSource, axes: &[AxisLobes]) -> LobesRepo
         config: config.to_string(),
         source: source.as_str(),
         method: METHOD,
+        time_domain: Vec::new(),
         axes: axes
             .iter()
             .map(|a| AxisReport {
@@ -126,7 +130,10 @@ pub fn write_outputs(
     std::fs::write(&json, serde_json::to_string_pretty(report)?)
         .map_err(|e| format!("{}: {e}", json.display()))?;
     written.push(json);
-    let specs: Vec<PanelSpec> = axes.iter().map(panel).collect();
+    let specs: Vec<PanelSpec> = axes
+        .iter()
+        .map(|a| with_time_domain(panel(a), a.name, &report.time_domain))
+        .collect();
     let panels: Vec<_> = specs.iter().map(PanelSpec::panel).collect();
     let title = format!(
         "Stability lobes ({}): chatter-free depth of cut, passive and controlled",
@@ -176,9 +183,52 @@ fn panel(a: &AxisLobes) -> PanelSpec {
             format!("configured speed {:.0} rev/min", o.spindle_speed_rpm),
         )],
         log_y: true,
-        legend_lower_left: true,
+        // Room above the controlled limit for the legend.
+        y_fixed: depth_range(a),
         ..PanelSpec::default()
     }
+}
+
+/// The depths drawn: from half the passive floor to 30 times the highest limit (the legend's
+/// room; None when a state has no finite limit).
+fn depth_range(a: &AxisLobes) -> Option<(f64, f64)> {
+    let finite = |v: &[f64]| {
+        v.iter()
+            .copied()
+            .filter(|d| d.is_finite() && *d > 0.0)
+            .collect::<Vec<_>>()
+    };
+    let lo = finite(&a.passive.depth_limit_mm)
+        .into_iter()
+        .fold(f64::INFINITY, f64::min);
+    let hi = finite(&a.controlled.depth_limit_mm)
+        .into_iter()
+        .chain(finite(&a.passive.depth_limit_mm))
+        .fold(0.0, f64::max);
+    (lo.is_finite() && hi > lo).then_some((0.5 * lo, 30.0 * hi))
+}
+
+/// `spec` with the time-domain runs of `axis` marked: circles where the cut was stable,
+/// crosses where it chattered.
+fn with_time_domain(
+    mut spec: PanelSpec,
+    axis: &str,
+    runs: &[crate::chatter::TimeDomainRun],
+) -> PanelSpec {
+    for t in runs.iter().filter(|t| t.axis == axis) {
+        let (label, marker) = if t.chatter.detected {
+            ("simulated lathe chatters", Marker::Cross)
+        } else {
+            ("simulated lathe stable", Marker::Circle)
+        };
+        spec.points.push((
+            t.spindle_speed_rpm,
+            t.depth_of_cut_mm,
+            label.to_string(),
+            marker,
+        ));
+    }
+    spec
 }
 
 /// The compliance as tab-separated frequency [Hz], real [m/N], imaginary [m/N].
