@@ -14,6 +14,10 @@
 //! The discrete loop is exact; what the fundamental leaves out is the response to the
 //! harmonics of the tick that the hold makes, at w + 2 pi m / T (the truth has them; the
 //! independent check [`super::lifted`] includes them).
+//!
+//! The same formula gives the compliance at the probe ([`CompliancePoint::Probe`]: a force on
+//! the holder, the probe's reading), what commissioning measures through the actuator; with
+//! the probe on the holder and no tool mode the two are one.
 
 use crate::design::ControllerSystem;
 use crate::model::{ContinuousStructure, InputDelay, ModelError, Structure, discretize_delayed};
@@ -115,11 +119,109 @@ pub struct ControlledLoop<'a> {
     pub delay_s: f64,
 }
 
-/// The edge's compliance, ready to evaluate at any frequency.
+/// Where a compliance is taken: the force acts there and the displacement is read there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CompliancePoint {
+    /// The cutting edge: a force on the edge, the edge's displacement (what the cut sees).
+    Edge,
+    /// The probe: a force on the holder, where the actuator acts, and the probe's reading (what
+    /// a commissioning run measures through the actuator).
+    Probe,
+}
+
+/// The exact pulse transfer P_d(z) from the command (held from its sample's instant plus the
+/// delay, every alias included) to the sampled probe: the plant as the discrete law sees it.
+#[derive(Debug, Clone)]
+pub struct PulseTransfer {
+    /// Phi with the columns Gamma0 (the newer command) and Gamma1 (the older), to the probe.
+    plant: Resolvent,
+    /// The continuous structure from the command to the probe.
+    continuous: Resolvent,
+    whole_ticks: i32,
+    tick_s: f64,
+    delay_s: f64,
+}
+
+impl PulseTransfer {
+    /// The command-to-probe pulse transfer of `structure` at `tick_s` with `delay_s`.
+    pub fn new(structure: &Structure, tick_s: f64, delay_s: f64) -> Result<Self, ModelError> {
+        structure.check()?;
+        let s = structure.continuous();
+        let delay = InputDelay::new(delay_s, tick_s)?;
+        let zoh = discretize_delayed(&s.a, &s.b_command, &delay)?;
+        let mut gammas = DMatrix::zeros(s.states(), 2);
+        gammas.set_column(0, &zoh.gamma0.column(0));
+        gammas.set_column(1, &zoh.gamma1.column(0));
+        Ok(Self {
+            plant: Resolvent::new(&zoh.phi, &gammas, &s.c_probe),
+            continuous: Resolvent::new(&s.a, &s.b_command, &s.c_probe),
+            whole_ticks: delay.whole_ticks as i32,
+            tick_s,
+            delay_s,
+        })
+    }
+
+    /// P_d at `z`, m/N.
+    pub fn at_z(&self, z: C64) -> C64 {
+        let mut pv = [C64::new(0.0, 0.0); 2];
+        self.plant.eval(z, &mut pv);
+        let zinv = z.inv();
+        pv[0] * zinv.powi(self.whole_ticks) + pv[1] * zinv.powi(self.whole_ticks + 1)
+    }
+
+    /// P_d at `f_hz` (z = e^(j 2 pi f T)), m/N.
+    pub fn at(&self, f_hz: f64) -> C64 {
+        self.at_z(C64::from_polar(1.0, 2.0 * PI * f_hz * self.tick_s))
+    }
+
+    /// The fundamental of P_d at `f_hz`, its term without the aliases: the continuous response
+    /// to the command times the held command's fundamental ([`held_command`]), m/N.
+    pub fn fundamental(&self, f_hz: f64) -> C64 {
+        let w = 2.0 * PI * f_hz;
+        let mut g = [C64::new(0.0, 0.0); 1];
+        self.continuous.eval(C64::new(0.0, w), &mut g);
+        g[0] * held_command(w, self.tick_s, self.delay_s)
+    }
+}
+
+/// The discrete law K(z) from the probe's reading to the command, ready to evaluate.
+#[derive(Debug, Clone)]
+pub struct LawResponse {
+    controller: Resolvent,
+    d: f64,
+    tick_s: f64,
+}
+
+impl LawResponse {
+    /// `controller` at `tick_s`.
+    pub fn new(controller: &ControllerSystem, tick_s: f64) -> Self {
+        Self {
+            controller: Resolvent::new(&controller.a, &controller.b, &controller.c),
+            d: controller.d,
+            tick_s,
+        }
+    }
+
+    /// K at `z`, N/m.
+    pub fn at_z(&self, z: C64) -> C64 {
+        let mut kv = [C64::new(0.0, 0.0); 1];
+        self.controller.eval(z, &mut kv);
+        kv[0] + self.d
+    }
+
+    /// K at `f_hz`, N/m.
+    pub fn at(&self, f_hz: f64) -> C64 {
+        self.at_z(C64::from_polar(1.0, 2.0 * PI * f_hz * self.tick_s))
+    }
+}
+
+/// The edge's compliance (or the probe's, [`CompliancePoint`]), ready to evaluate at any
+/// frequency.
 #[derive(Debug, Clone)]
 pub struct EdgeCompliance {
     tick_s: f64,
-    /// The structure's continuous responses: rows edge, probe; columns edge force, command.
+    /// The structure's continuous responses: rows the point, the probe; columns a force at the
+    /// point, the command.
     structure: Resolvent,
     controlled: Option<Sampled>,
 }
@@ -127,22 +229,27 @@ pub struct EdgeCompliance {
 /// The discrete parts of the controlled loop.
 #[derive(Debug, Clone)]
 struct Sampled {
-    controller: Resolvent,
-    controller_d: f64,
-    /// The plant from the command (held, delayed) to the sampled probe: Phi with the columns
-    /// Gamma0 (the newer command) and Gamma1 (the older).
-    plant: Resolvent,
-    whole_ticks: i32,
+    law: LawResponse,
+    plant: PulseTransfer,
     delay_s: f64,
 }
 
 impl EdgeCompliance {
     /// The passive tool's (the actuator holds no force): the structure's alone.
     pub fn passive(structure: &Structure, tick_s: f64) -> Result<Self, ModelError> {
+        Self::passive_at(structure, tick_s, CompliancePoint::Edge)
+    }
+
+    /// The passive tool's at `point`.
+    pub fn passive_at(
+        structure: &Structure,
+        tick_s: f64,
+        point: CompliancePoint,
+    ) -> Result<Self, ModelError> {
         structure.check()?;
         Ok(Self {
             tick_s,
-            structure: structure_resolvent(&structure.continuous()),
+            structure: structure_resolvent(&structure.continuous(), point),
             controlled: None,
         })
     }
@@ -153,22 +260,23 @@ impl EdgeCompliance {
         tick_s: f64,
         lp: &ControlledLoop<'_>,
     ) -> Result<Self, ModelError> {
-        structure.check()?;
-        let s = structure.continuous();
-        let delay = InputDelay::new(lp.delay_s, tick_s)?;
-        let zoh = discretize_delayed(&s.a, &s.b_command, &delay)?;
-        let mut gammas = DMatrix::zeros(s.states(), 2);
-        gammas.set_column(0, &zoh.gamma0.column(0));
-        gammas.set_column(1, &zoh.gamma1.column(0));
-        let k = lp.controller;
+        Self::controlled_at(structure, tick_s, lp, CompliancePoint::Edge)
+    }
+
+    /// The tool's with `lp` closed, at `point`.
+    pub fn controlled_at(
+        structure: &Structure,
+        tick_s: f64,
+        lp: &ControlledLoop<'_>,
+        point: CompliancePoint,
+    ) -> Result<Self, ModelError> {
+        let plant = PulseTransfer::new(structure, tick_s, lp.delay_s)?;
         Ok(Self {
             tick_s,
-            structure: structure_resolvent(&s),
+            structure: structure_resolvent(&structure.continuous(), point),
             controlled: Some(Sampled {
-                controller: Resolvent::new(&k.a, &k.b, &k.c),
-                controller_d: k.d,
-                plant: Resolvent::new(&zoh.phi, &gammas, &s.c_probe),
-                whole_ticks: delay.whole_ticks as i32,
+                law: LawResponse::new(lp.controller, tick_s),
+                plant,
                 delay_s: lp.delay_s,
             }),
         })
@@ -179,40 +287,44 @@ impl EdgeCompliance {
     pub fn at(&self, f_hz: f64) -> C64 {
         let w = 2.0 * PI * f_hz;
         let s = C64::new(0.0, w);
-        // [edge, probe] x [edge force, command].
+        // [point, probe] x [force at the point, command].
         let mut g = [C64::new(0.0, 0.0); 4];
         self.structure.eval(s, &mut g);
         let (g_ee, g_eu, g_pe) = (g[0], g[1], g[2]);
         let Some(l) = &self.controlled else {
             return g_ee;
         };
-        let t = self.tick_s;
-        let z = C64::from_polar(1.0, w * t);
-        let mut kv = [C64::new(0.0, 0.0); 1];
-        l.controller.eval(z, &mut kv);
-        let k = kv[0] + l.controller_d;
-        let mut pv = [C64::new(0.0, 0.0); 2];
-        l.plant.eval(z, &mut pv);
-        let zinv = z.inv();
-        let p_d = pv[0] * zinv.powi(l.whole_ticks) + pv[1] * zinv.powi(l.whole_ticks + 1);
-        let hold = if w == 0.0 {
-            C64::new(1.0, 0.0)
-        } else {
-            (1.0 - C64::from_polar(1.0, -w * t)) / C64::new(0.0, w * t)
-        };
-        let delay = C64::from_polar(1.0, -w * l.delay_s);
-        g_ee + g_eu * delay * hold * k / (1.0 - k * p_d) * g_pe
+        let z = C64::from_polar(1.0, w * self.tick_s);
+        let k = l.law.at_z(z);
+        let p_d = l.plant.at_z(z);
+        g_ee + g_eu * held_command(w, self.tick_s, l.delay_s) * k / (1.0 - k * p_d) * g_pe
     }
 }
 
-/// The structure's responses: rows [edge, probe], columns [edge force, command].
-fn structure_resolvent(s: &ContinuousStructure) -> Resolvent {
+/// The fundamental of a command held over a tick from `delay_s` after its sample, per unit
+/// of the command's sequence: e^(-jw tau) (1 - e^(-jwT)) / (jwT).
+pub fn held_command(w_rad_s: f64, tick_s: f64, delay_s: f64) -> C64 {
+    let hold = if w_rad_s == 0.0 {
+        C64::new(1.0, 0.0)
+    } else {
+        (1.0 - C64::from_polar(1.0, -w_rad_s * tick_s)) / C64::new(0.0, w_rad_s * tick_s)
+    };
+    C64::from_polar(1.0, -w_rad_s * delay_s) * hold
+}
+
+/// The structure's responses: rows [the point, the probe], columns [a force at the point,
+/// the command].
+fn structure_resolvent(s: &ContinuousStructure, point: CompliancePoint) -> Resolvent {
+    let (b_point, c_point) = match point {
+        CompliancePoint::Edge => (&s.b_edge, &s.c_edge),
+        CompliancePoint::Probe => (&s.b_holder, &s.c_probe),
+    };
     let n = s.states();
     let mut b = DMatrix::zeros(n, 2);
-    b.set_column(0, &s.b_edge.column(0));
+    b.set_column(0, &b_point.column(0));
     b.set_column(1, &s.b_command.column(0));
     let mut c = DMatrix::zeros(2, n);
-    c.set_row(0, &s.c_edge.row(0));
+    c.set_row(0, &c_point.row(0));
     c.set_row(1, &s.c_probe.row(0));
     Resolvent::new(&s.a, &b, &c)
 }
@@ -238,6 +350,46 @@ mod tests {
             let want = 1.0 / C64::new(14.6e6 - 0.53 * w * w, 10.0 * w);
             assert!((g.at(f) - want).norm() < 1e-12 * want.norm(), "{f}");
         }
+    }
+
+    #[test]
+    fn at_the_probe_on_the_holder_the_shank_is_not_seen() {
+        let mode = crate::model::ToolMode {
+            frequency_hz: 3000.0,
+            damping_ratio: 0.03,
+            mass_kg: 0.12,
+            probe_fraction: 0.0,
+        };
+        let s = Structure {
+            modes: vec![mode],
+            ..Structure::rigid(tool())
+        };
+        let probe = EdgeCompliance::passive_at(&s, 1e-4, CompliancePoint::Probe).unwrap();
+        let edge = EdgeCompliance::passive(&s, 1e-4).unwrap();
+        let g0 = probe.at(1e-3).re * 14.6e6;
+        assert!((g0 - 1.0).abs() < 1e-9, "{g0}");
+        let want = 1.0 / 14.6e6 + 1.0 / mode.stiffness_n_per_m();
+        assert!((edge.at(1e-3).re / want - 1.0).abs() < 1e-9);
+        // The holder's antiresonance: at the mode's frequency the tip holds the holder still
+        // (a mass alone would fall as 1 / f^2 from 2 to 3 kHz, to 0.44).
+        let dip = probe.at(3000.0).norm() / probe.at(2000.0).norm();
+        assert!(dip < 0.5 * (2.0_f64 / 3.0).powi(2), "{dip}");
+    }
+
+    #[test]
+    fn the_pulse_transfer_is_its_fundamental_and_the_aliases() {
+        // Below a tenth of the rate the aliases of a mass-spring tool through a hold are small;
+        // near Nyquist they are not.
+        let s = Structure {
+            actuator_bandwidth_hz: Some(2500.0),
+            ..Structure::rigid(tool())
+        };
+        let p = PulseTransfer::new(&s, 1e-4, 30e-6).unwrap();
+        let low = (p.at(200.0) / p.fundamental(200.0) - 1.0).norm();
+        let high = (p.at(4500.0) / p.fundamental(4500.0) - 1.0).norm();
+        assert!(low < 1e-3 && high > 1e-2, "{low} {high}");
+        // Statically the held command is the force: P_d(1) = 1 / k.
+        assert!((p.at(0.0).re * 14.6e6 - 1.0).abs() < 1e-9);
     }
 
     #[test]

@@ -20,7 +20,7 @@
 //! The frequency grid refines itself where the phase or the magnitude of G1 moves fast (near
 //! the modes), so a mode with 0.2 % damping is resolved as well as a broad one.
 
-use super::compliance::EdgeCompliance;
+use super::compliance::{EdgeCompliance, held_command};
 use crate::model::ForceModel;
 use nalgebra::{Complex, DMatrix};
 use std::f64::consts::PI;
@@ -71,12 +71,7 @@ impl CutDynamics<'_> {
                 None => C64::new(f64::NAN, f64::NAN),
             }
         };
-        let hold = if w == 0.0 {
-            C64::new(1.0, 0.0)
-        } else {
-            (1.0 - C64::from_polar(1.0, -w * t)) / C64::new(0.0, w * t)
-        };
-        (ss.d[(0, 0)] + states * hold) / self.identified_depth_mm
+        (ss.d[(0, 0)] + states * held_command(w, t, 0.0)) / self.identified_depth_mm
     }
 }
 
@@ -128,7 +123,13 @@ pub struct LobeCurve {
 impl LobeCurve {
     /// Samples the characteristic equation of `g` and `cut` over `band_hz`.
     pub fn new(g: &EdgeCompliance, cut: &CutDynamics<'_>, band_hz: (f64, f64)) -> Self {
-        let g1 = |f: f64| cut.stiffness_per_mm(f) * g.at(f);
+        Self::of(|f| g.at(f), cut, band_hz)
+    }
+
+    /// [`LobeCurve::new`] for any compliance `g` (m/N at a frequency in Hz): a measured one,
+    /// interpolated between its lines (`lathe-avc lobes --frf`).
+    pub fn of(g: impl Fn(f64) -> C64, cut: &CutDynamics<'_>, band_hz: (f64, f64)) -> Self {
+        let g1 = |f: f64| cut.stiffness_per_mm(f) * g(f);
         let grid = refined_grid(&g1, band_hz);
         let samples = grid
             .into_iter()
