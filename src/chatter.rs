@@ -5,7 +5,7 @@
 use crate::config::{AxisConfig, Config};
 use crate::design::Design;
 use lathe_design::chatter::{
-    ControlledLoop, CutDynamics, DepthLimit, EdgeCompliance, LobeCurve, Lobes,
+    CompliancePoint, ControlledLoop, CutDynamics, DepthLimit, EdgeCompliance, LobeCurve, Lobes,
 };
 use lathe_design::model::{ModelError, Structure};
 use serde::Serialize;
@@ -145,15 +145,14 @@ pub struct AxisCurves {
     pub controlled: LobeCurve,
 }
 
-/// The passive and controlled lobe curves of one axis.
-pub fn axis_curves(
+/// The tool holder and the delay `source` takes for one axis.
+fn tool_of(
     config: &Config,
     design: &Design,
     axis: &AxisConfig,
-    d: &crate::design::AxisDesign,
-    opts: &LobeOptions,
-) -> Result<AxisCurves, ModelError> {
-    let (structure, delay_s) = match opts.source {
+    source: LobeSource,
+) -> (Structure, f64) {
+    match source {
         LobeSource::Model => (
             crate::model_config::design_structure(axis),
             design.delay.delay_s,
@@ -162,28 +161,66 @@ pub fn axis_curves(
             crate::plant::truth_structure(config, axis),
             crate::timing::truth_delay(config).delay_s,
         ),
-    };
+    }
+}
+
+/// One axis's compliances at `point` from `source`: passive, and with the axis's P-LQG law
+/// `d` closed around it.
+pub fn compliances(
+    config: &Config,
+    design: &Design,
+    axis: &AxisConfig,
+    d: &crate::design::AxisDesign,
+    source: LobeSource,
+    point: CompliancePoint,
+) -> Result<(EdgeCompliance, EdgeCompliance), ModelError> {
+    let (structure, delay_s) = tool_of(config, design, axis, source);
     let tick_s = 1.0 / config.controller.loop_rate_hz;
-    let overlap = opts.overlap.unwrap_or(config.cutting.overlap_factor) * axis.regeneration_factor;
-    let cut = CutDynamics {
-        force: &d.force,
-        tick_s,
-        identified_depth_mm: config.cutting.depth_of_cut_mm,
-        overlap,
-    };
-    let band = frequency_band(&structure, config.controller.loop_rate_hz);
     let controller = d.law().controller();
-    let passive = EdgeCompliance::passive(&structure, tick_s)?;
-    let controlled = EdgeCompliance::controlled(
+    let passive = EdgeCompliance::passive_at(&structure, tick_s, point)?;
+    let controlled = EdgeCompliance::controlled_at(
         &structure,
         tick_s,
         &ControlledLoop {
             controller: &controller,
             delay_s,
         },
+        point,
     )?;
+    Ok((passive, controlled))
+}
+
+/// The cut of `config` on `axis` at the force model `d.force` (mu: `overlap`, or the
+/// configured overlap factor, times the axis's regeneration factor).
+pub fn cut_dynamics<'a>(
+    config: &Config,
+    axis: &AxisConfig,
+    d: &'a crate::design::AxisDesign,
+    overlap: Option<f64>,
+) -> CutDynamics<'a> {
+    CutDynamics {
+        force: &d.force,
+        tick_s: 1.0 / config.controller.loop_rate_hz,
+        identified_depth_mm: config.cutting.depth_of_cut_mm,
+        overlap: overlap.unwrap_or(config.cutting.overlap_factor) * axis.regeneration_factor,
+    }
+}
+
+/// The passive and controlled lobe curves of one axis.
+pub fn axis_curves(
+    config: &Config,
+    design: &Design,
+    axis: &AxisConfig,
+    d: &crate::design::AxisDesign,
+    opts: &LobeOptions,
+) -> Result<AxisCurves, ModelError> {
+    let (structure, _) = tool_of(config, design, axis, opts.source);
+    let cut = cut_dynamics(config, axis, d, opts.overlap);
+    let band = frequency_band(&structure, config.controller.loop_rate_hz);
+    let (passive, controlled) =
+        compliances(config, design, axis, d, opts.source, CompliancePoint::Edge)?;
     Ok(AxisCurves {
-        overlap,
+        overlap: cut.overlap,
         band_hz: band,
         passive: LobeCurve::new(&passive, &cut, band),
         controlled: LobeCurve::new(&controlled, &cut, band),

@@ -44,9 +44,16 @@ pub struct CommissionArgs {
     #[arg(long, value_name = "SECONDS|FILE")]
     pub passive_record: Option<String>,
     /// Inject a fault into the simulated backend (as `run --sim-fault`), e.g.
-    /// `dropout:radial@30000`: rehearses the abort (zero force, the partial record kept).
+    /// `dropout:radial@30000`: rehearses the abort (zero force, the partial record kept). The
+    /// cycles count over the whole commissioning: with `--closed-loop`, the closed-loop run's
+    /// follow the open-loop run's.
     #[arg(long = "sim-fault", value_name = "SPEC", value_parser = crate::commands::run::parse_sim_fault)]
     pub sim_faults: Vec<lathe_hal::sim::ScheduledFault>,
+    /// After the open-loop run, run the configuration's P-LQG law (a design `run` accepts)
+    /// with the multisine added to its command and measure the controlled tool's compliance
+    /// (report.json's `closed_loop`, closed-loop-<axis> figures); the same safety rules.
+    #[arg(long)]
+    pub closed_loop: bool,
     /// Print report.json to stdout instead of the text summary.
     #[arg(long)]
     pub json: bool,
@@ -105,6 +112,7 @@ pub fn run(args: &CommissionArgs) -> Result<u8, Box<dyn std::error::Error>> {
         passive: args.passive_record.as_deref().map(passive_of).transpose()?,
         quiet_s: DEFAULT_QUIET_S,
         sim_faults: args.sim_faults.clone(),
+        closed_loop: args.closed_loop,
     };
     let bar = progress_bar();
     let result = commission(&loaded, &options, &mut |done, total| {
@@ -125,6 +133,7 @@ pub fn run(args: &CommissionArgs) -> Result<u8, Box<dyn std::error::Error>> {
             Ok(0)
         }
         Err(CommissionError::Aborted {
+            run,
             cycle,
             reason,
             partial,
@@ -132,7 +141,7 @@ pub fn run(args: &CommissionArgs) -> Result<u8, Box<dyn std::error::Error>> {
             let path = args.out.join("partial-record.csv");
             write_partial(&path, &loaded, &partial)?;
             eprintln!(
-                "error: the supervisor latched a fault at cycle {cycle} ({reason}): the excitation stopped with zero force; the record up to then is in {}",
+                "error: the supervisor latched a fault at cycle {cycle} of the {run} run ({reason}): the excitation stopped with zero force; the record up to then is in {}",
                 path.display()
             );
             Ok(crate::realtime::EXIT_FAULTED)
@@ -174,6 +183,16 @@ fn summary(c: &Commissioning, files: &[PathBuf]) -> String {
         delay * 1e6,
         ci * 1e6
     );
+    if let Some((plan, limited)) = &c.closed_loop {
+        let _ = writeln!(
+            s,
+            "  closed loop: the law ran with the excitation added (peak {:.1} / {:.1} N, at most {:.0} / {:.0} nm RMS), the limits cut {limited} cycles",
+            plan.peak_force_n[0],
+            plan.peak_force_n[1],
+            1e9 * plan.worst_displacement_m[0] / crate::commission::excitation::DISPLACEMENT_CREST,
+            1e9 * plan.worst_displacement_m[1] / crate::commission::excitation::DISPLACEMENT_CREST,
+        );
+    }
     for a in &c.axes {
         axis_summary(&mut s, a);
     }
@@ -212,20 +231,20 @@ fn axis_summary(s: &mut String, a: &crate::commission::AxisCommissioning) {
                 100.0 * (e.value / was - 1.0)
             );
         };
-    row(s, "mass", "kg", f.mass_kg, a.configured.mass_kg);
+    row(s, "mass", "kg", f.mass_kg, a.configured.tool.mass_kg);
     row(
         s,
         "stiffness",
         "N/m",
         f.stiffness_N_per_m,
-        a.configured.stiffness_n_per_m,
+        a.configured.tool.stiffness_n_per_m,
     );
     row(
         s,
         "damping",
         "N s/m",
         f.damping_N_s_per_m,
-        a.configured.damping_n_s_per_m,
+        a.configured.tool.damping_n_s_per_m,
     );
     let _ = writeln!(
         s,
@@ -233,6 +252,7 @@ fn axis_summary(s: &mut String, a: &crate::commission::AxisCommissioning) {
         f.delay_s.value * 1e6,
         f.delay_s.ci95 * 1e6
     );
+    lag_and_residual(s, a);
     let _ = writeln!(
         s,
         "  probe noise floor    {:>12.3} nm  +/- {:.3} nm",
@@ -247,6 +267,72 @@ fn axis_summary(s: &mut String, a: &crate::commission::AxisCommissioning) {
                 m.frequency_hz, m.force_rms_N, m.damping_ratio
             );
         }
+    }
+}
+
+/// The amplifier's lag, the tool mode and what the design model leaves unexplained.
+fn lag_and_residual(s: &mut String, a: &crate::commission::AxisCommissioning) {
+    let f = &a.fit;
+    let configured = a
+        .configured
+        .actuator_bandwidth_hz
+        .map_or("none".to_string(), |b| format!("{b:.1} Hz"));
+    match (f.bandwidth_hz(), f.lag_time_constant_s) {
+        (Some(b), Some(lag)) => {
+            let _ = writeln!(
+                s,
+                "  amplifier bandwidth  {:>12.1} Hz  +/- {:.1} Hz (lag {:.2} us)   configured {configured}",
+                b.value,
+                b.ci95,
+                lag.value * 1e6
+            );
+        }
+        _ => {
+            let _ = writeln!(
+                s,
+                "  amplifier bandwidth  no lag resolved (none fits as well)   configured {configured}"
+            );
+        }
+    }
+    let r = &f.residual;
+    let _ = writeln!(
+        s,
+        "  residual             {:>12.1} Hz  {:+.2} dB ({:.0} sigma) against a single mode (eq. 25, lag, delay; reduced chi-square {:.2}){}",
+        r.peak_frequency_hz,
+        r.peak_db,
+        r.peak_sigma,
+        r.reduced_chi_square,
+        if r.significant {
+            ""
+        } else {
+            ": no sustained departure (the largest single line)"
+        }
+    );
+    if let Some(c) = &a.closed_loop {
+        let g = c.agreement(&c.predicted);
+        let _ = writeln!(
+            s,
+            "  closed loop          {} lines; against the model's prediction on the {} with coherence >= {}: median {:.1} %, largest {:.1} % at {:.1} Hz",
+            c.frf.frequency_hz.len(),
+            g.lines,
+            crate::commission::closed_loop::COHERENT,
+            100.0 * g.median_error,
+            100.0 * g.max_error,
+            g.max_error_hz
+        );
+    }
+    if let Some(m) = &f.tool_mode {
+        let _ = writeln!(
+            s,
+            "  tool mode            {:>12.1} Hz  +/- {:.1} Hz, damping {:.4} +/- {:.4}, mass {:.4} +/- {:.4} kg (fit with it: reduced chi-square {:.2})",
+            m.frequency_hz.value,
+            m.frequency_hz.ci95,
+            m.damping_ratio.value,
+            m.damping_ratio.ci95,
+            m.mass_kg.value,
+            m.mass_kg.ci95,
+            f.reduced_chi_square
+        );
     }
 }
 

@@ -143,113 +143,194 @@ pub enum ExcitationError {
     Amplitude(f64),
 }
 
+/// What the displacement bound assumes of an axis's tool.
+#[derive(Clone, Copy)]
+pub enum Bound<'a> {
+    /// The open tool: at each line its model's compliance, or the resonance with half its
+    /// damping where the resonance may lie; [`DISPLACEMENT_CREST`] x RMS within
+    /// [`PEAK_DISPLACEMENT_OF_STROKE`] of the half stroke.
+    Open,
+    /// The loop closed: at each line at most `compliance` (m/N at a frequency in Hz: a margin
+    /// times the model's controlled compliance), the open bound's stroke rule, and the RMS
+    /// within `rms_limit_m` (below the supervisor's vibration limit, which watches the law's
+    /// loop).
+    Closed {
+        /// The largest compliance the controlled tool may have, m/N at a frequency.
+        compliance: &'a dyn Fn(f64) -> f64,
+        /// The displacement's RMS at most, m.
+        rms_limit_m: f64,
+    },
+}
+
+/// One axis to excite.
+#[derive(Clone, Copy)]
+pub struct AxisExcitation<'a> {
+    /// "radial" or "tangential".
+    pub name: &'static str,
+    /// Its tool and limits.
+    pub limits: AxisLimits,
+    /// What the displacement bound assumes.
+    pub bound: Bound<'a>,
+}
+
+impl AxisExcitation<'_> {
+    fn worst_compliance(&self, f_hz: f64) -> f64 {
+        match self.bound {
+            Bound::Open => self.limits.worst_compliance(f_hz),
+            Bound::Closed { compliance, .. } => compliance(f_hz),
+        }
+    }
+}
+
+/// One axis's multisine over one period: its lines, amplitudes and samples.
+struct AxisSignal {
+    lines: Vec<usize>,
+    amplitudes_n: Vec<f64>,
+    period_n: Vec<f64>,
+    peak_force_n: f64,
+    worst_displacement_m: f64,
+}
+
+/// The DFT bins of axis `i` (module documentation) for a period of `period` at `rate_hz`.
+fn axis_lines(rate_hz: f64, period: usize, i: usize, limits: &AxisLimits) -> Vec<usize> {
+    let df = rate_hz / period as f64;
+    let k_lo = (LOWEST_HZ / df).ceil() as usize;
+    let k_hi = (HIGHEST_OF_RATE * rate_hz / df).floor() as usize;
+    let f_n = (limits.stiffness_n_per_m / limits.mass_kg).sqrt() / (2.0 * PI);
+    let (band_lo, band_hi) = (RESONANCE_BAND.0 * f_n, RESONANCE_BAND.1 * f_n);
+    (k_lo..=k_hi)
+        .filter(|&k| {
+            let f = k as f64 * df;
+            if f >= band_lo && f <= band_hi {
+                k % 2 == i
+            } else {
+                k % (2 * BROAD_STEP) == i * BROAD_STEP
+            }
+        })
+        .collect()
+}
+
+/// Axis `i`'s signal at `rate_hz` over a period of `period`, with a peak force of at most
+/// `amplitude_n` and the displacement bound of `axis`.
+fn axis_signal(
+    rate_hz: f64,
+    period: usize,
+    i: usize,
+    axis: &AxisExcitation<'_>,
+    amplitude_n: f64,
+) -> AxisSignal {
+    let df = rate_hz / period as f64;
+    let ks = axis_lines(rate_hz, period, i, &axis.limits);
+    let worst: Vec<f64> = ks
+        .iter()
+        .map(|&k| axis.worst_compliance(k as f64 * df))
+        .collect();
+    // Relative amplitudes: 1 in the broad band, held near the resonance to a broad-band
+    // line's static displacement.
+    let low_compliance = 1.0 / axis.limits.stiffness_n_per_m;
+    let rel: Vec<f64> = worst
+        .iter()
+        .map(|w| (low_compliance / w).min(1.0))
+        .collect();
+    let phases: Vec<f64> = (0..ks.len())
+        .map(|j| -PI * (j * (j + 1)) as f64 / ks.len() as f64)
+        .collect();
+    let period_signal: Vec<f64> = (0..period)
+        .map(|n| {
+            ks.iter()
+                .zip(&rel)
+                .zip(&phases)
+                .map(|((&k, &a), &p)| a * (2.0 * PI * (k * n) as f64 / period as f64 + p).cos())
+                .sum()
+        })
+        .collect();
+    let peak_rel = period_signal.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    let rms_rel = rel
+        .iter()
+        .zip(&worst)
+        .map(|(a, w)| (a * w).powi(2) / 2.0)
+        .sum::<f64>()
+        .sqrt();
+    // The scale that meets every bound.
+    let mut scale = (amplitude_n / peak_rel).min(
+        PEAK_DISPLACEMENT_OF_STROKE * axis.limits.stroke_limit_m / (DISPLACEMENT_CREST * rms_rel),
+    );
+    if let Bound::Closed { rms_limit_m, .. } = axis.bound {
+        scale = scale.min(rms_limit_m / rms_rel);
+    }
+    AxisSignal {
+        amplitudes_n: rel.iter().map(|a| a * scale).collect(),
+        period_n: period_signal.iter().map(|v| v * scale).collect(),
+        peak_force_n: scale * peak_rel,
+        worst_displacement_m: scale * DISPLACEMENT_CREST * rms_rel,
+        lines: ks,
+    }
+}
+
+/// The envelope at cycle `t` after the quiet record: one period ramped in, the measured ones
+/// (after one to settle) at full amplitude, one ramped out.
+fn envelope(t: usize, period: usize, measured_periods: usize) -> f64 {
+    let p = t / period;
+    let within = (t % period) as f64 / period as f64;
+    if p == 0 {
+        0.5 - 0.5 * (PI * within).cos()
+    } else if p == 2 + measured_periods {
+        0.5 + 0.5 * (PI * within).cos()
+    } else {
+        1.0
+    }
+}
+
 /// Plans the excitation at `rate_hz` for the axes given (None: not commissioned), with a peak
 /// force of at most `amplitude_n` (default a quarter of the force limit), `quiet_s` of quiet
 /// record and `measured_periods` periods measured.
 pub fn plan(
     rate_hz: f64,
-    axes: [Option<(&'static str, AxisLimits)>; AXES],
+    axes: [Option<AxisExcitation<'_>>; AXES],
     amplitude_n: Option<f64>,
     quiet_s: f64,
     measured_periods: usize,
 ) -> Result<ExcitationPlan, ExcitationError> {
     let period = period_for(rate_hz);
-    let df = rate_hz / period as f64;
-    let k_lo = (LOWEST_HZ / df).ceil() as usize;
-    let k_hi = (HIGHEST_OF_RATE * rate_hz / df).floor() as usize;
-    let mut lines: [Vec<usize>; AXES] = Default::default();
-    let mut amplitudes: [Vec<f64>; AXES] = Default::default();
-    let mut peak_force_n = [0.0; AXES];
-    let mut worst_displacement_m = [0.0; AXES];
     let measured_periods = measured_periods.max(1);
     let quiet_cycles = (quiet_s.max(0.0) * rate_hz).round() as usize;
     let total = quiet_cycles + (3 + measured_periods) * period;
-    let mut samples = vec![[0.0; AXES]; total];
-    for (i, axis) in axes.iter().enumerate() {
-        let Some((name, limits)) = axis else { continue };
-        let amplitude = amplitude_n.unwrap_or(0.25 * limits.force_limit_n);
-        if !(amplitude.is_finite() && amplitude > 0.0) {
-            return Err(ExcitationError::Amplitude(amplitude));
-        }
-        if amplitude > limits.force_limit_n {
-            return Err(ExcitationError::AboveForceLimit {
-                axis: name,
-                asked: amplitude,
-                limit: limits.force_limit_n,
-            });
-        }
-        let f_n = (limits.stiffness_n_per_m / limits.mass_kg).sqrt() / (2.0 * PI);
-        let (band_lo, band_hi) = (RESONANCE_BAND.0 * f_n, RESONANCE_BAND.1 * f_n);
-        let ks: Vec<usize> = (k_lo..=k_hi)
-            .filter(|&k| {
-                let f = k as f64 * df;
-                let dense = f >= band_lo && f <= band_hi;
-                if dense {
-                    k % 2 == i
-                } else {
-                    k % (2 * BROAD_STEP) == i * BROAD_STEP
-                }
-            })
-            .collect();
-        // Relative amplitudes: 1 in the broad band, held near the resonance to a broad-band
-        // line's static displacement.
-        let low_compliance = 1.0 / limits.stiffness_n_per_m;
-        let rel: Vec<f64> = ks
-            .iter()
-            .map(|&k| (low_compliance / limits.worst_compliance(k as f64 * df)).min(1.0))
-            .collect();
-        let phases: Vec<f64> = (0..ks.len())
-            .map(|j| -PI * (j * (j + 1)) as f64 / ks.len() as f64)
-            .collect();
-        let period_signal: Vec<f64> = (0..period)
-            .map(|n| {
-                ks.iter()
-                    .zip(&rel)
-                    .zip(&phases)
-                    .map(|((&k, &a), &p)| a * (2.0 * PI * (k * n) as f64 / period as f64 + p).cos())
-                    .sum()
-            })
-            .collect();
-        let peak_rel = period_signal.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-        let worst_rel = DISPLACEMENT_CREST
-            * (ks
-                .iter()
-                .zip(&rel)
-                .map(|(&k, &a)| (a * limits.worst_compliance(k as f64 * df)).powi(2) / 2.0)
-                .sum::<f64>())
-            .sqrt();
-        // The scale that meets both bounds.
-        let scale = (amplitude / peak_rel)
-            .min(PEAK_DISPLACEMENT_OF_STROKE * limits.stroke_limit_m / worst_rel);
-        peak_force_n[i] = scale * peak_rel;
-        worst_displacement_m[i] = scale * worst_rel;
-        amplitudes[i] = rel.iter().map(|a| a * scale).collect();
-        lines[i] = ks;
-        for (n, s) in samples.iter_mut().enumerate().skip(quiet_cycles) {
-            let t = n - quiet_cycles;
-            let p = t / period;
-            let within = t % period;
-            let envelope = if p == 0 {
-                0.5 - 0.5 * (PI * within as f64 / period as f64).cos()
-            } else if p == 2 + measured_periods {
-                0.5 + 0.5 * (PI * within as f64 / period as f64).cos()
-            } else {
-                1.0
-            };
-            s[i] = scale * envelope * period_signal[within];
-        }
-    }
-    Ok(ExcitationPlan {
+    let mut plan = ExcitationPlan {
         rate_hz,
         period,
         quiet_cycles,
         measured_periods,
-        lines,
-        amplitudes_n: amplitudes,
-        samples,
-        peak_force_n,
-        worst_displacement_m,
-    })
+        lines: Default::default(),
+        amplitudes_n: Default::default(),
+        samples: vec![[0.0; AXES]; total],
+        peak_force_n: [0.0; AXES],
+        worst_displacement_m: [0.0; AXES],
+    };
+    for (i, axis) in axes.iter().enumerate() {
+        let Some(axis) = axis else { continue };
+        let limit = axis.limits.force_limit_n;
+        let amplitude = amplitude_n.unwrap_or(0.25 * limit);
+        if !(amplitude.is_finite() && amplitude > 0.0) {
+            return Err(ExcitationError::Amplitude(amplitude));
+        }
+        if amplitude > limit {
+            return Err(ExcitationError::AboveForceLimit {
+                axis: axis.name,
+                asked: amplitude,
+                limit,
+            });
+        }
+        let signal = axis_signal(rate_hz, period, i, axis, amplitude);
+        for (n, s) in plan.samples.iter_mut().enumerate().skip(quiet_cycles) {
+            let t = n - quiet_cycles;
+            s[i] = envelope(t, period, measured_periods) * signal.period_n[t % period];
+        }
+        plan.peak_force_n[i] = signal.peak_force_n;
+        plan.worst_displacement_m[i] = signal.worst_displacement_m;
+        plan.amplitudes_n[i] = signal.amplitudes_n;
+        plan.lines[i] = signal.lines;
+    }
+    Ok(plan)
 }
 
 #[cfg(test)]
@@ -268,14 +349,15 @@ mod tests {
 
     #[test]
     fn the_plan_keeps_its_bounds_and_interleaves_the_axes() {
-        let p = plan(
-            1e4,
-            [Some(("radial", tool())), Some(("tangential", tool()))],
-            None,
-            2.0,
-            8,
-        )
-        .unwrap_or_else(|e| panic!("{e}"));
+        let axis = |name| {
+            Some(AxisExcitation {
+                name,
+                limits: tool(),
+                bound: Bound::Open,
+            })
+        };
+        let p = plan(1e4, [axis("radial"), axis("tangential")], None, 2.0, 8)
+            .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(p.period, 16384);
         assert!(
             p.lines[0]
@@ -305,8 +387,30 @@ mod tests {
             p.cycles() as f64 / 1e4
         );
         assert!(matches!(
-            plan(1e4, [Some(("radial", tool())), None], Some(400.0), 2.0, 8),
+            plan(1e4, [axis("radial"), None], Some(400.0), 2.0, 8),
             Err(ExcitationError::AboveForceLimit { .. })
         ));
+    }
+
+    #[test]
+    fn with_the_loop_closed_the_rms_stays_below_its_limit() {
+        // A flat controlled compliance of 2e-8 m/N: the RMS bound binds before the force.
+        let flat = |_: f64| 2e-8;
+        let closed = AxisExcitation {
+            name: "radial",
+            limits: tool(),
+            bound: Bound::Closed {
+                compliance: &flat,
+                rms_limit_m: 0.5e-6,
+            },
+        };
+        let p = plan(1e4, [Some(closed), None], None, 0.0, 2).unwrap_or_else(|e| panic!("{e}"));
+        let rms = (p.amplitudes_n[0]
+            .iter()
+            .map(|a| (a * 2e-8).powi(2) / 2.0)
+            .sum::<f64>())
+        .sqrt();
+        assert!((rms / 0.5e-6 - 1.0).abs() < 1e-9, "{rms}");
+        assert!(p.peak_force_n[0] < 0.25 * 365.0);
     }
 }

@@ -2,15 +2,21 @@
 //! same control loop and supervisor as `run`, it arms the amplifiers, records the probe with
 //! zero force (the noise floor), plays a designed excitation open loop (the force limit, the
 //! stroke guard and every supervisor check still act), disarms, and from the record estimates
-//! per axis the frequency response, fits m, k, b and the sample-to-actuation delay with their
-//! confidence intervals, and the probe noise floor; from a passive record (a cut with the
-//! controller off) it fits the disturbance model. `output` writes the configuration fragment,
-//! the report and the figures.
+//! per axis the frequency response, fits m, k, b, the sample-to-actuation delay, the
+//! amplifier's lag and a tool mode with their confidence intervals ([`fit`]: and what a single
+//! mode leaves unexplained), and the probe noise floor. With `--closed-loop` it then runs the
+//! configuration's law with the excitation added to its command and measures the controlled
+//! holder's compliance ([`closed_loop`]); from a passive record (a cut with the controller
+//! off) it fits the disturbance model. `output` writes the configuration fragment, the report
+//! and the figures.
 //!
 //! The simulated backend runs faster than real time (simulated time, as `simulate`); SocketCAN
 //! runs in real time on a SCHED_FIFO thread, and only with the spindle stopped.
 
+pub mod closed_loop;
+pub mod compliance;
 pub mod excitation;
+mod figures;
 pub mod fit;
 pub mod frf;
 pub mod noise;
@@ -22,14 +28,17 @@ use crate::config::{AxisConfig, Config, HalBackend, LoadedConfig};
 use crate::design::design;
 use crate::identify::disturbance::{DisturbanceFit, FitOptions, ToolCompliance, fit_disturbance};
 use crate::pipelines::disturbance_fit::cutting_stiffness_n_per_m;
-use excitation::{AxisLimits, ExcitationPlan};
+use closed_loop::ClosedLoopAxis;
+use compliance::Deconvolution;
+use excitation::{AxisExcitation, AxisLimits, Bound, ExcitationPlan};
 use fit::PlantFit;
 use frf::Frf;
 use lathe_hal::{AXES, Axis};
+use nalgebra::Complex;
 use noise::NoiseEstimate;
 use passive::{PassiveRecord, passive};
 pub use recording::Record;
-use recording::{Recorded, run_excitation};
+use recording::{Recorded, run_closed_loop, run_excitation};
 use std::path::PathBuf;
 
 /// Quiet record before the excitation, s.
@@ -62,8 +71,13 @@ pub struct CommissionOptions {
     pub passive: Option<Passive>,
     /// Quiet record, s.
     pub quiet_s: f64,
-    /// Faults the simulated backend injects (`--sim-fault`: rehearsing the abort path).
+    /// Faults the simulated backend injects (`--sim-fault`: rehearsing the abort path), their
+    /// cycles counted over the whole commissioning (the closed-loop run's after the open-loop
+    /// run's).
     pub sim_faults: Vec<lathe_hal::sim::ScheduledFault>,
+    /// After the open-loop run, run the law with the excitation added to its command and
+    /// measure the controlled compliance (`--closed-loop`).
+    pub closed_loop: bool,
 }
 
 impl Default for CommissionOptions {
@@ -76,6 +90,7 @@ impl Default for CommissionOptions {
             passive: None,
             quiet_s: DEFAULT_QUIET_S,
             sim_faults: Vec::new(),
+            closed_loop: false,
         }
     }
 }
@@ -116,15 +131,25 @@ pub enum CommissionError {
     },
     /// The supervisor stopped the run.
     #[error(
-        "the supervisor latched a fault at cycle {cycle} ({reason}): the excitation stopped with zero force; the partial record is kept in the report"
+        "the supervisor latched a fault at cycle {cycle} of the {run} run ({reason}): the excitation stopped with zero force; the partial record is kept in the report"
     )]
     Aborted {
+        /// "open-loop" or "closed-loop".
+        run: &'static str,
         /// Cycle of the fault.
         cycle: u64,
         /// Its reason.
         reason: String,
         /// What was recorded up to then.
         partial: Box<Record>,
+    },
+    /// A model of the measured tool could not be evaluated.
+    #[error("axis {axis}: {source}")]
+    Model {
+        /// Axis name.
+        axis: &'static str,
+        /// Why.
+        source: lathe_design::model::ModelError,
     },
     /// A fit failed.
     #[error("axis {axis}: {source}")]
@@ -157,12 +182,17 @@ pub enum CommissionError {
 pub struct AxisCommissioning {
     /// The axis.
     pub axis: Axis,
-    /// The model the configuration had (the fit's start).
-    pub configured: lathe_design::model::ToolActuator,
+    /// The model the configuration had (the fit's start): eq. 25 and the lag.
+    pub configured: lathe_design::model::Structure,
     /// The measured response.
     pub frf: Frf,
-    /// The fitted tool and delay.
+    /// The fitted tool, delay, lag and tool mode.
     pub fit: PlantFit,
+    /// The holder's passive compliance at the lines (a force on the holder to the probe, per
+    /// commanded N: [`compliance`]), m/N.
+    pub compliance: Vec<Complex<f64>>,
+    /// With `--closed-loop`: the controlled compliance measured.
+    pub closed_loop: Option<ClosedLoopAxis>,
     /// The probe's noise floor.
     pub noise: NoiseEstimate,
     /// The disturbance modes of a passive record, when one was given.
@@ -176,9 +206,12 @@ pub struct Commissioning {
     pub backend: &'static str,
     /// The excitation played.
     pub plan: ExcitationPlan,
+    /// The excitation added to the law's command (`--closed-loop`), and the cycles on which the
+    /// force limit or the stroke guard cut the sum.
+    pub closed_loop: Option<(ExcitationPlan, u64)>,
     /// Per axis commissioned.
     pub axes: Vec<AxisCommissioning>,
-    /// Time the machine was busy (quiet record and excitation), s of machine time.
+    /// Time the machine was busy (quiet records and excitations), s of machine time.
     pub machine_time_s: f64,
     /// The passive record's length, s (0 without).
     pub passive_s: f64,
@@ -216,10 +249,25 @@ pub fn commission(
         return Err(CommissionError::SpindleRunning);
     }
     let rate_hz = config.controller.loop_rate_hz;
-    let plan = excitation_plan(config, options)?;
+    let plan = excitation::plan(
+        rate_hz,
+        excitation_axes(config, options),
+        options.amplitude_n,
+        options.quiet_s,
+        measured_periods(config, options),
+    )?;
     // The configuration's controller (its estimator runs; the law's output is used only
     // where the demand says), for the excitation and the passive record alike.
-    let controller = design(config)?.controller()?;
+    let designed = design(config)?;
+    let controller = designed.controller()?;
+    // Everything the closed-loop run needs, checked before anything moves: a design `run`
+    // would refuse is refused here too.
+    let closed = if options.closed_loop {
+        crate::design::Robustness::assess(&designed, config)?.require_stable()?;
+        Some(closed_loop::setup(config, &designed, options)?)
+    } else {
+        None
+    };
     let Recorded { record, stats } = run_excitation(
         loaded,
         controller.clone(),
@@ -227,81 +275,169 @@ pub fn commission(
         &options.sim_faults,
         progress,
     )?;
-    if let Some((cycle, fault)) = stats.faults.first() {
-        return Err(CommissionError::Aborted {
-            cycle: *cycle,
-            reason: fault.to_string(),
-            partial: Box::new(record),
-        });
-    }
-    let passive_record = passive(loaded, controller, options)?;
-    let passive_s = passive_record
+    abort_on_fault("open-loop", &stats, &record)?;
+    let closed_record = closed
         .as_ref()
-        .map_or(0.0, |p| p.y[0].len() as f64 / p.rate_hz);
+        .map(|setup| {
+            closed_run(
+                loaded,
+                setup,
+                controller.clone(),
+                plan.cycles(),
+                options,
+                progress,
+            )
+        })
+        .transpose()?;
+    let passive_record = passive(loaded, controller, options)?;
+    let runs = Runs {
+        plan: &plan,
+        record: &record,
+        closed: closed.as_ref().zip(closed_record.as_ref().map(|(r, _)| r)),
+        passive: passive_record.as_ref(),
+    };
     let axes = (0..AXES)
         .filter(|&i| options.axes[i])
-        .map(|i| commission_axis(config, i, &record, &plan, passive_record.as_ref()))
+        .map(|i| commission_axis(config, i, &runs))
         .collect::<Result<Vec<_>, _>>()?;
+    let closed_loop = closed
+        .zip(closed_record)
+        .map(|(s, (_, limited))| (s.plan, limited));
+    let closed_cycles = closed_loop.as_ref().map_or(0, |(p, _)| p.cycles());
     Ok(Commissioning {
         backend: match config.hal.backend {
             HalBackend::Sim => "sim",
             HalBackend::Socketcan => "socketcan",
         },
-        machine_time_s: plan.cycles() as f64 / rate_hz,
+        machine_time_s: (plan.cycles() + closed_cycles) as f64 / rate_hz,
+        passive_s: passive_record
+            .as_ref()
+            .map_or(0.0, |p| p.y[0].len() as f64 / p.rate_hz),
         plan,
+        closed_loop,
         axes,
-        passive_s,
         record,
     })
 }
 
-/// The excitation for the axes `options` selects, within each axis's force and stroke limits:
-/// [`DEFAULT_PERIODS`] periods, or as many as fill `options.duration_s`.
-fn excitation_plan(
-    config: &Config,
+/// The closed-loop run of `setup` after the open-loop run's `offset` cycles: its record and
+/// the cycles on which the limits cut the sum.
+fn closed_run(
+    loaded: &LoadedConfig,
+    setup: &closed_loop::Setup,
+    controller: lathe_control::Controller,
+    offset: usize,
     options: &CommissionOptions,
-) -> Result<ExcitationPlan, CommissionError> {
-    let rate_hz = config.controller.loop_rate_hz;
-    let [(_, radial), (_, tangential)] = config.axes.iter();
-    let limits = |a: &AxisConfig| AxisLimits {
-        mass_kg: a.tool.mass_kg,
-        stiffness_n_per_m: a.tool.stiffness_n_per_m,
-        damping_n_s_per_m: a.tool.damping_n_s_per_m,
-        force_limit_n: a.actuator.force_limit_n,
-        stroke_limit_m: a.actuator.stroke_limit_m(),
-    };
-    let axes = [
-        options.axes[0].then(|| ("radial", limits(radial))),
-        options.axes[1].then(|| ("tangential", limits(tangential))),
-    ];
-    let period_guess = excitation::period_for(rate_hz) as f64 / rate_hz;
-    let periods = options.duration_s.map_or(DEFAULT_PERIODS, |d| {
-        ((d / period_guess).round() as usize).max(1)
-    });
-    Ok(excitation::plan(
-        rate_hz,
-        axes,
-        options.amplitude_n,
-        options.quiet_s,
-        periods,
-    )?)
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<(Record, u64), CommissionError> {
+    let (recorded, limited) = run_closed_loop(
+        loaded,
+        controller,
+        &setup.plan,
+        &faults_from(&options.sim_faults, offset as u64),
+        progress,
+    )?;
+    abort_on_fault("closed-loop", &recorded.stats, &recorded.record)?;
+    Ok((recorded.record, limited))
 }
 
-/// One axis's results from the record: the noise floor of the quiet part, the frequency
-/// response and the fitted plant from the excitation, the disturbance from the passive record.
+/// `Err(Aborted)` when the `run` latched a fault (the record so far kept).
+fn abort_on_fault(
+    run: &'static str,
+    stats: &lathe_control::LoopStats,
+    record: &Record,
+) -> Result<(), CommissionError> {
+    match stats.faults.first() {
+        Some((cycle, fault)) => Err(CommissionError::Aborted {
+            run,
+            cycle: *cycle,
+            reason: fault.to_string(),
+            partial: Box::new(record.clone()),
+        }),
+        None => Ok(()),
+    }
+}
+
+/// The simulated faults that fall in a run starting at cycle `offset` of the commissioning
+/// (`--sim-fault` counts the closed-loop run's cycles after the open-loop run's), counted
+/// from that run's start.
+fn faults_from(
+    faults: &[lathe_hal::sim::ScheduledFault],
+    offset: u64,
+) -> Vec<lathe_hal::sim::ScheduledFault> {
+    faults
+        .iter()
+        .filter(|f| f.until_cycle.is_none_or(|end| end > offset))
+        .map(|f| lathe_hal::sim::ScheduledFault {
+            from_cycle: f.from_cycle.saturating_sub(offset),
+            until_cycle: f.until_cycle.map(|end| end - offset),
+            ..*f
+        })
+        .collect()
+}
+
+/// The records an axis's results come from.
+struct Runs<'a> {
+    plan: &'a ExcitationPlan,
+    record: &'a Record,
+    closed: Option<(&'a closed_loop::Setup, &'a Record)>,
+    passive: Option<&'a PassiveRecord>,
+}
+
+/// The open-loop excitation's axes, as `options` selects them, each with its tool model and
+/// limits.
+fn excitation_axes(
+    config: &Config,
+    options: &CommissionOptions,
+) -> [Option<AxisExcitation<'static>>; AXES] {
+    let [(rn, radial), (tn, tangential)] = config.axes.iter();
+    let axis = |name: &'static str, a: &AxisConfig| AxisExcitation {
+        name,
+        limits: AxisLimits {
+            mass_kg: a.tool.mass_kg,
+            stiffness_n_per_m: a.tool.stiffness_n_per_m,
+            damping_n_s_per_m: a.tool.damping_n_s_per_m,
+            force_limit_n: a.actuator.force_limit_n,
+            stroke_limit_m: a.actuator.stroke_limit_m(),
+        },
+        bound: Bound::Open,
+    };
+    [
+        options.axes[0].then(|| axis(rn, radial)),
+        options.axes[1].then(|| axis(tn, tangential)),
+    ]
+}
+
+/// [`DEFAULT_PERIODS`] periods, or as many as fill `options.duration_s`.
+fn measured_periods(config: &Config, options: &CommissionOptions) -> usize {
+    let rate_hz = config.controller.loop_rate_hz;
+    let period_guess = excitation::period_for(rate_hz) as f64 / rate_hz;
+    options.duration_s.map_or(DEFAULT_PERIODS, |d| {
+        ((d / period_guess).round() as usize).max(1)
+    })
+}
+
+/// `y` with every reading that was not usable (NaN) as zero.
+fn finite_or_zero(y: &[f64]) -> Vec<f64> {
+    y.iter()
+        .map(|v| if v.is_finite() { *v } else { 0.0 })
+        .collect()
+}
+
+/// One axis's results from the records: the noise floor of the quiet part, the frequency
+/// response, the fitted plant and its compliance from the excitation, the controlled
+/// compliance from the closed-loop run, the disturbance from the passive record.
 fn commission_axis(
     config: &Config,
     i: usize,
-    record: &Record,
-    plan: &ExcitationPlan,
-    passive_record: Option<&PassiveRecord>,
+    runs: &Runs<'_>,
 ) -> Result<AxisCommissioning, CommissionError> {
     let axis = Axis::ALL[i];
     let rate_hz = config.controller.loop_rate_hz;
     let [(_, radial), (_, tangential)] = config.axes.iter();
     let cfg = if i == 0 { radial } else { tangential };
-    let configured = crate::model_config::tool_actuator(&cfg.tool);
-    let y = &record.y[i];
+    let configured = crate::model_config::design_structure(cfg);
+    let (plan, y) = (runs.plan, &runs.record.y[i]);
     let quiet: Vec<f64> = y[..plan.quiet_cycles]
         .iter()
         .copied()
@@ -310,7 +446,7 @@ fn commission_axis(
     let noise = noise::estimate_noise(
         &quiet,
         rate_hz,
-        configured.natural_frequency_hz(),
+        configured.tool.natural_frequency_hz(),
         cfg.probe.resolution_m,
         cfg.probe.relative_noise,
     )
@@ -319,13 +455,9 @@ fn commission_axis(
         what: "the quiet record",
         source,
     })?;
-    let y_clean: Vec<f64> = y
-        .iter()
-        .map(|v| if v.is_finite() { *v } else { 0.0 })
-        .collect();
     let frf = frf::estimate(
-        &y_clean,
-        &record.u[i],
+        &finite_or_zero(y),
+        &runs.record.u[i],
         plan.measured_start(),
         plan.period,
         plan.measured_periods,
@@ -338,7 +470,18 @@ fn commission_axis(
             source,
         }
     })?;
-    let disturbance = passive_record
+    let compliance = Deconvolution::new(&fit, 1.0 / rate_hz, &frf.frequency_hz)
+        .map_err(|source| CommissionError::Model {
+            axis: axis.name(),
+            source,
+        })?
+        .passive(&frf.h1);
+    let closed_loop = runs
+        .closed
+        .map(|(setup, record)| closed_loop::closed_loop_axis(setup, axis, record, &fit))
+        .transpose()?;
+    let disturbance = runs
+        .passive
         .map(|p| passive_disturbance(config, cfg, axis, &fit, &p.y[i], p.rate_hz))
         .transpose()?;
     Ok(AxisCommissioning {
@@ -346,6 +489,8 @@ fn commission_axis(
         configured,
         frf,
         fit,
+        compliance,
+        closed_loop,
         noise,
         disturbance,
     })

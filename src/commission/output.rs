@@ -1,12 +1,16 @@
 //! What `commission` writes: `plant.toml` (a configuration fragment to `include`, every value
-//! with its unit, the date and its uncertainty), `report.json` (everything measured), and the
-//! figures (measured against fitted response with coherence, the noise density, the
-//! disturbance density with the modes found).
+//! with its unit, the date and its uncertainty), `report.json` (everything measured; the
+//! responses in [`ReportAxis`]'s form, which `lobes --frf` reads back), and the figures
+//! ([`super::figures`]).
 
+use super::closed_loop::Agreement;
+use super::fit::PlantFit;
 use super::{AxisCommissioning, Commissioning};
 use crate::config::LoadedConfig;
-use crate::pipelines::disturbance_fit::{ModelTableOptions, model_table, plot_fit};
-use crate::plot::{Panel, PlotError, Series, write_figure};
+use crate::pipelines::disturbance_fit::{ModelTableOptions, model_table};
+use crate::plot::PlotError;
+use nalgebra::Complex;
+use serde::{Deserialize, Serialize};
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 
@@ -67,7 +71,7 @@ pub fn write_all(
     let report = serde_json::to_string_pretty(&report(loaded, c, date)).unwrap_or_default();
     write("report.json", report + "\n")?;
     for a in &c.axes {
-        written.files.extend(figures(dir, c, a)?);
+        written.files.extend(super::figures::figures(dir, c, a)?);
     }
     Ok(written)
 }
@@ -82,7 +86,7 @@ pub fn fragment(loaded: &LoadedConfig, c: &Commissioning, date: &str) -> String 
     let _ = writeln!(body, "[controller]");
     let _ = writeln!(
         body,
-        "{:<40} # s [{tag}] sample to actuation, from the phase slope of {} (+/- {:.2} us, 95 %)",
+        "{:<40} # s [{tag}] sample to actuation, the pure delay of {} beside the amplifier's lag (+/- {:.2} us, 95 %)",
         format!("actuation_delay_s = {delay:.6e}"),
         axes_named(c),
         delay_ci * 1e6
@@ -184,18 +188,18 @@ fn tool_table(
     let _ = writeln!(body);
     let _ = writeln!(body, "[axes.{axis}.tool]");
     for (key, unit, e, configured) in [
-        ("mass_kg", "kg", &f.mass_kg, a.configured.mass_kg),
+        ("mass_kg", "kg", &f.mass_kg, a.configured.tool.mass_kg),
         (
             "stiffness_N_per_m",
             "N/m",
             &f.stiffness_N_per_m,
-            a.configured.stiffness_n_per_m,
+            a.configured.tool.stiffness_n_per_m,
         ),
         (
             "damping_N_s_per_m",
             "N s/m",
             &f.damping_N_s_per_m,
-            a.configured.damping_n_s_per_m,
+            a.configured.tool.damping_n_s_per_m,
         ),
     ] {
         let _ = writeln!(
@@ -209,6 +213,7 @@ fn tool_table(
             format!("{tag}: +/- {:.2} % (95 %)", rel(e)),
         ));
     }
+    actuator_table(body, notes, a, tag);
     let n = &a.noise;
     let _ = writeln!(body);
     let _ = writeln!(body, "[axes.{axis}.probe]");
@@ -222,6 +227,199 @@ fn tool_table(
         format!("axes.{axis}.probe.noise_floor_m"),
         format!("{tag}: +/- {:.2} nm (95 %)", n.floor_ci95_m * 1e9),
     ));
+    tool_mode_table(body, notes, a, tag);
+}
+
+/// `[axes.<axis>.actuator] bandwidth_hz`, when the fit resolved a lag (else a comment: an
+/// include cannot remove the configured value).
+fn actuator_table(
+    body: &mut String,
+    notes: &mut Vec<(String, String)>,
+    a: &AxisCommissioning,
+    tag: &str,
+) {
+    let axis = a.axis.name();
+    let configured = a
+        .configured
+        .actuator_bandwidth_hz
+        .map_or("none".to_string(), |b| format!("{b:.6e}"));
+    let _ = writeln!(body);
+    let _ = writeln!(body, "[axes.{axis}.actuator]");
+    match a.fit.bandwidth_hz() {
+        Some(b) => {
+            let rel = 100.0 * b.ci95 / b.value;
+            let _ = writeln!(
+                body,
+                "{:<40} # Hz [{tag}] the amplifier's first-order lag (-3 dB), from the magnitude's roll-off, +/- {rel:.2} % (95 %); configured {configured}",
+                format!("bandwidth_hz = {:.6e}", b.value)
+            );
+            notes.push((
+                format!("axes.{axis}.actuator.bandwidth_hz"),
+                format!("{tag}: +/- {rel:.2} % (95 %)"),
+            ));
+        }
+        None => {
+            let _ = writeln!(
+                body,
+                "# [{tag}] no amplifier lag resolved (none fits as well); configured bandwidth_hz: {configured}"
+            );
+        }
+    }
+}
+
+/// `[[axes.<axis>.tool_mode]]`, when the fit found one (it replaces the configured ones: the
+/// screen checks the design against it).
+fn tool_mode_table(
+    body: &mut String,
+    notes: &mut Vec<(String, String)>,
+    a: &AxisCommissioning,
+    tag: &str,
+) {
+    let (axis, Some(m)) = (a.axis.name(), &a.fit.tool_mode) else {
+        return;
+    };
+    let r = &a.fit.residual;
+    let rel = |e: &super::fit::Estimate| 100.0 * e.ci95 / e.value.abs().max(f64::MIN_POSITIVE);
+    let _ = writeln!(body);
+    let _ = writeln!(
+        body,
+        "[[axes.{axis}.tool_mode]]   # [{tag}] what a single mode left unexplained: {:+.1} dB at {:.1} Hz",
+        r.peak_db, r.peak_frequency_hz
+    );
+    for (key, unit_and_tag, e, what) in [
+        (
+            "frequency_hz",
+            format!("Hz [{tag}]"),
+            &m.frequency_hz,
+            " with the holder held still,",
+        ),
+        ("damping_ratio", format!("[{tag}]"), &m.damping_ratio, ""),
+        (
+            "mass_kg",
+            format!("kg [{tag}]"),
+            &m.mass_kg,
+            " per commanded N, as the tool's mass,",
+        ),
+    ] {
+        let _ = writeln!(
+            body,
+            "{:<40} # {unit_and_tag}{what} +/- {:.2} % (95 %)",
+            format!("{key} = {:.6e}", e.value),
+            rel(e)
+        );
+    }
+    let _ = writeln!(
+        body,
+        "{:<40} # [assumption] the probe on the holder: commissioning sees the mode only there",
+        "probe_fraction = 0.0"
+    );
+    notes.push((
+        format!("axes.{axis}.tool_mode"),
+        format!("{tag}: the residual of a single mode"),
+    ));
+}
+
+/// A complex response at the lines, as report.json carries it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[allow(non_snake_case)]
+pub struct ReportLines {
+    /// The lines, Hz.
+    pub frequency_hz: Vec<f64>,
+    /// Real part, m/N.
+    pub real_m_per_N: Vec<f64>,
+    /// Imaginary part, m/N.
+    pub imaginary_m_per_N: Vec<f64>,
+    /// The coherence of the measurement each comes from.
+    pub coherence: Vec<f64>,
+}
+
+impl ReportLines {
+    fn new(f: &[f64], v: &[Complex<f64>], coherence: &[f64]) -> Self {
+        Self {
+            frequency_hz: f.to_vec(),
+            real_m_per_N: v.iter().map(|h| h.re).collect(),
+            imaginary_m_per_N: v.iter().map(|h| h.im).collect(),
+            coherence: coherence.to_vec(),
+        }
+    }
+
+    /// The values, m/N.
+    pub fn values(&self) -> Vec<Complex<f64>> {
+        self.real_m_per_N
+            .iter()
+            .zip(&self.imaginary_m_per_N)
+            .map(|(re, im)| Complex::new(*re, *im))
+            .collect()
+    }
+}
+
+/// The closed-loop run of one axis in report.json.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[allow(non_snake_case)]
+pub struct ReportClosedLoop {
+    /// The probe's response to the excitation added to the command (H1).
+    pub frequency_response: ReportLines,
+    /// The law K at the lines: real part, N/m.
+    pub law_real_N_per_m: Vec<f64>,
+    /// Imaginary part, N/m.
+    pub law_imaginary_N_per_m: Vec<f64>,
+    /// The holder's compliance with the loop closed, measured (per commanded N).
+    pub compliance: ReportLines,
+    /// The design model's prediction of it.
+    pub predicted: ReportLines,
+    /// Measured against predicted (not read back).
+    #[serde(skip_deserializing)]
+    pub agreement: Option<Agreement>,
+}
+
+impl ReportClosedLoop {
+    /// The law, N/m.
+    pub fn law(&self) -> Vec<Complex<f64>> {
+        self.law_real_N_per_m
+            .iter()
+            .zip(&self.law_imaginary_N_per_m)
+            .map(|(re, im)| Complex::new(*re, *im))
+            .collect()
+    }
+}
+
+/// What `lobes --frf` reads of an axis in report.json.
+#[derive(Debug, Clone, Deserialize)]
+pub struct ReportAxis {
+    /// "radial" or "tangential".
+    pub axis: String,
+    /// The fit.
+    pub fit: PlantFit,
+    /// H1 of the open-loop run (the command to the probe).
+    pub frequency_response: ReportLines,
+    /// The holder's passive compliance at the lines (per commanded N).
+    pub compliance: ReportLines,
+    /// The closed-loop run, when there was one.
+    pub closed_loop: Option<ReportClosedLoop>,
+}
+
+/// What `lobes --frf` reads of report.json.
+#[derive(Debug, Clone, Deserialize)]
+pub struct Report {
+    /// The configuration commissioned.
+    pub config: String,
+    /// The loop rate of the runs, Hz.
+    pub loop_rate_hz: f64,
+    /// Per axis commissioned.
+    pub axes: Vec<ReportAxis>,
+}
+
+fn closed_loop_report(a: &AxisCommissioning) -> Option<ReportClosedLoop> {
+    let cl = a.closed_loop.as_ref()?;
+    let (f, coherence) = (&cl.frf.frequency_hz, &cl.frf.coherence);
+    Some(ReportClosedLoop {
+        frequency_response: ReportLines::new(f, &cl.frf.h1, coherence),
+        law_real_N_per_m: cl.law.iter().map(|k| k.re).collect(),
+        law_imaginary_N_per_m: cl.law.iter().map(|k| k.im).collect(),
+        compliance: ReportLines::new(f, &cl.compliance, coherence),
+        predicted: ReportLines::new(f, &cl.predicted, coherence),
+        agreement: Some(cl.agreement(&cl.predicted)),
+    })
 }
 
 /// Everything measured, as JSON.
@@ -233,28 +431,32 @@ pub fn report(loaded: &LoadedConfig, c: &Commissioning, date: &str) -> serde_jso
         .iter()
         .map(|a| {
             let i = a.axis.index();
+            let (f, h, coherence) = (&a.frf.frequency_hz, &a.frf.h1, &a.frf.coherence);
+            let mut response =
+                serde_json::to_value(ReportLines::new(f, h, coherence)).unwrap_or_default();
+            response["magnitude_m_per_N"] = h.iter().map(|h| h.norm()).collect();
+            response["phase_deg"] = h.iter().map(|h| h.arg().to_degrees()).collect();
+            response["sigma_m_per_N"] = a.frf.sigma.iter().copied().collect();
+            response["periods"] = a.frf.periods.into();
             serde_json::json!({
                 "axis": a.axis.name(),
                 "configured": {
-                    "mass_kg": a.configured.mass_kg,
-                    "stiffness_N_per_m": a.configured.stiffness_n_per_m,
-                    "damping_N_s_per_m": a.configured.damping_n_s_per_m,
+                    "mass_kg": a.configured.tool.mass_kg,
+                    "stiffness_N_per_m": a.configured.tool.stiffness_n_per_m,
+                    "damping_N_s_per_m": a.configured.tool.damping_n_s_per_m,
+                    "bandwidth_hz": a.configured.actuator_bandwidth_hz,
                 },
                 "fit": a.fit,
+                "bandwidth_hz": a.fit.bandwidth_hz(),
                 "noise": a.noise,
                 "excitation": {
                     "lines": plan.lines[i].len(),
                     "peak_force_N": plan.peak_force_n[i],
                     "worst_displacement_m": plan.worst_displacement_m[i],
                 },
-                "frequency_response": {
-                    "frequency_hz": a.frf.frequency_hz,
-                    "magnitude_m_per_N": a.frf.h1.iter().map(|h| h.norm()).collect::<Vec<_>>(),
-                    "phase_deg": a.frf.h1.iter().map(|h| h.arg().to_degrees()).collect::<Vec<_>>(),
-                    "coherence": a.frf.coherence,
-                    "sigma_m_per_N": a.frf.sigma,
-                    "periods": a.frf.periods,
-                },
+                "frequency_response": response,
+                "compliance": ReportLines::new(f, &a.compliance, coherence),
+                "closed_loop": closed_loop_report(a),
                 "disturbance_modes": a.disturbance.as_ref().map(|d| &d.modes),
             })
         })
@@ -271,253 +473,12 @@ pub fn report(loaded: &LoadedConfig, c: &Commissioning, date: &str) -> serde_jso
             "measured_periods": plan.measured_periods,
             "quiet_cycles": plan.quiet_cycles,
         },
+        "closed_loop_excitation": c.closed_loop.as_ref().map(|(p, limited)| serde_json::json!({
+            "peak_force_N": p.peak_force_n,
+            "worst_displacement_m": p.worst_displacement_m,
+            "cycles_limited": limited,
+        })),
         "actuation_delay_s": { "value": delay, "ci95": delay_ci },
         "axes": axes,
     })
-}
-
-/// The figures of one axis: `bode-<axis>`, `noise-<axis>`, and `disturbance-<axis>` with a
-/// passive record.
-fn figures(
-    dir: &Path,
-    c: &Commissioning,
-    a: &AxisCommissioning,
-) -> Result<Vec<PathBuf>, PlotError> {
-    let axis = a.axis.name();
-    let mut files = Vec::new();
-    let (png, svg) = bode(dir, c, a)?;
-    files.extend([png, svg]);
-    if let Some(psd) = &a.noise.psd {
-        let f: Vec<f64> = psd.frequency_hz.iter().skip(1).copied().collect();
-        let db: Vec<f64> = psd.density.iter().skip(1).map(|d| db_nm2(*d)).collect();
-        let white = db_nm2(a.noise.white_rms_m.powi(2) / (0.5 * c.plan.rate_hz));
-        let label = format!(
-            "white level: floor {:.2} nm RMS (+/- {:.2})",
-            a.noise.floor_m * 1e9,
-            a.noise.floor_ci95_m * 1e9
-        );
-        let panel = Panel {
-            title: "probe reading with the amplifiers armed at zero force",
-            x_label: "frequency [Hz]",
-            y_label: "PSD [dB re 1 nm²/Hz]",
-            series: vec![Series {
-                label: "quiet record",
-                x: &f,
-                y: &db,
-            }],
-            hlines: vec![(white, label.as_str())],
-            log_x: true,
-            ..Panel::default()
-        };
-        let title = format!("commission, {axis} axis: the probe's noise");
-        let (png, svg) = write_figure(&dir.join(format!("noise-{axis}")), &title, &[panel])?;
-        files.extend([png, svg]);
-    }
-    if let Some(fit) = &a.disturbance {
-        let stem = dir.join(format!("disturbance-{axis}"));
-        let title = format!(
-            "commission, {axis} axis: disturbance of a {:.1} s passive record",
-            c.passive_s
-        );
-        files.extend(plot_fit(&stem, &title, fit)?);
-    }
-    Ok(files)
-}
-
-fn db_nm2(density_m2_per_hz: f64) -> f64 {
-    10.0 * (density_m2_per_hz * 1e18).max(1e-30).log10()
-}
-
-/// The measured, fitted and configured responses of one axis, dB (re 1 m/N) and degrees.
-struct BodeCurves {
-    measured_db: Vec<f64>,
-    measured_deg: Vec<f64>,
-    fitted_db: Vec<f64>,
-    fitted_deg: Vec<f64>,
-    configured_db: Vec<f64>,
-    configured_deg: Vec<f64>,
-}
-
-/// The curves of [`bode`]: the configured model is evaluated at the measured delay.
-fn bode_curves(c: &Commissioning, a: &AxisCommissioning) -> BodeCurves {
-    let f = &a.frf.frequency_hz;
-    let tick_s = 1.0 / c.plan.rate_hz;
-    let (delay, _) = c.delay_s();
-    let db = |v: &[nalgebra::Complex<f64>]| {
-        v.iter()
-            .map(|h| 20.0 * h.norm().max(1e-300).log10())
-            .collect::<Vec<_>>()
-    };
-    let fitted = super::fit::model_response(&a.fit.tool(), a.fit.delay_s.value, tick_s, f)
-        .unwrap_or_default();
-    let configured =
-        super::fit::model_response(&a.configured, delay, tick_s, f).unwrap_or_default();
-    let phase = |v: &[nalgebra::Complex<f64>]| unwrap_deg(v.iter().map(|h| h.arg()));
-    let fitted_deg = phase(&fitted);
-    BodeCurves {
-        measured_db: db(&a.frf.h1),
-        // The measured phase is drawn on the fitted one's branch: unwrapping it on its own
-        // jumps by whole turns where the coherence is low.
-        measured_deg: phase_near(&fitted_deg, &a.frf.h1),
-        fitted_db: db(&fitted),
-        fitted_deg,
-        configured_db: db(&configured),
-        configured_deg: phase(&configured),
-    }
-}
-
-/// Measured H1 against the fitted and the configured model, and the coherence (the lines'
-/// uncertainty: near the resonance the excitation is small, as the resonance could be
-/// anywhere in its band).
-fn bode(
-    dir: &Path,
-    c: &Commissioning,
-    a: &AxisCommissioning,
-) -> Result<(PathBuf, PathBuf), PlotError> {
-    let axis = a.axis.name();
-    let f = &a.frf.frequency_hz;
-    let curves = bode_curves(c, a);
-    let fit = &a.fit;
-    let fitted_label = format!(
-        "fitted: m {:.4} kg, k {:.4e} N/m, b {:.1} N s/m, delay {:.1} µs",
-        fit.mass_kg.value,
-        fit.stiffness_N_per_m.value,
-        fit.damping_N_s_per_m.value,
-        fit.delay_s.value * 1e6
-    );
-    let configured_label = format!(
-        "configured: m {:.4} kg, k {:.4e} N/m (at the measured delay)",
-        a.configured.mass_kg, a.configured.stiffness_n_per_m
-    );
-    // The measured response is drawn last, on top of the models.
-    let series = |m: &'static str, mv, cv, fv| {
-        vec![
-            Series {
-                label: &configured_label,
-                x: f,
-                y: cv,
-            },
-            Series {
-                label: &fitted_label,
-                x: f,
-                y: fv,
-            },
-            Series {
-                label: m,
-                x: f,
-                y: mv,
-            },
-        ]
-    };
-    let magnitude = series(
-        "measured H1",
-        &curves.measured_db,
-        &curves.configured_db,
-        &curves.fitted_db,
-    );
-    let panels = [
-        Panel {
-            title: "frequency response, force command to probe: magnitude",
-            x_label: "frequency [Hz]",
-            y_label: "|H| [dB re 1 m/N]",
-            series: magnitude,
-            log_x: true,
-            ..Panel::default()
-        },
-        Panel {
-            title: "phase (the delay is its slope at high frequency)",
-            x_label: "frequency [Hz]",
-            y_label: "arg H [deg]",
-            series: series(
-                "measured H1",
-                &curves.measured_deg,
-                &curves.configured_deg,
-                &curves.fitted_deg,
-            ),
-            log_x: true,
-            ..Panel::default()
-        },
-        Panel {
-            title: "coherence",
-            x_label: "frequency [Hz]",
-            y_label: "gamma^2 [-]",
-            series: vec![Series {
-                label: "coherence",
-                x: f,
-                y: &a.frf.coherence,
-            }],
-            hlines: vec![(1.0, "")],
-            log_x: true,
-            ..Panel::default()
-        },
-    ];
-    let title = format!(
-        "commission, {axis} axis: {} lines over {} periods",
-        f.len(),
-        a.frf.periods
-    );
-    write_figure(&dir.join(format!("bode-{axis}")), &title, &panels)
-}
-
-/// The phase of each `h`, in degrees, on the branch nearest `reference_deg` (the same line's).
-fn phase_near(reference_deg: &[f64], h: &[nalgebra::Complex<f64>]) -> Vec<f64> {
-    h.iter()
-        .zip(reference_deg)
-        .map(|(h, r)| {
-            let d = h.arg().to_degrees() - r;
-            r + (d - 360.0 * (d / 360.0).round())
-        })
-        .collect()
-}
-
-/// Phase in degrees, unwrapped along the lines.
-fn unwrap_deg(phases: impl Iterator<Item = f64>) -> Vec<f64> {
-    let mut out: Vec<f64> = Vec::new();
-    let mut offset = 0.0;
-    let mut last: Option<f64> = None;
-    for p in phases {
-        if let Some(prev) = last {
-            let mut d = p - prev;
-            while d > std::f64::consts::PI {
-                offset -= 2.0 * std::f64::consts::PI;
-                d -= 2.0 * std::f64::consts::PI;
-            }
-            while d < -std::f64::consts::PI {
-                offset += 2.0 * std::f64::consts::PI;
-                d += 2.0 * std::f64::consts::PI;
-            }
-        }
-        last = Some(p);
-        out.push((p + offset).to_degrees());
-    }
-    out
-}
-
-#[cfg(test)]
-mod tests {
-    use super::{phase_near, unwrap_deg};
-
-    #[test]
-    fn the_measured_phase_takes_the_reference_branch() {
-        let h =
-            [-10.0_f64, 170.0, -100.0].map(|d| nalgebra::Complex::from_polar(1.0, d.to_radians()));
-        let p = phase_near(&[-370.0, -200.0, -460.0], &h);
-        for (a, b) in p.iter().zip([-370.0, -190.0, -460.0]) {
-            assert!((a - b).abs() < 1e-9, "{p:?}");
-        }
-    }
-
-    #[test]
-    fn unwrapping_follows_a_falling_phase_through_minus_180() {
-        let wrapped = [-170.0_f64, 175.0, 160.0, -178.0]
-            .iter()
-            .map(|d| d.to_radians())
-            .collect::<Vec<_>>();
-        let u = unwrap_deg(wrapped.into_iter());
-        for (a, b) in u.iter().zip([-170.0, -185.0, -200.0]) {
-            assert!((a - b).abs() < 1e-9, "{u:?}");
-        }
-        // -178 after -200 is a step of +22 deg, not a wrap.
-        assert!((u[3] - -178.0).abs() < 1e-9, "{u:?}");
-    }
 }

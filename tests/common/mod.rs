@@ -79,7 +79,18 @@ fn loop_over(p: lathe_avc::realtime::daemon::Prepared) -> (CanLoop, Arc<LoopShar
 /// every line `key = ...` (in every table) set to `key = value`; panics when a key is not in
 /// the file, so a renamed key cannot silently leave a test untouched.
 pub fn sim_text_with(settings: &[(&str, &str)]) -> String {
-    let mut text = classic(include_str!("../../configs/sim.toml"));
+    text_with(&classic(include_str!("../../configs/sim.toml")), settings)
+}
+
+/// configs/sim.toml as shipped (the harsher truth: the tool mode, the amplifier's lag, the
+/// hysteresis, regeneration) with the settings of [`sim_text_with`].
+pub fn harsh_text_with(settings: &[(&str, &str)]) -> String {
+    text_with(include_str!("../../configs/sim.toml"), settings)
+}
+
+/// `text` with every line `key = ...` set to `key = value` ([`sim_text_with`]).
+fn text_with(text: &str, settings: &[(&str, &str)]) -> String {
+    let mut text = text.to_string();
     for (key, value) in settings {
         let mut found = false;
         text = text

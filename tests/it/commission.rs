@@ -1,13 +1,16 @@
-//! `commission` against a simulated machine deliberately unlike its configuration: stiffness
-//! x1.15, mass x0.9, a delay of 0.7 tick, probe noise x2, machine modes 4 % higher. The
-//! commissioned values must recover the truth, the design from them must beat the nominal
-//! design on that machine, and the safety rules must hold (amplitude checked before anything
-//! moves, SocketCAN only with the spindle stopped, a fault aborts with zero force and keeps
-//! the partial record).
+//! `commission` against simulated machines deliberately unlike their configuration: stiffness
+//! x1.15, mass x0.9, a delay of 0.7 tick, probe noise x2, machine modes 4 % higher, on the
+//! harsher truth of configs/sim.toml as shipped (the amplifier's 2.5 kHz lag, a 3 kHz tool
+//! mode of 0.12 kg at 3 % damping, the actuator's hysteresis 0.1) and on the paper's lathe
+//! (none of those). The commissioned values must recover the truth, a single mode must leave
+//! the tool mode unexplained (and the fit find it), the design from them must beat the
+//! nominal design on that machine, and the safety rules must hold (amplitude checked before
+//! anything moves, SocketCAN only with the spindle stopped, a fault aborts with zero force and
+//! keeps the partial record). tests/it/commission_closed_loop.rs has the closed-loop run.
 
 use crate::common;
 
-use common::{load_text, sim_text_with};
+use common::{harsh_text_with, load_text, sim_text_with};
 use lathe_avc::commission::{
     CommissionError, CommissionOptions, Commissioning, Passive, commission, output,
 };
@@ -26,21 +29,51 @@ const NOISE_FACTOR: f64 = 2.0;
 const MODE_SHIFT: f64 = 1.04;
 const PASSIVE_S: f64 = 40.0;
 
-/// configs/sim.toml as the machine really is: the mismatch factors in `[sim]`, the truth
-/// delay, and every `[[axes.*.machine_mode]]` frequency 4 % higher (the controller's
-/// resonators stay where the file has them).
-fn truth_text() -> String {
-    let text = sim_text_with(&[
-        ("stiffness_factor", &STIFFNESS_FACTOR.to_string()),
-        ("mass_factor", &MASS_FACTOR.to_string()),
-        ("probe_noise_factor", &NOISE_FACTOR.to_string()),
-    ]);
+/// The mismatch of `[sim]`.
+fn mismatch() -> [(&'static str, String); 3] {
+    [
+        ("stiffness_factor", STIFFNESS_FACTOR.to_string()),
+        ("mass_factor", MASS_FACTOR.to_string()),
+        ("probe_noise_factor", NOISE_FACTOR.to_string()),
+    ]
+}
+
+/// `text` as the machine really is: the truth delay, and every `[[axes.*.machine_mode]]`
+/// frequency 4 % higher (the controller's resonators stay where the file has them).
+fn as_the_machine_is(text: &str) -> String {
     let text = common::with_line(
-        &text,
+        text,
         "[sim]",
         &format!("actuation_delay_s = {TRUTH_DELAY_S:e}"),
     );
     shift_machine_modes(&text, MODE_SHIFT)
+}
+
+/// configs/sim.toml as shipped (the harsher truth) as the machine really is: the mismatch
+/// factors, the delay, the machine modes, and no regeneration (overlap 0: with mu = 1 the
+/// passive tool chatters at the configured cut, and the passive record is for the forced
+/// vibration the disturbance model describes).
+fn truth_text() -> String {
+    let [a, b, c] = mismatch();
+    let settings = [
+        (a.0, a.1.as_str()),
+        (b.0, b.1.as_str()),
+        (c.0, c.1.as_str()),
+        ("overlap_factor", "0.0"),
+    ];
+    as_the_machine_is(&harsh_text_with(&settings))
+}
+
+/// The same machine as the paper's lathe (`common::classic`: no tool mode, no lag, no
+/// hysteresis).
+fn classic_truth_text() -> String {
+    let [a, b, c] = mismatch();
+    let settings = [
+        (a.0, a.1.as_str()),
+        (b.0, b.1.as_str()),
+        (c.0, c.1.as_str()),
+    ];
+    as_the_machine_is(&sim_text_with(&settings))
 }
 
 fn shift_machine_modes(text: &str, factor: f64) -> String {
@@ -87,38 +120,62 @@ struct Commissioned {
     dir: PathBuf,
 }
 
-/// One commissioning run of the mismatched machine, shared by the tests (with its output
-/// written to a scratch directory).
+/// One commissioning run of `text`'s machine (with a passive record of `passive_s` when
+/// given), its output written to a scratch directory named `name`.
+fn run(text: &str, passive_s: Option<f64>, name: &str) -> Commissioned {
+    let truth = load_text(text);
+    let options = CommissionOptions {
+        passive: passive_s.map(Passive::Seconds),
+        ..CommissionOptions::default()
+    };
+    let result =
+        commission(&truth, &options, &mut |_, _| {}).unwrap_or_else(|e| panic!("commission: {e}"));
+    let dir = std::env::temp_dir().join(format!(
+        "lathe-avc-commission-{name}-{}",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+    output::write_all(&dir, &truth, &result, "2026-12-16")
+        .unwrap_or_else(|e| panic!("writing the output: {e}"));
+    Commissioned { truth, result, dir }
+}
+
+/// The mismatched machine on the harsher truth, shared by the tests.
 fn commissioned() -> &'static Commissioned {
     static RUN: OnceLock<Commissioned> = OnceLock::new();
-    RUN.get_or_init(|| {
-        let truth = load_text(&truth_text());
-        let options = CommissionOptions {
-            passive: Some(Passive::Seconds(PASSIVE_S)),
-            ..CommissionOptions::default()
-        };
-        let result = commission(&truth, &options, &mut |_, _| {})
-            .unwrap_or_else(|e| panic!("commission: {e}"));
-        let dir = std::env::temp_dir().join(format!("lathe-avc-commission-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        output::write_all(&dir, &truth, &result, "2026-12-16")
-            .unwrap_or_else(|e| panic!("writing the output: {e}"));
-        Commissioned { truth, result, dir }
-    })
+    RUN.get_or_init(|| run(&truth_text(), Some(PASSIVE_S), "harsh"))
+}
+
+/// The mismatched machine as the paper's lathe.
+fn commissioned_classic() -> &'static Commissioned {
+    static RUN: OnceLock<Commissioned> = OnceLock::new();
+    RUN.get_or_init(|| run(&classic_truth_text(), None, "classic"))
 }
 
 fn relative_error(value: f64, truth: f64) -> f64 {
     (value - truth).abs() / truth.abs()
 }
 
-#[test]
-fn the_commissioned_tool_actuator_is_the_truth_within_the_tolerances() {
-    let c = commissioned();
+/// The truth's m, k and b of an axis as the command sees them: through an actuator that gives
+/// g N per commanded N, the tool of m / g, k / g, b / g responds to the command as the truth
+/// does. g is the hysteresis' small-signal gain, 1 - `hysteresis_fraction`; at the
+/// excitation's forces more of the plays move and the gain is about 0.8 % higher, inside
+/// the tolerances below.
+fn command_referred(cfg: &lathe_avc::config::AxisConfig) -> (f64, f64, f64, f64) {
+    let g = 1.0 - cfg.actuator.hysteresis_fraction;
+    (
+        cfg.tool.mass_kg * MASS_FACTOR / g,
+        cfg.tool.stiffness_n_per_m * STIFFNESS_FACTOR / g,
+        cfg.tool.damping_n_s_per_m / g,
+        g,
+    )
+}
+
+/// m, k within 2 %, b within 10 % of `c`'s truth as the command sees it.
+fn assert_holder_is_the_truth(c: &Commissioned) {
     let [(_, r), (_, t)] = c.truth.config.axes.iter();
     for (a, cfg) in c.result.axes.iter().zip([r, t]) {
-        let k_true = cfg.tool.stiffness_n_per_m * STIFFNESS_FACTOR;
-        let m_true = cfg.tool.mass_kg * MASS_FACTOR;
-        let b_true = cfg.tool.damping_n_s_per_m;
+        let (m_true, k_true, b_true, _) = command_referred(cfg);
         let (k, m, b) = (
             a.fit.stiffness_N_per_m.value,
             a.fit.mass_kg.value,
@@ -141,13 +198,109 @@ fn the_commissioned_tool_actuator_is_the_truth_within_the_tolerances() {
 }
 
 #[test]
-fn the_commissioned_delay_and_noise_floor_are_the_truth_within_the_tolerances() {
+fn the_commissioned_holder_is_the_truth_seen_through_the_actuator() {
+    assert_holder_is_the_truth(commissioned());
+}
+
+#[test]
+fn on_the_papers_lathe_the_commissioned_tool_actuator_is_the_truth() {
+    assert_holder_is_the_truth(commissioned_classic());
+}
+
+#[test]
+fn the_commissioned_delay_and_bandwidth_are_the_truths_within_the_tolerances() {
     let c = commissioned();
     let (delay_s, ci_s) = c.result.delay_s();
     assert!(
         (delay_s - TRUTH_DELAY_S).abs() < 5e-6,
         "delay {delay_s} s +/- {ci_s} against {TRUTH_DELAY_S}"
     );
+    let [(_, r), (_, t)] = c.truth.config.axes.iter();
+    for (a, cfg) in c.result.axes.iter().zip([r, t]) {
+        let truth = cfg
+            .actuator
+            .bandwidth_hz
+            .unwrap_or_else(|| panic!("the harsher truth has a lag"));
+        let b = a
+            .fit
+            .bandwidth_hz()
+            .unwrap_or_else(|| panic!("{}: no lag measured", a.axis.name()));
+        assert!(
+            relative_error(b.value, truth) < 0.05,
+            "{}: bandwidth {} +/- {} Hz against {truth}",
+            a.axis.name(),
+            b.value,
+            b.ci95
+        );
+    }
+}
+
+#[test]
+fn on_the_papers_lathe_the_fit_finds_the_delay_and_no_lag_and_no_tool_mode() {
+    let c = commissioned_classic();
+    let (delay_s, ci_s) = c.result.delay_s();
+    assert!(
+        (delay_s - TRUTH_DELAY_S).abs() < 5e-6,
+        "delay {delay_s} s +/- {ci_s} against {TRUTH_DELAY_S}"
+    );
+    for a in &c.result.axes {
+        let name = a.axis.name();
+        assert_eq!(
+            a.fit.lag_time_constant_s, None,
+            "{name}: a lag on a lathe without one"
+        );
+        assert_eq!(
+            a.fit.tool_mode, None,
+            "{name}: a tool mode on a lathe without one"
+        );
+        assert!(
+            !a.fit.residual.significant,
+            "{name}: a single mode leaves {:?} unexplained",
+            a.fit.residual
+        );
+    }
+}
+
+#[test]
+fn a_single_mode_leaves_the_tool_mode_unexplained_and_the_fit_finds_it() {
+    let c = commissioned();
+    let [(_, r), (_, t)] = c.truth.config.axes.iter();
+    for (a, cfg) in c.result.axes.iter().zip([r, t]) {
+        let name = a.axis.name();
+        let truth = &cfg.tool_modes[0];
+        let (_, _, _, g) = command_referred(cfg);
+        let res = &a.fit.residual;
+        // Seen at the holder the tip is an antiresonance at its frequency and a resonance
+        // above it (f sqrt(1 + m_tip / m_holder), 1.16 f here).
+        assert!(
+            res.significant
+                && res.peak_db > 6.0
+                && res.peak_frequency_hz > truth.frequency_hz
+                && res.peak_frequency_hz < 1.3 * truth.frequency_hz,
+            "{name}: residual {res:?}"
+        );
+        let m = a
+            .fit
+            .tool_mode
+            .unwrap_or_else(|| panic!("{name}: no tool mode fitted ({res:?})"));
+        assert!(
+            relative_error(m.frequency_hz.value, truth.frequency_hz) < 0.02
+                && relative_error(m.damping_ratio.value, truth.damping_ratio) < 0.2
+                && relative_error(m.mass_kg.value, truth.mass_kg / g) < 0.05,
+            "{name}: {m:?} against {truth:?} (the mass through the command, / {g})"
+        );
+        assert!(
+            a.fit.reduced_chi_square < 0.05 * res.reduced_chi_square,
+            "{name}: the mode leaves a reduced chi-square of {} of the single mode's {}",
+            a.fit.reduced_chi_square,
+            res.reduced_chi_square
+        );
+    }
+}
+
+#[test]
+fn the_commissioned_noise_floor_is_the_truth_within_the_tolerances() {
+    let c = commissioned();
     let [(_, r), (_, t)] = c.truth.config.axes.iter();
     for (a, cfg) in c.result.axes.iter().zip([r, t]) {
         let truth = cfg.probe.noise_floor_m * NOISE_FACTOR;
@@ -203,7 +356,7 @@ fn commissioned_config(dir: &std::path::Path, name: &str) -> LoadedConfig {
     let text = format!(
         "include = [{:?}]\n{}",
         plant.display().to_string(),
-        common::classic(include_str!("../../configs/sim.toml"))
+        include_str!("../../configs/sim.toml")
     );
     let path = dir.join(name);
     std::fs::write(&path, text).unwrap_or_else(|e| panic!("{e}"));
@@ -249,6 +402,15 @@ fn the_commissioned_fragment_names_its_source_and_check_accepts_it() {
     let plant = std::fs::read_to_string(c.dir.join("plant.toml")).unwrap_or_else(|e| panic!("{e}"));
     assert!(plant.contains("[commissioned]"), "{plant}");
     assert!(plant.contains("2026-12-16"), "{plant}");
+    // The lag and the tool mode measured, for the design and its screen.
+    for axis in ["radial", "tangential"] {
+        for table in [
+            format!("[axes.{axis}.actuator]\nbandwidth_hz = "),
+            format!("[[axes.{axis}.tool_mode]]"),
+        ] {
+            assert!(plant.contains(&table), "no {table:?} in\n{plant}");
+        }
+    }
     for file in [
         "report.json",
         "bode-radial.png",
@@ -323,6 +485,7 @@ fn a_fault_aborts_with_zero_force_and_keeps_the_partial_record() {
         cycle,
         partial,
         reason,
+        ..
     } = err
     else {
         panic!("expected an abort, got {err}");

@@ -15,6 +15,7 @@ mod architecture;
 mod can_loop;
 mod cli;
 mod commission;
+mod commission_closed_loop;
 mod config;
 mod daemon;
 mod dare_reference;
