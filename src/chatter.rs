@@ -97,6 +97,8 @@ pub struct AxisLobes {
     pub controlled: Lobes,
     /// The configured cut.
     pub operating_point: OperatingPoint,
+    /// Where the controlled compliance comes from, where the source has a choice (`--frf`).
+    pub controlled_from: Option<&'static str>,
 }
 
 /// Why the lobes could not be computed.
@@ -239,17 +241,32 @@ fn axis_lobes(
     speeds: &[f64],
 ) -> Result<AxisLobes, ModelError> {
     let curves = axis_curves(config, design, axis, d, opts)?;
+    let states = [&curves.passive, &curves.controlled];
+    Ok(lobes_of(config, name, axis, curves.overlap, states, speeds))
+}
+
+/// One axis's lobes on `speeds` from its passive and controlled curves (at mu = `overlap`),
+/// and the configured cut against them.
+pub fn lobes_of(
+    config: &Config,
+    name: &'static str,
+    axis: &AxisConfig,
+    overlap: f64,
+    [passive, controlled]: [&LobeCurve; 2],
+    speeds: &[f64],
+) -> AxisLobes {
     let c = &config.cutting;
-    let passive_at = curves.passive.at(c.spindle_speed_rpm);
-    let controlled_at = curves.controlled.at(c.spindle_speed_rpm);
-    Ok(AxisLobes {
+    let passive_at = passive.at(c.spindle_speed_rpm);
+    let controlled_at = controlled.at(c.spindle_speed_rpm);
+    AxisLobes {
         name,
-        overlap: curves.overlap,
+        overlap,
         regeneration_factor: axis.regeneration_factor,
-        passive: curves.passive.envelope(speeds),
-        controlled: curves.controlled.envelope(speeds),
+        passive: passive.envelope(speeds),
+        controlled: controlled.envelope(speeds),
         operating_point: operating_point(c.depth_of_cut_mm, &passive_at, &controlled_at),
-    })
+        controlled_from: None,
+    }
 }
 
 /// The configured cut against the limits at its speed.

@@ -2,11 +2,14 @@
 //! speed, of the passive tool and of the tool with its P-LQG loop closed, and the configured
 //! cut against them.
 
-use crate::chatter::{LobeOptions, LobeSource, lobes};
+use crate::chatter::{AxisLobes, LobeOptions, LobeSource, lobes};
 use crate::cli_args::{ConfigArg, output_dir};
-use crate::pipelines::lobes::{LobesReport, report};
+use crate::config::LoadedConfig;
+use crate::design::Design;
+use crate::pipelines::lobes::frf::{self, ASSUMPTION};
+use crate::pipelines::lobes::{AxisFrf, LobesReport, model_curves, report, write_outputs};
 use std::fmt::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// `lathe-avc lobes`.
 #[derive(Debug, clap::Args)]
@@ -15,8 +18,13 @@ pub struct LobesArgs {
     pub config: ConfigArg,
     /// Take the tool from the simulated lathe's truth (the `[sim]` mismatch factors, the tool
     /// modes, the actuator's hysteresis and the truth's delay) instead of the design model.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "frf")]
     pub truth: bool,
+    /// Take the compliances from a commissioned machine: `commission`'s report.json (the
+    /// probe's FRF as the edge's compliance; the controlled one measured with
+    /// `commission --closed-loop`, else the configuration's law on the measured plant).
+    #[arg(long, value_name = "REPORT.json")]
+    pub frf: Option<PathBuf>,
     /// The overlap factor mu, 0..1 (default: `cutting.overlap_factor`).
     #[arg(long, value_name = "MU", value_parser = overlap)]
     pub overlap: Option<f64>,
@@ -81,6 +89,9 @@ pub fn render(r: &LobesReport, elapsed_s: f64) -> String {
         r.source,
         elapsed_s * 1e3
     );
+    if let Some(assumption) = r.assumption {
+        let _ = writeln!(out, "passive: {assumption}");
+    }
     for a in &r.axes {
         let o = &a.operating_point;
         let _ = writeln!(
@@ -88,6 +99,9 @@ pub fn render(r: &LobesReport, elapsed_s: f64) -> String {
             "{}: mu = {:.2} (regeneration factor {:.2})",
             a.name, a.overlap, a.regeneration_factor
         );
+        if let Some(from) = a.controlled_from {
+            let _ = writeln!(out, "  controlled: {from}");
+        }
         for (label, s) in [("passive", &a.passive), ("controlled", &a.controlled)] {
             let _ = writeln!(
                 out,
@@ -137,21 +151,80 @@ pub fn run(args: &LobesArgs) -> Result<(), Box<dyn std::error::Error>> {
         overlap: args.overlap,
         speeds_rpm: (args.speeds_rpm.0, args.speeds_rpm.1, args.points as usize),
     };
-    let started = std::time::Instant::now();
-    let axes = lobes(&loaded.config, &design, &opts)?;
-    let elapsed = started.elapsed().as_secs_f64();
-    let r = report(&loaded.source_name.clone(), source, &axes);
-    if let Some(dir) = &args.out {
-        let written =
-            crate::pipelines::lobes::write_outputs(&r, &axes, &loaded.config, &design, &opts, dir)?;
-        for f in written {
-            eprintln!("wrote {}", f.display());
-        }
-    }
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&r)?);
-    } else {
-        print!("{}", render(&r, elapsed));
+    let written = match &args.frf {
+        Some(path) => from_frf(args, &loaded, &design, &opts, path)?,
+        None => from_model(args, &loaded, &design, &opts)?,
+    };
+    for f in written {
+        eprintln!("wrote {}", f.display());
     }
     Ok(())
+}
+
+/// Prints the report of `axes` (computed in `elapsed_s`) as `--json` asks.
+fn print(args: &LobesArgs, r: &LobesReport, elapsed_s: f64) -> Result<(), serde_json::Error> {
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(r)?);
+    } else {
+        print!("{}", render(r, elapsed_s));
+    }
+    Ok(())
+}
+
+/// The lobes of the model or the truth (`opts.source`); the files of `--out`.
+fn from_model(
+    args: &LobesArgs,
+    loaded: &LoadedConfig,
+    design: &Design,
+    opts: &LobeOptions,
+) -> Result<Vec<PathBuf>, Box<dyn std::error::Error>> {
+    let started = std::time::Instant::now();
+    let axes = lobes(&loaded.config, design, opts)?;
+    let elapsed = started.elapsed().as_secs_f64();
+    let r = report(&loaded.source_name, opts.source.as_str(), None, &axes);
+    print(args, &r, elapsed)?;
+    let Some(dir) = &args.out else {
+        return Ok(Vec::new());
+    };
+    let curves = model_curves(&loaded.config, design, opts)?;
+    let frfs: Vec<AxisFrf<'_>> = curves
+        .iter()
+        .map(|(name, c)| AxisFrf {
+            name,
+            band_hz: c.band_hz,
+            passive: Box::new(|f| c.passive_compliance.at(f)),
+            controlled: Box::new(|f| c.controlled_compliance.at(f)),
+        })
+        .collect();
+    write_outputs(&r, &axes, &frfs, dir)
+}
+
+/// The lobes of the commissioned machine of `path`; the files of `--out`.
+fn from_frf(
+    args: &LobesArgs,
+    loaded: &LoadedConfig,
+    design: &Design,
+    opts: &LobeOptions,
+    path: &Path,
+) -> Result<Vec<PathBuf>, Box<dyn std::error::Error>> {
+    let measured = frf::read(path)?;
+    let started = std::time::Instant::now();
+    let computed = frf::frf_lobes(&loaded.config, design, &measured, path, opts)?;
+    let elapsed = started.elapsed().as_secs_f64();
+    let axes: Vec<AxisLobes> = computed.iter().map(|(a, _)| a.clone()).collect();
+    let r = report(&loaded.source_name, "frf", Some(ASSUMPTION), &axes);
+    print(args, &r, elapsed)?;
+    let Some(dir) = &args.out else {
+        return Ok(Vec::new());
+    };
+    let frfs: Vec<AxisFrf<'_>> = computed
+        .iter()
+        .map(|(a, g)| AxisFrf {
+            name: a.name,
+            band_hz: g.passive.band_hz(),
+            passive: Box::new(|f| g.passive.at(f)),
+            controlled: Box::new(|f| g.controlled.at(f)),
+        })
+        .collect();
+    write_outputs(&r, &axes, &frfs, dir)
 }

@@ -11,11 +11,8 @@
 //! With the law K(z) closed around it the compliance is (the fundamental of the response, as
 //! in `lathe_design::chatter::compliance`) G_cl = rho G_F (1 + rho P_c,F K S), P_c,F the
 //! fundamental of P_F (its term without aliases) and S = 1 / (1 - K P) the loop's
-//! sensitivity:
-//! - from the open-loop record P = H1: the law of a configuration on the measured plant (a
-//!   prediction, `lobes --frf` without a closed-loop record);
-//! - from the closed-loop record, M = Y / E (the probe per excitation E added to the command)
-//!   is P S and the command is E + K Y, so S = 1 + K M and P = M / S: a measurement.
+//! sensitivity. The closed-loop record gives P: M = Y / E (the probe per excitation E added
+//! to the command) is P S and the command is E + K Y, so S = 1 + K M and P = M / S.
 //!
 //! Every compliance is per commanded N (the command is the only force commissioning knows:
 //! see [`super::fit`]).

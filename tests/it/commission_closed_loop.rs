@@ -3,15 +3,17 @@
 //! (the model has neither). The controlled compliance measured with the law running must be
 //! the truth's prediction (the compliance `lobes --truth` computes, taken at the probe) where
 //! the coherence is high, and unlike the design model's; the run keeps the open-loop run's
-//! safety rules.
+//! safety rules. The lobes from its report (`lobes --frf`) must be the truth's lobes at the
+//! probe.
 
 use crate::common;
 
-use lathe_avc::chatter::{LobeSource, compliances};
+use lathe_avc::chatter::{AxisLobes, LobeOptions, LobeSource, compliances, cut_dynamics};
 use lathe_avc::commission::closed_loop::{COHERENT, ClosedLoopAxis};
 use lathe_avc::commission::{CommissionError, CommissionOptions, Commissioning, commission};
 use lathe_avc::config::LoadedConfig;
-use lathe_design::chatter::CompliancePoint;
+use lathe_avc::pipelines::lobes::frf::{self, FrfCompliances};
+use lathe_design::chatter::{CompliancePoint, LobeCurve};
 use lathe_hal::Axis;
 use lathe_hal::sim::{ScheduledFault, SimFault};
 use nalgebra::Complex;
@@ -214,4 +216,173 @@ fn a_fault_in_the_closed_loop_run_aborts_it_with_zero_force() {
             "axis {i}: nonzero command after the fault"
         );
     }
+}
+
+/// `c`'s report.json (as `commission` writes it, without the closed-loop run when
+/// `open_loop_only`) in a scratch directory named `name`; its path.
+fn report_file(c: &ClosedLoop, name: &str, open_loop_only: bool) -> std::path::PathBuf {
+    let mut result = c.result.clone();
+    if open_loop_only {
+        result.closed_loop = None;
+        for a in &mut result.axes {
+            a.closed_loop = None;
+        }
+    }
+    let dir = std::env::temp_dir().join(format!(
+        "lathe-avc-commission-{name}-{}",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+    lathe_avc::commission::output::write_all(&dir, &c.config, &result, "2026-12-16")
+        .unwrap_or_else(|e| panic!("writing the output: {e}"));
+    dir.join("report.json")
+}
+
+/// The lobes of `config` from the report at `path`.
+fn frf_lobes(config: &LoadedConfig, path: &std::path::Path) -> Vec<(AxisLobes, FrfCompliances)> {
+    let design = lathe_avc::design::design(&config.config).unwrap_or_else(|e| panic!("{e}"));
+    let report = frf::read(path).unwrap_or_else(|e| panic!("{e}"));
+    frf::frf_lobes(
+        &config.config,
+        &design,
+        &report,
+        path,
+        &LobeOptions::DEFAULT,
+    )
+    .unwrap_or_else(|e| panic!("lobes --frf: {e}"))
+}
+
+/// The floors (mm) of the truth's compliances at the probe per commanded N (as `truth_prediction`)
+/// over `band_hz`, passive and controlled.
+fn truth_floors_at_the_probe(c: &ClosedLoop, axis: Axis, band_hz: (f64, f64)) -> [f64; 2] {
+    let config = &c.config.config;
+    let design = lathe_avc::design::design(config).unwrap_or_else(|e| panic!("design: {e}"));
+    let [(_, r), (_, t)] = config.axes.iter();
+    let (cfg, d) = ([r, t][axis.index()], &design.axes[axis.index()]);
+    let gain = 1.0 - cfg.actuator.hysteresis_fraction;
+    let (passive, controlled) = compliances(
+        config,
+        &design,
+        cfg,
+        d,
+        LobeSource::Truth,
+        CompliancePoint::Probe,
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let cut = cut_dynamics(config, cfg, d, None);
+    [passive, controlled].map(|g| LobeCurve::of(|f| g.at(f) * gain, &cut, band_hz).floor().0)
+}
+
+#[test]
+fn the_lobes_of_the_measured_compliances_are_the_truths_at_the_probe() {
+    let c = closed_loop();
+    let path = report_file(c, "lobes-frf", false);
+    let truth = lathe_avc::chatter::lobes(
+        &c.config.config,
+        &lathe_avc::design::design(&c.config.config).unwrap_or_else(|e| panic!("{e}")),
+        &LobeOptions {
+            source: LobeSource::Truth,
+            ..LobeOptions::DEFAULT
+        },
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    for ((lobes, g), edge) in frf_lobes(&c.config, &path).iter().zip(&truth) {
+        let axis = Axis::ALL[usize::from(lobes.name == "tangential")];
+        assert_eq!(g.controlled_from, frf::MEASURED, "{}", lobes.name);
+        let [passive, controlled] = truth_floors_at_the_probe(c, axis, g.passive.band_hz());
+        let measured = [
+            lobes.passive.floor_depth_mm,
+            lobes.controlled.floor_depth_mm,
+        ];
+        eprintln!(
+            "{}: floors from the FRF {:.4} / {:.4} mm, the truth's at the probe {passive:.4} / {controlled:.4} mm, at the edge (lobes --truth) {:.4} / {:.4} mm",
+            lobes.name,
+            measured[0],
+            measured[1],
+            edge.passive.floor_depth_mm,
+            edge.controlled.floor_depth_mm
+        );
+        for (m, t) in measured.iter().zip([passive, controlled]) {
+            assert!(
+                (m / t - 1.0).abs() < 0.03,
+                "{}: {m} mm against {t}",
+                lobes.name
+            );
+        }
+    }
+}
+
+#[test]
+fn without_a_closed_loop_record_the_controlled_lobes_are_the_laws_on_the_commissioned_plant() {
+    let c = closed_loop();
+    let with = frf_lobes(&c.config, &report_file(c, "lobes-frf-both", false));
+    let without = frf_lobes(&c.config, &report_file(c, "lobes-frf-open", true));
+    for ((a, _), (b, g)) in with.iter().zip(&without) {
+        assert_eq!(g.controlled_from, frf::PREDICTED, "{}", b.name);
+        let (m, p) = (a.controlled.floor_depth_mm, b.controlled.floor_depth_mm);
+        eprintln!(
+            "{}: controlled floor measured {m:.4} mm, predicted on the commissioned plant {p:.4} mm",
+            a.name
+        );
+        assert!((p / m - 1.0).abs() < 0.05, "{}: {p} against {m}", a.name);
+        assert_eq!(a.passive.floor_depth_mm, b.passive.floor_depth_mm);
+    }
+}
+
+#[test]
+fn a_closed_loop_record_of_another_law_is_not_taken_for_the_configurations() {
+    let c = closed_loop();
+    let path = report_file(c, "lobes-frf-other-law", false);
+    // The same machine with another weight on the displacement: another law.
+    let other = common::load_text(&include_str!("../../configs/sim.toml").replace(
+        "displacement_weight_per_m2 = 2.0e14",
+        "displacement_weight_per_m2 = 1.0e14",
+    ));
+    for (a, g) in frf_lobes(&other, &path) {
+        assert_eq!(g.controlled_from, frf::PREDICTED, "{}", a.name);
+    }
+}
+
+#[test]
+fn the_command_draws_lobes_from_a_report_and_refuses_one_of_another_rate() {
+    let c = closed_loop();
+    let path = report_file(c, "lobes-frf-cli", false);
+    let run = |config: Option<&str>| {
+        let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_lathe-avc"));
+        cmd.args(["lobes", "--json", "--points", "50", "--frf"])
+            .arg(&path);
+        if let Some(c) = config {
+            cmd.args(["--config", c]);
+        }
+        cmd.output().unwrap_or_else(|e| panic!("spawn: {e}"))
+    };
+    let out = run(None);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("{e}: {stdout}"));
+    assert_eq!(json["source"], "frf");
+    assert!(
+        json["assumption"]
+            .as_str()
+            .is_some_and(|s| s.contains("probe"))
+    );
+    for axis in json["axes"].as_array().into_iter().flatten() {
+        for state in ["passive", "controlled"] {
+            assert!(
+                axis[state]["min_depth_limit_mm"].as_f64().is_some(),
+                "{axis}"
+            );
+        }
+        assert_eq!(axis["controlled_from"], frf::MEASURED);
+        assert!(axis["operating_point"]["depth_limit_controlled_mm"].is_number());
+    }
+    let can = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/lathe-can.toml");
+    let out = run(Some(can));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && stderr.contains("Hz"), "{stderr}");
 }

@@ -301,6 +301,64 @@ impl EdgeCompliance {
     }
 }
 
+/// A compliance measured at lines, ready to evaluate between them: a model of it times the
+/// measured-over-model ratio, interpolated linearly (as a complex number) in frequency between
+/// neighbouring lines. A resonance sharper than the lines' spacing keeps the model's shape
+/// (its frequency and damping fitted to the same measurement), and whatever the measurement
+/// shows beyond the model (a mode the model has not) comes in through the ratio, as smooth as
+/// the lines resolve it. Outside the lines the ratio is held at the nearest line's; callers
+/// keep to the lines' band ([`MeasuredCompliance::band_hz`]).
+#[derive(Debug, Clone)]
+pub struct MeasuredCompliance {
+    model: EdgeCompliance,
+    f_hz: Vec<f64>,
+    ratio: Vec<C64>,
+}
+
+impl MeasuredCompliance {
+    /// The compliance `measured` at the ascending lines `f_hz` (m/N), about `model`. None
+    /// without lines, with lines out of order, or where the model is zero or not finite.
+    pub fn new(model: EdgeCompliance, f_hz: &[f64], measured: &[C64]) -> Option<Self> {
+        let ascending = f_hz.windows(2).all(|w| w[0] < w[1]);
+        if f_hz.is_empty() || f_hz.len() != measured.len() || !ascending {
+            return None;
+        }
+        let ratio: Vec<C64> = f_hz
+            .iter()
+            .zip(measured)
+            .map(|(&f, m)| m / model.at(f))
+            .collect();
+        ratio
+            .iter()
+            .all(|r| r.re.is_finite() && r.im.is_finite())
+            .then(|| Self {
+                model,
+                f_hz: f_hz.to_vec(),
+                ratio,
+            })
+    }
+
+    /// The lines' band, Hz.
+    pub fn band_hz(&self) -> (f64, f64) {
+        (self.f_hz[0], self.f_hz[self.f_hz.len() - 1])
+    }
+
+    /// The compliance at `f_hz`, m/N.
+    pub fn at(&self, f_hz: f64) -> C64 {
+        let j = self.f_hz.partition_point(|&f| f < f_hz);
+        let r = if j == 0 {
+            self.ratio[0]
+        } else if j >= self.f_hz.len() {
+            self.ratio[self.f_hz.len() - 1]
+        } else {
+            let (f0, f1) = (self.f_hz[j - 1], self.f_hz[j]);
+            let t = (f_hz - f0) / (f1 - f0);
+            self.ratio[j - 1] * (1.0 - t) + self.ratio[j] * t
+        };
+        self.model.at(f_hz) * r
+    }
+}
+
 /// The fundamental of a command held over a tick from `delay_s` after its sample, per unit
 /// of the command's sequence: e^(-jw tau) (1 - e^(-jwT)) / (jwT).
 pub fn held_command(w_rad_s: f64, tick_s: f64, delay_s: f64) -> C64 {
@@ -390,6 +448,23 @@ mod tests {
         assert!(low < 1e-3 && high > 1e-2, "{low} {high}");
         // Statically the held command is the force: P_d(1) = 1 / k.
         assert!((p.at(0.0).re * 14.6e6 - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_measured_compliance_is_the_model_times_the_interpolated_ratio() {
+        // Measured: the model 10 % stiffer above 1 kHz, smoothly; lines 20 Hz apart.
+        let model = EdgeCompliance::passive(&Structure::rigid(tool()), 1e-4).unwrap();
+        let departure = |f: f64| C64::new(1.0 - 0.1 / (1.0 + (1000.0 / f).powi(4)), 0.0);
+        let f: Vec<f64> = (1..200).map(|i| 20.0 * i as f64).collect();
+        let measured: Vec<C64> = f.iter().map(|&f| model.at(f) * departure(f)).collect();
+        let m = MeasuredCompliance::new(model.clone(), &f, &measured).unwrap();
+        // At the resonance, between lines, the model's peak is kept.
+        for x in [834.7, 1507.0, 3333.3] {
+            let want = model.at(x) * departure(x);
+            assert!((m.at(x) / want - 1.0).norm() < 1e-3, "{x}");
+        }
+        assert_eq!(m.band_hz(), (20.0, 3980.0));
+        assert!(MeasuredCompliance::new(model, &[2.0, 1.0], &measured[..2]).is_none());
     }
 
     #[test]

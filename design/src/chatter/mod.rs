@@ -14,6 +14,7 @@ pub mod compliance;
 pub mod lobes;
 
 pub use compliance::{
-    CompliancePoint, ControlledLoop, EdgeCompliance, LawResponse, PulseTransfer, held_command,
+    CompliancePoint, ControlledLoop, EdgeCompliance, LawResponse, MeasuredCompliance,
+    PulseTransfer, held_command,
 };
 pub use lobes::{CutDynamics, DepthLimit, LobeCurve, Lobes, depth_limit_at, lobes};

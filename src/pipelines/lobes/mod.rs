@@ -3,11 +3,15 @@
 //! tab-separated FRF (frequency Hz, real m/N, imaginary m/N: the columns CutPro and the MAL
 //! tools read).
 
-use crate::chatter::{AxisLobes, LobeOptions, LobeSource, OperatingPoint, axis_curves};
+pub mod frf;
+
+use crate::chatter::{AxisCurves, AxisLobes, LobeOptions, OperatingPoint, axis_curves};
 use crate::config::Config;
 use crate::design::Design;
 use crate::plot::{PanelSpec, write_figure};
-use lathe_design::chatter::{EdgeCompliance, Lobes};
+use lathe_design::chatter::Lobes;
+use lathe_design::model::ModelError;
+use nalgebra::Complex;
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -17,10 +21,14 @@ use std::path::{Path, PathBuf};
 pub struct LobesReport {
     /// The configuration file.
     pub config: String,
-    /// "model" or "truth".
+    /// "model", "truth" or "frf".
     pub source: &'static str,
     /// How the lobes were computed, in words.
     pub method: &'static str,
+    /// What the compliances assume, where that is not the method's (`--frf`: the probe's
+    /// FRF as the edge's).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub assumption: Option<&'static str>,
     /// Per axis.
     pub axes: Vec<AxisReport>,
 }
@@ -38,6 +46,9 @@ pub struct AxisReport {
     pub passive: StateReport,
     /// The tool with its loop closed.
     pub controlled: StateReport,
+    /// Where the controlled compliance comes from, where the source has a choice (`--frf`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub controlled_from: Option<&'static str>,
     /// controlled min_depth_limit_mm / passive min_depth_limit_mm.
     pub gain_in_min_depth: f64,
     /// The configured cut.
@@ -79,12 +90,18 @@ fn state_report(l: &Lobes) -> StateReport {
     }
 }
 
-/// The report of computed lobes.
-pub fn report(config: &str, source: LobeSource, axes: &[AxisLobes]) -> LobesReport {
+/// The report of computed lobes from `source` ("model", "truth", "frf") with `assumption`.
+pub fn report(
+    config: &str,
+    source: &'static str,
+    assumption: Option<&'static str>,
+    axes: &[AxisLobes],
+) -> LobesReport {
     LobesReport {
         config: config.to_string(),
-        source: source.as_str(),
+        source,
         method: METHOD,
+        assumption,
         axes: axes
             .iter()
             .map(|a| AxisReport {
@@ -93,6 +110,7 @@ pub fn report(config: &str, source: LobeSource, axes: &[AxisLobes]) -> LobesRepo
                 regeneration_factor: a.regeneration_factor,
                 passive: state_report(&a.passive),
                 controlled: state_report(&a.controlled),
+                controlled_from: a.controlled_from,
                 gain_in_min_depth: a.controlled.min_depth_limit_mm / a.passive.min_depth_limit_mm,
                 operating_point: a.operating_point,
             })
@@ -103,13 +121,39 @@ pub fn report(config: &str, source: LobeSource, axes: &[AxisLobes]) -> LobesRepo
 /// Points of the written FRFs (log-spaced over the chatter band).
 const FRF_POINTS: usize = 2000;
 
-/// Writes lobes.json, lobes.png/svg and the FRFs into `dir`; returns the files written.
-pub fn write_outputs(
-    report: &LobesReport,
-    axes: &[AxisLobes],
+/// One axis's compliances for the FRF files, over the band the lobes searched.
+pub struct AxisFrf<'a> {
+    /// "radial" or "tangential".
+    pub name: &'static str,
+    /// The chatter frequencies searched, Hz.
+    pub band_hz: (f64, f64),
+    /// The passive tool's compliance, m/N at a frequency in Hz.
+    pub passive: Box<dyn Fn(f64) -> Complex<f64> + 'a>,
+    /// The controlled tool's.
+    pub controlled: Box<dyn Fn(f64) -> Complex<f64> + 'a>,
+}
+
+/// The model's or the truth's compliance curves of both axes (`opts.source`).
+pub fn model_curves(
     config: &Config,
     design: &Design,
     opts: &LobeOptions,
+) -> Result<Vec<(&'static str, AxisCurves)>, ModelError> {
+    config
+        .axes
+        .iter()
+        .into_iter()
+        .zip(&design.axes)
+        .map(|((name, axis), d)| Ok((name, axis_curves(config, design, axis, d, opts)?)))
+        .collect()
+}
+
+/// Writes lobes.json, lobes.png/svg and the FRFs of `frfs` into `dir`; returns the files
+/// written.
+pub fn write_outputs(
+    report: &LobesReport,
+    axes: &[AxisLobes],
+    frfs: &[AxisFrf<'_>],
     dir: &Path,
 ) -> Result<Vec<PathBuf>, Box<dyn std::error::Error>> {
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
@@ -122,18 +166,14 @@ pub fn write_outputs(
     let panels: Vec<_> = specs.iter().map(PanelSpec::panel).collect();
     let title = format!(
         "Stability lobes ({}): chatter-free depth of cut, passive and controlled",
-        opts.source.as_str()
+        report.source
     );
     let (png, svg) = write_figure(&dir.join("lobes"), &title, &panels)?;
     written.extend([png, svg]);
-    for ((name, axis), d) in config.axes.iter().into_iter().zip(&design.axes) {
-        let curves = axis_curves(config, design, axis, d, opts)?;
-        for (state, g) in [
-            ("passive", &curves.passive_compliance),
-            ("controlled", &curves.controlled_compliance),
-        ] {
-            let path = dir.join(format!("frf-{name}-{state}.tsv"));
-            std::fs::write(&path, frf_tsv(g, curves.band_hz))
+    for a in frfs {
+        for (state, g) in [("passive", &a.passive), ("controlled", &a.controlled)] {
+            let path = dir.join(format!("frf-{}-{state}.tsv", a.name));
+            std::fs::write(&path, frf_tsv(g, a.band_hz))
                 .map_err(|e| format!("{}: {e}", path.display()))?;
             written.push(path);
         }
@@ -174,11 +214,11 @@ fn panel(a: &AxisLobes) -> PanelSpec {
 }
 
 /// The compliance as tab-separated frequency [Hz], real [m/N], imaginary [m/N].
-pub fn frf_tsv(g: &EdgeCompliance, (lo, hi): (f64, f64)) -> String {
+pub fn frf_tsv(g: &dyn Fn(f64) -> Complex<f64>, (lo, hi): (f64, f64)) -> String {
     let mut out = String::from("# frequency_Hz\treal_m_per_N\timaginary_m_per_N\n");
     for i in 0..FRF_POINTS {
         let f = lo * (hi / lo).powf(i as f64 / (FRF_POINTS - 1) as f64);
-        let v = g.at(f);
+        let v = g(f);
         let _ = writeln!(out, "{f:.6}\t{:.9e}\t{:.9e}", v.re, v.im);
     }
     out
