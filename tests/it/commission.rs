@@ -465,42 +465,46 @@ fn on_socketcan_commissioning_needs_the_spindle_stopped() {
     assert!(err.to_string().contains("--spindle-stopped"), "{err}");
 }
 
-#[test]
-fn a_fault_aborts_with_zero_force_and_keeps_the_partial_record() {
-    // The radial probe goes stale in the middle of the excitation (after the 2 s quiet
-    // record): the supervisor latches a fault.
-    let cfg = common::default_config();
-    let fault_cycle = 30_000;
+/// A dropout of `axis` from `fault_cycle` of the commissioning (`options` otherwise) must
+/// abort the `run` ("open-loop" or "closed-loop") within 20 cycles of `within` (the cycle
+/// counted from that run's start), the record kept: `axis`'s command above `driving_n`
+/// before it, every command zero from it on.
+pub(crate) fn assert_a_dropout_aborts_with_zero_force(
+    options: CommissionOptions,
+    (axis, fault_cycle, within): (Axis, u64, u64),
+    run: &str,
+    driving_n: f64,
+) {
     let options = CommissionOptions {
-        sim_faults: vec![ScheduledFault::from(
-            fault_cycle,
-            SimFault::Dropout(Axis::Radial),
-        )],
-        ..CommissionOptions::default()
+        sim_faults: vec![ScheduledFault::from(fault_cycle, SimFault::Dropout(axis))],
+        ..options
     };
-    let err = commission(&cfg, &options, &mut |_, _| {})
+    let err = commission(&common::default_config(), &options, &mut |_, _| {})
         .err()
-        .unwrap_or_else(|| panic!("a probe dropout did not abort the commissioning"));
+        .unwrap_or_else(|| panic!("a probe dropout did not abort the {run} run"));
     let CommissionError::Aborted {
+        run: aborted,
         cycle,
         partial,
         reason,
-        ..
     } = err
     else {
         panic!("expected an abort, got {err}");
     };
+    assert_eq!(aborted, run, "{reason}");
     assert!(
-        cycle >= fault_cycle && cycle < fault_cycle + 20,
-        "fault latched at {cycle}"
+        cycle >= within && cycle < within + 20,
+        "fault latched at {cycle} of the {run} run"
     );
-    assert!(reason.contains("radial"), "{reason}");
+    assert!(reason.contains(axis.name()), "{reason}");
     let n = partial.u[0].len() as u64;
     assert!(n > cycle, "{n} cycles recorded, fault at {cycle}");
-    // Before the fault the excitation was playing; from the fault on the force is zero.
     assert!(
-        partial.u[0][..cycle as usize].iter().any(|u| u.abs() > 1.0),
-        "no excitation before the fault"
+        partial.u[axis.index()][..cycle as usize]
+            .iter()
+            .any(|u| u.abs() > driving_n),
+        "nothing drove the {} axis before the fault",
+        axis.name()
     );
     for (i, u) in partial.u.iter().enumerate() {
         let after = &u[cycle as usize..];
@@ -510,6 +514,18 @@ fn a_fault_aborts_with_zero_force_and_keeps_the_partial_record() {
             after.iter().find(|f| **f != 0.0)
         );
     }
+}
+
+#[test]
+fn a_fault_aborts_with_zero_force_and_keeps_the_partial_record() {
+    // The radial probe goes stale in the middle of the excitation (after the 2 s quiet
+    // record): the supervisor latches a fault.
+    assert_a_dropout_aborts_with_zero_force(
+        CommissionOptions::default(),
+        (Axis::Radial, 30_000, 30_000),
+        "open-loop",
+        1.0,
+    );
 }
 
 fn lathe_avc(args: &[&str]) -> std::process::Output {

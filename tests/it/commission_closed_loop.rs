@@ -15,7 +15,6 @@ use lathe_avc::config::LoadedConfig;
 use lathe_avc::pipelines::lobes::frf::{self, FrfCompliances};
 use lathe_design::chatter::{CompliancePoint, LobeCurve};
 use lathe_hal::Axis;
-use lathe_hal::sim::{ScheduledFault, SimFault};
 use nalgebra::Complex;
 use std::sync::OnceLock;
 
@@ -173,49 +172,17 @@ fn on_socketcan_the_closed_loop_run_needs_the_spindle_stopped() {
 #[test]
 fn a_fault_in_the_closed_loop_run_aborts_it_with_zero_force() {
     // The open-loop run takes 200224 cycles; the tangential probe goes stale 30000 cycles
-    // into the closed-loop run.
-    let cfg = common::default_config();
-    let open_loop_cycles = 200_224;
-    let fault_cycle = open_loop_cycles + 30_000;
+    // into the closed-loop run, where the law drives.
     let options = CommissionOptions {
         closed_loop: true,
-        sim_faults: vec![ScheduledFault::from(
-            fault_cycle,
-            SimFault::Dropout(Axis::Tangential),
-        )],
         ..CommissionOptions::default()
     };
-    let err = commission(&cfg, &options, &mut |_, _| {})
-        .err()
-        .unwrap_or_else(|| panic!("a probe dropout did not abort the closed-loop run"));
-    let CommissionError::Aborted {
-        run,
-        cycle,
-        partial,
-        reason,
-    } = err
-    else {
-        panic!("expected an abort, got {err}");
-    };
-    assert_eq!(run, "closed-loop", "{reason}");
-    let within = fault_cycle - open_loop_cycles;
-    assert!(
-        cycle >= within && cycle < within + 20,
-        "fault latched at {cycle} of the closed-loop run"
+    crate::commission::assert_a_dropout_aborts_with_zero_force(
+        options,
+        (Axis::Tangential, 200_224 + 30_000, 30_000),
+        "closed-loop",
+        0.1,
     );
-    assert!(reason.contains("tangential"), "{reason}");
-    // Before the fault the law drove; from the fault on the command is zero.
-    assert!(
-        partial.u[1][..cycle as usize].iter().any(|u| u.abs() > 0.1),
-        "the law did not drive before the fault"
-    );
-    for (i, u) in partial.u.iter().enumerate() {
-        let after = &u[cycle as usize..];
-        assert!(
-            after.iter().all(|f| *f == 0.0),
-            "axis {i}: nonzero command after the fault"
-        );
-    }
 }
 
 /// `c`'s report.json (as `commission` writes it, without the closed-loop run when

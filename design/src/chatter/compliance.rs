@@ -412,12 +412,7 @@ mod tests {
 
     #[test]
     fn at_the_probe_on_the_holder_the_shank_is_not_seen() {
-        let mode = crate::model::ToolMode {
-            frequency_hz: 3000.0,
-            damping_ratio: 0.03,
-            mass_kg: 0.12,
-            probe_fraction: 0.0,
-        };
+        let mode = crate::model::shank_mode();
         let s = Structure {
             modes: vec![mode],
             ..Structure::rigid(tool())

@@ -26,3 +26,6 @@ pub use structure::{
     ContinuousStructure, MAX_STRUCTURE_STATES, MAX_TOOL_MODES, Structure, ToolMode,
 };
 pub use tool_actuator::ToolActuator;
+
+#[cfg(test)]
+pub(crate) use structure::shank_mode;

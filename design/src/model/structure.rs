@@ -268,6 +268,17 @@ impl Structure {
     }
 }
 
+/// The shipped truth's tool mode (configs/sim.toml), for tests.
+#[cfg(test)]
+pub(crate) fn shank_mode() -> ToolMode {
+    ToolMode {
+        frequency_hz: 3000.0,
+        damping_ratio: 0.03,
+        mass_kg: 0.12,
+        probe_fraction: 0.0,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -313,12 +324,7 @@ mod tests {
 
     #[test]
     fn a_stiff_tool_mode_leaves_the_low_frequency_compliance_of_eq_25() {
-        let mode = ToolMode {
-            frequency_hz: 3000.0,
-            damping_ratio: 0.03,
-            mass_kg: 0.12,
-            probe_fraction: 0.0,
-        };
+        let mode = shank_mode();
         let s = Structure {
             modes: vec![mode],
             ..Structure::rigid(tool())
