@@ -4,9 +4,9 @@
 
 use crate::chatter::{AxisLobes, LobeOptions, LobeSource, lobes};
 use crate::cli_args::{ConfigArg, output_dir};
+use crate::commission;
 use crate::config::LoadedConfig;
 use crate::design::Design;
-use crate::pipelines::lobes::frf::{self, ASSUMPTION};
 use crate::pipelines::lobes::{AxisFrf, LobesReport, model_curves, report, write_outputs};
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
@@ -207,12 +207,17 @@ fn from_frf(
     opts: &LobeOptions,
     path: &Path,
 ) -> Result<Vec<PathBuf>, Box<dyn std::error::Error>> {
-    let measured = frf::read(path)?;
+    let measured = commission::lobes::read(path)?;
     let started = std::time::Instant::now();
-    let computed = frf::frf_lobes(&loaded.config, design, &measured, path, opts)?;
+    let computed = commission::lobes::frf_lobes(&loaded.config, design, &measured, path, opts)?;
     let elapsed = started.elapsed().as_secs_f64();
     let axes: Vec<AxisLobes> = computed.iter().map(|(a, _)| a.clone()).collect();
-    let r = report(&loaded.source_name, "frf", Some(ASSUMPTION), &axes);
+    let r = report(
+        &loaded.source_name,
+        "frf",
+        Some(commission::lobes::ASSUMPTION),
+        &axes,
+    );
     print(args, &r, elapsed)?;
     let Some(dir) = &args.out else {
         return Ok(Vec::new());

@@ -8,7 +8,7 @@
 //! configuration's law with the excitation added to its command and measures the controlled
 //! holder's compliance ([`closed_loop`]); from a passive record (a cut with the controller
 //! off) it fits the disturbance model. `output` writes the configuration fragment, the report
-//! and the figures.
+//! and the figures; [`lobes`] draws the stability lobes from a report (`lobes --frf`).
 //!
 //! The simulated backend runs faster than real time (simulated time, as `simulate`); SocketCAN
 //! runs in real time on a SCHED_FIFO thread, and only with the spindle stopped.
@@ -19,6 +19,7 @@ pub mod excitation;
 mod figures;
 pub mod fit;
 pub mod frf;
+pub mod lobes;
 pub mod noise;
 pub mod output;
 mod passive;

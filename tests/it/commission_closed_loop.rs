@@ -10,9 +10,9 @@ use crate::common;
 
 use lathe_avc::chatter::{AxisLobes, LobeOptions, LobeSource, compliances, cut_dynamics};
 use lathe_avc::commission::closed_loop::{COHERENT, ClosedLoopAxis};
+use lathe_avc::commission::lobes::{self, FrfCompliances};
 use lathe_avc::commission::{CommissionError, CommissionOptions, Commissioning, commission};
 use lathe_avc::config::LoadedConfig;
-use lathe_avc::pipelines::lobes::frf::{self, FrfCompliances};
 use lathe_design::chatter::{CompliancePoint, LobeCurve};
 use lathe_hal::Axis;
 use nalgebra::Complex;
@@ -208,8 +208,8 @@ fn report_file(c: &ClosedLoop, name: &str, open_loop_only: bool) -> std::path::P
 /// The lobes of `config` from the report at `path`.
 fn frf_lobes(config: &LoadedConfig, path: &std::path::Path) -> Vec<(AxisLobes, FrfCompliances)> {
     let design = lathe_avc::design::design(&config.config).unwrap_or_else(|e| panic!("{e}"));
-    let report = frf::read(path).unwrap_or_else(|e| panic!("{e}"));
-    frf::frf_lobes(
+    let report = lobes::read(path).unwrap_or_else(|e| panic!("{e}"));
+    lobes::frf_lobes(
         &config.config,
         &design,
         &report,
@@ -255,7 +255,7 @@ fn the_lobes_of_the_measured_compliances_are_the_truths_at_the_probe() {
     .unwrap_or_else(|e| panic!("{e}"));
     for ((lobes, g), edge) in frf_lobes(&c.config, &path).iter().zip(&truth) {
         let axis = Axis::ALL[usize::from(lobes.name == "tangential")];
-        assert_eq!(g.controlled_from, frf::MEASURED, "{}", lobes.name);
+        assert_eq!(g.controlled_from, lobes::MEASURED, "{}", lobes.name);
         let [passive, controlled] = truth_floors_at_the_probe(c, axis, g.passive.band_hz());
         let measured = [
             lobes.passive.floor_depth_mm,
@@ -285,7 +285,7 @@ fn without_a_closed_loop_record_the_controlled_lobes_are_the_laws_on_the_commiss
     let with = frf_lobes(&c.config, &report_file(c, "lobes-frf-both", false));
     let without = frf_lobes(&c.config, &report_file(c, "lobes-frf-open", true));
     for ((a, _), (b, g)) in with.iter().zip(&without) {
-        assert_eq!(g.controlled_from, frf::PREDICTED, "{}", b.name);
+        assert_eq!(g.controlled_from, lobes::PREDICTED, "{}", b.name);
         let (m, p) = (a.controlled.floor_depth_mm, b.controlled.floor_depth_mm);
         eprintln!(
             "{}: controlled floor measured {m:.4} mm, predicted on the commissioned plant {p:.4} mm",
@@ -306,7 +306,7 @@ fn a_closed_loop_record_of_another_law_is_not_taken_for_the_configurations() {
         "displacement_weight_per_m2 = 1.0e14",
     ));
     for (a, g) in frf_lobes(&other, &path) {
-        assert_eq!(g.controlled_from, frf::PREDICTED, "{}", a.name);
+        assert_eq!(g.controlled_from, lobes::PREDICTED, "{}", a.name);
     }
 }
 
@@ -345,7 +345,7 @@ fn the_command_draws_lobes_from_a_report_and_refuses_one_of_another_rate() {
                 "{axis}"
             );
         }
-        assert_eq!(axis["controlled_from"], frf::MEASURED);
+        assert_eq!(axis["controlled_from"], lobes::MEASURED);
         assert!(axis["operating_point"]["depth_limit_controlled_mm"].is_number());
     }
     let can = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/lathe-can.toml");

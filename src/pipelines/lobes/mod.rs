@@ -3,8 +3,6 @@
 //! tab-separated FRF (frequency Hz, real m/N, imaginary m/N: the columns CutPro and the MAL
 //! tools read).
 
-pub mod frf;
-
 use crate::chatter::{AxisCurves, AxisLobes, LobeOptions, OperatingPoint, axis_curves};
 use crate::config::Config;
 use crate::design::Design;

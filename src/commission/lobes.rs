@@ -17,8 +17,8 @@
 //! [`MIN_COHERENCE`], and the chatter frequencies are searched over the lines' band only
 //! (up to 0.45 of the loop rate: nothing above it is measured).
 
+use super::output::{Report, ReportAxis};
 use crate::chatter::{AxisLobes, LobeOptions, cut_dynamics, lobes_of};
-use crate::commission::output::{Report, ReportAxis};
 use crate::config::{AxisConfig, Config};
 use crate::design::{AxisDesign, Design};
 use lathe_design::chatter::{
