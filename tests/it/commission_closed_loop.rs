@@ -353,3 +353,38 @@ fn the_command_draws_lobes_from_a_report_and_refuses_one_of_another_rate() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && stderr.contains("Hz"), "{stderr}");
 }
+
+#[test]
+fn the_command_runs_the_closed_loop_and_writes_its_figures_and_report() {
+    let dir = std::env::temp_dir().join(format!(
+        "lathe-avc-commission-cli-closed-loop-{}",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
+        .args(["commission", "--closed-loop", "--duration-s", "2", "--out"])
+        .arg(&dir)
+        .env("NO_COLOR", "1")
+        .output()
+        .unwrap_or_else(|e| panic!("spawn: {e}"));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("closed loop"), "{stdout}");
+    for axis in ["radial", "tangential"] {
+        let png = dir.join(format!("closed-loop-{axis}.png"));
+        let len = std::fs::metadata(&png).map(|m| m.len()).unwrap_or(0);
+        assert!(len > 1000, "{} is missing or empty", png.display());
+    }
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap_or_default())
+            .unwrap_or_else(|e| panic!("report.json: {e}"));
+    for axis in report["axes"].as_array().into_iter().flatten() {
+        let cl = &axis["closed_loop"]["compliance"]["real_m_per_N"];
+        assert!(cl.as_array().is_some_and(|v| !v.is_empty()), "{axis}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
