@@ -6,6 +6,7 @@ use super::closed_loop::ClosedLoopAxis;
 use super::{AxisCommissioning, Commissioning};
 use crate::pipelines::disturbance_fit::plot_fit;
 use crate::plot::{Panel, PlotError, Series, write_figure};
+use lathe_design::chatter::{CompliancePoint, EdgeCompliance};
 use nalgebra::Complex;
 use std::path::{Path, PathBuf};
 
@@ -23,7 +24,7 @@ pub(super) fn figures(
     let (png, svg) = bode(dir, c, a)?;
     files.extend([png, svg]);
     if let Some(cl) = &a.closed_loop {
-        let (png, svg) = closed_loop(dir, a, cl)?;
+        let (png, svg) = closed_loop(dir, a, cl, 1.0 / c.plan.rate_hz)?;
         files.extend([png, svg]);
     }
     if let Some(psd) = &a.noise.psd {
@@ -272,6 +273,7 @@ fn closed_loop(
     dir: &Path,
     a: &AxisCommissioning,
     cl: &ClosedLoopAxis,
+    tick_s: f64,
 ) -> Result<(PathBuf, PathBuf), PlotError> {
     let axis = a.axis.name();
     let f = &cl.frf.frequency_hz;
@@ -280,8 +282,13 @@ fn closed_loop(
     let passive = &a.compliance;
     let predicted_deg = phase(predicted);
     let agreement = cl.agreement(predicted);
+    // The measured passive phase on the fit's branch (unwrapped on its own it jumps by whole
+    // turns where the coherence is low).
+    let fitted_deg = EdgeCompliance::passive_at(&a.fit.structure(), tick_s, CompliancePoint::Probe)
+        .map(|g| phase(&passive_f.iter().map(|&f| g.at(f)).collect::<Vec<_>>()))
+        .unwrap_or_else(|_| phase(passive));
     let curves = [
-        (db(passive), phase_near(&phase(passive), passive)),
+        (db(passive), phase_near(&fitted_deg, passive)),
         (db(predicted), predicted_deg.clone()),
         (db(measured), phase_near(&predicted_deg, measured)),
     ];
