@@ -5,7 +5,7 @@
 use crate::config::{AxisConfig, Config, Warning, WarningKind};
 use crate::design::Design;
 use lathe_design::chatter::{
-    ControlledLoop, CutDynamics, DepthLimit, EdgeCompliance, LobeCurve, Lobes,
+    CompliancePoint, ControlledLoop, CutDynamics, DepthLimit, EdgeCompliance, LobeCurve, Lobes,
 };
 use lathe_design::model::{ModelError, Structure};
 use serde::Serialize;
@@ -100,6 +100,8 @@ pub struct AxisLobes {
     pub loop_spectral_radius: f64,
     /// The configured cut.
     pub operating_point: OperatingPoint,
+    /// Where the controlled compliance comes from, where the source has a choice (`--frf`).
+    pub controlled_from: Option<&'static str>,
 }
 
 /// Why the lobes could not be computed.
@@ -148,15 +150,14 @@ pub struct AxisCurves {
     pub controlled: LobeCurve,
 }
 
-/// The passive and controlled lobe curves of one axis.
-pub fn axis_curves(
+/// The tool holder and the delay `source` takes for one axis.
+fn tool_of(
     config: &Config,
     design: &Design,
     axis: &AxisConfig,
-    d: &crate::design::AxisDesign,
-    opts: &LobeOptions,
-) -> Result<AxisCurves, ModelError> {
-    let (structure, delay_s) = match opts.source {
+    source: LobeSource,
+) -> (Structure, f64) {
+    match source {
         LobeSource::Model => (
             crate::model_config::design_structure(axis),
             design.delay.delay_s,
@@ -165,28 +166,66 @@ pub fn axis_curves(
             crate::plant::truth_structure(config, axis),
             crate::timing::truth_delay(config).delay_s,
         ),
-    };
+    }
+}
+
+/// One axis's compliances at `point` from `source`: passive, and with the axis's P-LQG law
+/// `d` closed around it.
+pub fn compliances(
+    config: &Config,
+    design: &Design,
+    axis: &AxisConfig,
+    d: &crate::design::AxisDesign,
+    source: LobeSource,
+    point: CompliancePoint,
+) -> Result<(EdgeCompliance, EdgeCompliance), ModelError> {
+    let (structure, delay_s) = tool_of(config, design, axis, source);
     let tick_s = 1.0 / config.controller.loop_rate_hz;
-    let overlap = opts.overlap.unwrap_or(config.cutting.overlap_factor) * axis.regeneration_factor;
-    let cut = CutDynamics {
-        force: &d.force,
-        tick_s,
-        identified_depth_mm: config.cutting.depth_of_cut_mm,
-        overlap,
-    };
-    let band = frequency_band(&structure, config.controller.loop_rate_hz);
     let controller = d.law().controller();
-    let passive = EdgeCompliance::passive(&structure, tick_s)?;
-    let controlled = EdgeCompliance::controlled(
+    let passive = EdgeCompliance::passive_at(&structure, tick_s, point)?;
+    let controlled = EdgeCompliance::controlled_at(
         &structure,
         tick_s,
         &ControlledLoop {
             controller: &controller,
             delay_s,
         },
+        point,
     )?;
+    Ok((passive, controlled))
+}
+
+/// The cut of `config` on `axis` at the force model `d.force` (mu: `overlap`, or the
+/// configured overlap factor, times the axis's regeneration factor).
+pub fn cut_dynamics<'a>(
+    config: &Config,
+    axis: &AxisConfig,
+    d: &'a crate::design::AxisDesign,
+    overlap: Option<f64>,
+) -> CutDynamics<'a> {
+    CutDynamics {
+        force: &d.force,
+        tick_s: 1.0 / config.controller.loop_rate_hz,
+        identified_depth_mm: config.cutting.depth_of_cut_mm,
+        overlap: overlap.unwrap_or(config.cutting.overlap_factor) * axis.regeneration_factor,
+    }
+}
+
+/// The passive and controlled lobe curves of one axis.
+pub fn axis_curves(
+    config: &Config,
+    design: &Design,
+    axis: &AxisConfig,
+    d: &crate::design::AxisDesign,
+    opts: &LobeOptions,
+) -> Result<AxisCurves, ModelError> {
+    let (structure, _) = tool_of(config, design, axis, opts.source);
+    let cut = cut_dynamics(config, axis, d, opts.overlap);
+    let band = frequency_band(&structure, config.controller.loop_rate_hz);
+    let (passive, controlled) =
+        compliances(config, design, axis, d, opts.source, CompliancePoint::Edge)?;
     Ok(AxisCurves {
-        overlap,
+        overlap: cut.overlap,
         band_hz: band,
         passive: LobeCurve::new(&passive, &cut, band),
         controlled: LobeCurve::new(&controlled, &cut, band),
@@ -205,31 +244,56 @@ fn axis_lobes(
     speeds: &[f64],
 ) -> Result<AxisLobes, ModelError> {
     let curves = axis_curves(config, design, axis, d, opts)?;
-    let c = &config.cutting;
+    let states = [&curves.passive, &curves.controlled];
     let radius = curves
         .controlled_compliance
         .loop_spectral_radius()
         .unwrap_or(0.0);
-    let passive_at = curves.passive.at(c.spindle_speed_rpm);
-    let mut controlled_at = curves.controlled.at(c.spindle_speed_rpm);
-    let mut controlled = curves.controlled.envelope(speeds);
+    Ok(lobes_of(
+        config,
+        name,
+        axis,
+        curves.overlap,
+        states,
+        radius,
+        speeds,
+    ))
+}
+
+/// One axis's lobes on `speeds` from its passive and controlled curves (at mu = `overlap`),
+/// and the configured cut against them; a controlled loop unstable out of the cut
+/// (`loop_spectral_radius` at least 1) is chatter-free at no depth.
+pub fn lobes_of(
+    config: &Config,
+    name: &'static str,
+    axis: &AxisConfig,
+    overlap: f64,
+    [passive, controlled]: [&LobeCurve; 2],
+    loop_spectral_radius: f64,
+    speeds: &[f64],
+) -> AxisLobes {
+    let c = &config.cutting;
+    let passive_at = passive.at(c.spindle_speed_rpm);
+    let mut controlled_at = controlled.at(c.spindle_speed_rpm);
+    let mut controlled = controlled.envelope(speeds);
     // Unstable before any cut (a NaN radius too): chatter-free at no depth.
-    if radius.is_nan() || radius >= 1.0 {
+    if loop_spectral_radius.is_nan() || loop_spectral_radius >= 1.0 {
         controlled.depth_limit_mm.fill(0.0);
         controlled.chatter_frequency_hz.fill(f64::NAN);
         controlled.min_depth_limit_mm = 0.0;
         controlled.floor_depth_mm = 0.0;
         controlled_at.depth_limit_mm = 0.0;
     }
-    Ok(AxisLobes {
+    AxisLobes {
         name,
-        overlap: curves.overlap,
+        overlap,
         regeneration_factor: axis.regeneration_factor,
-        passive: curves.passive.envelope(speeds),
+        passive: passive.envelope(speeds),
         controlled,
-        loop_spectral_radius: radius,
+        loop_spectral_radius,
         operating_point: operating_point(c.depth_of_cut_mm, &passive_at, &controlled_at),
-    })
+        controlled_from: None,
+    }
 }
 
 /// The configured cut against the limits at its speed.

@@ -16,6 +16,7 @@ mod can_loop;
 mod chatter;
 mod cli;
 mod commission;
+mod commission_closed_loop;
 mod config;
 mod daemon;
 mod dare_reference;

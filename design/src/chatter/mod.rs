@@ -14,6 +14,9 @@ pub mod compliance;
 pub mod lifted;
 pub mod lobes;
 
-pub use compliance::{ControlledLoop, EdgeCompliance};
+pub use compliance::{
+    CompliancePoint, ControlledLoop, EdgeCompliance, LawResponse, MeasuredCompliance,
+    PulseTransfer, held_command,
+};
 pub use lifted::{LiftedCheck, LiftedLoop};
 pub use lobes::{CutDynamics, DepthLimit, LobeCurve, Lobes, depth_limit_at, lobes};
