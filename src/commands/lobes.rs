@@ -242,8 +242,12 @@ fn from_model(
             "cutting the simulated lathe at 0.9 and 1.1 times the limit at {} speeds ...",
             args.check_speeds_rpm.len()
         );
-        r.time_domain =
-            crate::chatter::time_domain_check(loaded, design, &args.check_speeds_rpm, &[0.9, 1.1])?;
+        r.time_domain = crate::study::chatter::time_domain_check(
+            loaded,
+            design,
+            &args.check_speeds_rpm,
+            &[0.9, 1.1],
+        )?;
     }
     if args.screen {
         for (i, a) in r.axes.iter_mut().enumerate() {

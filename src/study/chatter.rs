@@ -159,6 +159,80 @@ fn peak_off_harmonics(x: &[f64], tick_s: f64, period_s: f64) -> Option<f64> {
     Some(f + shift.clamp(-0.5, 0.5) * psd.resolution_hz)
 }
 
+/// One run of the time-domain check: the simulated lathe cutting a multiple of the lobes'
+/// limit.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TimeDomainRun {
+    /// "radial" or "tangential".
+    pub axis: &'static str,
+    /// "passive" or "controlled".
+    pub state: &'static str,
+    /// Spindle speed, rev/min.
+    pub spindle_speed_rpm: f64,
+    /// The lobes' limit there (the truth's), mm.
+    pub depth_limit_mm: f64,
+    /// The depth cut: `factor` times the limit, mm.
+    pub depth_of_cut_mm: f64,
+    /// The multiple of the limit cut.
+    pub factor: f64,
+    /// Simulated time, s.
+    pub duration_s: f64,
+    /// What the simulated lathe did (`study::chatter`'s criterion).
+    pub chatter: Chatter,
+}
+
+/// Cut at `factors` times the truth's lobes' limit at each of `speeds_rpm`, passive (20 s: the
+/// passive tool's forced vibration builds up over seconds near its limit) and controlled (5 s),
+/// on the simulated lathe of `loaded`, both axes: where the simulated lathe starts to chatter
+/// against where the lobes say. The supervisor's vibration check looks away: near its limit the
+/// cut amplifies the forced vibration many times over, and the check would stop the loop and
+/// leave a passive tool to chatter.
+pub fn time_domain_check(
+    loaded: &crate::config::LoadedConfig,
+    design: &crate::design::Design,
+    speeds_rpm: &[f64],
+    factors: &[f64],
+) -> Result<Vec<TimeDomainRun>, Box<dyn std::error::Error>> {
+    let mut loaded = loaded.clone();
+    loaded.config.supervisor.vibration_limit_m = 0.0;
+    let config = loaded.config.clone();
+    let opts = crate::chatter::LobeOptions {
+        source: crate::chatter::LobeSource::Truth,
+        ..crate::chatter::LobeOptions::DEFAULT
+    };
+    let mut out = Vec::new();
+    for (i, ((name, axis), d)) in config.axes.iter().into_iter().zip(&design.axes).enumerate() {
+        let curves = crate::chatter::axis_curves(&config, design, axis, d, &opts)?;
+        for &speed in speeds_rpm {
+            for (state, curve, controlled, duration_s) in [
+                ("passive", &curves.passive, false, 20.0),
+                ("controlled", &curves.controlled, true, 5.0),
+            ] {
+                let limit = curve.at(speed).depth_limit_mm;
+                for &factor in factors {
+                    let cut = crate::plant::Cut {
+                        depth_of_cut_mm: factor * limit,
+                        spindle_speed_rpm: speed,
+                        overlap_factor: config.cutting.overlap_factor,
+                    };
+                    let c = crate::study::chatter_of_cut(&loaded, &cut, controlled, duration_s, 1)?;
+                    out.push(TimeDomainRun {
+                        axis: name,
+                        state,
+                        spindle_speed_rpm: speed,
+                        depth_limit_mm: limit,
+                        depth_of_cut_mm: cut.depth_of_cut_mm,
+                        factor,
+                        duration_s,
+                        chatter: c[i],
+                    });
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -98,8 +98,9 @@ fn the_simulated_lathe_starts_to_chatter_within_ten_percent_of_the_lobes() {
     for name in ["sim.toml", "lathe-can.toml"] {
         let loaded = common::shipped(name);
         let design = lathe_avc::design::design(&loaded.config).unwrap_or_else(|e| panic!("{e}"));
-        let runs = lathe_avc::chatter::time_domain_check(&loaded, &design, &speeds, &[0.9, 1.1])
-            .unwrap_or_else(|e| panic!("{e}"));
+        let runs =
+            lathe_avc::study::chatter::time_domain_check(&loaded, &design, &speeds, &[0.9, 1.1])
+                .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(runs.len(), 2 * 2 * speeds.len() * 2);
         for t in &runs {
             let line = format!(

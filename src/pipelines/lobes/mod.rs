@@ -31,7 +31,7 @@ pub struct LobesReport {
     pub axes: Vec<AxisReport>,
     /// With `--time-domain`: the simulated lathe cut at multiples of the limit.
     #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub time_domain: Vec<crate::chatter::TimeDomainRun>,
+    pub time_domain: Vec<crate::study::chatter::TimeDomainRun>,
 }
 
 /// One axis of [`LobesReport`].
@@ -251,7 +251,7 @@ fn depth_range(a: &AxisLobes) -> Option<(f64, f64)> {
 fn with_time_domain(
     mut spec: PanelSpec,
     axis: &str,
-    runs: &[crate::chatter::TimeDomainRun],
+    runs: &[crate::study::chatter::TimeDomainRun],
 ) -> PanelSpec {
     for t in runs.iter().filter(|t| t.axis == axis) {
         let (label, marker) = if t.chatter.detected {
