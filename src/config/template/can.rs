@@ -116,6 +116,12 @@ pub(super) const KEYS: &[KeyDoc] = &[
         "only with emulated_bus: the CAN clocks (the probe's sampling clock, TPDO windows, timeouts, receive timestamps) of the daemon and of can-device run this many times slower than the wall clock, so that a software-emulated machine keeps a probe-timed cycle's timing; 1..=1000, 1 = real time",
     ),
     key(
+        "can.listen_before_talk",
+        "bool",
+        "true",
+        "before its first frame the daemon listens for another master for max(3 loop periods, heartbeat_period_ms) and refuses, sending nothing, when it hears one; false only with emulated_bus (a test of what the listen prevents)",
+    ),
+    key(
         "can.amplifier_apply",
         "-",
         "\"sync\"",

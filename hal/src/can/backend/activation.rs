@@ -1,19 +1,31 @@
 //! Activation and the safe command: the nodes' heartbeats awaited, NMT start, the disabled
-//! zero-force RPDO.
+//! zero-force RPDO (the listen before them is in `listen.rs`).
 
 use super::SocketCanHal;
-use crate::can::codec::{NmtCommand, NmtState, Node};
+use crate::can::codec::{NmtCommand, NmtState, Node, ProbeSample};
 use crate::can::io::CanIo;
 use crate::can::session::CanSession;
 use crate::{Command, ErrorKind, RtError, SetupError};
 
 impl<I: CanIo> SocketCanHal<I> {
     /// Non-real-time: handles frames until `done` holds or `timeout_ns` has passed; whether
-    /// `done` came.
+    /// `done` came. The first fault a frame shows ends it.
     fn wait_for(
         &mut self,
         timeout_ns: u64,
         done: impl Fn(&CanSession) -> bool,
+    ) -> Result<bool, RtError> {
+        self.handle_frames_for(timeout_ns, done, |outcome, _| outcome.map(|_| ()))
+    }
+
+    /// Non-real-time: handles frames until `done` holds or `timeout_ns` has passed, each
+    /// frame's outcome (and its time) through `outcome`, whose error ends it; whether `done`
+    /// came.
+    pub(super) fn handle_frames_for(
+        &mut self,
+        timeout_ns: u64,
+        done: impl Fn(&CanSession) -> bool,
+        mut outcome: impl FnMut(Result<Option<ProbeSample>, RtError>, u64) -> Result<(), RtError>,
     ) -> Result<bool, RtError> {
         let Some(io) = self.io.as_mut() else {
             return Ok(false);
@@ -21,7 +33,8 @@ impl<I: CanIo> SocketCanHal<I> {
         let deadline = io.now_ns().saturating_add(timeout_ns);
         loop {
             while let Some(received) = io.try_recv().map_err(|errno| RtError::Io { errno })? {
-                self.session.handle(&received, io.now_ns())?;
+                let now = io.now_ns();
+                outcome(self.session.handle(&received, now), now)?;
             }
             if done(&self.session) {
                 return Ok(true);
@@ -72,6 +85,7 @@ impl<I: CanIo> SocketCanHal<I> {
                 let what = format!("sending NMT start to the {}", self.describe_node(node));
                 self.setup_error_from(e, &what)
             })?;
+            self.session.nmt_sent();
         }
         let operational = |s: &CanSession, n| s.node_state(n) == Some(NmtState::Operational);
         let started = self.wait_for(self.heartbeat_timeout_ns, |s| {
@@ -93,8 +107,12 @@ impl<I: CanIo> SocketCanHal<I> {
         Err(self.setup_error(ErrorKind::LinkLost, &what))
     }
 
-    /// Sends the disabled zero-force RPDO.
+    /// Sends the disabled zero-force RPDO; nothing before a quiet listen (see
+    /// [`Self::listen_before_talk`]): another master's nodes are not this daemon's to stop.
     pub(super) fn send_safe_command(&mut self) -> Result<(), RtError> {
+        if !self.listened {
+            return Ok(());
+        }
         let frame = self.session.rpdo_frame(&Command::ZERO)?;
         let Some(io) = self.io.as_mut() else {
             return Ok(());

@@ -4,10 +4,10 @@
 //! | call | what goes on the bus | bounded by |
 //! | --- | --- | --- |
 //! | `configure` | nothing: opens the raw socket (CAN FD when `fd`), non-blocking, not receiving its own frames, receive filters for exactly the TPDO, both heartbeats, both EMCYs and the master's frames (SYNC, RPDO, NMT: another master's), error frames for bus off, controller problems and TX timeouts | - |
-//! | `activate` | waits for a heartbeat of each node, NMT start to each, waits for both to report operational, then a disabled zero-force RPDO (also when activation fails) | `heartbeat_timeout_ms` per wait |
+//! | `activate` | nothing for max(3 loop periods, `heartbeat_period_ms`) while it listens for another master (refused, with nothing sent, when it hears one); then waits for a heartbeat of each node, NMT start to each, waits for both to report operational, then a disabled zero-force RPDO (also when activation fails) | `heartbeat_timeout_ms` per wait |
 //! | `read` | handles what is queued, sends SYNC, waits for the TPDO, then checks the heartbeats | `tpdo_timeout_us` after the SYNC |
 //! | `write` | the RPDO (force, enable, counter) | never waits: a full queue is [`CanFault::TxQueueFull`] |
-//! | `safe_stop` | a disabled zero-force RPDO | never waits |
+//! | `safe_stop` | a disabled zero-force RPDO (nothing before activation's listen passed) | never waits |
 //! | `deactivate` | a disabled zero-force RPDO, NMT stop to each node, closes the socket | - |
 //!
 //! `read`, `write` and `safe_stop` allocate nothing: frames are fixed-size stack values built
@@ -21,6 +21,7 @@
 //! backend runs over an in-memory bus in the tests.
 
 mod activation;
+mod listen;
 mod probe_read;
 mod sync_read;
 
@@ -52,6 +53,9 @@ pub struct SocketCanHal<I: CanIo = SocketIo> {
     sample_ns: Option<u64>,
     /// The last cycle's sample-to-RPDO time, ns.
     sample_to_command_ns: Option<u64>,
+    /// Whether this activation's listen before talk passed quietly: until then nothing is
+    /// sent, not even the safe command.
+    listened: bool,
 }
 
 impl SocketCanHal<SocketIo> {
@@ -87,6 +91,7 @@ impl<I: CanIo> SocketCanHal<I> {
             tpdo_wire_ns: wire_ns(config, |b| b.tpdo),
             sample_ns: None,
             sample_to_command_ns: None,
+            listened: false,
         })
     }
 
@@ -184,6 +189,8 @@ impl<I: CanIo> Hal for SocketCanHal<I> {
                 "can.cycle = \"probe\" needs the loop rate the probe's clock keeps (SocketCanHal::set_loop_rate_hz)",
             ));
         }
+        // Refused or failed while listening: nothing went out, and nothing may.
+        self.listen_before_talk()?;
         if let Err(e) = self.await_heartbeats().and_then(|()| self.start_nodes()) {
             // Leave a zero command on the bus: a node that did start drives nothing, and
             // another master (CanFault::ForeignMaster) sees a second one and stops too.
@@ -247,12 +254,17 @@ impl<I: CanIo> Hal for SocketCanHal<I> {
             for node in [Node::Probe, Node::Amplifier] {
                 let frame = self.session.nmt_frame(NmtCommand::Stop, node);
                 if let Some(io) = self.io.as_mut() {
-                    stopped = stopped.and(Self::send(io, &frame));
+                    let sent = Self::send(io, &frame);
+                    if sent.is_ok() {
+                        self.session.nmt_sent();
+                    }
+                    stopped = stopped.and(sent);
                 }
             }
         }
         self.session.stop();
         self.io = None;
+        self.listened = false;
         self.state = Lifecycle::Unconfigured;
         safe.and(stopped)
             .map_err(|e| self.setup_error_from(e, "deactivating (zero-force RPDO, NMT stop)"))

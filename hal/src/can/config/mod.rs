@@ -107,6 +107,11 @@ pub struct CanConfig {
     /// over the period, a probe-timed cycle keeps its real timing relations (late, early,
     /// drift, the delay from sample to actuation) in the slowed time. 1 = real time.
     pub time_dilation: u32,
+    /// Before its first frame, `activate` listens for another master (its SYNC, RPDOs, NMT,
+    /// or TPDOs answering its SYNC) for max(3 loop periods, `heartbeat_period_ms`) and
+    /// refuses, having sent nothing, when it hears one. `false` (only with `emulated_bus`: a
+    /// test that shows what the listen prevents) talks at once.
+    pub listen_before_talk: bool,
     /// When the amplifier applies a force command it received: at the next SYNC (cyclic
     /// synchronous, as CiA 402 drives do: the delay from sample to force is one period) or on
     /// arrival.
@@ -186,6 +191,7 @@ impl Default for CanConfig {
             required_force_range_n: 365.0,
             emulated_bus: false,
             time_dilation: 1,
+            listen_before_talk: true,
             amplifier_apply: AmplifierApply::Sync,
             amplifier_processing_us: 20,
             compute_allowance_us: 50,

@@ -87,3 +87,18 @@ fn short_tpdo_timeout_is_named() {
     let errors = config.validate().unwrap_err();
     assert!(errors.names_key("tpdo_timeout_us"), "{errors}");
 }
+
+#[test]
+fn talking_without_listening_is_for_an_emulated_bus_only() {
+    let unguarded = CanConfig {
+        listen_before_talk: false,
+        ..CanConfig::default()
+    };
+    let errors = unguarded.validate().unwrap_err();
+    assert!(errors.names_key("listen_before_talk"), "{errors}");
+    let test_only = CanConfig {
+        emulated_bus: true,
+        ..unguarded
+    };
+    assert_eq!(test_only.validate(), Ok(()));
+}

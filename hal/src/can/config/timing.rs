@@ -72,6 +72,13 @@ impl CanConfig {
                 ),
             );
         }
+        if !self.listen_before_talk && !self.emulated_bus {
+            push(
+                errors,
+                "listen_before_talk",
+                "false lets a starting daemon send before it listened for another master, and its first frame stops that master's cut: only a test may do that (emulated_bus = true)".to_owned(),
+            );
+        }
         let (late, early) = (self.probe_late_fraction, self.probe_early_fraction);
         for (key, f) in [
             ("probe_late_fraction", late),

@@ -229,6 +229,7 @@ impl DeviceEmulator {
     /// Handles one frame received at `now_ns` (the clock the caller keeps: CLOCK_MONOTONIC in
     /// `can-device`, the simulated clock of an [`super::EmulatedBus`]).
     pub fn on_frame(&mut self, frame: &RawFrame, now_ns: u64, out: &mut Vec<DeviceAction>) {
+        self.report.frames_received += 1;
         if self.silent {
             return;
         }

@@ -10,6 +10,9 @@ use crate::can::codec::{NmtState, Node};
 #[derive(Debug, Clone, PartialEq, Default, Serialize)]
 #[allow(non_snake_case)]
 pub struct DeviceReport {
+    /// Frames received, whatever the nodes made of them (in `can-device`, whose filters pass
+    /// SYNC, RPDO and NMT: every master's frame on the bus).
+    pub frames_received: u64,
     /// SYNC frames received (answered or not).
     pub syncs: u64,
     /// Plant ticks advanced (one per SYNC after the first, until silent).

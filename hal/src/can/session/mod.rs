@@ -65,6 +65,8 @@ pub struct SessionStats {
     pub foreign_master_frames: u64,
     /// RPDOs sent.
     pub rpdos_sent: u64,
+    /// NMT commands sent.
+    pub nmt_sent: u64,
     /// Heartbeats received.
     pub heartbeats: u64,
     /// EMCY "error reset" messages received (not faults).

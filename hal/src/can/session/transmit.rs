@@ -14,6 +14,11 @@ impl CanSession {
             .unwrap_or_else(|_| RawFrame::zeroed(self.codec.cob_id(MessageKind::Nmt), false, 0))
     }
 
+    /// An NMT command went out (counted).
+    pub fn nmt_sent(&mut self) {
+        self.stats.nmt_sent += 1;
+    }
+
     /// The next SYNC frame; call [`CanSession::sync_sent`] once it is on the bus.
     pub fn sync_frame(&self) -> RawFrame {
         let counter = self.sync_counter.map(|mut producer| producer.next_value());
