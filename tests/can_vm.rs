@@ -53,6 +53,8 @@ const PROBE_NORMAL_DRIFT_PPM: f64 = 200.0;
 /// Probe-timed: how many probe samples the mapping from a daemon cycle to the probe's sample may
 /// be short by (the first sample's index, the fault's own cycle).
 const PROBE_SAMPLE_SLACK: u64 = 2;
+/// B's config file without the listen before talk ([`unguarded_variant`]), in the results.
+const UNGUARDED_CONFIG: &str = "vcan-unguarded.toml";
 /// Set to a prefix (e.g. `probe`) to run only the scenarios whose name starts with it (a
 /// developer's shortcut; CI runs them all).
 const ONLY_ENV: &str = "LATHE_CAN_VM_ONLY";
@@ -62,8 +64,10 @@ const ONLY_ENV: &str = "LATHE_CAN_VM_ONLY";
 enum Kind {
     /// The emulator and one daemon.
     Run,
-    /// The emulator, daemon A, and two more daemons on the same bus (`second_daemon`).
-    SecondDaemon,
+    /// The emulator, daemon A, and two more daemons on the same bus (`second_daemon`); B
+    /// listens before talking unless `listen` is false (`can.listen_before_talk`, the old
+    /// behaviour, which the checks of the listening scenario must catch).
+    SecondDaemon { listen: bool },
     /// The emulator and the conformance kit (`conformance`).
     Conformance,
     /// The emulator with the spindle stopped and `commission` (`commission_run`).
@@ -223,9 +227,24 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             Latch::Exactly(1),
             true,
         ),
+        // B hears A before its first frame: A runs on, untouched.
         Scenario {
             name: "second-daemon",
-            kind: Kind::SecondDaemon,
+            kind: Kind::SecondDaemon { listen: true },
+            bus: "vcan",
+            seconds: 2,
+            device_args: format!(
+                "--trace {}",
+                results.join("second-daemon.trace.csv").display()
+            ),
+            fault: None,
+            latch: Latch::After,
+            listening: true,
+        },
+        // Without the listen (the old behaviour): B's first frames make A latch.
+        Scenario {
+            name: "second-daemon-unguarded",
+            kind: Kind::SecondDaemon { listen: false },
             bus: "vcan",
             seconds: 2,
             device_args: String::new(),
@@ -325,6 +344,18 @@ fn sync_variant(interface: &str) -> String {
     off_the_real_machine(config)
 }
 
+/// B's config in `second-daemon-unguarded`: [`sync_variant`] without the listen before talk
+/// (`can.listen_before_talk = false`, which `emulated_bus` permits).
+fn unguarded_variant(interface: &str) -> String {
+    let mut config: toml::Table = sync_variant(interface)
+        .parse()
+        .unwrap_or_else(|e| panic!("the SYNC variant: {e}"));
+    let mut can = table(&config, "can");
+    can.insert("listen_before_talk".into(), false.into());
+    config.insert("can".into(), can.into());
+    toml::to_string(&config).unwrap_or_else(|e| panic!("serializing the test config: {e}"))
+}
+
 /// The shipped probe-timed config (configs/lathe-can.toml) on vcan0 with its CAN clocks slowed
 /// down [`PROBE_TIME_DILATION`] times (`emulated_bus` + `time_dilation`): every timeout and
 /// window stays the production one, in the slowed time.
@@ -397,6 +428,7 @@ fn stage(results: &Path, list: &[Scenario]) {
     let vxcan = results.join("vxcan.toml");
     let probe = results.join("probe.toml");
     write(&vcan, &sync_variant("vcan0"));
+    write(&results.join(UNGUARDED_CONFIG), &unguarded_variant("vcan0"));
     write(&vxcan, &sync_variant("vxcan0"));
     write(&probe, &probe_variant("vcan0"));
     let mut script = format!(
@@ -412,7 +444,21 @@ fn stage(results: &Path, list: &[Scenario]) {
                 "scenario {} {} {} {}\n",
                 s.name, s.bus, s.seconds, s.device_args
             ),
-            Kind::SecondDaemon => format!("second_daemon {} {} {}\n", s.name, s.bus, s.seconds),
+            Kind::SecondDaemon { listen } => {
+                let second = if listen {
+                    "vcan.toml"
+                } else {
+                    UNGUARDED_CONFIG
+                };
+                format!(
+                    "second_daemon {} {} {} {} {}\n",
+                    s.name,
+                    s.bus,
+                    s.seconds,
+                    results.join(second).display(),
+                    s.device_args
+                )
+            }
             Kind::Conformance => format!("conformance {} {}\n", s.name, s.bus),
             Kind::Commission => format!("commission_run {} {}\n", s.name, s.bus),
         };
@@ -473,8 +519,8 @@ fn check(results: &Path, s: &Scenario) -> Vec<String> {
         daemon["final_command_enabled"] == false,
         "the last command had the amplifiers enabled".into(),
     );
-    // The second master's one zero-force RPDO carries its own counter.
-    if s.kind != Kind::SecondDaemon {
+    // The unguarded second master's zero-force RPDO carries its own counter.
+    if s.kind != (Kind::SecondDaemon { listen: false }) {
         expect(
             device["rpdo_counter_errors"] == 0,
             format!("{} RPDO counter errors", device["rpdo_counter_errors"]),
@@ -531,7 +577,7 @@ fn check(results: &Path, s: &Scenario) -> Vec<String> {
             );
             let cycle = first["cycle"].as_u64().unwrap_or(0);
             match (s.kind, s.latch) {
-                (Kind::SecondDaemon, _) => {}
+                (Kind::SecondDaemon { .. }, _) => {}
                 (_, Latch::Exactly(offset)) => expect(
                     cycle == FAULT_AFTER + offset,
                     format!(
@@ -581,8 +627,8 @@ fn check(results: &Path, s: &Scenario) -> Vec<String> {
             }
         }
     }
-    if s.kind == Kind::SecondDaemon {
-        problems.extend(check_second_daemon(results, s));
+    if let Kind::SecondDaemon { listen } = s.kind {
+        problems.extend(check_second_daemon(results, s, listen));
     }
     problems
 }
@@ -674,22 +720,26 @@ fn amplifier_not_at_zero(device: &Value) -> Vec<String> {
 }
 
 /// The two daemons started beside A: C on the same machine, refused by the single-instance
-/// guard; B as if on another machine, which sees A on the bus and refuses.
-fn check_second_daemon(results: &Path, s: &Scenario) -> Vec<String> {
+/// guard; B as if on another machine, which hears A on the bus and refuses. With the listen
+/// (`listen`), B refuses before its first frame and A runs on untouched
+/// ([`newcomer_problems`]); without it, B refuses after its first frames (which made A latch,
+/// see [`check`]), and [`newcomer_problems`] must see that.
+fn check_second_daemon(results: &Path, s: &Scenario, listen: bool) -> Vec<String> {
     let file = |suffix: &str| results.join(format!("{}.{suffix}", s.name));
     let pid = read_text(&file("daemon.pid")).trim().to_owned();
     let mut problems = Vec::new();
+    let b_says = if listen {
+        "refused before its first frame, having sent nothing"
+    } else {
+        "on the bus that this daemon did not send: another master"
+    };
     for (who, suffix, wanted) in [
         (
             "C (same machine)",
             "third",
             format!("another lathe-avc daemon (pid {pid}) already runs on CAN interface \"vcan0\""),
         ),
-        (
-            "B (another machine)",
-            "second",
-            "on the bus that this daemon did not send: another master".to_owned(),
-        ),
+        ("B (another machine)", "second", b_says.to_owned()),
     ] {
         let rc = read_text(&file(&format!("{suffix}.rc")));
         let log = read_text(&file(&format!("{suffix}.log")));
@@ -709,6 +759,92 @@ fn check_second_daemon(results: &Path, s: &Scenario) -> Vec<String> {
                 rc.trim()
             ));
         }
+    }
+    let newcomer = newcomer_problems(results, s.name);
+    if listen {
+        problems.extend(newcomer);
+    } else if newcomer.is_empty() {
+        problems.push(format!(
+            "{}: without the listen before talk, B's frames should have reached the bus and stopped A, but the checks of a listening newcomer pass",
+            s.name
+        ));
+    } else {
+        eprintln!(
+            "{}: without the listen, as expected:\n  {}",
+            s.name,
+            newcomer.join("\n  ")
+        );
+    }
+    problems
+}
+
+/// What a newcomer B that listened before talking leaves behind: the nodes received A's frames
+/// alone (the emulator's count of the masters' frames is A's SYNCs, RPDOs and NMT commands
+/// sent), A ended without a fault, and, when the emulator traced, A's closed loop was tick for
+/// tick the undisturbed loop over the in-memory bus.
+fn newcomer_problems(results: &Path, name: &str) -> Vec<String> {
+    let daemon = read_json(&results.join(format!("{name}.daemon.json")));
+    let device = read_json(&results.join(format!("{name}.device.json")));
+    let mut problems = Vec::new();
+    let a = &daemon["can_session"];
+    let count = |v: &Value| v.as_u64().unwrap_or(0);
+    let a_sent = count(&a["syncs_sent"]) + count(&a["rpdos_sent"]) + count(&a["nmt_sent"]);
+    let on_bus = count(&device["frames_received"]);
+    eprintln!(
+        "{name}: on the bus, the nodes received {on_bus} master frames; A sent {a_sent} (SYNC {}, RPDO {}, NMT {}): B sent {}",
+        a["syncs_sent"],
+        a["rpdos_sent"],
+        a["nmt_sent"],
+        on_bus as i64 - a_sent as i64
+    );
+    if a_sent == 0 || on_bus != a_sent {
+        problems.push(format!(
+            "{name}: the nodes received {on_bus} master frames, A sent {a_sent}: B was on the bus"
+        ));
+    }
+    let faults = daemon["faults"].as_array().cloned().unwrap_or_default();
+    if !faults.is_empty() {
+        problems.push(format!("{name}: A latched {faults:?}"));
+    }
+    let trace_path = results.join(format!("{name}.trace.csv"));
+    if trace_path.exists() {
+        problems.extend(unchanged_figures(results, name, &read_trace(&trace_path)));
+    }
+    problems
+}
+
+/// A's trace beside a newcomer against the undisturbed loop: the same as the in-memory bus's
+/// tick for tick, and (when the clean run ran) the clean run's; prints the figures of both.
+fn unchanged_figures(results: &Path, name: &str, trace: &[[f64; AXES]]) -> Vec<String> {
+    let config = common::shipped("lathe-can-sync.toml");
+    let mut problems = Vec::new();
+    if trace.len() < 1_000 || in_memory_trace(&config, trace.len()) != trace {
+        problems.push(format!(
+            "{name}: A's closed loop ({} ticks) beside the newcomer is not the undisturbed loop over the in-memory bus",
+            trace.len()
+        ));
+    }
+    let rate = config.config.controller.loop_rate_hz;
+    let rms = |t: &[[f64; AXES]], axis: usize| {
+        let x: Vec<f64> = t.iter().map(|x| x[axis]).collect();
+        dynamic_rms(&x) * 1e9
+    };
+    let clean = read_trace(&results.join("normal.trace.csv"));
+    let ticks = trace.len();
+    for (axis, label) in ["radial", "tangential"].into_iter().enumerate() {
+        let clean_rms = clean.get(..ticks).map_or("no clean run".to_owned(), |c| {
+            format!("{:.3} nm", rms(c, axis))
+        });
+        eprintln!(
+            "{name}: A's {label} dynamic RMS over its {ticks} ticks ({:.2} s of plant time): {:.3} nm beside the newcomer, {clean_rms} in the clean run",
+            ticks as f64 / rate,
+            rms(trace, axis)
+        );
+    }
+    if clean.len() >= ticks && clean[..ticks] != *trace {
+        problems.push(format!(
+            "{name}: A's trace differs from the clean run's over their common {ticks} ticks"
+        ));
     }
     problems
 }
@@ -850,6 +986,22 @@ fn read_trace(path: &Path) -> Vec<[f64; AXES]> {
         .collect()
 }
 
+/// The SYNC-cycle loop of `config` over the in-memory bus at its seed, `ticks` ticks of the
+/// emulator's trace: what the trace over the kernel's CAN stack must be, tick for tick.
+fn in_memory_trace(config: &lathe_avc::config::LoadedConfig, ticks: usize) -> Vec<[f64; AXES]> {
+    let seed = config.config.sim.seed;
+    let (mut control, emulator) = common::can_loop(config, seed, DeviceFaults::default(), true);
+    for k in 0..=ticks as u64 {
+        control.cycle(k, 0);
+    }
+    emulator
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .trace()
+        .unwrap_or(&[])
+        .to_vec()
+}
+
 /// The closed loop over the guest's CAN stack against (a) the same loop over the in-memory
 /// bus on the host, which must be the same computation tick for tick, and (b) the simulated
 /// study at the same rate and seed: closed-loop RMS within 0.1 %, the passive reference from
@@ -857,20 +1009,10 @@ fn read_trace(path: &Path) -> Vec<[f64; AXES]> {
 fn compare_with_simulation(results: &Path) -> Vec<String> {
     let trace = read_trace(&results.join("normal.trace.csv"));
     let config = common::shipped("lathe-can-sync.toml");
-    let seed = config.config.sim.seed;
     let ticks = trace.len();
     let mut problems = Vec::new();
 
-    let (mut control, emulator) = common::can_loop(&config, seed, DeviceFaults::default(), true);
-    for k in 0..=ticks as u64 {
-        control.cycle(k, 0);
-    }
-    let host = emulator
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .trace()
-        .unwrap_or(&[])
-        .to_vec();
+    let host = in_memory_trace(&config, ticks);
     let identical = host.len() == ticks && host.iter().zip(&trace).all(|(a, b)| a == b);
     if !identical {
         problems.push(format!("the trace over the kernel's CAN stack ({ticks} ticks) differs from the same loop over the in-memory bus"));

@@ -102,15 +102,18 @@ scenario() {
     echo "   daemon exit $(cat "$R/$name.daemon.rc"), device exit $(cat "$R/$name.device.rc"), $t0 .. $t1 s"
 }
 
-# A second master on the bus: the device emulator, daemon A, then (once A runs) daemon C on
-# this machine (refused by the single-instance guard) and daemon B as if on another machine
-# (its own lock folder), which must see A on the bus and refuse; A must then latch. A runs
-# until B is done and SECONDS more (at most 120 s), then gets SIGTERM.
+# A second master on the bus: the device emulator (with the can-device options after
+# B_CONFIG), daemon A, then (once A runs) daemon C on this machine (refused by the
+# single-instance guard) and daemon B with config B_CONFIG as if on another machine (its own
+# lock folder), which must listen, hear A on the bus and refuse before its first frame (with
+# can.listen_before_talk = false in B_CONFIG: after it, and A latches). A runs until B is done
+# and SECONDS more (at most 120 s), then gets SIGTERM.
 # A's files are NAME.daemon.*, B's NAME.second.*, C's NAME.third.*.
 second_daemon() {
-    name=$1 bus=$2 seconds=$3
-    echo "== $name ($bus, $seconds s): a second daemon on the bus"
-    device_up "$name" "$bus" || return
+    name=$1 bus=$2 seconds=$3 second_config=$4
+    shift 4
+    echo "== $name ($bus, $seconds s): a second daemon on the bus ($second_config), can-device $*"
+    device_up "$name" "$bus" "$@" || return
     RUST_LOG=info "$BIN" run --config "$CONFIG" --duration 120 \
         --summary "$R/$name.daemon.json" > "$R/$name.daemon.log" 2>&1 &
     first=$!
@@ -122,8 +125,8 @@ second_daemon() {
     done
     RUST_LOG=info "$BIN" run --config "$CONFIG" --duration 2 > "$R/$name.third.log" 2>&1
     echo $? > "$R/$name.third.rc"
-    mkdir -p "$R/other-machine-locks"
-    LATHE_AVC_LOCK_DIR="$R/other-machine-locks" RUST_LOG=info "$BIN" run --config "$CONFIG" \
+    mkdir -p "$R/$name-other-machine-locks"
+    LATHE_AVC_LOCK_DIR="$R/$name-other-machine-locks" RUST_LOG=info "$BIN" run --config "$second_config" \
         --duration 2 > "$R/$name.second.log" 2>&1
     echo $? > "$R/$name.second.rc"
     sleep "$seconds"
