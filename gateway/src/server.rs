@@ -205,10 +205,12 @@ fn parse_endpoint(url: &str) -> Result<(String, u16), GatewayError> {
     Ok((host.trim_matches(['[', ']']).to_string(), port))
 }
 
+/// The machine's name, as the generated certificate carries it (gethostname(2): the unit's
+/// `ProcSubset=pid` hides /proc/sys).
 fn hostname() -> String {
-    std::fs::read_to_string("/proc/sys/kernel/hostname")
-        .map(|h| h.trim().to_string())
+    opcua::crypto::hostname()
         .ok()
+        .map(|h| h.trim().to_string())
         .filter(|h| !h.is_empty())
         .unwrap_or_else(|| "localhost".into())
 }
