@@ -23,6 +23,8 @@
 //! name starts with `probe` (a developer's shortcut).
 
 mod common;
+#[path = "can_vm/units.rs"]
+mod units;
 
 use lathe_avc::study::{StudyOptions, dynamic_rms, run_study};
 use lathe_hal::AXES;
@@ -466,14 +468,25 @@ fn stage(results: &Path, list: &[Scenario]) {
     write(&results.join("scenarios.sh"), &script);
 }
 
-/// Boots the VM over the staged results folder; panics with the logs when it fails.
-fn boot(results: &Path) -> f64 {
+/// One guest at a time: the tests of this file each boot one, and two software-emulated guests
+/// on this machine's two cores would each take twice as long.
+fn one_vm_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static VM: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    VM.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Boots the VM over the staged results folder, the guest running `guest` (tests/vm/guest.sh or
+/// tests/vm/units-guest.sh) with `kernel_args` more on the kernel's command line; panics with
+/// the logs when it fails.
+fn boot(results: &Path, guest: &Path, kernel_args: &str, timeout_s: u32) -> f64 {
     let started = std::time::Instant::now();
     let status = Command::new("sh")
         .arg(repo().join("tests/vm/run-vm.sh"))
         .arg(cache_dir())
         .arg(results)
-        .arg(VM_TIMEOUT_S.to_string())
+        .arg(timeout_s.to_string())
+        .arg(guest)
+        .arg(kernel_args)
         .status()
         .unwrap_or_else(|e| panic!("running tests/vm/run-vm.sh: {e}"));
     let wall_s = started.elapsed().as_secs_f64();
@@ -1127,9 +1140,15 @@ fn socketcan_backend_on_a_kernel_can_stack() {
         .join(format!("{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&results);
     std::fs::create_dir_all(&results).unwrap_or_else(|e| panic!("{}: {e}", results.display()));
+    let _vm = one_vm_at_a_time();
     let list = scenarios(&results);
     stage(&results, &list);
-    boot(&results);
+    boot(
+        &results,
+        &repo().join("tests/vm/guest.sh"),
+        "",
+        VM_TIMEOUT_S,
+    );
     let mut problems: Vec<String> = list.iter().flat_map(|s| check(&results, s)).collect();
     let ran = |name: &str| list.iter().any(|s| s.name == name);
     if ran("normal") {

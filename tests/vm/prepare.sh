@@ -1,7 +1,8 @@
 #!/bin/sh
 # Prepares what the CAN VM test boots, under the cache folder CACHE (reused when present):
 #   - installs the Debian packages it needs when they are missing (qemu-system-x86 for the VM,
-#     busybox-static for the guest's init, kmod for depmod);
+#     busybox-static for the guest's init, kmod for depmod, systemd for the units' guest, which
+#     boots the host's systemd, iproute2 for ip and ss in the guests);
 #   - downloads Debian's kernel image package (the one linux-image-amd64 depends on) and
 #     unpacks it: CACHE/kernel/<package>/ (boot/vmlinuz-*, lib/modules/*);
 #   - builds CACHE/initramfs-<version>.cpio.gz: busybox, the modules the test needs
@@ -21,7 +22,7 @@ installed() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q "install o
 
 install_packages() {
     missing=""
-    for p in qemu-system-x86 busybox-static kmod; do
+    for p in qemu-system-x86 busybox-static kmod systemd iproute2; do
         installed "$p" || missing="$missing $p"
     done
     [ -z "$missing" ] && return 0
@@ -88,7 +89,7 @@ build_initramfs() {
     rm -rf "$root"
     mkdir -p "$root/bin" "$root/lib/modules/$version" "$root/proc" "$root/sys" "$root/dev" "$root/mnt" "$root/results"
     cp /bin/busybox "$root/bin/busybox"
-    for applet in sh mount umount mkdir modprobe insmod cat echo sleep chroot poweroff sync; do
+    for applet in sh mount umount mkdir modprobe insmod cat echo sleep chroot switch_root poweroff sync; do
         ln -s busybox "$root/bin/$applet"
     done
     mdir="$kdir/lib/modules/$version"
