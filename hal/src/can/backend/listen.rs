@@ -11,7 +11,7 @@ use crate::{RtError, SetupError};
 /// The listen lasts at least this many loop periods: a running master sends a SYNC (SYNC
 /// cycle) or an RPDO (probe-timed cycle) every period, so even a few of its cycles missed
 /// leave some to hear.
-pub(super) const LISTEN_CYCLES: u64 = 3;
+const LISTEN_CYCLES: u64 = 3;
 
 /// What the listen heard of another master.
 #[derive(Debug, Default, Clone, Copy)]
@@ -31,8 +31,12 @@ const KINDS: [(MasterFrame, &str); 4] = [
 ];
 
 impl Heard {
-    fn note(&mut self, fault: CanFault, frame: MasterFrame, after_ns: u64) {
+    /// Another master's frame, `fault` as the session saw it, `after_ns` into the listen.
+    fn note(&mut self, fault: CanFault, after_ns: u64) {
         self.first.get_or_insert((fault, after_ns));
+        let CanFault::ForeignMaster { frame, .. } = fault else {
+            return;
+        };
         if let Some(i) = KINDS.iter().position(|&(kind, _)| kind == frame) {
             self.counts[i] = self.counts[i].saturating_add(1);
         }
@@ -76,8 +80,8 @@ impl<I: CanIo> SocketCanHal<I> {
             window_ns,
             |_| false,
             |outcome, now_ns| match outcome {
-                Err(RtError::Can(fault @ CanFault::ForeignMaster { frame, .. })) => {
-                    heard.note(fault, frame, now_ns.saturating_sub(started_ns));
+                Err(RtError::Can(fault @ CanFault::ForeignMaster { .. })) => {
+                    heard.note(fault, now_ns.saturating_sub(started_ns));
                     Ok(())
                 }
                 other => other.map(|_| ()),
@@ -95,6 +99,8 @@ impl<I: CanIo> SocketCanHal<I> {
         }
     }
 
+    /// The refusal after a listen of `window_ns` that `heard` another master, first `fault`
+    /// `after_ns` in: what it heard, and that nothing was sent.
     fn refusal(&self, heard: &Heard, fault: CanFault, window_ns: u64, after_ns: u64) -> SetupError {
         let ms = |ns: u64| ns as f64 * 1e-6;
         let what = format!(
