@@ -23,6 +23,8 @@
 //! name starts with `probe` (a developer's shortcut).
 
 mod common;
+#[path = "can_vm/units.rs"]
+mod units;
 
 use lathe_avc::study::{StudyOptions, dynamic_rms, run_study};
 use lathe_hal::AXES;
@@ -53,6 +55,8 @@ const PROBE_NORMAL_DRIFT_PPM: f64 = 200.0;
 /// Probe-timed: how many probe samples the mapping from a daemon cycle to the probe's sample may
 /// be short by (the first sample's index, the fault's own cycle).
 const PROBE_SAMPLE_SLACK: u64 = 2;
+/// B's config file without the listen before talk ([`unguarded_variant`]), in the results.
+const UNGUARDED_CONFIG: &str = "vcan-unguarded.toml";
 /// Set to a prefix (e.g. `probe`) to run only the scenarios whose name starts with it (a
 /// developer's shortcut; CI runs them all).
 const ONLY_ENV: &str = "LATHE_CAN_VM_ONLY";
@@ -62,8 +66,10 @@ const ONLY_ENV: &str = "LATHE_CAN_VM_ONLY";
 enum Kind {
     /// The emulator and one daemon.
     Run,
-    /// The emulator, daemon A, and two more daemons on the same bus (`second_daemon`).
-    SecondDaemon,
+    /// The emulator, daemon A, and two more daemons on the same bus (`second_daemon`); B
+    /// listens before talking unless `listen` is false (`can.listen_before_talk`, the old
+    /// behaviour, which the checks of the listening scenario must catch).
+    SecondDaemon { listen: bool },
     /// The emulator and the conformance kit (`conformance`).
     Conformance,
     /// The emulator with the spindle stopped and `commission` (`commission_run`).
@@ -223,9 +229,24 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             Latch::Exactly(1),
             true,
         ),
+        // B hears A before its first frame: A runs on, untouched.
         Scenario {
             name: "second-daemon",
-            kind: Kind::SecondDaemon,
+            kind: Kind::SecondDaemon { listen: true },
+            bus: "vcan",
+            seconds: 2,
+            device_args: format!(
+                "--trace {}",
+                results.join("second-daemon.trace.csv").display()
+            ),
+            fault: None,
+            latch: Latch::After,
+            listening: true,
+        },
+        // Without the listen (the old behaviour): B's first frames make A latch.
+        Scenario {
+            name: "second-daemon-unguarded",
+            kind: Kind::SecondDaemon { listen: false },
             bus: "vcan",
             seconds: 2,
             device_args: String::new(),
@@ -325,6 +346,18 @@ fn sync_variant(interface: &str) -> String {
     off_the_real_machine(config)
 }
 
+/// B's config in `second-daemon-unguarded`: [`sync_variant`] without the listen before talk
+/// (`can.listen_before_talk = false`, which `emulated_bus` permits).
+fn unguarded_variant(interface: &str) -> String {
+    let mut config: toml::Table = sync_variant(interface)
+        .parse()
+        .unwrap_or_else(|e| panic!("the SYNC variant: {e}"));
+    let mut can = table(&config, "can");
+    can.insert("listen_before_talk".into(), false.into());
+    config.insert("can".into(), can.into());
+    toml::to_string(&config).unwrap_or_else(|e| panic!("serializing the test config: {e}"))
+}
+
 /// The shipped probe-timed config (configs/lathe-can.toml) on vcan0 with its CAN clocks slowed
 /// down [`PROBE_TIME_DILATION`] times (`emulated_bus` + `time_dilation`): every timeout and
 /// window stays the production one, in the slowed time.
@@ -402,6 +435,7 @@ fn stage(results: &Path, list: &[Scenario]) {
     let vxcan = results.join("vxcan.toml");
     let probe = results.join("probe.toml");
     write(&vcan, &sync_variant("vcan0"));
+    write(&results.join(UNGUARDED_CONFIG), &unguarded_variant("vcan0"));
     write(&vxcan, &sync_variant("vxcan0"));
     write(&probe, &probe_variant("vcan0"));
     let mut script = format!(
@@ -417,7 +451,21 @@ fn stage(results: &Path, list: &[Scenario]) {
                 "scenario {} {} {} {}\n",
                 s.name, s.bus, s.seconds, s.device_args
             ),
-            Kind::SecondDaemon => format!("second_daemon {} {} {}\n", s.name, s.bus, s.seconds),
+            Kind::SecondDaemon { listen } => {
+                let second = if listen {
+                    "vcan.toml"
+                } else {
+                    UNGUARDED_CONFIG
+                };
+                format!(
+                    "second_daemon {} {} {} {} {}\n",
+                    s.name,
+                    s.bus,
+                    s.seconds,
+                    results.join(second).display(),
+                    s.device_args
+                )
+            }
             Kind::Conformance => format!("conformance {} {}\n", s.name, s.bus),
             Kind::Commission => format!("commission_run {} {}\n", s.name, s.bus),
         };
@@ -425,14 +473,25 @@ fn stage(results: &Path, list: &[Scenario]) {
     write(&results.join("scenarios.sh"), &script);
 }
 
-/// Boots the VM over the staged results folder; panics with the logs when it fails.
-fn boot(results: &Path) -> f64 {
+/// One guest at a time: the tests of this file each boot one, and two software-emulated guests
+/// on this machine's two cores would each take twice as long.
+fn one_vm_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static VM: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    VM.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Boots the VM over the staged results folder, the guest running `guest` (tests/vm/guest.sh or
+/// tests/vm/units-guest.sh) with `kernel_args` more on the kernel's command line; panics with
+/// the logs when it fails.
+fn boot(results: &Path, guest: &Path, kernel_args: &str, timeout_s: u32) -> f64 {
     let started = std::time::Instant::now();
     let status = Command::new("sh")
         .arg(repo().join("tests/vm/run-vm.sh"))
         .arg(cache_dir())
         .arg(results)
-        .arg(VM_TIMEOUT_S.to_string())
+        .arg(timeout_s.to_string())
+        .arg(guest)
+        .arg(kernel_args)
         .status()
         .unwrap_or_else(|e| panic!("running tests/vm/run-vm.sh: {e}"));
     let wall_s = started.elapsed().as_secs_f64();
@@ -478,8 +537,8 @@ fn check(results: &Path, s: &Scenario) -> Vec<String> {
         daemon["final_command_enabled"] == false,
         "the last command had the amplifiers enabled".into(),
     );
-    // The second master's one zero-force RPDO carries its own counter.
-    if s.kind != Kind::SecondDaemon {
+    // The unguarded second master's zero-force RPDO carries its own counter.
+    if s.kind != (Kind::SecondDaemon { listen: false }) {
         expect(
             device["rpdo_counter_errors"] == 0,
             format!("{} RPDO counter errors", device["rpdo_counter_errors"]),
@@ -536,7 +595,7 @@ fn check(results: &Path, s: &Scenario) -> Vec<String> {
             );
             let cycle = first["cycle"].as_u64().unwrap_or(0);
             match (s.kind, s.latch) {
-                (Kind::SecondDaemon, _) => {}
+                (Kind::SecondDaemon { .. }, _) => {}
                 (_, Latch::Exactly(offset)) => expect(
                     cycle == FAULT_AFTER + offset,
                     format!(
@@ -586,16 +645,17 @@ fn check(results: &Path, s: &Scenario) -> Vec<String> {
             }
         }
     }
-    if s.kind == Kind::SecondDaemon {
-        problems.extend(check_second_daemon(results, s));
+    if let Kind::SecondDaemon { listen } = s.kind {
+        problems.extend(check_second_daemon(results, s, listen));
     }
     problems
 }
 
 /// Commissioning over the bus recovers the emulator's plant (the configuration's tool: the
-/// VM config has no mismatch) within the tolerances of the simulated test (k, m 2 %, b 10 %,
-/// the delay 5 us of the one the emulator measured in plant time), and ends with the
-/// amplifiers at zero and disabled.
+/// VM config has no mismatch) as the command sees it, through the actuator's small-signal gain
+/// g = 1 - `hysteresis_fraction` (m / g, k / g, b / g, as `tests/it/commission.rs` has it),
+/// within k, m 2 %, b 10 % (the simulated test's tolerances) and the delay within 5 us of the
+/// one the emulator measured in plant time, and ends with the amplifiers at zero and disabled.
 fn check_commission(results: &Path, s: &Scenario) -> Vec<String> {
     let file = |suffix: &str| results.join(format!("{}.{suffix}", s.name));
     let rc = read_text(&file("daemon.rc"));
@@ -631,12 +691,13 @@ fn check_commission(results: &Path, s: &Scenario) -> Vec<String> {
         format!("delay {delay_us:.3} us against the emulator's {device_delay_us:.3} us"),
     );
     for axis in ["radial", "tangential"] {
-        let tool = &config["axes"][axis]["tool"];
-        let truth = |k: &str| {
-            tool.get(k)
+        let float = |table: &str, k: &str| {
+            config["axes"][axis][table]
+                .get(k)
                 .and_then(toml::Value::as_float)
-                .unwrap_or(f64::NAN)
         };
+        let gain = 1.0 - float("actuator", "hysteresis_fraction").unwrap_or(0.0);
+        let truth = |k: &str| float("tool", k).unwrap_or(f64::NAN) / gain;
         let entry = report["axes"]
             .as_array()
             .and_then(|a| a.iter().find(|e| e["axis"] == axis))
@@ -649,7 +710,9 @@ fn check_commission(results: &Path, s: &Scenario) -> Vec<String> {
             ("damping_N_s_per_m", "damping_N_s_per_m", 0.10),
         ] {
             let (value, t) = (f(&fit[json]["value"]), truth(key));
-            eprintln!("  {axis} {key}: commissioned {value:.6e}, emulator {t:.6e}");
+            eprintln!(
+                "  {axis} {key}: commissioned {value:.6e}, emulator {t:.6e} (through the gain {gain})"
+            );
             expect(
                 ((value - t) / t).abs() < tolerance,
                 format!("{axis} {key} {value:.6e} against the emulator's {t:.6e}"),
@@ -679,22 +742,26 @@ fn amplifier_not_at_zero(device: &Value) -> Vec<String> {
 }
 
 /// The two daemons started beside A: C on the same machine, refused by the single-instance
-/// guard; B as if on another machine, which sees A on the bus and refuses.
-fn check_second_daemon(results: &Path, s: &Scenario) -> Vec<String> {
+/// guard; B as if on another machine, which hears A on the bus and refuses. With the listen
+/// (`listen`), B refuses before its first frame and A runs on untouched
+/// ([`newcomer_problems`]); without it, B refuses after its first frames (which made A latch,
+/// see [`check`]), and [`newcomer_problems`] must see that.
+fn check_second_daemon(results: &Path, s: &Scenario, listen: bool) -> Vec<String> {
     let file = |suffix: &str| results.join(format!("{}.{suffix}", s.name));
     let pid = read_text(&file("daemon.pid")).trim().to_owned();
     let mut problems = Vec::new();
+    let b_says = if listen {
+        "refused before its first frame, having sent nothing"
+    } else {
+        "on the bus that this daemon did not send: another master"
+    };
     for (who, suffix, wanted) in [
         (
             "C (same machine)",
             "third",
             format!("another lathe-avc daemon (pid {pid}) already runs on CAN interface \"vcan0\""),
         ),
-        (
-            "B (another machine)",
-            "second",
-            "on the bus that this daemon did not send: another master".to_owned(),
-        ),
+        ("B (another machine)", "second", b_says.to_owned()),
     ] {
         let rc = read_text(&file(&format!("{suffix}.rc")));
         let log = read_text(&file(&format!("{suffix}.log")));
@@ -714,6 +781,92 @@ fn check_second_daemon(results: &Path, s: &Scenario) -> Vec<String> {
                 rc.trim()
             ));
         }
+    }
+    let newcomer = newcomer_problems(results, s.name);
+    if listen {
+        problems.extend(newcomer);
+    } else if newcomer.is_empty() {
+        problems.push(format!(
+            "{}: without the listen before talk, B's frames should have reached the bus and stopped A, but the checks of a listening newcomer pass",
+            s.name
+        ));
+    } else {
+        eprintln!(
+            "{}: without the listen, as expected:\n  {}",
+            s.name,
+            newcomer.join("\n  ")
+        );
+    }
+    problems
+}
+
+/// What a newcomer B that listened before talking leaves behind: the nodes received A's frames
+/// alone (the emulator's count of the masters' frames is A's SYNCs, RPDOs and NMT commands
+/// sent), A ended without a fault, and, when the emulator traced, A's closed loop was tick for
+/// tick the undisturbed loop over the in-memory bus.
+fn newcomer_problems(results: &Path, name: &str) -> Vec<String> {
+    let daemon = read_json(&results.join(format!("{name}.daemon.json")));
+    let device = read_json(&results.join(format!("{name}.device.json")));
+    let mut problems = Vec::new();
+    let a = &daemon["can_session"];
+    let count = |v: &Value| v.as_u64().unwrap_or(0);
+    let a_sent = count(&a["syncs_sent"]) + count(&a["rpdos_sent"]) + count(&a["nmt_sent"]);
+    let on_bus = count(&device["frames_received"]);
+    eprintln!(
+        "{name}: on the bus, the nodes received {on_bus} master frames; A sent {a_sent} (SYNC {}, RPDO {}, NMT {}): B sent {}",
+        a["syncs_sent"],
+        a["rpdos_sent"],
+        a["nmt_sent"],
+        on_bus as i64 - a_sent as i64
+    );
+    if a_sent == 0 || on_bus != a_sent {
+        problems.push(format!(
+            "{name}: the nodes received {on_bus} master frames, A sent {a_sent}: B was on the bus"
+        ));
+    }
+    let faults = daemon["faults"].as_array().cloned().unwrap_or_default();
+    if !faults.is_empty() {
+        problems.push(format!("{name}: A latched {faults:?}"));
+    }
+    let trace_path = results.join(format!("{name}.trace.csv"));
+    if trace_path.exists() {
+        problems.extend(unchanged_figures(results, name, &read_trace(&trace_path)));
+    }
+    problems
+}
+
+/// A's trace beside a newcomer against the undisturbed loop: the same as the in-memory bus's
+/// tick for tick, and (when the clean run ran) the clean run's; prints the figures of both.
+fn unchanged_figures(results: &Path, name: &str, trace: &[[f64; AXES]]) -> Vec<String> {
+    let config = common::shipped("lathe-can-sync.toml");
+    let mut problems = Vec::new();
+    if trace.len() < 1_000 || in_memory_trace(&config, trace.len()) != trace {
+        problems.push(format!(
+            "{name}: A's closed loop ({} ticks) beside the newcomer is not the undisturbed loop over the in-memory bus",
+            trace.len()
+        ));
+    }
+    let rate = config.config.controller.loop_rate_hz;
+    let rms = |t: &[[f64; AXES]], axis: usize| {
+        let x: Vec<f64> = t.iter().map(|x| x[axis]).collect();
+        dynamic_rms(&x) * 1e9
+    };
+    let clean = read_trace(&results.join("normal.trace.csv"));
+    let ticks = trace.len();
+    for (axis, label) in ["radial", "tangential"].into_iter().enumerate() {
+        let clean_rms = clean.get(..ticks).map_or("no clean run".to_owned(), |c| {
+            format!("{:.3} nm", rms(c, axis))
+        });
+        eprintln!(
+            "{name}: A's {label} dynamic RMS over its {ticks} ticks ({:.2} s of plant time): {:.3} nm beside the newcomer, {clean_rms} in the clean run",
+            ticks as f64 / rate,
+            rms(trace, axis)
+        );
+    }
+    if clean.len() >= ticks && clean[..ticks] != *trace {
+        problems.push(format!(
+            "{name}: A's trace differs from the clean run's over their common {ticks} ticks"
+        ));
     }
     problems
 }
@@ -855,6 +1008,22 @@ fn read_trace(path: &Path) -> Vec<[f64; AXES]> {
         .collect()
 }
 
+/// The SYNC-cycle loop of `config` over the in-memory bus at its seed, `ticks` ticks of the
+/// emulator's trace: what the trace over the kernel's CAN stack must be, tick for tick.
+fn in_memory_trace(config: &lathe_avc::config::LoadedConfig, ticks: usize) -> Vec<[f64; AXES]> {
+    let seed = config.config.sim.seed;
+    let (mut control, emulator) = common::can_loop(config, seed, DeviceFaults::default(), true);
+    for k in 0..=ticks as u64 {
+        control.cycle(k, 0);
+    }
+    emulator
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .trace()
+        .unwrap_or(&[])
+        .to_vec()
+}
+
 /// The closed loop over the guest's CAN stack against (a) the same loop over the in-memory
 /// bus on the host, which must be the same computation tick for tick, and (b) the simulated
 /// study at the same rate and seed: closed-loop RMS within 0.1 %, the passive reference from
@@ -864,20 +1033,10 @@ fn compare_with_simulation(results: &Path) -> Vec<String> {
     // As the guest runs it: a cut that does not regenerate (`off_the_real_machine`).
     let mut config = common::shipped("lathe-can-sync.toml");
     config.config.cutting.overlap_factor = 0.0;
-    let seed = config.config.sim.seed;
     let ticks = trace.len();
     let mut problems = Vec::new();
 
-    let (mut control, emulator) = common::can_loop(&config, seed, DeviceFaults::default(), true);
-    for k in 0..=ticks as u64 {
-        control.cycle(k, 0);
-    }
-    let host = emulator
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .trace()
-        .unwrap_or(&[])
-        .to_vec();
+    let host = in_memory_trace(&config, ticks);
     let identical = host.len() == ticks && host.iter().zip(&trace).all(|(a, b)| a == b);
     if !identical {
         problems.push(format!("the trace over the kernel's CAN stack ({ticks} ticks) differs from the same loop over the in-memory bus"));
@@ -995,9 +1154,15 @@ fn socketcan_backend_on_a_kernel_can_stack() {
         .join(format!("{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&results);
     std::fs::create_dir_all(&results).unwrap_or_else(|e| panic!("{}: {e}", results.display()));
+    let _vm = one_vm_at_a_time();
     let list = scenarios(&results);
     stage(&results, &list);
-    boot(&results);
+    boot(
+        &results,
+        &repo().join("tests/vm/guest.sh"),
+        "",
+        VM_TIMEOUT_S,
+    );
     let mut problems: Vec<String> = list.iter().flat_map(|s| check(&results, s)).collect();
     let ran = |name: &str| list.iter().any(|s| s.name == name);
     if ran("normal") {
