@@ -191,6 +191,29 @@ fn render_axis(out: &mut String, a: &AxisSummary) {
         a.mean_displacement_closed_m * 1e9
     );
     render_forces_and_surface(out, a);
+    render_chatter(out, a);
+}
+
+/// Whether each run chattered (`study::chatter`'s criterion on the truth's edge).
+fn render_chatter(out: &mut String, a: &AxisSummary) {
+    let verdict = |c: &Option<crate::study::chatter::Chatter>| match c {
+        None => "n/a".to_string(),
+        Some(c) if c.detected => format!(
+            "CHATTER at {} (growth x{:.2}, out of the cut {:.1} %, on an end stop {:.1} %)",
+            c.frequency_hz
+                .map_or("an unknown frequency".into(), |f| format!("{f:.0} Hz")),
+            c.growth_ratio,
+            100.0 * c.out_of_cut_fraction,
+            100.0 * c.end_stop_fraction
+        ),
+        Some(c) => format!("stable (growth x{:.2})", c.growth_ratio),
+    };
+    let _ = writeln!(
+        out,
+        "  chatter: open {}, closed {}",
+        verdict(&a.chatter_open),
+        verdict(&a.chatter_closed)
+    );
 }
 
 /// The axis's design figures: margins, predicted reduction, the mismatch screen's worst.
