@@ -30,6 +30,7 @@ use lathe_avc::study::{StudyOptions, dynamic_rms, run_study};
 use lathe_hal::AXES;
 use lathe_hal::can::DeviceFaults;
 use serde_json::Value;
+use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -60,6 +61,9 @@ const UNGUARDED_CONFIG: &str = "vcan-unguarded.toml";
 /// Set to a prefix (e.g. `probe`) to run only the scenarios whose name starts with it (a
 /// developer's shortcut; CI runs them all).
 const ONLY_ENV: &str = "LATHE_CAN_VM_ONLY";
+/// A results directory of an earlier run: its checks again, without staging or booting (to
+/// work on a check without a 10-minute VM run).
+const RECHECK_ENV: &str = "LATHE_CAN_VM_RECHECK";
 
 /// What a scenario runs in the guest (tests/vm/guest.sh).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -654,8 +658,9 @@ fn check(results: &Path, s: &Scenario) -> Vec<String> {
 /// Commissioning over the bus recovers the emulator's plant (the configuration's tool: the
 /// VM config has no mismatch) as the command sees it, through the actuator's small-signal gain
 /// g = 1 - `hysteresis_fraction` (m / g, k / g, b / g, as `tests/it/commission.rs` has it),
-/// within k, m 2 %, b 10 % (the simulated test's tolerances) and the delay within 5 us of the
-/// one the emulator measured in plant time, and ends with the amplifiers at zero and disabled.
+/// within k, m 2 %, b 10 % (the simulated test's tolerances), per axis the delay plus the lag's
+/// time constant within 5 us of the emulator's (the delay it measured in plant time plus the
+/// configured lag's), and ends with the amplifiers at zero and disabled.
 fn check_commission(results: &Path, s: &Scenario) -> Vec<String> {
     let file = |suffix: &str| results.join(format!("{}.{suffix}", s.name));
     let rc = read_text(&file("daemon.rc"));
@@ -686,10 +691,6 @@ fn check_commission(results: &Path, s: &Scenario) -> Vec<String> {
         "commission over the bus: delay {delay_us:.3} us (the emulator measured {device_delay_us:.3} us in plant time), {} s of machine time",
         report["machine_time_s"]
     );
-    expect(
-        (delay_us - device_delay_us).abs() < 5.0,
-        format!("delay {delay_us:.3} us against the emulator's {device_delay_us:.3} us"),
-    );
     for axis in ["radial", "tangential"] {
         let float = |table: &str, k: &str| {
             config["axes"][axis][table]
@@ -704,6 +705,18 @@ fn check_commission(results: &Path, s: &Scenario) -> Vec<String> {
             .cloned()
             .unwrap_or(Value::Null);
         let fit = &entry["fit"];
+        // The amplifier's corner (2.5 kHz) lies above this loop's Nyquist frequency (1.4 kHz):
+        // in the band the lag is a delay of its time constant, and the fit can split the
+        // two only loosely. Their sum, the low-frequency group delay, is what it measures.
+        let lag_s = float("actuator", "bandwidth_hz").map_or(0.0, |b| 1.0 / (2.0 * PI * b));
+        let group_us =
+            (f(&fit["delay_s"]["value"]) + f(&fit["lag_time_constant_s"]["value"]).max(0.0)) * 1e6;
+        let truth_us = device_delay_us + lag_s * 1e6;
+        eprintln!("  {axis} delay + lag: commissioned {group_us:.3} us, emulator {truth_us:.3} us");
+        expect(
+            (group_us - truth_us).abs() < 5.0,
+            format!("{axis}: delay + lag {group_us:.3} us against the emulator's {truth_us:.3} us"),
+        );
         for (key, json, tolerance) in [
             ("mass_kg", "mass_kg", 0.02),
             ("stiffness_N_per_m", "stiffness_N_per_m", 0.02),
@@ -838,11 +851,15 @@ fn newcomer_problems(results: &Path, name: &str) -> Vec<String> {
 /// A's trace beside a newcomer against the undisturbed loop: the same as the in-memory bus's
 /// tick for tick, and (when the clean run ran) the clean run's; prints the figures of both.
 fn unchanged_figures(results: &Path, name: &str, trace: &[[f64; AXES]]) -> Vec<String> {
-    let config = common::shipped("lathe-can-sync.toml");
+    let config = guest_config(results, "vcan.toml");
     let mut problems = Vec::new();
-    if trace.len() < 1_000 || in_memory_trace(&config, trace.len()) != trace {
+    let same = match trace.len() {
+        0..1_000 => Err("fewer than 1000 ticks".to_string()),
+        n => same_loop(&in_memory_trace(&config, n), trace),
+    };
+    if let Err(e) = same {
         problems.push(format!(
-            "{name}: A's closed loop ({} ticks) beside the newcomer is not the undisturbed loop over the in-memory bus",
+            "{name}: A's closed loop ({} ticks) beside the newcomer is not the undisturbed loop over the in-memory bus: {e}",
             trace.len()
         ));
     }
@@ -1008,6 +1025,43 @@ fn read_trace(path: &Path) -> Vec<[f64; AXES]> {
         .collect()
 }
 
+/// Whether two traces are one computation tick for tick: as long, and apart by at most 1e-12 of
+/// their peak. Not bit for bit: the guest's emulated CPU has no FMA, so glibc's libm takes
+/// other variants of exp, sin and pow there, which differ in the last bit (4e-15 of the peak
+/// over a 20 s run here); another loop timing or another computation moves the trace by
+/// percent.
+fn same_loop(host: &[[f64; AXES]], guest: &[[f64; AXES]]) -> Result<(), String> {
+    if host.len() != guest.len() {
+        return Err(format!(
+            "{} ticks on the host, {} in the guest",
+            host.len(),
+            guest.len()
+        ));
+    }
+    let peak = |t: &[[f64; AXES]]| t.iter().flatten().fold(0.0f64, |m, x| m.max(x.abs()));
+    let apart = host
+        .iter()
+        .zip(guest)
+        .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+        .fold(0.0f64, f64::max);
+    let bound = 1e-12 * peak(host);
+    eprintln!(
+        "the loop over the kernel's CAN stack against the in-memory bus: {} ticks, at most {apart:e} m apart (bound {bound:e} m)",
+        host.len()
+    );
+    if apart <= bound && bound > 0.0 {
+        Ok(())
+    } else {
+        Err(format!("{apart:e} m apart (bound {bound:e} m)"))
+    }
+}
+
+/// The configuration `file` of the results, as the guest ran it.
+fn guest_config(results: &Path, file: &str) -> lathe_avc::config::LoadedConfig {
+    let path = results.join(file);
+    lathe_avc::config::load_file(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
 /// The SYNC-cycle loop of `config` over the in-memory bus at its seed, `ticks` ticks of the
 /// emulator's trace: what the trace over the kernel's CAN stack must be, tick for tick.
 fn in_memory_trace(config: &lathe_avc::config::LoadedConfig, ticks: usize) -> Vec<[f64; AXES]> {
@@ -1030,16 +1084,14 @@ fn in_memory_trace(config: &lathe_avc::config::LoadedConfig, ticks: usize) -> Ve
 /// the study.
 fn compare_with_simulation(results: &Path) -> Vec<String> {
     let trace = read_trace(&results.join("normal.trace.csv"));
-    // As the guest runs it: a cut that does not regenerate (`off_the_real_machine`).
-    let mut config = common::shipped("lathe-can-sync.toml");
-    config.config.cutting.overlap_factor = 0.0;
+    let config = guest_config(results, "vcan.toml");
     let ticks = trace.len();
     let mut problems = Vec::new();
 
-    let host = in_memory_trace(&config, ticks);
-    let identical = host.len() == ticks && host.iter().zip(&trace).all(|(a, b)| a == b);
-    if !identical {
-        problems.push(format!("the trace over the kernel's CAN stack ({ticks} ticks) differs from the same loop over the in-memory bus"));
+    if let Err(e) = same_loop(&in_memory_trace(&config, ticks), &trace) {
+        problems.push(format!(
+            "the trace over the kernel's CAN stack ({ticks} ticks) is not the same loop over the in-memory bus: {e}"
+        ));
     }
 
     for axis in over_the_bus(&trace, &config, "SYNC cycle") {
@@ -1152,17 +1204,29 @@ fn socketcan_backend_on_a_kernel_can_stack() {
     let results = cache_dir()
         .join("runs")
         .join(format!("{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&results);
-    std::fs::create_dir_all(&results).unwrap_or_else(|e| panic!("{}: {e}", results.display()));
-    let _vm = one_vm_at_a_time();
-    let list = scenarios(&results);
-    stage(&results, &list);
-    boot(
-        &results,
-        &repo().join("tests/vm/guest.sh"),
-        "",
-        VM_TIMEOUT_S,
-    );
+    let list;
+    let results = match std::env::var_os(RECHECK_ENV) {
+        Some(earlier) => {
+            let results = PathBuf::from(earlier);
+            list = scenarios(&results);
+            results
+        }
+        None => {
+            let _ = std::fs::remove_dir_all(&results);
+            std::fs::create_dir_all(&results)
+                .unwrap_or_else(|e| panic!("{}: {e}", results.display()));
+            let _vm = one_vm_at_a_time();
+            list = scenarios(&results);
+            stage(&results, &list);
+            boot(
+                &results,
+                &repo().join("tests/vm/guest.sh"),
+                "",
+                VM_TIMEOUT_S,
+            );
+            results
+        }
+    };
     let mut problems: Vec<String> = list.iter().flat_map(|s| check(&results, s)).collect();
     let ran = |name: &str| list.iter().any(|s| s.name == name);
     if ran("normal") {
