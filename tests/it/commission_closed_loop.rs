@@ -302,7 +302,7 @@ fn a_closed_loop_record_of_another_law_is_not_taken_for_the_configurations() {
     let path = report_file(c, "lobes-frf-other-law", false);
     // The same machine with another weight on the displacement: another law.
     let other = common::load_text(&include_str!("../../configs/sim.toml").replace(
-        "displacement_weight_per_m2 = 2.0e14",
+        "displacement_weight_per_m2 = 2.5e14",
         "displacement_weight_per_m2 = 1.0e14",
     ));
     for (a, g) in frf_lobes(&other, &path) {
