@@ -114,6 +114,15 @@ pub enum Command {
     Gateway(commands::gateway::GatewayArgs),
     /// Manage the gateway's operators' file (salted password hashes): `gateway-user add NAME`.
     GatewayUser(commands::gateway::GatewayUserArgs),
+    /// Write the manual pages (DIR/man: lathe-avc.1 and one page per subcommand) and the bash,
+    /// zsh and fish completions (DIR/completions), from this command line's definition. The
+    /// repository keeps them in docs/ (`generate-docs --out docs`); the Debian package
+    /// installs them.
+    GenerateDocs {
+        /// Directory to write into (created when missing); files there are overwritten.
+        #[arg(long, value_name = "DIR", value_parser = crate::cli_args::output_dir)]
+        out: PathBuf,
+    },
 }
 
 /// Runs a parsed command line; the text to print goes to stdout. Returns the exit code.
@@ -166,6 +175,12 @@ pub fn run(cli: Cli) -> Result<u8, Box<dyn std::error::Error>> {
         Command::Monitor(args) => commands::monitor::run(&args)?,
         Command::Gateway(args) => commands::gateway::run(&args)?,
         Command::GatewayUser(args) => println!("{}", commands::gateway::run_user(&args)?),
+        Command::GenerateDocs { out } => {
+            print!(
+                "{}",
+                commands::generate_docs::run(<Cli as clap::CommandFactory>::command(), &out)?
+            )
+        }
     }
     Ok(0)
 }

@@ -14,6 +14,7 @@ pub mod design;
 pub mod disturbance_fit;
 pub mod experiment;
 pub mod gateway;
+pub mod generate_docs;
 pub mod identify;
 pub mod lobes;
 pub mod microhardness;

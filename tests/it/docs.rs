@@ -1,5 +1,8 @@
 //! The README carries the CAN protocol verbatim (hal/src/can/PROTOCOL.md is its source, also
 //! shown in the rustdoc), names every subcommand the binary has, and gives the test command .ci/run runs.
+//! The man pages and completions in docs/ are what `lathe-avc generate-docs` makes.
+
+use std::path::{Path, PathBuf};
 
 #[test]
 fn the_readme_carries_the_can_protocol_verbatim() {
@@ -11,24 +14,30 @@ fn the_readme_carries_the_can_protocol_verbatim() {
     );
 }
 
-#[test]
-fn the_readme_documents_every_subcommand() {
-    let readme = include_str!("../../README.md");
+/// The subcommands `lathe-avc --help` lists (without `help`).
+fn subcommands() -> Vec<String> {
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
         .arg("--help")
         .output()
         .unwrap_or_else(|e| panic!("{e}"));
     let help = String::from_utf8_lossy(&out.stdout);
-    let commands: Vec<&str> = help
+    let commands: Vec<String> = help
         .lines()
         .skip_while(|l| !l.starts_with("Commands:"))
         .skip(1)
         .take_while(|l| l.starts_with("  "))
         .filter_map(|l| l.split_whitespace().next())
         .filter(|c| *c != "help")
+        .map(str::to_string)
         .collect();
     assert!(commands.len() >= 10, "parsed {commands:?} from --help");
-    for c in commands {
+    commands
+}
+
+#[test]
+fn the_readme_documents_every_subcommand() {
+    let readme = include_str!("../../README.md");
+    for c in subcommands() {
         assert!(
             readme.contains(&format!("| `{c}")),
             "README's command table lacks `{c}`"
@@ -56,4 +65,77 @@ fn ci_runs_the_readme_test_command() {
         ".ci/run runs {ci_commands:?}, README says {command:?}"
     );
     assert!(command.contains("--no-fail-fast"), "{command}");
+}
+
+/// The files under `dir`, relative to it, sorted.
+fn tree(dir: &Path) -> Vec<PathBuf> {
+    fn walk(root: &Path, dir: &Path, out: &mut Vec<PathBuf>) {
+        let entries = std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+        for entry in entries {
+            let path = entry.unwrap_or_else(|e| panic!("{e}")).path();
+            if path.is_dir() {
+                walk(root, &path, out);
+            } else if let Ok(relative) = path.strip_prefix(root) {
+                out.push(relative.to_path_buf());
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(dir, dir, &mut out);
+    out.sort();
+    out
+}
+
+/// docs/man and docs/completions are exactly what `generate-docs` writes: each generated file
+/// is committed with the same bytes, nothing else is there, and every subcommand has its page.
+#[test]
+fn the_committed_man_pages_and_completions_are_generated() {
+    const REGENERATE: &str = "regenerate them: cargo run --release -- generate-docs --out docs";
+    let dir = std::env::temp_dir().join(format!("lathe-avc-docs-{}", std::process::id()));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
+        .args(["generate-docs", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        out.status.success(),
+        "generate-docs failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let docs = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs");
+    let generated = tree(&dir);
+    for page in subcommands()
+        .iter()
+        .map(|c| format!("man/lathe-avc-{c}.1"))
+        .chain([
+            "man/lathe-avc.1".into(),
+            "completions/lathe-avc.bash".into(),
+        ])
+    {
+        assert!(
+            generated.contains(&PathBuf::from(&page)),
+            "generate-docs wrote no {page}: {generated:?}"
+        );
+    }
+    for file in &generated {
+        let made = std::fs::read(dir.join(file)).unwrap_or_else(|e| panic!("{e}"));
+        let committed = std::fs::read(docs.join(file))
+            .unwrap_or_else(|e| panic!("docs/{} is missing ({e}); {REGENERATE}", file.display()));
+        assert!(
+            made == committed,
+            "docs/{} differs from what generate-docs makes; {REGENERATE}",
+            file.display()
+        );
+    }
+    for sub in ["man", "completions"] {
+        for file in tree(&docs.join(sub)) {
+            let file = Path::new(sub).join(file);
+            assert!(
+                generated.contains(&file),
+                "docs/{} is not generated any more: remove it (git rm), then {REGENERATE}",
+                file.display()
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }
