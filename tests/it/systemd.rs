@@ -404,3 +404,40 @@ fn verify(text: &str, name: &str) {
     );
     let _ = std::fs::remove_dir_all(Path::new(&dir));
 }
+
+/// The Debian package's units (debian/, installed by `cargo deb`) are the shipped ones with the
+/// binary where the package puts it: only `ExecStart=` differs, and only in that path.
+#[test]
+fn the_packaged_units_are_the_shipped_ones_with_the_binary_in_usr_bin() {
+    for (name, shipped, packaged) in [
+        (
+            "lathe-avc.service",
+            UNIT,
+            include_str!("../../debian/lathe-avc.service"),
+        ),
+        (
+            "lathe-avc-gateway.service",
+            GATEWAY_UNIT,
+            include_str!("../../debian/lathe-avc-gateway.service"),
+        ),
+    ] {
+        let expected: String = shipped
+            .lines()
+            .map(|l| match l.strip_prefix("ExecStart=") {
+                Some(rest) => format!(
+                    "ExecStart={}\n",
+                    rest.replacen("/usr/local/bin/lathe-avc ", "/usr/bin/lathe-avc ", 1)
+                ),
+                None => format!("{l}\n"),
+            })
+            .collect();
+        assert!(
+            expected.contains("ExecStart=/usr/bin/lathe-avc "),
+            "systemd/{name}'s ExecStart= does not start /usr/local/bin/lathe-avc"
+        );
+        assert!(
+            packaged == expected,
+            "debian/{name} is not systemd/{name} with the binary in /usr/bin; regenerate it:\n  sed '/^ExecStart=/s,/usr/local/bin/lathe-avc ,/usr/bin/lathe-avc ,' systemd/{name} > debian/{name}"
+        );
+    }
+}
