@@ -12,8 +12,9 @@
 //! that `realtime.cpu` (1 in configs/lathe-can.toml) is a CPU this process may run on, so the
 //! machine needs two CPUs, as the lathe's controller does.
 //!
-//! A slow test (about 5 min on its first run, which makes the chroot; well under a minute
-//! after), in its own binary so that the `it` suite does not wait for it.
+//! A slow test, in its own binary so that the `it` suite does not wait for it: about 3 min on
+//! its first run (installing cargo-deb, making the chroot), under a minute after (most of it
+//! `cargo deb` compressing the binary and its symbols).
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -105,6 +106,13 @@ fn cargo() -> Command {
 
 /// `cargo deb --no-build` into a fresh folder under target/; the package's path.
 fn build_package() -> PathBuf {
+    // `--no-build` packs target/release/lathe-avc: it must be the binary this test was built with.
+    let bin = Path::new(env!("CARGO_BIN_EXE_lathe-avc"));
+    assert!(
+        bin.ends_with("release/lathe-avc"),
+        "{} is not the release binary cargo deb packs: run this test with --release (as .ci/run does)",
+        bin.display()
+    );
     if !cargo()
         .args(["deb", "--version"])
         .output()
@@ -452,8 +460,12 @@ fn passwd_entry(root: &Path) -> Vec<String> {
         .collect()
 }
 
-/// Installs, checks, reinstalls and purges the package in a fresh copy of the base root. (Links
-/// are looked at, not followed: they point into the chroot.)
+/// Whether `path` is there (a link is looked at, not followed: it points into the chroot).
+fn present(path: &Path) -> bool {
+    path.symlink_metadata().is_ok()
+}
+
+/// Installs, checks, reinstalls and purges the package in a fresh copy of the base root.
 fn check_install_and_purge(deb: &Path, files: &[String], depends: &[String]) {
     let base = base_root(depends);
     let root = target_dir().join("deb-chroot/run");
@@ -520,11 +532,11 @@ fn check_install_and_purge(deb: &Path, files: &[String], depends: &[String]) {
             assert!(text.contains(key), "{unit} lacks {key}");
         }
         assert!(
-            !root
-                .join("etc/systemd/system/multi-user.target.wants")
-                .join(unit)
-                .symlink_metadata()
-                .is_ok(),
+            !present(
+                &root
+                    .join("etc/systemd/system/multi-user.target.wants")
+                    .join(unit)
+            ),
             "installing enabled {unit}"
         );
     }
@@ -586,11 +598,9 @@ fn check_install_and_purge(deb: &Path, files: &[String], depends: &[String]) {
         None,
         &["systemctl", "enable", "lathe-avc.service"],
     ));
-    assert!(
-        root.join("etc/systemd/system/multi-user.target.wants/lathe-avc.service")
-            .symlink_metadata()
-            .is_ok()
-    );
+    assert!(present(&root.join(
+        "etc/systemd/system/multi-user.target.wants/lathe-avc.service"
+    )));
     let kept = [
         "var/lib/lathe-avc/commissioning/plant.toml",
         "etc/lathe-avc/commissioning/plant.toml",
@@ -617,10 +627,7 @@ fn check_install_and_purge(deb: &Path, files: &[String], depends: &[String]) {
         "after purge: {status}"
     );
     for file in files {
-        assert!(
-            !root.join(file).symlink_metadata().is_ok(),
-            "purge left {file}"
-        );
+        assert!(!present(&root.join(file)), "purge left {file}");
     }
     for file in kept {
         assert!(root.join(file).exists(), "purge removed the shop's {file}");
@@ -642,10 +649,7 @@ fn check_install_and_purge(deb: &Path, files: &[String], depends: &[String]) {
     let unexpected: Vec<&PathBuf> = left.iter().filter(|p| !expected_left(p)).collect();
     assert!(unexpected.is_empty(), "purge left {unexpected:?}");
     assert!(
-        !root
-            .join("etc/systemd/system/multi-user.target.wants/lathe-avc.service")
-            .symlink_metadata()
-            .is_ok(),
+        !present(&root.join("etc/systemd/system/multi-user.target.wants/lathe-avc.service")),
         "purge left the enabled unit's link"
     );
     drop(proc_mount);
