@@ -502,9 +502,10 @@ fn boot(results: &Path, guest: &Path, kernel_args: &str, timeout_s: u32) -> f64 
     let guest = read_text(&results.join("guest.log"));
     assert!(
         status.success() && read_text(&results.join("guest.rc")).trim() == "0",
-        "the VM run failed ({status}) after {wall_s:.0} s (the can-vm: lines above say why when the set-up failed); results in {}\nguest log:\n{guest}\nconsole (tail):\n{}",
+        "the VM run failed ({status}) after {wall_s:.0} s (the can-vm: lines above say why when the set-up failed); results in {}\nguest log:\n{guest}\nconsole (tail):\n{}\nprepare.log (the systemd guest's set-up):\n{}",
         results.display(),
-        tail(&read_text(&results.join("console.log")), 40)
+        tail(&read_text(&results.join("console.log")), 40),
+        tail(&read_text(&results.join("prepare.log")), 20)
     );
     eprintln!("VM run: {wall_s:.1} s\n{guest}");
     wall_s

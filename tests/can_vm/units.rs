@@ -315,6 +315,15 @@ fn gateway_problems(results: &Path) -> Vec<String> {
 
 #[test]
 fn both_units_run_under_their_filters_in_a_systemd_guest() {
+    // The guest mounts private tmpfs on these (systemd needs them writable, and the gateway's
+    // PrivateTmp would hide a checkout in /tmp from it anyway): a checkout there is not seen.
+    for dir in ["/tmp", "/var", "/run"] {
+        assert!(
+            !repo().starts_with(dir),
+            "the checkout {} lies under {dir}, on which the systemd guest mounts a tmpfs: clone the repository elsewhere (e.g. under $HOME) to run this test",
+            repo().display()
+        );
+    }
     let _vm = super::one_vm_at_a_time();
     let results = cache_dir()
         .join("runs")
