@@ -276,8 +276,8 @@ pub fn lobes_of(
     let passive_at = passive.at(c.spindle_speed_rpm);
     let mut controlled_at = controlled.at(c.spindle_speed_rpm);
     let mut controlled = controlled.envelope(speeds);
-    // Unstable before any cut (a NaN radius too): chatter-free at no depth.
-    if loop_spectral_radius.is_nan() || loop_spectral_radius >= 1.0 {
+    // Unstable before any cut: chatter-free at no depth.
+    if !loop_is_stable(loop_spectral_radius) {
         controlled.depth_limit_mm.fill(0.0);
         controlled.chatter_frequency_hz.fill(f64::NAN);
         controlled.min_depth_limit_mm = 0.0;
@@ -294,6 +294,12 @@ pub fn lobes_of(
         operating_point: operating_point(c.depth_of_cut_mm, &passive_at, &controlled_at),
         controlled_from: None,
     }
+}
+
+/// Whether a controlled loop of this spectral radius is stable out of the cut (a NaN radius is
+/// not).
+fn loop_is_stable(spectral_radius: f64) -> bool {
+    spectral_radius < 1.0
 }
 
 /// The configured cut against the limits at its speed.
@@ -455,7 +461,9 @@ pub fn screen_floors(
                     delay_s: design.delay.delay_s * point.truth.delay_factor,
                 },
             )?;
-            let stable = controlled.loop_spectral_radius().is_some_and(|r| r < 1.0);
+            let stable = controlled
+                .loop_spectral_radius()
+                .is_some_and(loop_is_stable);
             Ok(ScreenFloor {
                 point: point.label,
                 passive_min_depth_mm: LobeCurve::new(&passive, &cut, band)

@@ -16,6 +16,7 @@
 //! from the spindle's harmonics (forced vibration and runout sit on them; chatter does not),
 //! and its growth per revolution the exponential fitted to the per-revolution RMS.
 
+use crate::chatter::{LobeOptions, LobeSource, axis_curves};
 use crate::spectrum::{segment_len_for, welch};
 use serde::Serialize;
 
@@ -196,13 +197,13 @@ pub fn time_domain_check(
     let mut loaded = loaded.clone();
     loaded.config.supervisor.vibration_limit_m = 0.0;
     let config = loaded.config.clone();
-    let opts = crate::chatter::LobeOptions {
-        source: crate::chatter::LobeSource::Truth,
-        ..crate::chatter::LobeOptions::DEFAULT
+    let opts = LobeOptions {
+        source: LobeSource::Truth,
+        ..LobeOptions::DEFAULT
     };
     let mut out = Vec::new();
     for (i, ((name, axis), d)) in config.axes.iter().into_iter().zip(&design.axes).enumerate() {
-        let curves = crate::chatter::axis_curves(&config, design, axis, d, &opts)?;
+        let curves = axis_curves(&config, design, axis, d, &opts)?;
         for &speed in speeds_rpm {
             for (state, curve, controlled, duration_s) in [
                 ("passive", &curves.passive, false, 20.0),

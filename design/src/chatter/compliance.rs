@@ -145,20 +145,21 @@ pub struct PulseTransfer {
 impl PulseTransfer {
     /// The command-to-probe pulse transfer of `structure` at `tick_s` with `delay_s`.
     pub fn new(structure: &Structure, tick_s: f64, delay_s: f64) -> Result<Self, ModelError> {
-        structure.check()?;
-        let s = structure.continuous();
-        let delay = InputDelay::new(delay_s, tick_s)?;
-        let zoh = discretize_delayed(&s.a, &s.b_command, &delay)?;
+        Ok(Self::of(&Discretized::new(structure, tick_s, delay_s)?))
+    }
+
+    fn of(d: &Discretized) -> Self {
+        let (s, zoh) = (&d.structure, &d.zoh);
         let mut gammas = DMatrix::zeros(s.states(), 2);
         gammas.set_column(0, &zoh.gamma0.column(0));
         gammas.set_column(1, &zoh.gamma1.column(0));
-        Ok(Self {
+        Self {
             plant: Resolvent::new(&zoh.phi, &gammas, &s.c_probe),
             continuous: Resolvent::new(&s.a, &s.b_command, &s.c_probe),
-            whole_ticks: delay.whole_ticks as i32,
-            tick_s,
-            delay_s,
-        })
+            whole_ticks: d.delay.whole_ticks as i32,
+            tick_s: d.tick_s,
+            delay_s: d.delay_s,
+        }
     }
 
     /// P_d at `z`, m/N.
@@ -181,6 +182,32 @@ impl PulseTransfer {
         let mut g = [C64::new(0.0, 0.0); 1];
         self.continuous.eval(C64::new(0.0, w), &mut g);
         g[0] * held_command(w, self.tick_s, self.delay_s)
+    }
+}
+
+/// A structure with its delayed zero-order hold at one tick: what the pulse transfer and the
+/// sampled loop are both built from.
+struct Discretized {
+    structure: ContinuousStructure,
+    delay: InputDelay,
+    zoh: crate::model::DelayedZoh,
+    tick_s: f64,
+    delay_s: f64,
+}
+
+impl Discretized {
+    fn new(structure: &Structure, tick_s: f64, delay_s: f64) -> Result<Self, ModelError> {
+        structure.check()?;
+        let s = structure.continuous();
+        let delay = InputDelay::new(delay_s, tick_s)?;
+        let zoh = discretize_delayed(&s.a, &s.b_command, &delay)?;
+        Ok(Self {
+            structure: s,
+            delay,
+            zoh,
+            tick_s,
+            delay_s,
+        })
     }
 }
 
@@ -281,15 +308,14 @@ impl EdgeCompliance {
         lp: &ControlledLoop<'_>,
         point: CompliancePoint,
     ) -> Result<Self, ModelError> {
-        let plant = PulseTransfer::new(structure, tick_s, lp.delay_s)?;
-        let radius = loop_spectral_radius(structure, tick_s, lp)?;
+        let d = Discretized::new(structure, tick_s, lp.delay_s)?;
         Ok(Self {
             tick_s,
-            loop_spectral_radius: Some(radius),
-            structure: structure_resolvent(&structure.continuous(), point),
+            loop_spectral_radius: Some(loop_spectral_radius(&d, lp.controller)?),
+            structure: structure_resolvent(&d.structure, point),
             controlled: Some(Sampled {
                 law: LawResponse::new(lp.controller, tick_s),
-                plant,
+                plant: PulseTransfer::of(&d),
                 delay_s: lp.delay_s,
             }),
         })
@@ -314,17 +340,9 @@ impl EdgeCompliance {
     }
 }
 
-/// The largest pole modulus of the sampled loop of `structure` and `lp`'s law without the cut.
-fn loop_spectral_radius(
-    structure: &Structure,
-    tick_s: f64,
-    lp: &ControlledLoop<'_>,
-) -> Result<f64, ModelError> {
-    structure.check()?;
-    let s = structure.continuous();
-    let delay = InputDelay::new(lp.delay_s, tick_s)?;
-    let zoh = discretize_delayed(&s.a, &s.b_command, &delay)?;
-    crate::linalg::spectral_radius(&sampled_loop(&s, &zoh, &delay, lp.controller)).map_err(
+/// The largest pole modulus of the sampled loop of `d` and the law `k` without the cut.
+fn loop_spectral_radius(d: &Discretized, k: &ControllerSystem) -> Result<f64, ModelError> {
+    crate::linalg::spectral_radius(&sampled_loop(&d.structure, &d.zoh, &d.delay, k)).map_err(
         |source| ModelError::Numerics {
             what: "the poles of the controlled loop without the cut".into(),
             source,
