@@ -9,6 +9,7 @@
 //! | module | what it is |
 //! | --- | --- |
 //! | law ([`Controller`], [`AxisLaw`]) | the current-estimator P-LQG law, fixed-size |
+//! | [`chatter_detector`] | online chatter detection from the probe (off the control thread: the supervisor's or the telemetry side) |
 //! | [`control_loop`] | the fixed-rate loop: read, supervise, tick, write, time, record |
 //! | [`supervisor`] | the controller's state machine and per-cycle fault checks |
 //! | [`fault_code_reason`] | a short text for each fault code (4xx: the HAL error's kind) |
@@ -17,6 +18,7 @@
 //! | [`clock`] | CLOCK_MONOTONIC/CLOCK_REALTIME, absolute sleeps, the cycle schedule |
 //! | [`sched`] | mlockall, a prefaulted stack, SCHED_FIFO, CPU affinity |
 
+pub mod chatter_detector;
 pub mod clock;
 pub mod control_loop;
 mod fault_code;
@@ -26,6 +28,7 @@ pub mod log_ring;
 pub mod sched;
 pub mod supervisor;
 
+pub use chatter_detector::{ChatterDetector, ChatterSettings, ChatterStatus};
 pub use control_loop::{
     AxisStats, ControlLoop, CycleRecord, Excitation, LoopShared, LoopStats, NoTelemetry,
     TelemetrySink,

@@ -1,0 +1,441 @@
+//! Online chatter detection from the probe: what is periodic with the spindle is taken out, and
+//! the energy left near the tool's modes is compared with that of the stable cut.
+//!
+//! The method is the chatter energy ratio of the field's detectors (Altintas' group at MAL:
+//! the signal split into its periodic part, the spindle's harmonics, and the rest, chatter
+//! declared when the rest's energy passes a threshold, with hysteresis; Caliskan, Kilic,
+//! Altintas, "On-line energy-based milling chatter detection", J. Manuf. Sci. Eng. 140 (2018)
+//! 111012), with the periodic part removed as Schmitz's once-per-revolution view has it (what
+//! repeats every revolution is forced, not chatter: Schmitz, Medicus, Dutterer, "Exploring
+//! once-per-revolution audio signal variance as a chatter indicator", Mach. Sci. Technol. 6
+//! (2002)). Per axis, each probe reading goes through:
+//!
+//! 1. a band-pass around the tool's modes (`band_low_hz`..`band_high_hz`: above the machine's
+//!    structural modes and the static deflection, below the sample rate's limit);
+//! 2. a synchronous average, the comb that learns the periodic part: p(n) = p(n - T) +
+//!    `SYNC_GAIN` (b(n) - p(n - T)), T the spindle period at a fractional delay; the residual
+//!    b - p has every spindle harmonic notched out (runout, forced vibration) and passes every
+//!    other frequency at unit gain, so a chatter tone passes whatever speed the detector holds;
+//! 3. the residual's mean square over `window_s` (the chatter energy) against a baseline, its
+//!    mean square over `baseline_s` while the cut is quiet, bounded to
+//!    [`floor_rms_m`, `ceiling_rms_m`] (probe noise is not chatter, and a cut that starts
+//!    chattering cannot teach the baseline its chatter). The severity is the RMS ratio;
+//!    chatter is declared at `enter_ratio` and ends below `exit_ratio`;
+//! 4. the frequency: the residual's dominant one, from the phase of its lag-one
+//!    autocorrelation (the pulse-pair estimator).
+//!
+//! The spindle speed: the one set (configured, or at run time with
+//! [`ChatterDetector::set_spindle_speed_rpm`]), refined from the signal's own harmonics: the
+//! low band's normalized autocorrelation at lags within `speed_tolerance` of the set period;
+//! its peak becomes the period when it reaches `harmonic_min_correlation` (a signal periodic
+//! with the spindle correlates with itself one revolution back; random vibration does not).
+//!
+//! Built once, with every buffer sized for the slowest speed ([`MIN_SPINDLE_SPEED_RPM`]);
+//! [`ChatterDetector::update`] never allocates.
+
+mod filters;
+
+use filters::{Biquad, DelayLine, PeriodSearch};
+use lathe_hal::AXES;
+
+/// The slowest spindle speed the detector's revolution memory holds, rev/min; below it the
+/// periodic part is not removed.
+pub const MIN_SPINDLE_SPEED_RPM: f64 = 250.0;
+/// The synchronous average's gain per revolution: the periodic part learned over ~5
+/// revolutions (so a period held within 1e-4 still notches the 30th harmonic by 8x), its
+/// notches a few percent of the spindle frequency wide.
+const SYNC_GAIN: f64 = 0.2;
+/// How much better than at the set period the signal must repeat at another lag for the
+/// harmonics to move the speed.
+const NOMINAL_MARGIN: f64 = 0.02;
+/// The period search's averaging, in revolutions.
+const SEARCH_REVOLUTIONS: f64 = 20.0;
+
+/// The detector's thresholds (configuration `[chatter]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChatterSettings {
+    /// The probe's sample rate, Hz.
+    pub sample_rate_hz: f64,
+    /// The chatter band's lower edge, Hz.
+    pub band_low_hz: f64,
+    /// The chatter band's upper edge, Hz.
+    pub band_high_hz: f64,
+    /// Time constant of the chatter energy, s.
+    pub window_s: f64,
+    /// Time constant of the stable cut's baseline, s.
+    pub baseline_s: f64,
+    /// Severity (RMS over the baseline's) at which chatter is declared.
+    pub enter_ratio: f64,
+    /// Severity below which an episode ends.
+    pub exit_ratio: f64,
+    /// The least baseline RMS, m.
+    pub floor_rms_m: f64,
+    /// The largest baseline RMS, m.
+    pub ceiling_rms_m: f64,
+    /// How far (a fraction) the refined speed may lie from the set one.
+    pub speed_tolerance: f64,
+    /// The correlation one revolution back at which the signal's harmonics set the speed.
+    pub harmonic_min_correlation: f64,
+}
+
+/// Why the detector could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("chatter detector: {0}")]
+pub struct ChatterSettingsError(pub String);
+
+impl ChatterSettings {
+    /// Checks the values against each other and the sample rate.
+    pub fn check(&self) -> Result<(), ChatterSettingsError> {
+        let s = self;
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        let fail = |what: String| Err(ChatterSettingsError(what));
+        if !positive(s.sample_rate_hz) {
+            return fail(format!("sample rate {} Hz: expected > 0", s.sample_rate_hz));
+        }
+        if !(positive(s.band_low_hz) && s.band_low_hz < s.band_high_hz)
+            || s.band_high_hz >= 0.45 * s.sample_rate_hz
+        {
+            return fail(format!(
+                "band {}..{} Hz: expected 0 < low < high < 0.45 x the sample rate {} Hz",
+                s.band_low_hz, s.band_high_hz, s.sample_rate_hz
+            ));
+        }
+        if !(positive(s.window_s) && s.window_s < s.baseline_s && s.baseline_s.is_finite()) {
+            return fail(format!(
+                "window {} s, baseline {} s: expected 0 < window < baseline",
+                s.window_s, s.baseline_s
+            ));
+        }
+        if !(positive(s.exit_ratio) && s.exit_ratio < s.enter_ratio && s.enter_ratio.is_finite()) {
+            return fail(format!(
+                "exit ratio {}, enter ratio {}: expected 0 < exit < enter",
+                s.exit_ratio, s.enter_ratio
+            ));
+        }
+        if !(positive(s.floor_rms_m) && s.floor_rms_m <= s.ceiling_rms_m) {
+            return fail(format!(
+                "floor {} m, ceiling {} m: expected 0 < floor <= ceiling",
+                s.floor_rms_m, s.ceiling_rms_m
+            ));
+        }
+        if !((0.0..0.5).contains(&s.speed_tolerance)
+            && (0.0..=1.0).contains(&s.harmonic_min_correlation))
+        {
+            return fail(format!(
+                "speed tolerance {}, harmonic correlation {}: expected [0, 0.5) and [0, 1]",
+                s.speed_tolerance, s.harmonic_min_correlation
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One axis's verdict, after the last sample.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct ChatterStatus {
+    /// Whether the axis chatters now.
+    pub detected: bool,
+    /// The residual's dominant frequency (the chatter frequency while `detected`), Hz.
+    pub frequency_hz: f64,
+    /// The residual's RMS over the baseline's.
+    pub severity: f64,
+    /// When the current episode began, s on the detector's clock (samples / rate).
+    pub since_s: Option<f64>,
+}
+
+#[derive(Debug, Clone)]
+struct AxisDetector {
+    band: [Biquad; 3],
+    periodic: DelayLine,
+    search: PeriodSearch,
+    energy_m2: f64,
+    /// Running mean of r(n-1) (r(n) + r(n-2)): twice cos(w) times the next, for one tone.
+    lag1_m2: f64,
+    /// Running mean of r(n-1)^2.
+    power1_m2: f64,
+    /// r(n-2).
+    previous2_m: f64,
+    baseline_m2: f64,
+    /// Samples the synchronous average has learned since it was cleared.
+    periodic_samples: f64,
+    /// Samples the baseline has learned since the last speed change (a plain mean until it
+    /// spans `baseline_s`, then the running one).
+    baseline_samples: f64,
+    previous_m: f64,
+    status: ChatterStatus,
+}
+
+/// Where the detector is after a speed change: the band-pass and the comb settle, then the
+/// baseline learns, then the verdicts count.
+#[derive(Debug, Clone, Copy)]
+struct Phase {
+    learning: bool,
+    armed: bool,
+}
+
+/// The detector of both axes (module documentation).
+#[derive(Debug, Clone)]
+pub struct ChatterDetector {
+    settings: ChatterSettings,
+    axes: [AxisDetector; AXES],
+    set_rpm: f64,
+    period_samples: f64,
+    refined: bool,
+    samples: u64,
+    /// Samples from the last speed change on before the baseline learns.
+    settle_samples: u64,
+    /// Samples from the last speed change on before the verdicts count.
+    arm_samples: u64,
+    since_speed_change: u64,
+}
+
+impl ChatterDetector {
+    /// A detector with `settings`, the spindle at `spindle_speed_rpm`.
+    pub fn new(
+        settings: ChatterSettings,
+        spindle_speed_rpm: f64,
+    ) -> Result<Self, ChatterSettingsError> {
+        settings.check()?;
+        let fs = settings.sample_rate_hz;
+        let max_period = fs * 60.0 / MIN_SPINDLE_SPEED_RPM * (1.0 + settings.speed_tolerance);
+        let len = max_period.ceil() as usize + 4;
+        let axis = AxisDetector {
+            band: [
+                Biquad::butterworth(settings.band_low_hz, fs, true),
+                Biquad::butterworth(settings.band_low_hz, fs, true),
+                Biquad::butterworth(settings.band_high_hz, fs, false),
+            ],
+            periodic: DelayLine::new(len),
+            search: PeriodSearch::new(len, settings.band_low_hz / 2.0, fs, 1.0),
+            energy_m2: 0.0,
+            lag1_m2: 0.0,
+            power1_m2: 0.0,
+            previous2_m: 0.0,
+            baseline_m2: 0.0,
+            baseline_samples: 0.0,
+            periodic_samples: 0.0,
+            previous_m: 0.0,
+            status: ChatterStatus::default(),
+        };
+        let mut d = Self {
+            settings,
+            axes: [axis.clone(), axis],
+            set_rpm: 0.0,
+            period_samples: 0.0,
+            refined: false,
+            samples: 0,
+            settle_samples: 0,
+            arm_samples: 0,
+            since_speed_change: 0,
+        };
+        d.set_spindle_speed_rpm(spindle_speed_rpm);
+        Ok(d)
+    }
+
+    /// The spindle now turns at `rpm` (the CNC's or the gateway's word): the periodic part and
+    /// the baseline are learned anew. Speeds under [`MIN_SPINDLE_SPEED_RPM`] (or not finite)
+    /// leave the periodic part in.
+    pub fn set_spindle_speed_rpm(&mut self, rpm: f64) {
+        let fs = self.settings.sample_rate_hz;
+        self.set_rpm = if rpm.is_finite() { rpm.max(0.0) } else { 0.0 };
+        self.period_samples = if self.set_rpm >= MIN_SPINDLE_SPEED_RPM {
+            fs * 60.0 / self.set_rpm
+        } else {
+            0.0
+        };
+        self.refined = false;
+        let revolutions = SEARCH_REVOLUTIONS * self.period_samples.max(1.0);
+        for a in &mut self.axes {
+            a.search = PeriodSearch::new(
+                a.periodic.len(),
+                self.settings.band_low_hz / 2.0,
+                fs,
+                revolutions,
+            );
+            a.search
+                .centre(self.period_samples, self.settings.speed_tolerance);
+        }
+        self.relearn();
+    }
+
+    /// Forgets the periodic part and the baseline (the period they were learned at changed)
+    /// and waits for them to settle again before the verdicts count.
+    fn relearn(&mut self) {
+        let fs = self.settings.sample_rate_hz;
+        for a in &mut self.axes {
+            a.periodic.clear();
+            a.periodic_samples = 0.0;
+            a.baseline_m2 = 0.0;
+            a.baseline_samples = 0.0;
+        }
+        // A revolution for the comb and five windows for the band-pass and the energy, then as
+        // long again for the baseline (at least half its time constant) before the verdicts.
+        let revolution = self.period_samples.max(fs * 0.01);
+        let settle = revolution + 5.0 * self.settings.window_s * fs;
+        let learn = settle.max(0.5 * self.settings.baseline_s * fs);
+        self.settle_samples = settle as u64;
+        self.arm_samples = (settle + learn) as u64;
+        self.since_speed_change = 0;
+    }
+
+    /// The speed the periodic part is taken out at (the set one, or the refined one), rev/min;
+    /// 0 when it is not.
+    pub fn spindle_speed_rpm(&self) -> f64 {
+        if self.period_samples > 0.0 {
+            60.0 * self.settings.sample_rate_hz / self.period_samples
+        } else {
+            0.0
+        }
+    }
+
+    /// Whether the speed in use came from the signal's harmonics.
+    pub fn speed_refined(&self) -> bool {
+        self.refined
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &ChatterSettings {
+        &self.settings
+    }
+
+    /// Per axis, the verdict after the last sample.
+    pub fn status(&self) -> [ChatterStatus; AXES] {
+        [self.axes[0].status, self.axes[1].status]
+    }
+
+    /// One probe reading per axis, m; returns the verdicts.
+    pub fn update(&mut self, displacement_m: [f64; AXES]) -> [ChatterStatus; AXES] {
+        self.samples += 1;
+        self.since_speed_change += 1;
+        let now_s = self.samples as f64 / self.settings.sample_rate_hz;
+        let phase = Phase {
+            learning: self.since_speed_change > self.settle_samples,
+            armed: self.since_speed_change > self.arm_samples,
+        };
+        for (a, x) in self.axes.iter_mut().zip(displacement_m) {
+            let x = if x.is_finite() { x } else { 0.0 };
+            a.step(&self.settings, self.period_samples, x, phase, now_s);
+        }
+        // The speed is held through an episode: chatter leaking into the low band must not
+        // move it, nor a relearning end the episode.
+        let quiet = self.axes.iter().all(|a| !a.status.detected);
+        if quiet && self.period_samples > 0.0 && self.samples.is_multiple_of(256) {
+            self.refine();
+        }
+        self.status()
+    }
+
+    /// Takes the period from the harmonics when either axis's low band repeats with it.
+    fn refine(&mut self) {
+        let best = self
+            .axes
+            .iter()
+            .filter_map(|a| a.search.best())
+            .max_by(|a, b| a.1.total_cmp(&b.1));
+        let nominal = self.settings.sample_rate_hz * 60.0 / self.set_rpm.max(1.0);
+        // The set speed stands when the signal repeats with it about as well as with the best
+        // lag: a refinement is only as sharp as the low band, the speed told may be exact.
+        let at_nominal = self
+            .axes
+            .iter()
+            .filter_map(|a| a.search.at(nominal))
+            .fold(f64::NEG_INFINITY, f64::max);
+        let min = self.settings.harmonic_min_correlation;
+        let (period, refined) = match best {
+            Some((lag, rho)) if rho >= min && rho > at_nominal + NOMINAL_MARGIN => (lag, true),
+            _ => (nominal, false),
+        };
+        // Within 1e-4 of it the comb is nearly as good: hold it, so that it does not follow the
+        // estimate's jitter (each move makes the comb learn again).
+        let period = if (period / self.period_samples - 1.0).abs() < 1e-4 {
+            self.period_samples
+        } else {
+            period
+        };
+        // The comb's memory was learned at the old period (a hundredth of a sample moves the
+        // 30th harmonic by 0.2 degrees per revolution, and the error adds up over the average):
+        // it learns again, the baseline stays.
+        let moved = period != self.period_samples;
+        self.period_samples = period;
+        self.refined = refined;
+        if moved {
+            for a in &mut self.axes {
+                a.periodic.clear();
+                a.periodic_samples = 0.0;
+            }
+            let fs = self.settings.sample_rate_hz;
+            let settle = period + 5.0 * self.settings.window_s * fs;
+            let learned = self.since_speed_change > self.arm_samples;
+            self.settle_samples = settle as u64;
+            if learned {
+                self.arm_samples = self.settle_samples;
+            }
+            self.since_speed_change = 0;
+        }
+    }
+}
+
+impl AxisDetector {
+    fn step(&mut self, s: &ChatterSettings, period: f64, x_m: f64, phase: Phase, now_s: f64) {
+        let armed = phase.armed;
+        self.search.push(x_m);
+        let b = self.band.iter_mut().fold(x_m, |v, f| f.step(v));
+        let residual = if period > 0.0 {
+            // The plain mean of the revolutions seen until there are 1 / SYNC_GAIN of them,
+            // then the running one: the periodic part is learned in a revolution or two.
+            let revolutions = (self.periodic_samples / period).floor();
+            self.periodic_samples += 1.0;
+            let gain = (1.0 / (revolutions + 1.0)).max(SYNC_GAIN);
+            let past = self.periodic.at(period);
+            self.periodic.push(past + gain * (b - past));
+            b - past
+        } else {
+            b
+        };
+        let fs = s.sample_rate_hz;
+        let a = 1.0 / (s.window_s * fs);
+        self.energy_m2 += a * (residual * residual - self.energy_m2);
+        let (r1, r2) = (self.previous_m, self.previous2_m);
+        self.lag1_m2 += a * (r1 * (residual + r2) - self.lag1_m2);
+        self.power1_m2 += a * (r1 * r1 - self.power1_m2);
+        self.previous2_m = r1;
+        self.previous_m = residual;
+        let (floor, ceiling) = (s.floor_rms_m.powi(2), s.ceiling_rms_m.powi(2));
+        let reference = self.baseline_m2.clamp(floor, ceiling);
+        let severity = (self.energy_m2 / reference).sqrt();
+        // The baseline learns the quiet cut only: frozen once the residual rises above the exit
+        // level, so that a slowly growing chatter cannot teach it its own growth.
+        if phase.learning && (!armed || severity < s.exit_ratio) {
+            self.baseline_samples = (self.baseline_samples + 1.0).min(s.baseline_s * fs);
+            self.baseline_m2 += (self.energy_m2 - self.baseline_m2) / self.baseline_samples;
+        }
+        let st = &mut self.status;
+        st.severity = if armed { severity } else { 0.0 };
+        st.frequency_hz = tone_hz(self.lag1_m2, self.power1_m2, fs);
+        if !armed {
+            st.detected = false;
+            st.since_s = None;
+        } else if !st.detected && severity >= s.enter_ratio {
+            st.detected = true;
+            st.since_s = Some(now_s);
+        } else if st.detected && severity < s.exit_ratio {
+            st.detected = false;
+            st.since_s = None;
+        }
+    }
+}
+
+/// The dominant frequency of a signal at `fs`, Hz: a tone satisfies r(n) + r(n-2) =
+/// 2 cos(w) r(n-1) exactly, so cos(w) is the ratio of the running means `cross` of
+/// r(n-1) (r(n) + r(n-2)) and twice `power` of r(n-1)^2, with no ripple at twice the tone's
+/// frequency (as the lag-one pulse-pair estimate has over a short window).
+fn tone_hz(cross: f64, power: f64, fs: f64) -> f64 {
+    if power > 0.0 {
+        (cross / (2.0 * power)).clamp(-1.0, 1.0).acos() * fs / (2.0 * std::f64::consts::PI)
+    } else {
+        0.0
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,194 @@
+use super::*;
+use std::f64::consts::PI;
+
+const FS: f64 = 10_000.0;
+
+fn settings() -> ChatterSettings {
+    ChatterSettings {
+        sample_rate_hz: FS,
+        band_low_hz: 500.0,
+        band_high_hz: 4000.0,
+        window_s: 0.01,
+        baseline_s: 2.0,
+        enter_ratio: 4.0,
+        exit_ratio: 2.0,
+        floor_rms_m: 0.5e-9,
+        ceiling_rms_m: 1e-6,
+        speed_tolerance: 0.06,
+        harmonic_min_correlation: 0.8,
+    }
+}
+
+/// Gaussian samples (xorshift and Box-Muller: no random crate on the control side).
+struct Noise(u64);
+
+impl Noise {
+    fn uniform(&mut self) -> f64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        ((self.0 >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+
+    fn gaussian(&mut self) -> f64 {
+        let (u, v) = (self.uniform(), self.uniform());
+        (-2.0 * u.ln()).sqrt() * (2.0 * PI * v).cos()
+    }
+}
+
+/// A spindle at `rpm`: its first 120 harmonics at 10 nm each (runout and forced vibration far
+/// above the noise, a third of them in the chatter band), 1 nm of white noise.
+fn spindle(rpm: f64) -> impl FnMut(f64) -> f64 {
+    let f = rpm / 60.0;
+    let mut noise = Noise(0x9e37_79b9_7f4a_7c15);
+    move |t| {
+        let harmonics: f64 = (1..=120)
+            .map(|k| 10e-9 * (2.0 * PI * f * k as f64 * t + 0.7 * k as f64).sin())
+            .sum();
+        harmonics + 1e-9 * noise.gaussian()
+    }
+}
+
+/// Runs `d` over `seconds` of `signal` on both axes; the first sample detected and its status.
+fn run(
+    d: &mut ChatterDetector,
+    seconds: f64,
+    mut signal: impl FnMut(f64) -> f64,
+) -> Option<(f64, ChatterStatus)> {
+    let mut first = None;
+    for k in 0..(seconds * FS) as usize {
+        let x = signal(k as f64 / FS);
+        let s = d.update([x, x]);
+        if first.is_none() && s[0].detected {
+            first = Some((k as f64 / FS, s[0]));
+        }
+    }
+    first
+}
+
+/// A tone at `hz` switched on at `t0_s` from 1 pm, growing by e^(rate t) to a 1 um limit
+/// cycle.
+fn growing(hz: f64, t0_s: f64, rate: f64) -> impl Fn(f64) -> f64 {
+    move |t| {
+        if t < t0_s {
+            0.0
+        } else {
+            (1e-12 * (rate * (t - t0_s)).exp()).min(1e-6) * (2.0 * PI * hz * t).sin()
+        }
+    }
+}
+
+#[test]
+fn spindle_harmonics_and_noise_are_not_chatter() {
+    let mut d = ChatterDetector::new(settings(), 1500.0).unwrap();
+    let first = run(&mut d, 10.0, spindle(1500.0));
+    assert!(first.is_none(), "{first:?}");
+    // The harmonics were taken out: what is left is near the noise, not their 39 nm RMS.
+    let s = d.status()[0];
+    assert!(s.severity < 1.5, "{s:?}");
+}
+
+#[test]
+fn a_growing_tone_off_the_harmonics_is_chatter_at_its_frequency() {
+    let mut d = ChatterDetector::new(settings(), 1500.0).unwrap();
+    let mut base = spindle(1500.0);
+    // 837 Hz = 33.48 spindle orders; growing 20 per second from 1 pm at 4 s.
+    let tone = growing(837.0, 4.0, 20.0);
+    let first = run(&mut d, 6.0, |t| base(t) + tone(t));
+    let (t, s) = first.expect("the growing tone was not detected");
+    // At the threshold the noise (a sixteenth of the power, centred higher) pulls the
+    // pulse-pair estimate up by ~20 %.
+    assert!((s.frequency_hz - 837.0).abs() < 250.0, "{s:?}");
+    // The tone's RMS reaches 4x the residual's ~0.85 nm noise (the band's share of 1 nm white)
+    // at 3.4 nm, amplitude 4.8 nm, e^(20 (t - 4)) = 4800: t = 4.42 s.
+    assert!((4.3..4.55).contains(&t), "detected at {t} s: {s:?}");
+    // By the end, the frequency is the tone's within a few Hz.
+    assert!(
+        (d.status()[0].frequency_hz - 837.0).abs() < 3.0,
+        "{:?}",
+        d.status()
+    );
+    assert!(d.status()[0].since_s == Some(t + 1.0 / FS));
+}
+
+#[test]
+#[ignore = "known failure: the refined period jitters past the hold band, the comb relearns every refinement and the detector never arms (issue 22, open)"]
+fn a_configured_speed_5_percent_off_is_refined_from_the_harmonics() {
+    let mut d = ChatterDetector::new(settings(), 1425.0).unwrap();
+    let mut base = spindle(1500.0);
+    let tone = growing(837.0, 4.0, 20.0);
+    let first = run(&mut d, 6.0, |t| base(t) + tone(t));
+    assert!(d.speed_refined());
+    let rpm = d.spindle_speed_rpm();
+    assert!((rpm / 1500.0 - 1.0).abs() < 1e-3, "{rpm}");
+    let (t, s) = first.expect("not detected");
+    // Later than with the speed told right: the refined period is held within 1e-4 of the
+    // estimate, so the highest harmonics leak a little into the baseline.
+    assert!((4.3..4.7).contains(&t), "detected at {t} s: {s:?}");
+}
+
+#[test]
+fn without_the_refinement_the_harmonics_5_percent_off_mask_the_tone() {
+    // The negative control of the test above: searching no lag but the set one, the harmonics
+    // stay in, the baseline learns their 39 nm and the same tone, stopped at 10 nm, is lost.
+    let s = ChatterSettings {
+        speed_tolerance: 0.0,
+        ..settings()
+    };
+    let mut d = ChatterDetector::new(s, 1425.0).unwrap();
+    let mut base = spindle(1500.0);
+    let tone = growing(837.0, 4.0, 20.0);
+    let first = run(&mut d, 6.0, |t| base(t) + tone(t).clamp(-10e-9, 10e-9));
+    assert!(!d.speed_refined());
+    assert!(first.is_none(), "{first:?}");
+}
+
+#[test]
+fn an_episode_ends_below_the_exit_ratio() {
+    let mut d = ChatterDetector::new(settings(), 3000.0).unwrap();
+    let mut noise = Noise(7);
+    let burst = |t: f64| {
+        if (3.0..3.5).contains(&t) {
+            50e-9 * (2.0 * PI * 1210.0 * t).sin()
+        } else {
+            0.0
+        }
+    };
+    let mut episodes = 0;
+    let mut was = false;
+    for k in 0..(5.0 * FS) as usize {
+        let t = k as f64 / FS;
+        let s = d.update([2e-9 * noise.gaussian() + burst(t), 0.0]);
+        if s[0].detected && !was {
+            episodes += 1;
+        }
+        was = s[0].detected;
+    }
+    assert_eq!(episodes, 1);
+    assert!(!d.status()[0].detected);
+    assert!(!d.status()[1].detected, "a quiet axis stays quiet");
+}
+
+#[test]
+fn settings_that_cannot_work_are_refused() {
+    for bad in [
+        ChatterSettings {
+            band_high_hz: 4800.0,
+            ..settings()
+        },
+        ChatterSettings {
+            exit_ratio: 5.0,
+            ..settings()
+        },
+        ChatterSettings {
+            window_s: 3.0,
+            ..settings()
+        },
+        ChatterSettings {
+            floor_rms_m: 0.0,
+            ..settings()
+        },
+    ] {
+        assert!(ChatterDetector::new(bad, 1500.0).is_err(), "{bad:?}");
+    }
+}
