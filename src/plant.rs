@@ -192,6 +192,7 @@ fn cutting_spec(config: &Config, seed: u64, cut: &Cut) -> Result<SimPlantSpec, P
         spindle_period_s: cut.spindle_period_s(),
         axes,
         microhardness: microhardness_spec(config, cut)?,
+        depth_ramp: None,
     })
 }
 

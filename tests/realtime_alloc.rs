@@ -149,3 +149,29 @@ fn probe_timed_cycles_over_the_socketcan_backend_do_not_allocate() {
         "the probe-timed control path allocated {n} times in 200000 cycles"
     );
 }
+
+#[test]
+fn the_chatter_detector_does_not_allocate_per_sample() {
+    // Built once (its revolution memory sized for the slowest speed), then fed: each update,
+    // the period search's refinement and a speed set at run time allocate nothing.
+    let config = common::default_config();
+    let settings = config.config.chatter.settings(10_000.0);
+    let mut d =
+        lathe_control::ChatterDetector::new(settings, 2200.0).unwrap_or_else(|e| panic!("{e}"));
+    let tone = |k: u64| {
+        let t = k as f64 * 1e-4;
+        1e-9 * (20.0 * t).exp() * (2.0 * std::f64::consts::PI * 821.0 * t).sin()
+    };
+    let n = allocations_in(|| {
+        for k in 0..60_000u64 {
+            let s = d.update([tone(k), 1e-9 * ((k % 17) as f64 - 8.0)]);
+            std::hint::black_box(s);
+            if k == 30_000 {
+                d.set_spindle_speed_rpm(2090.0);
+            }
+        }
+    });
+    assert_eq!(n, 0, "the detector allocated {n} times in 60000 updates");
+    // It was working, not idle: the growing tone was declared.
+    assert!(d.status()[0].detected, "{:?}", d.status());
+}

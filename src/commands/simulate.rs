@@ -2,7 +2,7 @@
 
 use crate::cli_args::ConfigArg;
 use crate::cli_args::{check_output_dir, output_dir, positive_seconds};
-use crate::study::{AxisSummary, StudyOptions, Summary, run_study_on, write_outputs};
+use crate::study::{AxisSummary, StudyOptions, Summary, run_study_ramped, write_outputs};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::fmt::Write;
 use std::path::PathBuf;
@@ -38,6 +38,12 @@ pub struct SimulateArgs {
     /// identified at; the cutting force scales with the depth).
     #[arg(long, value_name = "MM")]
     pub depth_of_cut_mm: Option<f64>,
+    /// Grow the depth linearly from A to B mm over the run (the truth only; not with
+    /// `--depth-of-cut-mm`): the summary's verdicts then say at which depth the truth started
+    /// to chatter (`onset_depth_mm`) and the detector's at which it saw it.
+    #[arg(long, value_name = "A:B", value_parser = crate::study::ramp::DepthRampMm::parse,
+          conflicts_with = "depth_of_cut_mm")]
+    pub depth_ramp_mm: Option<crate::study::ramp::DepthRampMm>,
     /// The overlap factor mu, 0..1 (default: `cutting.overlap_factor`; 0 turns the
     /// regeneration off).
     #[arg(long, value_name = "MU")]
@@ -74,7 +80,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar.set_message("simulating");
-    let study = run_study_on(
+    let study = run_study_ramped(
         &loaded,
         truth.as_ref(),
         StudyOptions {
@@ -82,6 +88,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
             seed,
             cut: Some(args.cut(&truth.as_ref().unwrap_or(&loaded).config)),
         },
+        args.depth_ramp_mm,
         &mut |done, total| {
             bar.set_length(total);
             bar.set_position(done);
@@ -213,6 +220,30 @@ fn render_chatter(out: &mut String, a: &AxisSummary) {
         "  chatter: open {}, closed {}",
         verdict(&a.chatter_open),
         verdict(&a.chatter_closed)
+    );
+    let onset = |c: &Option<crate::study::chatter::Chatter>| {
+        c.and_then(|c| c.onset_depth_mm.zip(c.onset_s))
+            .map(|(d, t)| format!(", the truth's onset at {d:.4} mm ({t:.3} s)"))
+            .unwrap_or_default()
+    };
+    let seen = |d: &Option<crate::study::ramp::Detection>| match d {
+        Some(d) if d.detected => format!(
+            "CHATTER at {:.3} s{}{}",
+            d.time_s.unwrap_or(0.0),
+            d.depth_mm.map_or(String::new(), |m| format!(", {m:.4} mm")),
+            d.frequency_hz
+                .map_or(String::new(), |f| format!(", {f:.0} Hz"))
+        ),
+        Some(_) => "quiet".to_string(),
+        None => "n/a".to_string(),
+    };
+    let _ = writeln!(
+        out,
+        "  detector: open {}{}, closed {}{}",
+        seen(&a.detector_open),
+        onset(&a.chatter_open),
+        seen(&a.detector_closed),
+        onset(&a.chatter_closed)
     );
 }
 

@@ -42,6 +42,12 @@ pub struct Chatter {
     pub out_of_cut_fraction: f64,
     /// The part of the ticks with the holder on an end stop.
     pub end_stop_fraction: f64,
+    /// On a depth ramp: when the edge started to chatter ([`onset`]), s from the run's start.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub onset_s: Option<f64>,
+    /// On a depth ramp: the depth cut then, mm.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub onset_depth_mm: Option<f64>,
 }
 
 /// What the detector reads of one run of one axis, from the tick after the transient on.
@@ -88,6 +94,40 @@ pub fn detect(trace: &EdgeTrace<'_>, tick_s: f64, period_s: f64) -> Chatter {
         growth_ratio,
         out_of_cut_fraction,
         end_stop_fraction,
+        onset_s: None,
+        onset_depth_mm: None,
+    }
+}
+
+/// Where a run on a growing depth starts to chatter, the criterion above adapted to a ramp:
+/// the first revolution from which on every revolution chatters, one chattering when its RMS
+/// about its mean is more than twice that of the ramp's first fifth (shallow, stable), or the
+/// edge leaves the cut or the holder hits an end stop in it. The tick of that revolution's
+/// start, or `None` when the run does not end chattering.
+pub fn onset(trace: &EdgeTrace<'_>, tick_s: f64, period_s: f64) -> Option<usize> {
+    let per_rev = ((period_s / tick_s).round() as usize).max(1);
+    let revs = trace.edge_m.len() / per_rev;
+    if revs < 5 {
+        return None;
+    }
+    let rms: Vec<f64> = trace
+        .edge_m
+        .chunks_exact(per_rev)
+        .map(dynamic_rms)
+        .collect();
+    let first = &rms[..revs / 5];
+    let reference = (first.iter().map(|r| r * r).sum::<f64>() / first.len() as f64).sqrt();
+    let chatters = |j: usize| {
+        let ticks = j * per_rev..(j + 1) * per_rev;
+        rms[j] > GROWTH_RATIO * reference
+            || trace.out_of_cut[ticks.clone()].iter().any(|f| *f > 0.0)
+            || trace.end_stop[ticks].iter().any(|h| *h)
+    };
+    let last_quiet = (0..revs).rev().find(|j| !chatters(*j));
+    match last_quiet {
+        None => Some(0),
+        Some(j) if j + 1 < revs => Some((j + 1) * per_rev),
+        Some(_) => None,
     }
 }
 

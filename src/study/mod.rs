@@ -4,12 +4,13 @@
 pub mod chatter;
 mod metrics;
 mod output;
+pub mod ramp;
 mod run;
 
 pub use crate::plot::PanelSpec;
 pub use metrics::{Roughness, dynamic_rms, mean, peak_abs, peak_to_peak, roughness};
 pub use output::{FigureSpec, StudyFiles, figure_specs, write_outputs};
-pub use run::{AxisTrace, RunError, RunTrace, run};
+pub use run::{AxisTrace, RunError, RunTrace, run, run_observed};
 
 use crate::config::{Config, LoadedConfig};
 use crate::design::{Design, DesignError, Margins, Robustness, design};
@@ -47,6 +48,9 @@ pub enum StudyError {
     /// A plot could not be drawn.
     #[error("plot: {0}")]
     Plot(String),
+    /// The chatter detector's settings were refused.
+    #[error(transparent)]
+    Detector(#[from] lathe_control::chatter_detector::ChatterSettingsError),
     /// The truth configuration runs at another loop rate than the controller's.
     #[error(
         "--truth {truth}: its loop rate {truth_hz} Hz differs from the controller's {controller_hz} Hz (the truth plant is stepped at the controller's tick)"
@@ -122,8 +126,12 @@ pub struct Summary {
     pub settle_s: f64,
     /// Seed.
     pub seed: u64,
-    /// The operation the simulated lathe cut: depth, spindle speed, overlap.
+    /// The operation the simulated lathe cut: depth, spindle speed, overlap (on a ramp: the
+    /// ramp's middle depth).
     pub cut: Cut,
+    /// The depth ramp cut (`simulate --depth-ramp-mm`), when one was.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub depth_ramp_mm: Option<ramp::DepthRampMm>,
     /// Loop rate, Hz.
     pub loop_rate_hz: f64,
     /// The sample-to-actuation delay the controller is designed for, s.
@@ -217,6 +225,10 @@ pub struct AxisSummary {
     pub chatter_open: Option<chatter::Chatter>,
     /// Whether the controlled tool did.
     pub chatter_closed: Option<chatter::Chatter>,
+    /// What the online detector saw on the passive run's probe.
+    pub detector_open: Option<ramp::Detection>,
+    /// On the controlled run's.
+    pub detector_closed: Option<ramp::Detection>,
 }
 
 /// Simulation speed.
@@ -249,6 +261,19 @@ pub fn run_study_on(
     options: StudyOptions,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<Study, StudyError> {
+    run_study_ramped(loaded, truth, options, None, progress)
+}
+
+/// [`run_study_on`] with the depth growing over the run along `ramp` when given (the truth's
+/// force models built at its middle; `options.cut`'s depth is not used): each axis's verdicts
+/// then also say where the truth started to chatter ([`chatter::onset`]).
+pub fn run_study_ramped(
+    loaded: &LoadedConfig,
+    truth: Option<&LoadedConfig>,
+    options: StudyOptions,
+    ramp: Option<ramp::DepthRampMm>,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<Study, StudyError> {
     let config = &loaded.config;
     let truth_config = truth.map_or(config, |t| &t.config);
     check_study(loaded, truth, &options)?;
@@ -264,8 +289,12 @@ pub fn run_study_on(
     let controller = design.controller()?;
     let tick_s = 1.0 / config.controller.loop_rate_hz;
     let ticks = (options.duration_s / tick_s).round().max(1.0) as u64;
-    let cut = options.cut.unwrap_or_else(|| Cut::configured(truth_config));
-    let spec = sim_plant_spec_cutting(truth_config, options.seed, &cut)?;
+    let mut cut = options.cut.unwrap_or_else(|| Cut::configured(truth_config));
+    if let Some(r) = ramp {
+        cut.depth_of_cut_mm = r.reference_mm();
+    }
+    let mut spec = sim_plant_spec_cutting(truth_config, options.seed, &cut)?;
+    spec.depth_ramp = ramp.map(|r| r.plant_ramp(options.duration_s));
     let mut random_spec = spec.clone();
     random_spec.axes.iter_mut().for_each(|a| a.modes.clear());
     let total = 3 * ticks;
@@ -310,6 +339,12 @@ pub fn run_study_on(
         a.chatter_open = Some(verdict(&open.axes[i], skip, tick_s, period_s));
         a.chatter_closed = Some(verdict(&closed.axes[i], skip, tick_s, period_s));
     }
+    let depth = ramp::DepthOf {
+        cut,
+        ramp,
+        duration_s: options.duration_s,
+    };
+    ramp::annotate(&mut axes, [&open, &closed], config, &depth, skip, tick_s)?;
     let summary = Summary {
         config: loaded.source_name.clone(),
         truth_config: truth.map(|t| t.source_name.clone()),
@@ -317,6 +352,7 @@ pub fn run_study_on(
         settle_s,
         seed: options.seed,
         cut,
+        depth_ramp_mm: ramp,
         loop_rate_hz: config.controller.loop_rate_hz,
         actuation_delay_s: design.delay.delay_s,
         actuation_delay_source: design.delay.source.clone(),
@@ -539,6 +575,8 @@ fn axis_summary(
         ),
         chatter_open: None,
         chatter_closed: None,
+        detector_open: None,
+        detector_closed: None,
     }
 }
 

@@ -103,6 +103,57 @@ pub fn run(
     ticks: u64,
     progress: &mut dyn FnMut(u64),
 ) -> Result<RunTrace, RunError> {
+    let n = usize::try_from(ticks).unwrap_or(usize::MAX);
+    let mut trace = RunTrace {
+        axes: std::array::from_fn(|_| AxisTrace::with_capacity(n)),
+        faults: Vec::new(),
+    };
+    trace.faults = drive(
+        spec,
+        controller,
+        config,
+        controlled,
+        ticks,
+        progress,
+        &mut |c| record(&mut trace, c, controlled),
+    )?;
+    Ok(trace)
+}
+
+/// [`run`] without the traces: `on_reading` gets each tick's probe readings (both axes, m),
+/// for runs too long to keep (an hour is 3.6e7 ticks). Returns the faults latched.
+pub fn run_observed(
+    spec: SimPlantSpec,
+    controller: Controller,
+    config: &Config,
+    controlled: bool,
+    ticks: u64,
+    on_reading: &mut dyn FnMut([f64; AXES]),
+) -> Result<Vec<(u64, Fault)>, RunError> {
+    drive(
+        spec,
+        controller,
+        config,
+        controlled,
+        ticks,
+        &mut |_| {},
+        &mut |c| {
+            let r = c.reading();
+            on_reading(std::array::from_fn(|i| r.axes[i].displacement_m));
+        },
+    )
+}
+
+/// The loop over the simulated backend for `ticks` ticks, `on_tick` after each.
+fn drive(
+    spec: SimPlantSpec,
+    controller: Controller,
+    config: &Config,
+    controlled: bool,
+    ticks: u64,
+    progress: &mut dyn FnMut(u64),
+    on_tick: &mut dyn FnMut(&ControlLoop<SimHal, NoTelemetry>),
+) -> Result<Vec<(u64, Fault)>, RunError> {
     let mut hal = SimHal::new(spec, Vec::new());
     hal.configure()?;
     hal.activate()?;
@@ -121,14 +172,9 @@ pub fn run(
         MAX_FAULTS,
     );
     control.set_output_enabled(controlled);
-    let n = usize::try_from(ticks).unwrap_or(usize::MAX);
-    let mut trace = RunTrace {
-        axes: std::array::from_fn(|_| AxisTrace::with_capacity(n)),
-        faults: Vec::new(),
-    };
     for k in 0..ticks {
         control.cycle(k.saturating_mul(period), 0);
-        record(&mut trace, &control, controlled);
+        on_tick(&control);
         if k % 16_384 == 0 {
             progress(k);
         }
@@ -138,8 +184,7 @@ pub fn run(
     hal.deactivate()?;
     log_stop.store(true, Ordering::Release);
     let _ = log_thread.join();
-    trace.faults = stats.faults;
-    Ok(trace)
+    Ok(stats.faults)
 }
 
 fn record(trace: &mut RunTrace, control: &ControlLoop<SimHal, NoTelemetry>, controlled: bool) {

@@ -11,8 +11,8 @@ mod spec;
 pub use exact::step as exact_step;
 pub use plant::{AxisTruth, MAX_FORCE_STATES, SimPlant};
 pub use spec::{
-    AxisPlantSpec, ForceModelSpec, MAX_STRUCTURE_STATES, MicrohardnessSpec, ModeSpec, ProbeSpec,
-    RegenerationSpec, STRUCTURE_INPUTS, SimPlantSpec, StructureSpec,
+    AxisPlantSpec, DepthRamp, ForceModelSpec, MAX_STRUCTURE_STATES, MicrohardnessSpec, ModeSpec,
+    ProbeSpec, RegenerationSpec, STRUCTURE_INPUTS, SimPlantSpec, StructureSpec,
 };
 
 use crate::{AXES, Axis, Command, Hal, HalCall, Lifecycle, Reading, RtError, SetupError};

@@ -167,14 +167,19 @@ impl SimPlant {
     /// seeded from `spec.seed`.
     pub fn new(spec: SimPlantSpec) -> Self {
         let substep_s = spec.tick_s / f64::from(spec.oversample.clamp(1, MAX_OVERSAMPLE));
+        // A ramp starts at rest under its first depth's static force (the structure is linear
+        // in it; the cut's static stiffness, 1 % of the holder's, is left out of this start).
+        let start = spec.depth_ramp.map_or(1.0, |r| r.ratio_at(0.0));
         let axes = std::array::from_fn(|i| {
-            AxisState::new(
+            let mut a = AxisState::new(
                 &spec.axes[i],
                 spec.seed,
                 i as u64,
                 spec.spindle_period_s,
                 substep_s,
-            )
+            );
+            a.structure.iter_mut().for_each(|v| *v *= start);
+            a
         });
         let hardness = HeldHardness::new(spec.microhardness, spec.seed);
         Self {
@@ -275,8 +280,9 @@ impl SimPlant {
             let t_start = t0 + f64::from(sub) * self.substep_s;
             // Both axes cut the same material: one hardness per truth step, shared.
             let ratio = self.hardness.ratio_at(t_start);
+            let depth = self.spec.depth_ramp.map_or(1.0, |r| r.ratio_at(t_start));
             let forces: [StepForces; AXES] =
-                std::array::from_fn(|i| self.step_forces(i, ratio, sub == 0));
+                std::array::from_fn(|i| self.step_forces(i, ratio * depth, sub == 0));
             for (i, f) in forces.iter().enumerate() {
                 let x = self.displacement_m(i);
                 let t = &mut truth[i];
@@ -376,7 +382,8 @@ impl SimPlant {
     }
 
     /// The forces of one truth step besides the command, at the step's start: the cutting
-    /// force on the edge (static + dynamic, scaled by the hardness `ratio`, zero out of the
+    /// force on the edge (static + dynamic, scaled by `ratio`: the hardness times the depth
+    /// over the spec's, zero out of the
     /// cut, never pulling the tool in), the base force of the machine modes and the
     /// actuator's hysteresis on the holder. `tick_start`: this step starts a tick (the force
     /// model samples the chip thickness).

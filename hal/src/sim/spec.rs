@@ -29,6 +29,36 @@ pub struct SimPlantSpec {
     pub axes: [AxisPlantSpec; crate::AXES],
     /// The random microhardness under the tool, shared by both axes' cutting forces.
     pub microhardness: MicrohardnessSpec,
+    /// The depth of cut growing through the run (`None`: the depth the axes' forces are at).
+    pub depth_ramp: Option<DepthRamp>,
+}
+
+/// A depth-ramp experiment: the depth of cut grows linearly from `start_ratio` to `end_ratio`
+/// of the depth the axes' force models are scaled to, over `duration_s` from the start, and
+/// stays at the end one after. The whole cutting force (static and dynamic: it grows with the
+/// width of the chip) scales with it; the cut's feed-through stiffness in the structure's A
+/// stays at the spec's depth within a truth step (the step's held force carries the rest), so
+/// the spec is best built at the ramp's middle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DepthRamp {
+    /// The depth at the start over the spec's.
+    pub start_ratio: f64,
+    /// The depth at `duration_s` over the spec's.
+    pub end_ratio: f64,
+    /// How long the depth grows, s.
+    pub duration_s: f64,
+}
+
+impl DepthRamp {
+    /// The depth at `t_s` over the spec's.
+    pub fn ratio_at(&self, t_s: f64) -> f64 {
+        let u = if self.duration_s > 0.0 {
+            (t_s / self.duration_s).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        self.start_ratio + (self.end_ratio - self.start_ratio) * u
+    }
 }
 
 /// The tool holder's linear dynamics: x' = A x + B [u, F_edge, F_holder], in fixed-size arrays

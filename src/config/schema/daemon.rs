@@ -141,6 +141,109 @@ impl Default for SupervisorConfig {
     }
 }
 
+/// `[chatter]`: the online chatter detector's thresholds (`lathe_control::chatter_detector`).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChatterConfig {
+    /// `band_low_hz`: the chatter band's lower edge, Hz (above the machine's structural modes).
+    #[serde(default = "default_chatter_band_low")]
+    pub band_low_hz: f64,
+    /// `band_high_hz`: the chatter band's upper edge, Hz (< 0.45 x the loop rate; absent: 0.4
+    /// x the loop rate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub band_high_hz: Option<f64>,
+    /// `window_s`: time constant of the chatter energy, s.
+    #[serde(default = "default_chatter_window")]
+    pub window_s: f64,
+    /// `baseline_s`: time constant of the quiet cut's baseline, s.
+    #[serde(default = "default_chatter_baseline")]
+    pub baseline_s: f64,
+    /// `enter_ratio`: the severity (RMS over the baseline's) that declares chatter.
+    #[serde(default = "default_chatter_enter")]
+    pub enter_ratio: f64,
+    /// `exit_ratio`: the severity below which an episode ends.
+    #[serde(default = "default_chatter_exit")]
+    pub exit_ratio: f64,
+    /// `floor_rms_m`: the least baseline, m RMS.
+    #[serde(default = "default_chatter_floor")]
+    pub floor_rms_m: f64,
+    /// `ceiling_rms_m`: the largest baseline, m RMS.
+    #[serde(default = "default_chatter_ceiling")]
+    pub ceiling_rms_m: f64,
+    /// `speed_tolerance`: how far (a fraction) the speed refined from the harmonics may lie
+    /// from `cutting.spindle_speed_rpm` (or the speed set at run time).
+    #[serde(default = "default_chatter_speed_tolerance")]
+    pub speed_tolerance: f64,
+    /// `harmonic_min_correlation`: the low band's correlation one revolution back at which the
+    /// harmonics set the speed.
+    #[serde(default = "default_chatter_harmonic_correlation")]
+    pub harmonic_min_correlation: f64,
+}
+
+impl Default for ChatterConfig {
+    fn default() -> Self {
+        Self {
+            band_low_hz: default_chatter_band_low(),
+            band_high_hz: None,
+            window_s: default_chatter_window(),
+            baseline_s: default_chatter_baseline(),
+            enter_ratio: default_chatter_enter(),
+            exit_ratio: default_chatter_exit(),
+            floor_rms_m: default_chatter_floor(),
+            ceiling_rms_m: default_chatter_ceiling(),
+            speed_tolerance: default_chatter_speed_tolerance(),
+            harmonic_min_correlation: default_chatter_harmonic_correlation(),
+        }
+    }
+}
+
+impl ChatterConfig {
+    /// The detector's settings at the probe's sample rate `sample_rate_hz`.
+    pub fn settings(&self, sample_rate_hz: f64) -> lathe_control::ChatterSettings {
+        lathe_control::ChatterSettings {
+            sample_rate_hz,
+            band_low_hz: self.band_low_hz,
+            band_high_hz: self.band_high_hz.unwrap_or(0.4 * sample_rate_hz),
+            window_s: self.window_s,
+            baseline_s: self.baseline_s,
+            enter_ratio: self.enter_ratio,
+            exit_ratio: self.exit_ratio,
+            floor_rms_m: self.floor_rms_m,
+            ceiling_rms_m: self.ceiling_rms_m,
+            speed_tolerance: self.speed_tolerance,
+            harmonic_min_correlation: self.harmonic_min_correlation,
+        }
+    }
+}
+
+fn default_chatter_band_low() -> f64 {
+    500.0
+}
+fn default_chatter_window() -> f64 {
+    0.01
+}
+fn default_chatter_baseline() -> f64 {
+    2.0
+}
+fn default_chatter_enter() -> f64 {
+    4.0
+}
+fn default_chatter_exit() -> f64 {
+    2.0
+}
+fn default_chatter_floor() -> f64 {
+    5e-9
+}
+fn default_chatter_ceiling() -> f64 {
+    1e-6
+}
+fn default_chatter_speed_tolerance() -> f64 {
+    0.06
+}
+fn default_chatter_harmonic_correlation() -> f64 {
+    0.8
+}
+
 /// `[telemetry]`
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]

@@ -40,6 +40,9 @@ pub struct Config {
     /// Safety supervisor thresholds.
     #[serde(default)]
     pub supervisor: SupervisorConfig,
+    /// The online chatter detector's thresholds.
+    #[serde(default)]
+    pub chatter: ChatterConfig,
     /// Live telemetry over iceoryx2 shared memory.
     #[serde(default)]
     pub telemetry: TelemetryConfig,

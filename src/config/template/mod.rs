@@ -165,6 +165,10 @@ pub const TABLES: &[TableDoc] = &[
         "supervisor",
         "safety supervisor thresholds, in control cycles",
     ),
+    table(
+        "chatter",
+        "the online chatter detector's thresholds (README \"Chatter detection\")",
+    ),
     table("telemetry", "live telemetry over iceoryx2 shared memory"),
     table(
         "gateway",

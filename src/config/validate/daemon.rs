@@ -124,6 +124,9 @@ pub(super) fn check_runtime(v: &mut Checks, c: &Config) {
             ),
         );
     }
+    if let Err(e) = c.chatter.settings(c.controller.loop_rate_hz).check() {
+        v.fail("chatter", e.0);
+    }
     let t = &c.telemetry;
     if t.service_name.trim().is_empty() {
         v.fail(

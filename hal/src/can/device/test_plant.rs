@@ -67,5 +67,6 @@ pub(crate) fn still_plant_spec() -> SimPlantSpec {
             sigma_s_hv: 0.0,
             hold_s: 1.0,
         },
+        depth_ramp: None,
     }
 }
