@@ -2,7 +2,8 @@
 //! closed-loop simulation at 2 million ticks per second or more), of the whole design for both
 //! axes (target under 1 ms), of its robustness assessment (margins and mismatch screen; no
 //! target, it runs once before the loop) and of the stability lobes (both axes, both tool
-//! states, 2000 speeds: target under 50 ms). The law is timed on sim.toml as shipped and on the
+//! states, 2000 speeds: target under 50 ms), and of the chatter detector's update (off the
+//! control thread; target: a tenth of a 100 us tick). The law is timed on sim.toml as shipped and on the
 //! paper's lathe (no amplifier lag, no roll-off: the states it had before them), in one run.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
@@ -83,6 +84,30 @@ fn benches(c: &mut Criterion) {
         },
     );
     group.finish();
+
+    let rate_hz = loaded.config.controller.loop_rate_hz;
+    let mut detector = lathe_control::ChatterDetector::new(
+        loaded.config.chatter.settings(rate_hz),
+        loaded.config.cutting.spindle_speed_rpm,
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let mut plant = SimPlant::new(spec.clone());
+    let probe: Vec<[f64; AXES]> = (0..20_000)
+        .map(|_| {
+            plant.step(&[0.0, 0.0]);
+            [plant.probe(0).displacement_m, plant.probe(1).displacement_m]
+        })
+        .collect();
+    c.bench_function(
+        "chatter detector, one probe sample of both axes (off the control thread)",
+        |b| {
+            let mut k = 0;
+            b.iter(|| {
+                k = (k + 1) % probe.len();
+                black_box(detector.update(black_box(probe[k])))
+            })
+        },
+    );
 
     c.bench_function(
         "design, both axes (2 DAREs and the regulator equations each, poles, closed loop)",

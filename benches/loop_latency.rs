@@ -1,4 +1,5 @@
-//! The daemon's control loop at 10 kHz with SCHED_FIFO for 10 s on the simulated lathe, then
+//! The daemon's control loop at 10 kHz with SCHED_FIFO for 10 s on the simulated lathe, with
+//! the chatter detector's thread on and then off (its cost to the loop's timing), then
 //! `cyclictest` (Debian package rt-tests) at the same interval and priority in the same run:
 //! missed deadlines and wake-latency percentiles side by side. A benchmark, not a test: it
 //! reports, it does not assert (a non-RT kernel misses deadlines; the figures say how often).
@@ -6,7 +7,7 @@
 //! `cargo bench --bench loop_latency` (env LOOP_BENCH_SECONDS to change the 10 s). Needs root or
 //! LimitRTPRIO for FIFO; installs rt-tests with apt-get when cyclictest is missing and it can.
 
-use lathe_avc::config::embedded_default;
+use lathe_avc::config::{ChatterAction, embedded_default};
 use lathe_avc::realtime::daemon::{RunOptions, run};
 use std::process::Command;
 
@@ -24,11 +25,37 @@ fn main() {
     println!(
         "== lathe-avc control loop: {interval_us} us period, SCHED_FIFO {priority}, {seconds} s, simulated lathe"
     );
+    for action in [ChatterAction::Alarm, ChatterAction::Off] {
+        let mut loaded = loaded.clone();
+        loaded.config.supervisor.chatter_action = action;
+        println!(
+            "-- chatter detector: supervisor.chatter_action = {:?}",
+            action.as_str()
+        );
+        run_loop(&loaded, seconds);
+    }
+    println!("== cyclictest -m -p {priority} -i {interval_us} -D {seconds}s -t 1 -h 20000");
+    match cyclictest(priority, interval_us, seconds) {
+        Ok(h) => println!(
+            "loops {}  wake latency us: p50 {}  p99 {}  p99.9 {}  max {}  (overflows beyond 20 ms: {})",
+            h.total,
+            h.quantile(0.5),
+            h.quantile(0.99),
+            h.quantile(0.999),
+            h.max_us,
+            h.overflows
+        ),
+        Err(e) => println!("cyclictest not run: {e}"),
+    }
+}
+
+/// The daemon's loop for `seconds`: its cycles, misses, wake latency and compute time.
+fn run_loop(loaded: &lathe_avc::config::LoadedConfig, seconds: f64) {
     let options = RunOptions {
         duration_s: Some(seconds),
         ..RunOptions::default()
     };
-    match run(&loaded, &options) {
+    match run(loaded, &options) {
         Ok(s) => {
             let w = &s.wake_latency_us;
             let c = &s.compute_time_us;
@@ -47,21 +74,17 @@ fn main() {
                 "compute time us: p50 {:.2}  p99 {:.2}  p99.9 {:.2}  max {:.2}",
                 c.p50, c.p99, c.p999, c.max
             );
+            if let Some(ch) = &s.chatter {
+                println!(
+                    "chatter detector: {} samples, {} dropped, episodes {} / {}",
+                    ch.samples,
+                    ch.dropped,
+                    ch.episodes[0].len(),
+                    ch.episodes[1].len()
+                );
+            }
         }
         Err(e) => println!("the loop did not run: {e}"),
-    }
-    println!("== cyclictest -m -p {priority} -i {interval_us} -D {seconds}s -t 1 -h 20000");
-    match cyclictest(priority, interval_us, seconds) {
-        Ok(h) => println!(
-            "loops {}  wake latency us: p50 {}  p99 {}  p99.9 {}  max {}  (overflows beyond 20 ms: {})",
-            h.total,
-            h.quantile(0.5),
-            h.quantile(0.99),
-            h.quantile(0.999),
-            h.max_us,
-            h.overflows
-        ),
-        Err(e) => println!("cyclictest not run: {e}"),
     }
 }
 

@@ -38,12 +38,19 @@ fn counting_allocator_sees_allocations() {
     assert!(n >= 2, "expected an alloc and a dealloc, counted {n}");
 }
 
-/// The loop with the daemon's telemetry sink on a real producer (no publisher drains the ring,
-/// so it fills and every later push takes the drop path too).
+/// The daemon's sink: the chatter detector's tap around the telemetry sink, on real rings (no
+/// thread drains them, so they fill and every later push takes the drop path too).
+type DaemonSink = lathe_control::chatter_detector::ChatterTap<lathe_telemetry::LoopTelemetry>;
+
+/// The loop with the daemon's sink, and the state it shares with the other threads.
 fn loop_with_telemetry(
     config: &lathe_avc::config::LoadedConfig,
-) -> lathe_control::ControlLoop<Box<dyn lathe_hal::Hal + Send>, lathe_telemetry::LoopTelemetry> {
+) -> (
+    lathe_control::ControlLoop<Box<dyn lathe_hal::Hal + Send>, DaemonSink>,
+    std::sync::Arc<lathe_control::LoopShared>,
+) {
     use lathe_avc::realtime::daemon::{RunOptions, prepare};
+    use lathe_control::chatter_detector::{ChatterShared, ChatterTap};
     use lathe_control::{ControlLoop, LoopShared, log_ring::spawn_logger};
     use std::sync::Arc;
     use std::sync::atomic::AtomicBool;
@@ -55,30 +62,63 @@ fn loop_with_telemetry(
     )
     .unwrap_or_else(|e| panic!("{e}"));
     std::mem::forget(consumer);
-    let sink = lathe_telemetry::LoopTelemetry::new(producer, [365.0, 365.0], 10_000.0);
-    ControlLoop::new(
+    let chatter = Arc::new(ChatterShared::new(2200.0));
+    let sink =
+        lathe_telemetry::LoopTelemetry::new(producer, [365.0, 365.0], 10_000.0).chatter(chatter);
+    let (tap, feed) = ChatterTap::new(sink, 4096);
+    std::mem::forget(feed);
+    let shared = Arc::new(LoopShared::default());
+    let control = ControlLoop::new(
         p.hal,
         p.controller,
         p.supervisor,
-        sink,
+        tap,
         log,
-        Arc::new(LoopShared::default()),
+        Arc::clone(&shared),
         p.period_ns,
         64,
-    )
+    );
+    (control, shared)
 }
 
 #[test]
 fn control_cycles_with_telemetry_do_not_allocate() {
     let config = common::default_config();
-    let mut control = loop_with_telemetry(&config);
-    // 16384-sample ring: the first ~16k pushes queue, the rest are dropped.
+    let (mut control, _) = loop_with_telemetry(&config);
+    // 16384-sample telemetry ring and 4096-sample chatter ring: the first pushes queue, the
+    // rest are dropped.
     let n = allocations_over(&mut control, 100_000, 50_000);
     assert_eq!(control.state(), ControllerState::Running);
     assert_eq!(
         n, 0,
         "the control path with telemetry allocated {n} times in 50000 cycles"
     );
+}
+
+#[test]
+fn a_chatter_fault_latches_without_allocating() {
+    let config = common::default_config();
+    let (mut control, shared) = loop_with_telemetry(&config);
+    for _ in 0..100 {
+        control.cycle(0, 1_000);
+    }
+    // The detector's thread asks for the tangential axis (1 + index 1).
+    let n = allocations_in(|| {
+        for k in 0..1_000u64 {
+            if k == 500 {
+                shared
+                    .chatter_fault
+                    .store(2, std::sync::atomic::Ordering::Release);
+            }
+            control.cycle(k * 100_000, 1_000);
+        }
+    });
+    assert_eq!(control.state(), ControllerState::Faulted);
+    assert_eq!(
+        shared.fault_code.load(std::sync::atomic::Ordering::Acquire),
+        221
+    );
+    assert_eq!(n, 0, "latching the chatter fault allocated {n} times");
 }
 
 #[test]

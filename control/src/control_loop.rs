@@ -77,6 +77,9 @@ pub struct LoopShared {
     pub state: AtomicU32,
     /// Code of the latched fault, 0 when none.
     pub fault_code: AtomicU32,
+    /// Set by the chatter detector's thread when `supervisor.chatter_action` is "fault": 1 +
+    /// the index of the axis that chatters; the loop latches [`Fault::Chatter`] and clears it.
+    pub chatter_fault: AtomicU32,
 }
 
 /// What the loop saw of one axis while it drove the actuators (running, output enabled):
@@ -362,6 +365,7 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
         // purpose, and with zero force the vibration is the machine's, not the loop's.
         let law_drives = enabled && demands.iter().all(|d| *d == Demand::Law);
         fault = fault.or_else(|| self.supervisor.check_vibration(&self.reading, law_drives));
+        fault = fault.or_else(|| self.chatter_fault().filter(|_| self.supervisor.drives()));
         let command = if enabled && fault.is_none() {
             Command {
                 force_n: [
@@ -421,6 +425,14 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
             self.stats.faults.push((cycle, fault.clone()));
         }
         self.log.push(LogEvent::Fault { cycle, fault });
+    }
+
+    /// The chatter fault the detector's thread asked for, if any (once).
+    fn chatter_fault(&self) -> Option<Fault> {
+        let axis = self.shared.chatter_fault.swap(0, Ordering::AcqRel);
+        lathe_hal::Axis::ALL
+            .get(usize::try_from(axis).ok()?.checked_sub(1)?)
+            .map(|a| Fault::Chatter(*a))
     }
 
     fn honour_reset(&mut self, cycle: u64) {

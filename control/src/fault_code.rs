@@ -62,6 +62,8 @@ pub fn fault_code_reason(code: u32) -> &'static str {
         201 => "tangential actuator at its force or stroke limit too long",
         210 => "radial vibration above its limit",
         211 => "tangential vibration above its limit",
+        220 => "radial chatter detected (supervisor.chatter_action = \"fault\")",
+        221 => "tangential chatter detected (supervisor.chatter_action = \"fault\")",
         300 => "deadlines missed in a row",
         _ => hal_reason(code).unwrap_or("unknown fault code"),
     }
@@ -132,6 +134,7 @@ mod tests {
                 (format!("stuck {a}"), Fault::ProbeStuck(a, 5)),
                 (format!("limit {a}"), Fault::LimitExceeded(a, 5)),
                 (format!("vibration {a}"), Fault::Vibration(a, 2e-6, 1e-6)),
+                (format!("chatter {a}"), Fault::Chatter(a)),
             ]);
         }
         for kind in ErrorKind::ALL {

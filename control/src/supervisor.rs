@@ -74,6 +74,9 @@ pub enum Fault {
     LimitExceeded(Axis, u32),
     /// The dynamic displacement RMS (m) above the vibration limit (m) while the law drove.
     Vibration(Axis, f64, f64),
+    /// The online chatter detector declared chatter and `supervisor.chatter_action` is
+    /// "fault".
+    Chatter(Axis),
     /// Deadlines missed in this many cycles in a row.
     DeadlineStreak(u32),
     /// The HAL's read failed.
@@ -95,6 +98,7 @@ impl Fault {
     /// | 140 | probe sensor fault (both axes) |
     /// | 200 + axis | actuator at its force or stroke limit too long |
     /// | 210 + axis | vibration above its limit |
+    /// | 220 + axis | chatter detected (`supervisor.chatter_action = "fault"`) |
     /// | 300 | deadline streak |
     /// | 400 + kind | HAL read failed, kind = [`lathe_hal::ErrorKind::index`] (0..50) |
     /// | 450 + kind | HAL write failed, kind as for read |
@@ -113,6 +117,7 @@ impl Fault {
             Fault::ProbeStuck(a, _) => 130 + axis(a),
             Fault::LimitExceeded(a, _) => 200 + axis(a),
             Fault::Vibration(a, _, _) => 210 + axis(a),
+            Fault::Chatter(a) => 220 + axis(a),
             Fault::DeadlineStreak(_) => 300,
             Fault::HalRead(e) => HAL_READ_CODE + u32::from(e.kind().index()),
             Fault::HalWrite(e) => HAL_WRITE_CODE + u32::from(e.kind().index()),
@@ -146,6 +151,10 @@ impl fmt::Display for Fault {
                 "{a} tool vibrates at {:.3} um RMS while controlled, above the limit of {:.3} um (supervisor.vibration_limit_m): the loop is unstable or does not fit the machine",
                 rms * 1e6,
                 limit * 1e6
+            ),
+            Fault::Chatter(a) => write!(
+                f,
+                "{a} tool chatters (the online detector, supervisor.chatter_action = \"fault\"): lower the depth of cut or move the spindle speed into a lobe pocket (`lathe-avc lobes`)"
             ),
             Fault::DeadlineStreak(n) => write!(f, "deadlines missed in {n} cycles in a row"),
             Fault::HalRead(e) => write!(f, "HAL read failed: {e}"),

@@ -693,7 +693,7 @@ _lathe__avc() {
             return 0
             ;;
         lathe__subcmd__avc__subcmd__lobes)
-            opts="-c -h -V --config --truth --frf --overlap --speeds-rpm --points --screen --time-domain --check-speeds-rpm --json --out --help --version"
+            opts="-c -h -V --config --truth --frf --overlap --speeds-rpm --points --screen --time-domain --check-speeds-rpm --detection --false-alarms-s --quiet-speeds-rpm --detector-speed-error --json --out --help --version"
             if [[ ${cur} == -* || ${COMP_CWORD} -eq 2 ]] ; then
                 COMPREPLY=( $(compgen -W "${opts}" -- "${cur}") )
                 return 0
@@ -724,6 +724,18 @@ _lathe__avc() {
                     return 0
                     ;;
                 --check-speeds-rpm)
+                    COMPREPLY=($(compgen -f "${cur}"))
+                    return 0
+                    ;;
+                --false-alarms-s)
+                    COMPREPLY=($(compgen -f "${cur}"))
+                    return 0
+                    ;;
+                --quiet-speeds-rpm)
+                    COMPREPLY=($(compgen -f "${cur}"))
+                    return 0
+                    ;;
+                --detector-speed-error)
                     COMPREPLY=($(compgen -f "${cur}"))
                     return 0
                     ;;
@@ -865,7 +877,7 @@ _lathe__avc() {
             return 0
             ;;
         lathe__subcmd__avc__subcmd__run)
-            opts="-c -h -V --config --duration --duration-s --summary --sim-fault --passive --help --version"
+            opts="-c -h -V --config --duration --duration-s --summary --sim-fault --passive --depth-ramp-mm --help --version"
             if [[ ${cur} == -* || ${COMP_CWORD} -eq 2 ]] ; then
                 COMPREPLY=( $(compgen -W "${opts}" -- "${cur}") )
                 return 0
@@ -895,6 +907,10 @@ _lathe__avc() {
                     COMPREPLY=($(compgen -f "${cur}"))
                     return 0
                     ;;
+                --depth-ramp-mm)
+                    COMPREPLY=($(compgen -f "${cur}"))
+                    return 0
+                    ;;
                 *)
                     COMPREPLY=()
                     ;;
@@ -903,7 +919,7 @@ _lathe__avc() {
             return 0
             ;;
         lathe__subcmd__avc__subcmd__simulate)
-            opts="-c -h -V --config --duration --duration-s --seed --out --truth --json --spindle-speed-rpm --depth-of-cut-mm --overlap --help --version"
+            opts="-c -h -V --config --duration --duration-s --seed --out --truth --json --spindle-speed-rpm --depth-of-cut-mm --depth-ramp-mm --overlap --help --version"
             if [[ ${cur} == -* || ${COMP_CWORD} -eq 2 ]] ; then
                 COMPREPLY=( $(compgen -W "${opts}" -- "${cur}") )
                 return 0
@@ -942,6 +958,10 @@ _lathe__avc() {
                     return 0
                     ;;
                 --depth-of-cut-mm)
+                    COMPREPLY=($(compgen -f "${cur}"))
+                    return 0
+                    ;;
+                --depth-ramp-mm)
                     COMPREPLY=($(compgen -f "${cur}"))
                     return 0
                     ;;

@@ -52,6 +52,29 @@ pub struct LobesArgs {
         default_value = "600,1500,2200,3500,5000,8000"
     )]
     pub check_speeds_rpm: Vec<f64>,
+    /// With --truth: ramp each axis's depth from 0.5 to 1.5 times its limit at each of
+    /// --check-speeds-rpm, passive (20 s) and controlled (10 s), the online chatter detector
+    /// (`[chatter]`) on the probe: where the truth started to chatter against the lobes, and
+    /// how late the detector told (marked on the figure).
+    #[arg(long, requires = "truth")]
+    pub detection: bool,
+    /// With --truth: cut stably at 0.8 times the cut's limit (the lower axis's) for SECONDS at
+    /// each of --quiet-speeds-rpm, passive and controlled, and count the detector's episodes
+    /// (each a false alarm). An hour takes a few minutes per run.
+    #[arg(long, value_name = "SECONDS", requires = "truth", value_parser = seconds)]
+    pub false_alarms_s: Option<f64>,
+    /// The speeds of --false-alarms-s, rev/min, comma-separated.
+    #[arg(
+        long,
+        value_name = "RPM,...",
+        value_delimiter = ',',
+        default_value = "800,1500,2500,4000,6000"
+    )]
+    pub quiet_speeds_rpm: Vec<f64>,
+    /// The detector is told the spindle speed this fraction off in --detection and
+    /// --false-alarms-s (0.05: 5 % fast, as a CNC's word can be), -0.3..0.3.
+    #[arg(long, value_name = "FRACTION", default_value_t = 0.0, value_parser = speed_error, allow_negative_numbers = true)]
+    pub detector_speed_error: f64,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
@@ -73,6 +96,24 @@ fn overlap(text: &str) -> Result<f64, String> {
         Err(format!(
             "{mu} is outside 0..1 (0: no overlap, 1: each revolution cuts the whole surface)"
         ))
+    }
+}
+
+fn seconds(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(s) if s.is_finite() && s > 0.0 => Ok(s),
+        Ok(s) => Err(format!("{s}: expected seconds, finite and > 0")),
+        Err(e) => Err(format!("{text:?} is not a number of seconds: {e}")),
+    }
+}
+
+fn speed_error(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(e) if (-0.3..=0.3).contains(&e) => Ok(e),
+        Ok(e) => Err(format!(
+            "{e}: expected a fraction within -0.3..0.3 (0.05: 5 % fast)"
+        )),
+        Err(e) => Err(format!("{text:?} is not a fraction: {e}")),
     }
 }
 
@@ -178,6 +219,9 @@ pub fn render(r: &LobesReport, elapsed_s: f64) -> String {
                     .map_or(String::new(), |f| format!(", {f:.0} Hz"))
             );
         }
+        for d in r.detection.iter().filter(|d| d.axis == a.name) {
+            let _ = writeln!(out, "  {}", render_ramp(d));
+        }
         for f in &a.screen {
             let _ = writeln!(
                 out,
@@ -189,7 +233,47 @@ pub fn render(r: &LobesReport, elapsed_s: f64) -> String {
             );
         }
     }
+    for q in &r.false_alarms {
+        let _ = writeln!(
+            out,
+            "stable cut: {:<10} {:>5.0} rev/min (detector told {:.0}), 0.8 x {:.4} mm for {} s: {} false alarms, peak severity {:.2}",
+            q.state,
+            q.spindle_speed_rpm,
+            q.detector_speed_rpm,
+            q.depth_limit_mm,
+            q.duration_s,
+            q.false_alarms,
+            q.peak_severity
+        );
+    }
     out
+}
+
+/// One ramp's line: the truth's onset against the lobes, the detector's latency.
+fn render_ramp(d: &crate::study::detection::RampCheck) -> String {
+    let mm = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.4} mm"));
+    let latency = match (d.latency_s, d.latency_revolutions) {
+        (Some(s), Some(rev)) => format!("{:+.3} s ({rev:+.1} rev)", s),
+        _ => "-".to_string(),
+    };
+    format!(
+        "ramp: {:<10} {:>5.0} rev/min, limit {:.4} mm: truth onset {} ({}), detected at {} {}, {} Hz: {}",
+        d.state,
+        d.spindle_speed_rpm,
+        d.depth_limit_mm,
+        mm(d.truth_onset_depth_mm),
+        d.onset_error_percent
+            .map_or("-".to_string(), |e| format!("{e:+.1} %")),
+        mm(d.detected_depth_mm),
+        latency,
+        d.frequency_hz
+            .map_or("-".to_string(), |f| format!("{f:.0}")),
+        if d.meets_targets() {
+            "meets the targets"
+        } else {
+            "misses"
+        }
+    )
 }
 
 /// Computes and prints the lobes, and writes the files of `--out`.
@@ -249,6 +333,7 @@ fn from_model(
             &[0.9, 1.1],
         )?;
     }
+    detection_checks(args, loaded, &mut r)?;
     if args.screen {
         for (i, a) in r.axes.iter_mut().enumerate() {
             a.screen = crate::chatter::screen_floors(&loaded.config, design, i, opts)
@@ -270,6 +355,42 @@ fn from_model(
         })
         .collect();
     write_outputs(&r, &axes, &frfs, dir)
+}
+
+/// The detector's checks `args` asks for, into `r`.
+fn detection_checks(
+    args: &LobesArgs,
+    loaded: &LoadedConfig,
+    r: &mut LobesReport,
+) -> Result<(), Box<dyn std::error::Error>> {
+    use crate::study::detection::{DetectionOptions, quiet_checks, ramp_checks};
+    let opts = DetectionOptions {
+        speed_error: args.detector_speed_error,
+        ..DetectionOptions::default()
+    };
+    let mut progress = |what: &str| eprintln!("  {what} ...");
+    if args.detection {
+        eprintln!(
+            "ramping each axis through its limit at {} speeds ...",
+            args.check_speeds_rpm.len()
+        );
+        r.detection = ramp_checks(loaded, &args.check_speeds_rpm, &opts, &mut progress)?;
+    }
+    if let Some(seconds) = args.false_alarms_s {
+        eprintln!(
+            "cutting stably at 0.8 x the limit for {seconds} s at {} speeds ...",
+            args.quiet_speeds_rpm.len()
+        );
+        r.false_alarms = quiet_checks(
+            loaded,
+            &args.quiet_speeds_rpm,
+            0.8,
+            seconds,
+            &opts,
+            &mut progress,
+        )?;
+    }
+    Ok(())
 }
 
 /// The lobes of the commissioned machine of `path`; the files of `--out`.

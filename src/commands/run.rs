@@ -34,6 +34,13 @@ pub struct RunArgs {
     /// `commission --passive-record FILE`.
     #[arg(long)]
     pub passive: bool,
+    /// Simulated backend only: grow the depth of cut linearly from A to B mm over
+    /// --duration-s (required), the spindle at `cutting.spindle_speed_rpm`: the depth-ramp
+    /// experiment, where the simulated lathe starts to chatter and the detector says so
+    /// (the summary's `chatter.episodes`; `lathe-avc lobes` gives the limit).
+    #[arg(long, value_name = "A:B", value_parser = crate::plant::DepthRampMm::parse,
+          requires = "duration")]
+    pub depth_ramp_mm: Option<crate::plant::DepthRampMm>,
 }
 
 /// Parses `KIND:AXIS@FROM[-TO]` or `read-error@FROM[-TO]`.
@@ -103,6 +110,7 @@ pub fn run(args: &RunArgs) -> Result<u8, Box<dyn std::error::Error>> {
         summary: args.summary.clone(),
         sim_faults: args.sim_faults.clone(),
         passive: args.passive,
+        depth_ramp: args.depth_ramp_mm,
     };
     let summary = daemon::run(&loaded, &options)?;
     let w = &summary.wake_latency_us;

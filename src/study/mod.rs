@@ -2,6 +2,7 @@
 //! realization, both axes, with the figures of the paper (8-12) and a summary.
 
 pub mod chatter;
+pub mod detection;
 mod metrics;
 mod output;
 pub mod ramp;

@@ -9,55 +9,7 @@ use crate::config::Config;
 use lathe_control::ChatterDetector;
 use serde::Serialize;
 
-/// A depth of cut growing linearly over the run, mm.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct DepthRampMm {
-    /// The depth at the start, mm.
-    pub start_mm: f64,
-    /// The depth at the end of the run, mm.
-    pub end_mm: f64,
-}
-
-impl DepthRampMm {
-    /// The depth the truth's force models are built at: the middle, where the cut's stiffness
-    /// in the structure is exact (`lathe_hal::sim::DepthRamp`).
-    pub fn reference_mm(&self) -> f64 {
-        0.5 * (self.start_mm + self.end_mm)
-    }
-
-    /// The plant's ramp over `duration_s`.
-    pub fn plant_ramp(&self, duration_s: f64) -> lathe_hal::sim::DepthRamp {
-        let r = self.reference_mm();
-        lathe_hal::sim::DepthRamp {
-            start_ratio: self.start_mm / r,
-            end_ratio: self.end_mm / r,
-            duration_s,
-        }
-    }
-
-    /// The depth at `t_s` of a run of `duration_s`, mm.
-    pub fn depth_at_mm(&self, t_s: f64, duration_s: f64) -> f64 {
-        self.plant_ramp(duration_s).ratio_at(t_s) * self.reference_mm()
-    }
-
-    /// `A:B` with 0 < A, B finite.
-    pub fn parse(s: &str) -> Result<Self, String> {
-        let (a, b) = s
-            .split_once(':')
-            .ok_or_else(|| format!("{s:?}: expected START:END in mm, e.g. 0.02:0.1"))?;
-        let num = |v: &str| {
-            v.trim()
-                .parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite() && *x > 0.0)
-                .ok_or_else(|| format!("{v:?} in {s:?}: expected a depth in mm, finite and > 0"))
-        };
-        Ok(Self {
-            start_mm: num(a)?,
-            end_mm: num(b)?,
-        })
-    }
-}
+pub use crate::plant::DepthRampMm;
 
 /// What the online detector saw in one run of one axis (the probe trace through
 /// `lathe_control::ChatterDetector` at the loop rate).

@@ -7,8 +7,9 @@
 //!
 //! `AxisTelemetry::flags` bits (the `FLAG_*` constants of `sample.rs`): 0 measurement used,
 //! 1 force saturated, 2 stroke limited, 3 probe fault, 4 passive (the daemon runs `run
-//! --passive`; bit 4 was added without a layout change, the layout version stays 1). The other
-//! bits are zero.
+//! --passive`), 5 chatter (the daemon's detector declares chatter on the axis). The other bits
+//! are zero. Version 2 added bit 5, the `chatter_*` fields at the end of `AxisTelemetry` and
+//! `spindle_speed_rpm` before `axes`.
 
 use super::sample::{
     AxisTelemetry, TELEMETRY_SAMPLE_VERSION, TELEMETRY_TYPE_NAME, TelemetrySample,
@@ -104,7 +105,7 @@ pub fn sample_layout() -> SampleLayout {
             alignment: core::mem::align_of::<TelemetrySample>(),
             fields: fields!(TelemetrySample: sequence, cycle, timestamp_ns, publish_timestamp_ns,
                 run_id, state, fault_code, dropped_samples, missed_deadlines, wake_latency_ns,
-                compute_ns, loop_rate_hz, version, decimation, axes),
+                compute_ns, loop_rate_hz, version, decimation, spindle_speed_rpm, axes),
         },
         axis: StructLayout {
             name: "AxisTelemetry",
@@ -112,7 +113,7 @@ pub fn sample_layout() -> SampleLayout {
             alignment: core::mem::align_of::<AxisTelemetry>(),
             fields: fields!(AxisTelemetry: measured_m, states, n_states, flags, force_lqg_n,
                 force_p_n, force_applied_n, force_limit_n, estimated_cutting_force_n,
-                estimated_disturbance_n),
+                estimated_disturbance_n, chatter_frequency_hz, chatter_severity, chatter_since_ns),
         },
     }
 }
@@ -138,9 +139,9 @@ mod tests {
             }
             assert_eq!(end, s.size, "{}: fields end at {end} of {}", s.name, s.size);
         }
-        assert_eq!(layout.sample.size, 408);
+        assert_eq!(layout.sample.size, 464);
         assert_eq!(layout.sample.alignment, 8);
-        assert_eq!(layout.axis.size, 160);
+        assert_eq!(layout.axis.size, 184);
     }
 
     #[test]

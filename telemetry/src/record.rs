@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 /// Per-axis scalar columns, in order, after the prefix `<axis>_`. Units are spelled as in the
 /// configuration keys and the study's traces (`_N`, `_m`, `_s`).
-const AXIS_COLUMNS: [&str; 9] = [
+const AXIS_COLUMNS: [&str; 12] = [
     "measured_m",
     "force_lqg_N",
     "force_p_N",
@@ -20,6 +20,9 @@ const AXIS_COLUMNS: [&str; 9] = [
     "estimated_disturbance_N",
     "flags",
     "n_states",
+    "chatter_frequency_hz",
+    "chatter_severity",
+    "chatter_since_ns",
 ];
 
 /// The CSV header: sample-level columns, then per axis the scalars and the 12 state entries
@@ -28,7 +31,8 @@ const AXIS_COLUMNS: [&str; 9] = [
 pub fn csv_header() -> String {
     let mut h = String::from(
         "sequence,cycle,timestamp_ns,publish_timestamp_ns,run_id,state,state_name,fault_code,\
-         dropped_samples,missed_deadlines,wake_latency_ns,compute_ns,loop_rate_hz,version,decimation",
+         dropped_samples,missed_deadlines,wake_latency_ns,compute_ns,loop_rate_hz,version,decimation,\
+         spindle_speed_rpm",
     );
     for axis in AXIS_NAMES {
         for c in AXIS_COLUMNS {
@@ -48,7 +52,7 @@ pub fn csv_header() -> String {
 /// One CSV row (no trailing newline), columns as in [`csv_header`].
 pub fn csv_row(s: &TelemetrySample) -> String {
     let mut r = format!(
-        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
         s.sequence,
         s.cycle,
         s.timestamp_ns,
@@ -63,12 +67,13 @@ pub fn csv_row(s: &TelemetrySample) -> String {
         s.compute_ns,
         s.loop_rate_hz,
         s.version,
-        s.decimation
+        s.decimation,
+        s.spindle_speed_rpm
     );
     for a in &s.axes {
         let _ = write!(
             r,
-            ",{},{},{},{},{},{},{},{},{}",
+            ",{},{},{},{},{},{},{},{},{},{},{},{}",
             a.measured_m,
             a.force_lqg_n,
             a.force_p_n,
@@ -77,7 +82,10 @@ pub fn csv_row(s: &TelemetrySample) -> String {
             a.estimated_cutting_force_n,
             a.estimated_disturbance_n,
             a.flags,
-            a.n_states
+            a.n_states,
+            a.chatter_frequency_hz,
+            a.chatter_severity,
+            a.chatter_since_ns
         );
         for v in a.states {
             let _ = write!(r, ",{v}");

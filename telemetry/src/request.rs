@@ -3,7 +3,7 @@
 //! by the control thread).
 //!
 //! The service is publish-subscribe `<service_name>/requests` with the `repr(C)`
-//! [`ControlRequest`] (48 bytes, no padding, type name [`CONTROL_REQUEST_TYPE_NAME`]). Both ends
+//! [`ControlRequest`] (56 bytes, no padding, type name [`CONTROL_REQUEST_TYPE_NAME`]). Both ends
 //! open it or create it with the same settings, so either may start first:
 //! * `history_size` 0: a request is for the daemon that runs now; a daemon that starts later
 //!   never acts on an old one.
@@ -25,7 +25,7 @@ use iceoryx2::service::port_factory::publish_subscribe;
 /// Suffix of the request service name.
 pub const REQUEST_SERVICE_SUFFIX: &str = "/requests";
 /// The iceoryx2 type name of [`ControlRequest`].
-pub const CONTROL_REQUEST_TYPE_NAME: &str = "lathe_avc_ControlRequest_v1";
+pub const CONTROL_REQUEST_TYPE_NAME: &str = "lathe_avc_ControlRequest_v2";
 /// Requests a subscriber buffers between two polls.
 pub const REQUEST_BUFFER: usize = 16;
 /// Senders the service admits at once.
@@ -42,6 +42,9 @@ pub enum RequestKind {
     ResetFault = 1,
     /// Stop gracefully: what SIGTERM does.
     RequestStop = 2,
+    /// The spindle turns at [`ControlRequest::value`] rev/min (the CNC's or the gateway's
+    /// word): the chatter detector takes it as its speed.
+    SetSpindleSpeed = 3,
 }
 
 impl RequestKind {
@@ -50,6 +53,7 @@ impl RequestKind {
         match value {
             1 => Some(Self::ResetFault),
             2 => Some(Self::RequestStop),
+            3 => Some(Self::SetSpindleSpeed),
             _ => None,
         }
     }
@@ -59,13 +63,14 @@ impl RequestKind {
         match self {
             Self::ResetFault => "ResetFault",
             Self::RequestStop => "RequestStop",
+            Self::SetSpindleSpeed => "SetSpindleSpeed",
         }
     }
 }
 
 /// One request, as sent through shared memory.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("lathe_avc_ControlRequest_v1")]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("lathe_avc_ControlRequest_v2")]
 #[repr(C)]
 pub struct ControlRequest {
     /// [`RequestKind`] as u32.
@@ -76,6 +81,8 @@ pub struct ControlRequest {
     pub sequence: u64,
     /// The requesting user's name, UTF-8, zero-padded (truncated at a character boundary).
     pub user: [u8; REQUEST_USER_LEN],
+    /// The request's argument: SetSpindleSpeed's rev/min; 0 for the others.
+    pub value: f64,
 }
 
 impl ControlRequest {
@@ -92,6 +99,7 @@ impl ControlRequest {
             reserved: 0,
             sequence,
             user: bytes,
+            value: 0.0,
         }
     }
 
@@ -225,8 +233,19 @@ impl RequestSender {
     /// Sends a request of `kind` by `user`; the number of subscribers it reached (0: no daemon
     /// listens).
     pub fn send(&mut self, kind: RequestKind, user: &str) -> Result<usize, TelemetryError> {
+        self.send_value(kind, 0.0, user)
+    }
+
+    /// [`RequestSender::send`] with an argument (SetSpindleSpeed: rev/min).
+    pub fn send_value(
+        &mut self,
+        kind: RequestKind,
+        value: f64,
+        user: &str,
+    ) -> Result<usize, TelemetryError> {
         self.sequence += 1;
-        let request = ControlRequest::new(kind, self.sequence, user);
+        let mut request = ControlRequest::new(kind, self.sequence, user);
+        request.value = value;
         self.publisher
             .send_copy(request)
             .map_err(iox_err(format!("sending a {} request", kind.name())))
@@ -239,7 +258,7 @@ mod tests {
 
     #[test]
     fn the_request_has_no_padding_and_keeps_the_user() {
-        assert_eq!(std::mem::size_of::<ControlRequest>(), 48);
+        assert_eq!(std::mem::size_of::<ControlRequest>(), 56);
         let r = ControlRequest::new(RequestKind::ResetFault, 7, "operator");
         assert_eq!(r.user_name(), "operator");
         assert_eq!(RequestKind::from_u32(r.kind), Some(RequestKind::ResetFault));

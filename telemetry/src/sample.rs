@@ -18,9 +18,9 @@ pub const TELEMETRY_AXES: usize = 2;
 /// Largest Kalman state vector carried per axis; `n_states` says how many entries are used.
 pub const TELEMETRY_MAX_STATES: usize = 12;
 /// Version of the sample layout. Bump it, and [`TELEMETRY_TYPE_NAME`], on any layout change.
-pub const TELEMETRY_SAMPLE_VERSION: u32 = 1;
+pub const TELEMETRY_SAMPLE_VERSION: u32 = 2;
 /// The iceoryx2 type name of [`TelemetrySample`] (must match the `type_name` attribute).
-pub const TELEMETRY_TYPE_NAME: &str = "lathe_avc_TelemetrySample_v1";
+pub const TELEMETRY_TYPE_NAME: &str = "lathe_avc_TelemetrySample_v2";
 /// Axis names, indexed like [`TelemetrySample::axes`].
 pub const AXIS_NAMES: [&str; TELEMETRY_AXES] = [
     lathe_hal::Axis::Radial.name(),
@@ -38,6 +38,9 @@ pub const FLAG_PROBE_FAULT: u32 = 1 << 3;
 /// [`AxisTelemetry::flags`] bit 4: the daemon runs passive (`run --passive`: the loop observes,
 /// the command stays zero), so this sample belongs to a passive baseline.
 pub const FLAG_PASSIVE: u32 = 1 << 4;
+/// [`AxisTelemetry::flags`] bit 5: the daemon's online detector declares chatter on this axis
+/// (`chatter_frequency_hz`, `chatter_severity` and `chatter_since_ns` describe the episode).
+pub const FLAG_CHATTER: u32 = 1 << 5;
 
 /// Controller state as carried in [`TelemetrySample::state`] (the supervisor's numbering).
 pub use lathe_control::ControllerState;
@@ -62,7 +65,7 @@ pub struct AxisTelemetry {
     /// Number of used entries in `states`.
     pub n_states: u32,
     /// Status bits: [`FLAG_MEASUREMENT_USED`], [`FLAG_FORCE_SATURATED`], [`FLAG_STROKE_LIMITED`],
-    /// [`FLAG_PROBE_FAULT`], [`FLAG_PASSIVE`].
+    /// [`FLAG_PROBE_FAULT`], [`FLAG_PASSIVE`], [`FLAG_CHATTER`].
     pub flags: u32,
     /// LQG part of the control force, N.
     #[serde(rename = "force_lqg_N")]
@@ -82,6 +85,17 @@ pub struct AxisTelemetry {
     /// Estimated disturbance force, N.
     #[serde(rename = "estimated_disturbance_N")]
     pub estimated_disturbance_n: f64,
+    /// The chatter detector's frequency: the dominant one of the probe's non-periodic part near
+    /// the tool's modes (the chatter frequency while [`FLAG_CHATTER`] is set), Hz; 0 before the
+    /// detector is armed or with it off.
+    pub chatter_frequency_hz: f64,
+    /// The chatter detector's severity: the RMS of the probe's non-periodic part near the tool's
+    /// modes over that of the quiet cut (chatter is declared at `chatter.enter_ratio`); 0
+    /// before the detector is armed or with it off.
+    pub chatter_severity: f64,
+    /// CLOCK_MONOTONIC time of the probe reading at which the current chatter episode began,
+    /// ns; 0 while the axis does not chatter.
+    pub chatter_since_ns: u64,
 }
 
 /// One control cycle's telemetry, as published over iceoryx2.
@@ -93,7 +107,7 @@ pub struct AxisTelemetry {
 /// it jumps when the control loop skipped cycles after a missed deadline. `run_id` changes when
 /// the publisher restarts, and `sequence` starts again at 0.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, ZeroCopySend)]
-#[type_name("lathe_avc_TelemetrySample_v1")]
+#[type_name("lathe_avc_TelemetrySample_v2")]
 #[repr(C)]
 pub struct TelemetrySample {
     /// Samples offered to the ring before this one in this run (set by the producer).
@@ -126,6 +140,10 @@ pub struct TelemetrySample {
     pub version: u32,
     /// Decimation factor in force: one sample per `decimation` control cycles (set by the producer).
     pub decimation: u32,
+    /// The spindle speed the daemon was told last (`cutting.spindle_speed_rpm`, or a
+    /// SetSpindleSpeed request: the CNC's or the gateway's word), rev/min; the chatter
+    /// detector takes out the spindle's harmonics at it.
+    pub spindle_speed_rpm: f64,
     /// Per axis: radial = 0, tangential = 1.
     pub axes: [AxisTelemetry; TELEMETRY_AXES],
 }

@@ -3,8 +3,8 @@
 //! level to tracing, and the removal of resources left by processes that died (kill -9).
 //!
 //! # Service configuration (why these numbers)
-//! * Publish-subscribe `<name>`, payload [`TelemetrySample`] (408 bytes), type name
-//!   `lathe_avc_TelemetrySample_v1`:
+//! * Publish-subscribe `<name>`, payload [`TelemetrySample`] (464 bytes), type name
+//!   `lathe_avc_TelemetrySample_v2`:
 //!   * `enable_safe_overflow(true)`: when a subscriber's buffer is full the oldest sample in
 //!     *that* subscriber's buffer is overwritten. The publisher never waits and never fails
 //!     because a subscriber is slow or dead; the slow subscriber sees a gap in `sequence`.
@@ -16,7 +16,7 @@
 //!   * `max_publishers` = 1: one daemon per service; a second daemon on the same name fails to
 //!     create its publisher with a clear error instead of interleaving two sample streams.
 //!   * `max_subscribers` = [`MAX_SUBSCRIBERS`] (8): an operator scope, a recorder, tests.
-//!     Shared memory: the data segment is sized for 8 x 8192 samples of 408 B (a 30 MB file in
+//!     Shared memory: the data segment is sized for 8 x 8192 samples of 464 B (a 30 MB file in
 //!     /dev/shm, sparse: a few hundred kB are resident with one subscriber).
 //!   * Publisher: `BackpressureStrategy::DiscardData` (only relevant if a future service were
 //!     made without safe overflow: never retry, never block), 4 loaned samples at most.

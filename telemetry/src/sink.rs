@@ -3,10 +3,12 @@
 
 use super::ring::TelemetryProducer;
 use super::sample::{
-    AxisTelemetry, FLAG_FORCE_SATURATED, FLAG_MEASUREMENT_USED, FLAG_PASSIVE, FLAG_PROBE_FAULT,
-    FLAG_STROKE_LIMITED, TELEMETRY_AXES, TELEMETRY_MAX_STATES, TelemetrySample,
+    AxisTelemetry, FLAG_CHATTER, FLAG_FORCE_SATURATED, FLAG_MEASUREMENT_USED, FLAG_PASSIVE,
+    FLAG_PROBE_FAULT, FLAG_STROKE_LIMITED, TELEMETRY_AXES, TELEMETRY_MAX_STATES, TelemetrySample,
 };
+use lathe_control::chatter_detector::ChatterShared;
 use lathe_control::{ControllerState, CycleRecord, TelemetrySink};
+use std::sync::Arc;
 
 /// A [`TelemetrySink`] over the producer end of the telemetry ring.
 pub struct LoopTelemetry {
@@ -14,6 +16,7 @@ pub struct LoopTelemetry {
     force_limits_n: [f64; TELEMETRY_AXES],
     loop_rate_hz: f64,
     passive: bool,
+    chatter: Option<Arc<ChatterShared>>,
     sample: TelemetrySample,
 }
 
@@ -29,6 +32,7 @@ impl LoopTelemetry {
             force_limits_n,
             loop_rate_hz,
             passive: false,
+            chatter: None,
             sample: TelemetrySample::default(),
         }
     }
@@ -36,6 +40,12 @@ impl LoopTelemetry {
     /// Marks every sample as passive ([`FLAG_PASSIVE`]): the daemon runs with the output off.
     pub fn passive(mut self, passive: bool) -> Self {
         self.passive = passive;
+        self
+    }
+
+    /// Carries the chatter detector's verdicts (`chatter_*`, [`FLAG_CHATTER`]) from `shared`.
+    pub fn chatter(mut self, shared: Arc<ChatterShared>) -> Self {
+        self.chatter = Some(shared);
         self
     }
 }
@@ -52,9 +62,17 @@ impl TelemetrySink for LoopTelemetry {
         s.wake_latency_ns = u32::try_from(r.wake_latency_ns).unwrap_or(u32::MAX);
         s.compute_ns = u32::try_from(r.compute_ns).unwrap_or(u32::MAX);
         s.loop_rate_hz = self.loop_rate_hz;
+        s.spindle_speed_rpm = self.chatter.as_ref().map_or(0.0, |c| c.speed_rpm());
         for (i, axis) in s.axes.iter_mut().enumerate() {
             fill_axis(axis, r, i, self.force_limits_n[i]);
             axis.flags |= flag(self.passive, FLAG_PASSIVE);
+            if let Some(c) = &self.chatter {
+                let status = c.status(i);
+                axis.chatter_frequency_hz = status.frequency_hz;
+                axis.chatter_severity = status.severity;
+                axis.chatter_since_ns = status.since_ns;
+                axis.flags |= flag(status.detected, FLAG_CHATTER);
+            }
         }
         self.producer.notify_state(s.state, s.fault_code);
         let _ = self.producer.push(s);

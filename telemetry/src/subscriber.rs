@@ -45,7 +45,7 @@ impl ReceiverConfig {
     }
 }
 
-/// Something a poll found. Samples travel by value (408 bytes, no allocation per sample).
+/// Something a poll found. Samples travel by value (464 bytes, no allocation per sample).
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Received {

@@ -232,6 +232,7 @@ impl FakePlant {
             force_limit_n: FORCE_LIMIT_N,
             estimated_cutting_force_n: cutting_n,
             estimated_disturbance_n: disturbance_n,
+            ..AxisTelemetry::default()
         }
     }
 }

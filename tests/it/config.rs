@@ -524,6 +524,7 @@ fn the_config_template_documents_exactly_the_keys_of_the_schema() {
     config.axes.radial.force_model_file = Some("x.toml".into());
     config.gateway.users_file = Some("/etc/lathe-avc/gateway-users".into());
     config.axes.radial.lqg.control_rolloff_hz = Some(4000.0);
+    config.chatter.band_high_hz = Some(4000.0);
     if let Some(f) = config.axes.radial.force_model.as_mut() {
         f.identified_depth_of_cut_mm = Some(0.4);
     }

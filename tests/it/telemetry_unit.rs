@@ -26,9 +26,9 @@ fn sample(run_id: u64, sequence: u64, dropped_samples: u64) -> TelemetrySample {
 
 #[test]
 fn sample_layout_has_no_padding() {
-    let axis_fields = 8 + 8 * TELEMETRY_MAX_STATES + 4 + 4 + 6 * 8;
+    let axis_fields = 8 + 8 * TELEMETRY_MAX_STATES + 4 + 4 + 6 * 8 + 3 * 8;
     assert_eq!(std::mem::size_of::<AxisTelemetry>(), axis_fields);
-    let sample_fields = 5 * 8 + 4 + 4 + 8 + 8 + 4 + 4 + 8 + 4 + 4;
+    let sample_fields = 5 * 8 + 4 + 4 + 8 + 8 + 4 + 4 + 8 + 4 + 4 + 8;
     assert_eq!(
         std::mem::size_of::<TelemetrySample>(),
         sample_fields + TELEMETRY_AXES * axis_fields

@@ -147,6 +147,18 @@ impl PeriodSearch {
         }
     }
 
+    /// Forgets the signal and averages the correlations over `time_constant` samples from now
+    /// on (in place: a speed set at run time allocates nothing).
+    pub(super) fn restart(&mut self, time_constant: f64) {
+        for f in &mut self.low {
+            f.z = [0.0; 2];
+        }
+        self.history.clear();
+        self.products = [0.0; MAX_LAGS];
+        self.energy = 0.0;
+        self.alpha = 1.0 / time_constant.max(1.0);
+    }
+
     /// Centres the search on `period` samples, +/- `tolerance` of it; forgets the correlations.
     pub(super) fn centre(&mut self, period: f64, tolerance: f64) {
         let max = self.history.len() - 2;

@@ -34,9 +34,11 @@
 //! [`ChatterDetector::update`] never allocates.
 
 mod filters;
+mod tap;
 
 use filters::{Biquad, DelayLine, PeriodSearch};
 use lathe_hal::AXES;
+pub use tap::{ChatterFeed, ChatterShared, ChatterTap, ProbeSample, PublishedStatus};
 
 /// The slowest spindle speed the detector's revolution memory holds, rev/min; below it the
 /// periodic part is not removed.
@@ -246,12 +248,7 @@ impl ChatterDetector {
         self.refined = false;
         let revolutions = SEARCH_REVOLUTIONS * self.period_samples.max(1.0);
         for a in &mut self.axes {
-            a.search = PeriodSearch::new(
-                a.periodic.len(),
-                self.settings.band_low_hz / 2.0,
-                fs,
-                revolutions,
-            );
+            a.search.restart(revolutions);
             a.search
                 .centre(self.period_samples, self.settings.speed_tolerance);
         }

@@ -1,6 +1,6 @@
 """The lathe-avc telemetry sample as a ctypes structure.
 
-Mirrors `lathe_telemetry::TelemetrySample` (telemetry/src/sample.rs), layout version 1, field
+Mirrors `lathe_telemetry::TelemetrySample` (telemetry/src/sample.rs), layout version 2, field
 for field: `#[repr(C)]` there, ctypes' native C layout here, so offsets, sizes and the alignment
 agree. `check_layout.py` compares this structure with the layout the Rust side prints
 (`tests/subscribers.rs` runs both); change the two together, and bump the version and the type
@@ -18,9 +18,9 @@ TELEMETRY_AXES = 2
 #: Largest Kalman state vector carried per axis.
 TELEMETRY_MAX_STATES = 12
 #: Layout version (`TelemetrySample.version`).
-TELEMETRY_SAMPLE_VERSION = 1
+TELEMETRY_SAMPLE_VERSION = 2
 #: The iceoryx2 type name of the payload.
-TELEMETRY_TYPE_NAME = "lathe_avc_TelemetrySample_v1"
+TELEMETRY_TYPE_NAME = "lathe_avc_TelemetrySample_v2"
 #: Axis names, indexed like `TelemetrySample.axes`.
 AXIS_NAMES = ("radial", "tangential")
 #: Controller states (`TelemetrySample.state`), the supervisor's numbering.
@@ -32,6 +32,7 @@ FLAG_FORCE_SATURATED = 1 << 1
 FLAG_STROKE_LIMITED = 1 << 2
 FLAG_PROBE_FAULT = 1 << 3
 FLAG_PASSIVE = 1 << 4  # the daemon runs `run --passive` (zero command: a baseline)
+FLAG_CHATTER = 1 << 5  # the daemon's detector declares chatter on the axis
 
 
 def state_name(value):
@@ -53,6 +54,9 @@ class AxisTelemetry(ctypes.Structure):
         ("force_limit_n", ctypes.c_double),
         ("estimated_cutting_force_n", ctypes.c_double),
         ("estimated_disturbance_n", ctypes.c_double),
+        ("chatter_frequency_hz", ctypes.c_double),
+        ("chatter_severity", ctypes.c_double),
+        ("chatter_since_ns", ctypes.c_uint64),
     ]
 
 
@@ -74,6 +78,7 @@ class TelemetrySample(ctypes.Structure):
         ("loop_rate_hz", ctypes.c_double),
         ("version", ctypes.c_uint32),
         ("decimation", ctypes.c_uint32),
+        ("spindle_speed_rpm", ctypes.c_double),
         ("axes", AxisTelemetry * TELEMETRY_AXES),
     ]
 

@@ -126,6 +126,35 @@ pub struct SupervisorConfig {
     /// vibration check uses.
     #[serde(default = "default_vibration_window")]
     pub vibration_window_cycles: u32,
+    /// `chatter_action`: what the daemon does when its online detector (`[chatter]`) declares
+    /// chatter: "alarm" (an event, the telemetry flag and the run summary's episode; control
+    /// goes on), "fault" (a latched fault 220 + axis, zero command) or "off" (no detector).
+    #[serde(default)]
+    pub chatter_action: ChatterAction,
+}
+
+/// `supervisor.chatter_action`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ChatterAction {
+    /// An event and the telemetry flag; control goes on.
+    #[default]
+    Alarm,
+    /// A latched fault, zero command.
+    Fault,
+    /// The detector does not run.
+    Off,
+}
+
+impl ChatterAction {
+    /// The configuration's spelling.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Alarm => "alarm",
+            Self::Fault => "fault",
+            Self::Off => "off",
+        }
+    }
 }
 
 impl Default for SupervisorConfig {
@@ -137,6 +166,7 @@ impl Default for SupervisorConfig {
             missed_deadline_streak: default_missed_streak(),
             vibration_limit_m: default_vibration_limit(),
             vibration_window_cycles: default_vibration_window(),
+            chatter_action: ChatterAction::default(),
         }
     }
 }
@@ -223,7 +253,7 @@ fn default_chatter_window() -> f64 {
     0.01
 }
 fn default_chatter_baseline() -> f64 {
-    2.0
+    5.0
 }
 fn default_chatter_enter() -> f64 {
     4.0

@@ -115,6 +115,12 @@ pub(super) const KEYS: &[KeyDoc] = &[
         "time constant of the vibration check's running mean and RMS",
     ),
     key(
+        "supervisor.chatter_action",
+        "-",
+        "\"alarm\"",
+        "when the online detector ([chatter]) declares chatter: \"alarm\" (event, telemetry flag, summary episode; control goes on), \"fault\" (latched fault 220 + axis, zero command) or \"off\" (no detector)",
+    ),
+    key(
         "chatter.band_low_hz",
         "Hz",
         "500.0",
@@ -135,7 +141,7 @@ pub(super) const KEYS: &[KeyDoc] = &[
     key(
         "chatter.baseline_s",
         "s",
-        "2.0",
+        "5.0",
         "time constant of the quiet cut's baseline (learned while the severity is under exit_ratio)",
     ),
     key(

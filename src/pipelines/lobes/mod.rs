@@ -32,6 +32,12 @@ pub struct LobesReport {
     /// With `--time-domain`: the simulated lathe cut at multiples of the limit.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub time_domain: Vec<crate::study::chatter::TimeDomainRun>,
+    /// With `--detection`: the online detector on depth ramps through the limit.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub detection: Vec<crate::study::detection::RampCheck>,
+    /// With `--false-alarms-s`: the online detector on stable cuts.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub false_alarms: Vec<crate::study::detection::QuietCheck>,
 }
 
 /// One axis of [`LobesReport`].
@@ -110,6 +116,8 @@ pub fn report(
         method: METHOD,
         assumption,
         time_domain: Vec::new(),
+        detection: Vec::new(),
+        false_alarms: Vec::new(),
         axes: axes
             .iter()
             .map(|a| AxisReport {
@@ -174,7 +182,10 @@ pub fn write_outputs(
     written.push(json);
     let specs: Vec<PanelSpec> = axes
         .iter()
-        .map(|a| with_time_domain(panel(a), a.name, &report.time_domain))
+        .map(|a| {
+            let spec = with_time_domain(panel(a), a.name, &report.time_domain);
+            with_detection(spec, a.name, &report.detection)
+        })
         .collect();
     let panels: Vec<_> = specs.iter().map(PanelSpec::panel).collect();
     let title = format!(
@@ -265,6 +276,24 @@ fn with_time_domain(
             label.to_string(),
             marker,
         ));
+    }
+    spec
+}
+
+/// `spec` with the detection ramps of `axis` marked: a cross at the depth where the detector
+/// declared chatter (on a ramp through the limit, the depth the cut reached before anyone was
+/// told).
+fn with_detection(
+    mut spec: PanelSpec,
+    axis: &str,
+    runs: &[crate::study::detection::RampCheck],
+) -> PanelSpec {
+    for r in runs.iter().filter(|r| r.axis == axis) {
+        if let Some(depth) = r.detected_depth_mm {
+            let label = format!("detector declared chatter ({}, depth ramp)", r.state);
+            spec.points
+                .push((r.spindle_speed_rpm, depth, label, Marker::Cross));
+        }
     }
     spec
 }

@@ -3,6 +3,7 @@
 
 use super::{DaemonError, Prepared};
 use crate::config::RealtimeConfig;
+use lathe_control::chatter_detector::ChatterShared;
 use lathe_control::log_ring::LogProducer;
 use lathe_control::sched::{RealtimeStatus, setup_current_thread};
 use lathe_control::{ControlLoop, ControllerState, LoopShared, LoopStats, TelemetrySink};
@@ -132,6 +133,7 @@ pub(super) fn supervise(
     duration_s: Option<f64>,
     started: Instant,
     requests: Option<&lathe_telemetry::RequestReceiver>,
+    chatter: &ChatterShared,
 ) {
     let watchdog = sd_notify::watchdog_enabled();
     let tick = watchdog.map_or(Duration::from_millis(100), |w| {
@@ -171,7 +173,7 @@ pub(super) fn supervise(
             shared.reset_request.store(true, Ordering::Release);
         }
         if let Some(requests) = requests {
-            poll_requests(shared, requests);
+            poll_requests(shared, requests, chatter);
         }
         if duration_s.is_some_and(|d| started.elapsed().as_secs_f64() >= d) {
             shared.stop.store(true, Ordering::Release);
@@ -184,8 +186,13 @@ pub(super) fn supervise(
 }
 
 /// Applies every waiting request: ResetFault as SIGUSR1 (`reset_request`), RequestStop as
-/// SIGTERM (`stop`); each logged with the user who asked.
-fn poll_requests(shared: &LoopShared, requests: &lathe_telemetry::RequestReceiver) {
+/// SIGTERM (`stop`), SetSpindleSpeed to the chatter detector; each logged with the user who
+/// asked.
+fn poll_requests(
+    shared: &LoopShared,
+    requests: &lathe_telemetry::RequestReceiver,
+    chatter: &ChatterShared,
+) {
     use lathe_telemetry::RequestKind;
     loop {
         let request = match requests.try_receive() {
@@ -209,6 +216,20 @@ fn poll_requests(shared: &LoopShared, requests: &lathe_telemetry::RequestReceive
                 tracing::info!("stop requested by {user:?} (request {})", request.sequence);
                 shared.stop.store(true, Ordering::Release);
             }
+            Some(RequestKind::SetSpindleSpeed)
+                if request.value.is_finite() && request.value >= 0.0 =>
+            {
+                tracing::info!(
+                    "spindle speed {} rev/min from {user:?} (request {})",
+                    request.value,
+                    request.sequence
+                );
+                chatter.request_speed_rpm(request.value);
+            }
+            Some(RequestKind::SetSpindleSpeed) => tracing::warn!(
+                "spindle speed {} rev/min from {user:?} ignored: expected a finite speed >= 0",
+                request.value
+            ),
             None => tracing::warn!(
                 "control request of unknown kind {} from {user:?} ignored",
                 request.kind
@@ -238,14 +259,15 @@ mod tests {
     /// A ResetFault request sets `reset_request` (as SIGUSR1), a RequestStop sets `stop` (as
     /// SIGTERM) and the supervisor returns.
     #[test]
-    fn requests_reset_the_fault_and_stop_the_loop() {
+    fn requests_reset_the_fault_set_the_speed_and_stop_the_loop() {
         let service = format!("lathe-avc-test/requests-{}", std::process::id());
         let shared = Arc::new(LoopShared::default());
-        let s = Arc::clone(&shared);
+        let chatter = Arc::new(ChatterShared::new(2200.0));
+        let (s, c) = (Arc::clone(&shared), Arc::clone(&chatter));
         let name = service.clone();
         let supervisor = std::thread::spawn(move || {
             let receiver = RequestReceiver::open(&name, "lathe-avc-test-daemon").unwrap();
-            supervise(&s, None, Instant::now(), Some(&receiver));
+            supervise(&s, None, Instant::now(), Some(&receiver), &c);
         });
         let mut sender = RequestSender::open(&service, "lathe-avc-test-gateway").unwrap();
         wait_for("the daemon's subscriber", || sender.subscribers() > 0);
@@ -253,6 +275,11 @@ mod tests {
         wait_for("the reset request", || {
             shared.reset_request.load(Ordering::Acquire)
         });
+        sender
+            .send_value(RequestKind::SetSpindleSpeed, 2310.0, "cnc")
+            .unwrap();
+        wait_for("the speed", || chatter.speed_rpm() == 2310.0);
+        assert_eq!(chatter.take_speed_request_rpm(), Some(2310.0));
         assert!(!shared.stop.load(Ordering::Acquire));
         sender.send(RequestKind::RequestStop, "alice").unwrap();
         wait_for("the stop", || supervisor.is_finished());

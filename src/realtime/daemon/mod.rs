@@ -2,19 +2,23 @@
 //! non-real-time supervisor thread (systemd notification, watchdog, duration, fault reset),
 //! signals, and the summary at the end.
 
+mod chatter;
 mod control_thread;
 mod prepare;
 mod summary;
 mod telemetry;
 
+pub use chatter::{ChatterEpisode, ChatterSummary};
 pub use prepare::{
     Prepared, build_hal, period_ns, prepare, prepare_with, robust_controller, supervisor_for,
 };
 pub use summary::{AxisRunSummary, FaultRecord, RunSummary, TelemetrySummary};
 
+use chatter::{start_chatter, stop_chatter};
 use control_thread::{
     daemon_loop, install_signals, report_realtime, spawn_control_thread, stop_logger, supervise,
 };
+use lathe_control::chatter_detector::ChatterShared;
 use prepare::guards_of;
 use summary::{summarize, write_summary};
 use telemetry::{open_requests, start_telemetry, stop_telemetry};
@@ -44,6 +48,9 @@ pub struct RunOptions {
     /// Observe only: the loop, the estimator, the supervisor and telemetry run, the command
     /// stays zero (a passive record of a cut, for `commission --passive-record FILE`).
     pub passive: bool,
+    /// Simulated backend only: the depth grows linearly over `duration_s` (the depth-ramp
+    /// experiment: where the cut starts to chatter, and when the detector says so).
+    pub depth_ramp: Option<crate::plant::DepthRampMm>,
 }
 
 /// Why the daemon could not run.
@@ -106,16 +113,19 @@ pub fn run(loaded: &LoadedConfig, options: &RunOptions) -> Result<RunSummary, Da
     let config = &loaded.config;
     // Held until the end: one daemon per CAN interface and per telemetry service.
     let _guards = guards_of(config).map_err(DaemonError::AlreadyRunning)?;
-    let (telemetry, publisher) = start_telemetry(config, options.passive)?;
-    let prepared = match prepare(loaded, options) {
-        Ok(prepared) => prepared,
+    let shared = Arc::new(LoopShared::default());
+    let chatter_shared = Arc::new(ChatterShared::new(config.cutting.spindle_speed_rpm));
+    let (telemetry, publisher) = start_telemetry(config, options.passive, &chatter_shared)?;
+    let started = start_chatter(config, options, telemetry, &shared, &chatter_shared)
+        .and_then(|tapped| prepare(loaded, options).map(|prepared| (tapped, prepared)));
+    let ((telemetry, detector), prepared) = match started {
+        Ok(started) => started,
         Err(e) => {
             let _ = stop_telemetry(publisher);
             return Err(e);
         }
     };
     let backend = prepared.hal.name();
-    let shared = Arc::new(LoopShared::default());
     install_signals(&shared)?;
     let log_stop = Arc::new(AtomicBool::new(false));
     let (log, log_thread) = spawn_logger(1024, Arc::clone(&log_stop))
@@ -129,15 +139,23 @@ pub fn run(loaded: &LoadedConfig, options: &RunOptions) -> Result<RunSummary, Da
     if refuse {
         let _ = rt.handle.join();
         stop_logger(&log_stop, log_thread);
+        let _ = stop_chatter(detector);
         let _ = stop_telemetry(publisher);
         return Err(DaemonError::RealtimeRefused(rt.status.missing().join("; ")));
     }
     let requests = open_requests(config);
     let started = Instant::now();
-    supervise(&shared, options.duration_s, started, requests.as_ref());
+    supervise(
+        &shared,
+        options.duration_s,
+        started,
+        requests.as_ref(),
+        &chatter_shared,
+    );
     let joined = rt.handle.join();
     let wall_s = started.elapsed().as_secs_f64();
     stop_logger(&log_stop, log_thread);
+    let chatter_summary = stop_chatter(detector);
     let telemetry_stats = stop_telemetry(publisher);
     let (mut hal, stats) = joined
         .ok()
@@ -146,6 +164,7 @@ pub fn run(loaded: &LoadedConfig, options: &RunOptions) -> Result<RunSummary, Da
     let _ = hal.deactivate();
     let mut summary = summarize(loaded, backend, wall_s, &stats, rt.status);
     summary.telemetry = telemetry_stats;
+    summary.chatter = chatter_summary;
     summary.can_session = hal.can_session_stats();
     if let Some(path) = &options.summary {
         write_summary(path, &summary)?;

@@ -124,6 +124,21 @@ pub(super) fn guards_of(
     Ok(guards)
 }
 
+/// The simulated lathe of `config` cutting the depth `ramp` over `duration_s`.
+fn ramp_plant_spec(
+    config: &crate::config::Config,
+    ramp: crate::plant::DepthRampMm,
+    duration_s: f64,
+) -> Result<lathe_hal::sim::SimPlantSpec, DaemonError> {
+    let cut = crate::plant::Cut {
+        depth_of_cut_mm: ramp.reference_mm(),
+        ..crate::plant::Cut::configured(config)
+    };
+    let mut spec = crate::plant::sim_plant_spec_cutting(config, config.sim.seed, &cut)?;
+    spec.depth_ramp = Some(ramp.plant_ramp(duration_s));
+    Ok(spec)
+}
+
 /// The backend `loaded` names (the simulated lathe with `options.sim_faults`, or SocketCAN),
 /// built but not configured.
 pub fn build_hal(
@@ -133,9 +148,16 @@ pub fn build_hal(
     let config = &loaded.config;
     match config.hal.backend {
         HalBackend::Sim => {
-            let spec = sim_plant_spec(config, config.sim.seed)?;
+            let spec = match (options.depth_ramp, options.duration_s) {
+                (Some(ramp), Some(duration_s)) => ramp_plant_spec(config, ramp, duration_s)?,
+                _ => sim_plant_spec(config, config.sim.seed)?,
+            };
             Ok(Box::new(SimHal::new(spec, options.sim_faults.clone())))
         }
+        HalBackend::Socketcan if options.depth_ramp.is_some() => Err(DaemonError::Backend(
+            HalBackend::Socketcan,
+            "--depth-ramp-mm applies to the simulated backend only (on a machine, the CNC program ramps the depth)",
+        )),
         HalBackend::Socketcan => {
             if !options.sim_faults.is_empty() {
                 return Err(DaemonError::Backend(

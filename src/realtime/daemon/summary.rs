@@ -59,6 +59,9 @@ pub struct RunSummary {
     /// the running phase, missed cycles, superseded samples, the last drift reading); absent on
     /// the simulated backend.
     pub can_session: Option<lathe_hal::can::SessionStats>,
+    /// What the online chatter detector did: per axis its episodes (absent with
+    /// `supervisor.chatter_action = "off"`).
+    pub chatter: Option<super::ChatterSummary>,
 }
 
 /// One axis of the run summary: measured by the loop, so it holds for every backend.
@@ -139,6 +142,7 @@ pub(super) fn summarize(
         final_command_enabled: stats.last_command.enable,
         telemetry: None,
         can_session: None,
+        chatter: None,
         axes: lathe_hal::Axis::ALL
             .iter()
             .zip(&stats.axes)

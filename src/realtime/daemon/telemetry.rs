@@ -24,6 +24,7 @@ pub(super) type TelemetryStart = (Box<dyn TelemetrySink + Send>, Publisher);
 pub(super) fn start_telemetry(
     config: &crate::config::Config,
     passive: bool,
+    chatter: &Arc<lathe_control::chatter_detector::ChatterShared>,
 ) -> Result<TelemetryStart, DaemonError> {
     use crate::telemetry::{publisher_config, ring_config};
     use lathe_telemetry::{LoopTelemetry, TelemetryError, spawn_publisher, telemetry_channel};
@@ -47,7 +48,8 @@ pub(super) fn start_telemetry(
                 config.axes.tangential.actuator.force_limit_n,
             ];
             let sink = LoopTelemetry::new(producer, limits, config.controller.loop_rate_hz)
-                .passive(passive);
+                .passive(passive)
+                .chatter(Arc::clone(chatter));
             Ok((Box::new(sink), Some((handle, stop))))
         }
         Err(e @ TelemetryError::ServiceTaken { .. }) => {
