@@ -54,7 +54,7 @@ pub enum Command {
         #[arg(long)]
         allow_fragile: bool,
         /// Draw per axis the loop's Bode plot with |S| and |T|, and its Nyquist plot, with the
-        /// margins marked, into DIR (created when missing): loop-<axis> and nyquist-<axis>,
+        /// margins marked, into DIR (created when missing): `loop-<axis>` and `nyquist-<axis>`,
         /// PNG and SVG.
         #[arg(long, value_name = "DIR", value_parser = crate::cli_args::output_dir)]
         plot: Option<PathBuf>,
@@ -114,10 +114,11 @@ pub enum Command {
     Gateway(commands::gateway::GatewayArgs),
     /// Manage the gateway's operators' file (salted password hashes): `gateway-user add NAME`.
     GatewayUser(commands::gateway::GatewayUserArgs),
-    /// Write the manual pages (DIR/man: lathe-avc.1 and one page per subcommand) and the bash,
-    /// zsh and fish completions (DIR/completions), from this command line's definition. The
-    /// repository keeps them in docs/ (`generate-docs --out docs`); the Debian package
-    /// installs them.
+    /// Write the manual pages (DIR/man: lathe-avc.1 and one page per subcommand), the bash,
+    /// zsh and fish completions (DIR/completions) and the user guide's command and
+    /// configuration-key references (DIR/src/reference), from this command line's definition
+    /// and the configuration schema. The repository keeps them in docs/ (`generate-docs --out
+    /// docs`); the Debian package installs the pages and completions.
     GenerateDocs {
         /// Directory to write into (created when missing); files there are overwritten.
         #[arg(long, value_name = "DIR", value_parser = crate::cli_args::output_dir)]

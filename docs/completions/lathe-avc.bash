@@ -903,7 +903,7 @@ _lathe__avc() {
             return 0
             ;;
         lathe__subcmd__avc__subcmd__simulate)
-            opts="-c -h -V --config --duration --duration-s --seed --out --truth --json --spindle-speed-rpm --depth-of-cut-mm --overlap --help --version"
+            opts="-c -h -V --config --duration --duration-s --seed --out --truth --json --spindle-speed-rpm --depth-of-cut-mm --depth-ramp-mm --overlap --help --version"
             if [[ ${cur} == -* || ${COMP_CWORD} -eq 2 ]] ; then
                 COMPREPLY=( $(compgen -W "${opts}" -- "${cur}") )
                 return 0
@@ -942,6 +942,10 @@ _lathe__avc() {
                     return 0
                     ;;
                 --depth-of-cut-mm)
+                    COMPREPLY=($(compgen -f "${cur}"))
+                    return 0
+                    ;;
+                --depth-ramp-mm)
                     COMPREPLY=($(compgen -f "${cur}"))
                     return 0
                     ;;

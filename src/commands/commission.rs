@@ -51,7 +51,7 @@ pub struct CommissionArgs {
     pub sim_faults: Vec<lathe_hal::sim::ScheduledFault>,
     /// After the open-loop run, run the configuration's P-LQG law (a design `run` accepts)
     /// with the multisine added to its command and measure the controlled tool's compliance
-    /// (report.json's `closed_loop`, closed-loop-<axis> figures); the same safety rules.
+    /// (report.json's `closed_loop`, `closed-loop-<axis>` figures); the same safety rules.
     #[arg(long)]
     pub closed_loop: bool,
     /// Print report.json to stdout instead of the text summary.

@@ -56,7 +56,7 @@ pub struct LobesArgs {
     #[arg(long)]
     pub json: bool,
     /// Write lobes.json, the figures (lobes.png, lobes.svg) and each axis's compliance as a
-    /// tab-separated FRF (frf-<axis>-<state>.tsv: frequency Hz, real and imaginary m/N) into
+    /// tab-separated FRF (`frf-<axis>-<state>.tsv`: frequency Hz, real and imaginary m/N) into
     /// DIR (created when missing).
     #[arg(long, value_name = "DIR", value_parser = output_dir)]
     pub out: Option<PathBuf>,

@@ -86,10 +86,12 @@ fn tree(dir: &Path) -> Vec<PathBuf> {
     out
 }
 
-/// docs/man and docs/completions are exactly what `generate-docs` writes: each generated file
-/// is committed with the same bytes, nothing else is there, and every subcommand has its page.
+/// docs/man, docs/completions and the guide's generated references (docs/src/reference: every
+/// command's help, every configuration key of the schema) are exactly what `generate-docs`
+/// writes: each generated file is committed with the same bytes, nothing else is there, and
+/// every subcommand has its page.
 #[test]
-fn the_committed_man_pages_and_completions_are_generated() {
+fn the_committed_man_pages_completions_and_references_are_generated() {
     const REGENERATE: &str = "regenerate them: cargo run --release -- generate-docs --out docs";
     let dir = std::env::temp_dir().join(format!("lathe-avc-docs-{}", std::process::id()));
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
@@ -110,6 +112,8 @@ fn the_committed_man_pages_and_completions_are_generated() {
         .chain([
             "man/lathe-avc.1".into(),
             "completions/lathe-avc.bash".into(),
+            "src/reference/commands.md".into(),
+            "src/reference/configuration-keys.md".into(),
         ])
     {
         assert!(
@@ -127,7 +131,7 @@ fn the_committed_man_pages_and_completions_are_generated() {
             file.display()
         );
     }
-    for sub in ["man", "completions"] {
+    for sub in ["man", "completions", "src/reference"] {
         for file in tree(&docs.join(sub)) {
             let file = Path::new(sub).join(file);
             assert!(
