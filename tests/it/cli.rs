@@ -285,15 +285,13 @@ fn flags_carry_their_unit_and_the_old_spelling_still_works() {
             "{command} --help:\n{help}"
         );
     }
-    let readme = include_str!("../../README.md");
-    let commands = readme
-        .split("## Commands")
-        .nth(1)
-        .and_then(|t| t.split("\n### ").next())
-        .unwrap_or_default();
-    assert!(commands.contains("--duration-s S"), "README command table");
+    let commands = include_str!("../../docs/src/commands.md");
+    assert!(
+        commands.contains("--duration-s S"),
+        "docs/src/commands.md's command table"
+    );
     assert!(
         !commands.contains("[--duration S]"),
-        "the README's command table still spells --duration"
+        "the command table of docs/src/commands.md still spells --duration"
     );
 }

@@ -645,19 +645,25 @@ fn the_documented_defaults_are_the_code_defaults() {
 }
 
 #[test]
-fn every_key_of_the_readme_configuration_reference_is_in_the_template() {
-    let readme = include_str!("../../README.md");
-    let section = |start: &str, end: &str| -> &str {
-        let a = readme
+fn every_key_of_the_guides_configuration_reference_is_in_the_template() {
+    // The chapter docs/src/configuration.md (all of it) and the CAN chapter's "Config keys".
+    let can = include_str!("../../docs/src/can.md");
+    let section = |text: &'static str, start: &str, end: &str| -> &'static str {
+        let a = text
             .find(start)
-            .unwrap_or_else(|| panic!("README lacks {start}"));
-        let rest = &readme[a + start.len()..];
+            .unwrap_or_else(|| panic!("docs/src/can.md lacks {start}"));
+        let rest = &text[a + start.len()..];
         &rest[..rest.find(end).unwrap_or(rest.len())]
     };
+    let configuration = include_str!("../../docs/src/configuration.md");
+    assert!(
+        configuration.starts_with("# Configuration reference"),
+        "docs/src/configuration.md is not the configuration reference"
+    );
     let reference = format!(
         "{}{}",
-        section("## Configuration reference", "\n## "),
-        section("### Config keys", "\n### ")
+        configuration,
+        section(can, "### Config keys", "\n### ")
     );
     let documented: Vec<String> = template::KEYS
         .iter()
@@ -703,11 +709,11 @@ fn every_key_of_the_readme_configuration_reference_is_in_the_template() {
             .any(|d| d == token || d.ends_with(&format!(".{token}")));
         assert!(
             found,
-            "README configuration reference key `{token}` is not in the template"
+            "the guide's configuration reference key `{token}` is not in the template"
         );
         checked += 1;
     }
-    assert!(checked > 80, "only {checked} keys found in the README");
+    assert!(checked > 80, "only {checked} keys found in the guide");
 }
 
 #[test]

@@ -1,16 +1,18 @@
-//! The README carries the CAN protocol verbatim (hal/src/can/PROTOCOL.md is its source, also
-//! shown in the rustdoc), names every subcommand the binary has, and gives the test command .ci/run runs.
-//! The man pages and completions in docs/ are what `lathe-avc generate-docs` makes.
+//! The guide's CAN chapter (docs/src/can.md) carries the CAN protocol verbatim
+//! (hal/src/can/PROTOCOL.md is its source, also shown in the rustdoc), its command reference
+//! names every subcommand the binary has, and the README gives the test command .ci/run runs.
+//! The man pages, completions and the guide's two generated references in docs/ are what
+//! `lathe-avc generate-docs` makes.
 
 use std::path::{Path, PathBuf};
 
 #[test]
-fn the_readme_carries_the_can_protocol_verbatim() {
-    let readme = include_str!("../../README.md");
+fn the_guide_carries_the_can_protocol_verbatim() {
+    let chapter = include_str!("../../docs/src/can.md");
     let protocol = include_str!("../../hal/src/can/PROTOCOL.md").trim();
     assert!(
-        readme.contains(protocol),
-        "README.md's CAN section differs from hal/src/can/PROTOCOL.md: paste it again"
+        chapter.contains(protocol),
+        "docs/src/can.md differs from hal/src/can/PROTOCOL.md: paste it again"
     );
 }
 
@@ -35,12 +37,12 @@ fn subcommands() -> Vec<String> {
 }
 
 #[test]
-fn the_readme_documents_every_subcommand() {
-    let readme = include_str!("../../README.md");
+fn the_command_reference_documents_every_subcommand() {
+    let commands = include_str!("../../docs/src/commands.md");
     for c in subcommands() {
         assert!(
-            readme.contains(&format!("| `{c}")),
-            "README's command table lacks `{c}`"
+            commands.contains(&format!("| `{c}")),
+            "the command table of docs/src/commands.md lacks `{c}`"
         );
     }
 }

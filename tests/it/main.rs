@@ -24,6 +24,7 @@ mod design;
 mod disturbance;
 mod docs;
 mod faults;
+mod guide;
 mod identify;
 mod identity;
 mod linalg_props;
