@@ -44,6 +44,7 @@ pub enum Command {
     /// screen and the predicted reduction per axis. Exits non-zero when a screen point is
     /// unstable (unless --allow-fragile).
     Design {
+        /// The configuration file (`--config`; the embedded default without it).
         #[command(flatten)]
         config: ConfigArg,
         /// Print JSON instead of text: the law exactly as the daemon runs it.
@@ -64,6 +65,7 @@ pub enum Command {
     /// delay, the predicted reduction per axis and the mismatch screen's worst case; names the
     /// best.
     Plan {
+        /// The configuration file (`--config`; the embedded default without it).
         #[command(flatten)]
         config: ConfigArg,
         /// Print JSON instead of text.

@@ -19,6 +19,7 @@
 //!
 //! The real-time path is the `lathe-control` crate (the law, the loop, the supervisor) over a
 //! `lathe-hal` backend; everything here runs before the loop starts or in non-real-time threads.
+#![warn(missing_docs)]
 
 pub mod chatter;
 pub mod cli;

@@ -17,6 +17,7 @@
 //! | [`log_ring`] | lock-free logging from the control thread, and its logger thread |
 //! | [`clock`] | CLOCK_MONOTONIC/CLOCK_REALTIME, absolute sleeps, the cycle schedule |
 //! | [`sched`] | mlockall, a prefaulted stack, SCHED_FIFO, CPU affinity |
+#![warn(missing_docs)]
 
 pub mod chatter_detector;
 pub mod clock;

@@ -29,7 +29,7 @@ pub struct FeedSettings {
 /// An event for the Machine object.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MachineEvent {
-    /// "running -> faulted: <reason> (code N)" and the like.
+    /// `"running -> faulted: <reason> (code N)"` and the like.
     pub message: String,
     /// OPC UA severity, 1-1000.
     pub severity: u16,

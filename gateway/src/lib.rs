@@ -9,6 +9,7 @@
 //!     ▲                                   events, baseline) ──snapshot every 100 ms──► tokio:
 //!     └──iceoryx2 <service>/requests◄──── feed thread ◄──ResetFault/RequestStop── OPC UA server
 //! ```
+#![warn(missing_docs)]
 
 pub mod baseline;
 pub mod feed;

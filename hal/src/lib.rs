@@ -18,6 +18,7 @@
 //! Errors are split by where they happen: the real-time calls return [`RtError`] (`Copy`, no
 //! heap; the CAN backend's own faults in [`RtError::Can`]), the others [`SetupError`] (text
 //! naming the device, file or key). Both have an [`ErrorKind`].
+#![warn(missing_docs)]
 
 pub mod can;
 mod error;

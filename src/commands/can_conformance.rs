@@ -12,6 +12,7 @@ pub struct CanConformanceArgs {
     /// SocketCAN interface the device is on (replaces the config's can.interface).
     #[arg(long, value_name = "IFACE")]
     pub iface: String,
+    /// The configuration file (`--config`; the embedded default without it).
     #[command(flatten)]
     pub config: ConfigArg,
     /// Print the results as JSON instead of a table.

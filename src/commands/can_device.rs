@@ -27,6 +27,7 @@ pub struct CanDeviceArgs {
     /// SocketCAN interface to play the nodes on (replaces the config's can.interface).
     #[arg(long, value_name = "IFACE")]
     pub iface: String,
+    /// The configuration file (`--config`; the embedded default without it).
     #[command(flatten)]
     pub config: ConfigArg,
     /// Run the emulator under SCHED_FIFO at this priority (1-99). It stands for the nodes' own

@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 /// Arguments of `commission`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct CommissionArgs {
+    /// The configuration file (`--config`; the embedded default without it).
     #[command(flatten)]
     pub config: ConfigArg,
     /// Directory for plant.toml, report.json and the figures (created when missing; checked

@@ -11,6 +11,7 @@ use std::path::PathBuf;
 /// Arguments of `gateway`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct GatewayArgs {
+    /// The configuration file (`--config`; the embedded default without it).
     #[command(flatten)]
     pub config: ConfigArg,
     /// Where to listen, opc.tcp://HOST:PORT (default: `gateway.endpoint`,
@@ -32,6 +33,7 @@ pub struct GatewayArgs {
 /// Arguments of `gateway-user`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct GatewayUserArgs {
+    /// What to do with the users file.
     #[command(subcommand)]
     pub action: GatewayUserAction,
 }
@@ -50,6 +52,7 @@ pub enum GatewayUserAction {
         /// The users file (default: `gateway.users_file` of --config).
         #[arg(long, value_name = "FILE")]
         users_file: Option<PathBuf>,
+        /// The configuration file (`--config`; the embedded default without it).
         #[command(flatten)]
         config: ConfigArg,
     },

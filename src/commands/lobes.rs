@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 /// `lathe-avc lobes`.
 #[derive(Debug, clap::Args)]
 pub struct LobesArgs {
+    /// The configuration file (`--config`; the embedded default without it).
     #[command(flatten)]
     pub config: ConfigArg,
     /// Take the tool from the simulated lathe's truth (the `[sim]` mismatch factors, the tool

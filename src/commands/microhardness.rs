@@ -19,6 +19,7 @@ use crate::microhardness::{
 /// embedded configs/sim.toml); each flag overrides its key.
 #[derive(Debug, Clone, clap::Args)]
 pub struct MicrohardnessArgs {
+    /// The configuration file (`--config`; the embedded default without it).
     #[command(flatten)]
     pub config: ConfigArg,
     /// Workpiece diameter D, mm (default: cutting.workpiece_diameter_mm).

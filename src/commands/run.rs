@@ -12,6 +12,7 @@ use std::path::PathBuf;
 /// Arguments of `run`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct RunArgs {
+    /// The configuration file (`--config`; the embedded default without it).
     #[command(flatten)]
     pub config: ConfigArg,
     /// Stop by itself after this many seconds, finite and > 0 (default: run until

@@ -10,6 +10,7 @@ use std::path::PathBuf;
 /// Arguments of `simulate`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct SimulateArgs {
+    /// The configuration file (`--config`; the embedded default without it).
     #[command(flatten)]
     pub config: ConfigArg,
     /// Simulated cutting time per run, s (finite and > 0). `--duration` is the old spelling.

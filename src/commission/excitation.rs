@@ -77,7 +77,7 @@ impl AxisLimits {
 }
 
 /// The period at `rate_hz`: the power of two nearest to a line spacing of
-/// [`LINE_SPACING_HZ`].
+/// `LINE_SPACING_HZ`.
 pub fn period_for(rate_hz: f64) -> usize {
     let exact = (rate_hz / LINE_SPACING_HZ).max(16.0);
     1usize << (exact.log2().round() as u32)

@@ -139,8 +139,8 @@ impl SingleMode {
 
 /// What a single mode (eq. 25 with the lag and the delay: the model the controller is
 /// designed on) leaves unexplained in the measured response: the largest sustained
-/// departure, at least [`SUSTAINED_LINES`] neighbouring lines each more than
-/// [`RESIDUAL_SIGMA`] standard deviations and [`RESIDUAL_DB`] dB from the model (one line
+/// departure, at least `SUSTAINED_LINES` neighbouring lines each more than
+/// `RESIDUAL_SIGMA` standard deviations and `RESIDUAL_DB` dB from the model (one line
 /// alone can be the noise's tail; a mode spans many).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Residual {

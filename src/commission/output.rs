@@ -1,7 +1,7 @@
 //! What `commission` writes: `plant.toml` (a configuration fragment to `include`, every value
 //! with its unit, the date and its uncertainty), `report.json` (everything measured; the
 //! responses in [`ReportAxis`]'s form, which `lobes --frf` reads back), and the figures
-//! ([`super::figures`]).
+//! (`super::figures`).
 
 use super::closed_loop::Agreement;
 use super::fit::PlantFit;

@@ -2,7 +2,7 @@
 //!
 //! Every key carries its unit in its name (`_hz`, `_m`, `_N`, `_kg` ...). Parsing is strict
 //! (`deny_unknown_fields`): a misspelt key is an error, never silently ignored. After parsing,
-//! [`validate`] checks physical sense (positive masses, stable force models, positive definite
+//! `validate` checks physical sense (positive masses, stable force models, positive definite
 //! weights ...) and every problem is reported with the file, line and column of the key.
 //!
 //! The shipped files are `configs/sim.toml` (the embedded default: the simulated lathe, physically

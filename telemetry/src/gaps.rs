@@ -71,7 +71,7 @@ pub struct GapTracker {
     pub duplicates: u64,
     /// Ring drops reported by the publisher over the runs seen (from `dropped_samples`).
     pub ring_drops_reported: u64,
-    /// The first [`MAX_RANGES`] gaps.
+    /// The first `MAX_RANGES` gaps.
     pub ranges: Vec<GapRange>,
 }
 

@@ -21,6 +21,7 @@
 //!
 //! Subscribers use [`TelemetryReceiver`] (reconnecting) and [`GapTracker`]; `lathe-avc monitor`
 //! is built on them. [`run_synthetic`] runs a fake loop through the real path for tests/demos.
+#![warn(missing_docs)]
 
 pub mod gaps;
 pub mod layout;

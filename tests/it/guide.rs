@@ -431,3 +431,25 @@ fn the_readme_is_a_front_page_into_the_guide() {
         );
     }
 }
+
+/// The guide promises API documentation without gaps: every library crate of the workspace
+/// warns on a public item without documentation (`cargo doc --workspace --no-deps` is checked
+/// by hand: it builds the documentation, too slow for a test).
+#[test]
+fn every_library_crate_warns_on_missing_docs() {
+    for lib in [
+        "src/lib.rs",
+        "hal/src/lib.rs",
+        "control/src/lib.rs",
+        "telemetry/src/lib.rs",
+        "design/src/lib.rs",
+        "gateway/src/lib.rs",
+    ] {
+        assert!(
+            read(&repo().join(lib))
+                .lines()
+                .any(|l| l.trim() == "#![warn(missing_docs)]"),
+            "{lib} lacks #![warn(missing_docs)]"
+        );
+    }
+}

@@ -5,7 +5,7 @@
 //! and the force model.
 //!
 //! - [`compliance`]: the edge's compliance, passive or with the sampled-data loop closed;
-//! - [`lobes`]: the lobes by the parametric sweep of the characteristic equation over the
+//! - [`lobes()`]: the lobes by the parametric sweep of the characteristic equation over the
 //!   chatter frequency;
 //! - [`lifted`]: an independent check, the spectral radius of the truth's exact linear map over
 //!   one tick (the sampled-data loop and the delay line, all harmonics included).

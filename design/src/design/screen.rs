@@ -259,7 +259,7 @@ pub struct Screen {
     pub axis: &'static str,
     /// Per point, the nominal one first.
     pub results: Vec<ScreenResult>,
-    /// The corners ([`corner_points`]): reported, not gated on.
+    /// The corners (`corner_points`): reported, not gated on.
     pub corners: Vec<ScreenResult>,
 }
 

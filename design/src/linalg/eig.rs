@@ -14,7 +14,7 @@ const SWEEPS_PER_ORDER: usize = 60;
 /// does), then reduced to real Schur form by nalgebra's Francis QR. Balancing matters here:
 /// a badly scaled closed loop such as the tool plant's A - BK (entries from 1e-4 to 1e3)
 /// would otherwise lose digits of its small eigenvalues to the large entries. When that QR
-/// stalls (it has no exceptional shifts), the Hessenberg QR of [`super::hqr`], which has
+/// stalls (it has no exceptional shifts), the Hessenberg QR of `super::hqr`, which has
 /// them, finishes the job.
 pub fn eigenvalues(a: &DMatrix<f64>) -> Result<Vec<Complex<f64>>, LinalgError> {
     eigenvalues_of(a, "A")

@@ -103,7 +103,7 @@ fn kronecker(a: &DMatrix<f64>, q: &DMatrix<f64>) -> Result<DMatrix<f64>, LinalgE
     Ok(DMatrix::from_column_slice(n, n, vec_x.as_slice()))
 }
 
-/// The stationary covariance S of x[k+1] = A x[k] + w[k], cov w = W: the solution of
+/// The stationary covariance S of x[k+1] = A x\[k\] + w\[k\], cov w = W: the solution of
 /// S = A S A' + W, for a Schur-stable A and a positive semidefinite W.
 ///
 /// By Smith doubling, S = sum_k A^k W A'^k summed in blocks of 2^k terms, on A balanced by a

@@ -137,7 +137,7 @@ pub struct AugmentedParts<'a> {
     pub rolloff_hz: Option<f64>,
 }
 
-/// The roll-off's output: the command's high-pass, hp[k] = C x[k] + D u[k].
+/// The roll-off's output: the command's high-pass, hp\[k\] = C x\[k\] + D u\[k\].
 #[derive(Debug, Clone, PartialEq)]
 pub struct RolloffOutput {
     /// 1 x n.

@@ -37,7 +37,7 @@ pub struct InputDelay {
 }
 
 impl InputDelay {
-    /// Splits `delay_s` at tick `tick_s`. A fraction within [`WHOLE_TICK_TOLERANCE`] of a tick
+    /// Splits `delay_s` at tick `tick_s`. A fraction within `WHOLE_TICK_TOLERANCE` of a tick
     /// boundary snaps to it, so that `1.0 / rate` delays are whole ticks whatever the rounding.
     pub fn new(delay_s: f64, tick_s: f64) -> Result<Self, ModelError> {
         if !(delay_s.is_finite() && delay_s >= 0.0 && tick_s.is_finite() && tick_s > 0.0) {

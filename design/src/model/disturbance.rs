@@ -70,7 +70,7 @@ pub struct DisturbanceModel {
     pub bias_drift_n_per_sqrt_s: Option<f64>,
 }
 
-/// The disturbance model at the tick: x_w[k+1] = A x_w[k] + w, cov w = Q, force = output x_w.
+/// The disturbance model at the tick: x_w[k+1] = A x_w\[k\] + w, cov w = Q, force = output x_w.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DiscreteDisturbance {
     /// State matrix (block diagonal).

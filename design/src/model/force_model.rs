@@ -19,7 +19,7 @@ pub const MINIMAL_REALIZATION_RTOL: f64 = 1e-7;
 /// The force model at the loop rate, with the output scale folded into C and D.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ForceModel {
-    /// X[k+1] = A X[k] + B x[k], f[k] = C X[k] + D x[k].
+    /// X[k+1] = A X\[k\] + B x\[k\], f\[k\] = C X\[k\] + D x\[k\].
     pub ss: DiscreteStateSpace,
     /// Mean cutting force at the operating point, N.
     pub static_force_n: f64,

@@ -3,7 +3,7 @@
 use crate::linalg::{self, LinalgError};
 use nalgebra::{Complex, DMatrix};
 
-/// x[k+1] = A x[k] + B u[k], y[k] = C x[k] + D u[k], sampled every `ts_s` seconds.
+/// x[k+1] = A x\[k\] + B u\[k\], y\[k\] = C x\[k\] + D u\[k\], sampled every `ts_s` seconds.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DiscreteStateSpace {
     /// n x n state matrix.

@@ -161,8 +161,8 @@ impl AxisPlantSpec {
     }
 }
 
-/// A discrete state-space cutting-force model at the tick rate: X[k+1] = A X[k] + B x[k],
-/// f[k] = C X[k] + D x[k] (the output scale already folded into C and D), f in N, x in m.
+/// A discrete state-space cutting-force model at the tick rate: X[k+1] = A X\[k\] + B x\[k\],
+/// f\[k\] = C X\[k\] + D x\[k\] (the output scale already folded into C and D), f in N, x in m.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ForceModelSpec {
     /// n x n, row major.

@@ -145,7 +145,7 @@ pub struct ProbeResonatorConfig {
 
 impl AxisConfig {
     /// The force model after loading (`force_model_file` is resolved by the loader, so this is
-    /// always present in a [`super::LoadedConfig`]).
+    /// always present in a [`LoadedConfig`](crate::config::LoadedConfig)).
     pub fn force_model(&self) -> Option<&ForceModelConfig> {
         self.force_model.as_ref()
     }
@@ -194,7 +194,7 @@ impl ActuatorConfig {
 
 /// `[axes.<name>.force_model]`: the linearized dynamic cutting-force model (eq. 23, 28), a
 /// discrete state-space model driven by the tool displacement (m) giving the dynamic cutting
-/// force (N): X[k+1] = A X[k] + B x[k], f[k] = output_scale (C X[k] + D x[k]).
+/// force (N): X[k+1] = A X\[k\] + B x\[k\], f\[k\] = output_scale (C X\[k\] + D x\[k\]).
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ForceModelConfig {

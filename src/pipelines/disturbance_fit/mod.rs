@@ -23,6 +23,7 @@ use std::path::PathBuf;
 /// Arguments of `disturbance-fit`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct DisturbanceFitArgs {
+    /// The configuration file (`--config`; the embedded default without it).
     #[command(flatten)]
     pub config: ConfigArg,
     /// The record: a CSV with a time column (`time_s`, or `timestamp_ns` as `monitor --csv`

@@ -269,7 +269,7 @@ fn with_time_domain(
     spec
 }
 
-/// The compliance as tab-separated frequency [Hz], real [m/N], imaginary [m/N].
+/// The compliance as tab-separated frequency \[Hz\], real \[m/N\], imaginary \[m/N\].
 pub fn frf_tsv(g: &dyn Fn(f64) -> Complex<f64>, (lo, hi): (f64, f64)) -> String {
     let mut out = String::from("# frequency_Hz\treal_m_per_N\timaginary_m_per_N\n");
     for i in 0..FRF_POINTS {

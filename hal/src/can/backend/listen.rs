@@ -55,7 +55,7 @@ impl Heard {
 }
 
 impl<I: CanIo> SocketCanHal<I> {
-    /// How long activation listens before its first frame: max([`LISTEN_CYCLES`] loop
+    /// How long activation listens before its first frame: max(`LISTEN_CYCLES` loop
     /// periods, one heartbeat period), ns (a SYNC cycle without a loop rate set: the heartbeat
     /// period). The nodes' heartbeats come within it, so the wait for them after it is short.
     pub fn listen_window_ns(&self) -> u64 {
