@@ -164,10 +164,11 @@ fn link_targets(line: &str) -> Vec<String> {
         rest = &after[end..];
     }
     let trimmed = line.trim_start();
-    if trimmed.starts_with('[') && !trimmed.starts_with("[[") {
-        if let Some((_, target)) = trimmed.split_once("]: ") {
-            out.push(target.split_whitespace().next().unwrap_or("").to_string());
-        }
+    if trimmed.starts_with('[')
+        && !trimmed.starts_with("[[")
+        && let Some((_, target)) = trimmed.split_once("]: ")
+    {
+        out.push(target.split_whitespace().next().unwrap_or("").to_string());
     }
     out
 }
