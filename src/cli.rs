@@ -44,6 +44,7 @@ pub enum Command {
     /// screen and the predicted reduction per axis. Exits non-zero when a screen point is
     /// unstable (unless --allow-fragile).
     Design {
+        /// The configuration file (`--config`; the embedded default without it).
         #[command(flatten)]
         config: ConfigArg,
         /// Print JSON instead of text: the law exactly as the daemon runs it.
@@ -54,7 +55,7 @@ pub enum Command {
         #[arg(long)]
         allow_fragile: bool,
         /// Draw per axis the loop's Bode plot with |S| and |T|, and its Nyquist plot, with the
-        /// margins marked, into DIR (created when missing): loop-<axis> and nyquist-<axis>,
+        /// margins marked, into DIR (created when missing): `loop-<axis>` and `nyquist-<axis>`,
         /// PNG and SVG.
         #[arg(long, value_name = "DIR", value_parser = crate::cli_args::output_dir)]
         plot: Option<PathBuf>,
@@ -64,6 +65,7 @@ pub enum Command {
     /// delay, the predicted reduction per axis and the mismatch screen's worst case; names the
     /// best.
     Plan {
+        /// The configuration file (`--config`; the embedded default without it).
         #[command(flatten)]
         config: ConfigArg,
         /// Print JSON instead of text.
@@ -114,10 +116,11 @@ pub enum Command {
     Gateway(commands::gateway::GatewayArgs),
     /// Manage the gateway's operators' file (salted password hashes): `gateway-user add NAME`.
     GatewayUser(commands::gateway::GatewayUserArgs),
-    /// Write the manual pages (DIR/man: lathe-avc.1 and one page per subcommand) and the bash,
-    /// zsh and fish completions (DIR/completions), from this command line's definition. The
-    /// repository keeps them in docs/ (`generate-docs --out docs`); the Debian package
-    /// installs them.
+    /// Write the manual pages (DIR/man: lathe-avc.1 and one page per subcommand), the bash,
+    /// zsh and fish completions (DIR/completions) and the user guide's command and
+    /// configuration-key references (DIR/src/reference), from this command line's definition
+    /// and the configuration schema. The repository keeps them in docs/ (`generate-docs --out
+    /// docs`); the Debian package installs the pages and completions.
     GenerateDocs {
         /// Directory to write into (created when missing); files there are overwritten.
         #[arg(long, value_name = "DIR", value_parser = crate::cli_args::output_dir)]

@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 /// `lathe-avc lobes`.
 #[derive(Debug, clap::Args)]
 pub struct LobesArgs {
+    /// The configuration file (`--config`; the embedded default without it).
     #[command(flatten)]
     pub config: ConfigArg,
     /// Take the tool from the simulated lathe's truth (the `[sim]` mismatch factors, the tool
@@ -79,7 +80,7 @@ pub struct LobesArgs {
     #[arg(long)]
     pub json: bool,
     /// Write lobes.json, the figures (lobes.png, lobes.svg) and each axis's compliance as a
-    /// tab-separated FRF (frf-<axis>-<state>.tsv: frequency Hz, real and imaginary m/N) into
+    /// tab-separated FRF (`frf-<axis>-<state>.tsv`: frequency Hz, real and imaginary m/N) into
     /// DIR (created when missing).
     #[arg(long, value_name = "DIR", value_parser = output_dir)]
     pub out: Option<PathBuf>,

@@ -1,16 +1,18 @@
-//! The README carries the CAN protocol verbatim (hal/src/can/PROTOCOL.md is its source, also
-//! shown in the rustdoc), names every subcommand the binary has, and gives the test command .ci/run runs.
-//! The man pages and completions in docs/ are what `lathe-avc generate-docs` makes.
+//! The guide's CAN chapter (docs/src/can.md) carries the CAN protocol verbatim
+//! (hal/src/can/PROTOCOL.md is its source, also shown in the rustdoc), its command reference
+//! names every subcommand the binary has, and the README gives the test command .ci/run runs.
+//! The man pages, completions and the guide's two generated references in docs/ are what
+//! `lathe-avc generate-docs` makes.
 
 use std::path::{Path, PathBuf};
 
 #[test]
-fn the_readme_carries_the_can_protocol_verbatim() {
-    let readme = include_str!("../../README.md");
+fn the_guide_carries_the_can_protocol_verbatim() {
+    let chapter = include_str!("../../docs/src/can.md");
     let protocol = include_str!("../../hal/src/can/PROTOCOL.md").trim();
     assert!(
-        readme.contains(protocol),
-        "README.md's CAN section differs from hal/src/can/PROTOCOL.md: paste it again"
+        chapter.contains(protocol),
+        "docs/src/can.md differs from hal/src/can/PROTOCOL.md: paste it again"
     );
 }
 
@@ -35,12 +37,12 @@ fn subcommands() -> Vec<String> {
 }
 
 #[test]
-fn the_readme_documents_every_subcommand() {
-    let readme = include_str!("../../README.md");
+fn the_command_reference_documents_every_subcommand() {
+    let commands = include_str!("../../docs/src/commands.md");
     for c in subcommands() {
         assert!(
-            readme.contains(&format!("| `{c}")),
-            "README's command table lacks `{c}`"
+            commands.contains(&format!("| `{c}")),
+            "the command table of docs/src/commands.md lacks `{c}`"
         );
     }
 }
@@ -86,10 +88,12 @@ fn tree(dir: &Path) -> Vec<PathBuf> {
     out
 }
 
-/// docs/man and docs/completions are exactly what `generate-docs` writes: each generated file
-/// is committed with the same bytes, nothing else is there, and every subcommand has its page.
+/// docs/man, docs/completions and the guide's generated references (docs/src/reference: every
+/// command's help, every configuration key of the schema) are exactly what `generate-docs`
+/// writes: each generated file is committed with the same bytes, nothing else is there, and
+/// every subcommand has its page.
 #[test]
-fn the_committed_man_pages_and_completions_are_generated() {
+fn the_committed_man_pages_completions_and_references_are_generated() {
     const REGENERATE: &str = "regenerate them: cargo run --release -- generate-docs --out docs";
     let dir = std::env::temp_dir().join(format!("lathe-avc-docs-{}", std::process::id()));
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
@@ -110,6 +114,8 @@ fn the_committed_man_pages_and_completions_are_generated() {
         .chain([
             "man/lathe-avc.1".into(),
             "completions/lathe-avc.bash".into(),
+            "src/reference/commands.md".into(),
+            "src/reference/configuration-keys.md".into(),
         ])
     {
         assert!(
@@ -127,7 +133,7 @@ fn the_committed_man_pages_and_completions_are_generated() {
             file.display()
         );
     }
-    for sub in ["man", "completions"] {
+    for sub in ["man", "completions", "src/reference"] {
         for file in tree(&docs.join(sub)) {
             let file = Path::new(sub).join(file);
             assert!(
