@@ -693,7 +693,7 @@ _lathe__avc() {
             return 0
             ;;
         lathe__subcmd__avc__subcmd__lobes)
-            opts="-c -h -V --config --truth --frf --overlap --speeds-rpm --points --screen --time-domain --check-speeds-rpm --detection --false-alarms-s --quiet-speeds-rpm --detector-speed-error --json --out --help --version"
+            opts="-c -h -V --config --truth --frf --overlap --speeds-rpm --points --screen --time-domain --check-speeds-rpm --detection --false-alarms-s --quiet-speeds-rpm --detector-speed-error --episodes --json --out --help --version"
             if [[ ${cur} == -* || ${COMP_CWORD} -eq 2 ]] ; then
                 COMPREPLY=( $(compgen -W "${opts}" -- "${cur}") )
                 return 0
@@ -736,6 +736,10 @@ _lathe__avc() {
                     return 0
                     ;;
                 --detector-speed-error)
+                    COMPREPLY=($(compgen -f "${cur}"))
+                    return 0
+                    ;;
+                --episodes)
                     COMPREPLY=($(compgen -f "${cur}"))
                     return 0
                     ;;

@@ -76,6 +76,10 @@ pub struct LobesArgs {
     /// --false-alarms-s (0.05: 5 % fast, as a CNC's word can be), -0.3..0.3.
     #[arg(long, value_name = "FRACTION", default_value_t = 0.0, value_parser = speed_error, allow_negative_numbers = true)]
     pub detector_speed_error: f64,
+    /// Mark the chatter episodes of a run summary (`run --summary FILE`: each episode's speed
+    /// and depth) on the lobes, so that a shop sees its measured cuts beside the prediction.
+    #[arg(long, value_name = "SUMMARY.json")]
+    pub episodes: Option<PathBuf>,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
@@ -223,6 +227,21 @@ pub fn render(r: &LobesReport, elapsed_s: f64) -> String {
         for d in r.detection.iter().filter(|d| d.axis == a.name) {
             let _ = writeln!(out, "  {}", render_ramp(d));
         }
+        for e in r.episodes.iter().filter(|e| e.axis == a.name) {
+            let limit = |l: &crate::pipelines::lobes::StateReport| {
+                at_speed(l, e.spindle_speed_rpm).map_or("-".into(), |v| format!("{v:.4} mm"))
+            };
+            let _ = writeln!(
+                out,
+                "  run's chatter episode at {:.3} s: {:.0} rev/min, {:.4} mm, {:.0} Hz (limits there: passive {}, controlled {})",
+                e.start_s,
+                e.spindle_speed_rpm,
+                e.depth_of_cut_mm,
+                e.frequency_hz,
+                limit(&a.passive),
+                limit(&a.controlled)
+            );
+        }
         for f in &a.screen {
             let _ = writeln!(
                 out,
@@ -248,6 +267,17 @@ pub fn render(r: &LobesReport, elapsed_s: f64) -> String {
         );
     }
     out
+}
+
+/// The limit of `l` at the grid speed nearest `rpm`, mm.
+fn at_speed(l: &crate::pipelines::lobes::StateReport, rpm: f64) -> Option<f64> {
+    let k = l
+        .spindle_speed_rpm
+        .iter()
+        .enumerate()
+        .min_by(|a, b| (a.1 - rpm).abs().total_cmp(&(b.1 - rpm).abs()))?
+        .0;
+    l.depth_limit_mm.get(k).copied().flatten()
 }
 
 /// One ramp's line: the truth's onset against the lobes, the detector's latency.
@@ -335,6 +365,9 @@ fn from_model(
         )?;
     }
     detection_checks(args, loaded, &mut r)?;
+    if let Some(path) = &args.episodes {
+        r.episodes = crate::pipelines::lobes::read_episodes(path)?;
+    }
     if args.screen {
         for (i, a) in r.axes.iter_mut().enumerate() {
             a.screen = crate::chatter::screen_floors(&loaded.config, design, i, opts)
@@ -407,12 +440,15 @@ fn from_frf(
     let computed = commission::lobes::frf_lobes(&loaded.config, design, &measured, path, opts)?;
     let elapsed = started.elapsed().as_secs_f64();
     let axes: Vec<AxisLobes> = computed.iter().map(|(a, _)| a.clone()).collect();
-    let r = report(
+    let mut r = report(
         &loaded.source_name,
         "frf",
         Some(commission::lobes::ASSUMPTION),
         &axes,
     );
+    if let Some(path) = &args.episodes {
+        r.episodes = crate::pipelines::lobes::read_episodes(path)?;
+    }
     print(args, &r, elapsed)?;
     let Some(dir) = &args.out else {
         return Ok(Vec::new());

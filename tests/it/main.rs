@@ -19,6 +19,7 @@ mod commission;
 mod commission_closed_loop;
 mod config;
 mod daemon;
+mod daemon_chatter;
 mod dare_reference;
 mod design;
 mod disturbance;

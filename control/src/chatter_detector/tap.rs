@@ -16,6 +16,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 /// One cycle's probe readings for the detector.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ProbeSample {
+    /// The control cycle.
+    pub cycle: u64,
     /// When the cycle woke, CLOCK_MONOTONIC ns.
     pub timestamp_ns: u64,
     /// The reading per axis, m (the last usable one held over a cycle without one).
@@ -160,6 +162,7 @@ impl<S: TelemetrySink> TelemetrySink for ChatterTap<S> {
             }
         }
         let sample = ProbeSample {
+            cycle: record.cycle,
             timestamp_ns: record.timestamp_ns,
             displacement_m: self.held_m,
         };

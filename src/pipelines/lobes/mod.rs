@@ -38,6 +38,24 @@ pub struct LobesReport {
     /// With `--false-alarms-s`: the online detector on stable cuts.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub false_alarms: Vec<crate::study::detection::QuietCheck>,
+    /// With `--episodes`: the chatter episodes a run reported, where they were cut.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub episodes: Vec<MeasuredEpisode>,
+}
+
+/// One chatter episode of a run summary (`run --summary`), placed on the lobes.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MeasuredEpisode {
+    /// "radial" or "tangential".
+    pub axis: &'static str,
+    /// The spindle speed, rev/min.
+    pub spindle_speed_rpm: f64,
+    /// The depth of cut, mm.
+    pub depth_of_cut_mm: f64,
+    /// The chatter frequency, Hz.
+    pub frequency_hz: f64,
+    /// When it began, s into the run.
+    pub start_s: f64,
 }
 
 /// One axis of [`LobesReport`].
@@ -118,6 +136,7 @@ pub fn report(
         time_domain: Vec::new(),
         detection: Vec::new(),
         false_alarms: Vec::new(),
+        episodes: Vec::new(),
         axes: axes
             .iter()
             .map(|a| AxisReport {
@@ -184,7 +203,8 @@ pub fn write_outputs(
         .iter()
         .map(|a| {
             let spec = with_time_domain(panel(a), a.name, &report.time_domain);
-            with_detection(spec, a.name, &report.detection)
+            let spec = with_detection(spec, a.name, &report.detection);
+            with_episodes(spec, a.name, &report.episodes)
         })
         .collect();
     let panels: Vec<_> = specs.iter().map(PanelSpec::panel).collect();
@@ -296,6 +316,54 @@ fn with_detection(
         }
     }
     spec
+}
+
+/// `spec` with a run's chatter episodes on `axis` marked (where the machine chattered).
+fn with_episodes(mut spec: PanelSpec, axis: &str, episodes: &[MeasuredEpisode]) -> PanelSpec {
+    for e in episodes.iter().filter(|e| e.axis == axis) {
+        spec.points.push((
+            e.spindle_speed_rpm,
+            e.depth_of_cut_mm,
+            "chatter episode of the run".to_string(),
+            Marker::Cross,
+        ));
+    }
+    spec
+}
+
+/// The chatter episodes of the run summary `path` (`run --summary`), per axis.
+pub fn read_episodes(path: &Path) -> Result<Vec<MeasuredEpisode>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let json: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    let per_axis = json["chatter"]["episodes"].as_array().ok_or_else(|| {
+        format!(
+            "{}: no chatter.episodes (not a run summary of this version, or the detector was off)",
+            path.display()
+        )
+    })?;
+    let mut out = Vec::new();
+    for (axis, episodes) in lathe_hal::Axis::ALL.iter().zip(per_axis) {
+        for (k, e) in episodes.as_array().into_iter().flatten().enumerate() {
+            let field = |name: &str| {
+                e[name].as_f64().ok_or_else(|| {
+                    format!(
+                        "{}: chatter.episodes[{}][{k}].{name}: expected a number",
+                        path.display(),
+                        axis.index()
+                    )
+                })
+            };
+            out.push(MeasuredEpisode {
+                axis: axis.name(),
+                spindle_speed_rpm: field("spindle_speed_rpm")?,
+                depth_of_cut_mm: field("depth_of_cut_mm")?,
+                frequency_hz: field("frequency_hz")?,
+                start_s: field("start_s")?,
+            });
+        }
+    }
+    Ok(out)
 }
 
 /// The compliance as tab-separated frequency \[Hz\], real \[m/N\], imaginary \[m/N\].

@@ -26,6 +26,8 @@ const IDLE: Duration = Duration::from_millis(2);
 pub struct ChatterEpisode {
     /// When the detector declared it, s from the first reading of the run.
     pub start_s: f64,
+    /// The control cycle of the reading it was declared at.
+    pub start_cycle: u64,
     /// When it ended, s (absent: still going when the run stopped).
     pub end_s: Option<f64>,
     /// The frequency at the peak severity, Hz.
@@ -177,7 +179,7 @@ impl Worker {
         let before = self.detector.status();
         let now = self.detector.update(sample.displacement_m);
         for (i, (was, is)) in before.iter().zip(&now).enumerate() {
-            self.track(i, was, is, t_s);
+            self.track(i, was, is, t_s, sample.cycle);
             let since_ns = if is.detected {
                 let start = self.episodes[i].last().map_or(0.0, |e| e.start_s);
                 first + (start * 1e9) as u64
@@ -189,7 +191,7 @@ impl Worker {
     }
 
     /// Starts, follows and ends episodes of axis `i`.
-    fn track(&mut self, i: usize, was: &ChatterStatus, is: &ChatterStatus, t_s: f64) {
+    fn track(&mut self, i: usize, was: &ChatterStatus, is: &ChatterStatus, t_s: f64, cycle: u64) {
         let axis = Axis::ALL[i];
         match (was.detected, is.detected) {
             (false, true) => {
@@ -201,6 +203,7 @@ impl Worker {
                 );
                 self.episodes[i].push(ChatterEpisode {
                     start_s: t_s,
+                    start_cycle: cycle,
                     end_s: None,
                     frequency_hz: is.frequency_hz,
                     peak_severity: is.severity,
@@ -262,7 +265,7 @@ impl DepthOfCut {
     /// The depth at the `samples`-th reading, mm.
     fn at_mm(&self, samples: u64) -> f64 {
         self.ramp.map_or(self.configured_mm, |(ramp, duration_s)| {
-            ramp.depth_at_mm(samples as f64 * self.tick_s, duration_s)
+            ramp.depth_at_mm(samples.saturating_sub(1) as f64 * self.tick_s, duration_s)
         })
     }
 }

@@ -1,0 +1,108 @@
+//! The daemon's online chatter detector as a process, on the simulated lathe cutting a depth
+//! ramp through the tangential axis's controlled limit: the episode is reported (summary,
+//! log), and with `supervisor.chatter_action = "fault"` the loop latches fault 221 with zero
+//! command. The ramp runs on the simulated lathe's clock (its ticks), so where the episode
+//! starts does not depend on the host's load; nothing here asserts a time.
+
+use crate::common;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// The ramp: 0.4 to 1.2 mm over 12 s at 2200 rev/min (the tangential controlled limit there is
+/// about 0.67 mm, the radial 0.91 mm).
+const RAMP: &str = "0.4:1.2";
+const DURATION_S: &str = "12";
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("lathe-avc-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("temp dir: {e}"));
+    dir
+}
+
+/// The shipped sim.toml (regeneration, the tool's second mode, the amplifier's lag) with its
+/// own telemetry service, no vibration check (the chatter must be the detector's to report)
+/// and `chatter_action`.
+fn config(dir: &Path, name: &str, action: &str) -> (PathBuf, String) {
+    let service = format!("\"lathe-avc-test/{}/{name}\"", std::process::id());
+    let text = common::harsh_text_with(&[
+        ("missed_deadline_streak", "1000000"),
+        ("service_name", &service),
+        ("vibration_limit_m", "0.0"),
+        ("chatter_action", &format!("\"{action}\"")),
+    ]);
+    let path = dir.join("test.toml");
+    std::fs::write(&path, &text).unwrap_or_else(|e| panic!("{e}"));
+    (path, text)
+}
+
+/// Runs the daemon on the ramp; its exit code, stderr and summary.
+fn ramp_run(name: &str, action: &str) -> (Option<i32>, String, serde_json::Value, f64) {
+    let dir = scratch(name);
+    let (config, text) = config(&dir, name, action);
+    let summary = dir.join("s.json");
+    let out = Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
+        .env("RUST_LOG", "info")
+        .args(["run", "--duration-s", DURATION_S, "--depth-ramp-mm", RAMP])
+        .arg("--summary")
+        .arg(&summary)
+        .arg("--config")
+        .arg(&config)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    let json = std::fs::read_to_string(&summary).unwrap_or_else(|e| panic!("{e}: {stderr}"));
+    let json: serde_json::Value = serde_json::from_str(&json).unwrap_or_else(|e| panic!("{e}"));
+    let loaded =
+        lathe_avc::config::load_str(&text, "test.toml", &dir).unwrap_or_else(|e| panic!("{e}"));
+    let limits =
+        lathe_avc::study::ramp::truth_limits(&loaded, 2200.0).unwrap_or_else(|e| panic!("{e}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    (out.status.code(), stderr, json, limits[1][1].depth_limit_mm)
+}
+
+#[test]
+fn a_cut_ramped_through_the_limit_is_reported_as_a_tangential_chatter_episode() {
+    let (code, stderr, s, limit_mm) = ramp_run("chatter-alarm", "alarm");
+    assert_eq!(code, Some(0), "{stderr}");
+    assert_eq!(s["faults"], serde_json::json!([]), "alarm: control goes on");
+    let episodes = &s["chatter"]["episodes"][1];
+    let first = &episodes[0];
+    let depth = first["depth_of_cut_mm"].as_f64().unwrap_or(f64::NAN);
+    let frequency = first["frequency_hz"].as_f64().unwrap_or(f64::NAN);
+    eprintln!("limit {limit_mm:.4} mm, episodes {episodes}");
+    // Declared once the cut is past the lobes' limit, not before, and not far past it.
+    assert!(
+        depth >= limit_mm && depth <= 1.25 * limit_mm,
+        "declared at {depth} mm against the limit {limit_mm} mm: {episodes}"
+    );
+    assert!((700.0..950.0).contains(&frequency), "{frequency} Hz");
+    assert_eq!(s["chatter"]["action"], "alarm");
+    assert_eq!(s["chatter"]["dropped"], 0, "{}", s["chatter"]);
+    assert!(
+        stderr.contains("chatter on the tangential axis at"),
+        "the episode is logged: {stderr}"
+    );
+}
+
+#[test]
+fn chatter_action_fault_latches_fault_221_with_zero_command() {
+    let (code, stderr, s, _) = ramp_run("chatter-fault", "fault");
+    assert_eq!(code, Some(2), "{stderr}");
+    let fault = &s["faults"][0];
+    assert_eq!(fault["code"], 221, "{s}");
+    assert_eq!(s["state_at_stop"], "faulted");
+    assert_eq!(s["final_command_N"], serde_json::json!([0.0, 0.0]));
+    let start = s["chatter"]["episodes"][1][0]["start_cycle"]
+        .as_u64()
+        .unwrap_or(u64::MAX);
+    let latched = fault["cycle"].as_u64().unwrap_or(0);
+    eprintln!(
+        "episode declared at cycle {start}, fault latched at cycle {latched} ({} cycles later)",
+        latched.saturating_sub(start)
+    );
+    assert!(
+        latched >= start,
+        "latched {latched} before the episode {start}"
+    );
+}
