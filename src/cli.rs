@@ -112,7 +112,7 @@ pub enum Command {
     /// The OPC UA gateway for the shop floor: subscribes to the daemon's telemetry and serves
     /// the machine's state, windowed vibration figures, loop health and configuration, with
     /// the operator methods ResetFault and RequestStop (a separate process, never on the
-    /// real-time path; README "Shop-floor integration").
+    /// real-time path; docs/src/opcua.md).
     Gateway(commands::gateway::GatewayArgs),
     /// Manage the gateway's operators' file (salted password hashes): `gateway-user add NAME`.
     GatewayUser(commands::gateway::GatewayUserArgs),

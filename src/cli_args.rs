@@ -7,7 +7,7 @@
 //! The commands take their arguments from here, never from [`crate::cli`], so that the
 //! dependency goes one way: `cli` -> `commands` -> `cli_args`.
 //!
-//! Flags carry their unit in their name (`--duration-s`, `--timeout-s`); see the README's
+//! Flags carry their unit in their name (`--duration-s`, `--timeout-s`); see the guide's (docs/src/commands.md)
 //! command table.
 
 use std::ffi::OsString;

@@ -37,7 +37,7 @@ pub struct DesignReport {
     /// Per axis.
     pub axes: Vec<AxisReport>,
     /// The configuration's warnings: implausible values and ignored keys, each with its reason
-    /// (README, "Configuration reference").
+    /// (docs/src/configuration.md).
     pub warnings: Vec<crate::config::Warning>,
 }
 
@@ -107,7 +107,7 @@ pub struct AxisReport {
     pub force_model_resampled_from_hz: Option<f64>,
     /// States of the force model as given (at the loop rate).
     pub force_model_states_given: usize,
-    /// States of the force model the design uses: its minimal realization (README, `design`).
+    /// States of the force model the design uses: its minimal realization (docs/src/commands.md, `design`).
     pub force_model_states_used: usize,
     /// The given model's Hankel singular values, largest first, N/m.
     pub force_model_hankel_singular_values_N_per_m: Vec<f64>,

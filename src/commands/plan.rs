@@ -134,7 +134,7 @@ fn best_line(s: &mut String, p: &Plan) {
         None => {
             let _ = writeln!(
                 s,
-                "\nno candidate is stable on the whole mismatch screen with a prediction: retune the weights (README, \"Tuning\")"
+                "\nno candidate is stable on the whole mismatch screen with a prediction: retune the weights (docs/src/tuning.md)"
             );
         }
     }

@@ -1,6 +1,6 @@
 //! The conformance kit for a CAN device (`lathe-avc can-conformance`). It plays the daemon's side
 //! (NMT master, SYNC producer, RPDO sender) against a probe node and an amplifier node on a
-//! SocketCAN interface, checks them against "What a device must do" in the README's CAN
+//! SocketCAN interface, checks them against "What a device must do" in the guide's CAN
 //! protocol section (hal/src/can/PROTOCOL.md), and prints a pass/fail table; the exit code is 1
 //! when any MUST fails.
 //!

@@ -112,7 +112,7 @@ fn a_growing_tone_off_the_harmonics_is_chatter_at_its_frequency() {
 }
 
 #[test]
-#[ignore = "known failure: the refined period jitters past the hold band, the comb relearns every refinement and the detector never arms (issue 22, open)"]
+#[ignore = "known limitation (issue 22): the low band's correlation peak refines 1425 to 1509.5 rev/min (0.6 % off, the test asks 0.1 %), so the comb still leaks the high harmonics; on the simulated lathe the detector works told 5 % off without it (lobes --detection / --false-alarms-s --detector-speed-error 0.05)"]
 fn a_configured_speed_5_percent_off_is_refined_from_the_harmonics() {
     let mut d = ChatterDetector::new(settings(), 1425.0).unwrap();
     let mut base = spindle(1500.0);

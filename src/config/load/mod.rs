@@ -35,7 +35,7 @@ pub struct LoadedConfig {
     /// included file and, for a commissioned value, its note (`[commissioned.values]`).
     pub sources: Vec<(String, String)>,
     /// Values that load but look wrong, and keys the configured mode ignores (shown by
-    /// `check`, `design` and `run` at start; README, "Configuration reference").
+    /// `check`, `design` and `run` at start; the guide, docs/src/configuration.md).
     pub warnings: Vec<Warning>,
     /// Every path the configuration names (and the gateway's defaults), each resolved
     /// relative to the file that names it; `config` holds the resolved ones.

@@ -1,7 +1,7 @@
 //! The configuration's data types, one struct per TOML table.
 //!
 //! Field names follow Rust style; the TOML key (with its unit) is given by `rename` where the
-//! unit has capitals (`_N`). The reference of every key, with units and ranges, is in the README.
+//! unit has capitals (`_N`). The reference of every key, with units and ranges, is in the guide (docs/src/configuration.md).
 
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -50,7 +50,7 @@ pub struct Config {
     #[serde(default)]
     pub gateway: GatewayConfig,
     /// The CAN bus of the `socketcan` backend (node ids, COB-IDs, scaling, bit rates); see the
-    /// README's protocol section. Defaults apply when the table is absent.
+    /// guide's CAN chapter (docs/src/can.md). Defaults apply when the table is absent.
     #[serde(default)]
     pub can: Option<lathe_hal::can::CanConfig>,
 }

@@ -167,7 +167,7 @@ pub const TABLES: &[TableDoc] = &[
     ),
     table(
         "chatter",
-        "the online chatter detector's thresholds (README \"Chatter detection\")",
+        "the online chatter detector's thresholds (guide: docs/src/monitoring.md, \"Chatter detection\")",
     ),
     table("telemetry", "live telemetry over iceoryx2 shared memory"),
     table(
@@ -176,7 +176,7 @@ pub const TABLES: &[TableDoc] = &[
     ),
     table(
         "can",
-        "the CAN bus of the socketcan backend (the README's protocol section); absent: these defaults",
+        "the CAN bus of the socketcan backend (the guide's CAN chapter, docs/src/can.md); absent: these defaults",
     ),
     TableDoc {
         table: "can.tpdo_classic",
@@ -295,7 +295,7 @@ const HEADER: &str = "\
 # simulated lathe, physically scaled), and of the code's defaults for [can]; the file loads as
 # it is. Keys marked `required` must be given; the others may be left out and take their
 # default. Commented-out keys are absent by default. Units are in the key names (_hz, _m, _N,
-# _kg ...); unknown keys are refused. The README's configuration reference has the details.
+# _kg ...); unknown keys are refused. The guide's configuration reference (docs/src/configuration.md) has the details.
 ";
 
 fn write_table(out: &mut String, t: &TableDoc, name: &str, first: bool, values: &toml::Table) {

@@ -150,7 +150,7 @@ pub(super) fn check_lqg(v: &mut Checks, key: &str, l: &LqgConfig) {
             v.fail(
                 &format!("{key}.{removed}"),
                 format!(
-                    "removed: the disturbance model is now its own table, [{}.disturbance_model] (resonators, hardness_*, bias_*; README, configuration reference)",
+                    "removed: the disturbance model is now its own table, [{}.disturbance_model] (resonators, hardness_*, bias_*; docs/src/configuration.md)",
                     key.trim_end_matches(".lqg")
                 ),
             );

@@ -104,7 +104,7 @@ fn check_controller(v: &mut Checks, config: &Config) {
     if config.controller.disturbance_state.is_some() {
         v.fail(
             "controller.disturbance_state",
-            "removed: each axis has its own [axes.<axis>.disturbance_model] table now (resonators, hardness_*, bias_*; README, configuration reference)".into(),
+            "removed: each axis has its own [axes.<axis>.disturbance_model] table now (resonators, hardness_*, bias_*; docs/src/configuration.md)".into(),
         );
     }
     for (key, delay) in [

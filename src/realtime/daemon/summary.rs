@@ -37,7 +37,7 @@ pub struct RunSummary {
     /// (p50/p99/max; absent where the backend cannot measure it: the simulated one). On CAN:
     /// from the TPDO's kernel receive timestamp less its wire time (probe-timed cycle), or the
     /// SYNC plus its wire time, to the RPDO's send. `controller.actuation_delay_s = "measured"`
-    /// designs with its p99 (README, "Measured delay").
+    /// designs with its p99 (docs/src/tuning.md, "Measured delay").
     pub sample_to_command_us: Option<lathe_control::histogram::Percentiles>,
     /// What was granted.
     pub realtime: RealtimeStatus,
