@@ -201,10 +201,28 @@ pub fn can_loop_drifting(
     CanLoop,
     Arc<std::sync::Mutex<lathe_hal::can::DeviceEmulator>>,
 ) {
-    use lathe_hal::can::{BusTiming, CanSession, DeviceEmulator, EmulatedBus, SocketCanHal};
-    let can = config.config.can_config();
     let spec = lathe_avc::plant::sim_plant_spec(&config.config, seed)
         .unwrap_or_else(|e| panic!("plant: {e}"));
+    let (hal, emulator) = can_hal_on(config, spec, faults, record_trace, drift_ppm);
+    let p = lathe_avc::realtime::daemon::prepare_with(config, Box::new(hal))
+        .unwrap_or_else(|e| panic!("prepare: {e}"));
+    (loop_over(p).0, emulator)
+}
+
+/// The SocketCAN backend over an in-memory bus to the device emulator cutting the simulated
+/// lathe `spec`, the emulated probe's clock `drift_ppm` off the loop period.
+pub fn can_hal_on(
+    config: &LoadedConfig,
+    spec: lathe_hal::sim::SimPlantSpec,
+    faults: lathe_hal::can::DeviceFaults,
+    record_trace: bool,
+    drift_ppm: f64,
+) -> (
+    lathe_hal::can::SocketCanHal<lathe_hal::can::EmulatedBus>,
+    Arc<std::sync::Mutex<lathe_hal::can::DeviceEmulator>>,
+) {
+    use lathe_hal::can::{BusTiming, CanSession, DeviceEmulator, EmulatedBus, SocketCanHal};
+    let can = config.config.can_config();
     let mut device = DeviceEmulator::new(&can, spec, faults, record_trace)
         .unwrap_or_else(|e| panic!("device: {e}"));
     let session = CanSession::new(&can).unwrap_or_else(|e| panic!("session: {e}"));
@@ -219,9 +237,7 @@ pub fn can_loop_drifting(
     let emulator = bus.device();
     let mut hal = SocketCanHal::with_io(&can, bus).unwrap_or_else(|e| panic!("backend: {e}"));
     hal.set_loop_rate_hz(config.config.controller.loop_rate_hz);
-    let p = lathe_avc::realtime::daemon::prepare_with(config, Box::new(hal))
-        .unwrap_or_else(|e| panic!("prepare: {e}"));
-    (loop_over(p).0, emulator)
+    (hal, emulator)
 }
 
 /// The pole moduli of an axis's force model at the loop rate, ascending.

@@ -409,3 +409,110 @@ fn the_conformance_kit_fails_a_device_that_breaks_the_spec() {
     let failed: Vec<_> = checks.iter().filter(|c| !c.pass).map(|c| c.id).collect();
     assert!(failed.contains(&"tpdo.counter"), "failed: {failed:?}");
 }
+
+/// A sink that runs the daemon's chatter detector on each cycle's readings (in the loop's own
+/// thread: the test has no other), and remembers the first cycle it declared each axis at.
+struct Detecting {
+    detector: lathe_control::ChatterDetector,
+    held_m: [f64; AXES],
+    first: [Option<u64>; AXES],
+    frequency_hz: [f64; AXES],
+}
+
+impl lathe_control::TelemetrySink for Detecting {
+    fn push(&mut self, r: &lathe_control::CycleRecord<'_>) {
+        for (held, out) in self.held_m.iter_mut().zip(r.outputs) {
+            if out.measured_m.is_finite() {
+                *held = out.measured_m;
+            }
+        }
+        let status = self.detector.update(self.held_m);
+        for (i, s) in status.iter().enumerate() {
+            if s.detected && self.first[i].is_none() {
+                self.first[i] = Some(r.cycle);
+                self.frequency_hz[i] = s.frequency_hz;
+            }
+        }
+    }
+}
+
+#[test]
+fn chatter_over_can_is_declared_past_the_limit() {
+    // The production CAN configuration (SYNC at 2800 Hz: a chatter band of 500-1100 Hz), the
+    // emulated devices cutting a depth ramp from 0.5 to 1.5 times the tangential controlled
+    // limit over 20 s: the readings that reach the detector came over the bus (quantized to
+    // the TPDO's resolution, late by the SYNC cycle).
+    let mut config = common::shipped("lathe-can-sync.toml");
+    config.config.supervisor.vibration_limit_m = 0.0;
+    let rate_hz = config.config.controller.loop_rate_hz;
+    let speed_rpm = config.config.cutting.spindle_speed_rpm;
+    let limits =
+        lathe_avc::study::ramp::truth_limits(&config, speed_rpm).unwrap_or_else(|e| panic!("{e}"));
+    let limit_mm = limits[1][1].depth_limit_mm;
+    let ramp = lathe_avc::plant::DepthRampMm {
+        start_mm: 0.5 * limit_mm,
+        end_mm: 1.5 * limit_mm,
+    };
+    let duration_s = 20.0;
+    let cut = lathe_avc::plant::Cut {
+        depth_of_cut_mm: ramp.reference_mm(),
+        ..lathe_avc::plant::Cut::configured(&config.config)
+    };
+    let mut spec = lathe_avc::plant::sim_plant_spec_cutting(&config.config, SEED, &cut)
+        .unwrap_or_else(|e| panic!("plant: {e}"));
+    spec.depth_ramp = Some(ramp.plant_ramp(duration_s));
+    let (hal, _emulator) = common::can_hal_on(&config, spec, DeviceFaults::default(), false, 0.0);
+    let p = lathe_avc::realtime::daemon::prepare_with(&config, Box::new(hal))
+        .unwrap_or_else(|e| panic!("prepare: {e}"));
+    let detector =
+        lathe_control::ChatterDetector::new(config.config.chatter.settings(rate_hz), speed_rpm)
+            .unwrap_or_else(|e| panic!("{e}"));
+    let sink = Detecting {
+        detector,
+        held_m: [0.0; AXES],
+        first: [None; AXES],
+        frequency_hz: [0.0; AXES],
+    };
+    let (log, _thread) = lathe_control::log_ring::spawn_logger(
+        1024,
+        std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
+    )
+    .unwrap_or_else(|e| panic!("logger: {e}"));
+    let mut control = lathe_control::ControlLoop::new(
+        p.hal,
+        p.controller,
+        p.supervisor,
+        sink,
+        log,
+        std::sync::Arc::new(lathe_control::LoopShared::default()),
+        p.period_ns,
+        64,
+    );
+    let cycles = (duration_s * rate_hz) as u64;
+    for k in 0..cycles {
+        control.cycle(k, 0);
+    }
+    assert_eq!(
+        control.state(),
+        ControllerState::Running,
+        "faults: {:?}",
+        control.stats().faults
+    );
+    let ((_, sink), _) = control.stop_with_sink();
+    let cycle = sink.first[1].unwrap_or_else(|| panic!("no tangential chatter declared"));
+    let depth = ramp.depth_at_mm(cycle as f64 / rate_hz, duration_s);
+    eprintln!(
+        "over CAN: declared at cycle {cycle}, {depth:.4} mm = {:.3} x the limit {limit_mm:.4} mm, {:.0} Hz",
+        depth / limit_mm,
+        sink.frequency_hz[1]
+    );
+    assert!(
+        depth >= limit_mm && depth <= 1.25 * limit_mm,
+        "declared at {depth} mm against the limit {limit_mm} mm"
+    );
+    assert!(
+        (500.0..1100.0).contains(&sink.frequency_hz[1]),
+        "{} Hz",
+        sink.frequency_hz[1]
+    );
+}
