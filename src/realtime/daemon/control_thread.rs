@@ -96,10 +96,17 @@ extern "C" fn on_sigusr1(_: libc::c_int) {
     RESET_SIGNAL.store(true, Ordering::Release);
 }
 
-pub(super) fn install_signals(shared: &Arc<LoopShared>) -> Result<(), DaemonError> {
-    let s = Arc::clone(shared);
-    ctrlc::set_handler(move || s.stop.store(true, Ordering::Release))
-        .map_err(|e| DaemonError::Signals(e.to_string()))?;
+/// SIGINT and SIGTERM ask for a stop; the handler only stores a flag, which the supervisor
+/// hands to the loop. One handler per process (a second daemon run in the same process, as the
+/// loop benchmark's, finds it installed).
+static STOP_SIGNAL: AtomicBool = AtomicBool::new(false);
+
+pub(super) fn install_signals() -> Result<(), DaemonError> {
+    STOP_SIGNAL.store(false, Ordering::Release);
+    match ctrlc::set_handler(|| STOP_SIGNAL.store(true, Ordering::Release)) {
+        Ok(()) | Err(ctrlc::Error::MultipleHandlers) => {}
+        Err(e) => return Err(DaemonError::Signals(e.to_string())),
+    }
     // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
     let rc = unsafe { libc::signal(libc::SIGUSR1, on_sigusr1 as *const () as libc::sighandler_t) };
     if rc == libc::SIG_ERR {
@@ -168,6 +175,9 @@ pub(super) fn supervise(
             );
             let _ = sd_notify::notify(&[sd_notify::NotifyState::Status(&text)]);
             last_state = state;
+        }
+        if STOP_SIGNAL.swap(false, Ordering::AcqRel) {
+            shared.stop.store(true, Ordering::Release);
         }
         if RESET_SIGNAL.swap(false, Ordering::AcqRel) {
             shared.reset_request.store(true, Ordering::Release);

@@ -126,7 +126,7 @@ pub fn run(loaded: &LoadedConfig, options: &RunOptions) -> Result<RunSummary, Da
         }
     };
     let backend = prepared.hal.name();
-    install_signals(&shared)?;
+    install_signals()?;
     let log_stop = Arc::new(AtomicBool::new(false));
     let (log, log_thread) = spawn_logger(1024, Arc::clone(&log_stop))
         .map_err(|e| DaemonError::Thread(format!("starting the logger thread: {e}")))?;
