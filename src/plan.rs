@@ -14,7 +14,7 @@
 //!
 //! Runs before the loop; allocation is fine here.
 
-use crate::config::{Config, HalBackend};
+use crate::config::Config;
 use crate::design::{DesignError, Robustness, design};
 use crate::timing::{ActuationDelay, controller_delay};
 use lathe_hal::can::CycleMode;
@@ -26,9 +26,9 @@ use serde::Serialize;
 pub enum PlanError {
     /// The configuration has no CAN bus to plan for.
     #[error(
-        "plan: hal.backend is \"sim\"; the planner plans the loop rate of a CAN bus (hal.backend = \"socketcan\" with its [can] table)"
+        "plan: hal.backend is {0:?}; the planner plans the loop rate of a CAN bus (hal.backend = \"socketcan\" with its [can] table)"
     )]
-    NotCan,
+    NotCan(&'static str),
     /// The step between candidate rates is not usable.
     #[error("plan: --step-hz {0}: expected a rate step in Hz, finite and >= 1")]
     Step(f64),
@@ -199,13 +199,13 @@ pub fn min_loop_rate_hz(config: &Config) -> f64 {
 
 /// Plans the loop rate of `config`'s bus with candidates every `step_hz`.
 pub fn plan(config: &Config, step_hz: f64) -> Result<Plan, PlanError> {
-    if config.hal.backend != HalBackend::Socketcan {
-        return Err(PlanError::NotCan);
-    }
+    let backend = crate::config::backend::of(config);
+    let Some(can) = backend.planned_bus(config) else {
+        return Err(PlanError::NotCan(backend.name()));
+    };
     if !(step_hz.is_finite() && step_hz >= 1.0) {
         return Err(PlanError::Step(step_hz));
     }
-    let can = config.can_config();
     let budget = cycle_budget(&can);
     let max_load = can.max_bus_load_fraction;
     let min_hz = min_loop_rate_hz(config);

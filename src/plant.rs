@@ -406,3 +406,23 @@ fn mode_spec(mode: &MachineModeConfig, substep_s: f64) -> Result<ModeSpec, Linal
         gain,
     })
 }
+
+/// The truth plants the backends of the room build their `Hal` on
+/// ([`Truth`](crate::config::backend::Truth)): [`sim_plant_spec_for`].
+pub struct TruthPlants;
+
+impl crate::config::backend::Truth for TruthPlants {
+    fn plant(
+        &self,
+        config: &Config,
+        seed: u64,
+        cutting: bool,
+    ) -> Result<SimPlantSpec, Box<dyn std::error::Error + Send + Sync>> {
+        let spindle = if cutting {
+            Spindle::Cutting
+        } else {
+            Spindle::Stopped
+        };
+        Ok(sim_plant_spec_for(config, seed, spindle)?)
+    }
+}

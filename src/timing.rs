@@ -14,29 +14,10 @@
 //!   daemon's compute allowance (kernel delivery, wake, the law), the RPDO on the wire and the
 //!   amplifier's processing time, all worst case (`lathe_hal::can::bus_load`).
 
-use crate::config::{Config, DelayKeyword, DelaySetting, HalBackend};
-use lathe_hal::can::{AmplifierApply, bus_load};
-use serde::Serialize;
+use crate::config::{Config, DelayKeyword, DelaySetting};
+use lathe_hal::can::bus_load;
 
-/// The simulated backend's default delay, s: the upper end of a local ADC/DAC loop's
-/// 10-30 us (loop-timing notes).
-pub const SIM_DEFAULT_DELAY_S: f64 = 30e-6;
-
-/// A delay and where it came from.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct ActuationDelay {
-    /// The delay, s.
-    pub delay_s: f64,
-    /// Where the value came from, in words.
-    pub source: String,
-}
-
-impl ActuationDelay {
-    /// The delay in loop periods at `loop_rate_hz`.
-    pub fn ticks(&self, loop_rate_hz: f64) -> f64 {
-        self.delay_s * loop_rate_hz
-    }
-}
+pub use crate::config::backend::{ActuationDelay, SIM_DEFAULT_DELAY_S};
 
 /// The delay the controller is designed for.
 pub fn controller_delay(config: &Config) -> ActuationDelay {
@@ -95,44 +76,5 @@ pub fn truth_delay(config: &Config) -> ActuationDelay {
 
 /// The backend's default (module documentation).
 fn backend_delay(config: &Config) -> ActuationDelay {
-    match config.hal.backend {
-        HalBackend::Sim => ActuationDelay {
-            delay_s: SIM_DEFAULT_DELAY_S,
-            source: format!(
-                "sim backend default: a local ADC/DAC loop takes 10-30 us, the upper end ({:.0} us)",
-                SIM_DEFAULT_DELAY_S * 1e6
-            ),
-        },
-        HalBackend::Socketcan => can_delay(config),
-    }
-}
-
-fn can_delay(config: &Config) -> ActuationDelay {
-    let can = config.can_config();
-    let period_s = 1.0 / config.controller.loop_rate_hz;
-    let processing_s = f64::from(can.amplifier_processing_us) * 1e-6;
-    match can.amplifier_apply {
-        AmplifierApply::Sync => ActuationDelay {
-            delay_s: period_s + processing_s,
-            source: format!(
-                "socketcan, can.amplifier_apply = \"sync\": one period ({:.1} us) + amplifier processing ({} us)",
-                period_s * 1e6,
-                can.amplifier_processing_us
-            ),
-        },
-        AmplifierApply::Arrival => {
-            let budget = bus_load::cycle_budget(&can);
-            let compute_s = f64::from(can.compute_allowance_us) * 1e-6;
-            ActuationDelay {
-                delay_s: budget.tpdo_s() + compute_s + budget.rpdo_s() + processing_s,
-                source: format!(
-                    "socketcan, can.amplifier_apply = \"arrival\": TPDO {:.1} us + compute allowance {} us + RPDO {:.1} us + amplifier processing {} us",
-                    budget.tpdo_s() * 1e6,
-                    can.compute_allowance_us,
-                    budget.rpdo_s() * 1e6,
-                    can.amplifier_processing_us
-                ),
-            }
-        }
-    }
+    crate::config::backend::of(config).default_delay(config)
 }

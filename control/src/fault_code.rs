@@ -87,7 +87,7 @@ mod tests {
     /// An error of each kind (the kinds only real-time errors can have; `Config` and `Other`
     /// come only from setup, so the supervisor never sees them).
     fn error_of(kind: ErrorKind) -> Option<RtError> {
-        let can = |f: CanFault| Some(RtError::Can(f));
+        let can = |f: CanFault| Some(RtError::from(f));
         match kind {
             ErrorKind::Lifecycle => Some(RtError::Lifecycle {
                 call: HalCall::Read,
@@ -178,7 +178,7 @@ mod tests {
             fault_code_reason(402),
             "HAL read failed: probe reading not in time"
         );
-        let full = Fault::HalWrite(RtError::Can(CanFault::TxQueueFull));
+        let full = Fault::HalWrite(RtError::from(CanFault::TxQueueFull));
         assert_eq!(full.code(), 458);
     }
 

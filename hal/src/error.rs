@@ -1,8 +1,9 @@
 //! The HAL's errors, split by where they happen (as embedded-hal does):
 //!
 //! - [`RtError`]: what `read`, `write` and `safe_stop` return on the control thread. `Copy`,
-//!   no heap, at most 12 bytes, so the real-time path returns one without allocating. The
-//!   backend-neutral variants are here; the CAN backend's own are in [`RtError::Can`].
+//!   no heap, at most 16 bytes, so the real-time path returns one without allocating. The
+//!   backend-neutral variants are here; a backend's own faults are a [`BackendFault`] in
+//!   [`RtError::Backend`]: an [`ErrorKind`], two figures and the backend's words for them.
 //! - [`SetupError`]: what `configure`, `activate` and `deactivate` return outside the loop.
 //!   It carries text naming the device, file or key, and the [`RtError`] behind it if there
 //!   was one.
@@ -11,7 +12,6 @@
 //! the backend. Its [`index`](ErrorKind::index) is part of the telemetry fault codes.
 
 use crate::Lifecycle;
-use crate::can::CanFault;
 use std::fmt;
 
 /// What kind of problem an error is, across backends: what a maintenance person looks at.
@@ -202,9 +202,9 @@ pub enum RtError {
         /// The errno value.
         errno: i32,
     },
-    /// A fault of the CAN backend (its bus, its nodes, its protocol).
-    #[error(transparent)]
-    Can(#[from] CanFault),
+    /// A fault of a backend's own (its bus, its nodes, its protocol).
+    #[error("{0}")]
+    Backend(BackendFault),
 }
 
 impl RtError {
@@ -216,8 +216,76 @@ impl RtError {
             RtError::Counter { .. } => ErrorKind::StaleData,
             RtError::InvalidCommand { .. } => ErrorKind::InvalidCommand,
             RtError::Io { .. } => ErrorKind::Io,
-            RtError::Can(fault) => fault.kind(),
+            RtError::Backend(fault) => fault.kind(),
         }
+    }
+}
+
+/// A class of a backend's faults: the backend, its code for the class, the class's kind and
+/// how the backend words a fault of it. A backend keeps one `static` per class.
+#[derive(Debug)]
+pub struct FaultClass {
+    /// The backend's name for its faults ("can").
+    pub backend: &'static str,
+    /// The backend's own code for the class.
+    pub code: u8,
+    /// What kind of problem a fault of the class is.
+    pub kind: ErrorKind,
+    /// The backend's text for a fault of the class with these figures.
+    pub describe: fn(&FaultClass, [u32; 2], &mut fmt::Formatter<'_>) -> fmt::Result,
+}
+
+/// A backend's own real-time fault: its class and two figures (which node, how long), `Copy`,
+/// no heap. The backend converts its own fault type to and from it.
+#[derive(Clone, Copy)]
+pub struct BackendFault {
+    class: &'static FaultClass,
+    detail: [u32; 2],
+}
+
+impl BackendFault {
+    /// A fault of `class` with the figures `detail`.
+    pub const fn new(class: &'static FaultClass, detail: [u32; 2]) -> Self {
+        BackendFault { class, detail }
+    }
+
+    /// What kind of problem this is.
+    pub fn kind(&self) -> ErrorKind {
+        self.class.kind
+    }
+
+    /// Its class.
+    pub fn class(&self) -> &'static FaultClass {
+        self.class
+    }
+
+    /// Its figures, in the backend's terms.
+    pub fn detail(&self) -> [u32; 2] {
+        self.detail
+    }
+}
+
+impl PartialEq for BackendFault {
+    fn eq(&self, other: &Self) -> bool {
+        self.class.backend == other.class.backend
+            && self.class.code == other.class.code
+            && self.detail == other.detail
+    }
+}
+
+impl fmt::Display for BackendFault {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        (self.class.describe)(self.class, self.detail, f)
+    }
+}
+
+impl fmt::Debug for BackendFault {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "BackendFault({} {}, {:?}: {self})",
+            self.class.backend, self.class.code, self.detail
+        )
     }
 }
 

@@ -16,14 +16,16 @@
 //!   and [`can::SocketCanHal`], the backend on a Linux SocketCAN interface.
 //!
 //! Errors are split by where they happen: the real-time calls return [`RtError`] (`Copy`, no
-//! heap; the CAN backend's own faults in [`RtError::Can`]), the others [`SetupError`] (text
-//! naming the device, file or key). Both have an [`ErrorKind`].
+//! heap; a backend's own faults in [`RtError::Backend`], a [`BackendFault`]), the others
+//! [`SetupError`] (text naming the device, file or key). Both have an [`ErrorKind`]. After a
+//! run a backend may report its own counters as [`BackendStats`]. The trait and its errors name
+//! no backend: each backend's types stay in its own module.
 
 pub mod can;
 mod error;
 pub mod sim;
 
-pub use error::{ErrorKind, HalCall, RtError, SetupError};
+pub use error::{BackendFault, ErrorKind, FaultClass, HalCall, RtError, SetupError};
 
 use std::fmt;
 
@@ -163,10 +165,51 @@ pub trait Hal {
         None
     }
 
-    /// Non-real-time (after the loop): the CAN session's counters for the run summary; `None`
-    /// for a backend without a CAN session.
-    fn can_session_stats(&self) -> Option<can::SessionStats> {
+    /// Non-real-time (after the loop; may allocate): the backend's own counters for the run
+    /// summary (the CAN session's frames and probe-clock figures); `None` for a backend
+    /// without any.
+    fn backend_stats(&self) -> Option<BackendStats> {
         None
+    }
+}
+
+/// One figure of a backend's counters.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[serde(untagged)]
+pub enum StatValue {
+    /// A count.
+    Count(u64),
+    /// A measured value.
+    Real(f64),
+}
+
+/// A backend's counters after a run: the name the run summary files them under and the
+/// figures, in order. Built after the loop, never on the real-time path.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BackendStats {
+    /// The summary's key for them ("can_session").
+    pub section: &'static str,
+    /// Name and value of each figure.
+    pub figures: Vec<(&'static str, StatValue)>,
+}
+
+/// `{"<section>": {"<figure>": value, ...}}`: flattened into the run summary.
+impl serde::Serialize for BackendStats {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        struct Figures<'a>(&'a [(&'static str, StatValue)]);
+        impl serde::Serialize for Figures<'_> {
+            fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+                let mut map = serializer.serialize_map(Some(self.0.len()))?;
+                for (name, value) in self.0 {
+                    map.serialize_entry(name, value)?;
+                }
+                map.end()
+            }
+        }
+        let mut map = serializer.serialize_map(Some(1))?;
+        map.serialize_entry(self.section, &Figures(&self.figures))?;
+        map.end()
     }
 }
 
@@ -202,7 +245,7 @@ impl<H: Hal + ?Sized> Hal for Box<H> {
     fn sample_to_command_ns(&self) -> Option<u64> {
         (**self).sample_to_command_ns()
     }
-    fn can_session_stats(&self) -> Option<can::SessionStats> {
-        (**self).can_session_stats()
+    fn backend_stats(&self) -> Option<BackendStats> {
+        (**self).backend_stats()
     }
 }

@@ -4,7 +4,7 @@
 //! configuration describes, in words and units.
 
 use super::design::{Assessed, assess, margins_line};
-use crate::config::{Augmentation, HalBackend, LoadedConfig};
+use crate::config::{Augmentation, LoadedConfig};
 use crate::design::{AxisDesign, AxisRobustness};
 use std::fmt::Write;
 
@@ -46,7 +46,7 @@ fn checked(loaded: &LoadedConfig) -> Result<String, CheckError> {
     let assessed = assess(loaded)?;
     assessed.robustness.require_stable()?;
     assessed.design.controller()?;
-    if c.hal.backend == HalBackend::Sim {
+    if crate::config::backend::of(c).simulated() {
         crate::plant::sim_plant_spec(c, c.sim.seed)?;
     }
     if c.telemetry.enabled {
@@ -92,10 +92,7 @@ pub fn summary(loaded: &LoadedConfig, a: &Assessed) -> String {
             Augmentation::Coupled => "coupled augmentation (the cutting force acts on the tool)",
             Augmentation::Literal => "literal augmentation (eq. 26 as printed)",
         },
-        match c.hal.backend {
-            HalBackend::Sim => "the simulated lathe".to_string(),
-            HalBackend::Socketcan => format!("SocketCAN on {}", c.can_config().interface),
-        }
+        crate::config::backend::of(c).describe(c)
     );
     let _ = writeln!(
         s,

@@ -25,7 +25,7 @@ pub mod output;
 mod passive;
 mod recording;
 
-use crate::config::{AxisConfig, Config, HalBackend, LoadedConfig};
+use crate::config::{AxisConfig, Config, LoadedConfig};
 use crate::design::design;
 use crate::identify::disturbance::{DisturbanceFit, FitOptions, ToolCompliance, fit_disturbance};
 use crate::pipelines::disturbance_fit::cutting_stiffness_n_per_m;
@@ -119,6 +119,9 @@ pub enum CommissionError {
     /// The plant or the backend could not be built.
     #[error(transparent)]
     Daemon(#[from] crate::realtime::DaemonError),
+    /// The backend could not be built.
+    #[error(transparent)]
+    Backend(#[from] crate::config::backend::BackendError),
     /// The simulated plant could not be built.
     #[error(transparent)]
     Plant(#[from] crate::plant::PlantError),
@@ -246,7 +249,7 @@ pub fn commission(
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<Commissioning, CommissionError> {
     let config = &loaded.config;
-    if config.hal.backend == HalBackend::Socketcan && !options.spindle_stopped {
+    if !crate::config::backend::of(config).simulated() && !options.spindle_stopped {
         return Err(CommissionError::SpindleRunning);
     }
     let rate_hz = config.controller.loop_rate_hz;
@@ -306,10 +309,7 @@ pub fn commission(
         .map(|(s, (_, limited))| (s.plan, limited));
     let closed_cycles = closed_loop.as_ref().map_or(0, |(p, _)| p.cycles());
     Ok(Commissioning {
-        backend: match config.hal.backend {
-            HalBackend::Sim => "sim",
-            HalBackend::Socketcan => "socketcan",
-        },
+        backend: crate::config::backend::of(config).name(),
         machine_time_s: (plan.cycles() + closed_cycles) as f64 / rate_hz,
         passive_s: passive_record
             .as_ref()

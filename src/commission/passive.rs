@@ -3,8 +3,8 @@
 
 use super::recording::RecordingLoop;
 use super::{CommissionError, CommissionOptions, Passive};
-use crate::config::{HalBackend, LoadedConfig};
-use crate::plant::{Spindle, sim_plant_spec_for};
+use crate::config::LoadedConfig;
+use crate::config::backend::{self, BuildRequest};
 use crate::realtime::daemon::period_ns;
 use lathe_control::Controller;
 use lathe_hal::AXES;
@@ -26,16 +26,21 @@ pub(super) fn passive(
     match &options.passive {
         None => Ok(None),
         Some(Passive::Seconds(s)) => {
-            if config.hal.backend != HalBackend::Sim {
+            let backend = backend::of(config);
+            if !backend.simulated() {
                 return Err(CommissionError::Passive(
                     "--passive-record SECONDS records a cut with the controller off, which needs the spindle running: on the machine run `lathe-avc run --passive` during a cut, record it with `lathe-avc monitor --csv FILE`, and give the FILE to --passive-record".into(),
                 ));
             }
             let rate = config.controller.loop_rate_hz;
             let cycles = (s * rate).round() as u64;
-            let spec =
-                sim_plant_spec_for(config, config.sim.seed.wrapping_add(1), Spindle::Cutting)?;
-            let hal = Box::new(lathe_hal::sim::SimHal::new(spec, Vec::new()));
+            let request = BuildRequest {
+                seed: config.sim.seed.wrapping_add(1),
+                cutting: true,
+                sim_faults: &[],
+                truth: &crate::plant::TruthPlants,
+            };
+            let hal = backend.build(config, &request)?;
             let mut recording = RecordingLoop::start(loaded, controller, hal, cycles as usize)?;
             recording.control.set_output_enabled(false);
             let recorded = recording.run_simulated(period_ns(config), &mut |_, _| {});

@@ -4,9 +4,9 @@
 
 use super::CommissionError;
 use super::excitation::ExcitationPlan;
-use crate::config::{HalBackend, LoadedConfig};
-use crate::plant::{Spindle, sim_plant_spec_for};
-use crate::realtime::daemon::{RunOptions, build_hal, period_ns, supervisor_for};
+use crate::config::LoadedConfig;
+use crate::config::backend::{self, BuildRequest};
+use crate::realtime::daemon::{period_ns, supervisor_for};
 use lathe_control::Controller;
 use lathe_control::log_ring::spawn_logger;
 use lathe_control::{
@@ -73,13 +73,13 @@ fn stopped_hal(
     sim_faults: &[lathe_hal::sim::ScheduledFault],
 ) -> Result<Box<dyn Hal + Send>, CommissionError> {
     let config = &loaded.config;
-    Ok(match config.hal.backend {
-        HalBackend::Sim => {
-            let spec = sim_plant_spec_for(config, config.sim.seed, Spindle::Stopped)?;
-            Box::new(lathe_hal::sim::SimHal::new(spec, sim_faults.to_vec()))
-        }
-        HalBackend::Socketcan => build_hal(loaded, &RunOptions::default())?,
-    })
+    let request = BuildRequest {
+        seed: config.sim.seed,
+        cutting: false,
+        sim_faults,
+        truth: &crate::plant::TruthPlants,
+    };
+    Ok(backend::of(config).build(config, &request)?)
 }
 
 /// A control loop recording into a [`Recorder`], with its logger thread.
@@ -217,7 +217,7 @@ fn run(
     recording: RecordingLoop,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<Recorded, CommissionError> {
-    if loaded.config.hal.backend == HalBackend::Sim {
+    if backend::of(&loaded.config).simulated() {
         Ok(recording.run_simulated(period_ns(&loaded.config), progress))
     } else {
         realtime_run(loaded, recording, progress)
@@ -318,8 +318,8 @@ impl Hal for ExcitedHal {
     fn sample_to_command_ns(&self) -> Option<u64> {
         self.inner.sample_to_command_ns()
     }
-    fn can_session_stats(&self) -> Option<lathe_hal::can::SessionStats> {
-        self.inner.can_session_stats()
+    fn backend_stats(&self) -> Option<lathe_hal::BackendStats> {
+        self.inner.backend_stats()
     }
 }
 

@@ -8,6 +8,7 @@
 //! The shipped files are `configs/sim.toml` (the embedded default: the simulated lathe, physically
 //! scaled) and `configs/el-sinawi-2011.toml` (the paper's numbers as published).
 
+pub mod backend;
 mod load;
 mod schema;
 pub mod template;

@@ -266,3 +266,67 @@ fn the_cycle_check_finds_a_cycle() {
     good.insert("commands".into(), ["cli_args".to_string()].into());
     assert!(cycles(&good).is_empty());
 }
+
+/// The non-comment lines of every `.rs` file under `dir`, with the file's path relative to the
+/// crate.
+fn code_files(dir: &str) -> Vec<(String, Vec<String>)> {
+    fn walk(dir: &std::path::Path, files: &mut Vec<std::path::PathBuf>) {
+        for entry in std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())) {
+            let path = entry.unwrap_or_else(|e| panic!("{e}")).path();
+            if path.is_dir() {
+                walk(&path, files);
+            } else if path.extension().is_some_and(|e| e == "rs") {
+                files.push(path);
+            }
+        }
+    }
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut files = Vec::new();
+    walk(&root.join(dir), &mut files);
+    files.sort();
+    files
+        .into_iter()
+        .map(|f| {
+            let text = std::fs::read_to_string(&f).unwrap_or_else(|e| panic!("{e}"));
+            let rel = f.strip_prefix(root).unwrap_or(&f).display().to_string();
+            let code = text
+                .lines()
+                .filter(|l| !l.trim_start().starts_with("//"))
+                .map(str::to_string)
+                .collect();
+            (rel, code)
+        })
+        .collect()
+}
+
+/// Issue #23: the backend is chosen in one room. Outside `src/config/backend/` (the room) only
+/// the schema names the `hal.backend` type; the rest of the app asks the room.
+#[test]
+fn the_backend_is_chosen_in_the_backend_room_alone() {
+    let naming: Vec<String> = code_files("src")
+        .into_iter()
+        .filter(|(path, code)| {
+            !path.starts_with("src/config/backend/")
+                && code
+                    .iter()
+                    .any(|l| l.contains("HalBackend") || l.contains(".hal.backend"))
+        })
+        .map(|(path, _)| path)
+        .collect();
+    assert_eq!(naming, ["src/config/schema/daemon.rs"]);
+}
+/// Issue #23: lathe-hal's core (the `Hal` trait and its errors) names no backend.
+#[test]
+fn the_hal_core_names_no_backend() {
+    for file in ["hal/src/lib.rs", "hal/src/error.rs"] {
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/").to_string() + file)
+            .unwrap_or_else(|e| panic!("{file}: {e}"));
+        let code: Vec<&str> = text
+            .lines()
+            .filter(|l| !l.trim_start().starts_with("//"))
+            .filter(|l| l.contains("can::") || l.contains("Can(") || l.contains("can_"))
+            .collect();
+        assert!(code.is_empty(), "{file} names the CAN backend: {code:#?}");
+    }
+}
+

@@ -229,7 +229,7 @@ const CAN: &str = include_str!("../../configs/lathe-can-sync.toml");
 fn the_can_production_config_loads_and_fits_its_bus() {
     let can = common::shipped("lathe-can-sync.toml");
     let c = &can.config;
-    assert_eq!(c.hal.backend, lathe_avc::config::HalBackend::Socketcan);
+    assert_eq!(c.hal.backend.as_str(), "socketcan");
     assert!(c.realtime.require_realtime);
     let bus = c.can_config();
     assert!(bus.fd && !bus.emulated_bus);

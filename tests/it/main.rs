@@ -12,6 +12,7 @@ mod common;
 mod pty;
 
 mod architecture;
+mod backend;
 mod can_loop;
 mod chatter;
 mod cli;

@@ -1,8 +1,9 @@
 //! The CAN backend's own real-time faults: its nodes, its bus, its protocol. They reach the
-//! [`Hal`](crate::Hal) caller as [`RtError::Can`](crate::RtError::Can); `Copy` data like every
-//! real-time error.
+//! [`Hal`](crate::Hal) caller as a backend-neutral [`RtError::Backend`] (a [`BackendFault`] of
+//! one of this module's fault classes); [`CanFault::of`] gives the CAN fault back. `Copy` data
+//! like every real-time error.
 
-use crate::ErrorKind;
+use crate::{BackendFault, ErrorKind, FaultClass, RtError};
 use std::fmt;
 
 /// A fault of the CAN bus, its nodes or the protocol on it.
@@ -188,5 +189,150 @@ impl BusFault {
             | BusFault::TxTimeout
             | BusFault::Other(_) => ErrorKind::Bus,
         }
+    }
+}
+
+/// The CAN backend's fault classes, by [`CanFault::encode`]'s code.
+static CLASSES: [FaultClass; 16] = [
+    class(0, ErrorKind::LinkLost),    // HeartbeatLost
+    class(1, ErrorKind::DeviceFault), // Emergency
+    class(2, ErrorKind::Bus),         // Bus(ErrorPassive)
+    class(3, ErrorKind::Bus),         // Bus(BusOff)
+    class(4, ErrorKind::Overrun),     // Bus(Overflow)
+    class(5, ErrorKind::Bus),         // Bus(TxTimeout)
+    class(6, ErrorKind::Bus),         // Bus(Other)
+    class(7, ErrorKind::Overrun),     // TxQueueFull
+    class(8, ErrorKind::LinkLost),    // NodeState
+    class(9, ErrorKind::Protocol),    // Decode
+    class(10, ErrorKind::BusIntruder), // TpdoOutsideWindow
+    class(11, ErrorKind::BusIntruder), // ForeignMaster
+    class(12, ErrorKind::BusIntruder), // TpdoEarly
+    class(13, ErrorKind::BusIntruder), // TpdoDuplicate
+    class(14, ErrorKind::Clock),      // ProbeClockLost
+    class(15, ErrorKind::Clock),      // ProbeClockDrift
+];
+
+/// The backend name of the CAN fault classes.
+const BACKEND: &str = "can";
+
+const fn class(code: u8, kind: ErrorKind) -> FaultClass {
+    FaultClass {
+        backend: BACKEND,
+        code,
+        kind,
+        describe,
+    }
+}
+
+/// A CAN fault's text, from its class and figures.
+fn describe(class: &FaultClass, detail: [u32; 2], f: &mut fmt::Formatter<'_>) -> fmt::Result {
+    match CanFault::decode(class.code, detail) {
+        Some(fault) => fmt::Display::fmt(&fault, f),
+        None => write!(f, "CAN fault class {} {detail:?}", class.code),
+    }
+}
+
+impl MasterFrame {
+    const ALL: [MasterFrame; 4] = [
+        MasterFrame::Sync,
+        MasterFrame::Rpdo,
+        MasterFrame::Nmt,
+        MasterFrame::SyncAnswer,
+    ];
+}
+
+impl CanFault {
+    /// The CAN fault in `error`, if it is one.
+    pub fn of(error: &RtError) -> Option<CanFault> {
+        match error {
+            RtError::Backend(fault) if fault.class().backend == BACKEND => {
+                Self::decode(fault.class().code, fault.detail())
+            }
+            _ => None,
+        }
+    }
+
+    /// Its class code and figures (the inverse of [`CanFault::decode`]).
+    fn encode(self) -> (u8, [u32; 2]) {
+        match self {
+            CanFault::HeartbeatLost { node_id, silent_ms } => (0, [node_id.into(), silent_ms]),
+            CanFault::Emergency {
+                node_id,
+                code,
+                register,
+            } => (
+                1,
+                [u32::from(node_id) | u32::from(register) << 8, code.into()],
+            ),
+            CanFault::Bus(BusFault::ErrorPassive) => (2, [0, 0]),
+            CanFault::Bus(BusFault::BusOff) => (3, [0, 0]),
+            CanFault::Bus(BusFault::Overflow) => (4, [0, 0]),
+            CanFault::Bus(BusFault::TxTimeout) => (5, [0, 0]),
+            CanFault::Bus(BusFault::Other(bits)) => (6, [bits, 0]),
+            CanFault::TxQueueFull => (7, [0, 0]),
+            CanFault::NodeState { node_id, state } => (8, [node_id.into(), state.into()]),
+            CanFault::Decode { id } => (9, [id, 0]),
+            CanFault::TpdoOutsideWindow { counter } => (10, [counter.into(), 0]),
+            CanFault::ForeignMaster { frame, id } => (11, [frame as u32, id.into()]),
+            CanFault::TpdoEarly { counter, early_us } => (12, [counter.into(), early_us]),
+            CanFault::TpdoDuplicate { counter } => (13, [counter.into(), 0]),
+            CanFault::ProbeClockLost { missed } => (14, [missed, 0]),
+            CanFault::ProbeClockDrift {
+                drift_ppm,
+                tolerance_ppm,
+            } => (15, [drift_ppm as u32, tolerance_ppm]),
+        }
+    }
+
+    /// The fault of class `code` with figures `d`; `None` for a code this build does not have.
+    /// The narrowing casts undo [`CanFault::encode`]'s widening.
+    fn decode(code: u8, d: [u32; 2]) -> Option<CanFault> {
+        let [a, b] = d;
+        Some(match code {
+            0 => CanFault::HeartbeatLost {
+                node_id: a as u8,
+                silent_ms: b,
+            },
+            1 => CanFault::Emergency {
+                node_id: a as u8,
+                code: b as u16,
+                register: (a >> 8) as u8,
+            },
+            2 => CanFault::Bus(BusFault::ErrorPassive),
+            3 => CanFault::Bus(BusFault::BusOff),
+            4 => CanFault::Bus(BusFault::Overflow),
+            5 => CanFault::Bus(BusFault::TxTimeout),
+            6 => CanFault::Bus(BusFault::Other(a)),
+            7 => CanFault::TxQueueFull,
+            8 => CanFault::NodeState {
+                node_id: a as u8,
+                state: b as u8,
+            },
+            9 => CanFault::Decode { id: a },
+            10 => CanFault::TpdoOutsideWindow { counter: a as u8 },
+            11 => CanFault::ForeignMaster {
+                frame: *MasterFrame::ALL.get(a as usize)?,
+                id: b as u16,
+            },
+            12 => CanFault::TpdoEarly {
+                counter: a as u8,
+                early_us: b,
+            },
+            13 => CanFault::TpdoDuplicate { counter: a as u8 },
+            14 => CanFault::ProbeClockLost { missed: a },
+            15 => CanFault::ProbeClockDrift {
+                drift_ppm: a as i32,
+                tolerance_ppm: b,
+            },
+            _ => return None,
+        })
+    }
+}
+
+impl From<CanFault> for RtError {
+    /// The backend-neutral error of `fault` (no heap: a class reference and two figures).
+    fn from(fault: CanFault) -> Self {
+        let (code, detail) = fault.encode();
+        RtError::Backend(BackendFault::new(&CLASSES[usize::from(code)], detail))
     }
 }

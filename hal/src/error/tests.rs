@@ -1,5 +1,5 @@
 use super::*;
-use crate::can::{BusFault, MasterFrame};
+use crate::can::{BusFault, CanFault, MasterFrame};
 use std::error::Error as _;
 
 // Compile-time: the real-time error is plain data.
@@ -12,10 +12,10 @@ const _: () = {
 
 #[test]
 fn the_realtime_error_is_small() {
-    // 12 today: the largest CAN fault is two 32-bit figures and a tag, and RtError puts its
-    // own tag in that tag's spare values (the lifecycle call is a byte, not a &str, for this).
+    // 16 today: a backend's fault is a reference to its class and two 32-bit figures, and
+    // RtError puts its own tag in the reference's spare (null) value.
     assert!(
-        std::mem::size_of::<RtError>() <= 12,
+        std::mem::size_of::<RtError>() <= 16,
         "RtError is {} bytes",
         std::mem::size_of::<RtError>()
     );
@@ -23,7 +23,7 @@ fn the_realtime_error_is_small() {
 
 /// Every variant of the real-time error (every CAN fault and bus fault too) with its kind.
 fn every_variant() -> Vec<(RtError, ErrorKind)> {
-    let can = |f: CanFault| RtError::Can(f);
+    let can = RtError::from;
     vec![
         (
             RtError::Lifecycle {
@@ -120,6 +120,21 @@ fn every_variant_has_its_kind() {
             "through SetupError: {e:?}"
         );
     }
+}
+
+#[test]
+fn every_can_fault_comes_back_from_the_neutral_error_with_its_text() {
+    for (e, _) in every_variant() {
+        let RtError::Backend(neutral) = e else {
+            continue;
+        };
+        let fault = CanFault::of(&e).unwrap_or_else(|| panic!("not a CAN fault: {e:?}"));
+        assert_eq!(RtError::from(fault), e);
+        assert_eq!(e.to_string(), fault.to_string());
+        assert_eq!(neutral.kind(), fault.kind());
+        assert_eq!(neutral.class().backend, "can");
+    }
+    assert_eq!(CanFault::of(&RtError::Io { errno: 5 }), None);
 }
 
 #[test]

@@ -7,20 +7,35 @@ use super::*;
 #[derive(Debug, Clone, Deserialize, Serialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct HalConfig {
-    /// `backend`: "sim" (the simulated lathe, in lockstep with the loop) or "socketcan".
+    /// `backend`: "sim" (the simulated lathe, in lockstep with the loop), "socketcan", or a
+    /// registered backend's name.
     #[serde(default)]
     pub backend: HalBackend,
 }
 
-/// Which hardware the daemon drives.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum HalBackend {
-    /// The simulated lathe plant.
-    #[default]
-    Sim,
-    /// Actuator amplifiers and probes on a CAN bus.
-    Socketcan,
+/// Which hardware the daemon drives: the name of a backend of the room
+/// ([`backend`](crate::config::backend)), "sim" by default. Any name parses; validation checks
+/// that a backend has it.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(transparent)]
+pub struct HalBackend(String);
+
+impl HalBackend {
+    /// The backend named `name`.
+    pub fn named(name: impl Into<String>) -> Self {
+        HalBackend(name.into())
+    }
+
+    /// The name, as written in `hal.backend`.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl Default for HalBackend {
+    fn default() -> Self {
+        HalBackend("sim".into())
+    }
 }
 
 /// `[sim]`: the truth plant of the simulated lathe.

@@ -2,8 +2,8 @@
 
 use super::*;
 
-/// The CAN table's own checks, and whether the bus can carry the loop (only when the daemon
-/// drives the socketcan backend; a [can] table next to the sim backend is checked for sense).
+/// The CAN table's own checks (for any backend: a [can] table next to the sim backend is
+/// checked for sense); whether the bus carries the loop is the socketcan backend's rule.
 pub(super) fn check_can(v: &mut Checks, config: &Config) {
     let can = config.can_config();
     if let Err(errors) = can.validate() {
@@ -11,39 +11,6 @@ pub(super) fn check_can(v: &mut Checks, config: &Config) {
             v.fail(&format!("can.{}", e.key), e.problem);
         }
         return;
-    }
-    if config.hal.backend == HalBackend::Socketcan
-        && let Err(e) =
-            lathe_hal::can::bus_load::check_loop_rate(&can, config.controller.loop_rate_hz)
-    {
-        let key = match e {
-            lathe_hal::can::BusLoadError::RpdoTimeout { .. } => "can.amplifier_rpdo_timeout_us",
-            _ => "controller.loop_rate_hz",
-        };
-        v.fail(key, e.to_string());
-    }
-    if config.hal.backend == HalBackend::Socketcan {
-        // A command above the RPDO's full scale is clipped on the wire: the amplifier would
-        // apply less than the controller thinks, with the saturation logic none the wiser.
-        let layout = can.rpdo_layout();
-        let table = if can.fd { "rpdo_fd" } else { "rpdo_classic" };
-        // Rounded for the message (32767 x 0.02 N prints as 655.34 N).
-        let full_scale = (layout.full_scale_n() * 1e6).round() / 1e6;
-        for (name, axis) in config.axes.iter() {
-            let limit = axis.actuator.force_limit_n;
-            if limit.is_finite() && limit > full_scale {
-                v.fail(
-                    &format!("axes.{name}.actuator.force_limit_N"),
-                    format!(
-                        "{limit} N is above the RPDO's full scale of +/- {full_scale} N \
-                         (can.{table}: {} byte(s) x force_lsb_n {} N): the amplifier could not \
-                         be commanded up to the limit; lower it to at most {full_scale} N or \
-                         widen the field (force_width_byte) or coarsen force_lsb_n",
-                        layout.force_width_byte, layout.force_lsb_n
-                    ),
-                );
-            }
-        }
     }
     if can.emulated_bus && config.realtime.require_realtime {
         v.fail(

@@ -54,6 +54,7 @@ pub fn validate(config: &Config) -> Vec<(String, String)> {
     check_sim(&mut v, &config.sim);
     check_runtime(&mut v, config);
     check_can(&mut v, config);
+    v.problems.extend(crate::config::backend::validate(config));
     v.problems
 }
 
@@ -151,10 +152,7 @@ fn check_measured_delay(v: &mut Checks, config: &Config) {
     if config.controller.actuation_delay_s != Some(DelaySetting::Keyword(DelayKeyword::Measured)) {
         return;
     }
-    let can = config.can_config();
-    if config.hal.backend != HalBackend::Socketcan
-        || can.amplifier_apply != lathe_hal::can::AmplifierApply::Arrival
-    {
+    if !crate::config::backend::of(config).measures_delay(config) {
         v.fail(
             "controller.actuation_delay_s",
             "\"measured\" is for a CAN amplifier applying on arrival (hal.backend = \"socketcan\", can.amplifier_apply = \"arrival\"): applying at SYNC the delay is one period, whatever the bus does".into(),

@@ -19,7 +19,7 @@ use prepare::guards_of;
 use summary::{summarize, write_summary};
 use telemetry::{open_requests, start_telemetry, stop_telemetry};
 
-use crate::config::{HalBackend, LoadedConfig};
+use crate::config::LoadedConfig;
 use lathe_control::LoopShared;
 use lathe_control::log_ring::spawn_logger;
 use lathe_hal::SetupError;
@@ -68,9 +68,9 @@ pub enum DaemonError {
         /// The error.
         source: SetupError,
     },
-    /// The chosen backend is not available in this build.
-    #[error("hal.backend = {0:?} is not available: {1}")]
-    Backend(HalBackend, &'static str),
+    /// The backend could not be built.
+    #[error(transparent)]
+    Backend(#[from] crate::config::backend::BackendError),
     /// Real time was demanded and not granted.
     #[error("realtime.require_realtime = true, but real-time scheduling was not granted: {0}")]
     RealtimeRefused(String),
@@ -146,7 +146,7 @@ pub fn run(loaded: &LoadedConfig, options: &RunOptions) -> Result<RunSummary, Da
     let _ = hal.deactivate();
     let mut summary = summarize(loaded, backend, wall_s, &stats, rt.status);
     summary.telemetry = telemetry_stats;
-    summary.can_session = hal.can_session_stats();
+    summary.backend_stats = hal.backend_stats();
     if let Some(path) = &options.summary {
         write_summary(path, &summary)?;
     }

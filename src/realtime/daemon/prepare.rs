@@ -2,13 +2,11 @@
 //! the instance locks, the backend built and activated.
 
 use super::{DaemonError, RunOptions};
-use crate::config::{HalBackend, LoadedConfig};
+use crate::config::LoadedConfig;
+use crate::config::backend::{self, BuildRequest};
 use crate::design::design;
-use crate::plant::sim_plant_spec;
 use lathe_control::{AxisLimits, Controller, Supervisor, SupervisorSettings};
 use lathe_hal::Hal;
-use lathe_hal::can::SocketCanHal;
-use lathe_hal::sim::SimHal;
 
 /// Everything the control loop needs, built and activated.
 pub struct Prepared {
@@ -106,11 +104,8 @@ pub(super) fn guards_of(
     config: &crate::config::Config,
 ) -> Result<Vec<crate::realtime::instance::InstanceLock>, String> {
     let mut guards = Vec::new();
-    if config.hal.backend == HalBackend::Socketcan {
-        let iface = config.can_config().interface;
-        let what =
-            format!("CAN interface {iface:?} (two masters on one bus both drive the amplifier)");
-        guards.push(crate::realtime::instance::acquire("can", &iface, &what)?);
+    if let Some(x) = backend::of(config).exclusive(config) {
+        guards.push(crate::realtime::instance::acquire(x.kind, &x.name, &x.what)?);
     }
     if config.telemetry.enabled {
         let service = &config.telemetry.service_name;
@@ -124,40 +119,18 @@ pub(super) fn guards_of(
     Ok(guards)
 }
 
-/// The backend `loaded` names (the simulated lathe with `options.sim_faults`, or SocketCAN),
-/// built but not configured.
+/// The backend `loaded` names (the room's: the simulated lathe with `options.sim_faults`, or
+/// SocketCAN, or a registered one), built but not configured.
 pub fn build_hal(
     loaded: &LoadedConfig,
     options: &RunOptions,
 ) -> Result<Box<dyn Hal + Send>, DaemonError> {
     let config = &loaded.config;
-    match config.hal.backend {
-        HalBackend::Sim => {
-            let spec = sim_plant_spec(config, config.sim.seed)?;
-            Ok(Box::new(SimHal::new(spec, options.sim_faults.clone())))
-        }
-        HalBackend::Socketcan => {
-            if !options.sim_faults.is_empty() {
-                return Err(DaemonError::Backend(
-                    HalBackend::Socketcan,
-                    "--sim-fault applies to the simulated backend only (CAN faults: `lathe-avc can-device --silent-after N` and its other fault options)",
-                ));
-            }
-            let can = config.can_config();
-            tracing::info!(
-                "SocketCAN backend on {} ({}), probe node {:#04x}, amplifier node {:#04x}",
-                can.interface,
-                if can.fd { "CAN FD" } else { "classic CAN" },
-                can.probe_node_id,
-                can.amplifier_node_id
-            );
-            let mut hal = SocketCanHal::new(&can).map_err(|source| DaemonError::Hal {
-                backend: "socketcan",
-                stage: "construct",
-                source,
-            })?;
-            hal.set_loop_rate_hz(config.controller.loop_rate_hz);
-            Ok(Box::new(hal))
-        }
-    }
+    let request = BuildRequest {
+        seed: config.sim.seed,
+        cutting: true,
+        sim_faults: &options.sim_faults,
+        truth: &crate::plant::TruthPlants,
+    };
+    Ok(backend::of(config).build(config, &request)?)
 }

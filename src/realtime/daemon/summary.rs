@@ -55,10 +55,11 @@ pub struct RunSummary {
     pub telemetry: Option<TelemetrySummary>,
     /// Per axis (radial, tangential), what the loop measured while it drove the actuators.
     pub axes: Vec<AxisRunSummary>,
-    /// The CAN session's counters (frames sent and received, probe-timed cycle: TPDOs before
-    /// the running phase, missed cycles, superseded samples, the last drift reading); absent on
-    /// the simulated backend.
-    pub can_session: Option<lathe_hal::can::SessionStats>,
+    /// The backend's own counters, under its key (SocketCAN: `can_session`, the frames sent
+    /// and received, probe-timed cycle: TPDOs before the running phase, missed cycles,
+    /// superseded samples, the last drift reading); absent on the simulated backend.
+    #[serde(flatten)]
+    pub backend_stats: Option<lathe_hal::BackendStats>,
 }
 
 /// One axis of the run summary: measured by the loop, so it holds for every backend.
@@ -138,7 +139,7 @@ pub(super) fn summarize(
         final_command_N: stats.last_command.force_n,
         final_command_enabled: stats.last_command.enable,
         telemetry: None,
-        can_session: None,
+        backend_stats: None,
         axes: lathe_hal::Axis::ALL
             .iter()
             .zip(&stats.axes)

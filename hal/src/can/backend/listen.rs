@@ -79,12 +79,12 @@ impl<I: CanIo> SocketCanHal<I> {
         self.handle_frames_for(
             window_ns,
             |_| false,
-            |outcome, now_ns| match outcome {
-                Err(RtError::Can(fault @ CanFault::ForeignMaster { .. })) => {
+            |outcome, now_ns| match outcome.as_ref().err().and_then(CanFault::of) {
+                Some(fault @ CanFault::ForeignMaster { .. }) => {
                     heard.note(fault, now_ns.saturating_sub(started_ns));
                     Ok(())
                 }
-                other => other.map(|_| ()),
+                _ => outcome.map(|_| ()),
             },
         )
         .map_err(|e| {
@@ -109,7 +109,7 @@ impl<I: CanIo> SocketCanHal<I> {
             heard.counts_text(),
             ms(after_ns)
         );
-        self.setup_error_from(RtError::Can(fault), &what)
+        self.setup_error_from(RtError::from(fault), &what)
     }
 }
 

@@ -135,7 +135,7 @@ impl<I: CanIo> SocketCanHal<I> {
     /// Sends `frame` without waiting; a full queue is `TxQueueFull`.
     fn send(io: &mut I, frame: &super::RawFrame) -> Result<(), RtError> {
         io.send(frame).map_err(|e| match e {
-            SendError::QueueFull => RtError::Can(CanFault::TxQueueFull),
+            SendError::QueueFull => RtError::from(CanFault::TxQueueFull),
             SendError::Io(errno) => RtError::Io { errno },
         })
     }
@@ -237,8 +237,8 @@ impl<I: CanIo> Hal for SocketCanHal<I> {
         self.sample_to_command_ns
     }
 
-    fn can_session_stats(&self) -> Option<super::SessionStats> {
-        Some(self.stats())
+    fn backend_stats(&self) -> Option<crate::BackendStats> {
+        Some(self.stats().figures())
     }
 
     fn safe_stop(&mut self) -> Result<(), RtError> {

@@ -148,10 +148,10 @@ fn a_probe_clock_beyond_the_drift_tolerance_is_a_fault() {
     let mut hal = probe_hal(DeviceFaults::default(), 3_000.0);
     let (_, fault) = run_probe_timed(&mut hal, 3_000);
     let (cycle, e) = fault.expect("a drift fault");
-    let RtError::Can(CanFault::ProbeClockDrift {
+    let Some(CanFault::ProbeClockDrift {
         drift_ppm,
         tolerance_ppm,
-    }) = e
+    }) = CanFault::of(&e)
     else {
         panic!("drift, got {e:?}")
     };
@@ -168,7 +168,7 @@ fn a_probe_clock_beyond_the_drift_tolerance_is_a_fault() {
     let mut hal = probe_hal(DeviceFaults::default(), -3_000.0);
     let (_, fault) = run_probe_timed(&mut hal, 3_000);
     assert!(
-        matches!(fault, Some((_, RtError::Can(CanFault::ProbeClockDrift { drift_ppm, .. }))) if drift_ppm < -2_900),
+        matches!(fault.map(|(_, e)| CanFault::of(&e)), Some(Some(CanFault::ProbeClockDrift { drift_ppm, .. })) if drift_ppm < -2_900),
         "{fault:?}"
     );
 }
@@ -188,7 +188,7 @@ fn a_stopped_probe_clock_is_missed_cycles_then_lost() {
         fault,
         Some((
             100 + lost - 1,
-            RtError::Can(CanFault::ProbeClockLost { missed: lost })
+            RtError::from(CanFault::ProbeClockLost { missed: lost })
         ))
     );
     assert_eq!(
@@ -215,7 +215,7 @@ fn a_duplicated_tpdo_is_a_fault() {
         fault,
         Some((
             40,
-            RtError::Can(CanFault::TpdoDuplicate { counter: 40 % 16 })
+            RtError::from(CanFault::TpdoDuplicate { counter: 40 % 16 })
         ))
     );
 }
@@ -230,7 +230,9 @@ fn an_early_tpdo_is_a_fault() {
         0.0,
     );
     let (_, fault) = run_probe_timed(&mut hal, 1_000);
-    let Some((cycle, RtError::Can(CanFault::TpdoEarly { counter, early_us }))) = fault else {
+    let Some((cycle, Some(CanFault::TpdoEarly { counter, early_us }))) =
+        fault.map(|(cycle, e)| (cycle, CanFault::of(&e)))
+    else {
         panic!("an early TPDO, got {fault:?}")
     };
     assert_eq!((cycle, counter), (41, 41 % 16));
@@ -292,7 +294,7 @@ fn a_lost_heartbeat_is_heartbeat_lost_for_that_node() {
     });
     let (_, call, e) = run_until_error(&mut hal, 10_000).expect("a fault");
     assert_eq!(call, "read");
-    let RtError::Can(CanFault::HeartbeatLost { node_id, silent_ms }) = e else {
+    let Some(CanFault::HeartbeatLost { node_id, silent_ms }) = CanFault::of(&e) else {
         panic!("heartbeat loss, got {e:?}")
     };
     assert_eq!(node_id, 0x20);
@@ -329,12 +331,12 @@ fn bus_off_is_a_bus_fault_and_an_emcy_when_error_frames_are_refused() {
     };
     let mut hal = hal_over_bus(faults);
     let (_, _, e) = run_until_error(&mut hal, 100).expect("a fault");
-    assert_eq!(e, RtError::Can(CanFault::Bus(BusFault::BusOff)));
+    assert_eq!(e, RtError::from(CanFault::Bus(BusFault::BusOff)));
     let mut hal = hal_with(faults, EmulatedBus::refuse_error_frames);
     let (_, _, e) = run_until_error(&mut hal, 100).expect("a fault");
     assert_eq!(
         e,
-        RtError::Can(CanFault::Emergency {
+        RtError::from(CanFault::Emergency {
             node_id: 0x20,
             code: 0x8100,
             register: 0x11
@@ -351,7 +353,7 @@ fn an_emcy_is_an_emergency() {
     let (_, _, e) = run_until_error(&mut hal, 100).expect("a fault");
     assert_eq!(
         e,
-        RtError::Can(CanFault::Emergency {
+        RtError::from(CanFault::Emergency {
             node_id: 0x20,
             code: 0x2310,
             register: 0x03
@@ -368,11 +370,11 @@ fn a_full_transmit_queue_is_tx_queue_full_and_never_blocks() {
     let (cycle, call, e) = run_until_error(&mut hal, 100).expect("a fault");
     assert_eq!(
         (cycle, call, e),
-        (9, "write", RtError::Can(CanFault::TxQueueFull))
+        (9, "write", RtError::from(CanFault::TxQueueFull))
     );
     assert_eq!(
         hal.safe_stop(),
-        Err(RtError::Can(CanFault::TxQueueFull)),
+        Err(RtError::from(CanFault::TxQueueFull)),
         "safe_stop reports it too, without waiting"
     );
 }
@@ -387,7 +389,7 @@ fn a_spoofed_tpdo_before_the_real_one_is_caught_at_the_next_cycle() {
     // The spoof (counter 30 mod 16) was taken at cycle 30; the real answer, which came
     // after it, is outside any window.
     assert_eq!((cycle, call), (31, "read"));
-    assert_eq!(e, RtError::Can(CanFault::TpdoOutsideWindow { counter: 14 }));
+    assert_eq!(e, RtError::from(CanFault::TpdoOutsideWindow { counter: 14 }));
     assert_eq!(hal.stats().tpdos_outside_window, 1);
 }
 
@@ -401,7 +403,7 @@ fn a_second_sync_source_is_another_master() {
     assert_eq!((cycle, call), (31, "read"));
     assert_eq!(
         e,
-        RtError::Can(CanFault::ForeignMaster {
+        RtError::from(CanFault::ForeignMaster {
             frame: MasterFrame::Sync,
             id: 0x080
         })
@@ -428,7 +430,7 @@ fn another_masters_rpdo_is_a_fault_and_the_amplifier_drops_it() {
     assert_eq!((cycle, call), (0, "read"));
     assert_eq!(
         e,
-        RtError::Can(CanFault::ForeignMaster {
+        RtError::from(CanFault::ForeignMaster {
             frame: MasterFrame::Rpdo,
             id: 0x220
         })
@@ -449,7 +451,7 @@ fn a_third_party_nmt_reset_of_the_amplifier_is_a_fault_and_zero_force() {
     assert_eq!((cycle, call), (31, "read"));
     assert_eq!(
         e,
-        RtError::Can(CanFault::ForeignMaster {
+        RtError::from(CanFault::ForeignMaster {
             frame: MasterFrame::Nmt,
             id: 0x000
         })
@@ -481,7 +483,7 @@ fn activation_beside_another_master_is_refused() {
     hal.configure().expect("configure");
     assert_eq!(
         hal.activate().map_err(|e| e.rt_error()),
-        Err(Some(RtError::Can(CanFault::ForeignMaster {
+        Err(Some(RtError::from(CanFault::ForeignMaster {
             frame: MasterFrame::Sync,
             id: 0x080
         })))

@@ -34,7 +34,7 @@ pub fn bus_fault(frame: &ErrorFrame) -> Option<BusFault> {
 impl CanSession {
     pub(super) fn handle_error_frame(&mut self, frame: &ErrorFrame) -> Result<(), RtError> {
         match bus_fault(frame) {
-            Some(fault) => Err(RtError::Can(CanFault::Bus(fault))),
+            Some(fault) => Err(RtError::from(CanFault::Bus(fault))),
             None => {
                 self.stats.error_frames_ignored += 1;
                 Ok(())

@@ -41,7 +41,7 @@ impl CanSession {
         watch.last_seen_ns = Some(now_ns);
         watch.state = Some(state);
         if running && state != NmtState::Operational {
-            return Err(RtError::Can(CanFault::NodeState {
+            return Err(RtError::from(CanFault::NodeState {
                 node_id: watch.node_id,
                 state: state.code(),
             }));
@@ -59,7 +59,7 @@ impl CanSession {
             };
             let silent_ns = now_ns.saturating_sub(seen);
             if silent_ns > self.heartbeat_timeout_ns {
-                return Err(RtError::Can(CanFault::HeartbeatLost {
+                return Err(RtError::from(CanFault::HeartbeatLost {
                     node_id: watch.node_id,
                     silent_ms: u32::try_from(silent_ns / 1_000_000).unwrap_or(u32::MAX),
                 }));

@@ -87,6 +87,33 @@ pub struct SessionStats {
     pub samples_superseded: u64,
 }
 
+impl SessionStats {
+    /// The counters as the backend-neutral [`BackendStats`](crate::BackendStats) of the run
+    /// summary (`can_session`), in this struct's order.
+    pub fn figures(&self) -> crate::BackendStats {
+        use crate::StatValue::{Count, Real};
+        crate::BackendStats {
+            section: "can_session",
+            figures: vec![
+                ("syncs_sent", Count(self.syncs_sent)),
+                ("tpdos_accepted", Count(self.tpdos_accepted)),
+                ("tpdos_outside_window", Count(self.tpdos_outside_window)),
+                ("foreign_master_frames", Count(self.foreign_master_frames)),
+                ("rpdos_sent", Count(self.rpdos_sent)),
+                ("nmt_sent", Count(self.nmt_sent)),
+                ("heartbeats", Count(self.heartbeats)),
+                ("emcy_resets", Count(self.emcy_resets)),
+                ("error_frames_ignored", Count(self.error_frames_ignored)),
+                ("tpdos_before_start", Count(self.tpdos_before_start)),
+                ("probe_missed_cycles", Count(self.probe_missed_cycles)),
+                ("tpdos_late_dropped", Count(self.tpdos_late_dropped)),
+                ("probe_drift_ppm", Real(self.probe_drift_ppm)),
+                ("samples_superseded", Count(self.samples_superseded)),
+            ],
+        }
+    }
+}
+
 /// The daemon's protocol state. See the module documentation for the rules.
 #[derive(Debug, Clone)]
 pub struct CanSession {

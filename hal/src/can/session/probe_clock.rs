@@ -151,7 +151,7 @@ impl CanSession {
         clock.missed_streak += 1;
         self.resync = true;
         if clock.missed_streak >= clock.lost_cycles {
-            return Err(RtError::Can(CanFault::ProbeClockLost {
+            return Err(RtError::from(CanFault::ProbeClockLost {
                 missed: clock.missed_streak,
             }));
         }
@@ -205,7 +205,7 @@ impl CanSession {
             return Ok(true);
         };
         if clock.last_counter == Some(sample.counter) {
-            return Err(RtError::Can(CanFault::TpdoDuplicate {
+            return Err(RtError::from(CanFault::TpdoDuplicate {
                 counter: sample.counter,
             }));
         }
@@ -227,7 +227,7 @@ impl CanSession {
             return Ok(false);
         }
         if clock.taken >= ACQUIRE_CYCLES {
-            return Err(RtError::Can(CanFault::TpdoEarly {
+            return Err(RtError::from(CanFault::TpdoEarly {
                 counter: sample.counter,
                 early_us: (early_ns / 1e3) as u32,
             }));
@@ -279,7 +279,7 @@ impl CanSession {
         self.stats.probe_drift_ppm = ppm;
         clock.window = Some((locked, clock.slot));
         if ppm.abs() > clock.tolerance_ppm {
-            return Err(RtError::Can(CanFault::ProbeClockDrift {
+            return Err(RtError::from(CanFault::ProbeClockDrift {
                 drift_ppm: ppm.round() as i32,
                 tolerance_ppm: clock.tolerance_ppm.round() as u32,
             }));

@@ -20,7 +20,7 @@ impl CanSession {
                 let message = self
                     .codec
                     .decode(frame)
-                    .map_err(|e| RtError::Can(CanFault::Decode { id: e.id }))?;
+                    .map_err(|e| RtError::from(CanFault::Decode { id: e.id }))?;
                 self.handle_message(&message, now_ns)
             }
         }
@@ -42,7 +42,7 @@ impl CanSession {
                     self.stats.emcy_resets += 1;
                     return Ok(None);
                 }
-                Err(RtError::Can(CanFault::Emergency {
+                Err(RtError::from(CanFault::Emergency {
                     node_id: self.codec.node_id(node),
                     code: emcy.error_code,
                     register: emcy.error_register,
@@ -62,7 +62,7 @@ impl CanSession {
         kind: MessageKind,
     ) -> Result<Option<ProbeSample>, RtError> {
         self.stats.foreign_master_frames += 1;
-        Err(RtError::Can(CanFault::ForeignMaster {
+        Err(RtError::from(CanFault::ForeignMaster {
             frame,
             id: u16::try_from(self.codec.cob_id(kind)).unwrap_or(u16::MAX),
         }))
@@ -78,7 +78,7 @@ impl CanSession {
         }
         if !self.awaiting_tpdo {
             self.stats.tpdos_outside_window += 1;
-            return Err(RtError::Can(CanFault::TpdoOutsideWindow {
+            return Err(RtError::from(CanFault::TpdoOutsideWindow {
                 counter: sample.counter,
             }));
         }

@@ -80,8 +80,10 @@ fn a_late_first_tpdo_does_not_make_the_punctual_ones_early() {
     // Locked on: a frame 30 % early is a fault again.
     let early = tpdo(&s, 8);
     assert!(matches!(
-        s.handle(&early, 1_000_000 + 40 * 100_000 - 30_000),
-        Err(RtError::Can(CanFault::TpdoEarly { .. }))
+        s.handle(&early, 1_000_000 + 40 * 100_000 - 30_000)
+            .err()
+            .and_then(|e| CanFault::of(&e)),
+        Some(CanFault::TpdoEarly { .. })
     ));
 }
 
@@ -134,7 +136,7 @@ fn a_probe_timed_tpdo_stamped_after_its_window_is_a_missed_cycle() {
     let after_gap = tpdo(&s, 7);
     assert_eq!(
         s.handle(&after_gap, 1_700_000),
-        Err(RtError::Can(CanFault::ProbeClockLost { missed: 3 }))
+        Err(RtError::from(CanFault::ProbeClockLost { missed: 3 }))
     );
 }
 
@@ -188,7 +190,7 @@ fn a_tpdo_nobody_awaits_is_a_fault() {
     let second = tpdo(&s, 4);
     assert_eq!(
         s.handle(&second, 0),
-        Err(RtError::Can(CanFault::TpdoOutsideWindow { counter: 4 }))
+        Err(RtError::from(CanFault::TpdoOutsideWindow { counter: 4 }))
     );
     assert_eq!(s.stats().tpdos_outside_window, 1);
     // After a timeout (a fault of its own) the late answer is outside the window too, and
@@ -198,7 +200,7 @@ fn a_tpdo_nobody_awaits_is_a_fault() {
     let late = tpdo(&s, 5);
     assert_eq!(
         s.handle(&late, 0),
-        Err(RtError::Can(CanFault::TpdoOutsideWindow { counter: 5 }))
+        Err(RtError::from(CanFault::TpdoOutsideWindow { counter: 5 }))
     );
     assert!(cycle(&mut s, 9).expect("resynchronised").is_some());
 }
@@ -209,7 +211,7 @@ fn a_tpdo_during_activation_answers_another_masters_sync() {
     let answer = tpdo(&s, 3);
     assert_eq!(
         s.handle(&answer, 0),
-        Err(RtError::Can(CanFault::ForeignMaster {
+        Err(RtError::from(CanFault::ForeignMaster {
             frame: MasterFrame::SyncAnswer,
             id: 0x190
         }))
@@ -225,7 +227,7 @@ fn a_master_frame_is_another_masters() {
     let sync = Received::Frame(codec.encode_sync(None).expect("valid"));
     assert_eq!(
         s.handle(&sync, 0),
-        Err(RtError::Can(CanFault::ForeignMaster {
+        Err(RtError::from(CanFault::ForeignMaster {
             frame: MasterFrame::Sync,
             id: 0x080
         }))
@@ -233,7 +235,7 @@ fn a_master_frame_is_another_masters() {
     let rpdo = s.rpdo_frame(&Command::ZERO).expect("valid");
     assert_eq!(
         s.handle(&Received::Frame(rpdo), 0),
-        Err(RtError::Can(CanFault::ForeignMaster {
+        Err(RtError::from(CanFault::ForeignMaster {
             frame: MasterFrame::Rpdo,
             id: 0x220
         }))
@@ -243,7 +245,7 @@ fn a_master_frame_is_another_masters() {
         .expect("valid");
     assert_eq!(
         s.handle(&Received::Frame(nmt), 0),
-        Err(RtError::Can(CanFault::ForeignMaster {
+        Err(RtError::from(CanFault::ForeignMaster {
             frame: MasterFrame::Nmt,
             id: 0x000
         }))
@@ -264,7 +266,7 @@ fn heartbeat_silence_beyond_the_timeout_is_lost() {
     s.handle(&hb, 200 * MS).expect("heartbeat");
     assert_eq!(
         s.check_heartbeats(timeout_ms * MS + 1),
-        Err(RtError::Can(CanFault::HeartbeatLost {
+        Err(RtError::from(CanFault::HeartbeatLost {
             node_id: 0x20,
             silent_ms: timeout_ms as u32
         }))
@@ -288,7 +290,7 @@ fn a_node_leaving_operational_is_a_fault_only_when_running() {
     let boot = heartbeat(&s, Node::Probe, NmtState::BootUp);
     assert_eq!(
         s.handle(&boot, 0),
-        Err(RtError::Can(CanFault::NodeState {
+        Err(RtError::from(CanFault::NodeState {
             node_id: 0x10,
             state: 0x00
         }))
@@ -306,7 +308,7 @@ fn emcy_errors_are_faults_and_resets_are_not() {
     let frame = Received::Frame(s.codec().encode_emcy(Node::Amplifier, &emcy(0x2310)));
     assert_eq!(
         s.handle(&frame, 0),
-        Err(RtError::Can(CanFault::Emergency {
+        Err(RtError::from(CanFault::Emergency {
             node_id: 0x20,
             code: 0x2310,
             register: 0x03
@@ -354,7 +356,7 @@ fn error_frames_map_to_bus_faults() {
     let off = Received::Error(frame(libc::CAN_ERR_BUSOFF, 0));
     assert_eq!(
         s.handle(&off, 0),
-        Err(RtError::Can(CanFault::Bus(BusFault::BusOff)))
+        Err(RtError::from(CanFault::Bus(BusFault::BusOff)))
     );
 }
 
@@ -364,7 +366,7 @@ fn undecodable_frames_name_their_id() {
     let short = RawFrame::from_payload(0x190, false, &[1, 2, 3]).expect("3 bytes");
     assert_eq!(
         s.handle(&Received::Frame(short), 0),
-        Err(RtError::Can(CanFault::Decode { id: 0x190 }))
+        Err(RtError::from(CanFault::Decode { id: 0x190 }))
     );
 }
 

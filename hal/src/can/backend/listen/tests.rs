@@ -168,7 +168,7 @@ fn newcomer(
 }
 
 fn foreign(frame: MasterFrame, id: u16) -> Option<RtError> {
-    Some(RtError::Can(CanFault::ForeignMaster { frame, id }))
+    Some(RtError::from(CanFault::ForeignMaster { frame, id }))
 }
 
 /// The newcomer's activation failed on `frame` and it sent nothing, not even when stopped;
