@@ -74,10 +74,7 @@ impl Backend for TestBackend {
         config: &Config,
         request: &BuildRequest<'_>,
     ) -> Result<Box<dyn Hal + Send>, BackendError> {
-        let spec = request
-            .truth
-            .plant(config, request.seed, request.cutting)
-            .map_err(BackendError::Truth)?;
+        let spec = request.truth_plant(config)?;
         Ok(Box::new(Wrapped(SimHal::new(
             spec,
             request.sim_faults.to_vec(),
@@ -98,7 +95,11 @@ fn on_test_backend() -> LoadedConfig {
     registered();
     let text = common::sim_text_with(&[("missed_deadline_streak", "1000000")])
         .replacen("backend = \"sim\"", &format!("backend = \"{NAME}\""), 1)
-        .replacen("[telemetry]\nenabled = true", "[telemetry]\nenabled = false", 1);
+        .replacen(
+            "[telemetry]\nenabled = true",
+            "[telemetry]\nenabled = false",
+            1,
+        );
     common::load_text(&text)
 }
 
@@ -114,8 +115,7 @@ fn a_registered_backend_checks_designs_runs_and_commissions() {
     );
     assert!(checked.contains("the test backend's default"), "{checked}");
 
-    let assessed =
-        lathe_avc::commands::design::assess(&loaded).unwrap_or_else(|e| panic!("{e}"));
+    let assessed = lathe_avc::commands::design::assess(&loaded).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(assessed.design.delay.delay_s, DELAY_S);
 
     let before = WRITES.load(Ordering::Relaxed);

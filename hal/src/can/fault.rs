@@ -194,22 +194,22 @@ impl BusFault {
 
 /// The CAN backend's fault classes, by [`CanFault::encode`]'s code.
 static CLASSES: [FaultClass; 16] = [
-    class(0, ErrorKind::LinkLost),    // HeartbeatLost
-    class(1, ErrorKind::DeviceFault), // Emergency
-    class(2, ErrorKind::Bus),         // Bus(ErrorPassive)
-    class(3, ErrorKind::Bus),         // Bus(BusOff)
-    class(4, ErrorKind::Overrun),     // Bus(Overflow)
-    class(5, ErrorKind::Bus),         // Bus(TxTimeout)
-    class(6, ErrorKind::Bus),         // Bus(Other)
-    class(7, ErrorKind::Overrun),     // TxQueueFull
-    class(8, ErrorKind::LinkLost),    // NodeState
-    class(9, ErrorKind::Protocol),    // Decode
+    class(0, ErrorKind::LinkLost),     // HeartbeatLost
+    class(1, ErrorKind::DeviceFault),  // Emergency
+    class(2, ErrorKind::Bus),          // Bus(ErrorPassive)
+    class(3, ErrorKind::Bus),          // Bus(BusOff)
+    class(4, ErrorKind::Overrun),      // Bus(Overflow)
+    class(5, ErrorKind::Bus),          // Bus(TxTimeout)
+    class(6, ErrorKind::Bus),          // Bus(Other)
+    class(7, ErrorKind::Overrun),      // TxQueueFull
+    class(8, ErrorKind::LinkLost),     // NodeState
+    class(9, ErrorKind::Protocol),     // Decode
     class(10, ErrorKind::BusIntruder), // TpdoOutsideWindow
     class(11, ErrorKind::BusIntruder), // ForeignMaster
     class(12, ErrorKind::BusIntruder), // TpdoEarly
     class(13, ErrorKind::BusIntruder), // TpdoDuplicate
-    class(14, ErrorKind::Clock),      // ProbeClockLost
-    class(15, ErrorKind::Clock),      // ProbeClockDrift
+    class(14, ErrorKind::Clock),       // ProbeClockLost
+    class(15, ErrorKind::Clock),       // ProbeClockDrift
 ];
 
 /// The backend name of the CAN fault classes.

@@ -63,6 +63,15 @@ pub struct BuildRequest<'a> {
     pub truth: &'a dyn Truth,
 }
 
+impl BuildRequest<'_> {
+    /// The truth plant of `config` this request asks for (seed, spindle).
+    pub fn truth_plant(&self, config: &Config) -> Result<SimPlantSpec, BackendError> {
+        self.truth
+            .plant(config, self.seed, self.cutting)
+            .map_err(BackendError::Truth)
+    }
+}
+
 /// A resource only one daemon may drive (two masters on one bus both drive the amplifier).
 pub struct Exclusive {
     /// What kind of resource ("can").

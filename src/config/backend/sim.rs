@@ -38,10 +38,7 @@ impl Backend for Sim {
         config: &Config,
         request: &BuildRequest<'_>,
     ) -> Result<Box<dyn Hal + Send>, BackendError> {
-        let spec = request
-            .truth
-            .plant(config, request.seed, request.cutting)
-            .map_err(BackendError::Truth)?;
+        let spec = request.truth_plant(config)?;
         Ok(Box::new(lathe_hal::sim::SimHal::new(
             spec,
             request.sim_faults.to_vec(),

@@ -31,9 +31,7 @@ impl Backend for SocketCan {
         let mut problems = Vec::new();
         if let Err(e) = bus_load::check_loop_rate(&can, config.controller.loop_rate_hz) {
             let key = match e {
-                lathe_hal::can::BusLoadError::RpdoTimeout { .. } => {
-                    "can.amplifier_rpdo_timeout_us"
-                }
+                lathe_hal::can::BusLoadError::RpdoTimeout { .. } => "can.amplifier_rpdo_timeout_us",
                 _ => "controller.loop_rate_hz",
             };
             problems.push((key.to_string(), e.to_string()));
@@ -96,7 +94,11 @@ impl Backend for SocketCan {
 
 /// A command above the RPDO's full scale is clipped on the wire: the amplifier would apply
 /// less than the controller thinks, with the saturation logic none the wiser.
-fn force_limits_within_rpdo(config: &Config, can: &CanConfig, problems: &mut Vec<(String, String)>) {
+fn force_limits_within_rpdo(
+    config: &Config,
+    can: &CanConfig,
+    problems: &mut Vec<(String, String)>,
+) {
     let layout = can.rpdo_layout();
     let table = if can.fd { "rpdo_fd" } else { "rpdo_classic" };
     // Rounded for the message (32767 x 0.02 N prints as 655.34 N).

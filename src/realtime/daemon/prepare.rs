@@ -105,7 +105,9 @@ pub(super) fn guards_of(
 ) -> Result<Vec<crate::realtime::instance::InstanceLock>, String> {
     let mut guards = Vec::new();
     if let Some(x) = backend::of(config).exclusive(config) {
-        guards.push(crate::realtime::instance::acquire(x.kind, &x.name, &x.what)?);
+        guards.push(crate::realtime::instance::acquire(
+            x.kind, &x.name, &x.what,
+        )?);
     }
     if config.telemetry.enabled {
         let service = &config.telemetry.service_name;

@@ -389,7 +389,10 @@ fn a_spoofed_tpdo_before_the_real_one_is_caught_at_the_next_cycle() {
     // The spoof (counter 30 mod 16) was taken at cycle 30; the real answer, which came
     // after it, is outside any window.
     assert_eq!((cycle, call), (31, "read"));
-    assert_eq!(e, RtError::from(CanFault::TpdoOutsideWindow { counter: 14 }));
+    assert_eq!(
+        e,
+        RtError::from(CanFault::TpdoOutsideWindow { counter: 14 })
+    );
     assert_eq!(hal.stats().tpdos_outside_window, 1);
 }
 
