@@ -10,7 +10,7 @@
 //! | [`microhardness`] | sample shape function, sample mean variance, hardness-driven force scatter | section 2, eqs. 1-18 |
 //! | [`chatter`] | the stability lobes of a configuration, passive and controlled, and the configured cut against them | beyond the paper |
 //! | [`plot`] | PNG + SVG figures of traces (decimated), stacked panels | figures 3, 8-12 |
-//! | [`identify`] | force-model identification: ARX, NARX, Hammerstein-Wiener, subspace; linearization; virtual experiment | section 3, eqs. 19-24, 28, A.1-A.5 |
+//! | [`identify`] | force-model identification: ARX, NARX, Hammerstein-Wiener, subspace; linearization; virtual experiment; the disturbance fit (the `lathe-identify` crate, with [`spectrum`] and [`record_csv`]) | section 3, eqs. 19-24, 28, A.1-A.5 |
 //! | [`pipelines`] | what a command runs, from its arguments to its outputs (identification, disturbance fit) | section 3 |
 //! | [`commands`] | the CLI subcommands: thin adapters returning their output text | |
 //! | [`conformance`] | the CAN device conformance kit: the master's side, the checks, the report | |
@@ -28,7 +28,6 @@ pub mod commission;
 pub mod config;
 pub mod conformance;
 pub mod design;
-pub mod identify;
 pub mod logging;
 pub mod microhardness;
 pub mod model_config;
@@ -38,9 +37,12 @@ pub mod plan;
 pub mod plant;
 pub mod plot;
 pub mod realtime;
-pub mod record_csv;
 pub mod report;
-pub mod spectrum;
 pub mod study;
 pub mod telemetry;
 pub mod timing;
+
+// Identification, spectra and the DAQ CSV reader are the lathe-identify crate; the app and its
+// tests keep their paths (`crate::identify`, `crate::spectrum`, `crate::record_csv`).
+pub use lathe_identify as identify;
+pub use lathe_identify::{record_csv, spectrum};

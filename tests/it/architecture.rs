@@ -73,6 +73,24 @@ const RULES: &[Rule] = &[
             "lathe-avc",
         ],
     },
+    // Identification, spectra and the DAQ reader: numerics for the app's commands, which keep
+    // the figures, the command line and the telemetry (issue #23, item 2).
+    Rule {
+        krate: "lathe-identify",
+        never: &[
+            "plotters",
+            "clap",
+            "iceoryx2",
+            "ratatui",
+            "crossterm",
+            "lathe-avc",
+            "lathe-control",
+            "lathe-telemetry",
+            "lathe-gateway",
+            "async-opcua",
+            "tokio",
+        ],
+    },
     Rule {
         krate: "lathe-hal",
         never: &[
@@ -140,7 +158,7 @@ fn the_crates_depend_only_in_the_allowed_direction() {
     );
     // The app sits on top of all of them.
     let app = reachable(&graph, "lathe-avc");
-    for krate in ["lathe-control", "lathe-telemetry", "lathe-hal"] {
+    for krate in ["lathe-control", "lathe-telemetry", "lathe-hal", "lathe-identify"] {
         assert!(app.contains_key(krate), "lathe-avc does not use {krate}");
     }
 }

@@ -160,7 +160,8 @@ pub fn run(args: &IdentifyArgs) -> Result<Identification, IdentifyError> {
         write_file(&path, &id.series.to_csv())?;
     }
     if let Some(stem) = args.plot_stem() {
-        write_comparison_plot(&stem, &id.series, &args.data.display().to_string())?;
+        write_comparison_plot(&stem, &id.series, &args.data.display().to_string())
+            .map_err(|e| IdentifyError::Output(Box::new(e)))?;
     }
     Ok(id)
 }

@@ -139,7 +139,8 @@ pub enum IdentifyError {
         /// The parser's message.
         message: String,
     },
-    /// The comparison plot could not be written (the error names the file).
+    /// An output the caller writes (the app's comparison figure) could not be written; the
+    /// error names the file.
     #[error(transparent)]
-    Plot(#[from] crate::plot::PlotError),
+    Output(Box<dyn std::error::Error + Send + Sync>),
 }

@@ -6,6 +6,10 @@
 //! of the simulated output on the validation part -> [`model::ForceModel::linearize`]
 //! at the operating point -> [`linear::LinearModel::companion`] (eq. 28 form) ->
 //! [`output::model_toml`]. [`experiment`] makes synthetic data with a known truth.
+//!
+//! Besides: [`disturbance`] (the disturbance-model fit from a passive record), [`spectrum`]
+//! (Welch PSDs) and [`record_csv`] (the DAQ CSV reader). Numerics only: the figures, the
+//! command line and the files' place in the app are the app's (`lathe-avc`).
 
 pub mod arx;
 pub mod data;
@@ -20,7 +24,9 @@ pub mod model;
 pub mod narx;
 pub mod output;
 pub mod progress;
+pub mod record_csv;
 pub mod regress;
+pub mod spectrum;
 pub mod subspace;
 
 pub use data::IoData;

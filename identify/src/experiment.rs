@@ -22,7 +22,7 @@
 //!   reaches: the paper's orders then fit only ~30 %; identifying it needs input lags at the
 //!   spindle period (`identify --input-lags 271..274`), and the linearized model then has
 //!   ~274 states, far beyond the at most
-//!   [`MAX_FORCE_MODEL_STATES`](crate::config::MAX_FORCE_MODEL_STATES) force-model states the
+//!   `MAX_FORCE_MODEL_STATES` (the app configuration's) force-model states the
 //!   fixed-size controller takes, so it cannot be used without a model reduction (which this
 //!   crate does not do; `identify --out` refuses it). In longitudinal turning with a feed
 //!   per revolution smaller than the insert's edge, `mu` lies between.
