@@ -268,12 +268,7 @@ fn axis_spec(
         .iter()
         .map(|m| mode_spec(m, substep_s).map_err(numerics("discretizing a machine mode")))
         .collect::<Result<Vec<_>, _>>()?;
-    // At rest under the static force the dynamic force is zero.
-    let rest = truth
-        .static_state(-static_force_n, 0.0)
-        .map_err(model_err)?;
-    let mut operating_state = [0.0; MAX_STRUCTURE_STATES];
-    operating_state[..rest.len()].copy_from_slice(&rest);
+    let operating_state = operating_state(&truth, static_force_n).map_err(model_err)?;
     let chip_reserve_m = match force.static_stiffness_n_per_m() {
         Some(k) if k > 0.0 && force.static_force_n > 0.0 => force.static_force_n / k,
         _ => f64::INFINITY,
@@ -300,6 +295,18 @@ fn axis_spec(
             range_m: axis.probe.range_m,
         },
     })
+}
+
+/// The structure's state at rest under the static force (where the dynamic force is zero),
+/// in the plant's fixed-size state.
+fn operating_state(
+    truth: &Structure,
+    static_force_n: f64,
+) -> Result<[f64; MAX_STRUCTURE_STATES], ModelError> {
+    let rest = truth.static_state(-static_force_n, 0.0)?;
+    let mut state = [0.0; MAX_STRUCTURE_STATES];
+    state[..rest.len()].copy_from_slice(&rest);
+    Ok(state)
 }
 
 /// The truth's fixed-size structure: `continuous` (the structure `truth` with the cut's

@@ -331,6 +331,32 @@ pub fn consumed_ids(codec: &lathe_hal::can::Codec) -> [u32; 3] {
     ]
 }
 
+/// The probe and amplifier nodes over `config`'s plant seeded with `seed`, with the faults,
+/// the probe clock and the wire time `args` and `can` ask for.
+fn emulator_of(
+    args: &CanDeviceArgs,
+    config: &crate::config::Config,
+    can: &lathe_hal::can::CanConfig,
+    seed: u64,
+) -> Result<DeviceEmulator, Box<dyn std::error::Error>> {
+    let spindle = if args.spindle_stopped {
+        Spindle::Stopped
+    } else {
+        Spindle::Cutting
+    };
+    let spec = sim_plant_spec_for(config, seed, spindle)?;
+    let mut emulator = DeviceEmulator::new(can, spec, args.faults(), args.trace.is_some())
+        .map_err(|e| format!("CAN config: {e}"))?;
+    let period_ns = (1e9 / config.controller.loop_rate_hz).round() as u64;
+    emulator.set_probe_clock(period_ns, args.probe_drift_ppm);
+    if can.emulated_bus {
+        // A virtual interface delivers at once; the bus this emulates does not.
+        let budget = lathe_hal::can::bus_load::cycle_budget(can);
+        emulator.add_wire_time(budget.tpdo_s() + budget.rpdo_s());
+    }
+    Ok(emulator)
+}
+
 /// Runs the emulator until SIGINT/SIGTERM or `--duration-s`; returns the exit code.
 pub fn run(args: &CanDeviceArgs) -> Result<u8, Box<dyn std::error::Error>> {
     let loaded = args.config.load()?;
@@ -338,21 +364,7 @@ pub fn run(args: &CanDeviceArgs) -> Result<u8, Box<dyn std::error::Error>> {
     let mut can = config.can_config();
     can.interface = args.iface.clone();
     let seed = args.seed.unwrap_or(config.sim.seed);
-    let spindle = if args.spindle_stopped {
-        Spindle::Stopped
-    } else {
-        Spindle::Cutting
-    };
-    let spec = sim_plant_spec_for(config, seed, spindle)?;
-    let mut emulator = DeviceEmulator::new(&can, spec, args.faults(), args.trace.is_some())
-        .map_err(|e| format!("CAN config: {e}"))?;
-    let period_ns = (1e9 / config.controller.loop_rate_hz).round() as u64;
-    emulator.set_probe_clock(period_ns, args.probe_drift_ppm);
-    if can.emulated_bus {
-        // A virtual interface delivers at once; the bus this emulates does not.
-        let budget = lathe_hal::can::bus_load::cycle_budget(&can);
-        emulator.add_wire_time(budget.tpdo_s() + budget.rpdo_s());
-    }
+    let emulator = emulator_of(args, config, &can, seed)?;
     let codec = lathe_hal::can::Codec::new(&can).map_err(|e| format!("CAN config: {e}"))?;
     let consumed = consumed_ids(&codec);
     let io = SocketIo::open(&SocketSetup {

@@ -274,77 +274,82 @@ fn render_text(r: &DesignReport, delay: &ActuationDelay) -> String {
     );
     let _ = writeln!(s, "law: {}", r.law);
     for a in &r.axes {
-        let _ = writeln!(
-            s,
-            "\n== {} ({} augmentation, {} states: {})",
-            a.name,
-            a.augmentation,
-            a.states.len(),
-            a.states.join(", ")
-        );
-        let _ = writeln!(
-            s,
-            "tool-actuator: f_n = {:.1} Hz, zeta = {:.5}",
-            a.tool_natural_frequency_hz, a.tool_damping_ratio
-        );
-        if let Some(k) = a.force_model_static_stiffness_N_per_m {
-            let _ = writeln!(
-                s,
-                "force model: static stiffness {k:.4e} N/m, pole moduli {}",
-                moduli(&a.force_model_poles)
-            );
-        }
-        if let Some(text) = crate::design::reduction_text(
-            a.force_model_states_given,
-            a.force_model_states_used,
-            a.force_model_reduction_error_bound_N_per_m,
-        ) {
-            let _ = writeln!(s, "force model reduced to a minimal realization: {text}");
-        }
-        let _ = writeln!(s, "K_R  = {}", vector(&a.regulator_gain.concat()));
-        let _ = writeln!(s, "M    = {}", vector(&a.filter_gain.concat()));
-        let _ = writeln!(s, "P    = {:.4e} N/m", a.proportional_gain_N_per_m);
-        let _ = writeln!(
-            s,
-            "pole moduli: regulator {}, estimator {}, closed loop {:.6}",
-            moduli(&a.regulator_poles),
-            moduli(&a.estimator_poles),
-            a.closed_loop_spectral_radius
-        );
-        let _ = writeln!(
-            s,
-            "margins at the plant input: {}",
-            margins_line(&a.margins)
-        );
-        let _ = writeln!(s, "{}", a.chatter.line());
-        if let Some(p) = a.predicted {
-            let _ = writeln!(
-                s,
-                "predicted against the disturbance model: RMS {} passive -> {:.1} nm controlled, reduction {:.1} %",
-                p.passive_rms_m
-                    .map_or("unstable".into(), |r| format!("{:.1} nm", r * 1e9)),
-                p.closed_rms_m * 1e9,
-                p.reduction_percent
-            );
-        }
-        let _ = writeln!(s, "mismatch screen (each factor alone):");
-        for p in &a.screen {
-            let _ = writeln!(s, "  {:<26} {}", p.point.label, screen_line(p));
-        }
-        let _ = writeln!(
-            s,
-            "corners (the three tool factors at once; reported, not gated on):"
-        );
-        for p in &a.screen_corners {
-            let _ = writeln!(s, "  {:<28} {}", p.point.label, screen_line(p));
-        }
-        let _ = writeln!(
-            s,
-            "Riccati relative residuals: regulator {:.2e}, estimator {:.2e}",
-            a.riccati_residuals[0], a.riccati_residuals[1]
-        );
+        axis_text(&mut s, a);
     }
     s
+}
+
+/// One axis's part of [`render_text`].
+fn axis_text(s: &mut String, a: &AxisReport) {
+    let _ = writeln!(
+        s,
+        "\n== {} ({} augmentation, {} states: {})",
+        a.name,
+        a.augmentation,
+        a.states.len(),
+        a.states.join(", ")
+    );
+    let _ = writeln!(
+        s,
+        "tool-actuator: f_n = {:.1} Hz, zeta = {:.5}",
+        a.tool_natural_frequency_hz, a.tool_damping_ratio
+    );
+    if let Some(k) = a.force_model_static_stiffness_N_per_m {
+        let _ = writeln!(
+            s,
+            "force model: static stiffness {k:.4e} N/m, pole moduli {}",
+            moduli(&a.force_model_poles)
+        );
+    }
+    if let Some(text) = crate::design::reduction_text(
+        a.force_model_states_given,
+        a.force_model_states_used,
+        a.force_model_reduction_error_bound_N_per_m,
+    ) {
+        let _ = writeln!(s, "force model reduced to a minimal realization: {text}");
+    }
+    let _ = writeln!(s, "K_R  = {}", vector(&a.regulator_gain.concat()));
+    let _ = writeln!(s, "M    = {}", vector(&a.filter_gain.concat()));
+    let _ = writeln!(s, "P    = {:.4e} N/m", a.proportional_gain_N_per_m);
+    let _ = writeln!(
+        s,
+        "pole moduli: regulator {}, estimator {}, closed loop {:.6}",
+        moduli(&a.regulator_poles),
+        moduli(&a.estimator_poles),
+        a.closed_loop_spectral_radius
+    );
+    let _ = writeln!(
+        s,
+        "margins at the plant input: {}",
+        margins_line(&a.margins)
+    );
+    let _ = writeln!(s, "{}", a.chatter.line());
+    if let Some(p) = a.predicted {
+        let _ = writeln!(
+            s,
+            "predicted against the disturbance model: RMS {} passive -> {:.1} nm controlled, reduction {:.1} %",
+            p.passive_rms_m
+                .map_or("unstable".into(), |r| format!("{:.1} nm", r * 1e9)),
+            p.closed_rms_m * 1e9,
+            p.reduction_percent
+        );
+    }
+    let _ = writeln!(s, "mismatch screen (each factor alone):");
+    for p in &a.screen {
+        let _ = writeln!(s, "  {:<26} {}", p.point.label, screen_line(p));
+    }
+    let _ = writeln!(
+        s,
+        "corners (the three tool factors at once; reported, not gated on):"
+    );
+    for p in &a.screen_corners {
+        let _ = writeln!(s, "  {:<28} {}", p.point.label, screen_line(p));
+    }
+    let _ = writeln!(
+        s,
+        "Riccati relative residuals: regulator {:.2e}, estimator {:.2e}",
+        a.riccati_residuals[0], a.riccati_residuals[1]
+    );
 }
 
 /// One line of margins: gain, phase, delay, modulus.
@@ -410,6 +415,58 @@ pub fn plot(a: &Assessed, dir: &std::path::Path) -> Result<Vec<std::path::PathBu
     Ok(files)
 }
 
+/// The magnitudes of `v`, dB.
+fn magnitude_db(v: &[nalgebra::Complex<f64>]) -> Vec<f64> {
+    v.iter().map(|z| 20.0 * z.norm().log10()).collect()
+}
+
+/// The labels of the loop figure's marks: the gain crossover, the phase crossover, the |S|
+/// peak.
+fn crossover_labels(m: &crate::design::Margins) -> [String; 3] {
+    [
+        format!(
+            "gain crossover: phase margin {:.1} deg, delay margin {:.0} us",
+            m.phase_margin_deg.unwrap_or(f64::NAN),
+            m.delay_margin_s.unwrap_or(f64::NAN) * 1e6
+        ),
+        format!(
+            "phase crossover: gain margin {:.1} dB",
+            m.gain_margin_db.unwrap_or(f64::NAN)
+        ),
+        format!("|S| peak {:.1} dB", m.sensitivity_peak_db),
+    ]
+}
+
+/// The loop figure's |S| and |T| panel, the marks at `vlines`.
+fn sensitivity_panel<'a>(
+    f: &'a [f64],
+    (s_db, t_db): (&'a [f64], &'a [f64]),
+    vlines: Vec<(f64, &'a str)>,
+) -> crate::plot::Panel<'a> {
+    use crate::plot::{Panel, Series};
+    Panel {
+        title: "sensitivity S = 1/(1+L) and complementary sensitivity T = L/(1+L)",
+        x_label: "frequency [Hz]",
+        y_label: "[dB]",
+        series: vec![
+            Series {
+                label: "|S|",
+                x: f,
+                y: s_db,
+            },
+            Series {
+                label: "|T|",
+                x: f,
+                y: t_db,
+            },
+        ],
+        hlines: vec![(0.0, "")],
+        vlines,
+        log_x: true,
+        ..Panel::default()
+    }
+}
+
 /// `loop-<axis>`: |L| and arg L with the crossovers marked, and |S|, |T|.
 fn plot_loop(
     axis: &AxisDesign,
@@ -419,27 +476,15 @@ fn plot_loop(
 ) -> Result<[std::path::PathBuf; 2], String> {
     use crate::plot::{Panel, Series, write_figure};
     let f = &resp.frequency_hz;
-    let db = |v: &[nalgebra::Complex<f64>]| -> Vec<f64> {
-        v.iter().map(|z| 20.0 * z.norm().log10()).collect()
-    };
-    let l_db = db(&resp.loop_gain);
+    let l_db = magnitude_db(&resp.loop_gain);
     let phase: Vec<f64> = resp
         .loop_gain
         .iter()
         .map(|z| z.arg().to_degrees())
         .collect();
-    let s_db = db(&resp.sensitivity());
-    let t_db = db(&resp.complementary());
-    let pm_label = format!(
-        "gain crossover: phase margin {:.1} deg, delay margin {:.0} us",
-        m.phase_margin_deg.unwrap_or(f64::NAN),
-        m.delay_margin_s.unwrap_or(f64::NAN) * 1e6
-    );
-    let gm_label = format!(
-        "phase crossover: gain margin {:.1} dB",
-        m.gain_margin_db.unwrap_or(f64::NAN)
-    );
-    let s_label = format!("|S| peak {:.1} dB", m.sensitivity_peak_db);
+    let s_db = magnitude_db(&resp.sensitivity());
+    let t_db = magnitude_db(&resp.complementary());
+    let [pm_label, gm_label, s_label] = crossover_labels(m);
     let crossovers = |with_s: bool| {
         let mut v = vec![
             (m.phase_margin_hz.unwrap_or(f64::NAN), pm_label.as_str()),
@@ -479,27 +524,7 @@ fn plot_loop(
             log_x: true,
             ..Panel::default()
         },
-        Panel {
-            title: "sensitivity S = 1/(1+L) and complementary sensitivity T = L/(1+L)",
-            x_label: "frequency [Hz]",
-            y_label: "[dB]",
-            series: vec![
-                Series {
-                    label: "|S|",
-                    x: f,
-                    y: &s_db,
-                },
-                Series {
-                    label: "|T|",
-                    x: f,
-                    y: &t_db,
-                },
-            ],
-            hlines: vec![(0.0, "")],
-            vlines: crossovers(true),
-            log_x: true,
-            ..Panel::default()
-        },
+        sensitivity_panel(f, (&s_db, &t_db), crossovers(true)),
     ];
     let title = format!(
         "{} axis: loop with the modelled {:.1} µs delay",

@@ -111,85 +111,99 @@ pub fn render(r: &LobesReport, elapsed_s: f64) -> String {
         let _ = writeln!(out, "passive: {assumption}");
     }
     for a in &r.axes {
-        let o = &a.operating_point;
-        let _ = writeln!(
-            out,
-            "{}: mu = {:.2} (regeneration factor {:.2})",
-            a.name, a.overlap, a.regeneration_factor
-        );
-        if let Some(from) = a.controlled_from {
-            let _ = writeln!(out, "  controlled: {from}");
-        }
-        for (label, s) in [("passive", &a.passive), ("controlled", &a.controlled)] {
-            let _ = writeln!(
-                out,
-                "  {label:<10} b_lim min {:.4} mm over the grid, floor {:.4} mm at {:.1} Hz",
-                s.min_depth_limit_mm, s.floor_depth_mm, s.floor_frequency_hz
-            );
-        }
-        if a.loop_spectral_radius >= 1.0 {
-            let _ = writeln!(
-                out,
-                "  the controlled loop is unstable out of the cut (spectral radius {:.4}): no depth is chatter-free",
-                a.loop_spectral_radius
-            );
-        } else {
-            let _ = writeln!(
-                out,
-                "  the loop buys {:.1}x the passive tool's least chatter-free depth",
-                a.gain_in_min_depth
-            );
-        }
-        let _ = writeln!(
-            out,
-            "  at {:.0} rev/min and {} mm: passive limit {:.4} mm ({}), controlled {:.4} mm ({}, margin {:.2})",
-            o.spindle_speed_rpm,
-            o.depth_of_cut_mm,
-            o.depth_limit_passive_mm,
-            if o.margin_passive < 1.0 {
-                "chatters"
-            } else {
-                "stable"
-            },
-            o.depth_limit_controlled_mm,
-            if o.margin_controlled < 1.0 {
-                "chatters"
-            } else {
-                "stable"
-            },
-            o.margin_controlled
-        );
-        for t in r.time_domain.iter().filter(|t| t.axis == a.name) {
-            let _ = writeln!(
-                out,
-                "  time domain: {:<10} {:>5.0} rev/min, {:.2} x {:.4} mm: {} (growth {:.2}{})",
-                t.state,
-                t.spindle_speed_rpm,
-                t.factor,
-                t.depth_limit_mm,
-                if t.chatter.detected {
-                    "chatters"
-                } else {
-                    "stable"
-                },
-                t.chatter.growth_ratio,
-                t.chatter
-                    .frequency_hz
-                    .map_or(String::new(), |f| format!(", {f:.0} Hz"))
-            );
-        }
-        for f in &a.screen {
-            let _ = writeln!(
-                out,
-                "  screen {:<18} passive {:.4} mm, controlled {:.4} mm ({:.1}x)",
-                f.point,
-                f.passive_min_depth_mm,
-                f.controlled_min_depth_mm,
-                f.controlled_min_depth_mm / f.passive_min_depth_mm
-            );
-        }
+        axis_lines(&mut out, a);
+        time_domain_and_screen_lines(&mut out, r, a);
     }
     out
+}
+
+/// One axis's lobes and operating point, for [`render`].
+fn axis_lines(out: &mut String, a: &crate::pipelines::lobes::AxisReport) {
+    let o = &a.operating_point;
+    let _ = writeln!(
+        out,
+        "{}: mu = {:.2} (regeneration factor {:.2})",
+        a.name, a.overlap, a.regeneration_factor
+    );
+    if let Some(from) = a.controlled_from {
+        let _ = writeln!(out, "  controlled: {from}");
+    }
+    for (label, s) in [("passive", &a.passive), ("controlled", &a.controlled)] {
+        let _ = writeln!(
+            out,
+            "  {label:<10} b_lim min {:.4} mm over the grid, floor {:.4} mm at {:.1} Hz",
+            s.min_depth_limit_mm, s.floor_depth_mm, s.floor_frequency_hz
+        );
+    }
+    if a.loop_spectral_radius >= 1.0 {
+        let _ = writeln!(
+            out,
+            "  the controlled loop is unstable out of the cut (spectral radius {:.4}): no depth is chatter-free",
+            a.loop_spectral_radius
+        );
+    } else {
+        let _ = writeln!(
+            out,
+            "  the loop buys {:.1}x the passive tool's least chatter-free depth",
+            a.gain_in_min_depth
+        );
+    }
+    let _ = writeln!(
+        out,
+        "  at {:.0} rev/min and {} mm: passive limit {:.4} mm ({}), controlled {:.4} mm ({}, margin {:.2})",
+        o.spindle_speed_rpm,
+        o.depth_of_cut_mm,
+        o.depth_limit_passive_mm,
+        if o.margin_passive < 1.0 {
+            "chatters"
+        } else {
+            "stable"
+        },
+        o.depth_limit_controlled_mm,
+        if o.margin_controlled < 1.0 {
+            "chatters"
+        } else {
+            "stable"
+        },
+        o.margin_controlled
+    );
+}
+
+/// One axis's time-domain runs and screen points, for [`render`].
+fn time_domain_and_screen_lines(
+    out: &mut String,
+    r: &LobesReport,
+    a: &crate::pipelines::lobes::AxisReport,
+) {
+    for t in r.time_domain.iter().filter(|t| t.axis == a.name) {
+        let _ = writeln!(
+            out,
+            "  time domain: {:<10} {:>5.0} rev/min, {:.2} x {:.4} mm: {} (growth {:.2}{})",
+            t.state,
+            t.spindle_speed_rpm,
+            t.factor,
+            t.depth_limit_mm,
+            if t.chatter.detected {
+                "chatters"
+            } else {
+                "stable"
+            },
+            t.chatter.growth_ratio,
+            t.chatter
+                .frequency_hz
+                .map_or(String::new(), |f| format!(", {f:.0} Hz"))
+        );
+    }
+    for f in &a.screen {
+        let _ = writeln!(
+            out,
+            "  screen {:<18} passive {:.4} mm, controlled {:.4} mm ({:.1}x)",
+            f.point,
+            f.passive_min_depth_mm,
+            f.controlled_min_depth_mm,
+            f.controlled_min_depth_mm / f.passive_min_depth_mm
+        );
+    }
 }
 
 /// Computes and prints the lobes, and writes the files of `--out`.

@@ -148,23 +148,32 @@ fn draw_linear_panel<DB: DrawingBackend>(
     legend |= draw_vlines(&mut chart, &panel.vlines, y_lo, y_hi)?;
     legend |= draw_points(&mut chart, &panel.points)?;
     if legend {
-        chart
-            .configure_series_labels()
-            .position(if panel.legend_lower_left {
-                SeriesLabelPosition::LowerLeft
-            } else {
-                SeriesLabelPosition::UpperRight
-            })
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(160, 160, 160))
-            .label_font((FONT, 15))
-            .draw()
-            .map_err(|e| e.to_string())?;
+        draw_legend(&mut chart, panel.legend_lower_left)?;
     }
     Ok(())
 }
 
 type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<TickedRange, TickedRange>>;
+
+/// The legend box, lower left or upper right.
+fn draw_legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    lower_left: bool,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .position(if lower_left {
+            SeriesLabelPosition::LowerLeft
+        } else {
+            SeriesLabelPosition::UpperRight
+        })
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(160, 160, 160))
+        .label_font((FONT, 15))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    Ok(())
+}
 
 /// Draws the runs of one series in `color`; returns whether it added a legend entry.
 fn draw_series<DB: DrawingBackend>(

@@ -160,181 +160,208 @@ pub fn displacement_psd_db(x_m: &[f64], fs_hz: f64) -> Option<(Vec<f64>, Vec<f64
 
 /// The figures of a study, in writing order.
 pub fn figure_specs(study: &Study) -> Vec<FigureSpec> {
-    let n = study.closed.axes[0].displacement_m.len();
-    let from = metrics_start(study.summary.settle_s, study.tick_s).min(n.saturating_sub(1));
-    let t: Vec<f64> = (from..n).map(|k| k as f64 * study.tick_s).collect();
-    let x_label = time_label(from as f64 * study.tick_s);
-    let names = Axis::ALL.map(Axis::name);
-    let sums = &study.summary.axes;
-    let panel = |i: usize, y_label: &str, series: Vec<(String, Vec<f64>)>| PanelSpec {
-        title: names[i].to_owned(),
-        x_label: x_label.clone(),
-        y_label: y_label.to_owned(),
-        x: t.clone(),
-        series,
-        ..PanelSpec::default()
-    };
-    let mut figures = Vec::new();
+    let frame = Frame::of(study);
+    let mut figures = vec![
+        base_force_figure(study, &frame),
+        random_displacement_figure(study, &frame),
+        displacement_figure(study, &frame),
+        control_force_figure(study, &frame),
+        cutting_force_figure(study, &frame),
+    ];
+    figures.extend(psd_figures(study, &frame));
+    figures
+}
 
+/// What the time-domain figures share: the records from the end of the settling on, their
+/// time axis and its label, and the axes' names.
+struct Frame {
+    from: usize,
+    t: Vec<f64>,
+    x_label: String,
+    names: [&'static str; AXES],
+}
+
+impl Frame {
+    fn of(study: &Study) -> Self {
+        let n = study.closed.axes[0].displacement_m.len();
+        let from = metrics_start(study.summary.settle_s, study.tick_s).min(n.saturating_sub(1));
+        Frame {
+            from,
+            t: (from..n).map(|k| k as f64 * study.tick_s).collect(),
+            x_label: time_label(from as f64 * study.tick_s),
+            names: Axis::ALL.map(Axis::name),
+        }
+    }
+
+    /// Axis `i`'s panel of `series` over time.
+    fn panel(&self, i: usize, y_label: &str, series: Vec<(String, Vec<f64>)>) -> PanelSpec {
+        PanelSpec {
+            title: self.names[i].to_owned(),
+            x_label: self.x_label.clone(),
+            y_label: y_label.to_owned(),
+            x: self.t.clone(),
+            series,
+            ..PanelSpec::default()
+        }
+    }
+}
+
+/// The passive and the controlled tool's series, each labelled with its RMS.
+fn passive_and_controlled(
+    (open_rms, open): (f64, Vec<f64>),
+    (closed_rms, closed): (f64, Vec<f64>),
+    unit: &str,
+) -> Vec<(String, Vec<f64>)> {
+    vec![
+        (rms_label("passive (without control)", open_rms, unit), open),
+        (rms_label("with control", closed_rms, unit), closed),
+    ]
+}
+
+fn base_force_figure(study: &Study, frame: &Frame) -> FigureSpec {
     let panels = (0..AXES)
         .map(|i| {
-            let base = dynamic(&study.open.axes[i].base_force_n, from, 1.0);
+            let base = dynamic(&study.open.axes[i].base_force_n, frame.from, 1.0);
             let label = rms_label("base force", dynamic_rms(&base), "N");
-            panel(i, "dynamic force [N]", vec![(label, base)])
+            frame.panel(i, "dynamic force [N]", vec![(label, base)])
         })
         .collect();
-    figures.push(FigureSpec {
+    FigureSpec {
         stem: "fig08-base-force".into(),
         title: "Fig. 8: force transmitted to the cutter from the machine-tool structure".into(),
         panels,
-    });
+    }
+}
 
+fn random_displacement_figure(study: &Study, frame: &Frame) -> FigureSpec {
+    let sums = &study.summary.axes;
     let panels = (0..AXES)
         .map(|i| {
-            let x = dynamic(&study.random_only.axes[i].displacement_m, from, 1e6);
+            let x = dynamic(&study.random_only.axes[i].displacement_m, frame.from, 1e6);
             let label = rms_label(
                 "passive tool, microhardness force only",
                 sums[i].random_displacement_rms_m * 1e6,
                 "µm",
             );
-            panel(i, "dynamic displacement [µm]", vec![(label, x)])
+            frame.panel(i, "dynamic displacement [µm]", vec![(label, x)])
         })
         .collect();
-    figures.push(FigureSpec {
+    FigureSpec {
         stem: "fig09-random-displacement".into(),
         title: "Fig. 9: random cutter displacement due to random microhardness".into(),
         panels,
-    });
+    }
+}
 
+fn displacement_figure(study: &Study, frame: &Frame) -> FigureSpec {
+    let sums = &study.summary.axes;
     let panels = (0..AXES)
         .map(|i| {
-            let open = dynamic(&study.open.axes[i].displacement_m, from, 1e6);
-            let closed = dynamic(&study.closed.axes[i].displacement_m, from, 1e6);
-            let series = vec![
+            let series = passive_and_controlled(
                 (
-                    rms_label(
-                        "passive (without control)",
-                        sums[i].dynamic_displacement_rms_open_m * 1e6,
-                        "µm",
-                    ),
-                    open,
+                    sums[i].dynamic_displacement_rms_open_m * 1e6,
+                    dynamic(&study.open.axes[i].displacement_m, frame.from, 1e6),
                 ),
                 (
-                    rms_label(
-                        "with control",
-                        sums[i].dynamic_displacement_rms_closed_m * 1e6,
-                        "µm",
-                    ),
-                    closed,
+                    sums[i].dynamic_displacement_rms_closed_m * 1e6,
+                    dynamic(&study.closed.axes[i].displacement_m, frame.from, 1e6),
                 ),
-            ];
+                "µm",
+            );
             PanelSpec {
                 largest_first: true,
-                ..panel(i, "dynamic displacement [µm]", series)
+                ..frame.panel(i, "dynamic displacement [µm]", series)
             }
         })
         .collect();
-    figures.push(FigureSpec {
+    FigureSpec {
         stem: "fig10-displacement".into(),
         title: "Fig. 10: tool dynamic displacement with and without control".into(),
         panels,
-    });
+    }
+}
 
+fn control_force_figure(study: &Study, frame: &Frame) -> FigureSpec {
+    let sums = &study.summary.axes;
     let panels = (0..AXES)
         .map(|i| {
             let limit = study.design.axes[i].force_limit_n;
-            let force = tail(&study.closed.axes[i].force_applied_n, from);
+            let force = tail(&study.closed.axes[i].force_applied_n, frame.from);
             let label = rms_label("applied control force", sums[i].control_force_rms_N, "N");
             let mut p = PanelSpec {
                 limits: vec![
                     (limit, format!("force limit ±{} N", significant(limit, 3))),
                     (-limit, format!("force limit ±{} N", significant(limit, 3))),
                 ],
-                ..panel(i, "force [N]", vec![(label, force)])
+                ..frame.panel(i, "force [N]", vec![(label, force)])
             };
-            p.title = force_panel_title(names[i], limit, p.shows_limits());
+            p.title = force_panel_title(frame.names[i], limit, p.shows_limits());
             p
         })
         .collect();
-    figures.push(FigureSpec {
+    FigureSpec {
         stem: "fig11-control-force".into(),
         title: "Fig. 11: control force, scaled to the data (the limit where it is in range)".into(),
         panels,
-    });
+    }
+}
 
+fn cutting_force_figure(study: &Study, frame: &Frame) -> FigureSpec {
+    let sums = &study.summary.axes;
     let panels = (0..AXES)
         .map(|i| {
-            let open = dynamic(&study.open.axes[i].cutting_force_n, from, 1.0);
-            let closed = dynamic(&study.closed.axes[i].cutting_force_n, from, 1.0);
-            let series = vec![
+            let series = passive_and_controlled(
                 (
-                    rms_label(
-                        "passive (without control)",
-                        sums[i].cutting_force_dynamic_rms_open_N,
-                        "N",
-                    ),
-                    open,
+                    sums[i].cutting_force_dynamic_rms_open_N,
+                    dynamic(&study.open.axes[i].cutting_force_n, frame.from, 1.0),
                 ),
                 (
-                    rms_label(
-                        "with control",
-                        sums[i].cutting_force_dynamic_rms_closed_N,
-                        "N",
-                    ),
-                    closed,
+                    sums[i].cutting_force_dynamic_rms_closed_N,
+                    dynamic(&study.closed.axes[i].cutting_force_n, frame.from, 1.0),
                 ),
-            ];
+                "N",
+            );
             PanelSpec {
                 largest_first: true,
-                ..panel(i, "dynamic cutting force [N]", series)
+                ..frame.panel(i, "dynamic cutting force [N]", series)
             }
         })
         .collect();
-    figures.push(FigureSpec {
+    FigureSpec {
         stem: "fig12-cutting-force".into(),
         title: "Fig. 12: cutting force with and without control".into(),
         panels,
-    });
+    }
+}
 
+/// Per axis, the passive and the controlled displacement's densities (none for an axis whose
+/// record is too short).
+fn psd_figures(study: &Study, frame: &Frame) -> Vec<FigureSpec> {
+    let sums = &study.summary.axes;
     let fs_hz = 1.0 / study.tick_s;
-    for i in 0..AXES {
-        let open = tail(&study.open.axes[i].displacement_m, from);
-        let closed = tail(&study.closed.axes[i].displacement_m, from);
+    let mut figures = Vec::new();
+    for (i, name) in frame.names.into_iter().enumerate() {
+        let open = tail(&study.open.axes[i].displacement_m, frame.from);
+        let closed = tail(&study.closed.axes[i].displacement_m, frame.from);
         let (Some((f, open_db)), Some((_, closed_db))) = (
             displacement_psd_db(&open, fs_hz),
             displacement_psd_db(&closed, fs_hz),
         ) else {
             tracing::warn!(
-                "{}: the record is too short for a displacement density; psd-{} not drawn",
-                names[i],
-                names[i]
+                "{name}: the record is too short for a displacement density; psd-{name} not drawn"
             );
             continue;
         };
-        let series = vec![
-            (
-                rms_label(
-                    "passive (without control)",
-                    sums[i].dynamic_displacement_rms_open_m * 1e6,
-                    "µm",
-                ),
-                open_db,
-            ),
-            (
-                rms_label(
-                    "with control",
-                    sums[i].dynamic_displacement_rms_closed_m * 1e6,
-                    "µm",
-                ),
-                closed_db,
-            ),
-        ];
+        let series = passive_and_controlled(
+            (sums[i].dynamic_displacement_rms_open_m * 1e6, open_db),
+            (sums[i].dynamic_displacement_rms_closed_m * 1e6, closed_db),
+            "µm",
+        );
         figures.push(FigureSpec {
-            stem: format!("psd-{}", names[i]),
+            stem: format!("psd-{name}"),
             title: format!(
-                "{} axis: displacement power spectral density (Welch, from {} s)",
-                names[i],
-                significant(from as f64 * study.tick_s, 3)
+                "{name} axis: displacement power spectral density (Welch, from {} s)",
+                significant(frame.from as f64 * study.tick_s, 3)
             ),
             panels: vec![PanelSpec {
                 title: "passive against controlled tool".into(),

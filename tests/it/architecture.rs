@@ -158,7 +158,12 @@ fn the_crates_depend_only_in_the_allowed_direction() {
     );
     // The app sits on top of all of them.
     let app = reachable(&graph, "lathe-avc");
-    for krate in ["lathe-control", "lathe-telemetry", "lathe-hal", "lathe-identify"] {
+    for krate in [
+        "lathe-control",
+        "lathe-telemetry",
+        "lathe-hal",
+        "lathe-identify",
+    ] {
         assert!(app.contains_key(krate), "lathe-avc does not use {krate}");
     }
 }
@@ -194,19 +199,21 @@ fn the_check_flags_a_forbidden_dependency_and_names_its_path() {
     assert_eq!(violations(&good, &missing).len(), 1);
 }
 
+/// Every `.rs` file below `dir`, into `files`.
+fn walk(dir: &std::path::Path, files: &mut Vec<std::path::PathBuf>) {
+    for entry in std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())) {
+        let path = entry.unwrap_or_else(|e| panic!("{e}")).path();
+        if path.is_dir() {
+            walk(&path, files);
+        } else if path.extension().is_some_and(|e| e == "rs") {
+            files.push(path);
+        }
+    }
+}
+
 /// The app's top-level modules (`src/<name>.rs` or `src/<name>/`) and the others each one names
 /// as `crate::<other>` outside comments.
 fn app_module_graph() -> Graph {
-    fn walk(dir: &std::path::Path, files: &mut Vec<std::path::PathBuf>) {
-        for entry in std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())) {
-            let path = entry.unwrap_or_else(|e| panic!("{e}")).path();
-            if path.is_dir() {
-                walk(&path, files);
-            } else if path.extension().is_some_and(|e| e == "rs") {
-                files.push(path);
-            }
-        }
-    }
     let src = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/src"));
     let mut files = Vec::new();
     walk(src, &mut files);
@@ -288,16 +295,6 @@ fn the_cycle_check_finds_a_cycle() {
 /// The non-comment lines of every `.rs` file under `dir`, with the file's path relative to the
 /// crate.
 fn code_files(dir: &str) -> Vec<(String, Vec<String>)> {
-    fn walk(dir: &std::path::Path, files: &mut Vec<std::path::PathBuf>) {
-        for entry in std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())) {
-            let path = entry.unwrap_or_else(|e| panic!("{e}")).path();
-            if path.is_dir() {
-                walk(&path, files);
-            } else if path.extension().is_some_and(|e| e == "rs") {
-                files.push(path);
-            }
-        }
-    }
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut files = Vec::new();
     walk(&root.join(dir), &mut files);
@@ -337,8 +334,9 @@ fn the_backend_is_chosen_in_the_backend_room_alone() {
 #[test]
 fn the_hal_core_names_no_backend() {
     for file in ["hal/src/lib.rs", "hal/src/error.rs"] {
-        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/").to_string() + file)
-            .unwrap_or_else(|e| panic!("{file}: {e}"));
+        let text =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/").to_string() + file)
+                .unwrap_or_else(|e| panic!("{file}: {e}"));
         let code: Vec<&str> = text
             .lines()
             .filter(|l| !l.trim_start().starts_with("//"))
@@ -348,3 +346,252 @@ fn the_hal_core_names_no_backend() {
     }
 }
 
+/// The longest a function may be outside tests, lines from its `fn` to its closing brace
+/// (issue #23, item 4): one job each.
+const MAX_FUNCTION_LINES: usize = 80;
+
+/// Functions allowed to be longer for now, each with why (file, function).
+const LONG_FUNCTION_ALLOWED: &[(&str, &str)] = &[
+    // Issue #22's work (OPC UA nodes) is being added to this function now; it is split once
+    // that has merged.
+    ("gateway/src/server.rs", "serve"),
+    // Issue #22's work (chatter detection in the ramped study) is in this file now.
+    ("src/study/mod.rs", "run_study_ramped"),
+];
+
+/// `text` with comments, string and character literals blanked (their newlines kept), so
+/// that the braces left are the code's.
+fn code_only(text: &str) -> String {
+    let b = text.as_bytes();
+    let mut out = String::with_capacity(text.len());
+    let mut i = 0;
+    let keep_newlines = |out: &mut String, s: &[u8]| {
+        out.extend(s.iter().filter(|&&c| c == b'\n').map(|_| '\n'));
+    };
+    while i < b.len() {
+        let rest = &b[i..];
+        let ident_before = i > 0 && (b[i - 1].is_ascii_alphanumeric() || b[i - 1] == b'_');
+        if rest.starts_with(b"//") {
+            i += rest.iter().position(|&c| c == b'\n').unwrap_or(rest.len());
+        } else if rest.starts_with(b"/*") {
+            let end = rest[2..]
+                .windows(2)
+                .position(|w| w == b"*/")
+                .map_or(rest.len(), |p| p + 4);
+            keep_newlines(&mut out, &rest[..end]);
+            i += end;
+        } else if !ident_before && (rest.starts_with(b"r\"") || rest.starts_with(b"r#")) {
+            let hashes = rest[1..].iter().take_while(|&&c| c == b'#').count();
+            let open = 1 + hashes;
+            if rest.get(open) != Some(&b'"') {
+                out.push('r');
+                i += 1;
+                continue;
+            }
+            let mut close = vec![b'"'];
+            close.extend(std::iter::repeat_n(b'#', hashes));
+            let end = rest[open + 1..]
+                .windows(close.len())
+                .position(|w| w == close.as_slice())
+                .map_or(rest.len(), |p| open + 1 + p + close.len());
+            keep_newlines(&mut out, &rest[..end]);
+            out.push_str("\"\"");
+            i += end;
+        } else if rest[0] == b'"' {
+            let mut j = 1;
+            while j < rest.len() && rest[j] != b'"' {
+                j += if rest[j] == b'\\' { 2 } else { 1 };
+            }
+            let end = (j + 1).min(rest.len());
+            keep_newlines(&mut out, &rest[..end]);
+            out.push_str("\"\"");
+            i += end;
+        } else if rest[0] == b'\'' {
+            // A character literal ('{', '\n', '\u{7b}'), not a lifetime ('a).
+            let len = if rest.get(1) == Some(&b'\\') {
+                rest[2..].iter().position(|&c| c == b'\'').map(|p| p + 3)
+            } else {
+                let ch = text[i + 1..].chars().next().map_or(1, char::len_utf8);
+                (rest.get(1 + ch) == Some(&b'\'')).then_some(ch + 2)
+            };
+            match len {
+                Some(len) => {
+                    out.push_str("' '");
+                    i += len;
+                }
+                None => {
+                    out.push('\'');
+                    i += 1;
+                }
+            }
+        } else {
+            let ch = text[i..].chars().next().unwrap_or(' ');
+            out.push(ch);
+            i += ch.len_utf8();
+        }
+    }
+    out
+}
+
+/// The name of the function a line starts, if it starts one.
+fn fn_name(line: &str) -> Option<String> {
+    let mut words = line.split_whitespace().peekable();
+    while let Some(w) = words.next() {
+        let w = w.split('(').next().unwrap_or(w);
+        match w {
+            "pub" | "const" | "async" | "unsafe" | "default" | "extern" => {}
+            _ if w.starts_with("pub(") || w.starts_with('"') => {}
+            "fn" => {
+                let name: String = words
+                    .next()?
+                    .chars()
+                    .take_while(|c| c.is_alphanumeric() || *c == '_')
+                    .collect();
+                return (!name.is_empty()).then_some(name);
+            }
+            _ if w.starts_with("crate)") || w.starts_with("super)") => {}
+            _ => return None,
+        }
+    }
+    None
+}
+
+/// Every function with a body in `text` outside `#[cfg(test)]` modules: (name, first line
+/// (1-based), lines).
+fn function_lengths(text: &str) -> Vec<(String, usize, usize)> {
+    let code = code_only(text);
+    let mut found = Vec::new();
+    // (name, first line, depth at its `fn`, body opened)
+    let mut open: Vec<(String, usize, i32, bool)> = Vec::new();
+    let mut depth = 0i32;
+    // Parentheses and brackets: a `;` inside them (`[f64; 2]`) ends no declaration.
+    let mut nest = 0i32;
+    let mut test_module_at: Option<i32> = None;
+    let mut cfg_test = false;
+    for (n, line) in code.lines().enumerate() {
+        let trimmed = line.trim();
+        if trimmed.starts_with("#[cfg(test)]") {
+            cfg_test = true;
+        } else if cfg_test && (trimmed.starts_with("mod ") || trimmed.starts_with("pub mod ")) {
+            if trimmed.ends_with('{') && test_module_at.is_none() {
+                test_module_at = Some(depth);
+            }
+            cfg_test = false;
+        } else if !trimmed.is_empty() && !trimmed.starts_with("#[") {
+            cfg_test = false;
+        }
+        if test_module_at.is_none()
+            && let Some(name) = fn_name(line)
+        {
+            open.push((name, n + 1, depth, false));
+        }
+        for c in line.chars() {
+            match c {
+                '{' => depth += 1,
+                '}' => {
+                    depth -= 1;
+                    if test_module_at == Some(depth) {
+                        test_module_at = None;
+                    }
+                    if let Some((_, _, at, true)) = open.last()
+                        && *at == depth
+                        && let Some((name, first, _, _)) = open.pop()
+                    {
+                        found.push((name, first, n + 2 - first));
+                    }
+                }
+                '(' | '[' => nest += 1,
+                ')' | ']' => nest -= 1,
+                ';' => {
+                    if let Some((_, _, at, false)) = open.last()
+                        && *at == depth
+                        && nest == 0
+                    {
+                        open.pop();
+                    }
+                }
+                _ => {}
+            }
+            if let Some(last) = open.last_mut()
+                && depth > last.2
+            {
+                last.3 = true;
+            }
+        }
+    }
+    found
+}
+
+/// The workspace's source files outside tests (the `tests.rs` files and `tests/` directories
+/// are tests).
+fn non_test_sources() -> Vec<(String, Vec<String>)> {
+    [
+        "src",
+        "hal/src",
+        "control/src",
+        "telemetry/src",
+        "design/src",
+        "gateway/src",
+        "identify/src",
+    ]
+    .into_iter()
+    .flat_map(code_files)
+    .filter(|(path, _)| !path.ends_with("/tests.rs") && !path.contains("/tests/"))
+    .collect()
+}
+
+#[test]
+fn no_function_outside_tests_is_longer_than_80_lines() {
+    let mut long = Vec::new();
+    for (path, _) in non_test_sources() {
+        let text =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/").to_string() + &path)
+                .unwrap_or_else(|e| panic!("{path}: {e}"));
+        for (name, line, lines) in function_lengths(&text) {
+            let allowed = LONG_FUNCTION_ALLOWED.contains(&(path.as_str(), name.as_str()));
+            if lines > MAX_FUNCTION_LINES && !allowed {
+                long.push(format!("{path}:{line}: fn {name} is {lines} lines"));
+            }
+        }
+    }
+    assert!(
+        long.is_empty(),
+        "functions over {MAX_FUNCTION_LINES} lines (split them by job):\n{}",
+        long.join("\n")
+    );
+}
+
+#[test]
+fn the_function_counter_counts_bodies_and_skips_strings_comments_and_tests() {
+    let text = r#"
+pub fn short(x: u32) -> u32 {
+    let s = "}}}"; // }
+    let c = '{';
+    /* { */
+    x + 1
+}
+
+trait T {
+    fn declared(&self, x: [u8; 2]);
+    fn array(x: [u8; 2]) {
+    }
+    fn provided<'a>(&'a self) -> &'a str {
+        r"{"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    fn in_a_test() {
+    }
+}
+"#;
+    assert_eq!(
+        function_lengths(text),
+        [
+            ("short".to_string(), 2, 6),
+            ("array".to_string(), 11, 2),
+            ("provided".to_string(), 13, 3),
+        ]
+    );
+}

@@ -252,34 +252,13 @@ pub fn design_axis(
         .map_err(riccati("estimator (Kalman) Riccati equation"))?;
     let (filter_gain, predictor_gain) = kalman_gains(&model, &estimator.x, lqg.measurement_noise_m);
     let p_gain = proportional_gain_n_per_m;
-
-    let poles = |what: &'static str, m: &DMatrix<f64>| {
-        linalg::eigenvalues(m).map_err(|source| DesignError::Poles {
-            axis: name,
-            what,
-            source,
-        })
-    };
-    let c = model.measurement_row();
-    let estimator_poles = poles("estimator", &(&model.ss.a - &predictor_gain * &c))?;
-    let law = LawMatrices {
-        a: &model.ss.a,
-        b: &model.ss.b,
-        c: c.clone(),
-        k: &regulator.gain,
-        m: &filter_gain,
-        p: p_gain,
-    };
-    let (a_p, b_p, c_p) = model.physical();
-    let closed_loop_poles = poles("closed loop", &law.loop_matrix(&a_p, &b_p, &c_p))?;
-    let spectral_radius = max_modulus(&closed_loop_poles);
-    if spectral_radius.is_nan() || spectral_radius >= 1.0 {
-        return Err(DesignError::ClosedLoopUnstable {
-            axis: name,
-            p_n_per_m: p_gain,
-            spectral_radius,
-        });
-    }
+    let (estimator_poles, closed_loop_poles) = loop_poles(
+        name,
+        &model,
+        &regulator.gain,
+        (&filter_gain, &predictor_gain),
+        p_gain,
+    )?;
     Ok(AxisDesign {
         name,
         structure,
@@ -300,6 +279,46 @@ pub fn design_axis(
         estimator_residual: estimator.relative_residual,
         model,
     })
+}
+
+/// The estimator's and the closed loop's poles of the law with the regulator gain `k`, the
+/// filter and predictor gains and the proportional gain `p_gain`; an error when the loop is
+/// not stable.
+fn loop_poles(
+    name: &'static str,
+    model: &AugmentedModel,
+    k: &DMatrix<f64>,
+    (filter_gain, predictor_gain): (&DMatrix<f64>, &DMatrix<f64>),
+    p_gain: f64,
+) -> Result<(Vec<Complex<f64>>, Vec<Complex<f64>>), DesignError> {
+    let poles = |what: &'static str, m: &DMatrix<f64>| {
+        linalg::eigenvalues(m).map_err(|source| DesignError::Poles {
+            axis: name,
+            what,
+            source,
+        })
+    };
+    let c = model.measurement_row();
+    let estimator_poles = poles("estimator", &(&model.ss.a - predictor_gain * &c))?;
+    let law = LawMatrices {
+        a: &model.ss.a,
+        b: &model.ss.b,
+        c: c.clone(),
+        k,
+        m: filter_gain,
+        p: p_gain,
+    };
+    let (a_p, b_p, c_p) = model.physical();
+    let closed_loop_poles = poles("closed loop", &law.loop_matrix(&a_p, &b_p, &c_p))?;
+    let spectral_radius = max_modulus(&closed_loop_poles);
+    if spectral_radius.is_nan() || spectral_radius >= 1.0 {
+        return Err(DesignError::ClosedLoopUnstable {
+            axis: name,
+            p_n_per_m: p_gain,
+            spectral_radius,
+        });
+    }
+    Ok((estimator_poles, closed_loop_poles))
 }
 
 fn max_modulus(poles: &[Complex<f64>]) -> f64 {
@@ -386,27 +405,42 @@ fn solve_regulator(
         gain[(0, i)] = plant.k[(0, j)];
     }
     if !exo.is_empty() {
-        let a_pw = a.select_rows(&phys).select_columns(&exo);
-        let a_ww = a.select_rows(&exo).select_columns(&exo);
-        let c_x = model.measurement_row().select_columns(&phys);
-        // The disturbance's blocks (one per resonator, hardness, bias) are independent: solve
-        // the regulator equations block by block (small systems instead of one large one).
-        for block in diagonal_blocks(&a_ww) {
-            let s = a_ww.select_rows(&block).select_columns(&block);
-            let e = a_pw.select_columns(&block);
-            let (pi, gamma) = linalg::solve_regulator_equations(&a_pp, &b_p, &c_x, &e, &s)?;
-            // u = -K_p p + (K_p Pi + Gamma) w, so the gain on w (u = -K w) is -(K_p Pi + Gamma).
-            let k_w = -(&plant.k * &pi + &gamma);
-            for (j, &w) in block.iter().enumerate() {
-                gain[(0, exo[w])] = k_w[(0, j)];
-            }
-        }
+        disturbance_feedforward(model, (&a_pp, &b_p), &plant.k, &mut gain)?;
     }
     Ok(Regulator {
         gain,
         poles: plant.closed_loop_eigenvalues,
         residual: plant.relative_residual,
     })
+}
+
+/// The regulator's gain on the disturbance states (into `gain`): from the regulator equations
+/// of the physical plant (`a_pp`, `b_p`) under the plant's LQR gain `k_p`.
+fn disturbance_feedforward(
+    model: &AugmentedModel,
+    (a_pp, b_p): (&DMatrix<f64>, &DMatrix<f64>),
+    k_p: &DMatrix<f64>,
+    gain: &mut DMatrix<f64>,
+) -> Result<(), LinalgError> {
+    let phys = model.layout.physical();
+    let exo = model.layout.exogenous();
+    let a = &model.ss.a;
+    let a_pw = a.select_rows(&phys).select_columns(&exo);
+    let a_ww = a.select_rows(&exo).select_columns(&exo);
+    let c_x = model.measurement_row().select_columns(&phys);
+    // The disturbance's blocks (one per resonator, hardness, bias) are independent: solve
+    // the regulator equations block by block (small systems instead of one large one).
+    for block in diagonal_blocks(&a_ww) {
+        let s = a_ww.select_rows(&block).select_columns(&block);
+        let e = a_pw.select_columns(&block);
+        let (pi, gamma) = linalg::solve_regulator_equations(a_pp, b_p, &c_x, &e, &s)?;
+        // u = -K_p p + (K_p Pi + Gamma) w, so the gain on w (u = -K w) is -(K_p Pi + Gamma).
+        let k_w = -(k_p * &pi + &gamma);
+        for (j, &w) in block.iter().enumerate() {
+            gain[(0, exo[w])] = k_w[(0, j)];
+        }
+    }
+    Ok(())
 }
 
 /// The index sets of the diagonal blocks of `a` (the states that reach one another through

@@ -146,6 +146,22 @@ pub struct RolloffOutput {
     pub d: f64,
 }
 
+impl StateLayout {
+    /// The blocks of `ns` tool, `nf` force-model, `nd` disturbance, `np` past-input and `nr`
+    /// roll-off states, stacked in that order.
+    fn stacked(ns: usize, nf: usize, nd: usize, np: usize, nr: usize) -> Self {
+        let p0 = ns + nf + nd;
+        StateLayout {
+            tool: 0..ns,
+            force: ns..ns + nf,
+            disturbance: ns + nf..p0,
+            past_inputs: p0..p0 + np,
+            rolloff: p0 + np..p0 + np + nr,
+            n: p0 + np + nr,
+        }
+    }
+}
+
 impl AugmentedModel {
     /// Builds the model (module documentation).
     pub fn build(parts: AugmentedParts<'_>) -> Result<Self, ModelError> {
@@ -164,15 +180,7 @@ impl AugmentedModel {
         let nd = parts.disturbance.map_or(0, |d| d.a.nrows());
         let np = parts.delay.past_inputs();
         let nr = if parts.rolloff_hz.is_some() { 2 } else { 0 };
-        let p0 = ns + nf + nd;
-        let layout = StateLayout {
-            tool: 0..ns,
-            force: ns..ns + nf,
-            disturbance: ns + nf..p0,
-            past_inputs: p0..p0 + np,
-            rolloff: p0 + np..p0 + np + nr,
-            n: p0 + np + nr,
-        };
+        let layout = StateLayout::stacked(ns, nf, nd, np, nr);
         let n = layout.n;
         let mut a = DMatrix::zeros(n, n);
         let mut b = DMatrix::zeros(n, 1);

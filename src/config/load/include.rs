@@ -144,6 +144,21 @@ pub(super) fn merge_includes(
             },
         )
     };
+    let names = include_names(list, &problem)?;
+    let mut includes = Vec::new();
+    for name in names {
+        let included = read_include(name, base_dir, &problem)?;
+        merge_into(&mut table, &included.table);
+        includes.push(included);
+    }
+    Ok(Some(Merged { table, includes }))
+}
+
+/// The file names of `include = [...]`, at most [`MAX_INCLUDES`].
+fn include_names(
+    list: toml::Value,
+    problem: &dyn Fn(String) -> ConfigError,
+) -> Result<Vec<String>, ConfigError> {
     let names: Vec<String> = match list {
         toml::Value::Array(items) => items
             .into_iter()
@@ -164,47 +179,52 @@ pub(super) fn merge_includes(
             names.len()
         )));
     }
-    let mut includes = Vec::new();
-    for name in names {
-        let path = if Path::new(&name).is_absolute() {
-            PathBuf::from(&name)
-        } else {
-            base_dir.join(&name)
-        };
-        let shown = path.display().to_string();
-        let inc_text = read_bounded(&path)
-            .map_err(|why| problem(format!("cannot read the included file {shown}: {why}")))?;
-        let mut inc_table: toml::Table = inc_text.parse().map_err(|e: toml::de::Error| {
-            ConfigError::single(
-                &shown,
-                Problem {
-                    key: String::new(),
-                    location: e.span().map(|s| line_col(&inc_text, s.start)),
-                    message: e.message().trim().to_string(),
-                },
-            )
-        })?;
-        if inc_table.contains_key("include") {
-            return Err(problem(format!(
-                "{shown} includes files itself: includes do not nest"
-            )));
-        }
-        let notes = match inc_table.remove("commissioned") {
-            Some(toml::Value::Table(mut t)) => match t.remove("values") {
-                Some(toml::Value::Table(v)) => v,
-                _ => toml::Table::new(),
+    Ok(names)
+}
+
+/// The included file `name` (relative to `base_dir`), read and parsed, its `[commissioned]`
+/// notes taken out.
+fn read_include(
+    name: String,
+    base_dir: &Path,
+    problem: &dyn Fn(String) -> ConfigError,
+) -> Result<Included, ConfigError> {
+    let path = if Path::new(&name).is_absolute() {
+        PathBuf::from(&name)
+    } else {
+        base_dir.join(&name)
+    };
+    let shown = path.display().to_string();
+    let inc_text = read_bounded(&path)
+        .map_err(|why| problem(format!("cannot read the included file {shown}: {why}")))?;
+    let mut inc_table: toml::Table = inc_text.parse().map_err(|e: toml::de::Error| {
+        ConfigError::single(
+            &shown,
+            Problem {
+                key: String::new(),
+                location: e.span().map(|s| line_col(&inc_text, s.start)),
+                message: e.message().trim().to_string(),
             },
-            _ => toml::Table::new(),
-        };
-        merge_into(&mut table, &inc_table);
-        includes.push(Included {
-            name: shown,
-            written: name,
-            dir: path.parent().map(Path::to_path_buf).unwrap_or_default(),
-            text: inc_text,
-            table: inc_table,
-            notes,
-        });
+        )
+    })?;
+    if inc_table.contains_key("include") {
+        return Err(problem(format!(
+            "{shown} includes files itself: includes do not nest"
+        )));
     }
-    Ok(Some(Merged { table, includes }))
+    let notes = match inc_table.remove("commissioned") {
+        Some(toml::Value::Table(mut t)) => match t.remove("values") {
+            Some(toml::Value::Table(v)) => v,
+            _ => toml::Table::new(),
+        },
+        _ => toml::Table::new(),
+    };
+    Ok(Included {
+        name: shown,
+        written: name,
+        dir: path.parent().map(Path::to_path_buf).unwrap_or_default(),
+        text: inc_text,
+        table: inc_table,
+        notes,
+    })
 }
