@@ -1,7 +1,7 @@
 //! The HAL's errors, split by where they happen (as embedded-hal does):
 //!
 //! - [`RtError`]: what `read`, `write` and `safe_stop` return on the control thread. `Copy`,
-//!   no heap, at most 16 bytes, so the real-time path returns one without allocating. The
+//!   no heap, at most 24 bytes, so the real-time path returns one without allocating. The
 //!   backend-neutral variants are here; a backend's own faults are a [`BackendFault`] in
 //!   [`RtError::Backend`]: an [`ErrorKind`], two figures and the backend's words for them.
 //! - [`SetupError`]: what `configure`, `activate` and `deactivate` return outside the loop.

@@ -12,10 +12,11 @@ const _: () = {
 
 #[test]
 fn the_realtime_error_is_small() {
-    // 16 today: a backend's fault is a reference to its class and two 32-bit figures, and
-    // RtError puts its own tag in the reference's spare (null) value.
+    // 24 today: a backend's fault is a reference to its class and two 32-bit figures (16
+    // bytes with no spare values for RtError's five other variants, so the tag takes a word
+    // of its own). Still plain data: returning one on the control thread copies three words.
     assert!(
-        std::mem::size_of::<RtError>() <= 16,
+        std::mem::size_of::<RtError>() <= 24,
         "RtError is {} bytes",
         std::mem::size_of::<RtError>()
     );
