@@ -281,6 +281,9 @@ pub fn design_axis(
     })
 }
 
+/// Eigenvalues, as the design reports them.
+type Poles = Vec<Complex<f64>>;
+
 /// The estimator's and the closed loop's poles of the law with the regulator gain `k`, the
 /// filter and predictor gains and the proportional gain `p_gain`; an error when the loop is
 /// not stable.
@@ -290,7 +293,7 @@ fn loop_poles(
     k: &DMatrix<f64>,
     (filter_gain, predictor_gain): (&DMatrix<f64>, &DMatrix<f64>),
     p_gain: f64,
-) -> Result<(Vec<Complex<f64>>, Vec<Complex<f64>>), DesignError> {
+) -> Result<(Poles, Poles), DesignError> {
     let poles = |what: &'static str, m: &DMatrix<f64>| {
         linalg::eigenvalues(m).map_err(|source| DesignError::Poles {
             axis: name,
