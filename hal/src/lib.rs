@@ -20,6 +20,7 @@
 //! [`SetupError`] (text naming the device, file or key). Both have an [`ErrorKind`]. After a
 //! run a backend may report its own counters as [`BackendStats`]. The trait and its errors name
 //! no backend: each backend's types stay in its own module.
+#![warn(missing_docs)]
 
 pub mod can;
 mod error;

@@ -12,6 +12,7 @@ use std::path::PathBuf;
 /// Arguments of `run`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct RunArgs {
+    /// The configuration file (`--config`; the embedded default without it).
     #[command(flatten)]
     pub config: ConfigArg,
     /// Stop by itself after this many seconds, finite and > 0 (default: run until
@@ -34,6 +35,13 @@ pub struct RunArgs {
     /// `commission --passive-record FILE`.
     #[arg(long)]
     pub passive: bool,
+    /// Simulated backend only: grow the depth of cut linearly from A to B mm over
+    /// --duration-s (required), the spindle at `cutting.spindle_speed_rpm`: the depth-ramp
+    /// experiment, where the simulated lathe starts to chatter and the detector says so
+    /// (the summary's `chatter.episodes`; `lathe-avc lobes` gives the limit).
+    #[arg(long, value_name = "A:B", value_parser = crate::plant::DepthRampMm::parse,
+          requires = "duration")]
+    pub depth_ramp_mm: Option<crate::plant::DepthRampMm>,
 }
 
 /// Parses `KIND:AXIS@FROM[-TO]` or `read-error@FROM[-TO]`.
@@ -103,6 +111,7 @@ pub fn run(args: &RunArgs) -> Result<u8, Box<dyn std::error::Error>> {
         summary: args.summary.clone(),
         sim_faults: args.sim_faults.clone(),
         passive: args.passive,
+        depth_ramp: args.depth_ramp_mm,
     };
     let summary = daemon::run(&loaded, &options)?;
     let w = &summary.wake_latency_us;

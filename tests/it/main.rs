@@ -25,6 +25,7 @@ mod design;
 mod disturbance;
 mod docs;
 mod faults;
+mod guide;
 mod identify;
 mod identity;
 mod linalg_props;

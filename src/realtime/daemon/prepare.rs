@@ -3,7 +3,7 @@
 
 use super::{DaemonError, RunOptions};
 use crate::config::LoadedConfig;
-use crate::config::backend::{self, BuildRequest};
+use crate::config::backend::{self, BackendError, BuildRequest, Truth};
 use crate::design::design;
 use lathe_control::{AxisLimits, Controller, Supervisor, SupervisorSettings};
 use lathe_hal::Hal;
@@ -121,18 +121,58 @@ pub(super) fn guards_of(
     Ok(guards)
 }
 
-/// The backend `loaded` names (the room's: the simulated lathe with `options.sim_faults`, or
-/// SocketCAN, or a registered one), built but not configured.
+/// The simulated lathe cutting a depth ramp over the run (`run --depth-ramp-mm`): the truth
+/// a simulated backend builds on instead of the configured cut.
+struct RampTruth {
+    ramp: crate::plant::DepthRampMm,
+    duration_s: f64,
+}
+
+impl Truth for RampTruth {
+    fn plant(
+        &self,
+        config: &crate::config::Config,
+        seed: u64,
+        _cutting: bool,
+    ) -> Result<lathe_hal::sim::SimPlantSpec, Box<dyn std::error::Error + Send + Sync>> {
+        let cut = crate::plant::Cut {
+            depth_of_cut_mm: self.ramp.reference_mm(),
+            ..crate::plant::Cut::configured(config)
+        };
+        let mut spec = crate::plant::sim_plant_spec_cutting(config, seed, &cut)?;
+        spec.depth_ramp = Some(self.ramp.plant_ramp(self.duration_s));
+        Ok(spec)
+    }
+}
+
+/// The backend `loaded` names (the room's: the simulated lathe with `options.sim_faults` and
+/// `options.depth_ramp`, or SocketCAN, or a registered one), built but not configured.
 pub fn build_hal(
     loaded: &LoadedConfig,
     options: &RunOptions,
 ) -> Result<Box<dyn Hal + Send>, DaemonError> {
     let config = &loaded.config;
+    let backend = backend::of(config);
+    if options.depth_ramp.is_some() && !backend.simulated() {
+        return Err(BackendError::Unavailable(
+            backend.name(),
+            "--depth-ramp-mm applies to the simulated backend only (on a machine, the CNC program ramps the depth)",
+        )
+        .into());
+    }
+    let ramp = match (options.depth_ramp, options.duration_s) {
+        (Some(ramp), Some(duration_s)) => Some(RampTruth { ramp, duration_s }),
+        _ => None,
+    };
+    let truth: &dyn Truth = match &ramp {
+        Some(ramp) => ramp,
+        None => &crate::plant::TruthPlants,
+    };
     let request = BuildRequest {
         seed: config.sim.seed,
         cutting: true,
         sim_faults: &options.sim_faults,
-        truth: &crate::plant::TruthPlants,
+        truth,
     };
-    Ok(backend::of(config).build(config, &request)?)
+    Ok(backend.build(config, &request)?)
 }

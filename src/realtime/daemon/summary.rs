@@ -60,6 +60,9 @@ pub struct RunSummary {
     /// superseded samples, the last drift reading); absent on the simulated backend.
     #[serde(flatten)]
     pub backend_stats: Option<lathe_hal::BackendStats>,
+    /// What the online chatter detector did: per axis its episodes (absent with
+    /// `supervisor.chatter_action = "off"`).
+    pub chatter: Option<super::ChatterSummary>,
 }
 
 /// One axis of the run summary: measured by the loop, so it holds for every backend.
@@ -140,6 +143,7 @@ pub(super) fn summarize(
         final_command_enabled: stats.last_command.enable,
         telemetry: None,
         backend_stats: None,
+        chatter: None,
         axes: lathe_hal::Axis::ALL
             .iter()
             .zip(&stats.axes)
