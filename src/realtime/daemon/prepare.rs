@@ -2,13 +2,11 @@
 //! the instance locks, the backend built and activated.
 
 use super::{DaemonError, RunOptions};
-use crate::config::{HalBackend, LoadedConfig};
+use crate::config::LoadedConfig;
+use crate::config::backend::{self, BackendError, BuildRequest, Truth};
 use crate::design::design;
-use crate::plant::sim_plant_spec;
 use lathe_control::{AxisLimits, Controller, Supervisor, SupervisorSettings};
 use lathe_hal::Hal;
-use lathe_hal::can::SocketCanHal;
-use lathe_hal::sim::SimHal;
 
 /// Everything the control loop needs, built and activated.
 pub struct Prepared {
@@ -106,11 +104,10 @@ pub(super) fn guards_of(
     config: &crate::config::Config,
 ) -> Result<Vec<crate::realtime::instance::InstanceLock>, String> {
     let mut guards = Vec::new();
-    if config.hal.backend == HalBackend::Socketcan {
-        let iface = config.can_config().interface;
-        let what =
-            format!("CAN interface {iface:?} (two masters on one bus both drive the amplifier)");
-        guards.push(crate::realtime::instance::acquire("can", &iface, &what)?);
+    if let Some(x) = backend::of(config).exclusive(config) {
+        guards.push(crate::realtime::instance::acquire(
+            x.kind, &x.name, &x.what,
+        )?);
     }
     if config.telemetry.enabled {
         let service = &config.telemetry.service_name;
@@ -124,62 +121,58 @@ pub(super) fn guards_of(
     Ok(guards)
 }
 
-/// The simulated lathe of `config` cutting the depth `ramp` over `duration_s`.
-fn ramp_plant_spec(
-    config: &crate::config::Config,
+/// The simulated lathe cutting a depth ramp over the run (`run --depth-ramp-mm`): the truth
+/// a simulated backend builds on instead of the configured cut.
+struct RampTruth {
     ramp: crate::plant::DepthRampMm,
     duration_s: f64,
-) -> Result<lathe_hal::sim::SimPlantSpec, DaemonError> {
-    let cut = crate::plant::Cut {
-        depth_of_cut_mm: ramp.reference_mm(),
-        ..crate::plant::Cut::configured(config)
-    };
-    let mut spec = crate::plant::sim_plant_spec_cutting(config, config.sim.seed, &cut)?;
-    spec.depth_ramp = Some(ramp.plant_ramp(duration_s));
-    Ok(spec)
 }
 
-/// The backend `loaded` names (the simulated lathe with `options.sim_faults`, or SocketCAN),
-/// built but not configured.
+impl Truth for RampTruth {
+    fn plant(
+        &self,
+        config: &crate::config::Config,
+        seed: u64,
+        _cutting: bool,
+    ) -> Result<lathe_hal::sim::SimPlantSpec, Box<dyn std::error::Error + Send + Sync>> {
+        let cut = crate::plant::Cut {
+            depth_of_cut_mm: self.ramp.reference_mm(),
+            ..crate::plant::Cut::configured(config)
+        };
+        let mut spec = crate::plant::sim_plant_spec_cutting(config, seed, &cut)?;
+        spec.depth_ramp = Some(self.ramp.plant_ramp(self.duration_s));
+        Ok(spec)
+    }
+}
+
+/// The backend `loaded` names (the room's: the simulated lathe with `options.sim_faults` and
+/// `options.depth_ramp`, or SocketCAN, or a registered one), built but not configured.
 pub fn build_hal(
     loaded: &LoadedConfig,
     options: &RunOptions,
 ) -> Result<Box<dyn Hal + Send>, DaemonError> {
     let config = &loaded.config;
-    match config.hal.backend {
-        HalBackend::Sim => {
-            let spec = match (options.depth_ramp, options.duration_s) {
-                (Some(ramp), Some(duration_s)) => ramp_plant_spec(config, ramp, duration_s)?,
-                _ => sim_plant_spec(config, config.sim.seed)?,
-            };
-            Ok(Box::new(SimHal::new(spec, options.sim_faults.clone())))
-        }
-        HalBackend::Socketcan if options.depth_ramp.is_some() => Err(DaemonError::Backend(
-            HalBackend::Socketcan,
+    let backend = backend::of(config);
+    if options.depth_ramp.is_some() && !backend.simulated() {
+        return Err(BackendError::Unavailable(
+            backend.name(),
             "--depth-ramp-mm applies to the simulated backend only (on a machine, the CNC program ramps the depth)",
-        )),
-        HalBackend::Socketcan => {
-            if !options.sim_faults.is_empty() {
-                return Err(DaemonError::Backend(
-                    HalBackend::Socketcan,
-                    "--sim-fault applies to the simulated backend only (CAN faults: `lathe-avc can-device --silent-after N` and its other fault options)",
-                ));
-            }
-            let can = config.can_config();
-            tracing::info!(
-                "SocketCAN backend on {} ({}), probe node {:#04x}, amplifier node {:#04x}",
-                can.interface,
-                if can.fd { "CAN FD" } else { "classic CAN" },
-                can.probe_node_id,
-                can.amplifier_node_id
-            );
-            let mut hal = SocketCanHal::new(&can).map_err(|source| DaemonError::Hal {
-                backend: "socketcan",
-                stage: "construct",
-                source,
-            })?;
-            hal.set_loop_rate_hz(config.controller.loop_rate_hz);
-            Ok(Box::new(hal))
-        }
+        )
+        .into());
     }
+    let ramp = match (options.depth_ramp, options.duration_s) {
+        (Some(ramp), Some(duration_s)) => Some(RampTruth { ramp, duration_s }),
+        _ => None,
+    };
+    let truth: &dyn Truth = match &ramp {
+        Some(ramp) => ramp,
+        None => &crate::plant::TruthPlants,
+    };
+    let request = BuildRequest {
+        seed: config.sim.seed,
+        cutting: true,
+        sim_faults: &options.sim_faults,
+        truth,
+    };
+    Ok(backend.build(config, &request)?)
 }
