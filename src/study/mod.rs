@@ -278,16 +278,7 @@ pub fn run_study_ramped(
     let config = &loaded.config;
     let truth_config = truth.map_or(config, |t| &t.config);
     check_study(loaded, truth, &options)?;
-    let design = design(config)?;
-    let robustness = Robustness::assess(&design, config)?;
-    let fragile_points = robustness.unstable_points();
-    if !fragile_points.is_empty() {
-        tracing::warn!(
-            "the design is fragile (run would refuse it): unstable at screen points {}",
-            fragile_points.join("; ")
-        );
-    }
-    let controller = design.controller()?;
+    let (design, robustness, fragile_points) = designed(config)?;
     let tick_s = 1.0 / config.controller.loop_rate_hz;
     let ticks = (options.duration_s / tick_s).round().max(1.0) as u64;
     let mut cut = options.cut.unwrap_or_else(|| Cut::configured(truth_config));
@@ -296,36 +287,9 @@ pub fn run_study_ramped(
     }
     let mut spec = sim_plant_spec_cutting(truth_config, options.seed, &cut)?;
     spec.depth_ramp = ramp.map(|r| r.plant_ramp(options.duration_s));
-    let mut random_spec = spec.clone();
-    random_spec.axes.iter_mut().for_each(|a| a.modes.clear());
-    let total = 3 * ticks;
-    let open = run(
-        spec.clone(),
-        controller.clone(),
-        config,
-        false,
-        ticks,
-        &mut |k| progress(k, total),
-    )?;
-    let started = std::time::Instant::now();
-    let closed = run(
-        spec.clone(),
-        controller.clone(),
-        config,
-        true,
-        ticks,
-        &mut |k| progress(ticks + k, total),
-    )?;
-    let wall_s = started.elapsed().as_secs_f64();
-    let random_only = run(random_spec, controller, config, false, ticks, &mut |k| {
-        progress(2 * ticks + k, total)
-    })?;
+    let ([open, closed, random_only], timing) =
+        three_runs(&spec, &design, config, ticks, progress)?;
     let settle_s = (0.1 * options.duration_s).min(0.1);
-    let timing = Timing {
-        closed_loop_ticks: ticks,
-        closed_loop_wall_s: wall_s,
-        closed_loop_ticks_per_s: ticks as f64 / wall_s.max(1e-12),
-    };
     let skip = metrics_start(settle_s, tick_s);
     let ticks_per_rev = (cut.spindle_period_s() / tick_s).round() as usize;
     let mut axes = axis_summaries(
@@ -380,6 +344,63 @@ pub fn run_study_ramped(
         marks,
         summary,
     })
+}
+
+/// The design of `config`, its robustness, and the screen points it is unstable at (warned:
+/// `run` would refuse it, the study shows it).
+fn designed(config: &Config) -> Result<(Design, Robustness, Vec<String>), StudyError> {
+    let design = design(config)?;
+    let robustness = Robustness::assess(&design, config)?;
+    let fragile_points = robustness.unstable_points();
+    if !fragile_points.is_empty() {
+        tracing::warn!(
+            "the design is fragile (run would refuse it): unstable at screen points {}",
+            fragile_points.join("; ")
+        );
+    }
+    Ok((design, robustness, fragile_points))
+}
+
+/// The study's three runs of `ticks` on `spec`: the passive tool, the controlled one (timed),
+/// and the passive tool without the machine's modes (the random part alone).
+fn three_runs(
+    spec: &lathe_hal::sim::SimPlantSpec,
+    design: &Design,
+    config: &Config,
+    ticks: u64,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<([RunTrace; 3], Timing), StudyError> {
+    let controller = design.controller()?;
+    let mut random_spec = spec.clone();
+    random_spec.axes.iter_mut().for_each(|a| a.modes.clear());
+    let total = 3 * ticks;
+    let open = run(
+        spec.clone(),
+        controller.clone(),
+        config,
+        false,
+        ticks,
+        &mut |k| progress(k, total),
+    )?;
+    let started = std::time::Instant::now();
+    let closed = run(
+        spec.clone(),
+        controller.clone(),
+        config,
+        true,
+        ticks,
+        &mut |k| progress(ticks + k, total),
+    )?;
+    let wall_s = started.elapsed().as_secs_f64();
+    let random_only = run(random_spec, controller, config, false, ticks, &mut |k| {
+        progress(2 * ticks + k, total)
+    })?;
+    let timing = Timing {
+        closed_loop_ticks: ticks,
+        closed_loop_wall_s: wall_s,
+        closed_loop_ticks_per_s: ticks as f64 / wall_s.max(1e-12),
+    };
+    Ok(([open, closed, random_only], timing))
 }
 
 /// Whether the run of `t` chattered after its first `skip` ticks ([`chatter`]'s criterion).

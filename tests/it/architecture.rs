@@ -355,8 +355,6 @@ const LONG_FUNCTION_ALLOWED: &[(&str, &str)] = &[
     // Issue #22's work (OPC UA nodes) is being added to this function now; it is split once
     // that has merged.
     ("gateway/src/server.rs", "serve"),
-    // Issue #22's work (chatter detection in the ramped study) is in this file now.
-    ("src/study/mod.rs", "run_study_ramped"),
 ];
 
 /// `text` with comments, string and character literals blanked (their newlines kept), so
