@@ -189,6 +189,46 @@ pub struct RampSpec {
     pub detector_speed_rpm: f64,
 }
 
+/// What a ramp run of `spec` cuts with: the configuration with the supervisor's vibration
+/// check off, its design, the cut, the simulated lathe on the ramp, the tick and the run's
+/// ticks.
+struct RampSetup {
+    config: Config,
+    design: crate::design::Design,
+    cut: crate::plant::Cut,
+    plant: lathe_hal::sim::SimPlantSpec,
+    tick_s: f64,
+    ticks: u64,
+}
+
+impl RampSetup {
+    fn of(
+        loaded: &crate::config::LoadedConfig,
+        spec: &RampSpec,
+    ) -> Result<Self, super::StudyError> {
+        let mut config = loaded.config.clone();
+        config.supervisor.vibration_limit_m = 0.0;
+        let design = crate::design::design(&config)?;
+        let tick_s = 1.0 / config.controller.loop_rate_hz;
+        let ticks = (spec.duration_s / tick_s).round().max(1.0) as u64;
+        let cut = crate::plant::Cut {
+            depth_of_cut_mm: spec.ramp.reference_mm(),
+            spindle_speed_rpm: spec.spindle_speed_rpm,
+            overlap_factor: config.cutting.overlap_factor,
+        };
+        let mut plant = crate::plant::sim_plant_spec_cutting(&config, spec.seed, &cut)?;
+        plant.depth_ramp = Some(spec.ramp.plant_ramp(spec.duration_s));
+        Ok(Self {
+            config,
+            design,
+            cut,
+            plant,
+            tick_s,
+            ticks,
+        })
+    }
+}
+
 /// Runs `spec` on the simulated lathe of `loaded` under the daemon's loop, the supervisor's
 /// vibration check looking away (a passive tool near its limit would trip it and be left to
 /// chatter), and reads the truth's onset and the detector's detection.
@@ -196,18 +236,14 @@ pub fn ramp_run(
     loaded: &crate::config::LoadedConfig,
     spec: &RampSpec,
 ) -> Result<RampRun, super::StudyError> {
-    let mut config = loaded.config.clone();
-    config.supervisor.vibration_limit_m = 0.0;
-    let design = crate::design::design(&config)?;
-    let tick_s = 1.0 / config.controller.loop_rate_hz;
-    let ticks = (spec.duration_s / tick_s).round().max(1.0) as u64;
-    let cut = crate::plant::Cut {
-        depth_of_cut_mm: spec.ramp.reference_mm(),
-        spindle_speed_rpm: spec.spindle_speed_rpm,
-        overlap_factor: config.cutting.overlap_factor,
-    };
-    let mut plant = crate::plant::sim_plant_spec_cutting(&config, spec.seed, &cut)?;
-    plant.depth_ramp = Some(spec.ramp.plant_ramp(spec.duration_s));
+    let RampSetup {
+        config,
+        design,
+        cut,
+        plant,
+        tick_s,
+        ticks,
+    } = RampSetup::of(loaded, spec)?;
     let trace = super::run(
         plant,
         design.controller()?,
@@ -268,18 +304,14 @@ pub fn steady_alarms(
     loaded: &crate::config::LoadedConfig,
     spec: &RampSpec,
 ) -> Result<(u32, f64), super::StudyError> {
-    let mut config = loaded.config.clone();
-    config.supervisor.vibration_limit_m = 0.0;
-    let design = crate::design::design(&config)?;
-    let tick_s = 1.0 / config.controller.loop_rate_hz;
-    let ticks = (spec.duration_s / tick_s).round().max(1.0) as u64;
-    let cut = crate::plant::Cut {
-        depth_of_cut_mm: spec.ramp.reference_mm(),
-        spindle_speed_rpm: spec.spindle_speed_rpm,
-        overlap_factor: config.cutting.overlap_factor,
-    };
-    let mut plant = crate::plant::sim_plant_spec_cutting(&config, spec.seed, &cut)?;
-    plant.depth_ramp = Some(spec.ramp.plant_ramp(spec.duration_s));
+    let RampSetup {
+        config,
+        design,
+        cut: _,
+        plant,
+        tick_s,
+        ticks,
+    } = RampSetup::of(loaded, spec)?;
     let settings = config.chatter.settings(1.0 / tick_s);
     let mut d = ChatterDetector::new(settings, spec.detector_speed_rpm)?;
     let (mut episodes, mut worst, mut was) = (0u32, 0.0f64, [false; 2]);
