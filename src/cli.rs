@@ -110,9 +110,10 @@ pub enum Command {
     /// Watch the daemon's live telemetry: a scope on a terminal, or JSON/CSV/status lines.
     Monitor(commands::monitor::MonitorArgs),
     /// The OPC UA gateway for the shop floor: subscribes to the daemon's telemetry and serves
-    /// the machine's state, windowed vibration figures, loop health and configuration, with
-    /// the operator methods ResetFault and RequestStop (a separate process, never on the
-    /// real-time path; README "Shop-floor integration").
+    /// the machine's state, windowed vibration figures, chatter episodes, loop health,
+    /// configuration and a recommended spindle speed, with the operator methods ResetFault,
+    /// RequestStop and SetSpindleSpeed (a separate process, never on the real-time path;
+    /// README "Shop-floor integration").
     Gateway(commands::gateway::GatewayArgs),
     /// Manage the gateway's operators' file (salted password hashes): `gateway-user add NAME`.
     GatewayUser(commands::gateway::GatewayUserArgs),

@@ -8,7 +8,7 @@ use crate::baseline::{AxisBaseline, Baseline, save_baseline};
 use crate::window::{Aggregator, reduction_percent};
 use lathe_control::fault_code_reason;
 use lathe_telemetry::TelemetrySample;
-use lathe_telemetry::sample::{TELEMETRY_AXES, state_name};
+use lathe_telemetry::sample::{AxisTelemetry, FLAG_CHATTER, TELEMETRY_AXES, state_name};
 use std::path::PathBuf;
 
 /// Settings of a [`Feed`].
@@ -99,6 +99,33 @@ pub struct AxisFigures {
     pub saturated_percent: Figure,
 }
 
+/// One axis' chatter detector, as the newest sample carries it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ChatterFigures {
+    /// The detector declares chatter ([`FLAG_CHATTER`]).
+    pub detected: bool,
+    /// The detector's dominant frequency near the tool's modes (the chatter frequency while
+    /// detected), Hz; 0 before its first verdict.
+    pub frequency_hz: f64,
+    /// Its severity (RMS of the non-periodic part over the quiet cut's).
+    pub severity: f64,
+}
+
+impl ChatterFigures {
+    fn of(a: &AxisTelemetry) -> Self {
+        Self {
+            detected: a.flags & FLAG_CHATTER != 0,
+            frequency_hz: a.chatter_frequency_hz,
+            severity: a.chatter_severity,
+        }
+    }
+}
+
+/// The axes' names in events, indexed like the telemetry's axes.
+const AXIS_NAMES: [&str; TELEMETRY_AXES] = ["radial", "tangential"];
+/// OPC UA severity of a chatter episode's start and end events.
+pub const CHATTER_EVENT_SEVERITY: u16 = 700;
+
 /// What the OPC UA side shows after one update period.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Snapshot {
@@ -122,6 +149,10 @@ pub struct Snapshot {
     pub wake_latency_p99_us: Figure,
     /// Radial, tangential.
     pub axes: [AxisFigures; TELEMETRY_AXES],
+    /// Radial, tangential: the chatter detector in the newest sample.
+    pub chatter: [ChatterFigures; TELEMETRY_AXES],
+    /// The spindle speed the daemon was told, rev/min, in the newest sample.
+    pub spindle_speed_rpm: f64,
     /// Events since the previous snapshot.
     pub events: Vec<MachineEvent>,
 }
@@ -224,8 +255,47 @@ impl Feed {
             };
             self.event(message, severity(&to), s.timestamp_ns);
         }
+        if let Some(p) = previous
+            && p.run_id == s.run_id
+        {
+            self.chatter_events(&p, s);
+        }
         self.agg.add(s);
         self.last = Some(*s);
+    }
+
+    /// An event at each chatter episode's start and end ([`FLAG_CHATTER`] set and cleared
+    /// between two samples of a run).
+    fn chatter_events(&mut self, previous: &TelemetrySample, s: &TelemetrySample) {
+        for (i, name) in AXIS_NAMES.iter().enumerate() {
+            let (was, now) = (
+                ChatterFigures::of(&previous.axes[i]),
+                ChatterFigures::of(&s.axes[i]),
+            );
+            match (was.detected, now.detected) {
+                (false, true) => {
+                    let since = s.axes[i].chatter_since_ns;
+                    self.event(
+                        format!(
+                            "chatter on the {name} axis: {:.0} Hz, severity {:.1}",
+                            now.frequency_hz, now.severity
+                        ),
+                        CHATTER_EVENT_SEVERITY,
+                        if since != 0 { since } else { s.timestamp_ns },
+                    );
+                }
+                // The figures of the episode's last sample: the end's own are the quiet cut's.
+                (true, false) => self.event(
+                    format!(
+                        "chatter on the {name} axis ended: {:.0} Hz, severity {:.1}",
+                        was.frequency_hz, was.severity
+                    ),
+                    CHATTER_EVENT_SEVERITY,
+                    s.timestamp_ns,
+                ),
+                _ => {}
+            }
+        }
     }
 
     fn event(&mut self, message: String, severity: u16, monotonic_ns: u64) {
@@ -344,6 +414,8 @@ impl Feed {
             missed_deadlines: last.missed_deadlines,
             wake_latency_p99_us: Figure::of(self.agg.wake_latency_p99_us(), full, online),
             axes,
+            chatter: std::array::from_fn(|i| ChatterFigures::of(&last.axes[i])),
+            spindle_speed_rpm: last.spindle_speed_rpm,
             events: std::mem::take(&mut self.events),
         }
     }
@@ -488,6 +560,53 @@ mod tests {
         assert_eq!(last.severity, 800);
         assert_eq!(s.fault_code, 210);
         assert_eq!(s.state, "faulted");
+    }
+
+    /// FLAG_CHATTER set on the tangential axis: an event naming the axis, the frequency and the
+    /// severity, the figures in the snapshot; cleared: an end event with the episode's figures.
+    #[test]
+    fn a_chatter_episode_is_two_events_and_the_snapshot_shows_it() {
+        let mut feed = Feed::new(settings(None), Baseline::default());
+        let _ = feed.tick(0, 0);
+        let mut quiet = sample(0, ControllerState::Running, 0, 1e-8);
+        quiet.spindle_speed_rpm = 2200.0;
+        feed.on_sample(&quiet, 0);
+        let _ = feed.tick(100 * MS, 0);
+        let mut loud = sample(1, ControllerState::Running, FLAG_CHATTER, 1e-8);
+        loud.spindle_speed_rpm = 2200.0;
+        loud.axes[0].flags &= !FLAG_CHATTER;
+        loud.axes[1].chatter_frequency_hz = 846.2;
+        loud.axes[1].chatter_severity = 4.04;
+        loud.axes[1].chatter_since_ns = 77;
+        feed.on_sample(&loud, 1);
+        let s = feed.tick(200 * MS, 0).unwrap();
+        assert_eq!(s.events.len(), 1, "{:?}", s.events);
+        let e = &s.events[0];
+        assert_eq!(
+            e.message,
+            "chatter on the tangential axis: 846 Hz, severity 4.0"
+        );
+        assert_eq!(e.severity, CHATTER_EVENT_SEVERITY);
+        assert_eq!(e.monotonic_ns, 77, "the episode's start");
+        assert!(s.chatter[1].detected && !s.chatter[0].detected);
+        assert_eq!(s.chatter[1].frequency_hz, 846.2);
+        assert_eq!(s.spindle_speed_rpm, 2200.0);
+        let mut again = loud;
+        again.cycle = 2;
+        again.axes[1].chatter_severity = 5.5;
+        feed.on_sample(&again, 2);
+        let mut over = sample(3, ControllerState::Running, 0, 1e-8);
+        over.axes[1].chatter_severity = 1.1;
+        feed.on_sample(&over, 3);
+        let s = feed.tick(300 * MS, 0).unwrap();
+        assert_eq!(
+            s.events
+                .iter()
+                .map(|e| e.message.as_str())
+                .collect::<Vec<_>>(),
+            ["chatter on the tangential axis ended: 846 Hz, severity 5.5"]
+        );
+        assert!(!s.chatter[1].detected);
     }
 
     /// A full passive window sets the baseline, written to the state file; a later active

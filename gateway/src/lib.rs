@@ -1,25 +1,29 @@
 //! The OPC UA gateway of lathe-avc: a separate process, never on the real-time path, that reads
 //! the daemon's iceoryx2 telemetry and events, aggregates them into windows at a fixed update
 //! rate, and serves a small information model over OPC UA (async-opcua) for the shop's
-//! MES/SCADA; operators may ask the daemon for a fault reset or a graceful stop through the
-//! request service of the telemetry crate. It never opens the CAN bus or touches an actuator.
+//! MES/SCADA; operators may ask the daemon for a fault reset, a graceful stop or a new spindle
+//! speed through the request service of the telemetry crate. Chatter episodes are events, and
+//! a chatter-free spindle speed is recommended from the configuration's stability lobes. It
+//! never opens the CAN bus or touches an actuator.
 //!
 //! ```text
 //!  daemon ──iceoryx2 telemetry/events──► feed thread (TelemetryReceiver, Feed: windows, offline,
 //!     ▲                                   events, baseline) ──snapshot every 100 ms──► tokio:
-//!     └──iceoryx2 <service>/requests◄──── feed thread ◄──ResetFault/RequestStop── OPC UA server
+//!     └──iceoryx2 <service>/requests◄──── feed thread ◄──the operators' requests── OPC UA server
 //! ```
 #![warn(missing_docs)]
 
 pub mod baseline;
 pub mod feed;
 mod model;
+pub mod recommend;
 mod server;
 mod telemetry;
 pub mod users;
 pub mod window;
 
 pub use model::{MACHINE_NAMESPACE_URI, UPDATE_PERIOD_S};
+pub use recommend::{Recommendation, SpeedTable};
 pub use server::run;
 
 use std::path::PathBuf;

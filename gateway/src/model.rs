@@ -3,13 +3,13 @@
 //! integration", has the table).
 
 use crate::feed::{Figure, Quality, Snapshot};
-use crate::{AxisMargins, MachineIdentity};
+use crate::{AxisMargins, MachineIdentity, Recommendation};
 use opcua::server::address_space::{
     AccessLevel, AddressSpace, EventNotifier, MethodBuilder, ObjectBuilder, VariableBuilder,
 };
 use opcua::types::{
-    DataTypeId, DataValue, DateTime, EUInformation, ExtensionObject, LocalizedText, NodeId,
-    ObjectId, ObjectTypeId, QualifiedName, StatusCode, UAString, VariableTypeId, Variant,
+    Argument, DataTypeId, DataValue, DateTime, EUInformation, ExtensionObject, LocalizedText,
+    NodeId, ObjectId, ObjectTypeId, QualifiedName, StatusCode, UAString, VariableTypeId, Variant,
 };
 
 /// The namespace of the machine's nodes.
@@ -29,6 +29,9 @@ pub(crate) const SECOND: Unit = Unit("SEC", "s", "second");
 pub(crate) const MICROSECOND: Unit = Unit("4H", "us", "microsecond");
 pub(crate) const DECIBEL: Unit = Unit("2N", "dB", "decibel");
 pub(crate) const DEGREE: Unit = Unit("DD", "deg", "degree (unit of angle)");
+pub(crate) const ONE: Unit = Unit("C62", "1", "one (a ratio)");
+pub(crate) const REV_PER_MINUTE: Unit = Unit("RPM", "r/min", "revolutions per minute");
+pub(crate) const MILLIMETRE: Unit = Unit("MMT", "mm", "millimetre");
 
 /// OPC UA's UnitId of a UNECE common code: its characters packed as bytes (Part 8, 5.6.3).
 pub(crate) fn unit_id(code: &str) -> i32 {
@@ -64,6 +67,22 @@ pub(crate) const AXIS_VALUES: [(&str, Unit); 6] = [
     ("ControlForceRms", NEWTON),
     ("ControlForcePeak", NEWTON),
     ("SaturatedFraction", PERCENT),
+];
+
+/// The per-axis chatter detector's analog values (under `<axis>.Chatter`, beside `Detected`).
+pub(crate) const CHATTER_VALUES: [(&str, Unit); 2] = [("Frequency", HERTZ), ("Severity", ONE)];
+
+/// The methods of the Machine object: name and input arguments (name, description).
+pub(crate) const METHODS: [(&str, &[(&str, &str)]); 3] = [
+    ("ResetFault", &[]),
+    ("RequestStop", &[]),
+    (
+        "SetSpindleSpeed",
+        &[(
+            "rpm",
+            "the spindle speed the daemon is told, rev/min (finite, >= 0)",
+        )],
+    ),
 ];
 
 /// A browse name in the machine's namespace (clients browse `<ns>:Name`).
@@ -160,7 +179,27 @@ pub(crate) fn build(space: &mut AddressSpace, ns: u16, identity: &MachineIdentit
         for (name, unit) in AXIS_VALUES {
             analog(space, &id, name, unit, f64::NAN);
         }
+        let chatter = object(space, &id, "Chatter");
+        variable(space, &chatter, "Detected", Boolean, false);
+        for (name, unit) in CHATTER_VALUES {
+            analog(space, &chatter, name, unit, f64::NAN);
+        }
     }
+    analog(space, &machine, "SpindleSpeed", REV_PER_MINUTE, f64::NAN);
+    analog(
+        space,
+        &machine,
+        "RecommendedSpindleSpeed",
+        REV_PER_MINUTE,
+        f64::NAN,
+    );
+    analog(
+        space,
+        &machine,
+        "RecommendedSpindleSpeedDepthLimit",
+        MILLIMETRE,
+        f64::NAN,
+    );
     let health = object(space, &machine, "LoopHealth");
     variable(space, &health, "Cycles", UInt64, 0u64);
     variable(space, &health, "MissedDeadlines", UInt64, 0u64);
@@ -189,13 +228,26 @@ pub(crate) fn build(space: &mut AddressSpace, ns: u16, identity: &MachineIdentit
         analog(space, &id, "DelayMargin", SECOND, delay_margin_s);
     }
 
-    for name in ["ResetFault", "RequestStop"] {
+    for (name, inputs) in METHODS {
         let id = node(ns, name);
-        MethodBuilder::new(&id, qn(&id, name), name)
+        let mut method = MethodBuilder::new(&id, qn(&id, name), name)
             .component_of(machine.clone())
             .executable(true)
-            .user_executable(true)
-            .insert(space);
+            .user_executable(true);
+        if !inputs.is_empty() {
+            let arguments: Vec<Argument> = inputs
+                .iter()
+                .map(|(arg, description)| Argument {
+                    name: UAString::from(*arg),
+                    data_type: DataTypeId::Double.into(),
+                    value_rank: -1,
+                    array_dimensions: None,
+                    description: LocalizedText::new("en", description),
+                })
+                .collect();
+            method = method.input_args(space, &child(&id, "InputArguments"), &arguments);
+        }
+        method.insert(space);
     }
 }
 
@@ -217,8 +269,14 @@ fn status(q: Quality) -> StatusCode {
     }
 }
 
-/// The values of a snapshot, as (node, data value) pairs.
-pub(crate) fn values(ns: u16, s: &Snapshot, utc_offset_ns: i128) -> Vec<(NodeId, DataValue)> {
+/// The values of a snapshot, as (node, data value) pairs; `recommendation` is that of the
+/// snapshot's spindle speed.
+pub(crate) fn values(
+    ns: u16,
+    s: &Snapshot,
+    utc_offset_ns: i128,
+    recommendation: Option<Recommendation>,
+) -> Vec<(NodeId, DataValue)> {
     let now = DateTime::now();
     let source = if s.source_monotonic_ns == 0 {
         now
@@ -267,6 +325,13 @@ pub(crate) fn values(ns: u16, s: &Snapshot, utc_offset_ns: i128) -> Vec<(NodeId,
             fig(s.wake_latency_p99_us),
         ),
     ];
+    out.extend(operator_values(
+        ns,
+        s,
+        recommendation,
+        comm,
+        &|v, status| dv(v, status, source),
+    ));
     for (axis, a) in AXIS_OBJECTS.iter().zip(&s.axes) {
         let figures = [
             a.displacement_rms_1s_m,
@@ -279,6 +344,62 @@ pub(crate) fn values(ns: u16, s: &Snapshot, utc_offset_ns: i128) -> Vec<(NodeId,
         for ((name, _), f) in AXIS_VALUES.iter().zip(figures) {
             out.push((node(ns, &format!("{axis}.{name}")), fig(f)));
         }
+    }
+    out
+}
+
+/// The chatter detector's, the spindle speed's and the recommendation's values of a snapshot,
+/// `dv` making a value of the snapshot's update (its SourceTimestamp) with a status; `comm` the
+/// status of what the newest sample carries.
+fn operator_values(
+    ns: u16,
+    s: &Snapshot,
+    recommendation: Option<Recommendation>,
+    comm: StatusCode,
+    dv: &dyn Fn(Variant, StatusCode) -> DataValue,
+) -> Vec<(NodeId, DataValue)> {
+    let speed_status = if !s.online {
+        StatusCode::BadNoCommunication
+    } else if recommendation.is_none() {
+        StatusCode::BadNoData
+    } else {
+        StatusCode::Good
+    };
+    let recommended = |f: fn(&Recommendation) -> f64| {
+        dv(
+            recommendation.as_ref().map_or(f64::NAN, f).into(),
+            speed_status,
+        )
+    };
+    let mut out = vec![
+        (
+            node(ns, "SpindleSpeed"),
+            dv(s.spindle_speed_rpm.into(), comm),
+        ),
+        (
+            node(ns, "RecommendedSpindleSpeed"),
+            recommended(|r| r.spindle_speed_rpm),
+        ),
+        (
+            node(ns, "RecommendedSpindleSpeedDepthLimit"),
+            recommended(|r| r.depth_limit_mm),
+        ),
+    ];
+    for (axis, c) in AXIS_OBJECTS.iter().zip(&s.chatter) {
+        out.extend([
+            (
+                node(ns, &format!("{axis}.Chatter.Detected")),
+                dv(c.detected.into(), comm),
+            ),
+            (
+                node(ns, &format!("{axis}.Chatter.Frequency")),
+                dv(c.frequency_hz.into(), comm),
+            ),
+            (
+                node(ns, &format!("{axis}.Chatter.Severity")),
+                dv(c.severity.into(), comm),
+            ),
+        ]);
     }
     out
 }

@@ -6,7 +6,7 @@ use crate::feed::{Feed, FeedSettings, Snapshot};
 use crate::model::{self, MACHINE_NAMESPACE_URI, UPDATE_PERIOD_S};
 use crate::telemetry::{Command, spawn_feed, utc_offset_ns};
 use crate::users::{Role, User, load_users, verify_password};
-use crate::{GatewayError, GatewaySettings, MachineIdentity};
+use crate::{GatewayError, GatewaySettings, MachineIdentity, SpeedTable};
 use async_trait::async_trait;
 use lathe_telemetry::RequestKind;
 use opcua::core::sync::RwLock;
@@ -21,10 +21,12 @@ use opcua::server::node_manager::memory::{
     InMemoryNodeManager, InMemoryNodeManagerBuilder, InMemoryNodeManagerImpl,
 };
 use opcua::server::node_manager::{MethodCall, RequestContext, ServerContext};
-use opcua::server::{ANONYMOUS_USER_TOKEN_ID, ServerBuilder, ServerEndpoint, SubscriptionCache};
+use opcua::server::{
+    ANONYMOUS_USER_TOKEN_ID, Server, ServerBuilder, ServerEndpoint, ServerHandle, SubscriptionCache,
+};
 use opcua::types::{
     ByteString, Error, MessageSecurityMode, NodeId, ObjectId, StatusCode, UAString,
-    UserTokenPolicy, UserTokenType,
+    UserTokenPolicy, UserTokenType, Variant,
 };
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -119,6 +121,57 @@ struct MachineNodes {
     namespaces: Vec<NamespaceMetadata>,
 }
 
+impl MachineNodes {
+    /// The request a method call asks for and its argument, or why it cannot be sent.
+    fn request_of(&self, method: &MethodCall) -> Result<(RequestKind, f64), StatusCode> {
+        let id = method.method_id();
+        let is = |name: &str| id == &model::node(self.ns, name);
+        if is("ResetFault") {
+            Ok((RequestKind::ResetFault, 0.0))
+        } else if is("RequestStop") {
+            Ok((RequestKind::RequestStop, 0.0))
+        } else if is("SetSpindleSpeed") {
+            match method.arguments() {
+                [Variant::Double(rpm)] if rpm.is_finite() && *rpm >= 0.0 => {
+                    Ok((RequestKind::SetSpindleSpeed, *rpm))
+                }
+                [Variant::Double(_)] => Err(StatusCode::BadOutOfRange),
+                [] => Err(StatusCode::BadArgumentsMissing),
+                [_] => Err(StatusCode::BadTypeMismatch),
+                _ => Err(StatusCode::BadTooManyArguments),
+            }
+        } else {
+            Err(StatusCode::BadMethodInvalid)
+        }
+    }
+
+    /// Hands the request to the feed thread and waits for its answer (2 s at most).
+    async fn send(&self, kind: RequestKind, value: f64, user: &str) -> StatusCode {
+        let (reply, answer) = tokio::sync::oneshot::channel();
+        let sent = self.commands.send(Command {
+            kind,
+            value,
+            user: user.to_string(),
+            reply,
+        });
+        match (
+            sent,
+            tokio::time::timeout(Duration::from_secs(2), answer).await,
+        ) {
+            (Ok(()), Ok(Ok(Ok(n)))) if n > 0 => StatusCode::Good,
+            (Ok(()), Ok(Ok(Ok(_)))) => {
+                warn!("{} by {user:?}: no daemon listens", kind.name());
+                StatusCode::BadNoCommunication
+            }
+            (Ok(()), Ok(Ok(Err(e)))) => {
+                warn!("{} by {user:?} not sent: {e}", kind.name());
+                StatusCode::BadCommunicationError
+            }
+            _ => StatusCode::BadInternalError,
+        }
+    }
+}
+
 #[async_trait]
 impl InMemoryNodeManagerImpl for MachineNodes {
     async fn init(&self, _address_space: &mut AddressSpace, _context: ServerContext) {}
@@ -138,44 +191,15 @@ impl InMemoryNodeManagerImpl for MachineNodes {
         methods_to_call: &mut [&mut &mut MethodCall],
     ) -> Result<(), StatusCode> {
         for method in methods_to_call {
-            let kind = if method.method_id() == &model::node(self.ns, "ResetFault") {
-                RequestKind::ResetFault
-            } else if method.method_id() == &model::node(self.ns, "RequestStop") {
-                RequestKind::RequestStop
-            } else {
-                method.set_status(StatusCode::BadMethodInvalid);
-                continue;
-            };
             // The address space already refused anonymous and non-operators
             // (GatewayAuth::is_user_executable: BadUserAccessDenied); check again here.
             if context.token.is_anonymous() {
                 method.set_status(StatusCode::BadUserAccessDenied);
                 continue;
             }
-            let (reply, answer) = tokio::sync::oneshot::channel();
-            let sent = self.commands.send(Command {
-                kind,
-                user: context.token.0.clone(),
-                reply,
-            });
-            let status = match (
-                sent,
-                tokio::time::timeout(Duration::from_secs(2), answer).await,
-            ) {
-                (Ok(()), Ok(Ok(Ok(n)))) if n > 0 => StatusCode::Good,
-                (Ok(()), Ok(Ok(Ok(_)))) => {
-                    warn!(
-                        "{} by {:?}: no daemon listens",
-                        kind.name(),
-                        context.token.0
-                    );
-                    StatusCode::BadNoCommunication
-                }
-                (Ok(()), Ok(Ok(Err(e)))) => {
-                    warn!("{} by {:?} not sent: {e}", kind.name(), context.token.0);
-                    StatusCode::BadCommunicationError
-                }
-                _ => StatusCode::BadInternalError,
+            let status = match self.request_of(method) {
+                Ok((kind, value)) => self.send(kind, value, &context.token.0).await,
+                Err(status) => status,
             };
             method.set_outputs(Vec::new());
             method.set_status(status);
@@ -215,8 +239,14 @@ fn hostname() -> String {
         .unwrap_or_else(|| "localhost".into())
 }
 
-/// Runs the gateway until SIGINT/SIGTERM: the feed thread and the OPC UA server.
-pub fn run(settings: GatewaySettings, identity: MachineIdentity) -> Result<(), GatewayError> {
+/// Runs the gateway until SIGINT/SIGTERM: the feed thread and the OPC UA server. `speeds` is
+/// the controlled depth limit over spindle speed of the configuration (the recommended speed
+/// comes from it).
+pub fn run(
+    settings: GatewaySettings,
+    identity: MachineIdentity,
+    speeds: SpeedTable,
+) -> Result<(), GatewayError> {
     if !(settings.offline_timeout_s.is_finite() && settings.offline_timeout_s > UPDATE_PERIOD_S) {
         return Err(GatewayError::Setting {
             key: "gateway.offline_timeout_s",
@@ -252,21 +282,12 @@ pub fn run(settings: GatewaySettings, identity: MachineIdentity) -> Result<(), G
             context: "starting the tokio runtime".into(),
             source,
         })?;
-    runtime.block_on(serve(settings, identity, users, feed, host, port))
+    runtime.block_on(serve(settings, identity, speeds, users, feed, host, port))
 }
 
-async fn serve(
-    settings: GatewaySettings,
-    identity: MachineIdentity,
-    users: Vec<User>,
-    feed: Feed,
-    host: String,
-    port: u16,
-) -> Result<(), GatewayError> {
-    let (commands_tx, commands_rx) = std::sync::mpsc::channel::<Command>();
-    let (snap_tx, mut snap_rx) = tokio::sync::mpsc::unbounded_channel::<Snapshot>();
-    let stop = Arc::new(AtomicBool::new(false));
-
+/// The endpoints: Basic256Sha256, Aes128Sha256RsaOaep and Aes256Sha256RsaPss, each Sign and
+/// SignAndEncrypt; None only when allowed.
+fn endpoints(allow_insecure_none: bool) -> Vec<(&'static str, ServerEndpoint)> {
     let path = "/";
     let anonymous: &[&str] = &[ANONYMOUS_USER_TOKEN_ID];
     use MessageSecurityMode::{None as Plain, Sign, SignAndEncrypt};
@@ -294,7 +315,7 @@ async fn serve(
     .into_iter()
     .map(|(id, policy, mode)| (id, ServerEndpoint::from((path, policy, mode, anonymous))))
     .collect();
-    if settings.allow_insecure_none {
+    if allow_insecure_none {
         warn!(
             "gateway.allow_insecure_none = true: the None endpoint is offered (no signing, no encryption, anonymous only)"
         );
@@ -303,11 +324,22 @@ async fn serve(
             ServerEndpoint::from((path, SecurityPolicy::None, Plain, anonymous)),
         ));
     }
+    endpoints
+}
+
+/// The server with its endpoints, authenticator and the machine's node manager (whose methods
+/// send on `commands`).
+fn build_server(
+    settings: &GatewaySettings,
+    users: Vec<User>,
+    host: String,
+    port: u16,
+    commands: std::sync::mpsc::Sender<Command>,
+) -> Result<(Server, ServerHandle), GatewayError> {
     let namespaces = vec![NamespaceMetadata {
         namespace_uri: MACHINE_NAMESPACE_URI.to_string(),
         ..Default::default()
     }];
-    let nodes_commands = commands_tx.clone();
     let node_manager =
         InMemoryNodeManagerBuilder::new(move |context: ServerContext, space: &mut AddressSpace| {
             let mut namespaces = namespaces;
@@ -324,7 +356,7 @@ async fn serve(
             let ns = namespaces[0].namespace_index;
             MachineNodes {
                 ns,
-                commands: nodes_commands,
+                commands,
                 namespaces,
             }
         });
@@ -347,10 +379,17 @@ async fn serve(
             "gateway.trust_all_client_certificates = true: every client certificate is trusted (commissioning only)"
         );
     }
-    for (id, endpoint) in endpoints {
+    for (id, endpoint) in endpoints(settings.allow_insecure_none) {
         builder = builder.add_endpoint(id, endpoint);
     }
-    let (server, handle) = builder.build().map_err(GatewayError::Server)?;
+    builder.build().map_err(GatewayError::Server)
+}
+
+/// The machine's namespace index and node manager, its model built.
+fn machine_model(
+    handle: &ServerHandle,
+    identity: &MachineIdentity,
+) -> Result<(u16, Arc<InMemoryNodeManager<MachineNodes>>), GatewayError> {
     let ns = handle
         .get_namespace_index(MACHINE_NAMESPACE_URI)
         .ok_or_else(|| GatewayError::Server("the machine namespace was not registered".into()))?;
@@ -360,8 +399,25 @@ async fn serve(
         .ok_or_else(|| GatewayError::Server("the machine node manager is missing".into()))?;
     {
         let mut space = manager.address_space().write();
-        model::build(&mut space, ns, &identity);
+        model::build(&mut space, ns, identity);
     }
+    Ok((ns, manager))
+}
+
+async fn serve(
+    settings: GatewaySettings,
+    identity: MachineIdentity,
+    speeds: SpeedTable,
+    users: Vec<User>,
+    feed: Feed,
+    host: String,
+    port: u16,
+) -> Result<(), GatewayError> {
+    let (commands_tx, commands_rx) = std::sync::mpsc::channel::<Command>();
+    let (snap_tx, mut snap_rx) = tokio::sync::mpsc::unbounded_channel::<Snapshot>();
+    let stop = Arc::new(AtomicBool::new(false));
+    let (server, handle) = build_server(&settings, users, host, port, commands_tx.clone())?;
+    let (ns, manager) = machine_model(&handle, &identity)?;
 
     let feed_thread = spawn_feed(
         settings.service_name.clone(),
@@ -375,7 +431,7 @@ async fn serve(
         let manager = Arc::clone(&manager);
         tokio::spawn(async move {
             while let Some(snapshot) = snap_rx.recv().await {
-                publish(&manager, &subscriptions, ns, &snapshot);
+                publish(&manager, &subscriptions, ns, &snapshot, &speeds);
             }
         })
     };
@@ -430,9 +486,11 @@ fn publish(
     subscriptions: &SubscriptionCache,
     ns: u16,
     snapshot: &Snapshot,
+    speeds: &SpeedTable,
 ) {
     let offset = utc_offset_ns();
-    let values = model::values(ns, snapshot, offset);
+    let recommendation = speeds.recommend(snapshot.spindle_speed_rpm);
+    let values = model::values(ns, snapshot, offset, recommendation);
     if let Err(e) = manager.set_values(
         subscriptions,
         values.iter().map(|(id, v)| (id, None, v.clone())),

@@ -15,6 +15,8 @@ use tracing::{debug, info, warn};
 pub(crate) struct Command {
     /// What to ask.
     pub kind: RequestKind,
+    /// Its argument (SetSpindleSpeed's rev/min; 0 for the others).
+    pub value: f64,
     /// Who asks.
     pub user: String,
     /// The number of daemons that got it, or why it could not be sent.
@@ -108,11 +110,22 @@ fn send_request(
         Some(s) => s,
         None => sender.insert(open_requests(service_name, node).map_err(|e| e.to_string())?),
     };
-    let reached = s.send(cmd.kind, &cmd.user).map_err(|e| e.to_string())?;
-    info!(
-        "{} requested by {:?}: sent to {reached} daemon(s)",
-        cmd.kind.name(),
-        cmd.user
-    );
+    let reached = s
+        .send_value(cmd.kind, cmd.value, &cmd.user)
+        .map_err(|e| e.to_string())?;
+    if cmd.kind == RequestKind::SetSpindleSpeed {
+        info!(
+            "{} {} rev/min requested by {:?}: sent to {reached} daemon(s)",
+            cmd.kind.name(),
+            cmd.value,
+            cmd.user
+        );
+    } else {
+        info!(
+            "{} requested by {:?}: sent to {reached} daemon(s)",
+            cmd.kind.name(),
+            cmd.user
+        );
+    }
     Ok(reached)
 }

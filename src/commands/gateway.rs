@@ -1,11 +1,12 @@
 //! `lathe-avc gateway`: the OPC UA gateway (crate `lathe-gateway`), and `gateway-user add`, its
 //! operators' file. Thin: the configuration, its design exactly as `design --json` reports it
-//! (the margins of [`crate::commands::design::report`]), the identity, the settings.
+//! (the margins of [`crate::commands::design::report`]), the identity, the controlled lobes of
+//! the design model as a plain [`SpeedTable`] (the recommended spindle speed), the settings.
 
 use crate::cli_args::ConfigArg;
 use crate::config::LoadedConfig;
 use lathe_gateway::users::{PBKDF2_ITERATIONS, Role, User, hash_password, upsert_user};
-use lathe_gateway::{AxisMargins, GatewaySettings, MachineIdentity};
+use lathe_gateway::{AxisMargins, GatewaySettings, MachineIdentity, SpeedTable};
 use std::path::PathBuf;
 
 /// Arguments of `gateway`.
@@ -46,7 +47,8 @@ pub enum GatewayUserAction {
     Add {
         /// Login name (no spaces).
         name: String,
-        /// `operator` (may call ResetFault and RequestStop) or `viewer` (reads only).
+        /// `operator` (may call ResetFault, RequestStop and SetSpindleSpeed) or `viewer` (reads
+        /// only).
         #[arg(long, default_value = "operator")]
         role: String,
         /// The users file (default: `gateway.users_file` of --config).
@@ -60,9 +62,14 @@ pub enum GatewayUserAction {
 
 /// The configuration's identity: file, SHA-256 of the configuration as loaded (every file,
 /// [`crate::config::ConfigIdentity`]), loop rate, delay and the design's margins per axis (as
-/// `design --json`).
-pub fn identity(loaded: &LoadedConfig) -> Result<MachineIdentity, crate::design::DesignError> {
+/// `design --json`), and the speed table of the same design: per speed of the lobes' default grid
+/// (`lobes`' 300-8000 rev/min) the lower of the two axes' controlled depth limits (design
+/// model), against `cutting.depth_of_cut_mm`.
+pub fn identity_and_speeds(
+    loaded: &LoadedConfig,
+) -> Result<(MachineIdentity, SpeedTable), crate::design::DesignError> {
     let assessed = crate::commands::design::assess(loaded)?;
+    let speeds = speed_table(&assessed.lobes, loaded.config.cutting.depth_of_cut_mm);
     let report = crate::commands::design::report(loaded, &assessed);
     let margins = |i: usize| {
         let m = report.axes.get(i).map(|a| a.margins);
@@ -72,19 +79,32 @@ pub fn identity(loaded: &LoadedConfig) -> Result<MachineIdentity, crate::design:
             delay_margin_s: m.and_then(|m| m.delay_margin_s).unwrap_or(f64::NAN),
         }
     };
-    Ok(MachineIdentity {
+    let identity = MachineIdentity {
         config_file: loaded.source_name.clone(),
         config_sha256: loaded.identity.sha256.clone(),
         loop_rate_hz: report.loop_rate_hz,
         actuation_delay_s: report.actuation_delay_s,
         margins: [margins(0), margins(1)],
-    })
+    };
+    Ok((identity, speeds))
+}
+
+/// The controlled limits of every axis on their common speed grid, the lower one per speed.
+pub fn speed_table(lobes: &[crate::chatter::AxisLobes], depth_of_cut_mm: f64) -> SpeedTable {
+    let speeds = lobes
+        .first()
+        .map_or(&[][..], |a| &a.controlled.spindle_speed_rpm[..]);
+    let limits: Vec<&[f64]> = lobes
+        .iter()
+        .map(|a| &a.controlled.depth_limit_mm[..])
+        .collect();
+    SpeedTable::from_axes(speeds, &limits, depth_of_cut_mm)
 }
 
 /// Runs the gateway until SIGINT/SIGTERM.
 pub fn run(args: &GatewayArgs) -> Result<(), Box<dyn std::error::Error>> {
     let loaded = args.config.load()?;
-    let identity = identity(&loaded)?;
+    let (identity, speeds) = identity_and_speeds(&loaded)?;
     let c = &loaded.config;
     let g = &c.gateway;
     let settings = GatewaySettings {
@@ -100,7 +120,7 @@ pub fn run(args: &GatewayArgs) -> Result<(), Box<dyn std::error::Error>> {
         trust_all_client_certificates: g.trust_all_client_certificates,
         offline_timeout_s: g.offline_timeout_s,
     };
-    lathe_gateway::run(settings, identity)?;
+    lathe_gateway::run(settings, identity, speeds)?;
     Ok(())
 }
 
