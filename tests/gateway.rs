@@ -116,11 +116,34 @@ fn lathe() -> Command {
 
 impl Rig {
     fn new(name: &str) -> Self {
+        Self::with_config(name, |dir, name| {
+            common::sim_config_on_own_service(dir, name).0
+        })
+    }
+
+    /// The shipped simulated lathe (regeneration, the tool mode: it chatters beyond the
+    /// lobes) on a service of its own, without the vibration check (fault 211 would stop the
+    /// chatter about 1 s after it grows).
+    fn chattering(name: &str) -> Self {
+        Self::with_config(name, |dir, name| {
+            let service = format!("lathe-avc-test/{}/{name}", std::process::id());
+            let text = common::harsh_text_with(&[
+                ("missed_deadline_streak", "1000000"),
+                ("vibration_limit_m", "0"),
+                ("service_name", &format!("\"{service}\"")),
+            ]);
+            let config = dir.join("sim.toml");
+            std::fs::write(&config, text).unwrap_or_else(|e| panic!("{}: {e}", config.display()));
+            config
+        })
+    }
+
+    fn with_config(name: &str, write_config: impl FnOnce(&Path, &str) -> PathBuf) -> Self {
         let dir =
             std::env::temp_dir().join(format!("lathe-avc-gateway-{}-{name}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
-        let (config, _service) = common::sim_config_on_own_service(&dir, name);
+        let config = write_config(&dir, name);
         let users = dir.join("users");
         for ((user, password), role) in [(OPERATOR, "operator"), (VIEWER, "viewer")] {
             let mut add = lathe()
@@ -253,6 +276,12 @@ impl Rig {
 
     /// Starts `watch` and waits for its subscription.
     fn watcher(&self, seconds: f64) -> (Guard, PathBuf) {
+        self.watcher_of(seconds, &[])
+    }
+
+    /// Starts `watch` of Online, State and `nodes` (paths under Machine) and waits for its
+    /// subscription.
+    fn watcher_of(&self, seconds: f64, nodes: &[&str]) -> (Guard, PathBuf) {
         let dir = self.client_dir();
         let mut c = Command::new(python_bin());
         c.arg(client_dir().join("lathe_client.py")).args([
@@ -264,6 +293,9 @@ impl Rig {
             "--seconds",
             &seconds.to_string(),
         ]);
+        for n in nodes {
+            c.args(["--node", n]);
+        }
         let guard = Guard::new(spawn(c, "watch", &self.dir));
         let path = self.dir.join("watch.out");
         self.wait_line(&path, "the subscription", Duration::from_secs(20), |v| {
@@ -368,6 +400,11 @@ fn values_match_the_daemons_summary_and_killing_the_gateway_costs_the_loop_nothi
         ("Configuration.Radial.GainMargin", "2N"),
         ("Configuration.Radial.PhaseMargin", "DD"),
         ("Configuration.Tangential.DelayMargin", "SEC"),
+        ("Radial.Chatter.Frequency", "HTZ"),
+        ("Tangential.Chatter.Severity", "C62"),
+        ("SpindleSpeed", "RPM"),
+        ("RecommendedSpindleSpeed", "RPM"),
+        ("RecommendedSpindleSpeedDepthLimit", "MMT"),
     ];
     for (node, code) in units {
         assert_eq!(
@@ -389,8 +426,20 @@ fn values_match_the_daemons_summary_and_killing_the_gateway_costs_the_loop_nothi
         "Configuration.Hash",
         "ResetFault",
         "RequestStop",
+        "SetSpindleSpeed",
+        "Radial.Chatter.Detected",
+        "Tangential.Chatter.Detected",
     ] {
         assert!(nodes.get(node).is_some(), "no Machine.{node} in {nodes}");
+    }
+    // The speed the daemon was told: `cutting.spindle_speed_rpm`, no chatter in this cut.
+    assert_eq!(nodes["SpindleSpeed"]["value"], 2200.0);
+    for axis in ["Radial", "Tangential"] {
+        assert_eq!(
+            nodes[format!("{axis}.Chatter.Detected")]["value"],
+            false,
+            "{axis}"
+        );
     }
     assert_eq!(model["event_notifier"], 1, "Machine emits events");
     assert_eq!(nodes["Online"]["value"], true);
@@ -445,7 +494,16 @@ fn values_match_the_daemons_summary_and_killing_the_gateway_costs_the_loop_nothi
         let windowed = ["Radial.", "Tangential.", "LoopHealth."]
             .iter()
             .any(|p| name.starts_with(p))
-            || ["State", "StateCode", "FaultCode", "FaultReason"].contains(&name.as_str());
+            || [
+                "State",
+                "StateCode",
+                "FaultCode",
+                "FaultReason",
+                "SpindleSpeed",
+                "RecommendedSpindleSpeed",
+                "RecommendedSpindleSpeedDepthLimit",
+            ]
+            .contains(&name.as_str());
         if windowed {
             fed += 1;
             assert_eq!(
@@ -455,7 +513,7 @@ fn values_match_the_daemons_summary_and_killing_the_gateway_costs_the_loop_nothi
             );
         }
     }
-    assert!(fed >= 16, "{fed} windowed nodes read");
+    assert!(fed >= 25, "{fed} windowed nodes read");
 
     for (i, axis) in ["Radial", "Tangential"].iter().enumerate() {
         let a = &s["axes"][i];
@@ -805,4 +863,144 @@ fn the_configuration_hash_changes_with_an_included_file_as_in_check() {
         lathe_gateway::sha256_hex(format!("include = [\"plant.toml\"]\n{text}").as_bytes()),
         "not the main file's text alone"
     );
+}
+
+/// Chatter end to end: the depth grows through the lobes of the shipped simulated lathe
+/// (`run --depth-ramp-mm`; the tangential axis' controlled limit, about 0.67 mm at 2200
+/// rev/min, is the lower: `lobes --truth`), the daemon's detector declares chatter, and a
+/// client sees the episode's start event (naming the axis, the frequency and the severity) and,
+/// in one Read, `Chatter.Detected` true on that axis with its frequency near the tool's modes;
+/// then an operator sets a new spindle speed, which `SpindleSpeed` shows (anonymous and an
+/// out-of-range speed are refused). No timing is asserted: the waits are generous.
+#[test]
+fn chatter_is_seen_as_an_event_and_on_the_axis_nodes_and_an_operator_sets_the_speed() {
+    let _serial = serial();
+    let started = Instant::now();
+    let rig = Rig::chattering("chatter");
+    let (_watch, watch) = rig.watcher_of(
+        120.0,
+        &["Radial.Chatter.Detected", "Tangential.Chatter.Detected"],
+    );
+    // The limit is reached about 10 s in, the detector declares it within seconds; the
+    // radial axis follows near 19 s. The ramp goes on to the end, so the chatter does too.
+    let _daemon = rig.daemon(
+        "daemon",
+        &["--duration-s", "40", "--depth-ramp-mm", "0.4:1.2"],
+    );
+    let start = rig.wait_line(
+        &watch,
+        "a chatter start event",
+        Duration::from_secs(90),
+        |v| {
+            v["event"]
+                .as_str()
+                .is_some_and(|e| e.starts_with("chatter on the") && !e.contains("ended"))
+        },
+    );
+    let message = start["event"].as_str().unwrap_or_default().to_string();
+    eprintln!("event: {message} (severity {})", start["severity"]);
+    assert_eq!(number(&start["severity"], "severity"), 700.0);
+    assert!(
+        message.starts_with("chatter on the tangential axis: "),
+        "the tangential axis chatters first: {message}"
+    );
+    let event_hz: f64 = message
+        .split(": ")
+        .nth(1)
+        .and_then(|rest| rest.split(" Hz").next())
+        .and_then(|hz| hz.parse().ok())
+        .unwrap_or_else(|| panic!("no frequency in {message:?}"));
+    assert!(
+        (700.0..950.0).contains(&event_hz),
+        "event frequency {event_hz} Hz"
+    );
+    assert!(message.contains(", severity "), "{message}");
+
+    // One Read: Detected, Frequency and Severity of one update (one SourceTimestamp).
+    let until = Instant::now() + Duration::from_secs(40);
+    let nodes = loop {
+        let model = rig.session("read", &[]);
+        let nodes = model["nodes"].clone();
+        if nodes["Tangential.Chatter.Detected"]["value"] == true {
+            break nodes;
+        }
+        assert!(
+            Instant::now() < until,
+            "Tangential.Chatter.Detected never read true after the event: {model}\n{}",
+            rig.log("gateway.err")
+        );
+        std::thread::sleep(Duration::from_millis(500));
+    };
+    let chatter = |n: &str| &nodes[format!("Tangential.Chatter.{n}")];
+    let hz = number(&chatter("Frequency")["value"], "Chatter.Frequency");
+    let severity = number(&chatter("Severity")["value"], "Chatter.Severity");
+    eprintln!(
+        "read: tangential chatter {hz:.0} Hz, severity {severity:.1}; radial detected {}",
+        nodes["Radial.Chatter.Detected"]["value"]
+    );
+    assert!((700.0..950.0).contains(&hz), "Chatter.Frequency {hz} Hz");
+    assert!(severity > 1.0, "Chatter.Severity {severity}");
+    for n in ["Detected", "Frequency", "Severity"] {
+        assert_eq!(chatter(n)["status"], "Good", "Tangential.Chatter.{n}");
+        assert_eq!(
+            chatter(n)["source_timestamp"],
+            nodes["Tangential.DisplacementRms1s"]["source_timestamp"],
+            "Tangential.Chatter.{n} is of the read's update"
+        );
+    }
+    rig.wait_line(&watch, "Detected true", Duration::from_secs(5), |v| {
+        v["node"] == "Machine.Tangential.Chatter.Detected" && v["value"] == true
+    });
+    // The recommendation: a speed whose controlled limit is 1.5 x the 0.4 mm cut.
+    if nodes["RecommendedSpindleSpeed"]["status"] == "Good" {
+        let limit = number(
+            &nodes["RecommendedSpindleSpeedDepthLimit"]["value"],
+            "RecommendedSpindleSpeedDepthLimit",
+        );
+        assert!(limit >= 0.6, "recommended depth limit {limit} mm");
+        eprintln!(
+            "recommended {} rev/min, limit {limit:.3} mm",
+            nodes["RecommendedSpindleSpeed"]["value"]
+        );
+    } else {
+        assert_eq!(nodes["RecommendedSpindleSpeed"]["status"], "BadNoData");
+    }
+
+    // SetSpindleSpeed: operators only, a finite speed >= 0.
+    let anonymous = rig.session("call", &["SetSpindleSpeed", "--double", "2500"]);
+    assert_eq!(anonymous["status"], "BadUserAccessDenied", "{anonymous}");
+    let login = ["--user", OPERATOR.0, "--password", OPERATOR.1];
+    let negative = rig.session(
+        "call",
+        &[&["SetSpindleSpeed", "--double", "-5"][..], &login[..]].concat(),
+    );
+    assert_eq!(negative["status"], "BadOutOfRange", "{negative}");
+    let set = rig.session(
+        "call",
+        &[&["SetSpindleSpeed", "--double", "2500"][..], &login[..]].concat(),
+    );
+    assert_eq!(set["status"], "Good", "{set}\n{}", rig.log("gateway.err"));
+    let until = Instant::now() + Duration::from_secs(20);
+    loop {
+        let model = rig.session("read", &[]);
+        if model["nodes"]["SpindleSpeed"]["value"] == 2500.0 {
+            break;
+        }
+        assert!(
+            Instant::now() < until,
+            "SpindleSpeed never read 2500: {}\n{}",
+            model["nodes"]["SpindleSpeed"],
+            rig.log("daemon.err")
+        );
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    assert!(
+        rig.log("daemon.err").contains(&format!(
+            "spindle speed 2500 rev/min from \"{}\"",
+            OPERATOR.0
+        )),
+        "the daemon logs who set the speed: {}",
+        rig.log("daemon.err")
+    );
+    eprintln!("test wall {:.1} s", started.elapsed().as_secs_f64());
 }

@@ -4,8 +4,10 @@ and as an example. Every command prints JSON (one object, or one per line for `w
 
   lathe_client.py cert  --dir D                      make the client certificate (D/client.der, D/client.pem)
   lathe_client.py read  --url U --dir D              browse Machine, read every variable in one Read
-  lathe_client.py call  --url U --dir D METHOD [--user NAME --password PW]
-  lathe_client.py watch --url U --dir D --seconds S  data changes of Online/State and the events
+  lathe_client.py call  --url U --dir D METHOD [--double X ...] [--user NAME --password PW]
+  lathe_client.py watch --url U --dir D --seconds S [--node PATH ...]
+                                                     data changes of Online, State (and each
+                                                     Machine.PATH) and the events
   lathe_client.py endpoints --url U                  the server's endpoints
 
 Sessions are Basic256Sha256 SignAndEncrypt with the certificate of `cert` (the gateway must
@@ -124,7 +126,8 @@ async def cmd_read(args):
 async def cmd_call(args):
     async with MachineSession(args, args.user, args.password) as (client, ns, machine):
         try:
-            await machine.call_method(f"{ns}:{args.method}")
+            inputs = [ua.Variant(x, ua.VariantType.Double) for x in args.double or []]
+            await machine.call_method(f"{ns}:{args.method}", *inputs)
             status = "Good"
         except ua.UaStatusCodeError as e:
             status = status_name(e.code)
@@ -148,7 +151,7 @@ async def cmd_watch(args):
     async with MachineSession(args) as (client, ns, machine):
         sub = await client.create_subscription(100, Printer())
         await sub.subscribe_data_change(
-            [client.get_node(f"ns={ns};s=Machine.{n}") for n in ("Online", "State")]
+            [client.get_node(f"ns={ns};s=Machine.{n}") for n in ["Online", "State", *(args.node or [])]]
         )
         await sub.subscribe_events(machine)
         print(json.dumps({"t": time.time(), "subscribed": True}), flush=True)
@@ -183,8 +186,10 @@ def main():
         s.add_argument("--password")
         if name == "call":
             s.add_argument("method")
+            s.add_argument("--double", type=float, action="append", help="an input argument (Double)")
         if name == "watch":
             s.add_argument("--seconds", type=float, default=10.0)
+            s.add_argument("--node", action="append", help="also watch Machine.NODE")
     e = sub.add_parser("endpoints")
     e.add_argument("--url", required=True)
     args = p.parse_args()
