@@ -4,12 +4,13 @@
 use super::rate::RateMeter;
 use super::terminal::{Input, Key, Keyboard, terminal_gone};
 use super::{Message, Mode, MonitorArgs};
-use crate::telemetry::scope::{LinkStatus, Scope};
+use crate::telemetry::scope::{LinkStatus, Scope, chatter_banner};
 use lathe_control::clock::monotonic_ns;
 use lathe_telemetry::record::{CsvRecorder, json_line};
 use lathe_telemetry::service::event_id;
 use lathe_telemetry::{
-    GapTracker, Observation, Received, TelemetryError, TelemetrySample, sample::state_name,
+    GapTracker, Observation, Received, TelemetryError, TelemetrySample,
+    sample::{AXIS_NAMES, FLAG_CHATTER, state_name},
 };
 use std::io::Write;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -245,6 +246,7 @@ impl Session {
             Observation::First | Observation::InOrder => {}
         }
         self.note_state_change(s);
+        self.note_chatter(s);
         self.rate.tick();
         self.stale_noted = false;
         self.latest = Some(*s);
@@ -277,6 +279,28 @@ impl Session {
                 state_name(s.state),
                 s.cycle
             ));
+        }
+    }
+
+    /// A notice at each chatter episode's start and end ([`FLAG_CHATTER`] set or cleared on an
+    /// axis between two samples of a run).
+    fn note_chatter(&mut self, s: &TelemetrySample) {
+        let Some(l) = self.latest.filter(|l| l.run_id == s.run_id) else {
+            return;
+        };
+        for (i, name) in AXIS_NAMES.iter().enumerate() {
+            let (was, now) = (&l.axes[i], &s.axes[i]);
+            match (was.flags & FLAG_CHATTER != 0, now.flags & FLAG_CHATTER != 0) {
+                (false, true) => self.notice(format!(
+                    "chatter on the {name} axis: {:.0} Hz, severity {:.1} at cycle {}",
+                    now.chatter_frequency_hz, now.chatter_severity, s.cycle
+                )),
+                (true, false) => self.notice(format!(
+                    "chatter on the {name} axis ended ({:.0} Hz, severity {:.1}) at cycle {}",
+                    was.chatter_frequency_hz, was.chatter_severity, s.cycle
+                )),
+                _ => {}
+            }
         }
     }
 
@@ -332,7 +356,11 @@ impl Session {
                 self.link.1
             ),
         };
-        self.print(&line);
+        let banner = self.latest.as_ref().and_then(chatter_banner);
+        match banner {
+            Some(banner) => self.print(&format!("{line} | {banner}")),
+            None => self.print(&line),
+        }
         self.flush_stdout();
     }
 

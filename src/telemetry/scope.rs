@@ -1,13 +1,16 @@
 //! The live scope of `lathe-avc monitor` on a terminal (ratatui): per axis, rolling plots of the
 //! displacement, the control force against its limit and the estimated cutting force; above
-//! them the controller state and fault; below, the loop timing and the telemetry losses.
+//! them the controller state and fault, and while the daemon's detector declares chatter
+//! ([`FLAG_CHATTER`]) a banner naming the axis, the frequency and the severity (the episode's
+//! samples are marked red along the top of the axis' displacement plot); below, the loop timing
+//! and the telemetry losses.
 //!
 //! This module only draws: [`Scope`] holds a rolling window of samples plus a status the
 //! monitor fills in, and [`Scope::draw`] renders one frame.
 
 use lathe_telemetry::gaps::GapTracker;
 use lathe_telemetry::sample::{
-    AXIS_NAMES, FLAG_FORCE_SATURATED, TELEMETRY_AXES, TelemetrySample, state_name,
+    AXIS_NAMES, FLAG_CHATTER, FLAG_FORCE_SATURATED, TELEMETRY_AXES, TelemetrySample, state_name,
 };
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Layout, Rect};
@@ -98,13 +101,14 @@ impl Scope {
 
     /// Draws one frame.
     pub fn draw(&self, frame: &mut Frame, gaps: &GapTracker) {
+        let banner = self.window.back().and_then(chatter_banner);
         let [header, plots, footer] = Layout::vertical([
-            Constraint::Length(3),
+            Constraint::Length(3 + u16::from(banner.is_some())),
             Constraint::Min(9),
             Constraint::Length(4 + MAX_EVENT_LINES as u16),
         ])
         .areas(frame.area());
-        frame.render_widget(self.header(), header);
+        frame.render_widget(self.header(banner), header);
         let columns =
             Layout::horizontal([Constraint::Ratio(1, TELEMETRY_AXES as u32); TELEMETRY_AXES])
                 .split(plots);
@@ -114,7 +118,7 @@ impl Scope {
         frame.render_widget(self.footer(gaps), footer);
     }
 
-    fn header(&self) -> Paragraph<'_> {
+    fn header(&self, banner: Option<String>) -> Paragraph<'_> {
         let latest = self.window.back();
         let (state, fault) = latest.map_or(("-".to_string(), 0), |s| {
             (state_name(s.state), s.fault_code)
@@ -143,7 +147,17 @@ impl Scope {
                 if self.paused { "  PAUSED" } else { "" }
             )),
         ]);
-        Paragraph::new(line).block(Block::bordered().title(" lathe-avc monitor "))
+        let mut lines = vec![line];
+        if let Some(banner) = banner {
+            lines.push(Line::from(Span::styled(
+                banner,
+                Style::default()
+                    .fg(Color::Black)
+                    .bg(Color::Red)
+                    .add_modifier(Modifier::BOLD),
+            )));
+        }
+        Paragraph::new(lines).block(Block::bordered().title(" lathe-avc monitor "))
     }
 
     fn footer(&self, gaps: &GapTracker) -> Paragraph<'_> {
@@ -185,14 +199,21 @@ impl Scope {
             ("probe", Color::Cyan, measured),
             ("estimate", Color::Yellow, estimated),
         ];
-        frame.render_widget(
-            chart(
-                &format!(" {name}: displacement, µm (probe cyan, estimate yellow) "),
-                &t,
-                &displacement,
-            ),
-            disp,
+        let marks = self.chatter_marks(&t, axis, &displacement);
+        let chattering = self
+            .window
+            .back()
+            .is_some_and(|s| s.axes[axis].flags & FLAG_CHATTER != 0);
+        let title = format!(
+            " {name}: displacement, µm (probe cyan, estimate yellow{}){} ",
+            if marks.is_empty() {
+                ""
+            } else {
+                ", chatter red"
+            },
+            if chattering { " (CHATTER)" } else { "" }
         );
+        frame.render_widget(chart(&title, &t, &displacement, &marks), disp);
         let limit = self.series(&t, |s| s.axes[axis].force_limit_n);
         let applied = self.series(&t, |s| s.axes[axis].force_applied_n);
         let (forces, limit_note) = force_traces(applied, limit);
@@ -204,11 +225,11 @@ impl Scope {
             " {name}: control force, N (applied green, {limit_note}){} ",
             if saturated { " (SATURATED)" } else { "" }
         );
-        frame.render_widget(chart(&title, &t, &forces), force);
+        frame.render_widget(chart(&title, &t, &forces, &[]), force);
         let fc = self.series(&t, |s| s.axes[axis].estimated_cutting_force_n);
         let cut = [("estimated", Color::Magenta, fc)];
         frame.render_widget(
-            chart(&format!(" {name}: cutting force, N "), &t, &cut),
+            chart(&format!(" {name}: cutting force, N "), &t, &cut, &[]),
             cutting,
         );
     }
@@ -226,6 +247,21 @@ impl Scope {
                 let dt_ns = latest.timestamp_ns as f64 - self.window[i].timestamp_ns as f64;
                 (i, -dt_ns / 1e6)
             })
+            .collect()
+    }
+
+    /// The plotted samples of `axis` with [`FLAG_CHATTER`] set, at the top of `traces`' range:
+    /// the chatter episode as a red band over the plot.
+    fn chatter_marks(
+        &self,
+        t: &[(usize, f64)],
+        axis: usize,
+        traces: &[Trace<'_>],
+    ) -> Vec<(f64, f64)> {
+        let top = y_bounds(traces).1;
+        t.iter()
+            .filter(|&&(i, _)| self.window[i].axes[axis].flags & FLAG_CHATTER != 0)
+            .map(|&(_, x)| (x, top))
             .collect()
     }
 
@@ -284,11 +320,17 @@ fn force_traces(applied: Vec<(f64, f64)>, limit: Vec<(f64, f64)>) -> (Vec<Trace<
     (traces, note)
 }
 
-/// A line chart of some traces over a common time axis (ms, latest at 0).
-fn chart<'a>(title: &str, t: &[(usize, f64)], traces: &'a [Trace<'a>]) -> Chart<'a> {
+/// A line chart of some traces over a common time axis (ms, latest at 0), with `marks` (the
+/// chatter episode's samples) as red points.
+fn chart<'a>(
+    title: &str,
+    t: &[(usize, f64)],
+    traces: &'a [Trace<'a>],
+    marks: &'a [(f64, f64)],
+) -> Chart<'a> {
     let x_min = t.last().map_or(-1.0, |&(_, x)| x.min(-1e-3));
     let (y_min, y_max) = y_bounds(traces);
-    let datasets = traces
+    let mut datasets: Vec<Dataset<'a>> = traces
         .iter()
         .map(|(name, color, points)| {
             Dataset::default()
@@ -299,6 +341,16 @@ fn chart<'a>(title: &str, t: &[(usize, f64)], traces: &'a [Trace<'a>]) -> Chart<
                 .data(points)
         })
         .collect();
+    if !marks.is_empty() {
+        datasets.push(
+            Dataset::default()
+                .name("chatter")
+                .marker(Marker::Block)
+                .graph_type(GraphType::Scatter)
+                .style(Style::default().fg(Color::Red))
+                .data(marks),
+        );
+    }
     Chart::new(datasets)
         .block(Block::bordered().title(title.to_string()))
         .x_axis(
@@ -328,6 +380,32 @@ fn y_bounds(traces: &[Trace<'_>]) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// The chatter banner of a sample: every axis with [`FLAG_CHATTER`] set, its frequency, its
+/// severity and how long the episode has lasted; `None` while no axis chatters.
+pub fn chatter_banner(s: &TelemetrySample) -> Option<String> {
+    let axes: Vec<String> = s
+        .axes
+        .iter()
+        .zip(AXIS_NAMES)
+        .filter(|(a, _)| a.flags & FLAG_CHATTER != 0)
+        .map(|(a, name)| {
+            let since = if a.chatter_since_ns != 0 && a.chatter_since_ns <= s.timestamp_ns {
+                format!(
+                    " for {:.1} s",
+                    (s.timestamp_ns - a.chatter_since_ns) as f64 * 1e-9
+                )
+            } else {
+                String::new()
+            };
+            format!(
+                "{name} {:.0} Hz, severity {:.1}{since}",
+                a.chatter_frequency_hz, a.chatter_severity
+            )
+        })
+        .collect();
+    (!axes.is_empty()).then(|| format!("CHATTER: {}", axes.join("; ")))
+}
+
 /// The header's fault field: the code, and while one is latched its reason.
 fn fault_text(code: u32) -> String {
     if code == 0 {
@@ -340,6 +418,83 @@ fn fault_text(code: u32) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ratatui::Terminal;
+    use ratatui::backend::TestBackend;
+
+    /// A frame of `scope` as text, one line per row.
+    fn rendered(scope: &Scope) -> Vec<String> {
+        let mut terminal =
+            Terminal::new(TestBackend::new(240, 40)).unwrap_or_else(|e| panic!("{e}"));
+        terminal
+            .draw(|f| scope.draw(f, &GapTracker::default()))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let buffer = terminal.backend().buffer();
+        let width = buffer.area.width as usize;
+        buffer
+            .content
+            .chunks(width)
+            .map(|row| row.iter().map(|c| c.symbol()).collect())
+            .collect()
+    }
+
+    fn chattering(k: u64, tangential: bool) -> TelemetrySample {
+        let mut s = TelemetrySample {
+            cycle: k,
+            timestamp_ns: 1_000_000_000 + k * 100_000,
+            ..Default::default()
+        };
+        for (i, a) in s.axes.iter_mut().enumerate() {
+            a.measured_m = 1e-7 * (k as f64 * 0.3).sin();
+            a.chatter_frequency_hz = 846.4;
+            a.chatter_severity = 4.04;
+            if i == 1 && tangential {
+                a.flags |= FLAG_CHATTER;
+                a.chatter_since_ns = 1_000_000_000;
+            }
+        }
+        s
+    }
+
+    /// While FLAG_CHATTER is set, the header carries the banner (axis, frequency, severity,
+    /// duration), the axis' displacement plot says so and marks the episode; without it,
+    /// neither.
+    #[test]
+    fn a_chatter_episode_shows_a_banner_and_is_marked_on_the_plot() {
+        let mut scope = Scope::new(1000, LinkStatus::default());
+        for k in 0..500 {
+            scope.push(&chattering(k, false));
+        }
+        let quiet = rendered(&scope);
+        assert!(!quiet.iter().any(|l| l.contains("CHATTER")), "{quiet:#?}");
+        for k in 500..1000 {
+            scope.push(&chattering(k, true));
+        }
+        let frame = rendered(&scope);
+        let banner = frame
+            .iter()
+            .find(|l| l.contains("CHATTER:"))
+            .unwrap_or_else(|| panic!("no banner: {frame:#?}"));
+        assert!(
+            banner.contains("CHATTER: tangential 846 Hz, severity 4.0 for 0.1 s"),
+            "{banner}"
+        );
+        assert!(!banner.contains("radial"), "{banner}");
+        assert!(
+            frame
+                .iter()
+                .any(|l| l.contains("tangential: displacement") && l.contains("(CHATTER)")),
+            "{frame:#?}"
+        );
+        assert!(
+            frame.iter().any(|l| l.contains("chatter red")),
+            "the episode is marked: {frame:#?}"
+        );
+        assert_eq!(
+            chatter_banner(&chattering(0, false)),
+            None,
+            "no banner without the flag"
+        );
+    }
 
     fn points(ys: &[f64]) -> Vec<(f64, f64)> {
         ys.iter()
