@@ -59,7 +59,8 @@ impl SpeedTable {
     /// near, the one with the larger limit, then the slower. `None` when no speed qualifies, the
     /// depth is not positive or `current_rpm` is not a number.
     pub fn recommend(&self, current_rpm: f64) -> Option<Recommendation> {
-        if !current_rpm.is_finite() || !(self.depth_of_cut_mm > 0.0) {
+        if !current_rpm.is_finite() || self.depth_of_cut_mm.is_nan() || self.depth_of_cut_mm <= 0.0
+        {
             return None;
         }
         let needed = DEPTH_MARGIN * self.depth_of_cut_mm;
