@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
 """A third-party subscriber to lathe-avc's live telemetry, on iceoryx2's Python binding.
 
-Prints each sample's sequence number, controller state and per-axis probe displacement, counts
-the gaps in the sequence numbers, and prints a summary at the end (on stderr; as JSON with
-`--summary-json FILE`). See README.md beside this file.
+Prints each sample's sequence number, controller state, spindle speed and per-axis probe
+displacement and chatter detector (flag, frequency, severity), notes each chatter episode's
+start and end, counts the gaps in the sequence numbers, and prints a summary at the end (on
+stderr; as JSON with `--summary-json FILE`). See README.md beside this file.
 """
 
 import argparse
@@ -16,6 +17,7 @@ import iceoryx2 as iox2
 
 from lathe_telemetry import (
     AXIS_NAMES,
+    FLAG_CHATTER,
     TELEMETRY_SAMPLE_VERSION,
     TelemetrySample,
     state_name,
@@ -23,6 +25,50 @@ from lathe_telemetry import (
 
 #: The service's subscriber_max_buffer_size (lathe_telemetry::service::SUBSCRIBER_BUFFER_SAMPLES).
 MAX_BUFFER_SAMPLES = 8192
+
+
+def chatter_text(axis):
+    """An axis' chatter fields: `yes`/`no`, the detector's frequency and its severity."""
+    flag = "yes" if axis.flags & FLAG_CHATTER else "no"
+    return f"{flag}@{axis.chatter_frequency_hz:.0f}Hz/{axis.chatter_severity:.2f}"
+
+
+class Chatter:
+    """Chatter episodes per axis: FLAG_CHATTER set, then cleared, within one run."""
+
+    def __init__(self):
+        self.episodes = [0] * len(AXIS_NAMES)
+        self.previous = None
+
+    def observe(self, s):
+        """Accounts for one sample; the notices of the episodes that start or end with it."""
+        notes = []
+        p = self.previous
+        if p is not None and p.run_id == s.run_id:
+            for i, name in enumerate(AXIS_NAMES):
+                was = bool(p.axes[i].flags & FLAG_CHATTER)
+                now = bool(s.axes[i].flags & FLAG_CHATTER)
+                if now and not was:
+                    self.episodes[i] += 1
+                    a = s.axes[i]
+                    notes.append(
+                        f"chatter on the {name} axis: {a.chatter_frequency_hz:.0f} Hz, "
+                        f"severity {a.chatter_severity:.1f} (seq {s.sequence})"
+                    )
+                elif was and not now:
+                    a = p.axes[i]
+                    notes.append(
+                        f"chatter on the {name} axis ended: {a.chatter_frequency_hz:.0f} Hz, "
+                        f"severity {a.chatter_severity:.1f} (seq {s.sequence})"
+                    )
+        elif p is None:
+            # Already chattering when the subscriber attached: an episode too.
+            for i, name in enumerate(AXIS_NAMES):
+                if s.axes[i].flags & FLAG_CHATTER:
+                    self.episodes[i] += 1
+                    notes.append(f"chatter on the {name} axis (already at attach, seq {s.sequence})")
+        self.previous = s
+        return notes
 
 
 class Gaps:
@@ -136,6 +182,7 @@ def main():
     print(f"attached to {args.service!r}", file=sys.stderr)
 
     gaps = Gaps()
+    chatter = Chatter()
     out = sys.stdout
     every = args.print_every
     poll = iox2.Duration.from_nanos(int(args.poll_period_ms * 1e6))
@@ -173,9 +220,17 @@ def main():
             gap = gaps.observe(s.run_id, s.sequence)
             if gap is not None:
                 print(f"gap: sequence {gap[0]}..={gap[1]} ({gap[1] - gap[0] + 1} samples)", file=sys.stderr)
+            for note in chatter.observe(s):
+                print(note, file=sys.stderr)
             if every and gaps.received % every == 0:
                 axes = " ".join(f"{AXIS_NAMES[i]}_m={s.axes[i].measured_m:+.4e}" for i in range(len(AXIS_NAMES)))
-                out.write(f"seq={s.sequence} state={state_name(s.state)} {axes}\n")
+                chatters = " ".join(
+                    f"{AXIS_NAMES[i]}_chatter={chatter_text(s.axes[i])}" for i in range(len(AXIS_NAMES))
+                )
+                out.write(
+                    f"seq={s.sequence} state={state_name(s.state)} {axes} "
+                    f"spindle_rpm={s.spindle_speed_rpm:.0f} {chatters}\n"
+                )
         max_batch = max(max_batch, batch)
         last_wall = time.monotonic()
         try:
@@ -207,6 +262,7 @@ def main():
         "max_batch": max_batch,
         "interrupted": interrupted,
         "gap_ranges": gaps.ranges[:20],
+        "chatter_episodes": dict(zip(AXIS_NAMES, chatter.episodes)),
     }
     print(
         f"received {gaps.received} samples in {span_s:.3f} s ({summary['rate_hz']:.1f}/s); "
