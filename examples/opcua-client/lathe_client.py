@@ -16,6 +16,7 @@ trust it: copy D/client.der into the gateway's <pki_dir>/trusted/certs/)."""
 import argparse
 import asyncio
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -25,6 +26,8 @@ from asyncua.crypto.security_policies import SecurityPolicyBasic256Sha256
 
 NAMESPACE = "urn:lathe-avc:machine"
 APP_URI = "urn:lathe-avc:example-client"
+#: Events the server queues for this client between two publishes.
+EVENT_QUEUE = 100
 
 
 def status_name(code):
@@ -91,7 +94,8 @@ async def walk(client, machine, out):
     values = await client.read_attributes([n for _, n in variables], ua.AttributeIds.Value)
     for (p, _), dv in zip(variables, values):
         value = dv.Value.Value if dv.Value is not None else None
-        if isinstance(value, float) and value != value:
+        # NaN (no data) and an infinite value (an unbounded depth limit) have no JSON form.
+        if isinstance(value, float) and not math.isfinite(value):
             value = None
         out[p]["value"] = value
         out[p]["status"] = status_name(dv.StatusCode.value)
@@ -153,7 +157,9 @@ async def cmd_watch(args):
         await sub.subscribe_data_change(
             [client.get_node(f"ns={ns};s=Machine.{n}") for n in ["Online", "State", *(args.node or [])]]
         )
-        await sub.subscribe_events(machine)
+        # A queue of its own: the server may raise several events in one update (a fault and a
+        # chatter start), and async-opcua gives a queue size of 0 (asyncua's default) just 1.
+        await sub.subscribe_events(machine, queuesize=EVENT_QUEUE)
         print(json.dumps({"t": time.time(), "subscribed": True}), flush=True)
         await asyncio.sleep(args.seconds)
 
