@@ -4,8 +4,10 @@ and as an example. Every command prints JSON (one object, or one per line for `w
 
   lathe_client.py cert  --dir D                      make the client certificate (D/client.der, D/client.pem)
   lathe_client.py read  --url U --dir D              browse Machine, read every variable in one Read
-  lathe_client.py call  --url U --dir D METHOD [--user NAME --password PW]
-  lathe_client.py watch --url U --dir D --seconds S  data changes of Online/State and the events
+  lathe_client.py call  --url U --dir D METHOD [--double X ...] [--user NAME --password PW]
+  lathe_client.py watch --url U --dir D --seconds S [--node PATH ...]
+                                                     data changes of Online, State (and each
+                                                     Machine.PATH) and the events
   lathe_client.py endpoints --url U                  the server's endpoints
 
 Sessions are Basic256Sha256 SignAndEncrypt with the certificate of `cert` (the gateway must
@@ -14,6 +16,7 @@ trust it: copy D/client.der into the gateway's <pki_dir>/trusted/certs/)."""
 import argparse
 import asyncio
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -23,6 +26,8 @@ from asyncua.crypto.security_policies import SecurityPolicyBasic256Sha256
 
 NAMESPACE = "urn:lathe-avc:machine"
 APP_URI = "urn:lathe-avc:example-client"
+#: Events the server queues for this client between two publishes.
+EVENT_QUEUE = 100
 
 
 def status_name(code):
@@ -89,7 +94,8 @@ async def walk(client, machine, out):
     values = await client.read_attributes([n for _, n in variables], ua.AttributeIds.Value)
     for (p, _), dv in zip(variables, values):
         value = dv.Value.Value if dv.Value is not None else None
-        if isinstance(value, float) and value != value:
+        # NaN (no data) and an infinite value (an unbounded depth limit) have no JSON form.
+        if isinstance(value, float) and not math.isfinite(value):
             value = None
         out[p]["value"] = value
         out[p]["status"] = status_name(dv.StatusCode.value)
@@ -124,7 +130,8 @@ async def cmd_read(args):
 async def cmd_call(args):
     async with MachineSession(args, args.user, args.password) as (client, ns, machine):
         try:
-            await machine.call_method(f"{ns}:{args.method}")
+            inputs = [ua.Variant(x, ua.VariantType.Double) for x in args.double or []]
+            await machine.call_method(f"{ns}:{args.method}", *inputs)
             status = "Good"
         except ua.UaStatusCodeError as e:
             status = status_name(e.code)
@@ -148,9 +155,11 @@ async def cmd_watch(args):
     async with MachineSession(args) as (client, ns, machine):
         sub = await client.create_subscription(100, Printer())
         await sub.subscribe_data_change(
-            [client.get_node(f"ns={ns};s=Machine.{n}") for n in ("Online", "State")]
+            [client.get_node(f"ns={ns};s=Machine.{n}") for n in ["Online", "State", *(args.node or [])]]
         )
-        await sub.subscribe_events(machine)
+        # A queue of its own: the server may raise several events in one update (a fault and a
+        # chatter start), and async-opcua gives a queue size of 0 (asyncua's default) just 1.
+        await sub.subscribe_events(machine, queuesize=EVENT_QUEUE)
         print(json.dumps({"t": time.time(), "subscribed": True}), flush=True)
         await asyncio.sleep(args.seconds)
 
@@ -183,8 +192,10 @@ def main():
         s.add_argument("--password")
         if name == "call":
             s.add_argument("method")
+            s.add_argument("--double", type=float, action="append", help="an input argument (Double)")
         if name == "watch":
             s.add_argument("--seconds", type=float, default=10.0)
+            s.add_argument("--node", action="append", help="also watch Machine.NODE")
     e = sub.add_parser("endpoints")
     e.add_argument("--url", required=True)
     args = p.parse_args()
