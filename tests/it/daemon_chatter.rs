@@ -106,3 +106,50 @@ fn chatter_action_fault_latches_fault_221_with_zero_command() {
         "latched {latched} before the episode {start}"
     );
 }
+
+#[test]
+fn a_fault_that_zeroes_the_force_is_not_taken_for_chatter() {
+    // The paper's lathe (no regeneration: it cannot chatter); a NaN reading latches a fault
+    // 4 s in, after the detector has armed, and the force drops to zero in one cycle: the
+    // step rings the tool, and the detector, told the loop stopped driving, learns the
+    // passive tool anew instead of declaring it.
+    let dir = scratch("chatter-fault-step");
+    let service = format!(
+        "\"lathe-avc-test/{}/chatter-fault-step\"",
+        std::process::id()
+    );
+    let text = common::sim_text_with(&[
+        ("missed_deadline_streak", "1000000"),
+        ("service_name", &service),
+    ]);
+    let config = dir.join("test.toml");
+    std::fs::write(&config, text).unwrap_or_else(|e| panic!("{e}"));
+    let summary = dir.join("s.json");
+    let out = Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
+        .env("RUST_LOG", "info")
+        .args([
+            "run",
+            "--duration-s",
+            "8",
+            "--sim-fault",
+            "nan:radial@40000",
+        ])
+        .arg("--summary")
+        .arg(&summary)
+        .arg("--config")
+        .arg(&config)
+        .output()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    let json = std::fs::read_to_string(&summary).unwrap_or_else(|e| panic!("{e}: {stderr}"));
+    let s: serde_json::Value = serde_json::from_str(&json).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(s["faults"][0]["code"], 100, "{s}");
+    assert_eq!(
+        s["chatter"]["episodes"],
+        serde_json::json!([[], []]),
+        "{stderr}"
+    );
+    assert!(stderr.contains("learning the quiet cut anew"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -255,6 +255,17 @@ impl ChatterDetector {
         self.relearn();
     }
 
+    /// The tool's dynamics changed (the loop started or stopped driving the actuators: a fault
+    /// zeroes the force in one cycle, a step the band-pass would read as a burst): the periodic
+    /// part and the baseline are learned anew and the verdicts wait for them; an episode in
+    /// progress ends.
+    pub fn restart(&mut self) {
+        self.relearn();
+        for a in &mut self.axes {
+            a.status = ChatterStatus::default();
+        }
+    }
+
     /// Forgets the periodic part and the baseline (the period they were learned at changed)
     /// and waits for them to settle again before the verdicts count.
     fn relearn(&mut self) {

@@ -22,6 +22,8 @@ pub struct ProbeSample {
     pub timestamp_ns: u64,
     /// The reading per axis, m (the last usable one held over a cycle without one).
     pub displacement_m: [f64; AXES],
+    /// Whether the cycle's command drove the actuators (false: zero force, a fault or passive).
+    pub driving: bool,
 }
 
 /// One axis's published verdict.
@@ -165,6 +167,7 @@ impl<S: TelemetrySink> TelemetrySink for ChatterTap<S> {
             cycle: record.cycle,
             timestamp_ns: record.timestamp_ns,
             displacement_m: self.held_m,
+            driving: record.command.enable,
         };
         if self.ring.push(sample).is_err() {
             self.dropped.fetch_add(1, Ordering::Relaxed);

@@ -104,6 +104,7 @@ pub(super) fn start_chatter(
         first_ns: None,
         samples: 0,
         episodes: [Vec::new(), Vec::new()],
+        driving: None,
     };
     let handle = std::thread::Builder::new()
         .name("lathe-avc-chatter".into())
@@ -142,6 +143,7 @@ struct Worker {
     first_ns: Option<u64>,
     samples: u64,
     episodes: [Vec<ChatterEpisode>; AXES],
+    driving: Option<bool>,
 }
 
 impl Worker {
@@ -177,6 +179,19 @@ impl Worker {
         let t_s = sample.timestamp_ns.saturating_sub(first) as f64 * 1e-9;
         self.samples += 1;
         let before = self.detector.status();
+        if self
+            .driving
+            .replace(sample.driving)
+            .is_some_and(|d| d != sample.driving)
+        {
+            // The tool is now another system (passive after a fault, controlled after a
+            // reset): what the detector learned of the quiet cut no longer holds.
+            tracing::info!(
+                "chatter detector: the loop {} driving the actuators, learning the quiet cut anew",
+                if sample.driving { "started" } else { "stopped" }
+            );
+            self.detector.restart();
+        }
         let now = self.detector.update(sample.displacement_m);
         for (i, (was, is)) in before.iter().zip(&now).enumerate() {
             self.track(i, was, is, t_s, sample.cycle);
