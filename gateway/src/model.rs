@@ -204,8 +204,14 @@ pub(crate) fn build(space: &mut AddressSpace, ns: u16, identity: &MachineIdentit
     variable(space, &health, "Cycles", UInt64, 0u64);
     variable(space, &health, "MissedDeadlines", UInt64, 0u64);
     analog(space, &health, "WakeLatencyP99", MICROSECOND, f64::NAN);
+    configuration(space, &machine, identity);
+    methods(space, ns, &machine);
+}
 
-    let cfg = object(space, &machine, "Configuration");
+/// `Machine.Configuration`: the configuration's identity and the design's margins.
+fn configuration(space: &mut AddressSpace, machine: &NodeId, identity: &MachineIdentity) {
+    use DataTypeId::String as Text;
+    let cfg = object(space, machine, "Configuration");
     variable(space, &cfg, "File", Text, identity.config_file.as_str());
     variable(space, &cfg, "Hash", Text, identity.config_sha256.as_str());
     analog(space, &cfg, "LoopRate", HERTZ, identity.loop_rate_hz);
@@ -227,7 +233,10 @@ pub(crate) fn build(space: &mut AddressSpace, ns: u16, identity: &MachineIdentit
         analog(space, &id, "PhaseMargin", DEGREE, phase_margin_deg);
         analog(space, &id, "DelayMargin", SECOND, delay_margin_s);
     }
+}
 
+/// The operator methods on `Machine`, with their input arguments.
+fn methods(space: &mut AddressSpace, ns: u16, machine: &NodeId) {
     for (name, inputs) in METHODS {
         let id = node(ns, name);
         let mut method = MethodBuilder::new(&id, qn(&id, name), name)

@@ -351,11 +351,7 @@ fn the_hal_core_names_no_backend() {
 const MAX_FUNCTION_LINES: usize = 80;
 
 /// Functions allowed to be longer for now, each with why (file, function).
-const LONG_FUNCTION_ALLOWED: &[(&str, &str)] = &[
-    // Issue #22's work (OPC UA nodes) is being added to this function now; it is split once
-    // that has merged.
-    ("gateway/src/server.rs", "serve"),
-];
+const LONG_FUNCTION_ALLOWED: &[(&str, &str)] = &[];
 
 /// `text` with comments, string and character literals blanked (their newlines kept), so
 /// that the braces left are the code's.
