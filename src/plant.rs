@@ -114,6 +114,25 @@ pub fn sim_plant_spec_cutting(
     cutting_spec(config, seed, cut)
 }
 
+/// The truth plant of `config` cutting at the speed and overlap of `cut` along the depth
+/// `ramp` over `duration_s`, seeded with `seed` (its force models built at the ramp's
+/// reference depth, [`DepthRampMm::reference_mm`]).
+pub fn sim_plant_spec_ramped(
+    config: &Config,
+    seed: u64,
+    cut: &Cut,
+    ramp: &DepthRampMm,
+    duration_s: f64,
+) -> Result<SimPlantSpec, PlantError> {
+    let cut = Cut {
+        depth_of_cut_mm: ramp.reference_mm(),
+        ..*cut
+    };
+    let mut spec = cutting_spec(config, seed, &cut)?;
+    spec.depth_ramp = Some(ramp.plant_ramp(duration_s));
+    Ok(spec)
+}
+
 /// The truth plant of `config` with the spindle `spindle`, seeded with `seed`.
 pub fn sim_plant_spec_for(
     config: &Config,

@@ -62,7 +62,7 @@ pub struct LobesArgs {
     /// With --truth: cut stably at 0.8 times the cut's limit (the lower axis's) for SECONDS at
     /// each of --quiet-speeds-rpm, passive and controlled, and count the detector's episodes
     /// (each a false alarm). An hour takes a few minutes per run.
-    #[arg(long, value_name = "SECONDS", requires = "truth", value_parser = seconds)]
+    #[arg(long, value_name = "SECONDS", requires = "truth", value_parser = crate::cli_args::positive_seconds)]
     pub false_alarms_s: Option<f64>,
     /// The speeds of --false-alarms-s, rev/min, comma-separated.
     #[arg(
@@ -101,14 +101,6 @@ fn overlap(text: &str) -> Result<f64, String> {
         Err(format!(
             "{mu} is outside 0..1 (0: no overlap, 1: each revolution cuts the whole surface)"
         ))
-    }
-}
-
-fn seconds(text: &str) -> Result<f64, String> {
-    match text.trim().parse::<f64>() {
-        Ok(s) if s.is_finite() && s > 0.0 => Ok(s),
-        Ok(s) => Err(format!("{s}: expected seconds, finite and > 0")),
-        Err(e) => Err(format!("{text:?} is not a number of seconds: {e}")),
     }
 }
 

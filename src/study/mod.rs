@@ -281,12 +281,7 @@ pub fn run_study_ramped(
     let (design, robustness, fragile_points) = designed(config)?;
     let tick_s = 1.0 / config.controller.loop_rate_hz;
     let ticks = (options.duration_s / tick_s).round().max(1.0) as u64;
-    let mut cut = options.cut.unwrap_or_else(|| Cut::configured(truth_config));
-    if let Some(r) = ramp {
-        cut.depth_of_cut_mm = r.reference_mm();
-    }
-    let mut spec = sim_plant_spec_cutting(truth_config, options.seed, &cut)?;
-    spec.depth_ramp = ramp.map(|r| r.plant_ramp(options.duration_s));
+    let (cut, spec) = cut_and_plant(truth_config, &options, ramp)?;
     let ([open, closed, random_only], timing) =
         three_runs(&spec, &design, config, ticks, progress)?;
     let settle_s = (0.1 * options.duration_s).min(0.1);
@@ -343,6 +338,27 @@ pub fn run_study_ramped(
         design,
         marks,
         summary,
+    })
+}
+
+/// The cut of `options` on `truth_config` (the configured one by default; on a `ramp`, at its
+/// reference depth) and the simulated lathe cutting it.
+fn cut_and_plant(
+    truth_config: &Config,
+    options: &StudyOptions,
+    ramp: Option<ramp::DepthRampMm>,
+) -> Result<(Cut, lathe_hal::sim::SimPlantSpec), StudyError> {
+    let cut = options.cut.unwrap_or_else(|| Cut::configured(truth_config));
+    let seed = options.seed;
+    Ok(match ramp {
+        Some(r) => (
+            Cut {
+                depth_of_cut_mm: r.reference_mm(),
+                ..cut
+            },
+            crate::plant::sim_plant_spec_ramped(truth_config, seed, &cut, &r, options.duration_s)?,
+        ),
+        None => (cut, sim_plant_spec_cutting(truth_config, seed, &cut)?),
     })
 }
 

@@ -216,8 +216,13 @@ impl RampSetup {
             spindle_speed_rpm: spec.spindle_speed_rpm,
             overlap_factor: config.cutting.overlap_factor,
         };
-        let mut plant = crate::plant::sim_plant_spec_cutting(&config, spec.seed, &cut)?;
-        plant.depth_ramp = Some(spec.ramp.plant_ramp(spec.duration_s));
+        let plant = crate::plant::sim_plant_spec_ramped(
+            &config,
+            spec.seed,
+            &cut,
+            &spec.ramp,
+            spec.duration_s,
+        )?;
         Ok(Self {
             config,
             design,

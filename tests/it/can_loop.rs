@@ -454,13 +454,10 @@ fn chatter_over_can_is_declared_past_the_limit() {
         end_mm: 1.5 * limit_mm,
     };
     let duration_s = 20.0;
-    let cut = lathe_avc::plant::Cut {
-        depth_of_cut_mm: ramp.reference_mm(),
-        ..lathe_avc::plant::Cut::configured(&config.config)
-    };
-    let mut spec = lathe_avc::plant::sim_plant_spec_cutting(&config.config, SEED, &cut)
-        .unwrap_or_else(|e| panic!("plant: {e}"));
-    spec.depth_ramp = Some(ramp.plant_ramp(duration_s));
+    let cut = lathe_avc::plant::Cut::configured(&config.config);
+    let spec =
+        lathe_avc::plant::sim_plant_spec_ramped(&config.config, SEED, &cut, &ramp, duration_s)
+            .unwrap_or_else(|e| panic!("plant: {e}"));
     let (hal, _emulator) = common::can_hal_on(&config, spec, DeviceFaults::default(), false, 0.0);
     let p = lathe_avc::realtime::daemon::prepare_with(&config, Box::new(hal))
         .unwrap_or_else(|e| panic!("prepare: {e}"));

@@ -211,10 +211,9 @@ impl Worker {
         match (was.detected, is.detected) {
             (false, true) => {
                 tracing::warn!(
-                    "chatter on the {axis} axis at {:.0} Hz, severity {:.1} ({} s into the run)",
+                    "chatter on the {axis} axis at {:.0} Hz, severity {:.1} ({t_s:.3} s into the run)",
                     is.frequency_hz,
                     is.severity,
-                    format_s(t_s)
                 );
                 self.episodes[i].push(ChatterEpisode {
                     start_s: t_s,
@@ -244,8 +243,8 @@ impl Worker {
                 if let Some(e) = self.episodes[i].last_mut() {
                     e.end_s = Some(t_s);
                     tracing::warn!(
-                        "chatter on the {axis} axis ended after {} s (peak severity {:.1} at {:.0} Hz)",
-                        format_s(t_s - e.start_s),
+                        "chatter on the {axis} axis ended after {:.3} s (peak severity {:.1} at {:.0} Hz)",
+                        t_s - e.start_s,
                         e.peak_severity,
                         e.frequency_hz
                     );
@@ -283,8 +282,4 @@ impl DepthOfCut {
             ramp.depth_at_mm(samples.saturating_sub(1) as f64 * self.tick_s, duration_s)
         })
     }
-}
-
-fn format_s(s: f64) -> String {
-    format!("{s:.3}")
 }

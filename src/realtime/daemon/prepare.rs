@@ -135,13 +135,14 @@ impl Truth for RampTruth {
         seed: u64,
         _cutting: bool,
     ) -> Result<lathe_hal::sim::SimPlantSpec, Box<dyn std::error::Error + Send + Sync>> {
-        let cut = crate::plant::Cut {
-            depth_of_cut_mm: self.ramp.reference_mm(),
-            ..crate::plant::Cut::configured(config)
-        };
-        let mut spec = crate::plant::sim_plant_spec_cutting(config, seed, &cut)?;
-        spec.depth_ramp = Some(self.ramp.plant_ramp(self.duration_s));
-        Ok(spec)
+        let cut = crate::plant::Cut::configured(config);
+        Ok(crate::plant::sim_plant_spec_ramped(
+            config,
+            seed,
+            &cut,
+            &self.ramp,
+            self.duration_s,
+        )?)
     }
 }
 
