@@ -5,7 +5,8 @@
 //! starts does not depend on the host's load; nothing here asserts a time.
 
 use crate::common;
-use std::path::{Path, PathBuf};
+use crate::daemon::scratch;
+use std::path::Path;
 use std::process::Command;
 
 /// The ramp: 0.4 to 1.2 mm over 12 s at 2200 rev/min (the tangential controlled limit there is
@@ -13,37 +14,28 @@ use std::process::Command;
 const RAMP: &str = "0.4:1.2";
 const DURATION_S: &str = "12";
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("lathe-avc-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("temp dir: {e}"));
-    dir
-}
-
 /// The shipped sim.toml (regeneration, the tool's second mode, the amplifier's lag) with its
 /// own telemetry service, no vibration check (the chatter must be the detector's to report)
 /// and `chatter_action`.
-fn config(dir: &Path, name: &str, action: &str) -> (PathBuf, String) {
+fn config_text(name: &str, action: &str) -> String {
     let service = format!("\"lathe-avc-test/{}/{name}\"", std::process::id());
-    let text = common::harsh_text_with(&[
+    common::harsh_text_with(&[
         ("missed_deadline_streak", "1000000"),
         ("service_name", &service),
         ("vibration_limit_m", "0.0"),
         ("chatter_action", &format!("\"{action}\"")),
-    ]);
-    let path = dir.join("test.toml");
-    std::fs::write(&path, &text).unwrap_or_else(|e| panic!("{e}"));
-    (path, text)
+    ])
 }
 
-/// Runs the daemon on the ramp; its exit code, stderr and summary.
-fn ramp_run(name: &str, action: &str) -> (Option<i32>, String, serde_json::Value, f64) {
-    let dir = scratch(name);
-    let (config, text) = config(&dir, name, action);
+/// Runs the daemon with `args` on the configuration `text` in `dir`; its exit code, stderr
+/// and summary.
+fn run_daemon(dir: &Path, text: &str, args: &[&str]) -> (Option<i32>, String, serde_json::Value) {
+    let config = dir.join("test.toml");
+    std::fs::write(&config, text).unwrap_or_else(|e| panic!("{e}"));
     let summary = dir.join("s.json");
     let out = Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
         .env("RUST_LOG", "info")
-        .args(["run", "--duration-s", DURATION_S, "--depth-ramp-mm", RAMP])
+        .args(args)
         .arg("--summary")
         .arg(&summary)
         .arg("--config")
@@ -52,13 +44,23 @@ fn ramp_run(name: &str, action: &str) -> (Option<i32>, String, serde_json::Value
         .unwrap_or_else(|e| panic!("{e}"));
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     let json = std::fs::read_to_string(&summary).unwrap_or_else(|e| panic!("{e}: {stderr}"));
-    let json: serde_json::Value = serde_json::from_str(&json).unwrap_or_else(|e| panic!("{e}"));
+    let json = serde_json::from_str(&json).unwrap_or_else(|e| panic!("{e}"));
+    (out.status.code(), stderr, json)
+}
+
+/// Runs the daemon on the ramp; its exit code, stderr, summary and the truth's tangential
+/// controlled limit at the cut's speed, mm.
+fn ramp_run(name: &str, action: &str) -> (Option<i32>, String, serde_json::Value, f64) {
+    let dir = scratch(name);
+    let text = config_text(name, action);
+    let args = ["run", "--duration-s", DURATION_S, "--depth-ramp-mm", RAMP];
+    let (code, stderr, json) = run_daemon(&dir, &text, &args);
     let loaded =
         lathe_avc::config::load_str(&text, "test.toml", &dir).unwrap_or_else(|e| panic!("{e}"));
     let limits =
         lathe_avc::study::ramp::truth_limits(&loaded, 2200.0).unwrap_or_else(|e| panic!("{e}"));
     let _ = std::fs::remove_dir_all(&dir);
-    (out.status.code(), stderr, json, limits[1][1].depth_limit_mm)
+    (code, stderr, json, limits[1][1].depth_limit_mm)
 }
 
 #[test]
@@ -122,28 +124,15 @@ fn a_fault_that_zeroes_the_force_is_not_taken_for_chatter() {
         ("missed_deadline_streak", "1000000"),
         ("service_name", &service),
     ]);
-    let config = dir.join("test.toml");
-    std::fs::write(&config, text).unwrap_or_else(|e| panic!("{e}"));
-    let summary = dir.join("s.json");
-    let out = Command::new(env!("CARGO_BIN_EXE_lathe-avc"))
-        .env("RUST_LOG", "info")
-        .args([
-            "run",
-            "--duration-s",
-            "8",
-            "--sim-fault",
-            "nan:radial@40000",
-        ])
-        .arg("--summary")
-        .arg(&summary)
-        .arg("--config")
-        .arg(&config)
-        .output()
-        .unwrap_or_else(|e| panic!("{e}"));
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{stderr}");
-    let json = std::fs::read_to_string(&summary).unwrap_or_else(|e| panic!("{e}: {stderr}"));
-    let s: serde_json::Value = serde_json::from_str(&json).unwrap_or_else(|e| panic!("{e}"));
+    let args = [
+        "run",
+        "--duration-s",
+        "8",
+        "--sim-fault",
+        "nan:radial@40000",
+    ];
+    let (code, stderr, s) = run_daemon(&dir, &text, &args);
+    assert_eq!(code, Some(2), "{stderr}");
     assert_eq!(s["faults"][0]["code"], 100, "{s}");
     assert_eq!(
         s["chatter"]["episodes"],
