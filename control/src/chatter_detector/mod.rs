@@ -52,6 +52,15 @@ const SYNC_GAIN: f64 = 0.2;
 const NOMINAL_MARGIN: f64 = 0.02;
 /// The period search's averaging, in revolutions.
 const SEARCH_REVOLUTIONS: f64 = 20.0;
+/// The smoothing of the search's peak from one refinement to the next: the peak jitters by
+/// about 1e-4 of the period (up to 3e-4) on a clean spindle, and each move of the comb's period
+/// makes it learn again, its verdicts waiting meanwhile.
+const ESTIMATE_GAIN: f64 = 0.25;
+/// A peak this far (a fraction) from the smoothed one is a new speed, taken at once.
+const ESTIMATE_JUMP: f64 = 1e-3;
+/// The comb's period is held while the smoothed peak stays this close (a fraction): within it
+/// the comb is nearly as good (the 30th harmonic still notched by 8x).
+const PERIOD_HOLD: f64 = 1e-4;
 
 /// The detector's thresholds (configuration `[chatter]`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -182,6 +191,8 @@ pub struct ChatterDetector {
     axes: [AxisDetector; AXES],
     set_rpm: f64,
     period_samples: f64,
+    /// The search's peak, smoothed over refinements, samples (0: none yet).
+    estimate_samples: f64,
     refined: bool,
     samples: u64,
     /// Samples from the last speed change on before the baseline learns.
@@ -224,6 +235,7 @@ impl ChatterDetector {
             axes: [axis.clone(), axis],
             set_rpm: 0.0,
             period_samples: 0.0,
+            estimate_samples: 0.0,
             refined: false,
             samples: 0,
             settle_samples: 0,
@@ -246,6 +258,7 @@ impl ChatterDetector {
             0.0
         };
         self.refined = false;
+        self.estimate_samples = 0.0;
         let revolutions = SEARCH_REVOLUTIONS * self.period_samples.max(1.0);
         for a in &mut self.axes {
             a.search.restart(revolutions);
@@ -324,9 +337,15 @@ impl ChatterDetector {
             let x = if x.is_finite() { x } else { 0.0 };
             a.step(&self.settings, self.period_samples, x, phase, now_s);
         }
-        // The speed is held through an episode: chatter leaking into the low band must not
-        // move it, nor a relearning end the episode.
-        let quiet = self.axes.iter().all(|a| !a.status.detected);
+        // The speed is held while the residual is above the quiet cut's exit level and through
+        // an episode: a growing chatter tone leaks into the low band and pulls its correlation
+        // peak (a 0.6 % error when it moved with a tone on the way to the entry level), and a
+        // relearning must not end an episode.
+        let exit = self.settings.exit_ratio;
+        let quiet = self
+            .axes
+            .iter()
+            .all(|a| !a.status.detected && a.status.severity < exit);
         if quiet && self.period_samples > 0.0 && self.samples.is_multiple_of(256) {
             self.refine();
         }
@@ -349,16 +368,20 @@ impl ChatterDetector {
             .filter_map(|a| a.search.at(nominal))
             .fold(f64::NEG_INFINITY, f64::max);
         let min = self.settings.harmonic_min_correlation;
-        let (period, refined) = match best {
+        let (lag, refined) = match best {
             Some((lag, rho)) if rho >= min && rho > at_nominal + NOMINAL_MARGIN => (lag, true),
             _ => (nominal, false),
         };
-        // Within 1e-4 of it the comb is nearly as good: hold it, so that it does not follow the
-        // estimate's jitter (each move makes the comb learn again).
-        let period = if (period / self.period_samples - 1.0).abs() < 1e-4 {
+        let e = self.estimate_samples;
+        self.estimate_samples = if e > 0.0 && (lag / e - 1.0).abs() < ESTIMATE_JUMP {
+            e + ESTIMATE_GAIN * (lag - e)
+        } else {
+            lag
+        };
+        let period = if (self.estimate_samples / self.period_samples - 1.0).abs() < PERIOD_HOLD {
             self.period_samples
         } else {
-            period
+            self.estimate_samples
         };
         // The comb's memory was learned at the old period (a hundredth of a sample moves the
         // 30th harmonic by 0.2 degrees per revolution, and the error adds up over the average):

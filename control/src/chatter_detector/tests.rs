@@ -112,7 +112,6 @@ fn a_growing_tone_off_the_harmonics_is_chatter_at_its_frequency() {
 }
 
 #[test]
-#[ignore = "known limitation (issue 22): the low band's correlation peak refines 1425 to 1509.5 rev/min (0.6 % off, the test asks 0.1 %), so the comb still leaks the high harmonics; on the simulated lathe the detector works told 5 % off without it (lobes --detection / --false-alarms-s --detector-speed-error 0.05)"]
 fn a_configured_speed_5_percent_off_is_refined_from_the_harmonics() {
     let mut d = ChatterDetector::new(settings(), 1425.0).unwrap();
     let mut base = spindle(1500.0);
@@ -123,7 +122,8 @@ fn a_configured_speed_5_percent_off_is_refined_from_the_harmonics() {
     assert!((rpm / 1500.0 - 1.0).abs() < 1e-3, "{rpm}");
     let (t, s) = first.expect("not detected");
     // Later than with the speed told right: the refined period is held within 1e-4 of the
-    // estimate, so the highest harmonics leak a little into the baseline.
+    // estimate, so the highest harmonics leak a little into the baseline. The speed was not
+    // pulled by the tone on its way up (it is held above the exit level).
     assert!((4.3..4.7).contains(&t), "detected at {t} s: {s:?}");
 }
 
