@@ -25,7 +25,7 @@ pub struct Cli {
 pub enum Command {
     /// Emulate the CAN probe and amplifier nodes over the simulated lathe (lockstep on SYNC),
     /// with fault modes, for testing the daemon's SocketCAN backend.
-    CanDevice(commands::can_device::CanDeviceArgs),
+    CanDevice(Box<commands::can_device::CanDeviceArgs>),
     /// Check a CAN device (probe and amplifier nodes) against the protocol's "What a device
     /// must do": plays the daemon's side and prints a pass/fail table; exits 1 on a failed MUST.
     CanConformance(commands::can_conformance::CanConformanceArgs),

@@ -2,7 +2,8 @@
 //! test boots Debian's kernel under qemu (software emulation), shares the host's filesystem
 //! read-only over 9p, and runs the built `lathe-avc` in the guest: the device emulator
 //! (`can-device`) and the daemon (`run`) on vcan0, for a clean closed-loop run and for each
-//! fault (a vxcan pair for ENOBUFS), in both cycles. Scripts: tests/vm/ (prepare.sh installs
+//! fault (a vxcan pair for ENOBUFS), in both cycles, and a depth ramp through the chatter limit
+//! that an OPC UA client sees through the gateway (tests/can_vm/chatter.rs). Scripts: tests/vm/ (prepare.sh installs
 //! qemu, busybox and kmod when missing, and caches the kernel and the initramfs under
 //! target/can-vm/).
 //!
@@ -22,6 +23,8 @@
 //! `LATHE_CAN_VM_ONLY=probe cargo test --release --test can_vm` runs only the scenarios whose
 //! name starts with `probe` (a developer's shortcut).
 
+#[path = "can_vm/chatter.rs"]
+mod chatter;
 mod common;
 #[path = "can_vm/units.rs"]
 mod units;
@@ -78,6 +81,9 @@ enum Kind {
     Conformance,
     /// The emulator with the spindle stopped and `commission` (`commission_run`).
     Commission,
+    /// The gateway, an OPC UA client, the emulator cutting a depth ramp through the chatter
+    /// limit and the daemon (`chatter_gateway`; tests/can_vm/chatter.rs).
+    ChatterGateway,
 }
 
 /// When a scenario's fault must latch, in the daemon's cycles.
@@ -140,6 +146,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             latch: Latch::After,
             listening: true,
         },
+        chatter::scenario(results),
         Scenario {
             name: "normal",
             kind: Kind::Run,
@@ -472,6 +479,14 @@ fn stage(results: &Path, list: &[Scenario]) {
             }
             Kind::Conformance => format!("conformance {} {}\n", s.name, s.bus),
             Kind::Commission => format!("commission_run {} {}\n", s.name, s.bus),
+            Kind::ChatterGateway => format!(
+                "{}chatter_gateway {} {} {} {}\n",
+                chatter::stage(results),
+                s.name,
+                s.bus,
+                s.seconds,
+                s.device_args
+            ),
         };
     }
     write(&results.join("scenarios.sh"), &script);
@@ -652,6 +667,9 @@ fn check(results: &Path, s: &Scenario) -> Vec<String> {
     }
     if let Kind::SecondDaemon { listen } = s.kind {
         problems.extend(check_second_daemon(results, s, listen));
+    }
+    if s.kind == Kind::ChatterGateway {
+        problems.extend(chatter::check(results));
     }
     problems
 }

@@ -123,7 +123,7 @@ _lathe__avc() {
             return 0
             ;;
         lathe__subcmd__avc__subcmd__can__subcmd__device)
-            opts="-c -h -V --iface --config --realtime-priority --seed --silent-after --stale-counter-after --bus-off-after --emcy-after --heartbeat-loss-after --enobufs-after --enobufs-iface --sensor-fault-after --spoof-tpdo-after --foreign-sync-after --nmt-reset-amplifier-after --probe-drift-ppm --probe-clock-stop-after --duplicate-tpdo-after --early-tpdo-after --duration --duration-s --summary --trace --spindle-stopped --help --version"
+            opts="-c -h -V --iface --config --realtime-priority --seed --silent-after --stale-counter-after --bus-off-after --emcy-after --heartbeat-loss-after --enobufs-after --enobufs-iface --sensor-fault-after --spoof-tpdo-after --foreign-sync-after --nmt-reset-amplifier-after --probe-drift-ppm --probe-clock-stop-after --duplicate-tpdo-after --early-tpdo-after --duration --duration-s --summary --trace --spindle-stopped --depth-ramp-mm --ramp-s --help --version"
             if [[ ${cur} == -* || ${COMP_CWORD} -eq 2 ]] ; then
                 COMPREPLY=( $(compgen -W "${opts}" -- "${cur}") )
                 return 0
@@ -222,6 +222,14 @@ _lathe__avc() {
                     return 0
                     ;;
                 --trace)
+                    COMPREPLY=($(compgen -f "${cur}"))
+                    return 0
+                    ;;
+                --depth-ramp-mm)
+                    COMPREPLY=($(compgen -f "${cur}"))
+                    return 0
+                    ;;
+                --ramp-s)
                     COMPREPLY=($(compgen -f "${cur}"))
                     return 0
                     ;;

@@ -67,6 +67,8 @@ complete -c lathe-avc -n "__fish_lathe_avc_using_subcommand can-device" -l early
 complete -c lathe-avc -n "__fish_lathe_avc_using_subcommand can-device" -l duration-s -l duration -d 'Stop by itself after this many seconds, finite and > 0 (default: until SIGINT/SIGTERM). `--duration` is the old spelling' -r
 complete -c lathe-avc -n "__fish_lathe_avc_using_subcommand can-device" -l summary -d 'Write a JSON summary at the end: frames, faults shown, the last command, the true displacement RMS, SYNC timing' -r -F
 complete -c lathe-avc -n "__fish_lathe_avc_using_subcommand can-device" -l trace -d 'Write the true tool displacement of every tick as CSV (tick, radial m, tangential m)' -r -F
+complete -c lathe-avc -n "__fish_lathe_avc_using_subcommand can-device" -l depth-ramp-mm -d 'Cut a depth growing linearly from A to B mm over --ramp-s of the plant\'s time (its ticks, one per SYNC, not the wall clock), then B: the depth-ramp experiment of `run --depth-ramp-mm` played by the nodes, for a daemon\'s chatter detector over the bus' -r
+complete -c lathe-avc -n "__fish_lathe_avc_using_subcommand can-device" -l ramp-s -d 'The length of --depth-ramp-mm in the plant\'s time, s (finite, > 0)' -r
 complete -c lathe-avc -n "__fish_lathe_avc_using_subcommand can-device" -l spindle-stopped -d 'Play the machine with the spindle stopped and the tool out of the cut (no cutting force, the machine modes at `sim.idle_vibration_factor`): what `commission --spindle-stopped` meets on the real lathe'
 complete -c lathe-avc -n "__fish_lathe_avc_using_subcommand can-device" -s h -l help -d 'Print help'
 complete -c lathe-avc -n "__fish_lathe_avc_using_subcommand can-device" -s V -l version -d 'Print version'

@@ -6,7 +6,7 @@
 
 use crate::cli_args::ConfigArg;
 use crate::cli_args::{output_file, positive_seconds};
-use crate::plant::{Spindle, sim_plant_spec_for};
+use crate::plant::{Cut, Spindle, sim_plant_spec_for, sim_plant_spec_ramped};
 use lathe_hal::AXES;
 use lathe_hal::can::{
     CanIo, DeviceAction, DeviceEmulator, DeviceFaults, DeviceReport, MessageKind, Received,
@@ -110,8 +110,18 @@ pub struct CanDeviceArgs {
     /// Play the machine with the spindle stopped and the tool out of the cut (no cutting
     /// force, the machine modes at `sim.idle_vibration_factor`): what `commission
     /// --spindle-stopped` meets on the real lathe.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "depth_ramp_mm")]
     pub spindle_stopped: bool,
+    /// Cut a depth growing linearly from A to B mm over --ramp-s of the plant's time (its
+    /// ticks, one per SYNC, not the wall clock), then B: the depth-ramp experiment of `run
+    /// --depth-ramp-mm` played by the nodes, for a daemon's chatter detector over the bus.
+    #[arg(long, value_name = "A:B", value_parser = crate::plant::DepthRampMm::parse,
+          requires = "ramp_s")]
+    pub depth_ramp_mm: Option<crate::plant::DepthRampMm>,
+    /// The length of --depth-ramp-mm in the plant's time, s (finite, > 0).
+    #[arg(long, value_name = "SECONDS", value_parser = positive_seconds,
+          requires = "depth_ramp_mm")]
+    pub ramp_s: Option<f64>,
 }
 
 impl CanDeviceArgs {
@@ -190,6 +200,10 @@ pub struct DeviceSummary {
     pub loop_rate_hz: f64,
     /// The faults asked for.
     pub faults_requested: DeviceFaults,
+    /// The depth ramp cut (--depth-ramp-mm), mm, if any.
+    pub depth_ramp_mm: Option<crate::plant::DepthRampMm>,
+    /// Its length in the plant's time (--ramp-s), s.
+    pub ramp_s: Option<f64>,
     /// What the nodes saw and did.
     #[serde(flatten)]
     pub report: DeviceReport,
@@ -340,12 +354,13 @@ fn emulator_of(
     can: &lathe_hal::can::CanConfig,
     seed: u64,
 ) -> Result<DeviceEmulator, Box<dyn std::error::Error>> {
-    let spindle = if args.spindle_stopped {
-        Spindle::Stopped
-    } else {
-        Spindle::Cutting
+    let spec = match (args.depth_ramp_mm, args.ramp_s) {
+        (Some(ramp), Some(ramp_s)) => {
+            sim_plant_spec_ramped(config, seed, &Cut::configured(config), &ramp, ramp_s)?
+        }
+        _ if args.spindle_stopped => sim_plant_spec_for(config, seed, Spindle::Stopped)?,
+        _ => sim_plant_spec_for(config, seed, Spindle::Cutting)?,
     };
-    let spec = sim_plant_spec_for(config, seed, spindle)?;
     let mut emulator = DeviceEmulator::new(can, spec, args.faults(), args.trace.is_some())
         .map_err(|e| format!("CAN config: {e}"))?;
     let period_ns = (1e9 / config.controller.loop_rate_hz).round() as u64;
@@ -425,6 +440,8 @@ pub fn run(args: &CanDeviceArgs) -> Result<u8, Box<dyn std::error::Error>> {
             seed,
             loop_rate_hz: config.controller.loop_rate_hz,
             faults_requested: args.faults(),
+            depth_ramp_mm: args.depth_ramp_mm,
+            ramp_s: args.ramp_s,
             report,
             send_errors: runner.send_errors,
             sync_interval_us: TimingUs::of(&mut runner.sync_intervals_us),

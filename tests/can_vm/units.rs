@@ -41,6 +41,26 @@ fn client() -> (PathBuf, PathBuf) {
     (py, dir.join("lathe_client.py"))
 }
 
+/// The OPC UA client (python, lathe_client.py) and its certificate in `results`/client/, made
+/// on the host: a 2048-bit key takes long in a software-emulated guest.
+pub(super) fn client_with_certificate(results: &Path) -> (PathBuf, PathBuf) {
+    let (python, client) = client();
+    let cert_dir = results.join("client");
+    std::fs::create_dir_all(&cert_dir).unwrap_or_else(|e| panic!("{}: {e}", cert_dir.display()));
+    let cert = std::process::Command::new(&python)
+        .arg(&client)
+        .args(["cert", "--dir"])
+        .arg(&cert_dir)
+        .output()
+        .unwrap_or_else(|e| panic!("lathe_client.py cert: {e}"));
+    assert!(
+        cert.status.success(),
+        "lathe_client.py cert: {}",
+        python::output_text(&cert)
+    );
+    (python, client)
+}
+
 /// The daemon's and the gateway's configuration: the VM's SYNC cycle with telemetry on (the
 /// gateway reads it), the control thread at FIFO 80 on CPU 1, and a gateway that trusts the
 /// test client's certificate and has no operators.
@@ -120,22 +140,9 @@ fn with_service_user() -> (String, String) {
 }
 
 /// Writes what tests/vm/units-guest.sh reads into `results`, with the OPC UA client's
-/// certificate (made here: a 2048-bit key takes long in a software-emulated guest).
+/// certificate.
 fn stage(results: &Path) {
-    let (python, client) = client();
-    let cert_dir = results.join("client");
-    std::fs::create_dir_all(&cert_dir).unwrap_or_else(|e| panic!("{}: {e}", cert_dir.display()));
-    let cert = std::process::Command::new(&python)
-        .arg(&client)
-        .args(["cert", "--dir"])
-        .arg(&cert_dir)
-        .output()
-        .unwrap_or_else(|e| panic!("lathe_client.py cert: {e}"));
-    assert!(
-        cert.status.success(),
-        "lathe_client.py cert: {}",
-        python::output_text(&cert)
-    );
+    let (python, client) = client_with_certificate(results);
     let config = results.join("units.toml");
     write(&config, &units_config());
     let units = results.join("units");

@@ -37,6 +37,10 @@ bus_up() {
             # The probe-timed cycle (configs/lathe-can.toml, its CAN clocks slowed down).
             ip link add dev vcan0 type vcan && ip link set vcan0 up
             DAEMON_IFACE=vcan0 DEVICE_IFACE=vcan0 CONFIG=$PROBE_CONFIG ;;
+        vcan-chatter)
+            # The SYNC cycle cutting with regeneration, telemetry on, for the gateway.
+            ip link add dev vcan0 type vcan && ip link set vcan0 up
+            DAEMON_IFACE=vcan0 DEVICE_IFACE=vcan0 CONFIG=$CHATTER_CONFIG ;;
         vxcan)
             # A pfifo on the daemon's end from the start: the emulator's --enobufs-after then
             # only changes its limit to 0, in place. Replacing a qdisc while frames flow swaps
@@ -50,7 +54,7 @@ bus_up() {
 
 bus_down() {
     case "$1" in
-        vcan | vcan-probe) ip link del vcan0 ;;
+        vcan | vcan-probe | vcan-chatter) ip link del vcan0 ;;
         vxcan) ip link del vxcan0 ;;
     esac
 }
@@ -164,6 +168,58 @@ commission_run() {
     device_stop
     bus_end
     echo "   commission exit $(cat "$R/$name.daemon.rc"), device exit $(cat "$R/$name.device.rc"), $t0 .. $t1 s"
+}
+
+# Waits up to $3 s for a line matching the pattern $2 in file $1; 1 when none came.
+wait_for_line() {
+    i=0
+    while [ $i -lt $(($3 * 10)) ]; do
+        grep -q "$2" "$1" 2>/dev/null && return 0
+        sleep 0.1; i=$((i + 1))
+    done
+    return 1
+}
+
+# Chatter through the gateway: the gateway ($CHATTER_CONFIG's [gateway], on loopback) and
+# the asyncua client's `watch` ($PYTHON $CLIENT, subscribed before the cut starts), then the
+# emulator cutting the depth ramp of the can-device options that follow and the daemon, until
+# the client has seen a chatter start event and 2 s more (at most SECONDS). The files:
+# NAME.gateway.log, NAME.watch.out (one JSON line per notification), NAME.watch.err, and the
+# scenario's daemon and device files.
+chatter_gateway() {
+    name=$1 bus=$2 seconds=$3
+    shift 3
+    echo "== $name ($bus, at most $seconds s): the gateway and an asyncua client, can-device $*"
+    ip link set lo up
+    RUST_LOG=info "$BIN" gateway --config "$CHATTER_CONFIG" > "$R/$name.gateway.log" 2>&1 &
+    gateway=$!
+    PYTHONDONTWRITEBYTECODE=1 "$PYTHON" "$CLIENT" watch --url "$GATEWAY_URL" --dir "$R/client" \
+        --seconds 100000 --node Radial.Chatter.Detected --node Tangential.Chatter.Detected \
+        > "$R/$name.watch.out" 2> "$R/$name.watch.err" &
+    watch=$!
+    if ! wait_for_line "$R/$name.watch.out" '"subscribed": true' 300; then
+        echo "$name: the client did not subscribe within 300 s" > "$R/$name.error"
+        kill -TERM "$watch" "$gateway"; wait "$watch"; wait "$gateway"
+        return
+    fi
+    echo "   client subscribed at $(now) s"
+    device_up "$name" "$bus" "$@" || return
+    RUST_LOG=info "$BIN" run --config "$CONFIG" --duration "$seconds" \
+        --summary "$R/$name.daemon.json" > "$R/$name.daemon.log" 2>&1 &
+    daemon=$!
+    if wait_for_line "$R/$name.watch.out" '"event": "chatter on the' "$seconds"; then
+        echo "   chatter event at $(now) s"
+        sleep 2
+    fi
+    kill -TERM "$daemon"
+    wait "$daemon"
+    echo $? > "$R/$name.daemon.rc"
+    device_stop
+    kill -TERM "$watch"; wait "$watch"
+    kill -TERM "$gateway"; wait "$gateway"
+    echo $? > "$R/$name.gateway.rc"
+    bus_end
+    echo "   daemon exit $(cat "$R/$name.daemon.rc"), device exit $(cat "$R/$name.device.rc"), gateway exit $(cat "$R/$name.gateway.rc"), $t0 .. $t1 s"
 }
 
 echo "guest: kernel $(uname -r), $(nproc) CPUs"
