@@ -52,6 +52,9 @@ const SYNC_GAIN: f64 = 0.2;
 const NOMINAL_MARGIN: f64 = 0.02;
 /// The period search's averaging, in revolutions.
 const SEARCH_REVOLUTIONS: f64 = 20.0;
+/// The baseline's plain mean counts after this long (or half of `baseline_s` when shorter),
+/// s: the verdicts start then, while a longer baseline goes on learning.
+const ARM_AFTER_S: f64 = 2.5;
 /// The smoothing of the search's peak from one refinement to the next: the peak jitters by
 /// about 1e-4 of the period (up to 3e-4) on a clean spindle, and each move of the comb's period
 /// makes it learn again, its verdicts waiting meanwhile.
@@ -293,7 +296,7 @@ impl ChatterDetector {
         // long again for the baseline (at least half its time constant) before the verdicts.
         let revolution = self.period_samples.max(fs * 0.01);
         let settle = revolution + 5.0 * self.settings.window_s * fs;
-        let learn = settle.max(0.5 * self.settings.baseline_s * fs);
+        let learn = settle.max(ARM_AFTER_S.min(0.5 * self.settings.baseline_s) * fs);
         self.settle_samples = settle as u64;
         self.arm_samples = (settle + learn) as u64;
         self.since_speed_change = 0;

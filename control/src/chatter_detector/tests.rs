@@ -112,6 +112,21 @@ fn a_growing_tone_off_the_harmonics_is_chatter_at_its_frequency() {
 }
 
 #[test]
+fn a_long_baseline_arms_the_verdicts_as_early_as_the_shipped_one() {
+    // A minute's baseline goes on learning for a minute, but the verdicts count from 2.5 s on:
+    // the same tone is declared when it is with a 2 s baseline.
+    let s = ChatterSettings {
+        baseline_s: 60.0,
+        ..settings()
+    };
+    let mut d = ChatterDetector::new(s, 1500.0).unwrap();
+    let mut base = spindle(1500.0);
+    let tone = growing(837.0, 4.0, 20.0);
+    let (t, s) = run(&mut d, 6.0, |t| base(t) + tone(t)).expect("not declared");
+    assert!((4.3..4.55).contains(&t), "detected at {t} s: {s:?}");
+}
+
+#[test]
 fn a_configured_speed_5_percent_off_is_refined_from_the_harmonics() {
     let mut d = ChatterDetector::new(settings(), 1425.0).unwrap();
     let mut base = spindle(1500.0);
