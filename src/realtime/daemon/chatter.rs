@@ -104,6 +104,7 @@ pub(super) fn start_chatter(
         first_ns: None,
         samples: 0,
         episodes: [Vec::new(), Vec::new()],
+        since_ns: [0; AXES],
         driving: None,
     };
     let handle = std::thread::Builder::new()
@@ -143,6 +144,8 @@ struct Worker {
     first_ns: Option<u64>,
     samples: u64,
     episodes: [Vec<ChatterEpisode>; AXES],
+    /// Per axis, the time stamp of the reading the episode in progress began at (0: none).
+    since_ns: [u64; AXES],
     driving: Option<bool>,
 }
 
@@ -195,13 +198,12 @@ impl Worker {
         let now = self.detector.update(sample.displacement_m);
         for (i, (was, is)) in before.iter().zip(&now).enumerate() {
             self.track(i, was, is, t_s, sample.cycle);
-            let since_ns = if is.detected {
-                let start = self.episodes[i].last().map_or(0.0, |e| e.start_s);
-                first + (start * 1e9) as u64
-            } else {
-                0
+            self.since_ns[i] = match (was.detected, is.detected) {
+                (false, true) => sample.timestamp_ns,
+                (_, false) => 0,
+                (true, true) => self.since_ns[i],
             };
-            self.chatter.publish(i, is, since_ns);
+            self.chatter.publish(i, is, self.since_ns[i]);
         }
     }
 
