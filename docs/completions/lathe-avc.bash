@@ -527,7 +527,7 @@ _lathe__avc() {
             return 0
             ;;
         lathe__subcmd__avc__subcmd__gateway)
-            opts="-c -h -V --config --endpoint --state-dir --pki-dir --users-file --help --version"
+            opts="-c -h -V --config --endpoint --state-dir --pki-dir --users-file --lobes-report --help --version"
             if [[ ${cur} == -* || ${COMP_CWORD} -eq 2 ]] ; then
                 COMPREPLY=( $(compgen -W "${opts}" -- "${cur}") )
                 return 0
@@ -554,6 +554,10 @@ _lathe__avc() {
                     return 0
                     ;;
                 --users-file)
+                    COMPREPLY=($(compgen -f "${cur}"))
+                    return 0
+                    ;;
+                --lobes-report)
                     COMPREPLY=($(compgen -f "${cur}"))
                     return 0
                     ;;

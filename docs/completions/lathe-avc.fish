@@ -234,6 +234,7 @@ complete -c lathe-avc -n "__fish_lathe_avc_using_subcommand gateway" -l endpoint
 complete -c lathe-avc -n "__fish_lathe_avc_using_subcommand gateway" -l state-dir -d 'Where the passive baseline is kept (default: `gateway.state_dir`, /var/lib/lathe-avc/gateway)' -r -F
 complete -c lathe-avc -n "__fish_lathe_avc_using_subcommand gateway" -l pki-dir -d 'The OPC UA PKI directory (default: `gateway.pki_dir`, /var/lib/lathe-avc/gateway/pki)' -r -F
 complete -c lathe-avc -n "__fish_lathe_avc_using_subcommand gateway" -l users-file -d 'The operators\' file (default: `gateway.users_file`; none: nobody may call the methods)' -r -F
+complete -c lathe-avc -n "__fish_lathe_avc_using_subcommand gateway" -l lobes-report -d 'A commissioned machine\'s `commission` report.json: the recommended spindle speed from the lobes of its measured compliances, as `lobes --frf` draws them (default: `gateway.lobes_report`; none: the design model\'s lobes)' -r -F
 complete -c lathe-avc -n "__fish_lathe_avc_using_subcommand gateway" -s h -l help -d 'Print help'
 complete -c lathe-avc -n "__fish_lathe_avc_using_subcommand gateway" -s V -l version -d 'Print version'
 complete -c lathe-avc -n "__fish_lathe_avc_using_subcommand gateway-user; and not __fish_seen_subcommand_from add" -s h -l help -d 'Print help'

@@ -1,13 +1,14 @@
 //! `lathe-avc gateway`: the OPC UA gateway (crate `lathe-gateway`), and `gateway-user add`, its
 //! operators' file. Thin: the configuration, its design exactly as `design --json` reports it
 //! (the margins of [`crate::commands::design::report`]), the identity, the controlled lobes of
-//! the design model as a plain [`SpeedTable`] (the recommended spindle speed), the settings.
+//! the design model or of a commissioned machine's report as a plain [`SpeedTable`] (the
+//! recommended spindle speed), the settings.
 
 use crate::cli_args::ConfigArg;
 use crate::config::LoadedConfig;
 use lathe_gateway::users::{PBKDF2_ITERATIONS, Role, User, hash_password, upsert_user};
 use lathe_gateway::{AxisMargins, GatewaySettings, MachineIdentity, SpeedTable};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Arguments of `gateway`.
 #[derive(Debug, Clone, clap::Args)]
@@ -29,6 +30,11 @@ pub struct GatewayArgs {
     /// The operators' file (default: `gateway.users_file`; none: nobody may call the methods).
     #[arg(long, value_name = "FILE")]
     pub users_file: Option<PathBuf>,
+    /// A commissioned machine's `commission` report.json: the recommended spindle speed from
+    /// the lobes of its measured compliances, as `lobes --frf` draws them (default:
+    /// `gateway.lobes_report`; none: the design model's lobes).
+    #[arg(long, value_name = "REPORT.json")]
+    pub lobes_report: Option<PathBuf>,
 }
 
 /// Arguments of `gateway-user`.
@@ -62,14 +68,33 @@ pub enum GatewayUserAction {
 
 /// The configuration's identity: file, SHA-256 of the configuration as loaded (every file,
 /// [`crate::config::ConfigIdentity`]), loop rate, delay and the design's margins per axis (as
-/// `design --json`), and the speed table of the same design: per speed of the lobes' default grid
-/// (`lobes`' 300-8000 rev/min) the lower of the two axes' controlled depth limits (design
-/// model), against `cutting.depth_of_cut_mm`.
+/// `design --json`), and the speed table: per speed of the lobes' default grid (`lobes`'
+/// 300-8000 rev/min) the lower of the two axes' controlled depth limits against
+/// `cutting.depth_of_cut_mm`, from the measured compliances of the commissioned machine of
+/// `lobes_report` (as `lobes --frf`), or without it from the design model.
 pub fn identity_and_speeds(
     loaded: &LoadedConfig,
-) -> Result<(MachineIdentity, SpeedTable), crate::design::DesignError> {
+    lobes_report: Option<&Path>,
+) -> Result<(MachineIdentity, SpeedTable), Box<dyn std::error::Error>> {
     let assessed = crate::commands::design::assess(loaded)?;
-    let speeds = speed_table(&assessed.lobes, loaded.config.cutting.depth_of_cut_mm);
+    let depth_mm = loaded.config.cutting.depth_of_cut_mm;
+    let speeds = match lobes_report {
+        None => speed_table(&assessed.lobes, depth_mm),
+        Some(path) => {
+            let measured = crate::commission::lobes::read(path)?;
+            let lobes: Vec<_> = crate::commission::lobes::frf_lobes(
+                &loaded.config,
+                &assessed.design,
+                &measured,
+                path,
+                &crate::chatter::LobeOptions::DEFAULT,
+            )?
+            .into_iter()
+            .map(|(lobes, _)| lobes)
+            .collect();
+            speed_table(&lobes, depth_mm)
+        }
+    };
     let report = crate::commands::design::report(loaded, &assessed);
     let margins = |i: usize| {
         let m = report.axes.get(i).map(|a| a.margins);
@@ -104,7 +129,20 @@ pub fn speed_table(lobes: &[crate::chatter::AxisLobes], depth_of_cut_mm: f64) ->
 /// Runs the gateway until SIGINT/SIGTERM.
 pub fn run(args: &GatewayArgs) -> Result<(), Box<dyn std::error::Error>> {
     let loaded = args.config.load()?;
-    let (identity, speeds) = identity_and_speeds(&loaded)?;
+    let lobes_report =
+        args.lobes_report
+            .as_deref()
+            .or(loaded.config.gateway.lobes_report.as_deref());
+    match lobes_report {
+        Some(path) => tracing::info!(
+            "recommended spindle speeds from the lobes of the commissioned machine of {}",
+            path.display()
+        ),
+        None => tracing::info!(
+            "recommended spindle speeds from the design model's lobes (no gateway.lobes_report)"
+        ),
+    }
+    let (identity, speeds) = identity_and_speeds(&loaded, lobes_report)?;
     let c = &loaded.config;
     let g = &c.gateway;
     let settings = GatewaySettings {

@@ -388,3 +388,48 @@ fn the_command_runs_the_closed_loop_and_writes_its_figures_and_report() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_gateway_recommends_speeds_from_the_lobes_of_the_commissioned_machine() {
+    use lathe_avc::commands::gateway::{identity_and_speeds, speed_table};
+    let c = closed_loop();
+    let path = report_file(c, "gateway-lobes", false);
+    // `gateway.lobes_report` names it, resolved as the configuration's other paths.
+    let text = format!(
+        "{}\n[gateway]\nlobes_report = {:?}\n",
+        include_str!("../../configs/sim.toml"),
+        path.display().to_string()
+    );
+    let keyed = common::load_text(&text);
+    assert_eq!(keyed.config.gateway.lobes_report.as_deref(), Some(&*path));
+    let (_, measured) = identity_and_speeds(&keyed, Some(&path)).unwrap_or_else(|e| panic!("{e}"));
+    let (_, model) = identity_and_speeds(&c.config, None).unwrap_or_else(|e| panic!("{e}"));
+    let frf: Vec<AxisLobes> = frf_lobes(&c.config, &path)
+        .into_iter()
+        .map(|(a, _)| a)
+        .collect();
+    let depth_mm = c.config.config.cutting.depth_of_cut_mm;
+    assert_eq!(
+        measured,
+        speed_table(&frf, depth_mm),
+        "the lobes --frf table"
+    );
+    assert_ne!(
+        measured, model,
+        "the measured machine is not the design model"
+    );
+    let speed = c.config.config.cutting.spindle_speed_rpm;
+    eprintln!(
+        "at {speed} rev/min: recommended from the report {:?}, from the design model {:?}",
+        measured.recommend(speed),
+        model.recommend(speed)
+    );
+    let missing = std::env::temp_dir().join("lathe-avc-no-such-report.json");
+    let err = identity_and_speeds(&c.config, Some(&missing))
+        .err()
+        .unwrap_or_else(|| panic!("a missing report was taken"));
+    assert!(
+        err.to_string().contains("lathe-avc-no-such-report.json"),
+        "{err}"
+    );
+}

@@ -523,6 +523,7 @@ fn the_config_template_documents_exactly_the_keys_of_the_schema() {
     config.sim.actuation_delay_s = Some(30e-6);
     config.axes.radial.force_model_file = Some("x.toml".into());
     config.gateway.users_file = Some("/etc/lathe-avc/gateway-users".into());
+    config.gateway.lobes_report = Some("/var/lib/lathe-avc/commission/report.json".into());
     config.axes.radial.lqg.control_rolloff_hz = Some(4000.0);
     config.chatter.band_high_hz = Some(4000.0);
     if let Some(f) = config.axes.radial.force_model.as_mut() {

@@ -177,7 +177,7 @@ fn every_path_is_relative_to_the_file_that_names_it_and_check_prints_it() {
     let main = dir.join("etc/machine.toml");
     let text = without_radial_force_table().replacen(
         "[telemetry]",
-        "[gateway]\nstate_dir = \"state\"\npki_dir = \"/var/lib/elsewhere/pki\"\n\n[telemetry]",
+        "[gateway]\nstate_dir = \"state\"\npki_dir = \"/var/lib/elsewhere/pki\"\nlobes_report = \"commission/report.json\"\n\n[telemetry]",
         1,
     );
     write(
@@ -198,6 +198,11 @@ fn every_path_is_relative_to_the_file_that_names_it_and_check_prints_it() {
         g.users_file,
         Some(plant_dir.join("gateway-users")),
         "relative to the include"
+    );
+    assert_eq!(
+        g.lobes_report,
+        Some(etc.join("commission/report.json")),
+        "relative to the main file"
     );
     assert_eq!(
         loaded.config.axes.radial.force_model_file,

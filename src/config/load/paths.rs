@@ -135,5 +135,8 @@ pub(super) fn resolve_paths(
     if let Some(p) = g.users_file.as_mut() {
         one("gateway.users_file", p, true);
     }
+    if let Some(p) = g.lobes_report.as_mut() {
+        one("gateway.lobes_report", p, true);
+    }
     out
 }

@@ -345,6 +345,10 @@ pub struct GatewayConfig {
     /// `offline_timeout_s`: no telemetry sample for this long: the machine is offline, s.
     #[serde(default = "default_gateway_offline")]
     pub offline_timeout_s: f64,
+    /// `lobes_report`: a commissioned machine's `commission` report.json, whose measured
+    /// compliances give the lobes of the recommended spindle speed; absent: the design model's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lobes_report: Option<PathBuf>,
 }
 
 impl Default for GatewayConfig {
@@ -357,6 +361,7 @@ impl Default for GatewayConfig {
             allow_insecure_none: false,
             trust_all_client_certificates: false,
             offline_timeout_s: default_gateway_offline(),
+            lobes_report: None,
         }
     }
 }

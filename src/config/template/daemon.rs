@@ -246,4 +246,10 @@ pub(super) const KEYS: &[KeyDoc] = &[
         "1.0",
         "no telemetry sample for this long: Online = false, State = offline, > 0.1",
     ),
+    absent(
+        "gateway.lobes_report",
+        "path",
+        "\"/var/lib/lathe-avc/commission/report.json\"",
+        "a commissioned machine's `commission` report.json: RecommendedSpindleSpeed from the lobes of its measured compliances (as `lobes --frf`); absent: from the design model's (`gateway --lobes-report` overrides)",
+    ),
 ];
