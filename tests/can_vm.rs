@@ -45,8 +45,8 @@ const VM_TPDO_TIMEOUT_US: i64 = 2_000_000;
 const VM_HEARTBEAT_TIMEOUT_MS: i64 = 5_000;
 /// The amplifier's RPDO timeout inside the VM, us (stalls of the guest as for the TPDO).
 const VM_RPDO_TIMEOUT_US: i64 = 2_000_000;
-/// The whole VM run may take this long, s.
-const VM_TIMEOUT_S: u32 = 1500;
+/// The whole VM run may take this long, s (about 850 s here on a quiet machine).
+const VM_TIMEOUT_S: u32 = 2400;
 /// The probe-timed cycle's clocks run this many times slower than the guest's wall clock
 /// (`can.time_dilation`): a 259 us period takes 33 ms of wall time there, against the ~2 ms a
 /// software-emulated machine needs for a cycle and its stalls of tens of ms, so its timing (late,

@@ -20,8 +20,9 @@ pub const NAME: &str = "chatter-gateway";
 /// The bus kind of tests/vm/guest.sh that runs on this scenario's configuration.
 pub const BUS: &str = "vcan-chatter";
 /// The daemon runs until the client saw a chatter start and 2 s more, at most this long (s of
-/// the guest's wall time; the ramp's 20 s of plant time take one to three minutes there).
-pub const SECONDS: u32 = 420;
+/// the guest's wall time: the chatter, 10.3 s of plant time in, came after 150 s there on
+/// 2026-12-24, at 190 cycles a second; this leaves a factor of six for a loaded host).
+pub const SECONDS: u32 = 900;
 /// The ramp's length in the plant's time, s.
 const RAMP_S: f64 = 20.0;
 /// The ramp's ends, in units of the limit.
