@@ -210,7 +210,8 @@ fn check_control(deb: &Path) -> Vec<String> {
 }
 
 /// The file list (`dpkg-deb --contents`): exactly the binary, the units, the configuration,
-/// one man page per generated page, the completions and the documentation.
+/// one man page per generated page, the completions and the documentation (the README and the
+/// guide's pages and figures beside it, where its links point).
 fn check_contents(deb: &Path) -> Vec<String> {
     let listing = stdout_of(Command::new("dpkg-deb").arg("--contents").arg(deb));
     let mut files = Vec::new();
@@ -253,6 +254,18 @@ fn check_contents(deb: &Path) -> Vec<String> {
     for page in pages {
         let name = page.unwrap_or_else(|e| panic!("{e}")).file_name();
         expected.insert(format!("usr/share/man/man1/{}.gz", name.to_string_lossy()));
+    }
+    for folder in ["docs/src", "docs/src/reference", "docs/src/figures"] {
+        let entries = std::fs::read_dir(repo().join(folder))
+            .unwrap_or_else(|e| panic!("{folder}: {e}"))
+            .map(|e| e.unwrap_or_else(|e| panic!("{e}")).path());
+        for path in entries.filter(|p| p.is_file()) {
+            let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
+            let keep = folder.ends_with("figures") || path.extension().is_some_and(|e| e == "md");
+            if let (Some(name), true) = (name, keep) {
+                expected.insert(format!("usr/share/doc/lathe-avc/{folder}/{name}"));
+            }
+        }
     }
     let got: BTreeSet<String> = files.iter().cloned().collect();
     assert_eq!(
