@@ -9,8 +9,8 @@
 //! `chatter_over_can_is_declared_past_the_limit`), however slowly the guest runs.
 
 use super::common;
-use super::units::client_with_certificate;
-use super::{Scenario, read_json, read_text, shipped_table, sync_variant, table, write};
+use super::units::{client_with_certificate, with_gateway};
+use super::{Scenario, read_json, read_text, shipped_table, table, write};
 use lathe_avc::plant::DepthRampMm;
 use serde_json::Value;
 use std::path::Path;
@@ -41,15 +41,11 @@ fn config_path(results: &Path) -> std::path::PathBuf {
     results.join("chatter.toml")
 }
 
-/// The VM's SYNC cycle cutting with the shipped regeneration, telemetry on for the gateway, no
-/// vibration limit (fault 211 would stop the chatter as it grows), and a gateway on loopback
-/// that keeps its PKI and state in `results`, trusts the test client's certificate and has no
-/// operators.
+/// [`with_gateway`] on loopback, cutting with the shipped regeneration, no vibration limit
+/// (fault 211 would stop the chatter as it grows), the gateway's PKI and state in `results`.
 fn config_text(results: &Path) -> String {
     let shipped = table(&shipped_table("lathe-can-sync.toml"), "cutting");
-    let mut config: toml::Table = sync_variant("vcan0")
-        .parse()
-        .unwrap_or_else(|e| panic!("the SYNC variant: {e}"));
+    let mut config = with_gateway(ENDPOINT);
     let mut set = |name: &str, key: &str, value: toml::Value| {
         let mut t = table(&config, name);
         t.insert(key.into(), value);
@@ -60,17 +56,11 @@ fn config_text(results: &Path) -> String {
         .cloned()
         .unwrap_or_else(|| panic!("configs/lathe-can-sync.toml has no cutting.overlap_factor"));
     set("cutting", "overlap_factor", overlap);
-    set("telemetry", "enabled", true.into());
     set("supervisor", "vibration_limit_m", 0.0.into());
-    set("gateway", "endpoint", ENDPOINT.into());
-    set("gateway", "trust_all_client_certificates", true.into());
     let pki = results.join("gateway-pki").display().to_string();
     set("gateway", "pki_dir", pki.into());
     let state = results.join("gateway-state").display().to_string();
     set("gateway", "state_dir", state.into());
-    let mut gateway = table(&config, "gateway");
-    gateway.remove("users_file");
-    config.insert("gateway".into(), gateway.into());
     toml::to_string(&config).unwrap_or_else(|e| panic!("serializing the chatter config: {e}"))
 }
 

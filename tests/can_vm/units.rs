@@ -61,26 +61,32 @@ pub(super) fn client_with_certificate(results: &Path) -> (PathBuf, PathBuf) {
     (python, client)
 }
 
-/// The daemon's and the gateway's configuration: the VM's SYNC cycle with telemetry on (the
-/// gateway reads it), the control thread at FIFO 80 on CPU 1, and a gateway that trusts the
-/// test client's certificate and has no operators.
-fn units_config() -> String {
+/// The VM's SYNC cycle with telemetry on (a gateway reads it) and a gateway listening at
+/// `endpoint` that trusts the test client's certificate and has no operators (the client only
+/// reads; the shipped file's users_file is not in the guest).
+pub(super) fn with_gateway(endpoint: &str) -> toml::Table {
     let mut config: toml::Table = sync_variant("vcan0")
         .parse()
         .unwrap_or_else(|e| panic!("the SYNC variant: {e}"));
     let mut telemetry = table(&config, "telemetry");
     telemetry.insert("enabled".into(), true.into());
     config.insert("telemetry".into(), telemetry.into());
+    let mut gateway = table(&config, "gateway");
+    gateway.insert("endpoint".into(), endpoint.into());
+    gateway.insert("trust_all_client_certificates".into(), true.into());
+    gateway.remove("users_file");
+    config.insert("gateway".into(), gateway.into());
+    config
+}
+
+/// The daemon's and the gateway's configuration: [`with_gateway`] on all interfaces, the
+/// control thread at FIFO 80 on CPU 1.
+fn units_config() -> String {
+    let mut config = with_gateway("opc.tcp://0.0.0.0:4840");
     let mut realtime = table(&config, "realtime");
     realtime.insert("priority".into(), RT_PRIORITY.into());
     realtime.insert("cpu".into(), RT_CPU.into());
     config.insert("realtime".into(), realtime.into());
-    let mut gateway = table(&config, "gateway");
-    gateway.insert("endpoint".into(), "opc.tcp://0.0.0.0:4840".into());
-    gateway.insert("trust_all_client_certificates".into(), true.into());
-    // No operators: the client only reads (the shipped file's users_file is not in this guest).
-    gateway.remove("users_file");
-    config.insert("gateway".into(), gateway.into());
     toml::to_string(&config).unwrap_or_else(|e| panic!("serializing the units' config: {e}"))
 }
 
