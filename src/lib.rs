@@ -7,13 +7,10 @@
 //! | --- | --- | --- |
 //! | [`config`] | the TOML configuration, parsed and validated | all parameters |
 //! | [`model_config`] | the configuration's tables as the models of `lathe-design` (linear algebra and models live there) | eqs. 23-28 |
-//! | [`microhardness`] | sample shape function, sample mean variance, hardness-driven force scatter | section 2, eqs. 1-18 |
 //! | [`chatter`] | the stability lobes of a configuration, passive and controlled, and the configured cut against them | beyond the paper |
-//! | [`plot`] | PNG + SVG figures of traces (decimated), stacked panels | figures 3, 8-12 |
 //! | [`identify`] | force-model identification: ARX, NARX, Hammerstein-Wiener, subspace; linearization; virtual experiment; the disturbance fit (the `lathe-identify` crate, with [`spectrum`] and [`record_csv`]) | section 3, eqs. 19-24, 28, A.1-A.5 |
 //! | [`pipelines`] | what a command runs, from its arguments to its outputs (identification, disturbance fit) | section 3 |
 //! | [`commands`] | the CLI subcommands: thin adapters returning their output text | |
-//! | [`conformance`] | the CAN device conformance kit: the master's side, the checks, the report | |
 //! | [`monitor`] | the `monitor` session: live telemetry as a scope, JSON, status or CSV | |
 //! | [`telemetry`] | the `monitor` scope, and `[telemetry]` as `lathe-telemetry` settings (the transport is that crate) | |
 //!
@@ -27,16 +24,13 @@ pub mod cli_args;
 pub mod commands;
 pub mod commission;
 pub mod config;
-pub mod conformance;
 pub mod design;
 pub mod logging;
-pub mod microhardness;
 pub mod model_config;
 pub mod monitor;
 pub mod pipelines;
 pub mod plan;
 pub mod plant;
-pub mod plot;
 pub mod realtime;
 pub mod report;
 pub mod study;

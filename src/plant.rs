@@ -5,8 +5,8 @@
 //! to their RMS, and the microhardness process of section 2.
 
 use crate::config::{AxisConfig, Config, MachineModeConfig};
-use crate::microhardness::{self, Correlation, SampleGeometry};
 use lathe_design::linalg::{self, LinalgError};
+use lathe_design::microhardness::{self, Correlation, SampleGeometry};
 use lathe_design::model::{ContinuousStructure, ForceModel, ModelError, Structure, ToolActuator};
 use lathe_hal::sim::{
     AxisPlantSpec, ForceModelSpec, MAX_STRUCTURE_STATES, MicrohardnessSpec, ModeSpec, ProbeSpec,

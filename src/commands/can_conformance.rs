@@ -1,9 +1,11 @@
-//! `lathe-avc can-conformance`: runs the conformance kit ([`crate::conformance`]) against the
+//! `lathe-avc can-conformance`: runs the conformance kit ([`lathe_hal::can::conformance`]) against the
 //! device on a SocketCAN interface and prints its report; the exit code is 1 when any MUST
 //! fails.
 
 use crate::cli_args::ConfigArg;
-use crate::conformance::{ConformanceReport, check_device, passes, receive_ids, table};
+use lathe_hal::can::conformance::{
+    ConformanceReport, Machine, check_device, passes, receive_ids, table,
+};
 use lathe_hal::can::{Codec, SocketIo, SocketSetup};
 
 /// Arguments of `can-conformance`.
@@ -18,6 +20,17 @@ pub struct CanConformanceArgs {
     /// Print the results as JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+}
+
+/// What the kit needs of the configured machine: the loop rate, the force limits and the
+/// tools' stiffness.
+pub fn machine(config: &crate::config::Config) -> Machine {
+    let axes = [&config.axes.radial, &config.axes.tangential];
+    Machine {
+        loop_rate_hz: config.controller.loop_rate_hz,
+        force_limit_n: axes.map(|a| a.actuator.force_limit_n),
+        stiffness_n_per_m: axes.map(|a| a.tool.stiffness_n_per_m),
+    }
 }
 
 /// Runs the kit; returns the exit code (0 all MUST pass, 1 a MUST failed).
@@ -35,7 +48,7 @@ pub fn run(args: &CanConformanceArgs) -> Result<u8, Box<dyn std::error::Error>> 
         error_mask: 0,
         time_dilation: can.time_dilation,
     })?;
-    let checks = check_device(io, config, &can)?;
+    let checks = check_device(io, &machine(config), &can)?;
     let pass = passes(&checks);
     let report = ConformanceReport {
         interface: can.interface.clone(),

@@ -442,8 +442,8 @@ fn sensitivity_panel<'a>(
     f: &'a [f64],
     (s_db, t_db): (&'a [f64], &'a [f64]),
     vlines: Vec<(f64, &'a str)>,
-) -> crate::plot::Panel<'a> {
-    use crate::plot::{Panel, Series};
+) -> lathe_plot::Panel<'a> {
+    use lathe_plot::{Panel, Series};
     Panel {
         title: "sensitivity S = 1/(1+L) and complementary sensitivity T = L/(1+L)",
         x_label: "frequency [Hz]",
@@ -474,7 +474,7 @@ fn plot_loop(
     m: &crate::design::Margins,
     dir: &std::path::Path,
 ) -> Result<[std::path::PathBuf; 2], String> {
-    use crate::plot::{Panel, Series, write_figure};
+    use lathe_plot::{Panel, Series, write_figure};
     let f = &resp.frequency_hz;
     let l_db = magnitude_db(&resp.loop_gain);
     let phase: Vec<f64> = resp
@@ -543,7 +543,7 @@ fn plot_nyquist(
     m: &crate::design::Margins,
     dir: &std::path::Path,
 ) -> Result<[std::path::PathBuf; 2], String> {
-    use crate::plot::{Panel, Series, write_figure};
+    use lathe_plot::{Panel, Series, write_figure};
     // Nyquist near -1: points with |L| > 4 are left out (the low-frequency gain is huge).
     let near = |z: &nalgebra::Complex<f64>| z.norm() <= 4.0;
     let re: Vec<f64> = resp

@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use crate::cli_args::ConfigArg;
 use crate::config::{ConfigError, CorrelationKind};
-use crate::microhardness::{
+use lathe_design::microhardness::{
     self, Correlation, MicrohardnessError, SampleGeometry, force_sigma_n, sample_hold_time_s,
     sample_sigma_hv, variance_ratio,
 };

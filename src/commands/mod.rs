@@ -1,6 +1,6 @@
 //! The CLI subcommands, one module each: each takes its one clap-derived argument struct
 //! (dispatched by [`crate::cli`]) and calls the library; the longer jobs live there
-//! ([`crate::pipelines`], [`crate::monitor`], [`crate::conformance`], [`crate::commission`]).
+//! ([`crate::pipelines`], [`crate::monitor`], [`lathe_hal::can::conformance`], [`crate::commission`]).
 //! Where a command's output is text, its `run` returns it, so the commands are testable without
 //! a terminal. The commands never import [`crate::cli`] (shared arguments are in
 //! [`crate::cli_args`]); `can_device` still names `cli::ConfigArg`, a re-export.

@@ -5,8 +5,8 @@
 use super::closed_loop::ClosedLoopAxis;
 use super::{AxisCommissioning, Commissioning};
 use crate::pipelines::disturbance_fit::plot_fit;
-use crate::plot::{Panel, PlotError, Series, write_figure};
 use lathe_design::chatter::{CompliancePoint, EdgeCompliance};
+use lathe_plot::{Panel, PlotError, Series, write_figure};
 use nalgebra::Complex;
 use std::path::{Path, PathBuf};
 

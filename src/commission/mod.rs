@@ -14,16 +14,14 @@
 //! runs in real time on a SCHED_FIFO thread, and only with the spindle stopped.
 
 pub mod closed_loop;
-pub mod compliance;
-pub mod excitation;
 mod figures;
-pub mod fit;
-pub mod frf;
 pub mod lobes;
-pub mod noise;
 pub mod output;
 mod passive;
 mod recording;
+
+// The numerics are the lathe-commission crate; the app's modules name them here.
+pub use lathe_commission::{compliance, excitation, fit, frf, noise};
 
 use crate::config::{AxisConfig, Config, LoadedConfig};
 use crate::design::design;

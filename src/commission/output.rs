@@ -8,7 +8,7 @@ use super::fit::PlantFit;
 use super::{AxisCommissioning, Commissioning};
 use crate::config::LoadedConfig;
 use crate::pipelines::disturbance_fit::{ModelTableOptions, model_table};
-use crate::plot::PlotError;
+use lathe_plot::PlotError;
 use nalgebra::Complex;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write;

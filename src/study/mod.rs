@@ -8,7 +8,7 @@ mod output;
 pub mod ramp;
 mod run;
 
-pub use crate::plot::PanelSpec;
+pub use lathe_plot::PanelSpec;
 pub use metrics::{Roughness, dynamic_rms, mean, peak_abs, peak_to_peak, roughness};
 pub use output::{FigureSpec, StudyFiles, figure_specs, write_outputs};
 pub use run::{AxisTrace, RunError, RunTrace, run, run_observed};

@@ -5,9 +5,9 @@
 //! so what they show can be checked without looking at pixels; then drawn.
 
 use super::{SpectralMarks, Study, StudyError, dynamic_rms, metrics_start};
-use crate::plot::{Panel, PanelSpec, rms_label, significant, write_figure};
 use crate::spectrum::{segment_len_for, welch};
 use lathe_hal::{AXES, Axis};
+use lathe_plot::{Panel, PanelSpec, rms_label, significant, write_figure};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -392,7 +392,7 @@ fn write_figures(study: &Study, dir: &Path, files: &mut StudyFiles) -> Result<()
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plot::y_range;
+    use lathe_plot::y_range;
 
     #[test]
     fn the_force_caption_names_a_limit_off_the_scale() {

@@ -28,6 +28,9 @@ const RULES: &[Rule] = &[
             "lathe-telemetry",
             "lathe-avc",
             "lathe-gateway",
+            "lathe-identify",
+            "lathe-commission",
+            "lathe-plot",
             "async-opcua",
             "tokio",
         ],
@@ -79,12 +82,53 @@ const RULES: &[Rule] = &[
         krate: "lathe-identify",
         never: &[
             "plotters",
+            "lathe-plot",
             "clap",
             "iceoryx2",
             "ratatui",
             "crossterm",
             "lathe-avc",
             "lathe-control",
+            "lathe-telemetry",
+            "lathe-gateway",
+            "async-opcua",
+            "tokio",
+        ],
+    },
+    // The commissioning numerics (excitation, FRF, plant fit, compliances, noise floor): the
+    // app's `commission` runs them through the HAL and writes their report and figures.
+    Rule {
+        krate: "lathe-commission",
+        never: &[
+            "plotters",
+            "lathe-plot",
+            "clap",
+            "toml",
+            "iceoryx2",
+            "ratatui",
+            "crossterm",
+            "lathe-avc",
+            "lathe-telemetry",
+            "lathe-gateway",
+            "async-opcua",
+            "tokio",
+        ],
+    },
+    // The figures: traces in, PNG and SVG out; nothing of the lathe.
+    Rule {
+        krate: "lathe-plot",
+        never: &[
+            "clap",
+            "toml",
+            "iceoryx2",
+            "ratatui",
+            "crossterm",
+            "lathe-avc",
+            "lathe-hal",
+            "lathe-control",
+            "lathe-design",
+            "lathe-identify",
+            "lathe-commission",
             "lathe-telemetry",
             "lathe-gateway",
             "async-opcua",
@@ -163,6 +207,8 @@ fn the_crates_depend_only_in_the_allowed_direction() {
         "lathe-telemetry",
         "lathe-hal",
         "lathe-identify",
+        "lathe-commission",
+        "lathe-plot",
     ] {
         assert!(app.contains_key(krate), "lathe-avc does not use {krate}");
     }
@@ -516,22 +562,36 @@ fn function_lengths(text: &str) -> Vec<(String, usize, usize)> {
     found
 }
 
+/// The source directory of every crate of the workspace (Cargo.toml's members; the examples are
+/// third parties' code, not the project's).
+fn crate_source_dirs() -> Vec<String> {
+    let manifest = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/Cargo.toml"))
+        .unwrap_or_else(|e| panic!("Cargo.toml: {e}"));
+    let manifest: toml::Table = manifest
+        .parse()
+        .unwrap_or_else(|e| panic!("Cargo.toml: {e}"));
+    let members = manifest["workspace"]["members"]
+        .as_array()
+        .unwrap_or_else(|| panic!("Cargo.toml: no workspace.members"));
+    members
+        .iter()
+        .filter_map(|m| m.as_str())
+        .filter(|m| !m.starts_with("examples/"))
+        .map(|m| match m {
+            "." => "src".to_string(),
+            m => format!("{m}/src"),
+        })
+        .collect()
+}
+
 /// The workspace's source files outside tests (the `tests.rs` files and `tests/` directories
 /// are tests).
 fn non_test_sources() -> Vec<(String, Vec<String>)> {
-    [
-        "src",
-        "hal/src",
-        "control/src",
-        "telemetry/src",
-        "design/src",
-        "gateway/src",
-        "identify/src",
-    ]
-    .into_iter()
-    .flat_map(code_files)
-    .filter(|(path, _)| !path.ends_with("/tests.rs") && !path.contains("/tests/"))
-    .collect()
+    crate_source_dirs()
+        .iter()
+        .flat_map(|dir| code_files(dir))
+        .filter(|(path, _)| !path.ends_with("/tests.rs") && !path.contains("/tests/"))
+        .collect()
 }
 
 #[test]
@@ -588,4 +648,120 @@ mod tests {
             ("provided".to_string(), 13, 3),
         ]
     );
+}
+
+/// The largest share of the workspace's non-test lines the app's own `src/` may hold (issue
+/// #23): numerics that need none of the app's configuration, command line or transports live
+/// in crates of their own, where their rules (above) hold them.
+const MAX_APP_SHARE: f64 = 0.40;
+
+/// The lines of `text` outside `#[cfg(test)]` modules (comments and blank lines count: they are
+/// the code's to read).
+fn non_test_lines(text: &str) -> usize {
+    let code = code_only(text);
+    let mut lines = 0;
+    let mut depth = 0i32;
+    let mut test_module_at: Option<i32> = None;
+    let mut cfg_test = false;
+    for line in code.lines() {
+        let trimmed = line.trim();
+        let mut test_line = test_module_at.is_some();
+        if trimmed.starts_with("#[cfg(test)]") {
+            cfg_test = true;
+            test_line = true;
+        } else if cfg_test && (trimmed.starts_with("mod ") || trimmed.starts_with("pub mod ")) {
+            if trimmed.ends_with('{') && test_module_at.is_none() {
+                test_module_at = Some(depth);
+            }
+            cfg_test = false;
+            test_line = true;
+        } else if !trimmed.is_empty() && !trimmed.starts_with("#[") {
+            cfg_test = false;
+        }
+        for c in line.chars() {
+            match c {
+                '{' => depth += 1,
+                '}' => {
+                    depth -= 1;
+                    if test_module_at == Some(depth) {
+                        test_module_at = None;
+                    }
+                }
+                _ => {}
+            }
+        }
+        if !test_line {
+            lines += 1;
+        }
+    }
+    lines
+}
+
+/// Non-test lines per crate source directory, in [`crate_source_dirs`]'s order.
+fn lines_per_crate() -> Vec<(String, usize)> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    crate_source_dirs()
+        .into_iter()
+        .map(|dir| {
+            let mut files = Vec::new();
+            walk(&root.join(&dir), &mut files);
+            let lines = files
+                .iter()
+                .filter(|f| {
+                    let rel = f.strip_prefix(root).unwrap_or(f).display().to_string();
+                    !rel.ends_with("/tests.rs") && !rel.contains("/tests/")
+                })
+                .map(|f| {
+                    let text = std::fs::read_to_string(f).unwrap_or_else(|e| panic!("{e}"));
+                    non_test_lines(&text)
+                })
+                .sum();
+            (dir, lines)
+        })
+        .collect()
+}
+
+#[test]
+fn the_app_holds_under_40_percent_of_the_workspace() {
+    let per_crate = lines_per_crate();
+    let total: usize = per_crate.iter().map(|(_, n)| n).sum();
+    let app = per_crate
+        .iter()
+        .find(|(dir, _)| dir == "src")
+        .map_or(0, |(_, n)| *n);
+    let share = app as f64 / total as f64;
+    let table: Vec<String> = per_crate
+        .iter()
+        .map(|(dir, n)| format!("{dir}: {n} ({:.1} %)", 100.0 * *n as f64 / total as f64))
+        .collect();
+    assert!(
+        share < MAX_APP_SHARE,
+        "src/ holds {:.1} % of the workspace's {total} non-test lines (at most {:.0} %): move \
+         what needs none of the app into a crate\n{}",
+        100.0 * share,
+        100.0 * MAX_APP_SHARE,
+        table.join("\n")
+    );
+}
+
+#[test]
+fn the_line_counter_skips_test_modules_and_test_attributes() {
+    let text = r#"//! A module.
+pub fn f() -> &'static str {
+    "}"
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn t() {
+        let _ = '}';
+    }
+}
+pub fn g() {}
+#[cfg(test)]
+mod other;
+"#;
+    // The doc line, f (3 lines), the blank line and g.
+    assert_eq!(non_test_lines(text), 6);
 }

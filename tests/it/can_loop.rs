@@ -363,8 +363,9 @@ fn the_probes_sensor_fault_has_its_own_code_naming_both_axes() {
 }
 
 /// The conformance kit over the in-memory bus against the emulator with `faults`.
-fn conformance(faults: DeviceFaults) -> Vec<lathe_avc::conformance::CheckResult> {
-    use lathe_avc::conformance::{check_device, receive_ids};
+fn conformance(faults: DeviceFaults) -> Vec<lathe_hal::can::conformance::CheckResult> {
+    use lathe_avc::commands::can_conformance::machine;
+    use lathe_hal::can::conformance::{check_device, receive_ids};
     use lathe_hal::can::{BusTiming, Codec, DeviceEmulator, EmulatedBus};
     let config = common::shipped("lathe-can-sync.toml");
     let can = config.config.can_config();
@@ -380,7 +381,7 @@ fn conformance(faults: DeviceFaults) -> Vec<lathe_avc::conformance::CheckResult>
         Some(&receive_ids(&codec)),
         BusTiming::of(&can, period_ns),
     );
-    check_device(bus, &config.config, &can).unwrap_or_else(|e| panic!("kit: {e}"))
+    check_device(bus, &machine(&config.config), &can).unwrap_or_else(|e| panic!("kit: {e}"))
 }
 
 #[test]

@@ -715,10 +715,7 @@ fn identify_command_writes_json_model_file_and_traces() {
     let png = image::open(dir.join("force-compare.png")).expect("png");
     assert_eq!(
         (png.width(), png.height()),
-        (
-            lathe_avc::plot::WIDTH_PX,
-            lathe_avc::plot::figure_height_px(3)
-        )
+        (lathe_plot::WIDTH_PX, lathe_plot::figure_height_px(3))
     );
     let svg = std::fs::read_to_string(dir.join("force-compare.svg")).expect("svg");
     assert!(svg.contains("arx simulated (fit"), "legend with the fit");

@@ -4,7 +4,7 @@
 
 use std::f64::consts::PI;
 
-use lathe_avc::microhardness::{
+use lathe_design::microhardness::{
     Correlation, MicrohardnessError, SampleGeometry, sample_hold_time_s, shape_function,
     variance_ratio,
 };

@@ -1,6 +1,6 @@
 //! Writes real figures into a temporary directory and checks the files a person would open.
 
-use lathe_avc::plot::{Panel, PlotError, Series, WIDTH_PX, figure_height_px, write_figure};
+use lathe_plot::{Panel, PlotError, Series, WIDTH_PX, figure_height_px, write_figure};
 
 /// A 10 s trace at 100 kHz (10^6 points): a 40 Hz oscillation of a few micrometres with a
 /// slow drift and a short dropout of NaNs, like a displacement probe record.

@@ -167,7 +167,7 @@ fn the_figures_leave_out_the_transient_scale_to_the_data_and_carry_the_rms() {
         assert!(a.control_force_peak_N < 0.5 * a.control_force_limit_N);
         assert!(!p.shows_limits(), "{}", p.title);
         assert!(p.title.contains("off the scale"), "{}", p.title);
-        let (lo, hi) = lathe_avc::plot::y_range(&p.panel());
+        let (lo, hi) = lathe_plot::y_range(&p.panel());
         assert!(hi < 0.5 * a.control_force_limit_N && lo > -0.5 * a.control_force_limit_N);
     }
     // Items 3 and 4: passive below controlled, RMS in the legends (the summary's values).
@@ -178,14 +178,14 @@ fn the_figures_leave_out_the_transient_scale_to_the_data_and_carry_the_rms() {
     {
         assert!(p.largest_first);
         let panel = p.panel();
-        assert_eq!(lathe_avc::plot::draw_order(&panel.series), vec![0, 1]);
+        assert_eq!(lathe_plot::draw_order(&panel.series), vec![0, 1]);
         let want = [
-            lathe_avc::plot::rms_label(
+            lathe_plot::rms_label(
                 "passive (without control)",
                 a.dynamic_displacement_rms_open_m * 1e6,
                 "µm",
             ),
-            lathe_avc::plot::rms_label(
+            lathe_plot::rms_label(
                 "with control",
                 a.dynamic_displacement_rms_closed_m * 1e6,
                 "µm",
@@ -195,7 +195,7 @@ fn the_figures_leave_out_the_transient_scale_to_the_data_and_carry_the_rms() {
         assert_eq!(got, want);
         assert_eq!(p.y_label, "dynamic displacement [µm]");
         // The drawn trace's RMS is the metric's.
-        let drawn = lathe_avc::plot::spread(&p.series[0].1) * 1e-6;
+        let drawn = lathe_plot::spread(&p.series[0].1) * 1e-6;
         assert!((drawn / a.dynamic_displacement_rms_open_m - 1.0).abs() < 1e-9);
     }
     for f in &specs {

@@ -15,6 +15,7 @@
 //! | [`session`] | [`CanSession`]: the daemon's protocol state machine (counters, heartbeats, EMCY, error frames), no sockets |
 //! | [`io`] | [`CanIo`]: non-blocking frame I/O with a bounded wait; [`SocketIo`] on a SocketCAN raw socket |
 //! | [`backend`] | [`SocketCanHal`]: the [`crate::Hal`] backend on top of the two |
+//! | [`conformance`] | the conformance kit for a CAN device: the master's side, one check per phase, the report (the `can-conformance` command) |
 //! | [`device`] | [`DeviceEmulator`]: the probe and amplifier nodes over the simulated plant (the `can-device` command) |
 //! | [`emulated_bus`] | [`EmulatedBus`]: an in-memory bus to a [`DeviceEmulator`] with a simulated clock, for tests |
 //!
@@ -27,6 +28,7 @@ pub mod backend;
 pub mod bus_load;
 pub mod codec;
 pub mod config;
+pub mod conformance;
 pub mod device;
 pub mod emulated_bus;
 mod fault;

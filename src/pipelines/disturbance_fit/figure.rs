@@ -1,7 +1,7 @@
 //! The figure of a disturbance fit: the displacement PSD with the modes marked.
 
 use crate::identify::disturbance::DisturbanceFit;
-use crate::plot::{Panel, Series, write_figure};
+use lathe_plot::{Panel, Series, write_figure};
 use std::path::Path;
 
 /// The figure of `disturbance-fit`, titled with the axis and the record.
@@ -23,7 +23,7 @@ pub fn plot_fit(
     stem: &Path,
     title: &str,
     fit: &DisturbanceFit,
-) -> Result<[std::path::PathBuf; 2], crate::plot::PlotError> {
+) -> Result<[std::path::PathBuf; 2], lathe_plot::PlotError> {
     let f: Vec<f64> = fit.psd.frequency_hz.iter().skip(1).copied().collect();
     let to_db = |v: &[f64]| -> Vec<f64> {
         v.iter()

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::identify::ComparisonSeries;
-use crate::plot::{Panel, PanelSpec, PlotError, rms_label, write_figure};
+use lathe_plot::{Panel, PanelSpec, PlotError, rms_label, write_figure};
 
 /// Fit (%) below which a simulated trace counts as diverged and is left out of the plot:
 /// its error is more than twice the measured force's deviation from its mean.

@@ -6,9 +6,9 @@
 use crate::chatter::{AxisCurves, AxisLobes, LobeOptions, OperatingPoint, axis_curves};
 use crate::config::Config;
 use crate::design::Design;
-use crate::plot::{Marker, PanelSpec, write_figure};
 use lathe_design::chatter::Lobes;
 use lathe_design::model::ModelError;
+use lathe_plot::{Marker, PanelSpec, write_figure};
 use nalgebra::Complex;
 use serde::Serialize;
 use std::fmt::Write as _;

@@ -5,7 +5,7 @@
 //! (step^2 / 12) and the relative noise (r^2 / 3 of the reading's mean square), both from the
 //! configuration.
 
-use crate::spectrum::{Psd, SpectrumError, segment_len_for, welch};
+use lathe_identify::spectrum::{Psd, SpectrumError, segment_len_for, welch};
 
 /// The noise estimate of one axis.
 #[derive(Debug, Clone, serde::Serialize)]

@@ -1,8 +1,8 @@
 //! The kit's end of the bus: it plays the master (NMT, SYNC, RPDO), takes the device's frames,
 //! and remembers the heartbeats, EMCYs and stray frames it saw, for the checks to read.
 
-use lathe_hal::AXES;
-use lathe_hal::can::{
+use crate::AXES;
+use crate::can::{
     CanConfig, CanIo, Codec, CounterProducer, ForceCommand, Message, NmtCommand, NmtState, Node,
     ProbeSample, RawFrame, Received,
 };

@@ -15,9 +15,9 @@
 //! to the command) is P S and the command is E + K Y, so S = 1 + K M and P = M / S.
 //!
 //! Every compliance is per commanded N (the command is the only force commissioning knows:
-//! see [`super::fit`]).
+//! see [`crate::fit`]).
 
-use super::fit::PlantFit;
+use crate::fit::PlantFit;
 use lathe_design::chatter::{CompliancePoint, EdgeCompliance, PulseTransfer};
 use lathe_design::model::ModelError;
 use nalgebra::Complex;

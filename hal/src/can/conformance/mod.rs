@@ -19,11 +19,9 @@ mod report;
 
 pub use report::{CheckResult, ConformanceReport, Level, table};
 
+use crate::AXES;
+use crate::can::{CanConfig, CanIo, Codec, CounterProducer, CounterSequence, MessageKind, Node};
 use kit::Kit;
-use lathe_hal::AXES;
-use lathe_hal::can::{
-    CanConfig, CanIo, Codec, CounterProducer, CounterSequence, MessageKind, Node,
-};
 
 /// The identifiers the kit receives: the device's frames, and the master's (another master's).
 pub fn receive_ids(codec: &Codec) -> [u32; 8] {
@@ -44,14 +42,26 @@ pub fn passes(checks: &[CheckResult]) -> bool {
     checks.iter().all(|c| c.pass || c.level == Level::Should)
 }
 
-/// Runs every check against the device behind `io` (the bus of `can`, the tool of `config`).
+/// What the kit needs of the machine behind the device: the loop's rate and, per axis, the
+/// actuator's force limit and the tool's stiffness (the force step and the deflection it gives).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Machine {
+    /// The loop's rate, Hz (the SYNC period).
+    pub loop_rate_hz: f64,
+    /// Per axis, the actuator's force limit, N.
+    pub force_limit_n: [f64; AXES],
+    /// Per axis, the tool's stiffness, N/m.
+    pub stiffness_n_per_m: [f64; AXES],
+}
+
+/// Runs every check against the device behind `io` (the bus of `can`, the tool of `machine`).
 pub fn check_device<I: CanIo>(
     io: I,
-    config: &crate::config::Config,
+    machine: &Machine,
     can: &CanConfig,
 ) -> Result<Vec<CheckResult>, String> {
     let codec = Codec::new(can).map_err(|e| format!("CAN config: {e}"))?;
-    let period_ns = (1e9 / config.controller.loop_rate_hz).round() as u64;
+    let period_ns = (1e9 / machine.loop_rate_hz).round() as u64;
     let mut kit = Kit {
         io,
         codec,
@@ -67,13 +77,11 @@ pub fn check_device<I: CanIo>(
         undecodable: Vec::new(),
         awaiting: false,
     };
-    let axes = [&config.axes.radial, &config.axes.tangential];
     // A quarter of the force limit (within the RPDO's full scale): a static deflection of
     // several um on the tool of the config.
     let full_scale = can.rpdo_layout().full_scale_n();
     let force: [f64; AXES] =
-        std::array::from_fn(|i| (0.25 * axes[i].actuator.force_limit_n).min(0.9 * full_scale));
-    let deflection: [f64; AXES] =
-        std::array::from_fn(|i| force[i] / axes[i].tool.stiffness_n_per_m);
+        std::array::from_fn(|i| (0.25 * machine.force_limit_n[i]).min(0.9 * full_scale));
+    let deflection: [f64; AXES] = std::array::from_fn(|i| force[i] / machine.stiffness_n_per_m[i]);
     phases::run_all(&mut kit, force, deflection)
 }

@@ -97,7 +97,7 @@ pub enum MicrohardnessError {
 }
 
 /// Checks that `value` is positive and finite.
-pub(crate) fn positive(
+pub fn positive(
     name: &'static str,
     unit: &'static str,
     value: f64,
@@ -110,7 +110,7 @@ pub(crate) fn positive(
 }
 
 /// Checks that `value` is non-negative and finite.
-pub(crate) fn non_negative(
+pub fn non_negative(
     name: &'static str,
     unit: &'static str,
     value: f64,

@@ -19,7 +19,7 @@
 //!
 //! Steps: the delay from the phase slope (a scan over 0 to 4 periods on the lines above twice
 //! the modelled resonance, where the phase is the delay's and the lag's); Levenberg-Marquardt
-//! ([`crate::identify::lm`]) on (ln m, ln k, ln b, tau / T, tau_b / T) from the configuration's
+//! ([`lathe_identify::lm`]) on (ln m, ln k, ln b, tau / T, tau_b / T) from the configuration's
 //! values; then the residual of that model ([`Residual`]): where it departs significantly from
 //! the measurement beyond the actuator's resonance, a tool mode (the shank and insert beyond
 //! the holder, the probe on the holder: an antiresonance at the mode's frequency and a
@@ -34,10 +34,10 @@
 //! hysteresis makes g its small-signal gain, 1 - `actuator.hysteresis_fraction` and a little
 //! more at larger forces.
 
-use super::frf::Frf;
-use crate::identify::lm::{LmOptions, LmProblem, minimize};
+use crate::frf::Frf;
 use lathe_design::chatter::PulseTransfer;
 use lathe_design::model::{Structure, ToolActuator, ToolMode};
+use lathe_identify::lm::{LmOptions, LmProblem, minimize};
 use nalgebra::{Complex, DMatrix, DVector};
 use std::f64::consts::PI;
 

@@ -225,7 +225,7 @@ pub(super) fn decade_label(v: f64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plot::Series;
+    use crate::Series;
 
     #[test]
     fn ticks_are_round_and_labels_scaled() {

@@ -1,4 +1,4 @@
-//! The sequence of checks (see the module documentation of [`crate::conformance`]), one
+//! The sequence of checks (see the module documentation of [`crate::can::conformance`]), one
 //! function per phase of the device's life: presence, reset, heartbeat, start, the cycle at
 //! rest, a force step per axis (on the radial one also the apply timing, a counter error and
 //! the RPDO timeout), a reset of the amplifier while driving, stop, and the whole run. The
@@ -6,8 +6,8 @@
 
 use super::kit::{Answer, Kit};
 use super::report::{CheckResult, Checks, Level::Must, Level::Should};
-use lathe_hal::AXES;
-use lathe_hal::can::{
+use crate::AXES;
+use crate::can::{
     AmplifierApply, CanConfig, CanIo, CounterProducer, CounterSequence, NmtCommand, NmtState, Node,
 };
 

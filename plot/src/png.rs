@@ -1,5 +1,5 @@
 //! The PNG backend: plotters' bitmap backend with text laid out and rasterised here (see
-//! the module documentation of [`crate::plot`] for why).
+//! the module documentation of [`crate`] for why).
 //!
 //! Why not render the SVG to PNG with `resvg` instead (evaluated 2026-12-16): the current
 //! resvg (0.51) does not resolve from the registry (its dependency `filtra` is missing);

@@ -17,6 +17,7 @@
 //! Long traces (10^5-10^6 points) are decimated to the first, minimum, maximum and last
 //! point of every pixel column, which keeps the envelope (peaks included) exact while
 //! drawing a few thousand points. Non-finite points are left out and break the line.
+#![warn(missing_docs)]
 
 mod axes;
 mod decimate;
