@@ -8,25 +8,9 @@
 
 use std::error::Error;
 
-/// The lines that report `e`: its message first, then each cause not already contained in a
-/// line before it.
-pub fn error_lines(e: &(dyn Error + 'static)) -> Vec<String> {
-    let mut lines = vec![e.to_string()];
-    let mut source = e.source();
-    while let Some(s) = source {
-        let text = s.to_string();
-        if !text.is_empty() && !lines.iter().any(|l| l.contains(&text)) {
-            lines.push(text);
-        }
-        source = s.source();
-    }
-    lines
-}
-
-/// [`error_lines`] joined on one line, `outer: cause: ...` (for log lines).
-pub fn error_chain(e: &(dyn Error + 'static)) -> String {
-    error_lines(e).join(": ")
-}
+/// The chain's lines and their one-line form are lathe-telemetry's, whose log lines print
+/// them too: one definition for the daemon's, the monitor's and the transport's messages.
+pub use lathe_telemetry::{error_chain, error_lines};
 
 /// What the binary prints on stderr for a failed command: `error: ...` and `  caused by: ...`.
 pub fn error_report(e: &(dyn Error + 'static)) -> String {

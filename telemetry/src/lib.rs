@@ -109,11 +109,10 @@ pub enum TelemetryError {
     },
 }
 
-/// An error and its sources on one line, `outer: inner: ...` (the errors above display only
-/// their own context and expose the cause as `source()`, so log lines print the chain); each
-/// cause once, skipping a cause whose text is already in a line before it (as the app's
-/// `report::error_chain`).
-pub(crate) fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
+/// The lines that report `e`: its message first, then each cause not already contained in a
+/// line before it (some messages embed their cause's text, others only give their context and
+/// expose the cause as `source()`), so that every cause appears exactly once.
+pub fn error_lines(e: &(dyn std::error::Error + 'static)) -> Vec<String> {
     let mut lines = vec![e.to_string()];
     let mut source = e.source();
     while let Some(s) = source {
@@ -123,5 +122,11 @@ pub(crate) fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
         }
         source = s.source();
     }
-    lines.join(": ")
+    lines
+}
+
+/// [`error_lines`] joined on one line, `outer: cause: ...` (for log lines: the errors above
+/// display only their own context, so a log line prints the chain).
+pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
+    error_lines(e).join(": ")
 }
