@@ -354,7 +354,7 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
             (_, false) => [Demand::Zero; AXES],
         };
         self.controller
-            .step(&self.reading, demands, &mut self.outputs);
+            .tick_with(&self.reading, demands, &mut self.outputs);
         if enabled {
             fault = self.supervisor.check_outputs(&self.outputs);
             for (stats, out) in self.stats.axes.iter_mut().zip(&self.outputs) {

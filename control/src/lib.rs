@@ -1,7 +1,7 @@
 //! lathe-control: what runs on the control thread, and nothing else.
 //!
 //! Like LinuxCNC's HAL, the real-time line is explicit: [`ControlLoop::cycle`] and what it calls
-//! (the HAL read/write of a [`lathe_hal::Hal`] backend, the [`Supervisor`], [`Controller::step`],
+//! (the HAL read/write of a [`lathe_hal::Hal`] backend, the [`Supervisor`], [`Controller::tick_with`],
 //! the [`histogram`]s, the [`log_ring`] and [`TelemetrySink`] pushes) never allocate, lock or
 //! block. The law is built from plain matrices ([`AxisLawMatrices`]) that a design produces;
 //! this crate knows nothing of configurations, designs, files or telemetry transports.

@@ -99,13 +99,13 @@ impl<const N: usize> AxisLaw<N> {
     /// One tick. `reading` is the probe value (None or non-finite: no measurement this tick);
     /// with `enabled` false the command is zero and the estimator is told so.
     pub fn tick(&mut self, reading: Option<f64>, enabled: bool) -> AxisOutput {
-        self.step(reading, if enabled { Demand::Law } else { Demand::Zero })
+        self.tick_with(reading, if enabled { Demand::Law } else { Demand::Zero })
     }
 
     /// One tick with the force `demand` says (the law's, zero, or one given from outside, as
     /// an excitation); the force limit and the stroke guard apply to any force, and the
     /// estimator is told the force applied.
-    pub fn step(&mut self, reading: Option<f64>, demand: Demand) -> AxisOutput {
+    pub fn tick_with(&mut self, reading: Option<f64>, demand: Demand) -> AxisOutput {
         let g = &self.gains;
         let usable = reading.filter(|y| y.is_finite());
         let innovation = usable.map_or(0.0, |y| y - self.x_pred[0]);

@@ -82,11 +82,11 @@ macro_rules! axis_controller {
                 }
             }
 
-            /// One tick with a given demand (see [`AxisLaw::step`]).
+            /// One tick with a given demand (see [`AxisLaw::tick_with`]).
             #[inline]
-            pub fn step(&mut self, reading: Option<f64>, demand: Demand) -> AxisOutput {
+            pub fn tick_with(&mut self, reading: Option<f64>, demand: Demand) -> AxisOutput {
                 match self {
-                    $(AxisController::$variant(law) => law.step(reading, demand),)+
+                    $(AxisController::$variant(law) => law.tick_with(reading, demand),)+
                 }
             }
 
@@ -160,12 +160,12 @@ impl Controller {
     #[inline]
     pub fn tick(&mut self, reading: &Reading, enabled: bool, out: &mut [AxisOutput; AXES]) {
         let demand = if enabled { Demand::Law } else { Demand::Zero };
-        self.step(reading, [demand; AXES], out);
+        self.tick_with(reading, [demand; AXES], out);
     }
 
-    /// One tick of both axes with per-axis demands (see [`AxisLaw::step`]).
+    /// One tick of both axes with per-axis demands (see [`AxisLaw::tick_with`]).
     #[inline]
-    pub fn step(
+    pub fn tick_with(
         &mut self,
         reading: &Reading,
         demands: [Demand; AXES],
@@ -180,7 +180,7 @@ impl Controller {
         {
             let r = &reading.axes[i];
             let y = (r.fresh && !r.device_fault).then_some(r.displacement_m);
-            *o = law.step(y, demand);
+            *o = law.tick_with(y, demand);
         }
     }
 
