@@ -4,11 +4,11 @@
 //! target, it runs once before the loop) and of the stability lobes (both axes, both tool
 //! states, 2000 speeds: target under 50 ms), and of the chatter detector's update (off the
 //! control thread; target: a tenth of a 100 us tick). The law is timed on sim.toml as shipped and on the
-//! paper's lathe (no amplifier lag, no roll-off: the states it had before them), in one run.
+//! paper's lathe (no amplifier lag, no roll-off: the law's states without them), in one run.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use lathe_avc::config::{embedded_default, load_str};
-use lathe_avc::design::{Robustness, design};
+use lathe_avc::config_design::{Robustness, design};
 use lathe_avc::plant::sim_plant_spec;
 use lathe_control::AxisOutput;
 use lathe_hal::sim::SimPlant;

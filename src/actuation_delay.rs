@@ -1,8 +1,8 @@
-//! The timing model: the sample-to-actuation delay the controller is designed for, and the one
+//! The delay model: the sample-to-actuation delay the controller is designed for, and the one
 //! the simulated lathe applies, each with where it came from.
 //!
 //! The delay is the time from the probe's sampling instant to the force taking effect
-//! (`../shared/notes/loop-timing.md`). Unless `controller.actuation_delay_s` sets it, it is
+//! (docs/src/tuning.md, "How the loop is made robust"). Unless `controller.actuation_delay_s` sets it, it is
 //! derived from the backend:
 //!
 //! - **sim**: [`SIM_DEFAULT_DELAY_S`], a local ADC and DAC at 10 kHz (10 to 30 us: conversion,

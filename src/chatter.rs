@@ -3,7 +3,7 @@
 //! design model or from the simulated lathe's truth, and the operating point's margin.
 
 use crate::config::{AxisConfig, Config, Warning, WarningKind};
-use crate::design::Design;
+use crate::config_design::Design;
 use lathe_design::chatter::{
     CompliancePoint, ControlledLoop, CutDynamics, DepthLimit, EdgeCompliance, LobeCurve, Lobes,
 };
@@ -164,7 +164,7 @@ fn tool_of(
         ),
         LobeSource::Truth => (
             crate::plant::truth_structure(config, axis),
-            crate::timing::truth_delay(config).delay_s,
+            crate::actuation_delay::truth_delay(config).delay_s,
         ),
     }
 }
@@ -175,7 +175,7 @@ pub fn compliances(
     config: &Config,
     design: &Design,
     axis: &AxisConfig,
-    d: &crate::design::AxisDesign,
+    d: &crate::config_design::AxisDesign,
     source: LobeSource,
     point: CompliancePoint,
 ) -> Result<(EdgeCompliance, EdgeCompliance), ModelError> {
@@ -200,7 +200,7 @@ pub fn compliances(
 pub fn cut_dynamics<'a>(
     config: &Config,
     axis: &AxisConfig,
-    d: &'a crate::design::AxisDesign,
+    d: &'a crate::config_design::AxisDesign,
     overlap: Option<f64>,
 ) -> CutDynamics<'a> {
     CutDynamics {
@@ -216,7 +216,7 @@ pub fn axis_curves(
     config: &Config,
     design: &Design,
     axis: &AxisConfig,
-    d: &crate::design::AxisDesign,
+    d: &crate::config_design::AxisDesign,
     opts: &LobeOptions,
 ) -> Result<AxisCurves, ModelError> {
     let (structure, _) = tool_of(config, design, axis, opts.source);
@@ -239,7 +239,7 @@ fn axis_lobes(
     design: &Design,
     name: &'static str,
     axis: &AxisConfig,
-    d: &crate::design::AxisDesign,
+    d: &crate::config_design::AxisDesign,
     opts: &LobeOptions,
     speeds: &[f64],
 ) -> Result<AxisLobes, ModelError> {
@@ -430,7 +430,7 @@ pub fn screen_floors(
 ) -> Result<Vec<ScreenFloor>, ModelError> {
     let (_, axis) = config.axes.iter()[axis_index];
     let d = &design.axes[axis_index];
-    let machine = crate::design::ScreenTruth {
+    let machine = crate::config_design::ScreenTruth {
         tool_modes: crate::model_config::tool_modes(axis),
         actuator_gain: 1.0 - axis.actuator.hysteresis_fraction,
     };
@@ -445,12 +445,12 @@ pub fn screen_floors(
     let controller = d.law().controller();
     let speeds = opts.speeds();
     let points =
-        crate::design::machine_points(&machine, d.structure.actuator_bandwidth_hz.is_some());
+        crate::config_design::machine_points(&machine, d.structure.actuator_bandwidth_hz.is_some());
     points
         .iter()
         .map(|point| {
             let structure =
-                crate::design::perturbed_structure(d, &point.truth, &machine.tool_modes);
+                crate::config_design::perturbed_structure(d, &point.truth, &machine.tool_modes);
             let band = frequency_band(&structure, config.controller.loop_rate_hz);
             let passive = EdgeCompliance::passive(&structure, tick_s)?;
             let controlled = EdgeCompliance::controlled(

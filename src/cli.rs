@@ -1,15 +1,11 @@
 //! The command line: one binary, `lathe-avc`, with a subcommand per job. Each subcommand's work
 //! lives in [`crate::commands`]; this module only parses arguments and dispatches.
 
+use crate::cli_args::ConfigArg;
 use crate::commands;
 use crate::config;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
-
-/// Re-exported for `commands::can_device`, which still names it by this path; every other
-/// command takes it from [`crate::cli_args`] (the owner), so that `commands` does not depend
-/// on `cli`.
-pub use crate::cli_args::ConfigArg;
 
 /// Active vibration control of a lathe's cutting tool (El-Sinawi P-LQG).
 #[derive(Debug, Parser)]

@@ -1,9 +1,9 @@
 //! The rate planner: for the CAN bus of a configuration, both cycle modes (`sync`: SYNC + TPDO +
 //! RPDO; `probe`: TPDO + RPDO) and the loop rates the bus carries within
-//! `can.max_bus_load_fraction`, the bus load, the sample-to-actuation delay the timing model
-//! gives at that rate and mode ([`crate::timing`]), and what the design reaches there: the
+//! `can.max_bus_load_fraction`, the bus load, the sample-to-actuation delay the delay model
+//! gives at that rate and mode ([`crate::actuation_delay`]), and what the design reaches there: the
 //! predicted RMS reduction per axis from the loop's covariance (the design's own prediction,
-//! [`crate::design::predict`] through its robustness screen) and the screen's worst case.
+//! [`crate::config_design::predict`] through its robustness screen) and the screen's worst case.
 //!
 //! Every candidate is the configuration itself with the loop rate (and in probe mode the cycle)
 //! changed, designed with the configuration's weights: [`config_at`] builds it, so that
@@ -14,9 +14,9 @@
 //!
 //! Runs before the loop; allocation is fine here.
 
+use crate::actuation_delay::{ActuationDelay, controller_delay};
 use crate::config::Config;
-use crate::design::{DesignError, Robustness, design};
-use crate::timing::{ActuationDelay, controller_delay};
+use crate::config_design::{DesignError, Robustness, design};
 use lathe_hal::can::CycleMode;
 use lathe_hal::can::bus_load::{BitRates, cycle_budget};
 use serde::Serialize;
@@ -157,7 +157,7 @@ pub const DEFAULT_STEP_HZ: f64 = 200.0;
 
 /// The configuration `config` at `loop_rate_hz` in cycle `mode`: the loop rate, the cycle
 /// (probe mode has no SYNC to latch a command at, so the amplifier applies on arrival), the
-/// delay from the timing model (a configured `controller.actuation_delay_s` is dropped: it
+/// delay from the delay model (a configured `controller.actuation_delay_s` is dropped: it
 /// was for the configured rate), and pure feed-through force models re-stated at the rate.
 pub fn config_at(config: &Config, loop_rate_hz: f64, mode: CycleMode) -> Config {
     let mut c = config.clone();

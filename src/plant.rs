@@ -197,7 +197,7 @@ fn cutting_spec(config: &Config, seed: u64, cut: &Cut) -> Result<SimPlantSpec, P
     let tick_s = 1.0 / config.controller.loop_rate_hz;
     let oversample = config.sim.oversample.max(1);
     let substep_s = tick_s / f64::from(oversample);
-    let actuation_delay_s = crate::timing::truth_delay(config).delay_s;
+    let actuation_delay_s = crate::actuation_delay::truth_delay(config).delay_s;
     let [(rn, r), (tn, t)] = config.axes.iter();
     let axes = [
         axis_spec(config, rn, r, substep_s, cut)?,

@@ -57,10 +57,9 @@ fn loop_with_telemetry(
     let p = prepare(config, &RunOptions::default()).unwrap_or_else(|e| panic!("{e}"));
     let (log, _) =
         spawn_logger(64, Arc::new(AtomicBool::new(false))).unwrap_or_else(|e| panic!("{e}"));
-    let (producer, consumer) = lathe_telemetry::telemetry_channel(
-        &lathe_avc::telemetry::ring_config(&config.config.telemetry),
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
+    let (producer, consumer) =
+        lathe_telemetry::telemetry_channel(&config.config.telemetry.ring_config())
+            .unwrap_or_else(|e| panic!("{e}"));
     std::mem::forget(consumer);
     let chatter = Arc::new(ChatterShared::new(2200.0));
     let sink =

@@ -85,7 +85,7 @@ pub fn period_for(rate_hz: f64) -> usize {
 
 /// The whole excitation of a commissioning run.
 #[derive(Debug, Clone)]
-pub struct ExcitationPlan {
+pub struct ExcitationSignal {
     /// Loop rate, Hz.
     pub rate_hz: f64,
     /// Samples per period (a power of two).
@@ -106,7 +106,7 @@ pub struct ExcitationPlan {
     pub worst_displacement_m: [f64; AXES],
 }
 
-impl ExcitationPlan {
+impl ExcitationSignal {
     /// The first cycle of the measured periods.
     pub fn measured_start(&self) -> usize {
         self.quiet_cycles + 2 * self.period
@@ -281,21 +281,21 @@ fn envelope(t: usize, period: usize, measured_periods: usize) -> f64 {
     }
 }
 
-/// Plans the excitation at `rate_hz` for the axes given (None: not commissioned), with a peak
+/// The excitation at `rate_hz` for the axes given (None: not commissioned), with a peak
 /// force of at most `amplitude_n` (default a quarter of the force limit), `quiet_s` of quiet
 /// record and `measured_periods` periods measured.
-pub fn plan(
+pub fn build(
     rate_hz: f64,
     axes: [Option<AxisExcitation<'_>>; AXES],
     amplitude_n: Option<f64>,
     quiet_s: f64,
     measured_periods: usize,
-) -> Result<ExcitationPlan, ExcitationError> {
+) -> Result<ExcitationSignal, ExcitationError> {
     let period = period_for(rate_hz);
     let measured_periods = measured_periods.max(1);
     let quiet_cycles = (quiet_s.max(0.0) * rate_hz).round() as usize;
     let total = quiet_cycles + (3 + measured_periods) * period;
-    let mut plan = ExcitationPlan {
+    let mut excitation = ExcitationSignal {
         rate_hz,
         period,
         quiet_cycles,
@@ -321,16 +321,16 @@ pub fn plan(
             });
         }
         let signal = axis_signal(rate_hz, period, i, axis, amplitude);
-        for (n, s) in plan.samples.iter_mut().enumerate().skip(quiet_cycles) {
+        for (n, s) in excitation.samples.iter_mut().enumerate().skip(quiet_cycles) {
             let t = n - quiet_cycles;
             s[i] = envelope(t, period, measured_periods) * signal.period_n[t % period];
         }
-        plan.peak_force_n[i] = signal.peak_force_n;
-        plan.worst_displacement_m[i] = signal.worst_displacement_m;
-        plan.amplitudes_n[i] = signal.amplitudes_n;
-        plan.lines[i] = signal.lines;
+        excitation.peak_force_n[i] = signal.peak_force_n;
+        excitation.worst_displacement_m[i] = signal.worst_displacement_m;
+        excitation.amplitudes_n[i] = signal.amplitudes_n;
+        excitation.lines[i] = signal.lines;
     }
-    Ok(plan)
+    Ok(excitation)
 }
 
 #[cfg(test)]
@@ -348,7 +348,7 @@ mod tests {
     }
 
     #[test]
-    fn the_plan_keeps_its_bounds_and_interleaves_the_axes() {
+    fn the_excitation_keeps_its_bounds_and_interleaves_the_axes() {
         let axis = |name| {
             Some(AxisExcitation {
                 name,
@@ -356,7 +356,7 @@ mod tests {
                 bound: Bound::Open,
             })
         };
-        let p = plan(1e4, [axis("radial"), axis("tangential")], None, 2.0, 8)
+        let p = build(1e4, [axis("radial"), axis("tangential")], None, 2.0, 8)
             .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(p.period, 16384);
         assert!(
@@ -387,7 +387,7 @@ mod tests {
             p.cycles() as f64 / 1e4
         );
         assert!(matches!(
-            plan(1e4, [axis("radial"), None], Some(400.0), 2.0, 8),
+            build(1e4, [axis("radial"), None], Some(400.0), 2.0, 8),
             Err(ExcitationError::AboveForceLimit { .. })
         ));
     }
@@ -404,7 +404,7 @@ mod tests {
                 rms_limit_m: 0.5e-6,
             },
         };
-        let p = plan(1e4, [Some(closed), None], None, 0.0, 2).unwrap_or_else(|e| panic!("{e}"));
+        let p = build(1e4, [Some(closed), None], None, 0.0, 2).unwrap_or_else(|e| panic!("{e}"));
         let rms = (p.amplitudes_n[0]
             .iter()
             .map(|a| (a * 2e-8).powi(2) / 2.0)

@@ -5,7 +5,7 @@
 
 use super::design::{Assessed, assess, margins_line};
 use crate::config::{Augmentation, LoadedConfig};
-use crate::design::{AxisDesign, AxisRobustness};
+use crate::config_design::{AxisDesign, AxisRobustness};
 use std::fmt::Write;
 
 /// Why the check failed (each names what `run` would refuse).
@@ -13,7 +13,7 @@ use std::fmt::Write;
 pub enum CheckError {
     /// The design, or its robustness, fails.
     #[error(transparent)]
-    Design(#[from] crate::design::DesignError),
+    Design(#[from] crate::config_design::DesignError),
     /// The controller cannot take the design.
     #[error(transparent)]
     Control(#[from] lathe_control::ControlError),
@@ -161,7 +161,7 @@ fn axis_summary(s: &mut String, a: &AxisDesign, r: &AxisRobustness) {
         .force
         .static_stiffness_n_per_m()
         .map_or("n/a".into(), |k| format!("{k:.3e} N/m"));
-    let reduction = crate::design::force_reduction_text(a);
+    let reduction = crate::config_design::force_reduction_text(a);
     let _ = writeln!(
         s,
         "{}: tool {:.1} Hz, damping ratio {:.4}; cutting-force model {} states, static stiffness {stiffness}{}; force limit {} N, stroke +/-{:.1} µm",
@@ -228,7 +228,7 @@ fn axis_summary(s: &mut String, a: &AxisDesign, r: &AxisRobustness) {
 
 /// A screen result in words: its predicted reduction, or its spectral radius where there is
 /// nothing to predict (or it is unstable), and its point.
-fn worst_text(w: Option<&crate::design::ScreenResult>) -> String {
+fn worst_text(w: Option<&crate::config_design::ScreenResult>) -> String {
     w.map_or("n/a".into(), |w| {
         w.prediction.map_or(
             format!(

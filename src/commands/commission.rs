@@ -169,9 +169,9 @@ fn summary(c: &Commissioning, files: &[PathBuf]) -> String {
         "commissioned on the {} backend: {:.1} s of machine time ({} lines per axis, {} periods of {} samples){}",
         c.backend,
         c.machine_time_s,
-        c.plan.lines.iter().map(Vec::len).max().unwrap_or(0),
-        c.plan.measured_periods,
-        c.plan.period,
+        c.excitation.lines.iter().map(Vec::len).max().unwrap_or(0),
+        c.excitation.measured_periods,
+        c.excitation.period,
         if c.passive_s > 0.0 {
             format!(", passive record {:.1} s", c.passive_s)
         } else {
@@ -184,14 +184,16 @@ fn summary(c: &Commissioning, files: &[PathBuf]) -> String {
         delay * 1e6,
         ci * 1e6
     );
-    if let Some((plan, limited)) = &c.closed_loop {
+    if let Some((excitation, limited)) = &c.closed_loop {
         let _ = writeln!(
             s,
             "  closed loop: the law ran with the excitation added (peak {:.1} / {:.1} N, at most {:.0} / {:.0} nm RMS), the limits cut {limited} cycles",
-            plan.peak_force_n[0],
-            plan.peak_force_n[1],
-            1e9 * plan.worst_displacement_m[0] / crate::commission::excitation::DISPLACEMENT_CREST,
-            1e9 * plan.worst_displacement_m[1] / crate::commission::excitation::DISPLACEMENT_CREST,
+            excitation.peak_force_n[0],
+            excitation.peak_force_n[1],
+            1e9 * excitation.worst_displacement_m[0]
+                / crate::commission::excitation::DISPLACEMENT_CREST,
+            1e9 * excitation.worst_displacement_m[1]
+                / crate::commission::excitation::DISPLACEMENT_CREST,
         );
     }
     for a in &c.axes {

@@ -1,6 +1,6 @@
 //! `lathe-avc dare --input FILE.json [--json]`: solve one discrete algebraic Riccati equation.
 //!
-//! The input is one case in the format of `../shared/reference/dare_cases.json`: a JSON
+//! The input is one case in the format of `tests/reference/dare_cases.json`: a JSON
 //! object with keys `A`, `B`, `Q`, `R` and optionally `S`, each a matrix as a list of rows
 //! (`[[1, 0], [0, 1]]`). Other keys (`name`, `source`, `X_expected`, ...) are ignored. The
 //! output gives `X`, `K`, `closed_loop_eigenvalues` (as `[re, im]` pairs) and `residual` (the

@@ -2,11 +2,11 @@
 //! actuation delay), K_R, M, the poles, the margins, the mismatch screen and the reduction the
 //! loop should reach; `--json` gives the law exactly as the daemon runs it.
 
+use crate::actuation_delay::ActuationDelay;
 use crate::config::LoadedConfig;
-use crate::design::{
+use crate::config_design::{
     AxisDesign, AxisRobustness, Design, DesignError, Margins, Robustness, ScreenResult, design,
 };
-use crate::timing::ActuationDelay;
 use nalgebra::{Complex, DMatrix};
 use serde::Serialize;
 use std::fmt::Write;
@@ -87,7 +87,7 @@ pub struct AxisReport {
     pub margins: Margins,
     /// Predicted displacement RMS (passive, controlled) and reduction against the disturbance
     /// model's forces, from the loop's covariance.
-    pub predicted: Option<crate::design::Prediction>,
+    pub predicted: Option<crate::config_design::Prediction>,
     /// The mismatch screen, the nominal point first.
     pub screen: Vec<ScreenResult>,
     /// The corners of the tool's factors (stiffness, mass, delay at their extremes together):
@@ -301,7 +301,7 @@ fn axis_text(s: &mut String, a: &AxisReport) {
             moduli(&a.force_model_poles)
         );
     }
-    if let Some(text) = crate::design::reduction_text(
+    if let Some(text) = crate::config_design::reduction_text(
         a.force_model_states_given,
         a.force_model_states_used,
         a.force_model_reduction_error_bound_N_per_m,
@@ -408,7 +408,7 @@ fn opt(v: Option<f64>, unit: &str) -> String {
 pub fn plot(a: &Assessed, dir: &std::path::Path) -> Result<Vec<std::path::PathBuf>, String> {
     let mut files = Vec::new();
     for (axis, r) in a.design.axes.iter().zip(&a.robustness.axes) {
-        let resp = crate::design::LoopGain::new(axis).response();
+        let resp = crate::config_design::LoopGain::new(axis).response();
         files.extend(plot_loop(axis, &resp, &r.margins, dir)?);
         files.extend(plot_nyquist(axis, &resp, &r.margins, dir)?);
     }
@@ -422,7 +422,7 @@ fn magnitude_db(v: &[nalgebra::Complex<f64>]) -> Vec<f64> {
 
 /// The labels of the loop figure's marks: the gain crossover, the phase crossover, the |S|
 /// peak.
-fn crossover_labels(m: &crate::design::Margins) -> [String; 3] {
+fn crossover_labels(m: &crate::config_design::Margins) -> [String; 3] {
     [
         format!(
             "gain crossover: phase margin {:.1} deg, delay margin {:.0} us",
@@ -470,8 +470,8 @@ fn sensitivity_panel<'a>(
 /// `loop-<axis>`: |L| and arg L with the crossovers marked, and |S|, |T|.
 fn plot_loop(
     axis: &AxisDesign,
-    resp: &crate::design::LoopResponse,
-    m: &crate::design::Margins,
+    resp: &crate::config_design::LoopResponse,
+    m: &crate::config_design::Margins,
     dir: &std::path::Path,
 ) -> Result<[std::path::PathBuf; 2], String> {
     use lathe_plot::{Panel, Series, write_figure};
@@ -539,8 +539,8 @@ fn plot_loop(
 /// `nyquist-<axis>`: L near -1 with the modulus-margin circle.
 fn plot_nyquist(
     axis: &AxisDesign,
-    resp: &crate::design::LoopResponse,
-    m: &crate::design::Margins,
+    resp: &crate::config_design::LoopResponse,
+    m: &crate::config_design::Margins,
     dir: &std::path::Path,
 ) -> Result<[std::path::PathBuf; 2], String> {
     use lathe_plot::{Panel, Series, write_figure};

@@ -67,7 +67,7 @@ pub enum GatewayUserAction {
 /// model), against `cutting.depth_of_cut_mm`.
 pub fn identity_and_speeds(
     loaded: &LoadedConfig,
-) -> Result<(MachineIdentity, SpeedTable), crate::design::DesignError> {
+) -> Result<(MachineIdentity, SpeedTable), crate::config_design::DesignError> {
     let assessed = crate::commands::design::assess(loaded)?;
     let speeds = speed_table(&assessed.lobes, loaded.config.cutting.depth_of_cut_mm);
     let report = crate::commands::design::report(loaded, &assessed);

@@ -6,7 +6,7 @@ use crate::chatter::{AxisLobes, LobeOptions, LobeSource, lobes};
 use crate::cli_args::{ConfigArg, output_dir};
 use crate::commission;
 use crate::config::LoadedConfig;
-use crate::design::Design;
+use crate::config_design::Design;
 use crate::pipelines::lobes::{AxisFrf, LobesReport, model_curves, report, write_outputs};
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
@@ -321,7 +321,7 @@ fn render_ramp(d: &crate::study::detection::RampCheck) -> String {
 /// Computes and prints the lobes, and writes the files of `--out`.
 pub fn run(args: &LobesArgs) -> Result<(), Box<dyn std::error::Error>> {
     let loaded = args.config.load()?;
-    let design = crate::design::design(&loaded.config)?;
+    let design = crate::config_design::design(&loaded.config)?;
     let source = if args.truth {
         LobeSource::Truth
     } else {

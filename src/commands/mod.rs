@@ -3,7 +3,7 @@
 //! ([`crate::pipelines`], [`crate::monitor`], [`lathe_hal::can::conformance`], [`crate::commission`]).
 //! Where a command's output is text, its `run` returns it, so the commands are testable without
 //! a terminal. The commands never import [`crate::cli`] (shared arguments are in
-//! [`crate::cli_args`]); `can_device` still names `cli::ConfigArg`, a re-export.
+//! [`crate::cli_args`]), so that the top-level modules have no cycle.
 
 pub mod can_conformance;
 pub mod can_device;

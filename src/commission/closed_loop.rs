@@ -10,13 +10,13 @@
 //! loop, and so this run).
 
 use super::compliance::{Deconvolution, plant_in_loop};
-use super::excitation::{self, AxisExcitation, Bound, ExcitationPlan};
+use super::excitation::{self, AxisExcitation, Bound, ExcitationSignal};
 use super::fit::PlantFit;
 use super::frf::{self, Frf};
 use super::{CommissionError, CommissionOptions, Record};
 use crate::chatter::{LobeSource, compliances};
 use crate::config::Config;
-use crate::design::Design;
+use crate::config_design::Design;
 use lathe_design::chatter::{CompliancePoint, EdgeCompliance, LawResponse};
 use lathe_hal::{AXES, Axis};
 use nalgebra::Complex;
@@ -29,7 +29,7 @@ pub const RMS_OF_VIBRATION_LIMIT: f64 = 0.5;
 /// What the closed-loop run needs, made before anything moves.
 pub(super) struct Setup {
     /// The excitation added to the law's command.
-    pub(super) plan: ExcitationPlan,
+    pub(super) excitation: ExcitationSignal,
     /// Per axis, the law K(z).
     laws: [LawResponse; AXES],
     /// Per axis, the design model's controlled compliance at the probe.
@@ -134,7 +134,7 @@ pub(super) fn setup(
             },
         })
     });
-    let plan = excitation::plan(
+    let excitation = excitation::build(
         config.controller.loop_rate_hz,
         axes,
         options.amplitude_n,
@@ -142,7 +142,7 @@ pub(super) fn setup(
         super::measured_periods(config, options),
     )?;
     Ok(Setup {
-        plan,
+        excitation,
         laws,
         predicted,
     })
@@ -156,16 +156,16 @@ pub(super) fn closed_loop_axis(
     fit: &PlantFit,
 ) -> Result<ClosedLoopAxis, CommissionError> {
     let i = axis.index();
-    let plan = &setup.plan;
-    let e: Vec<f64> = plan.samples.iter().map(|s| s[i]).collect();
+    let excitation = &setup.excitation;
+    let e: Vec<f64> = excitation.samples.iter().map(|s| s[i]).collect();
     let frf = frf::estimate(
         &super::finite_or_zero(&record.y[i]),
         &e,
-        plan.measured_start(),
-        plan.period,
-        plan.measured_periods,
-        &plan.lines[i],
-        plan.rate_hz,
+        excitation.measured_start(),
+        excitation.period,
+        excitation.measured_periods,
+        &excitation.lines[i],
+        excitation.rate_hz,
     );
     let law: Vec<Complex<f64>> = frf
         .frequency_hz
@@ -173,7 +173,7 @@ pub(super) fn closed_loop_axis(
         .map(|&f| setup.laws[i].at(f))
         .collect();
     let plant = plant_in_loop(&frf.h1, &law);
-    let compliance = Deconvolution::new(fit, 1.0 / plan.rate_hz, &frf.frequency_hz)
+    let compliance = Deconvolution::new(fit, 1.0 / excitation.rate_hz, &frf.frequency_hz)
         .map_err(|source| CommissionError::Model {
             axis: axis.name(),
             source,

@@ -24,13 +24,13 @@ pub(super) fn figures(
     let (png, svg) = bode(dir, c, a)?;
     files.extend([png, svg]);
     if let Some(cl) = &a.closed_loop {
-        let (png, svg) = closed_loop(dir, a, cl, 1.0 / c.plan.rate_hz)?;
+        let (png, svg) = closed_loop(dir, a, cl, 1.0 / c.excitation.rate_hz)?;
         files.extend([png, svg]);
     }
     if let Some(psd) = &a.noise.psd {
         let f: Vec<f64> = psd.frequency_hz.iter().skip(1).copied().collect();
         let db: Vec<f64> = psd.density.iter().skip(1).map(|d| db_nm2(*d)).collect();
-        let white = db_nm2(a.noise.white_rms_m.powi(2) / (0.5 * c.plan.rate_hz));
+        let white = db_nm2(a.noise.white_rms_m.powi(2) / (0.5 * c.excitation.rate_hz));
         let label = format!(
             "white level: floor {:.2} nm RMS (+/- {:.2})",
             a.noise.floor_m * 1e9,
@@ -97,7 +97,7 @@ struct BodeCurves {
 /// The curves of [`bode`]: the configured model is evaluated at the measured delay.
 fn bode_curves(c: &Commissioning, a: &AxisCommissioning) -> BodeCurves {
     let f = &a.frf.frequency_hz;
-    let tick_s = 1.0 / c.plan.rate_hz;
+    let tick_s = 1.0 / c.excitation.rate_hz;
     let (delay, _) = c.delay_s();
     let fit = &a.fit;
     let response = |s: &lathe_design::model::Structure, delay_s: f64| {

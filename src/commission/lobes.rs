@@ -20,7 +20,7 @@
 use super::output::{Report, ReportAxis};
 use crate::chatter::{AxisLobes, LobeOptions, cut_dynamics, lobes_of};
 use crate::config::{AxisConfig, Config};
-use crate::design::{AxisDesign, Design};
+use crate::config_design::{AxisDesign, Design};
 use lathe_design::chatter::{
     CompliancePoint, ControlledLoop, EdgeCompliance, LawResponse, LobeCurve, MeasuredCompliance,
 };

@@ -24,12 +24,12 @@ mod recording;
 pub use lathe_commission::{compliance, excitation, fit, frf, noise};
 
 use crate::config::{AxisConfig, Config, LoadedConfig};
-use crate::design::design;
+use crate::config_design::design;
 use crate::identify::disturbance::{DisturbanceFit, FitOptions, ToolCompliance, fit_disturbance};
 use crate::pipelines::disturbance_fit::cutting_stiffness_n_per_m;
 use closed_loop::ClosedLoopAxis;
 use compliance::Deconvolution;
-use excitation::{AxisExcitation, AxisLimits, Bound, ExcitationPlan};
+use excitation::{AxisExcitation, AxisLimits, Bound, ExcitationSignal};
 use fit::PlantFit;
 use frf::Frf;
 use lathe_hal::{AXES, Axis};
@@ -110,7 +110,7 @@ pub enum CommissionError {
     Excitation(#[from] excitation::ExcitationError),
     /// The design for the estimator failed.
     #[error(transparent)]
-    Design(#[from] crate::design::DesignError),
+    Design(#[from] crate::config_design::DesignError),
     /// The controller could not be built.
     #[error(transparent)]
     Control(#[from] lathe_control::ControlError),
@@ -207,10 +207,10 @@ pub struct Commissioning {
     /// The backend it ran on.
     pub backend: &'static str,
     /// The excitation played.
-    pub plan: ExcitationPlan,
+    pub excitation: ExcitationSignal,
     /// The excitation added to the law's command (`--closed-loop`), and the cycles on which the
     /// force limit or the stroke guard cut the sum.
-    pub closed_loop: Option<(ExcitationPlan, u64)>,
+    pub closed_loop: Option<(ExcitationSignal, u64)>,
     /// Per axis commissioned.
     pub axes: Vec<AxisCommissioning>,
     /// Time the machine was busy (quiet records and excitations), s of machine time.
@@ -251,7 +251,7 @@ pub fn commission(
         return Err(CommissionError::SpindleRunning);
     }
     let rate_hz = config.controller.loop_rate_hz;
-    let plan = excitation::plan(
+    let excitation = excitation::build(
         rate_hz,
         excitation_axes(config, options),
         options.amplitude_n,
@@ -265,7 +265,7 @@ pub fn commission(
     // Everything the closed-loop run needs, checked before anything moves: a design `run`
     // would refuse is refused here too.
     let closed = if options.closed_loop {
-        crate::design::Robustness::assess(&designed, config)?.require_stable()?;
+        crate::config_design::Robustness::assess(&designed, config)?.require_stable()?;
         Some(closed_loop::setup(config, &designed, options)?)
     } else {
         None
@@ -273,7 +273,7 @@ pub fn commission(
     let Recorded { record, stats } = run_excitation(
         loaded,
         controller.clone(),
-        &plan,
+        &excitation,
         &options.sim_faults,
         progress,
     )?;
@@ -285,7 +285,7 @@ pub fn commission(
                 loaded,
                 setup,
                 controller.clone(),
-                plan.cycles(),
+                excitation.cycles(),
                 options,
                 progress,
             )
@@ -293,7 +293,7 @@ pub fn commission(
         .transpose()?;
     let passive_record = passive(loaded, controller, options)?;
     let runs = Runs {
-        plan: &plan,
+        excitation: &excitation,
         record: &record,
         closed: closed.as_ref().zip(closed_record.as_ref().map(|(r, _)| r)),
         passive: passive_record.as_ref(),
@@ -304,15 +304,15 @@ pub fn commission(
         .collect::<Result<Vec<_>, _>>()?;
     let closed_loop = closed
         .zip(closed_record)
-        .map(|(s, (_, limited))| (s.plan, limited));
+        .map(|(s, (_, limited))| (s.excitation, limited));
     let closed_cycles = closed_loop.as_ref().map_or(0, |(p, _)| p.cycles());
     Ok(Commissioning {
         backend: crate::config::backend::of(config).name(),
-        machine_time_s: (plan.cycles() + closed_cycles) as f64 / rate_hz,
+        machine_time_s: (excitation.cycles() + closed_cycles) as f64 / rate_hz,
         passive_s: passive_record
             .as_ref()
             .map_or(0.0, |p| p.y[0].len() as f64 / p.rate_hz),
-        plan,
+        excitation,
         closed_loop,
         axes,
         record,
@@ -332,7 +332,7 @@ fn closed_run(
     let (recorded, limited) = run_closed_loop(
         loaded,
         controller,
-        &setup.plan,
+        &setup.excitation,
         &faults_from(&options.sim_faults, offset as u64),
         progress,
     )?;
@@ -377,7 +377,7 @@ fn faults_from(
 
 /// The records an axis's results come from.
 struct Runs<'a> {
-    plan: &'a ExcitationPlan,
+    excitation: &'a ExcitationSignal,
     record: &'a Record,
     closed: Option<(&'a closed_loop::Setup, &'a Record)>,
     passive: Option<&'a PassiveRecord>,
@@ -436,8 +436,8 @@ fn commission_axis(
     let [(_, radial), (_, tangential)] = config.axes.iter();
     let cfg = if i == 0 { radial } else { tangential };
     let configured = crate::model_config::design_structure(cfg);
-    let (plan, y) = (runs.plan, &runs.record.y[i]);
-    let quiet: Vec<f64> = y[..plan.quiet_cycles]
+    let (excitation, y) = (runs.excitation, &runs.record.y[i]);
+    let quiet: Vec<f64> = y[..excitation.quiet_cycles]
         .iter()
         .copied()
         .filter(|v| v.is_finite())
@@ -457,10 +457,10 @@ fn commission_axis(
     let frf = frf::estimate(
         &finite_or_zero(y),
         &runs.record.u[i],
-        plan.measured_start(),
-        plan.period,
-        plan.measured_periods,
-        &plan.lines[i],
+        excitation.measured_start(),
+        excitation.period,
+        excitation.measured_periods,
+        &excitation.lines[i],
         rate_hz,
     );
     let fit = fit::fit_plant(&frf, 1.0 / rate_hz, &configured).map_err(|source| {

@@ -425,7 +425,7 @@ fn closed_loop_report(a: &AxisCommissioning) -> Option<ReportClosedLoop> {
 /// Everything measured, as JSON.
 pub fn report(loaded: &LoadedConfig, c: &Commissioning, date: &str) -> serde_json::Value {
     let (delay, delay_ci) = c.delay_s();
-    let plan = &c.plan;
+    let excitation = &c.excitation;
     let axes: Vec<serde_json::Value> = c
         .axes
         .iter()
@@ -450,9 +450,9 @@ pub fn report(loaded: &LoadedConfig, c: &Commissioning, date: &str) -> serde_jso
                 "bandwidth_hz": a.fit.bandwidth_hz(),
                 "noise": a.noise,
                 "excitation": {
-                    "lines": plan.lines[i].len(),
-                    "peak_force_N": plan.peak_force_n[i],
-                    "worst_displacement_m": plan.worst_displacement_m[i],
+                    "lines": excitation.lines[i].len(),
+                    "peak_force_N": excitation.peak_force_n[i],
+                    "worst_displacement_m": excitation.worst_displacement_m[i],
                 },
                 "frequency_response": response,
                 "compliance": ReportLines::new(f, &a.compliance, coherence),
@@ -465,13 +465,13 @@ pub fn report(loaded: &LoadedConfig, c: &Commissioning, date: &str) -> serde_jso
         "date": date,
         "config": loaded.source_name,
         "backend": c.backend,
-        "loop_rate_hz": plan.rate_hz,
+        "loop_rate_hz": excitation.rate_hz,
         "machine_time_s": c.machine_time_s,
         "passive_record_s": c.passive_s,
         "excitation": {
-            "period_samples": plan.period,
-            "measured_periods": plan.measured_periods,
-            "quiet_cycles": plan.quiet_cycles,
+            "period_samples": excitation.period,
+            "measured_periods": excitation.measured_periods,
+            "quiet_cycles": excitation.quiet_cycles,
         },
         "closed_loop_excitation": c.closed_loop.as_ref().map(|(p, limited)| serde_json::json!({
             "peak_force_N": p.peak_force_n,

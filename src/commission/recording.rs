@@ -3,7 +3,7 @@
 //! simulated time on the simulated backend or in real time on a SCHED_FIFO thread.
 
 use super::CommissionError;
-use super::excitation::ExcitationPlan;
+use super::excitation::ExcitationSignal;
 use crate::config::LoadedConfig;
 use crate::config::backend::{self, BuildRequest};
 use crate::realtime::daemon::{period_ns, supervisor_for};
@@ -176,15 +176,15 @@ impl RecordingLoop {
 pub(super) fn run_excitation(
     loaded: &LoadedConfig,
     controller: Controller,
-    plan: &ExcitationPlan,
+    excitation: &ExcitationSignal,
     sim_faults: &[lathe_hal::sim::ScheduledFault],
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<Recorded, CommissionError> {
     let hal = stopped_hal(loaded, sim_faults)?;
-    let mut recording = RecordingLoop::start(loaded, controller, hal, plan.cycles())?;
+    let mut recording = RecordingLoop::start(loaded, controller, hal, excitation.cycles())?;
     recording
         .control
-        .set_excitation(Excitation::new(plan.samples.clone()));
+        .set_excitation(Excitation::new(excitation.samples.clone()));
     run(loaded, recording, progress)
 }
 
@@ -194,7 +194,7 @@ pub(super) fn run_excitation(
 pub(super) fn run_closed_loop(
     loaded: &LoadedConfig,
     controller: Controller,
-    plan: &ExcitationPlan,
+    excitation: &ExcitationSignal,
     sim_faults: &[lathe_hal::sim::ScheduledFault],
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<(Recorded, u64), CommissionError> {
@@ -202,10 +202,10 @@ pub(super) fn run_closed_loop(
     let hal = Box::new(ExcitedHal::new(
         &loaded.config,
         stopped_hal(loaded, sim_faults)?,
-        plan.samples.clone(),
+        excitation.samples.clone(),
         Arc::clone(&limited),
     ));
-    let recording = RecordingLoop::start(loaded, controller, hal, plan.cycles())?;
+    let recording = RecordingLoop::start(loaded, controller, hal, excitation.cycles())?;
     let recorded = run(loaded, recording, progress)?;
     Ok((recorded, limited.load(Ordering::Acquire)))
 }

@@ -1,16 +1,16 @@
-//! The controller design of a configuration: the numerics are `lathe_design::design`
+//! The controller design of a configuration: the numerics are `lathe_design::plqg`
 //! (re-exported here); this module turns `[axes.<name>]` and `[controller]` into its inputs,
-//! designs both axes with the configured delay ([`crate::timing`]), builds the controller and
+//! designs both axes with the configured delay ([`crate::actuation_delay`]), builds the controller and
 //! assesses the design's robustness against the configured probes. Runs before the loop.
 
 mod robustness;
 
-pub use lathe_design::design::*;
+pub use lathe_design::plqg::*;
 pub use robustness::{AxisRobustness, Robustness};
 
+use crate::actuation_delay::{ActuationDelay, controller_delay};
 use crate::config::{AxisConfig, Config, ControllerConfig, ProbeConfig};
 use crate::model_config::{augmentation, design_structure, disturbance_model, force_model_of_axis};
-use crate::timing::{ActuationDelay, controller_delay};
 use lathe_control::{ControlError, Controller};
 use lathe_hal::AXES;
 

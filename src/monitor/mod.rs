@@ -14,6 +14,7 @@
 
 mod rate;
 mod receiver;
+mod scope;
 mod session;
 mod terminal;
 

@@ -2,9 +2,9 @@
 //! lines, status lines, the live scope, the CSV record).
 
 use super::rate::RateMeter;
+use super::scope::{LinkStatus, Scope, chatter_banner};
 use super::terminal::{Input, Key, Keyboard, terminal_gone};
 use super::{Message, Mode, MonitorArgs};
-use crate::telemetry::scope::{LinkStatus, Scope, chatter_banner};
 use lathe_control::clock::monotonic_ns;
 use lathe_telemetry::record::{CsvRecorder, json_line};
 use lathe_telemetry::service::event_id;

@@ -230,7 +230,7 @@ pub struct TimeDomainRun {
 /// leave a passive tool to chatter.
 pub fn time_domain_check(
     loaded: &crate::config::LoadedConfig,
-    design: &crate::design::Design,
+    design: &crate::config_design::Design,
     speeds_rpm: &[f64],
     factors: &[f64],
 ) -> Result<Vec<TimeDomainRun>, Box<dyn std::error::Error>> {

@@ -14,7 +14,7 @@ pub use output::{FigureSpec, StudyFiles, figure_specs, write_outputs};
 pub use run::{AxisTrace, RunError, RunTrace, run, run_observed};
 
 use crate::config::{Config, LoadedConfig};
-use crate::design::{Design, DesignError, Margins, Robustness, design};
+use crate::config_design::{Design, DesignError, Margins, Robustness, design};
 use crate::plant::{Cut, PlantError, sim_plant_spec_cutting};
 use lathe_control::ControlError;
 use lathe_hal::AXES;
@@ -507,7 +507,7 @@ fn axis_summaries(
             let r = &robustness.axes[i];
             a.margins = r.margins;
             a.predicted_reduction_percent = r.screen.nominal().map(|p| p.reduction_percent);
-            let summary = |w: &crate::design::ScreenResult| {
+            let summary = |w: &crate::config_design::ScreenResult| {
                 (
                     w.point.label.to_string(),
                     w.prediction.map(|p| p.reduction_percent),
@@ -559,7 +559,7 @@ fn spectral_marks(
 }
 
 fn axis_summary(
-    design: &crate::design::AxisDesign,
+    design: &crate::config_design::AxisDesign,
     open: &AxisTrace,
     closed: &AxisTrace,
     random_only: &AxisTrace,
@@ -600,7 +600,7 @@ fn axis_summary(
         intersample_rms_open_m: is_open,
         intersample_rms_closed_m: is_closed,
         intersample_reduction_percent: reduction(is_open, is_closed),
-        margins: crate::design::margins(design),
+        margins: crate::config_design::margins(design),
         predicted_reduction_percent: None,
         screen_worst: None,
         corner_worst: None,

@@ -194,7 +194,7 @@ pub struct RampSpec {
 /// ticks.
 struct RampSetup {
     config: Config,
-    design: crate::design::Design,
+    design: crate::config_design::Design,
     cut: crate::plant::Cut,
     plant: lathe_hal::sim::SimPlantSpec,
     tick_s: f64,
@@ -208,7 +208,7 @@ impl RampSetup {
     ) -> Result<Self, super::StudyError> {
         let mut config = loaded.config.clone();
         config.supervisor.vibration_limit_m = 0.0;
-        let design = crate::design::design(&config)?;
+        let design = crate::config_design::design(&config)?;
         let tick_s = 1.0 / config.controller.loop_rate_hz;
         let ticks = (spec.duration_s / tick_s).round().max(1.0) as u64;
         let cut = crate::plant::Cut {
@@ -284,7 +284,7 @@ pub fn truth_limits(
     speed_rpm: f64,
 ) -> Result<[[lathe_design::chatter::DepthLimit; 2]; 2], Box<dyn std::error::Error>> {
     let config = &loaded.config;
-    let design = crate::design::design(config)?;
+    let design = crate::config_design::design(config)?;
     let opts = crate::chatter::LobeOptions {
         source: crate::chatter::LobeSource::Truth,
         ..crate::chatter::LobeOptions::DEFAULT

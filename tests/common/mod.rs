@@ -241,7 +241,7 @@ pub fn can_hal_on(
 }
 
 /// The pole moduli of an axis's force model at the loop rate, ascending.
-pub fn force_pole_moduli(axis: &lathe_avc::design::AxisDesign) -> Vec<f64> {
+pub fn force_pole_moduli(axis: &lathe_avc::config_design::AxisDesign) -> Vec<f64> {
     let mut moduli: Vec<f64> = axis
         .force
         .ss
@@ -254,10 +254,10 @@ pub fn force_pole_moduli(axis: &lathe_avc::design::AxisDesign) -> Vec<f64> {
     moduli
 }
 
-/// The 50-digit reference cases (`../shared/reference/dare_cases.json`, the project's shared
-/// reference, read from beside the checkout or from an ancestor folder; a verbatim copy is
-/// kept in tests/reference/ for checkouts without it, and `tests/it/design.rs` checks the two
-/// are identical when both exist).
+/// The 50-digit reference cases: tests/reference/dare_cases.json, or the project's shared
+/// reference when a `shared/reference` folder sits beside the checkout or above it (the file
+/// in tests/reference/ is its verbatim copy, and `tests/it/design.rs` checks the two are
+/// identical when both exist).
 pub fn reference_path() -> std::path::PathBuf {
     let manifest = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     manifest

@@ -1,12 +1,12 @@
-//! The timing model against independent references and physics: the delayed discretization
-//! against the 50-digit cases of `../shared/reference/delay_cases.json`; the truth plant's
+//! The delay model against independent references and physics: the delayed discretization
+//! against the 50-digit cases of `tests/reference/delay_cases.json`; the truth plant's
 //! actuation at an exact instant between its steps and its cutting stiffness acting
 //! continuously, against closed-form solutions; the delay margin against the loop with that
 //! much more delay, modelled exactly; and the fragile-design refusals of `design` and `run`.
 
 use crate::common;
 
-use lathe_avc::design::{LoopGain, TruthPerturbation, design, margins, perturbed_truth};
+use lathe_avc::config_design::{LoopGain, TruthPerturbation, design, margins, perturbed_truth};
 use lathe_design::linalg::spectral_radius;
 use lathe_design::model::{InputDelay, ToolActuator, discretize_delayed};
 use nalgebra::DMatrix;
@@ -322,8 +322,8 @@ fn design_refuses_a_design_unstable_on_the_screen_and_run_will_not_start_it() {
     std::fs::write(&path, &text).unwrap_or_else(|e| panic!("{e}"));
     let loaded = common::load_text(&text);
     let d = design(&loaded.config).unwrap_or_else(|e| panic!("the nominal design must exist: {e}"));
-    let robustness =
-        lathe_avc::design::Robustness::assess(&d, &loaded.config).unwrap_or_else(|e| panic!("{e}"));
+    let robustness = lathe_avc::config_design::Robustness::assess(&d, &loaded.config)
+        .unwrap_or_else(|e| panic!("{e}"));
     let unstable = robustness.unstable_points();
     assert!(
         !unstable.is_empty(),
@@ -386,7 +386,7 @@ fn over_the_in_memory_bus_an_arrival_amplifier_acts_after_the_bus_times_the_desi
     .unwrap_or_else(|e| panic!("{e}"));
     let text = common::with_line(&text, "[can]", "amplifier_apply = \"arrival\"");
     let config = common::load_text(&text);
-    let modelled = lathe_avc::timing::controller_delay(&config.config);
+    let modelled = lathe_avc::actuation_delay::controller_delay(&config.config);
     assert!(modelled.source.contains("arrival"), "{}", modelled.source);
     let d = design(&config.config).unwrap_or_else(|e| panic!("{e}"));
     assert!((d.delay.delay_s - modelled.delay_s).abs() < 1e-15);
@@ -461,9 +461,15 @@ fn the_intersample_cost_is_the_integral_of_the_displacement_over_the_tick() {
         let model = &axis.model;
         let q_x = 1.0;
         let structure = lathe_design::model::coupled_structure(&axis.structure, &axis.force);
-        let lathe_avc::design::IntersampleWeights { q, s, r } =
-            lathe_avc::design::intersample_weights(model, &structure, &axis.force, true, q_x)
-                .unwrap_or_else(|e| panic!("{e}"));
+        let lathe_avc::config_design::IntersampleWeights { q, s, r } =
+            lathe_avc::config_design::intersample_weights(
+                model,
+                &structure,
+                &axis.force,
+                true,
+                q_x,
+            )
+            .unwrap_or_else(|e| panic!("{e}"));
         let np = q.nrows();
         let ns = structure.states();
         let delay = axis.delay();

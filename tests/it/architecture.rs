@@ -496,6 +496,50 @@ fn fn_name(line: &str) -> Option<String> {
     None
 }
 
+/// Where `#[cfg(test)]` modules are, line by line: fed each line (its code, trimmed) before its
+/// braces are counted, and each closing brace after.
+#[derive(Default)]
+struct TestModules {
+    /// The brace depth of the test module the lines are in.
+    at: Option<i32>,
+    /// The line before was `#[cfg(test)]` (or an attribute after it).
+    cfg_test: bool,
+}
+
+impl TestModules {
+    /// Whether the line (at brace `depth` before it) is a test module's: its attribute, its
+    /// `mod` line, or a line inside it.
+    fn line(&mut self, trimmed: &str, depth: i32) -> bool {
+        let mut test = self.at.is_some();
+        if trimmed.starts_with("#[cfg(test)]") {
+            self.cfg_test = true;
+            test = true;
+        } else if self.cfg_test && (trimmed.starts_with("mod ") || trimmed.starts_with("pub mod "))
+        {
+            if trimmed.ends_with('{') && self.at.is_none() {
+                self.at = Some(depth);
+            }
+            self.cfg_test = false;
+            test = true;
+        } else if !trimmed.is_empty() && !trimmed.starts_with("#[") {
+            self.cfg_test = false;
+        }
+        test
+    }
+
+    /// A closing brace brought the depth to `depth`.
+    fn closed(&mut self, depth: i32) {
+        if self.at == Some(depth) {
+            self.at = None;
+        }
+    }
+
+    /// Inside a test module.
+    fn inside(&self) -> bool {
+        self.at.is_some()
+    }
+}
+
 /// Every function with a body in `text` outside `#[cfg(test)]` modules: (name, first line
 /// (1-based), lines).
 fn function_lengths(text: &str) -> Vec<(String, usize, usize)> {
@@ -506,21 +550,10 @@ fn function_lengths(text: &str) -> Vec<(String, usize, usize)> {
     let mut depth = 0i32;
     // Parentheses and brackets: a `;` inside them (`[f64; 2]`) ends no declaration.
     let mut nest = 0i32;
-    let mut test_module_at: Option<i32> = None;
-    let mut cfg_test = false;
+    let mut tests = TestModules::default();
     for (n, line) in code.lines().enumerate() {
-        let trimmed = line.trim();
-        if trimmed.starts_with("#[cfg(test)]") {
-            cfg_test = true;
-        } else if cfg_test && (trimmed.starts_with("mod ") || trimmed.starts_with("pub mod ")) {
-            if trimmed.ends_with('{') && test_module_at.is_none() {
-                test_module_at = Some(depth);
-            }
-            cfg_test = false;
-        } else if !trimmed.is_empty() && !trimmed.starts_with("#[") {
-            cfg_test = false;
-        }
-        if test_module_at.is_none()
+        tests.line(line.trim(), depth);
+        if !tests.inside()
             && let Some(name) = fn_name(line)
         {
             open.push((name, n + 1, depth, false));
@@ -530,9 +563,7 @@ fn function_lengths(text: &str) -> Vec<(String, usize, usize)> {
                 '{' => depth += 1,
                 '}' => {
                     depth -= 1;
-                    if test_module_at == Some(depth) {
-                        test_module_at = None;
-                    }
+                    tests.closed(depth);
                     if let Some((_, _, at, true)) = open.last()
                         && *at == depth
                         && let Some((name, first, _, _)) = open.pop()
@@ -590,8 +621,14 @@ fn non_test_sources() -> Vec<(String, Vec<String>)> {
     crate_source_dirs()
         .iter()
         .flat_map(|dir| code_files(dir))
-        .filter(|(path, _)| !path.ends_with("/tests.rs") && !path.contains("/tests/"))
+        .filter(|(path, _)| !is_test_file(path))
         .collect()
+}
+
+/// Whether a source file (its path relative to the workspace) is a test: a `tests.rs` file or
+/// one in a `tests/` directory.
+fn is_test_file(path: &str) -> bool {
+    path.ends_with("/tests.rs") || path.contains("/tests/")
 }
 
 #[test]
@@ -658,40 +695,22 @@ const MAX_APP_SHARE: f64 = 0.40;
 /// The lines of `text` outside `#[cfg(test)]` modules (comments and blank lines count: they are
 /// the code's to read).
 fn non_test_lines(text: &str) -> usize {
-    let code = code_only(text);
     let mut lines = 0;
     let mut depth = 0i32;
-    let mut test_module_at: Option<i32> = None;
-    let mut cfg_test = false;
-    for line in code.lines() {
-        let trimmed = line.trim();
-        let mut test_line = test_module_at.is_some();
-        if trimmed.starts_with("#[cfg(test)]") {
-            cfg_test = true;
-            test_line = true;
-        } else if cfg_test && (trimmed.starts_with("mod ") || trimmed.starts_with("pub mod ")) {
-            if trimmed.ends_with('{') && test_module_at.is_none() {
-                test_module_at = Some(depth);
-            }
-            cfg_test = false;
-            test_line = true;
-        } else if !trimmed.is_empty() && !trimmed.starts_with("#[") {
-            cfg_test = false;
+    let mut tests = TestModules::default();
+    for line in code_only(text).lines() {
+        if !tests.line(line.trim(), depth) {
+            lines += 1;
         }
         for c in line.chars() {
             match c {
                 '{' => depth += 1,
                 '}' => {
                     depth -= 1;
-                    if test_module_at == Some(depth) {
-                        test_module_at = None;
-                    }
+                    tests.closed(depth);
                 }
                 _ => {}
             }
-        }
-        if !test_line {
-            lines += 1;
         }
     }
     lines
@@ -707,10 +726,7 @@ fn lines_per_crate() -> Vec<(String, usize)> {
             walk(&root.join(&dir), &mut files);
             let lines = files
                 .iter()
-                .filter(|f| {
-                    let rel = f.strip_prefix(root).unwrap_or(f).display().to_string();
-                    !rel.ends_with("/tests.rs") && !rel.contains("/tests/")
-                })
+                .filter(|f| !is_test_file(&f.strip_prefix(root).unwrap_or(f).display().to_string()))
                 .map(|f| {
                     let text = std::fs::read_to_string(f).unwrap_or_else(|e| panic!("{e}"));
                     non_test_lines(&text)
@@ -764,4 +780,82 @@ mod other;
 "#;
     // The doc line, f (3 lines), the blank line and g.
     assert_eq!(non_test_lines(text), 6);
+}
+
+/// Every file of the repository with one of `extensions`, below `dir` (build output, the git
+/// directory and fuzz's build output left out).
+fn repository_files(
+    dir: &std::path::Path,
+    extensions: &[&str],
+    files: &mut Vec<std::path::PathBuf>,
+) {
+    for entry in std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())) {
+        let path = entry.unwrap_or_else(|e| panic!("{e}")).path();
+        let name = path.file_name().map(|n| n.to_string_lossy().to_string());
+        if path.is_dir() {
+            if !matches!(
+                name.as_deref(),
+                Some("target" | ".git" | "corpus" | "artifacts")
+            ) {
+                repository_files(&path, extensions, files);
+            }
+        } else if path
+            .extension()
+            .is_some_and(|e| extensions.iter().any(|x| e == *x))
+        {
+            files.push(path);
+        }
+    }
+}
+
+/// The comment of `line` in a file with `extension`, if it has one (`//` in Rust, `#` in TOML
+/// and shell; a marker inside a string counts too, which errs on the safe side).
+fn comment_of<'a>(line: &'a str, extension: &str) -> Option<&'a str> {
+    let marker = if extension == "rs" { "//" } else { "#" };
+    line.find(marker).map(|i| &line[i..])
+}
+
+/// A comment's path must exist in a clone of the repository: the folder of shared notes and
+/// references beside the main checkout is not in one (tests/reference/ holds the copies the
+/// tests read).
+#[test]
+fn no_comment_names_a_folder_outside_the_repository() {
+    let outside = concat!("..", "/shared");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut files = Vec::new();
+    repository_files(root, &["rs", "toml", "sh"], &mut files);
+    files.sort();
+    assert!(files.len() > 100, "only {} files found", files.len());
+    let mut found = Vec::new();
+    for file in files {
+        let extension = file
+            .extension()
+            .map_or(String::new(), |e| e.to_string_lossy().to_string());
+        let Ok(text) = std::fs::read_to_string(&file) else {
+            continue;
+        };
+        for (n, line) in text.lines().enumerate() {
+            if comment_of(line, &extension).is_some_and(|c| c.contains(outside)) {
+                let rel = file
+                    .strip_prefix(root)
+                    .unwrap_or(&file)
+                    .display()
+                    .to_string();
+                found.push(format!("{rel}:{}: {}", n + 1, line.trim()));
+            }
+        }
+    }
+    assert!(
+        found.is_empty(),
+        "comments naming {outside} (not in a clone; name the file in the repository):\n{}",
+        found.join("\n")
+    );
+}
+
+#[test]
+fn the_comment_check_reads_rust_toml_and_shell_comments() {
+    assert_eq!(comment_of("let x = 1; // why", "rs"), Some("// why"));
+    assert_eq!(comment_of("key = 1 # why", "toml"), Some("# why"));
+    assert_eq!(comment_of("echo hi # why", "sh"), Some("# why"));
+    assert_eq!(comment_of("let x = 1;", "rs"), None);
 }

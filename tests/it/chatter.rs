@@ -12,7 +12,7 @@ use lathe_design::chatter::{CutDynamics, LiftedCheck, LiftedLoop};
 fn lifted_bracket(name: &str, axis: usize, speed_rpm: f64) -> Vec<(String, f64, f64, f64)> {
     let loaded = common::shipped(name);
     let config = &loaded.config;
-    let design = lathe_avc::design::design(config).unwrap_or_else(|e| panic!("{e}"));
+    let design = lathe_avc::config_design::design(config).unwrap_or_else(|e| panic!("{e}"));
     let (axis_name, axis_config) = config.axes.iter()[axis];
     let d = &design.axes[axis];
     let opts = LobeOptions {
@@ -29,7 +29,7 @@ fn lifted_bracket(name: &str, axis: usize, speed_rpm: f64) -> Vec<(String, f64, 
         overlap: curves.overlap,
     };
     let controller = d.law().controller();
-    let delay_s = lathe_avc::timing::truth_delay(config).delay_s;
+    let delay_s = lathe_avc::actuation_delay::truth_delay(config).delay_s;
     let lp = LiftedLoop {
         controller: &controller,
         delay_s,
@@ -97,7 +97,8 @@ fn the_simulated_lathe_starts_to_chatter_within_ten_percent_of_the_lobes() {
     let speeds = [600.0, 1500.0, 2200.0, 3500.0, 5000.0, 8000.0];
     for name in ["sim.toml", "lathe-can.toml"] {
         let loaded = common::shipped(name);
-        let design = lathe_avc::design::design(&loaded.config).unwrap_or_else(|e| panic!("{e}"));
+        let design =
+            lathe_avc::config_design::design(&loaded.config).unwrap_or_else(|e| panic!("{e}"));
         let runs =
             lathe_avc::study::chatter::time_domain_check(&loaded, &design, &speeds, &[0.9, 1.1])
                 .unwrap_or_else(|e| panic!("{e}"));
@@ -141,7 +142,7 @@ fn a_pure_cutting_stiffness_has_the_single_mode_floor() {
     // 2 k zeta (1 + zeta) / K_c (K_c the stiffness per mm of depth), within 5 %.
     let loaded = common::shipped("lathe-can.toml");
     let config = &loaded.config;
-    let design = lathe_avc::design::design(config).unwrap_or_else(|e| panic!("{e}"));
+    let design = lathe_avc::config_design::design(config).unwrap_or_else(|e| panic!("{e}"));
     let lobes = lathe_avc::chatter::lobes(config, &design, &LobeOptions::DEFAULT)
         .unwrap_or_else(|e| panic!("{e}"));
     let tool = &config.axes.radial.tool;

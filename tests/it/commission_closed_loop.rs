@@ -47,7 +47,7 @@ fn closed_loop() -> &'static ClosedLoop {
 /// commissioning's forces are commanded ones).
 fn truth_prediction(c: &ClosedLoop, axis: Axis, cl: &ClosedLoopAxis) -> Vec<Complex<f64>> {
     let config = &c.config.config;
-    let design = lathe_avc::design::design(config).unwrap_or_else(|e| panic!("design: {e}"));
+    let design = lathe_avc::config_design::design(config).unwrap_or_else(|e| panic!("design: {e}"));
     let [(_, r), (_, t)] = config.axes.iter();
     let cfg = [r, t][axis.index()];
     let (_, controlled) = compliances(
@@ -136,15 +136,15 @@ fn the_design_models_prediction_is_not_what_the_loop_does_on_this_machine() {
 #[test]
 fn the_closed_loop_run_stays_within_its_bounds_and_counts_its_machine_time() {
     let c = closed_loop();
-    let (plan, limited) = c
+    let (excitation, limited) = c
         .result
         .closed_loop
         .as_ref()
-        .unwrap_or_else(|| panic!("no closed-loop plan"));
+        .unwrap_or_else(|| panic!("no closed-loop excitation"));
     let limit = c.config.config.supervisor.vibration_limit_m;
     for i in 0..2 {
-        let rms_bound =
-            plan.worst_displacement_m[i] / lathe_avc::commission::excitation::DISPLACEMENT_CREST;
+        let rms_bound = excitation.worst_displacement_m[i]
+            / lathe_avc::commission::excitation::DISPLACEMENT_CREST;
         assert!(
             rms_bound <= 0.5 * limit * (1.0 + 1e-9),
             "axis {i}: {rms_bound} m RMS planned"
@@ -152,7 +152,7 @@ fn the_closed_loop_run_stays_within_its_bounds_and_counts_its_machine_time() {
     }
     assert_eq!(*limited, 0, "the force limit or stroke guard cut the sum");
     let rate = c.config.config.controller.loop_rate_hz;
-    let cycles = c.result.plan.cycles() + plan.cycles();
+    let cycles = c.result.excitation.cycles() + excitation.cycles();
     assert!((c.result.machine_time_s - cycles as f64 / rate).abs() < 1e-9);
 }
 
@@ -207,7 +207,7 @@ fn report_file(c: &ClosedLoop, name: &str, open_loop_only: bool) -> std::path::P
 
 /// The lobes of `config` from the report at `path`.
 fn frf_lobes(config: &LoadedConfig, path: &std::path::Path) -> Vec<(AxisLobes, FrfCompliances)> {
-    let design = lathe_avc::design::design(&config.config).unwrap_or_else(|e| panic!("{e}"));
+    let design = lathe_avc::config_design::design(&config.config).unwrap_or_else(|e| panic!("{e}"));
     let report = lobes::read(path).unwrap_or_else(|e| panic!("{e}"));
     lobes::frf_lobes(
         &config.config,
@@ -223,7 +223,7 @@ fn frf_lobes(config: &LoadedConfig, path: &std::path::Path) -> Vec<(AxisLobes, F
 /// over `band_hz`, passive and controlled.
 fn truth_floors_at_the_probe(c: &ClosedLoop, axis: Axis, band_hz: (f64, f64)) -> [f64; 2] {
     let config = &c.config.config;
-    let design = lathe_avc::design::design(config).unwrap_or_else(|e| panic!("design: {e}"));
+    let design = lathe_avc::config_design::design(config).unwrap_or_else(|e| panic!("design: {e}"));
     let [(_, r), (_, t)] = config.axes.iter();
     let (cfg, d) = ([r, t][axis.index()], &design.axes[axis.index()]);
     let gain = 1.0 - cfg.actuator.hysteresis_fraction;
@@ -246,7 +246,7 @@ fn the_lobes_of_the_measured_compliances_are_the_truths_at_the_probe() {
     let path = report_file(c, "lobes-frf", false);
     let truth = lathe_avc::chatter::lobes(
         &c.config.config,
-        &lathe_avc::design::design(&c.config.config).unwrap_or_else(|e| panic!("{e}")),
+        &lathe_avc::config_design::design(&c.config.config).unwrap_or_else(|e| panic!("{e}")),
         &LobeOptions {
             source: LobeSource::Truth,
             ..LobeOptions::DEFAULT

@@ -184,7 +184,7 @@ fn a_force_model_file_is_read_relative_to_the_config() {
 fn a_force_model_at_another_rate_is_resampled() {
     let text = SIM.replace("sample_rate_hz = 10000.0            # Hz [assumption] the paper gives none; taken equal to the loop rate", "sample_rate_hz = 20000.0");
     let loaded = load(&text).unwrap_or_else(|e| panic!("{e}"));
-    let d = lathe_avc::design::design(&loaded.config).unwrap_or_else(|e| panic!("{e}"));
+    let d = lathe_avc::config_design::design(&loaded.config).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(d.axes[0].force.resampled_from_hz, Some(20_000.0));
     // Resampling to half the rate squares the poles: moduli 0.98762^2 and 0.67431^2.
     let moduli = common::force_pole_moduli(&d.axes[0]);
@@ -201,7 +201,7 @@ fn a_force_model_without_a_zoh_equivalent_is_refused_clearly() {
     let text = SIM.replace("sample_rate_hz = 10000.0            # Hz [assumption] the paper gives none; taken equal to the loop rate", "sample_rate_hz = 20000.0")
         .replacen("a = [[1.145, -0.7, 0.5651, -0.4435]", "a = [[-0.5, 0.0, 0.0, 0.0]", 1);
     let loaded = load(&text).unwrap_or_else(|e| panic!("{e}"));
-    let err = lathe_avc::design::design(&loaded.config)
+    let err = lathe_avc::config_design::design(&loaded.config)
         .err()
         .map(|e| e.to_string())
         .unwrap_or_default();

@@ -1,5 +1,5 @@
 //! The DARE solver and the ZOH discretization against the 50-digit references in
-//! `../shared/reference/dare_cases.json` (read at run time), plus the solver's error cases.
+//! `tests/reference/dare_cases.json` (read at run time), plus the solver's error cases.
 //!
 //! Accuracy measures: relative error ||X - X_ref||_F / ||X_ref||_F, the same for K, and the
 //! largest distance between matched closed-loop eigenvalues.

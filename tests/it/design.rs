@@ -1,10 +1,10 @@
 //! The design pipeline against independent references: the plant's ZOH model, dlqr and dlqe at
-//! 10 kHz (computed at 50 digits, ../shared/reference/dare_cases.json), the published force
+//! 10 kHz (computed at 50 digits, tests/reference/dare_cases.json), the published force
 //! model's poles, and the structure of the literal and coupled augmentations.
 
 use crate::common;
 
-use lathe_avc::design::{design, margins};
+use lathe_avc::config_design::{design, margins};
 use lathe_design::model::Augmentation;
 use lathe_design::model::ToolActuator;
 use nalgebra::DMatrix;
@@ -245,7 +245,7 @@ fn the_screen_corners_are_reported_beside_the_gated_points() {
     for name in ["sim.toml", "lathe-can-sync.toml", "el-sinawi-2011.toml"] {
         let loaded = common::shipped(name);
         let d = design(&loaded.config).unwrap_or_else(|e| panic!("{name}: {e}"));
-        let r = lathe_avc::design::Robustness::assess(&d, &loaded.config)
+        let r = lathe_avc::config_design::Robustness::assess(&d, &loaded.config)
             .unwrap_or_else(|e| panic!("{name}: {e}"));
         assert!(
             r.require_stable().is_ok(),

@@ -127,14 +127,14 @@ fn truth_modes_scaled(factor: f64) -> String {
 
 #[test]
 fn the_design_never_reads_the_truths_machine_modes() {
-    let a = lathe_avc::design::design(&common::default_config().config)
+    let a = lathe_avc::config_design::design(&common::default_config().config)
         .unwrap_or_else(|e| panic!("{e}"));
     let shifted = common::load_text(&truth_modes_scaled(1.05));
     assert_ne!(
         shifted.config.axes.radial.machine_modes[0].frequency_hz,
         common::default_config().config.axes.radial.machine_modes[0].frequency_hz
     );
-    let b = lathe_avc::design::design(&shifted.config).unwrap_or_else(|e| panic!("{e}"));
+    let b = lathe_avc::config_design::design(&shifted.config).unwrap_or_else(|e| panic!("{e}"));
     for (x, y) in a.axes.iter().zip(&b.axes) {
         assert_eq!(x.regulator_gain, y.regulator_gain);
         assert_eq!(x.filter_gain, y.filter_gain);

@@ -11,6 +11,7 @@ mod common;
 #[path = "../common/pty.rs"]
 mod pty;
 
+mod actuation_delay;
 mod architecture;
 mod backend;
 mod can_loop;
@@ -41,5 +42,4 @@ mod study;
 mod systemd;
 mod telemetry_ipc;
 mod telemetry_unit;
-mod timing;
 mod warnings;

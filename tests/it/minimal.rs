@@ -6,7 +6,7 @@
 use crate::common;
 
 use lathe_avc::config::LoadedConfig;
-use lathe_avc::design::design;
+use lathe_avc::config_design::design;
 use lathe_avc::study::{StudyOptions, run_study};
 use lathe_design::linalg::solve_dare;
 use lathe_design::model::{

@@ -105,10 +105,10 @@ fn the_plan_stays_on_the_bus_and_names_a_robust_best() {
         .iter()
         .find(|c| c.cycle == CycleMode::Sync && c.loop_rate_hz == 2800.0)
         .unwrap_or_else(|| panic!("2800 Hz is a candidate"));
-    let d = lathe_avc::design::design(&loaded.config).unwrap_or_else(|e| panic!("{e}"));
+    let d = lathe_avc::config_design::design(&loaded.config).unwrap_or_else(|e| panic!("{e}"));
     assert!((sync_2800.actuation_delay_s - d.delay.delay_s).abs() < 1e-15);
-    let r =
-        lathe_avc::design::Robustness::assess(&d, &loaded.config).unwrap_or_else(|e| panic!("{e}"));
+    let r = lathe_avc::config_design::Robustness::assess(&d, &loaded.config)
+        .unwrap_or_else(|e| panic!("{e}"));
     for (a, r) in sync_2800.axes.iter().zip(&r.axes) {
         assert_eq!(
             a.predicted_reduction_percent,

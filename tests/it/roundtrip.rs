@@ -167,7 +167,7 @@ fn round_trip(dir: &Path, csv: &Path, kind: &str, bounds: &Bounds, kienzle_n_per
 
     // Design and study through the library, on the same file.
     let loaded = config::load_file(&config_path).expect("config loads");
-    let design = lathe_avc::design::design(&loaded.config).expect("design");
+    let design = lathe_avc::config_design::design(&loaded.config).expect("design");
     let axis = &design.axes[0];
     let radius =
         |poles: &[nalgebra::Complex<f64>]| poles.iter().map(|z| z.norm()).fold(0.0, f64::max);

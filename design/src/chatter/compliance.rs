@@ -19,8 +19,8 @@
 //! the holder, the probe's reading), what commissioning measures through the actuator; with
 //! the probe on the holder and no tool mode the two are one.
 
-use crate::design::ControllerSystem;
 use crate::model::{ContinuousStructure, InputDelay, ModelError, Structure, discretize_delayed};
+use crate::plqg::ControllerSystem;
 use nalgebra::{Complex, DMatrix};
 use std::f64::consts::PI;
 

@@ -16,9 +16,9 @@
 //! for a few speeds, not a grid (8000 rev/min at 40 kHz: about 640 states).
 
 use super::lobes::CutDynamics;
-use crate::design::ControllerSystem;
 use crate::linalg::{self, LinalgError};
 use crate::model::{InputDelay, ModelError, Structure};
+use crate::plqg::ControllerSystem;
 use nalgebra::{DMatrix, DVector};
 
 /// The controlled loop of the check (None in [`LiftedCheck::new`]: the passive tool).

@@ -1,6 +1,6 @@
 //! The discrete algebraic Riccati equation (DARE) for LQR and steady-state Kalman design.
 //!
-//! Convention (that of `../shared/reference/dare_cases.json`, MATLAB `idare`, scipy
+//! Convention (that of `tests/reference/dare_cases.json`, MATLAB `idare`, scipy
 //! `solve_discrete_are`):
 //!
 //! A'XA - X - (A'XB + S)(R + B'XB)^-1 (B'XA + S') + Q = 0,

@@ -120,7 +120,7 @@ fn force_limits_within_rpdo(
     }
 }
 
-/// The delay of the CAN cycle (the `timing` module's documentation).
+/// The delay of the CAN cycle (the documentation of `crate::actuation_delay`).
 fn can_delay(config: &Config) -> ActuationDelay {
     let can = config.can_config();
     let period_s = 1.0 / config.controller.loop_rate_hz;

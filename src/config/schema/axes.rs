@@ -270,10 +270,10 @@ pub struct LqgConfig {
     /// `process_noise_force_N`: standard deviation of the white force noise per tick, N.
     #[serde(rename = "process_noise_force_N")]
     pub process_noise_force_n: f64,
-    /// Removed key (now `[axes.<axis>.disturbance_model]`); refused with a message.
+    /// A removed key, refused with a message that names `[axes.<axis>.disturbance_model]`.
     #[serde(default, skip_serializing)]
     pub disturbance_time_constant_s: Option<toml::Value>,
-    /// Removed key (now `[axes.<axis>.disturbance_model]`); refused with a message.
+    /// A removed key, refused with a message that names `[axes.<axis>.disturbance_model]`.
     #[serde(rename = "disturbance_sigma_N", default, skip_serializing)]
     pub disturbance_sigma_n: Option<toml::Value>,
     /// `measurement_noise_m`: standard deviation of the probe noise the filter assumes, m.

@@ -318,6 +318,21 @@ impl Default for TelemetryConfig {
     }
 }
 
+impl TelemetryConfig {
+    /// The ring settings of `[telemetry]` (the transport is lathe-telemetry's).
+    pub fn ring_config(&self) -> lathe_telemetry::RingConfig {
+        lathe_telemetry::RingConfig {
+            decimation: self.decimation,
+            ring_capacity: self.ring_capacity,
+        }
+    }
+
+    /// The publisher settings of `[telemetry]` (the default drain period).
+    pub fn publisher_config(&self) -> lathe_telemetry::PublisherConfig {
+        lathe_telemetry::PublisherConfig::new(&self.service_name)
+    }
+}
+
 /// `[gateway]`: the OPC UA gateway, a separate process (`lathe-avc gateway`).
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -415,4 +430,17 @@ fn default_service() -> String {
 }
 fn default_ring() -> u32 {
     16384
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ring_defaults_agree_with_the_configuration_defaults() {
+        assert_eq!(
+            TelemetryConfig::default().ring_config(),
+            lathe_telemetry::RingConfig::default()
+        );
+    }
 }

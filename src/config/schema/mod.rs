@@ -74,7 +74,7 @@ pub struct ControllerConfig {
     /// `actuation_delay_s`: time from the probe's sampling instant to the force taking effect,
     /// s, or `"measured"`: the p99 of `sample_to_command_us` in `calibration_summary_file` plus
     /// the RPDO's wire time and the amplifier's processing time. Absent: derived from the
-    /// backend (see [`crate::timing`]).
+    /// backend (see [`crate::actuation_delay`]).
     #[serde(default)]
     pub actuation_delay_s: Option<DelaySetting>,
     /// `calibration_summary_file`: the `run --summary` JSON of a calibration run on this bus
@@ -85,8 +85,8 @@ pub struct ControllerConfig {
     /// s, and where it came from.
     #[serde(skip)]
     pub measured_sample_to_command: Option<(f64, String)>,
-    /// Removed key (the disturbance model is now `[axes.<axis>.disturbance_model]`); kept
-    /// only to refuse it with a message that says so.
+    /// A removed key, kept only to refuse it with a message that names its successor (the
+    /// disturbance model is `[axes.<axis>.disturbance_model]`).
     #[serde(default, skip_serializing)]
     pub disturbance_state: Option<toml::Value>,
 }

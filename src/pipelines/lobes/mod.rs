@@ -5,7 +5,7 @@
 
 use crate::chatter::{AxisCurves, AxisLobes, LobeOptions, OperatingPoint, axis_curves};
 use crate::config::Config;
-use crate::design::Design;
+use crate::config_design::Design;
 use lathe_design::chatter::Lobes;
 use lathe_design::model::ModelError;
 use lathe_plot::{Marker, PanelSpec, write_figure};

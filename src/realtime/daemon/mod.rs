@@ -58,7 +58,7 @@ pub struct RunOptions {
 pub enum DaemonError {
     /// The design failed.
     #[error(transparent)]
-    Design(#[from] crate::design::DesignError),
+    Design(#[from] crate::config_design::DesignError),
     /// The controller could not be built.
     #[error(transparent)]
     Control(#[from] lathe_control::ControlError),

@@ -4,7 +4,7 @@
 use super::{DaemonError, RunOptions};
 use crate::config::LoadedConfig;
 use crate::config::backend::{self, BackendError, BuildRequest, Truth};
-use crate::design::design;
+use crate::config_design::design;
 use lathe_control::{AxisLimits, Controller, Supervisor, SupervisorSettings};
 use lathe_hal::Hal;
 
@@ -53,18 +53,18 @@ pub fn prepare_with(
 }
 
 /// The controller the daemon runs: the design of `config`, refused when some point of its
-/// mismatch screen is unstable ([`crate::design::Robustness`]).
+/// mismatch screen is unstable ([`crate::config_design::Robustness`]).
 pub fn robust_controller(config: &crate::config::Config) -> Result<Controller, DaemonError> {
     let d = design(config)?;
     for axis in &d.axes {
-        if let Some(text) = crate::design::force_reduction_text(axis) {
+        if let Some(text) = crate::config_design::force_reduction_text(axis) {
             tracing::info!(
                 "{}: force model reduced to a minimal realization: {text}",
                 axis.name
             );
         }
     }
-    crate::design::Robustness::assess(&d, config)?.require_stable()?;
+    crate::config_design::Robustness::assess(&d, config)?.require_stable()?;
     match crate::chatter::lobes(config, &d, &crate::chatter::LobeOptions::DEFAULT) {
         Ok(lobes) => crate::config::show_warnings(&crate::chatter::chatter_warnings(&lobes)),
         Err(e) => tracing::warn!("the configured cut against the lobes could not be checked: {e}"),

@@ -26,16 +26,15 @@ pub(super) fn start_telemetry(
     passive: bool,
     chatter: &Arc<lathe_control::chatter_detector::ChatterShared>,
 ) -> Result<TelemetryStart, DaemonError> {
-    use crate::telemetry::{publisher_config, ring_config};
     use lathe_telemetry::{LoopTelemetry, TelemetryError, spawn_publisher, telemetry_channel};
     if !config.telemetry.enabled {
         return Ok((Box::new(NoTelemetry), None));
     }
     let started =
-        telemetry_channel(&ring_config(&config.telemetry)).and_then(|(producer, consumer)| {
+        telemetry_channel(&config.telemetry.ring_config()).and_then(|(producer, consumer)| {
             let stop = Arc::new(AtomicBool::new(false));
             let handle = spawn_publisher(
-                publisher_config(&config.telemetry),
+                config.telemetry.publisher_config(),
                 consumer,
                 Arc::clone(&stop),
             )?;

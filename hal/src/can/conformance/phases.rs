@@ -20,7 +20,7 @@ const NODES: [Node; 2] = [Node::Probe, Node::Amplifier];
 
 /// What every phase needs: the bus's time limits and the force step with the deflection it
 /// should cause.
-struct Plan {
+struct Setup {
     can: CanConfig,
     hb_period_ns: u64,
     hb_timeout_ns: u64,
@@ -38,7 +38,7 @@ pub(super) fn run_all<I: CanIo>(
     deflection: [f64; AXES],
 ) -> Result<Vec<CheckResult>, String> {
     let can = kit.can.clone();
-    let plan = Plan {
+    let setup = Setup {
         hb_period_ns: u64::from(can.heartbeat_period_ms) * 1_000_000,
         hb_timeout_ns: u64::from(can.heartbeat_timeout_ms) * 1_000_000,
         can,
@@ -46,26 +46,26 @@ pub(super) fn run_all<I: CanIo>(
         deflection,
     };
     let mut c = Checks(Vec::new());
-    if !presence(kit, &mut c, &plan)? {
+    if !presence(kit, &mut c, &setup)? {
         return Ok(c.0);
     }
-    reset_to_boot_up(kit, &mut c, &plan)?;
-    heartbeat_period(kit, &mut c, &plan)?;
+    reset_to_boot_up(kit, &mut c, &setup)?;
+    heartbeat_period(kit, &mut c, &setup)?;
     silent_when_not_operational(kit, &mut c)?;
-    start(kit, &mut c, &plan)?;
-    let baseline = at_rest(kit, &mut c, &plan)?;
+    start(kit, &mut c, &setup)?;
+    let baseline = at_rest(kit, &mut c, &setup)?;
     for axis in 0..AXES {
-        force_step(kit, &mut c, &plan, axis, &baseline)?;
+        force_step(kit, &mut c, &setup, axis, &baseline)?;
     }
-    amplifier_reset(kit, &mut c, &plan, &baseline)?;
-    stop(kit, &mut c, &plan)?;
+    amplifier_reset(kit, &mut c, &setup, &baseline)?;
+    stop(kit, &mut c, &setup)?;
     whole_run(kit, &mut c);
     Ok(c.0)
 }
 
 /// Presence: a heartbeat from each node, in whatever state it is. False when one is missing
 /// (nothing else can be checked then).
-fn presence<I: CanIo>(kit: &mut Kit<I>, c: &mut Checks, p: &Plan) -> Result<bool, String> {
+fn presence<I: CanIo>(kit: &mut Kit<I>, c: &mut Checks, p: &Setup) -> Result<bool, String> {
     let t0 = kit.now();
     let deadline = t0 + p.hb_timeout_ns;
     while NODES.iter().any(|&n| kit.state_since(n, t0).is_empty()) && kit.now() < deadline {
@@ -91,7 +91,7 @@ fn presence<I: CanIo>(kit: &mut Kit<I>, c: &mut Checks, p: &Plan) -> Result<bool
 /// within the heartbeat timeout).
 fn command_all<I: CanIo>(
     kit: &mut Kit<I>,
-    p: &Plan,
+    p: &Setup,
     command: NmtCommand,
     state: NmtState,
 ) -> Result<Vec<Option<u64>>, String> {
@@ -113,7 +113,7 @@ fn reaction_us(times: &[Option<u64>]) -> String {
 }
 
 /// NMT reset: boot-up, then pre-operational, with its heartbeat.
-fn reset_to_boot_up<I: CanIo>(kit: &mut Kit<I>, c: &mut Checks, p: &Plan) -> Result<(), String> {
+fn reset_to_boot_up<I: CanIo>(kit: &mut Kit<I>, c: &mut Checks, p: &Setup) -> Result<(), String> {
     let boot = command_all(kit, p, NmtCommand::ResetNode, NmtState::BootUp)?;
     c.add(
         "nmt.reset.bootup",
@@ -126,7 +126,7 @@ fn reset_to_boot_up<I: CanIo>(kit: &mut Kit<I>, c: &mut Checks, p: &Plan) -> Res
 }
 
 /// Heartbeat period, in pre-operational.
-fn heartbeat_period<I: CanIo>(kit: &mut Kit<I>, c: &mut Checks, p: &Plan) -> Result<(), String> {
+fn heartbeat_period<I: CanIo>(kit: &mut Kit<I>, c: &mut Checks, p: &Setup) -> Result<(), String> {
     let t_hb = kit.now();
     let window_ns = (12 * p.hb_period_ns).max(1_000_000_000);
     kit.idle_until(t_hb + window_ns)?;
@@ -184,7 +184,7 @@ fn silent_when_not_operational<I: CanIo>(kit: &mut Kit<I>, c: &mut Checks) -> Re
 }
 
 /// NMT start: both operational, and (recommended) at once.
-fn start<I: CanIo>(kit: &mut Kit<I>, c: &mut Checks, p: &Plan) -> Result<(), String> {
+fn start<I: CanIo>(kit: &mut Kit<I>, c: &mut Checks, p: &Setup) -> Result<(), String> {
     let started = command_all(kit, p, NmtCommand::Start, NmtState::Operational)?;
     c.add(
         "nmt.start",
@@ -207,7 +207,7 @@ fn start<I: CanIo>(kit: &mut Kit<I>, c: &mut Checks, p: &Plan) -> Result<(), Str
 }
 
 /// At rest: the SYNC/TPDO cycle, counters, latency; returns the baseline.
-fn at_rest<I: CanIo>(kit: &mut Kit<I>, c: &mut Checks, p: &Plan) -> Result<Baseline, String> {
+fn at_rest<I: CanIo>(kit: &mut Kit<I>, c: &mut Checks, p: &Setup) -> Result<Baseline, String> {
     let before_extra = kit.extra_tpdos;
     let rest = kit.run(HOLD_CYCLES, Some(([0.0; AXES], false)))?;
     let missing = rest.iter().filter(|a| a.is_none()).count();
@@ -269,7 +269,7 @@ fn tpdo_counters_and_status(c: &mut Checks, rest: &[Option<Answer>], missing: us
 }
 
 /// The force step on `axis` alone.
-fn step_force(p: &Plan, axis: usize) -> [f64; AXES] {
+fn step_force(p: &Setup, axis: usize) -> [f64; AXES] {
     let mut f = [0.0; AXES];
     f[axis] = p.force[axis];
     f
@@ -280,7 +280,7 @@ fn step_force(p: &Plan, axis: usize) -> [f64; AXES] {
 fn force_step<I: CanIo>(
     kit: &mut Kit<I>,
     c: &mut Checks,
-    p: &Plan,
+    p: &Setup,
     axis: usize,
     baseline: &Baseline,
 ) -> Result<(), String> {
@@ -322,7 +322,7 @@ fn force_step<I: CanIo>(
 /// When the radial step acts. The RPDO after SYNC k: in sync mode it acts at SYNC k+1, after
 /// sample k+1 was taken, so sample k+1 shows nothing and k+2 the step; on arrival it acts
 /// before SYNC k+1 (when the delay is under a period).
-fn apply_timing(c: &mut Checks, p: &Plan, step: &[Option<Answer>], baseline: &Baseline) {
+fn apply_timing(c: &mut Checks, p: &Setup, step: &[Option<Answer>], baseline: &Baseline) {
     let dev = |j: usize| {
         step.get(j)
             .copied()
@@ -388,7 +388,7 @@ fn counter_error<I: CanIo>(kit: &mut Kit<I>, c: &mut Checks, f: [f64; AXES]) -> 
 fn rpdo_timeout<I: CanIo>(
     kit: &mut Kit<I>,
     c: &mut Checks,
-    p: &Plan,
+    p: &Setup,
     f: [f64; AXES],
     baseline: &Baseline,
 ) -> Result<(), String> {
@@ -438,7 +438,7 @@ fn rpdo_timeout<I: CanIo>(
 fn amplifier_reset<I: CanIo>(
     kit: &mut Kit<I>,
     c: &mut Checks,
-    p: &Plan,
+    p: &Setup,
     baseline: &Baseline,
 ) -> Result<(), String> {
     let f = step_force(p, 0);
@@ -485,7 +485,7 @@ fn amplifier_reset<I: CanIo>(
 }
 
 /// NMT stop: stopped, and the probe silent.
-fn stop<I: CanIo>(kit: &mut Kit<I>, c: &mut Checks, p: &Plan) -> Result<(), String> {
+fn stop<I: CanIo>(kit: &mut Kit<I>, c: &mut Checks, p: &Setup) -> Result<(), String> {
     kit.run(5, Some(([0.0; AXES], false)))?;
     let stopped = command_all(kit, p, NmtCommand::Stop, NmtState::Stopped)?;
     kit.idle_ms(5)?;
