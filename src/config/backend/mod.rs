@@ -4,8 +4,9 @@
 //! resource only one daemon may drive, and what `commission` needs of it. Everything else asks
 //! the room ([`of`]) and never matches on the backend's name.
 //!
-//! The built-in backends are [`sim`] and [`socketcan`]; a backend from outside the crate (a
-//! test's, a product's) joins with [`register`] and is then selected by its name like them.
+//! The built-in backends are `sim` (sim.rs) and `socketcan` (socketcan.rs); a backend from
+//! outside the crate (a test's, a product's) joins with [`register`] and is then selected by its
+//! name like them.
 //!
 //! The room is part of `config` because the configuration's validation asks it (the backends'
 //! own rules are checked on load); it depends on nothing above `config`. What it needs of the
