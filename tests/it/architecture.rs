@@ -47,6 +47,9 @@ const RULES: &[Rule] = &[
             "lathe-gateway",
             "async-opcua",
             "tokio",
+            "lathe-commission",
+            "lathe-plot",
+            "lathe-identify",
         ],
     },
     // The OPC UA gateway: off the control thread's side of the line, no design numerics, no
@@ -62,6 +65,9 @@ const RULES: &[Rule] = &[
             "crossterm",
             "clap",
             "lathe-avc",
+            "lathe-commission",
+            "lathe-plot",
+            "lathe-identify",
         ],
     },
     Rule {
@@ -74,6 +80,10 @@ const RULES: &[Rule] = &[
             "toml",
             "lathe-telemetry",
             "lathe-avc",
+            "lathe-commission",
+            "lathe-plot",
+            "lathe-identify",
+            "plotters",
         ],
     },
     // Identification, spectra and the DAQ reader: numerics for the app's commands, which keep
@@ -145,6 +155,12 @@ const RULES: &[Rule] = &[
             "lathe-gateway",
             "async-opcua",
             "tokio",
+            "lathe-commission",
+            "lathe-plot",
+            "lathe-identify",
+            "plotters",
+            "clap",
+            "iceoryx2",
         ],
     },
 ];
