@@ -28,6 +28,9 @@ const RULES: &[Rule] = &[
             "lathe-telemetry",
             "lathe-avc",
             "lathe-gateway",
+            "lathe-identify",
+            "lathe-commission",
+            "lathe-plot",
             "async-opcua",
             "tokio",
         ],
@@ -44,6 +47,9 @@ const RULES: &[Rule] = &[
             "lathe-gateway",
             "async-opcua",
             "tokio",
+            "lathe-commission",
+            "lathe-plot",
+            "lathe-identify",
         ],
     },
     // The OPC UA gateway: off the control thread's side of the line, no design numerics, no
@@ -59,6 +65,9 @@ const RULES: &[Rule] = &[
             "crossterm",
             "clap",
             "lathe-avc",
+            "lathe-commission",
+            "lathe-plot",
+            "lathe-identify",
         ],
     },
     Rule {
@@ -71,6 +80,10 @@ const RULES: &[Rule] = &[
             "toml",
             "lathe-telemetry",
             "lathe-avc",
+            "lathe-commission",
+            "lathe-plot",
+            "lathe-identify",
+            "plotters",
         ],
     },
     // Identification, spectra and the DAQ reader: numerics for the app's commands, which keep
@@ -79,12 +92,53 @@ const RULES: &[Rule] = &[
         krate: "lathe-identify",
         never: &[
             "plotters",
+            "lathe-plot",
             "clap",
             "iceoryx2",
             "ratatui",
             "crossterm",
             "lathe-avc",
             "lathe-control",
+            "lathe-telemetry",
+            "lathe-gateway",
+            "async-opcua",
+            "tokio",
+        ],
+    },
+    // The commissioning numerics (excitation, FRF, plant fit, compliances, noise floor): the
+    // app's `commission` runs them through the HAL and writes their report and figures.
+    Rule {
+        krate: "lathe-commission",
+        never: &[
+            "plotters",
+            "lathe-plot",
+            "clap",
+            "toml",
+            "iceoryx2",
+            "ratatui",
+            "crossterm",
+            "lathe-avc",
+            "lathe-telemetry",
+            "lathe-gateway",
+            "async-opcua",
+            "tokio",
+        ],
+    },
+    // The figures: traces in, PNG and SVG out; nothing of the lathe.
+    Rule {
+        krate: "lathe-plot",
+        never: &[
+            "clap",
+            "toml",
+            "iceoryx2",
+            "ratatui",
+            "crossterm",
+            "lathe-avc",
+            "lathe-hal",
+            "lathe-control",
+            "lathe-design",
+            "lathe-identify",
+            "lathe-commission",
             "lathe-telemetry",
             "lathe-gateway",
             "async-opcua",
@@ -101,6 +155,12 @@ const RULES: &[Rule] = &[
             "lathe-gateway",
             "async-opcua",
             "tokio",
+            "lathe-commission",
+            "lathe-plot",
+            "lathe-identify",
+            "plotters",
+            "clap",
+            "iceoryx2",
         ],
     },
 ];
@@ -163,6 +223,8 @@ fn the_crates_depend_only_in_the_allowed_direction() {
         "lathe-telemetry",
         "lathe-hal",
         "lathe-identify",
+        "lathe-commission",
+        "lathe-plot",
     ] {
         assert!(app.contains_key(krate), "lathe-avc does not use {krate}");
     }
@@ -450,6 +512,50 @@ fn fn_name(line: &str) -> Option<String> {
     None
 }
 
+/// Where `#[cfg(test)]` modules are, line by line: fed each line (its code, trimmed) before its
+/// braces are counted, and each closing brace after.
+#[derive(Default)]
+struct TestModules {
+    /// The brace depth of the test module the lines are in.
+    at: Option<i32>,
+    /// The line before was `#[cfg(test)]` (or an attribute after it).
+    cfg_test: bool,
+}
+
+impl TestModules {
+    /// Whether the line (at brace `depth` before it) is a test module's: its attribute, its
+    /// `mod` line, or a line inside it.
+    fn line(&mut self, trimmed: &str, depth: i32) -> bool {
+        let mut test = self.at.is_some();
+        if trimmed.starts_with("#[cfg(test)]") {
+            self.cfg_test = true;
+            test = true;
+        } else if self.cfg_test && (trimmed.starts_with("mod ") || trimmed.starts_with("pub mod "))
+        {
+            if trimmed.ends_with('{') && self.at.is_none() {
+                self.at = Some(depth);
+            }
+            self.cfg_test = false;
+            test = true;
+        } else if !trimmed.is_empty() && !trimmed.starts_with("#[") {
+            self.cfg_test = false;
+        }
+        test
+    }
+
+    /// A closing brace brought the depth to `depth`.
+    fn closed(&mut self, depth: i32) {
+        if self.at == Some(depth) {
+            self.at = None;
+        }
+    }
+
+    /// Inside a test module.
+    fn inside(&self) -> bool {
+        self.at.is_some()
+    }
+}
+
 /// Every function with a body in `text` outside `#[cfg(test)]` modules: (name, first line
 /// (1-based), lines).
 fn function_lengths(text: &str) -> Vec<(String, usize, usize)> {
@@ -460,21 +566,10 @@ fn function_lengths(text: &str) -> Vec<(String, usize, usize)> {
     let mut depth = 0i32;
     // Parentheses and brackets: a `;` inside them (`[f64; 2]`) ends no declaration.
     let mut nest = 0i32;
-    let mut test_module_at: Option<i32> = None;
-    let mut cfg_test = false;
+    let mut tests = TestModules::default();
     for (n, line) in code.lines().enumerate() {
-        let trimmed = line.trim();
-        if trimmed.starts_with("#[cfg(test)]") {
-            cfg_test = true;
-        } else if cfg_test && (trimmed.starts_with("mod ") || trimmed.starts_with("pub mod ")) {
-            if trimmed.ends_with('{') && test_module_at.is_none() {
-                test_module_at = Some(depth);
-            }
-            cfg_test = false;
-        } else if !trimmed.is_empty() && !trimmed.starts_with("#[") {
-            cfg_test = false;
-        }
-        if test_module_at.is_none()
+        tests.line(line.trim(), depth);
+        if !tests.inside()
             && let Some(name) = fn_name(line)
         {
             open.push((name, n + 1, depth, false));
@@ -484,9 +579,7 @@ fn function_lengths(text: &str) -> Vec<(String, usize, usize)> {
                 '{' => depth += 1,
                 '}' => {
                     depth -= 1;
-                    if test_module_at == Some(depth) {
-                        test_module_at = None;
-                    }
+                    tests.closed(depth);
                     if let Some((_, _, at, true)) = open.last()
                         && *at == depth
                         && let Some((name, first, _, _)) = open.pop()
@@ -516,22 +609,42 @@ fn function_lengths(text: &str) -> Vec<(String, usize, usize)> {
     found
 }
 
+/// The source directory of every crate of the workspace (Cargo.toml's members; the examples are
+/// third parties' code, not the project's).
+fn crate_source_dirs() -> Vec<String> {
+    let manifest = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/Cargo.toml"))
+        .unwrap_or_else(|e| panic!("Cargo.toml: {e}"));
+    let manifest: toml::Table = manifest
+        .parse()
+        .unwrap_or_else(|e| panic!("Cargo.toml: {e}"));
+    let members = manifest["workspace"]["members"]
+        .as_array()
+        .unwrap_or_else(|| panic!("Cargo.toml: no workspace.members"));
+    members
+        .iter()
+        .filter_map(|m| m.as_str())
+        .filter(|m| !m.starts_with("examples/"))
+        .map(|m| match m {
+            "." => "src".to_string(),
+            m => format!("{m}/src"),
+        })
+        .collect()
+}
+
 /// The workspace's source files outside tests (the `tests.rs` files and `tests/` directories
 /// are tests).
 fn non_test_sources() -> Vec<(String, Vec<String>)> {
-    [
-        "src",
-        "hal/src",
-        "control/src",
-        "telemetry/src",
-        "design/src",
-        "gateway/src",
-        "identify/src",
-    ]
-    .into_iter()
-    .flat_map(code_files)
-    .filter(|(path, _)| !path.ends_with("/tests.rs") && !path.contains("/tests/"))
-    .collect()
+    crate_source_dirs()
+        .iter()
+        .flat_map(|dir| code_files(dir))
+        .filter(|(path, _)| !is_test_file(path))
+        .collect()
+}
+
+/// Whether a source file (its path relative to the workspace) is a test: a `tests.rs` file or
+/// one in a `tests/` directory.
+fn is_test_file(path: &str) -> bool {
+    path.ends_with("/tests.rs") || path.contains("/tests/")
 }
 
 #[test]
@@ -588,4 +701,177 @@ mod tests {
             ("provided".to_string(), 13, 3),
         ]
     );
+}
+
+/// The largest share of the workspace's non-test lines the app's own `src/` may hold (issue
+/// #23): numerics that need none of the app's configuration, command line or transports live
+/// in crates of their own, where their rules (above) hold them.
+const MAX_APP_SHARE: f64 = 0.40;
+
+/// The lines of `text` outside `#[cfg(test)]` modules (comments and blank lines count: they are
+/// the code's to read).
+fn non_test_lines(text: &str) -> usize {
+    let mut lines = 0;
+    let mut depth = 0i32;
+    let mut tests = TestModules::default();
+    for line in code_only(text).lines() {
+        if !tests.line(line.trim(), depth) {
+            lines += 1;
+        }
+        for c in line.chars() {
+            match c {
+                '{' => depth += 1,
+                '}' => {
+                    depth -= 1;
+                    tests.closed(depth);
+                }
+                _ => {}
+            }
+        }
+    }
+    lines
+}
+
+/// Non-test lines per crate source directory, in [`crate_source_dirs`]'s order.
+fn lines_per_crate() -> Vec<(String, usize)> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    crate_source_dirs()
+        .into_iter()
+        .map(|dir| {
+            let mut files = Vec::new();
+            walk(&root.join(&dir), &mut files);
+            let lines = files
+                .iter()
+                .filter(|f| !is_test_file(&f.strip_prefix(root).unwrap_or(f).display().to_string()))
+                .map(|f| {
+                    let text = std::fs::read_to_string(f).unwrap_or_else(|e| panic!("{e}"));
+                    non_test_lines(&text)
+                })
+                .sum();
+            (dir, lines)
+        })
+        .collect()
+}
+
+#[test]
+fn the_app_holds_under_40_percent_of_the_workspace() {
+    let per_crate = lines_per_crate();
+    let total: usize = per_crate.iter().map(|(_, n)| n).sum();
+    let app = per_crate
+        .iter()
+        .find(|(dir, _)| dir == "src")
+        .map_or(0, |(_, n)| *n);
+    let share = app as f64 / total as f64;
+    let table: Vec<String> = per_crate
+        .iter()
+        .map(|(dir, n)| format!("{dir}: {n} ({:.1} %)", 100.0 * *n as f64 / total as f64))
+        .collect();
+    assert!(
+        share < MAX_APP_SHARE,
+        "src/ holds {:.1} % of the workspace's {total} non-test lines (at most {:.0} %): move \
+         what needs none of the app into a crate\n{}",
+        100.0 * share,
+        100.0 * MAX_APP_SHARE,
+        table.join("\n")
+    );
+}
+
+#[test]
+fn the_line_counter_skips_test_modules_and_test_attributes() {
+    let text = r#"//! A module.
+pub fn f() -> &'static str {
+    "}"
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn t() {
+        let _ = '}';
+    }
+}
+pub fn g() {}
+#[cfg(test)]
+mod other;
+"#;
+    // The doc line, f (3 lines), the blank line and g.
+    assert_eq!(non_test_lines(text), 6);
+}
+
+/// Every file of the repository with one of `extensions`, below `dir` (build output, the git
+/// directory and fuzz's build output left out).
+fn repository_files(
+    dir: &std::path::Path,
+    extensions: &[&str],
+    files: &mut Vec<std::path::PathBuf>,
+) {
+    for entry in std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())) {
+        let path = entry.unwrap_or_else(|e| panic!("{e}")).path();
+        let name = path.file_name().map(|n| n.to_string_lossy().to_string());
+        if path.is_dir() {
+            if !matches!(
+                name.as_deref(),
+                Some("target" | ".git" | "corpus" | "artifacts")
+            ) {
+                repository_files(&path, extensions, files);
+            }
+        } else if path
+            .extension()
+            .is_some_and(|e| extensions.iter().any(|x| e == *x))
+        {
+            files.push(path);
+        }
+    }
+}
+
+/// The comment of `line` in a file with `extension`, if it has one (`//` in Rust, `#` in TOML
+/// and shell; a marker inside a string counts too, which errs on the safe side).
+fn comment_of<'a>(line: &'a str, extension: &str) -> Option<&'a str> {
+    let marker = if extension == "rs" { "//" } else { "#" };
+    line.find(marker).map(|i| &line[i..])
+}
+
+/// A comment's path must exist in a clone of the repository: the folder of shared notes and
+/// references beside the main checkout is not in one (tests/reference/ holds the copies the
+/// tests read).
+#[test]
+fn no_comment_names_a_folder_outside_the_repository() {
+    let outside = concat!("..", "/shared");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut files = Vec::new();
+    repository_files(root, &["rs", "toml", "sh"], &mut files);
+    files.sort();
+    assert!(files.len() > 100, "only {} files found", files.len());
+    let mut found = Vec::new();
+    for file in files {
+        let extension = file
+            .extension()
+            .map_or(String::new(), |e| e.to_string_lossy().to_string());
+        let Ok(text) = std::fs::read_to_string(&file) else {
+            continue;
+        };
+        for (n, line) in text.lines().enumerate() {
+            if comment_of(line, &extension).is_some_and(|c| c.contains(outside)) {
+                let rel = file
+                    .strip_prefix(root)
+                    .unwrap_or(&file)
+                    .display()
+                    .to_string();
+                found.push(format!("{rel}:{}: {}", n + 1, line.trim()));
+            }
+        }
+    }
+    assert!(
+        found.is_empty(),
+        "comments naming {outside} (not in a clone; name the file in the repository):\n{}",
+        found.join("\n")
+    );
+}
+
+#[test]
+fn the_comment_check_reads_rust_toml_and_shell_comments() {
+    assert_eq!(comment_of("let x = 1; // why", "rs"), Some("// why"));
+    assert_eq!(comment_of("key = 1 # why", "toml"), Some("# why"));
+    assert_eq!(comment_of("echo hi # why", "sh"), Some("# why"));
+    assert_eq!(comment_of("let x = 1;", "rs"), None);
 }
