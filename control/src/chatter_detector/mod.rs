@@ -340,15 +340,13 @@ impl ChatterDetector {
             let x = if x.is_finite() { x } else { 0.0 };
             a.step(&self.settings, self.period_samples, x, phase, now_s);
         }
-        // The speed is held while the residual is above the quiet cut's exit level and through
-        // an episode: a growing chatter tone leaks into the low band and pulls its correlation
-        // peak (a 0.6 % error when it moved with a tone on the way to the entry level), and a
-        // relearning must not end an episode.
+        // The speed is held while the residual is above the quiet cut's exit level, so through
+        // every episode too (one lasts while the severity is at or above it): a growing chatter
+        // tone leaks into the low band and pulls its correlation peak (a 0.6 % error when it
+        // moved with a tone on the way to the entry level), and a relearning must not end an
+        // episode.
         let exit = self.settings.exit_ratio;
-        let quiet = self
-            .axes
-            .iter()
-            .all(|a| !a.status.detected && a.status.severity < exit);
+        let quiet = self.axes.iter().all(|a| a.status.severity < exit);
         if quiet && self.period_samples > 0.0 && self.samples.is_multiple_of(256) {
             self.refine();
         }
