@@ -77,6 +77,8 @@ pub struct EmulatedBus {
     transmit_blocked: bool,
     error_frames_refused: bool,
     last_rx_ns: Option<u64>,
+    /// Frames dropped at the full queue to the backend (as the kernel's `SO_RXQ_OVFL`).
+    dropped: u64,
 }
 
 impl EmulatedBus {
@@ -111,6 +113,7 @@ impl EmulatedBus {
             transmit_blocked: false,
             error_frames_refused: false,
             last_rx_ns: None,
+            dropped: 0,
         };
         bus.deliver(0);
         bus
@@ -138,6 +141,17 @@ impl EmulatedBus {
         self.lock().on_frame(&frame, received_ns, &mut actions);
         self.actions = actions;
         self.deliver(received_ns);
+    }
+
+    /// The backend reads nothing until `until_ns` (its real-time set-up, a stall): the
+    /// device's clock runs on and its frames queue up, those beyond the queue's capacity
+    /// dropped as the kernel drops them.
+    pub fn stall_reader_until(&mut self, until_ns: u64) {
+        while self.clock_ns < until_ns {
+            let next = self.lock().next_deadline_ns();
+            self.clock_ns = next.max(self.clock_ns + 1).min(until_ns);
+            self.run_device_to(self.clock_ns);
+        }
     }
 
     /// Whether the device blocked the backend's transmit queue (the device's own frames still
@@ -204,6 +218,8 @@ impl EmulatedBus {
     fn push(&mut self, arrival_ns: u64, received: Received) {
         if self.to_backend.len() < QUEUE_CAPACITY {
             self.to_backend.push_back((arrival_ns, received));
+        } else {
+            self.dropped += 1;
         }
     }
 
@@ -283,5 +299,9 @@ impl CanIo for EmulatedBus {
 
     fn last_rx_timestamp_ns(&self) -> Option<u64> {
         self.last_rx_ns
+    }
+
+    fn receive_queue_drops(&self) -> u64 {
+        self.dropped
     }
 }

@@ -106,7 +106,9 @@ impl<I: CanIo> SocketCanHal<I> {
 
     /// What the protocol layer has seen (frames sent, accepted, dropped; for reports).
     pub fn stats(&self) -> SessionStats {
-        self.session.stats()
+        let mut stats = self.session.stats();
+        stats.receive_queue_drops = self.io.as_ref().map_or(0, |io| io.receive_queue_drops());
+        stats
     }
 
     /// The I/O (tests).

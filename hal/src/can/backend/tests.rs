@@ -144,6 +144,24 @@ fn a_probe_timed_cycle_follows_the_probes_clock_without_sync() {
 }
 
 #[test]
+fn a_start_up_backlog_beyond_the_receive_queue_is_no_missed_cycle() {
+    let mut hal = probe_hal(DeviceFaults::default(), 0.0);
+    // The real-time set-up between activate and the loop's first read (memory locking under
+    // a loaded machine) outlasts twice the queue's worth of samples: the kernel drops the
+    // newest, and the oldest queued ones have a gap to the next fresh one.
+    let bus = hal.io_mut().expect("open");
+    let until = bus.now_ns() + 600 * TICK_NS;
+    bus.stall_reader_until(until);
+    assert_eq!(run_probe_timed(&mut hal, 1_000), (0, None));
+    let stats = hal.stats();
+    assert!(stats.receive_queue_drops > 0, "{stats:?}");
+    assert!(stats.tpdos_before_start > 200, "{stats:?}");
+    assert_eq!(stats.probe_missed_cycles, 0, "{stats:?}");
+    assert_eq!(stats.samples_superseded, 0, "{stats:?}");
+    assert_eq!(stats.tpdos_accepted, 1_000);
+}
+
+#[test]
 fn a_probe_clock_beyond_the_drift_tolerance_is_a_fault() {
     let mut hal = probe_hal(DeviceFaults::default(), 3_000.0);
     let (_, fault) = run_probe_timed(&mut hal, 3_000);

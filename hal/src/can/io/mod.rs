@@ -84,6 +84,13 @@ pub trait CanIo {
     fn last_rx_timestamp_ns(&self) -> Option<u64> {
         None
     }
+
+    /// Frames dropped on their way in because the receive queue was full (the kernel's
+    /// `SO_RXQ_OVFL` count for a socket), since it opened: a reader that fell that far
+    /// behind lost frames, and the probe's sample count has a gap.
+    fn receive_queue_drops(&self) -> u64 {
+        0
+    }
 }
 
 /// CLOCK_MONOTONIC, ns (vDSO, no system call, no allocation).
@@ -113,6 +120,9 @@ pub struct SocketIo {
     timestamps: bool,
     /// The receive time of the last frame read, CLOCK_MONOTONIC ns.
     last_rx_ns: Option<u64>,
+    /// The kernel's count of frames dropped at this socket's full receive queue
+    /// (`SO_RXQ_OVFL`), as the last frame read carried it.
+    rx_dropped: u32,
     /// The clock runs this many times slower than CLOCK_MONOTONIC (`can.time_dilation`).
     dilation: u64,
 }

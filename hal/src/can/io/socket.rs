@@ -38,12 +38,15 @@ impl SocketIo {
             interface: interface.to_owned(),
             timestamps: false,
             last_rx_ns: None,
+            rx_dropped: 0,
             dilation: u64::from(setup.time_dilation.max(1)),
         };
         io.options(|s| s.set_nonblocking_any(true))
             .map_err(|e| context("setting non-blocking mode", e))?;
         io.enable_timestamps()
             .map_err(|e| context("turning on receive timestamps (SO_TIMESTAMPNS)", e))?;
+        io.enable_drop_count()
+            .map_err(|e| context("turning on the receive queue's drop count (SO_RXQ_OVFL)", e))?;
         // Own frames stay out (the kernel's default, made explicit): whatever SYNC or RPDO this
         // socket receives, another socket or node sent. Loopback stays on, so other sockets on
         // this machine (a second daemon, the emulator) see this one's frames.
@@ -73,12 +76,15 @@ impl SocketIo {
             interface: interface.to_owned(),
             timestamps: false,
             last_rx_ns: None,
+            rx_dropped: 0,
             dilation: 1,
         };
         io.options(|s| s.set_nonblocking_any(true))
             .map_err(|e| format!("{interface}: setting non-blocking mode: {e}"))?;
         io.enable_timestamps()
             .map_err(|e| format!("{interface}: turning on receive timestamps: {e}"))?;
+        io.enable_drop_count()
+            .map_err(|e| format!("{interface}: turning on the receive queue's drop count: {e}"))?;
         Ok(io)
     }
 
@@ -199,8 +205,13 @@ impl CanIo for SocketIo {
     fn try_recv(&mut self) -> Result<Option<Received>, i32> {
         loop {
             let raw = if self.timestamps {
-                self.recv_timestamped().map(|(raw, stamp)| {
-                    self.last_rx_ns = stamp.map(|t| monotonic_from_realtime(t) / self.dilation);
+                self.recv_timestamped().map(|(raw, control)| {
+                    self.last_rx_ns = control
+                        .stamp
+                        .map(|t| monotonic_from_realtime(t) / self.dilation);
+                    if let Some(dropped) = control.dropped {
+                        self.rx_dropped = dropped;
+                    }
                     raw
                 })
             } else {
@@ -257,6 +268,10 @@ impl CanIo for SocketIo {
 
     fn last_rx_timestamp_ns(&self) -> Option<u64> {
         self.last_rx_ns
+    }
+
+    fn receive_queue_drops(&self) -> u64 {
+        u64::from(self.rx_dropped)
     }
 }
 

@@ -1,4 +1,5 @@
-//! The kernel's receive timestamps (`SO_TIMESTAMPNS`), brought onto CLOCK_MONOTONIC.
+//! The kernel's receive timestamps (`SO_TIMESTAMPNS`), brought onto CLOCK_MONOTONIC, and its
+//! count of frames dropped at the full receive queue (`SO_RXQ_OVFL`).
 
 use socketcan::CanRawFrame;
 
@@ -11,13 +12,25 @@ impl SocketIo {
     }
 
     pub(super) fn enable_timestamps(&mut self) -> std::io::Result<()> {
+        self.turn_on(libc::SO_TIMESTAMPNS)?;
+        self.timestamps = true;
+        Ok(())
+    }
+
+    /// Each frame read then carries the kernel's running count of the frames it dropped at
+    /// this socket's full receive queue.
+    pub(super) fn enable_drop_count(&mut self) -> std::io::Result<()> {
+        self.turn_on(libc::SO_RXQ_OVFL)
+    }
+
+    fn turn_on(&self, option: libc::c_int) -> std::io::Result<()> {
         let on: libc::c_int = 1;
         // SAFETY: a valid fd and a c_int option value of the size given.
         let rc = unsafe {
             libc::setsockopt(
                 self.raw_fd(),
                 libc::SOL_SOCKET,
-                libc::SO_TIMESTAMPNS,
+                option,
                 (&on as *const libc::c_int).cast(),
                 std::mem::size_of::<libc::c_int>() as libc::socklen_t,
             )
@@ -25,23 +38,19 @@ impl SocketIo {
         if rc != 0 {
             return Err(std::io::Error::last_os_error());
         }
-        self.timestamps = true;
         Ok(())
     }
 
-    /// One `recvmsg(2)`, non-blocking: the frame (classic by its size, else FD) and the
-    /// kernel's receive time (CLOCK_REALTIME, from the `SCM_TIMESTAMPNS` control message).
-    /// Stack buffers only.
-    pub(super) fn recv_timestamped(
-        &self,
-    ) -> std::io::Result<(CanRawFrame, Option<libc::timespec>)> {
+    /// One `recvmsg(2)`, non-blocking: the frame (classic by its size, else FD) and its
+    /// control messages. Stack buffers only.
+    pub(super) fn recv_timestamped(&self) -> std::io::Result<(CanRawFrame, Control)> {
         // SAFETY: all-zero is a valid canfd_frame (plain integers and bytes).
         let mut frame: libc::canfd_frame = unsafe { std::mem::zeroed() };
         let mut iov = libc::iovec {
             iov_base: (&mut frame as *mut libc::canfd_frame).cast(),
             iov_len: std::mem::size_of::<libc::canfd_frame>(),
         };
-        // Room for one timespec control message, 8-byte aligned.
+        // Room for a timespec and a u32 control message (32 + 24 bytes), 8-byte aligned.
         let mut control = [0_u64; 8];
         // SAFETY: all-zero is a valid msghdr (null pointers, zero lengths), filled in below.
         let mut msg: libc::msghdr = unsafe { std::mem::zeroed() };
@@ -54,17 +63,23 @@ impl SocketIo {
         if n < 0 {
             return Err(std::io::Error::last_os_error());
         }
-        let mut stamp = None;
+        let mut found = Control::default();
         // SAFETY: the CMSG macros walk the control buffer recvmsg filled, within its length.
         unsafe {
             let mut cmsg = libc::CMSG_FIRSTHDR(&msg);
             while !cmsg.is_null() {
-                if (*cmsg).cmsg_level == libc::SOL_SOCKET
-                    && (*cmsg).cmsg_type == libc::SCM_TIMESTAMPNS
-                {
-                    stamp = Some(std::ptr::read_unaligned(
-                        libc::CMSG_DATA(cmsg).cast::<libc::timespec>(),
-                    ));
+                if (*cmsg).cmsg_level == libc::SOL_SOCKET {
+                    let data = libc::CMSG_DATA(cmsg);
+                    match (*cmsg).cmsg_type {
+                        libc::SCM_TIMESTAMPNS => {
+                            found.stamp =
+                                Some(std::ptr::read_unaligned(data.cast::<libc::timespec>()));
+                        }
+                        libc::SO_RXQ_OVFL => {
+                            found.dropped = Some(std::ptr::read_unaligned(data.cast::<u32>()));
+                        }
+                        _ => {}
+                    }
                 }
                 cmsg = libc::CMSG_NXTHDR(&msg, cmsg);
             }
@@ -86,8 +101,18 @@ impl SocketIo {
         } else {
             return Err(std::io::Error::from_raw_os_error(libc::EMSGSIZE));
         };
-        Ok((raw, stamp))
+        Ok((raw, found))
     }
+}
+
+/// What a frame's control messages said.
+#[derive(Debug, Default, Clone, Copy)]
+pub(super) struct Control {
+    /// The kernel's receive time, CLOCK_REALTIME (`SCM_TIMESTAMPNS`).
+    pub stamp: Option<libc::timespec>,
+    /// The frames dropped at the full receive queue since the socket opened (`SO_RXQ_OVFL`;
+    /// the kernel sends it once the count is not zero).
+    pub dropped: Option<u32>,
 }
 
 /// A CLOCK_REALTIME instant (a kernel receive timestamp) on CLOCK_MONOTONIC: now on the

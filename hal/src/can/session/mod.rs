@@ -73,8 +73,8 @@ pub struct SessionStats {
     pub emcy_resets: u64,
     /// Error frames that were no fault (warnings, back to error active).
     pub error_frames_ignored: u64,
-    /// Probe-timed cycle: TPDOs before the running phase (the probe samples on its own clock
-    /// from NMT start; dropped).
+    /// Probe-timed cycle: TPDOs received before the loop's first read (the probe samples on
+    /// its own clock from NMT start; a start-up backlog, dropped).
     pub tpdos_before_start: u64,
     /// Probe-timed cycle: cycles whose TPDO did not come within its window.
     pub probe_missed_cycles: u64,
@@ -85,6 +85,9 @@ pub struct SessionStats {
     /// Probe-timed cycle: samples taken but superseded by a newer one already queued behind
     /// them (the daemon was late to read; the law answered the newest).
     pub samples_superseded: u64,
+    /// Frames lost at the socket's full receive queue (the kernel's `SO_RXQ_OVFL` count): the
+    /// reader fell that far behind, e.g. while the probe's start-up backlog piled up.
+    pub receive_queue_drops: u64,
 }
 
 impl SessionStats {
@@ -109,6 +112,7 @@ impl SessionStats {
                 ("tpdos_late_dropped", Count(self.tpdos_late_dropped)),
                 ("probe_drift_ppm", Real(self.probe_drift_ppm)),
                 ("samples_superseded", Count(self.samples_superseded)),
+                ("receive_queue_drops", Count(self.receive_queue_drops)),
             ],
         }
     }

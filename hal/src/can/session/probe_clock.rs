@@ -32,6 +32,9 @@ pub(super) struct ProbeClock {
     window: Option<(f64, u64)>,
     /// TPDOs taken since the first (the lock's acquisition, see [`ACQUIRE_CYCLES`]).
     taken: u32,
+    /// When the loop's first read began; `None` before it. A TPDO received earlier waited in
+    /// the socket through the start-up (real-time setup, memory locking) and is no sample.
+    first_read_ns: Option<u64>,
 }
 
 /// How much of a late TPDO's phase error the expected arrival follows (a first-order phase
@@ -65,6 +68,7 @@ impl ProbeClock {
             slot: 0,
             window: None,
             taken: 0,
+            first_read_ns: None,
         }
     }
 
@@ -77,6 +81,15 @@ impl ProbeClock {
         self.slot = 0;
         self.window = None;
         self.taken = 0;
+        self.first_read_ns = None;
+    }
+
+    /// Whether a TPDO received at `received_ns` is start-up backlog: the lock has no TPDO yet
+    /// and the frame came before the loop's first read. The lock starts from a fresh frame:
+    /// the backlog's own spacing says nothing of the probe's phase now, and when it outgrew
+    /// the socket's receive queue it has a gap the lock would read as missed cycles.
+    fn is_backlog(&self, received_ns: u64) -> bool {
+        self.expected_ns.is_none() && self.first_read_ns.is_none_or(|t| received_ns < t)
     }
 
     /// Whether `counter` is that of a cycle given up as missed since the last TPDO taken: the
@@ -118,6 +131,12 @@ impl CanSession {
     /// [`super::SessionStats::samples_superseded`]).
     pub fn note_superseded_sample(&mut self) {
         self.stats.samples_superseded += 1;
+    }
+
+    /// Probe-timed cycle: the loop's read begins at `now_ns`; the first call marks where the
+    /// start-up backlog ends (see `ProbeClock::is_backlog`).
+    pub fn probe_read_begins(&mut self, now_ns: u64) {
+        self.probe.first_read_ns.get_or_insert(now_ns);
     }
 
     /// Probe-timed cycle: until when `read` waits for this cycle's TPDO.
@@ -165,7 +184,7 @@ impl CanSession {
         sample: ProbeSample,
         now_ns: u64,
     ) -> Result<Option<ProbeSample>, RtError> {
-        if !self.running {
+        if !self.running || self.probe.is_backlog(now_ns) {
             // The probe samples on its own clock from NMT start on.
             self.stats.tpdos_before_start += 1;
             return Ok(None);

@@ -42,8 +42,16 @@ fn cycle(s: &mut CanSession, counter: u8) -> Result<Option<ProbeSample>, RtError
     s.handle(&frame, 0)
 }
 
-/// A probe-timed session with a 100 us loop period, both nodes operational, running from 0.
+/// A probe-timed session with a 100 us loop period, both nodes operational, running from 0,
+/// the loop's first read begun at 0.
 fn probe_timed_session() -> CanSession {
+    let mut s = activated_probe_timed_session();
+    s.probe_read_begins(0);
+    s
+}
+
+/// [`probe_timed_session`] before the loop's first read.
+fn activated_probe_timed_session() -> CanSession {
     let config = CanConfig {
         cycle: crate::can::CycleMode::Probe,
         amplifier_apply: crate::can::AmplifierApply::Arrival,
@@ -57,6 +65,20 @@ fn probe_timed_session() -> CanSession {
     }
     s.start(0);
     s
+}
+
+#[test]
+fn a_tpdo_received_before_the_loops_first_read_is_start_up_backlog() {
+    let mut s = activated_probe_timed_session();
+    let early = tpdo(&s, 0);
+    assert_eq!(s.handle(&early, 500_000).expect("backlog"), None);
+    s.probe_read_begins(1_000_000);
+    let stale = tpdo(&s, 1);
+    assert_eq!(s.handle(&stale, 900_000).expect("backlog"), None);
+    let fresh = tpdo(&s, 9);
+    assert!(s.handle(&fresh, 1_050_000).expect("fresh").is_some());
+    assert_eq!(s.stats().tpdos_before_start, 2);
+    assert_eq!(s.stats().tpdos_accepted, 1);
 }
 
 #[test]
