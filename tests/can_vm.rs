@@ -45,14 +45,17 @@ const VM_TPDO_TIMEOUT_US: i64 = 2_000_000;
 const VM_HEARTBEAT_TIMEOUT_MS: i64 = 5_000;
 /// The amplifier's RPDO timeout inside the VM, us (stalls of the guest as for the TPDO).
 const VM_RPDO_TIMEOUT_US: i64 = 2_000_000;
-/// The whole VM run may take this long, s (about 850 s here on a quiet machine).
+/// The whole VM run may take this long, s (about 1 000 s here on a quiet machine).
 const VM_TIMEOUT_S: u32 = 2400;
 /// The probe-timed cycle's clocks run this many times slower than the guest's wall clock
-/// (`can.time_dilation`): a 259 us period takes 33 ms of wall time there, against the ~2 ms a
-/// software-emulated machine needs for a cycle and its stalls of tens of ms, so its timing (late,
-/// early, drift, the delay from sample to actuation) is real in the slowed time, with the
-/// production timeouts and windows.
-const PROBE_TIME_DILATION: i64 = 128;
+/// (`can.time_dilation`): a 259 us period takes 66 ms of wall time there, against the ~2 ms a
+/// software-emulated machine needs for a cycle and its stalls of tens to a hundred ms (three
+/// missed periods, the production `probe_lost_cycles`, are 200 ms of wall time), so its
+/// timing (late, early, drift, the delay from sample to actuation) is real in the slowed time,
+/// with the production timeouts and windows.
+const PROBE_TIME_DILATION: i64 = 256;
+/// The probe-timed cycle's loop rate (configs/lathe-can.toml `controller.loop_rate_hz`), Hz.
+const PROBE_LOOP_RATE_HZ: f64 = 3860.0;
 /// The probe's clock in the clean probe-timed run is this far off the loop period, ppm (a
 /// crystal's tolerance plus ageing, well inside `can.probe_drift_tolerance_ppm`).
 const PROBE_NORMAL_DRIFT_PPM: f64 = 200.0;
@@ -280,7 +283,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
             name: "probe-normal",
             kind: Kind::Run,
             bus: "vcan-probe",
-            seconds: 150,
+            seconds: probe_seconds(4_700),
             device_args: format!(
                 "--probe-drift-ppm {PROBE_NORMAL_DRIFT_PPM} --trace {}",
                 results.join("probe-normal.trace.csv").display()
@@ -292,7 +295,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
         fault(
             "probe-lost",
             "vcan-probe",
-            16,
+            probe_seconds(500),
             format!("--probe-clock-stop-after {n}"),
             "probe clock lost",
             Latch::Around { after: 5 },
@@ -301,7 +304,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
         fault(
             "probe-drift",
             "vcan-probe",
-            30,
+            probe_seconds(1_200),
             "--probe-drift-ppm 3000".into(),
             "probe clock drift",
             Latch::By(1100),
@@ -310,7 +313,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
         fault(
             "probe-duplicate",
             "vcan-probe",
-            16,
+            probe_seconds(500),
             format!("--duplicate-tpdo-after {n}"),
             "came twice",
             Latch::Around { after: 2 },
@@ -319,7 +322,7 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
         fault(
             "probe-early",
             "vcan-probe",
-            16,
+            probe_seconds(500),
             format!("--early-tpdo-after {n}"),
             "before it was due",
             Latch::Around { after: 2 },
@@ -329,6 +332,14 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
     .into_iter()
     .filter(|s| std::env::var(ONLY_ENV).map_or(true, |only| s.name.starts_with(&only)))
     .collect()
+}
+
+/// The guest's wall time for `samples` of the probe's slowed clock, s: a probe-timed
+/// scenario's length. The start-up before the loop's first read takes up to about 10 s of
+/// wall time on a loaded host (150 samples), so the probe misbehaves from its sample
+/// [`FAULT_AFTER`], after the lock's acquisition.
+fn probe_seconds(samples: u32) -> u32 {
+    (f64::from(samples) * PROBE_TIME_DILATION as f64 / PROBE_LOOP_RATE_HZ).ceil() as u32
 }
 
 /// The production SYNC-cycle config (configs/lathe-can-sync.toml) with what the emulated machine
@@ -522,13 +533,28 @@ fn boot(results: &Path, guest: &Path, kernel_args: &str, timeout_s: u32) -> f64 
         tail(&read_text(&results.join("console.log")), 40),
         tail(&read_text(&results.join("prepare.log")), 20)
     );
-    eprintln!("VM run: {wall_s:.1} s\n{guest}");
+    eprintln!("VM run: {wall_s:.1} s");
     wall_s
 }
 
 fn tail(text: &str, lines: usize) -> String {
     let all: Vec<&str> = text.lines().collect();
     all[all.len().saturating_sub(lines)..].join("\n")
+}
+
+/// Probe-timed: the probe samples the daemon's `cycle` may answer, counted from NMT start.
+/// Before the loop's first sample the probe took `tpdos_before_start` samples that reached
+/// the daemon and `receive_queue_drops` the kernel dropped; after it, each cycle answers one
+/// slot of the probe's clock, and a read that was late took more: the samples it superseded
+/// and the missed cycles it caught up with (both counted over the whole run, so this bounds).
+fn probe_samples_answered(daemon: &Value, cycle: u64) -> (u64, u64) {
+    let session = &daemon["can_session"];
+    let count = |key: &str| session[key].as_u64().unwrap_or(0);
+    let earliest = cycle + count("tpdos_before_start") + count("receive_queue_drops");
+    (
+        earliest,
+        earliest + count("samples_superseded") + count("probe_missed_cycles"),
+    )
 }
 
 /// Checks one scenario's daemon and emulator summaries; returns its problems.
@@ -628,22 +654,18 @@ fn check(results: &Path, s: &Scenario) -> Vec<String> {
                     format!("fault latched at cycle {cycle}, before the device misbehaved"),
                 ),
                 (_, Latch::Around { after }) => {
-                    let session = &daemon["can_session"];
-                    let before_start = session["tpdos_before_start"].as_u64().unwrap_or(0);
-                    let superseded = session["samples_superseded"].as_u64().unwrap_or(0);
-                    let earliest = cycle + before_start;
+                    let (earliest, latest) = probe_samples_answered(&daemon, cycle);
                     expect(
                         earliest <= FAULT_AFTER + after
-                            && earliest + superseded + PROBE_SAMPLE_SLACK >= FAULT_AFTER,
+                            && latest + PROBE_SAMPLE_SLACK >= FAULT_AFTER,
                         format!(
-                            "fault latched at cycle {cycle}, which answers the probe's sample {earliest} to {} ({before_start} samples before the running phase, {superseded} superseded); the probe misbehaved from its sample {FAULT_AFTER} (expected within -{PROBE_SAMPLE_SLACK}/+{after})",
-                            earliest + superseded
+                            "fault latched at cycle {cycle}, which answers the probe's sample {earliest} to {latest} (can_session {}); the probe misbehaved from its sample {FAULT_AFTER} (expected within -{PROBE_SAMPLE_SLACK}/+{after})",
+                            daemon["can_session"]
                         ),
                     );
                     eprintln!(
-                        "{}: latched at cycle {cycle} = probe sample {earliest}..{} (fault from sample {FAULT_AFTER})",
-                        s.name,
-                        earliest + superseded
+                        "{}: latched at cycle {cycle} = probe sample {earliest}..{latest} (fault from sample {FAULT_AFTER})",
+                        s.name
                     );
                 }
                 (_, Latch::By(last)) => expect(
@@ -1247,6 +1269,12 @@ fn socketcan_backend_on_a_kernel_can_stack() {
         }
     };
     let mut problems: Vec<String> = list.iter().flat_map(|s| check(&results, s)).collect();
+    // Near the top of the output as well as in the panic: a CI log shortened in the middle
+    // keeps both ends.
+    for problem in &problems {
+        eprintln!("PROBLEM {problem}");
+    }
+    eprintln!("{}", read_text(&results.join("guest.log")));
     let ran = |name: &str| list.iter().any(|s| s.name == name);
     if ran("normal") {
         problems.extend(compare_with_simulation(&results));

@@ -350,6 +350,7 @@ fn both_units_run_under_their_filters_in_a_systemd_guest() {
         &format!("lathe_systemd=1 systemd.unit={TARGET}"),
         UNITS_VM_TIMEOUT_S,
     );
+    eprintln!("{}", read_text(&results.join("guest.log")));
     let journal = read_text(&results.join("units.journal"));
     let mut problems = daemon_problems(&results);
     problems.extend(gateway_problems(&results));
