@@ -162,6 +162,31 @@ fn a_start_up_backlog_beyond_the_receive_queue_is_no_missed_cycle() {
 }
 
 #[test]
+fn the_first_tpdo_is_awaited_a_heartbeat_timeout_from_the_loops_first_read() {
+    let mut hal = probe_hal(
+        DeviceFaults {
+            probe_clock_stop_after: Some(0),
+            ..DeviceFaults::default()
+        },
+        0.0,
+    );
+    let bus = hal.io_mut().expect("open");
+    let first_read = bus.now_ns() + 100_000_000;
+    bus.stall_reader_until(first_read);
+    let (_, fault) = run_probe_timed(&mut hal, 10);
+    assert!(
+        matches!(fault, Some((0, RtError::ProbeTimeout { .. }))),
+        "{fault:?}"
+    );
+    let waited_ns = hal.io().expect("open").now_ns() - first_read;
+    let timeout_ns = u64::from(CanConfig::default().heartbeat_timeout_ms) * 1_000_000;
+    assert!(
+        (timeout_ns..timeout_ns + TICK_NS).contains(&waited_ns),
+        "waited {waited_ns} ns from the first read"
+    );
+}
+
+#[test]
 fn a_probe_clock_beyond_the_drift_tolerance_is_a_fault() {
     let mut hal = probe_hal(DeviceFaults::default(), 3_000.0);
     let (_, fault) = run_probe_timed(&mut hal, 3_000);

@@ -134,9 +134,14 @@ impl CanSession {
     }
 
     /// Probe-timed cycle: the loop's read begins at `now_ns`; the first call marks where the
-    /// start-up backlog ends (see `ProbeClock::is_backlog`).
+    /// start-up backlog ends (see `ProbeClock::is_backlog`), and the first fresh TPDO is
+    /// waited for a heartbeat timeout from then, however long the start-up took.
     pub fn probe_read_begins(&mut self, now_ns: u64) {
-        self.probe.first_read_ns.get_or_insert(now_ns);
+        if self.probe.first_read_ns.is_none() {
+            self.probe.first_read_ns = Some(now_ns);
+            let deadline = now_ns.saturating_add(self.heartbeat_timeout_ns);
+            self.probe.first_deadline_ns = self.probe.first_deadline_ns.max(deadline);
+        }
     }
 
     /// Probe-timed cycle: until when `read` waits for this cycle's TPDO.
