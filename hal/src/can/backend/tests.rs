@@ -162,6 +162,17 @@ fn a_start_up_backlog_beyond_the_receive_queue_is_no_missed_cycle() {
 }
 
 #[test]
+fn a_start_up_longer_than_the_heartbeat_timeout_keeps_the_nodes() {
+    let mut hal = probe_hal(DeviceFaults::default(), 0.0);
+    // Two seconds: the queue overflowed after 91 ms, and the newest heartbeats it dropped.
+    let bus = hal.io_mut().expect("open");
+    let until = bus.now_ns() + 2_000_000_000;
+    bus.stall_reader_until(until);
+    assert_eq!(run_probe_timed(&mut hal, 1_000), (0, None));
+    assert!(hal.stats().receive_queue_drops > 5_000, "{:?}", hal.stats());
+}
+
+#[test]
 fn the_first_tpdo_is_awaited_a_heartbeat_timeout_from_the_loops_first_read() {
     let mut hal = probe_hal(
         DeviceFaults {

@@ -38,7 +38,9 @@ impl CanSession {
         self.stats.heartbeats += 1;
         let running = self.running;
         let watch = &mut self.nodes[node as usize];
-        watch.last_seen_ns = Some(now_ns);
+        // The latest wins: a heartbeat that waited through the start-up must not take back
+        // the watch's restart at the loop's first read (see `CanSession::probe_read_begins`).
+        watch.last_seen_ns = Some(watch.last_seen_ns.map_or(now_ns, |seen| seen.max(now_ns)));
         watch.state = Some(state);
         if running && state != NmtState::Operational {
             return Err(RtError::from(CanFault::NodeState {

@@ -134,13 +134,19 @@ impl CanSession {
     }
 
     /// Probe-timed cycle: the loop's read begins at `now_ns`; the first call marks where the
-    /// start-up backlog ends (see `ProbeClock::is_backlog`), and the first fresh TPDO is
-    /// waited for a heartbeat timeout from then, however long the start-up took.
+    /// start-up backlog ends (see `ProbeClock::is_backlog`). The first fresh TPDO and each
+    /// node's next heartbeat are then awaited for a heartbeat timeout from that read, however
+    /// long the start-up took: a backlog that outgrew the receive queue lost its newest
+    /// frames, the heartbeats among them.
     pub fn probe_read_begins(&mut self, now_ns: u64) {
-        if self.probe.first_read_ns.is_none() {
-            self.probe.first_read_ns = Some(now_ns);
-            let deadline = now_ns.saturating_add(self.heartbeat_timeout_ns);
-            self.probe.first_deadline_ns = self.probe.first_deadline_ns.max(deadline);
+        if self.probe.first_read_ns.is_some() {
+            return;
+        }
+        self.probe.first_read_ns = Some(now_ns);
+        let deadline = now_ns.saturating_add(self.heartbeat_timeout_ns);
+        self.probe.first_deadline_ns = self.probe.first_deadline_ns.max(deadline);
+        for watch in &mut self.nodes {
+            watch.last_seen_ns = Some(watch.last_seen_ns.map_or(now_ns, |seen| seen.max(now_ns)));
         }
     }
 
