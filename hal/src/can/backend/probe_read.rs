@@ -11,8 +11,10 @@ impl<I: CanIo> SocketCanHal<I> {
     /// missed cycle: the readings are not fresh, and a streak is the loss of the probe's
     /// clock).
     pub(super) fn read_probe_timed(&mut self, out: &mut Reading) -> Result<(), RtError> {
-        let begun = self.open_io()?.now_ns();
-        self.session.probe_read_begins(begun);
+        if !self.session.probe_read_begun() {
+            let begun = self.open_io()?.now_ns();
+            self.session.probe_read_begins(begun);
+        }
         let mut drained_at_deadline = false;
         loop {
             if self.take_queued_samples(out)? {

@@ -43,10 +43,8 @@ impl SocketIo {
         };
         io.options(|s| s.set_nonblocking_any(true))
             .map_err(|e| context("setting non-blocking mode", e))?;
-        io.enable_timestamps()
-            .map_err(|e| context("turning on receive timestamps (SO_TIMESTAMPNS)", e))?;
-        io.enable_drop_count()
-            .map_err(|e| context("turning on the receive queue's drop count (SO_RXQ_OVFL)", e))?;
+        io.enable_receive_control()
+            .map_err(|(what, e)| context(&format!("turning on {what}"), e))?;
         // Own frames stay out (the kernel's default, made explicit): whatever SYNC or RPDO this
         // socket receives, another socket or node sent. Loopback stays on, so other sockets on
         // this machine (a second daemon, the emulator) see this one's frames.
@@ -81,10 +79,8 @@ impl SocketIo {
         };
         io.options(|s| s.set_nonblocking_any(true))
             .map_err(|e| format!("{interface}: setting non-blocking mode: {e}"))?;
-        io.enable_timestamps()
-            .map_err(|e| format!("{interface}: turning on receive timestamps: {e}"))?;
-        io.enable_drop_count()
-            .map_err(|e| format!("{interface}: turning on the receive queue's drop count: {e}"))?;
+        io.enable_receive_control()
+            .map_err(|(what, e)| format!("{interface}: turning on {what}: {e}"))?;
         Ok(io)
     }
 

@@ -11,16 +11,14 @@ impl SocketIo {
         self.timestamps
     }
 
-    pub(super) fn enable_timestamps(&mut self) -> std::io::Result<()> {
-        self.turn_on(libc::SO_TIMESTAMPNS)?;
+    /// Each frame read then carries the kernel's receive time and its running count of the
+    /// frames it dropped at this socket's full receive queue. The error names the option.
+    pub(super) fn enable_receive_control(&mut self) -> Result<(), (&'static str, std::io::Error)> {
+        self.turn_on(libc::SO_TIMESTAMPNS)
+            .map_err(|e| ("receive timestamps (SO_TIMESTAMPNS)", e))?;
         self.timestamps = true;
-        Ok(())
-    }
-
-    /// Each frame read then carries the kernel's running count of the frames it dropped at
-    /// this socket's full receive queue.
-    pub(super) fn enable_drop_count(&mut self) -> std::io::Result<()> {
         self.turn_on(libc::SO_RXQ_OVFL)
+            .map_err(|e| ("the receive queue's drop count (SO_RXQ_OVFL)", e))
     }
 
     fn turn_on(&self, option: libc::c_int) -> std::io::Result<()> {

@@ -14,6 +14,15 @@ pub(super) struct NodeWatch {
     pub(super) state: Option<NmtState>,
 }
 
+impl NodeWatch {
+    /// The node counts as heard at `at_ns`, unless it was heard later: a heartbeat that
+    /// waited through the start-up must not take back the watch's restart at the loop's first
+    /// read (see `CanSession::probe_read_begins`).
+    pub(super) fn heard_at(&mut self, at_ns: u64) {
+        self.last_seen_ns = Some(self.last_seen_ns.map_or(at_ns, |seen| seen.max(at_ns)));
+    }
+}
+
 impl CanSession {
     /// The NMT state a node last reported, if it was heard at all.
     pub fn node_state(&self, node: Node) -> Option<NmtState> {
@@ -38,9 +47,7 @@ impl CanSession {
         self.stats.heartbeats += 1;
         let running = self.running;
         let watch = &mut self.nodes[node as usize];
-        // The latest wins: a heartbeat that waited through the start-up must not take back
-        // the watch's restart at the loop's first read (see `CanSession::probe_read_begins`).
-        watch.last_seen_ns = Some(watch.last_seen_ns.map_or(now_ns, |seen| seen.max(now_ns)));
+        watch.heard_at(now_ns);
         watch.state = Some(state);
         if running && state != NmtState::Operational {
             return Err(RtError::from(CanFault::NodeState {

@@ -146,8 +146,14 @@ impl CanSession {
         let deadline = now_ns.saturating_add(self.heartbeat_timeout_ns);
         self.probe.first_deadline_ns = self.probe.first_deadline_ns.max(deadline);
         for watch in &mut self.nodes {
-            watch.last_seen_ns = Some(watch.last_seen_ns.map_or(now_ns, |seen| seen.max(now_ns)));
+            watch.heard_at(now_ns);
         }
+    }
+
+    /// Probe-timed cycle: whether the loop's first read has begun since the running phase
+    /// started (a clock read per cycle is not needed after it).
+    pub fn probe_read_begun(&self) -> bool {
+        self.probe.first_read_ns.is_some()
     }
 
     /// Probe-timed cycle: until when `read` waits for this cycle's TPDO.
