@@ -54,8 +54,6 @@ const VM_TIMEOUT_S: u32 = 2400;
 /// timing (late, early, drift, the delay from sample to actuation) is real in the slowed time,
 /// with the production timeouts and windows.
 const PROBE_TIME_DILATION: i64 = 256;
-/// The probe-timed cycle's loop rate (configs/lathe-can.toml `controller.loop_rate_hz`), Hz.
-const PROBE_LOOP_RATE_HZ: f64 = 3860.0;
 /// The probe's clock in the clean probe-timed run is this far off the loop period, ppm (a
 /// crystal's tolerance plus ageing, well inside `can.probe_drift_tolerance_ppm`).
 const PROBE_NORMAL_DRIFT_PPM: f64 = 200.0;
@@ -339,7 +337,12 @@ fn scenarios(results: &Path) -> Vec<Scenario> {
 /// wall time on a loaded host (150 samples), so the probe misbehaves from its sample
 /// [`FAULT_AFTER`], after the lock's acquisition.
 fn probe_seconds(samples: u32) -> u32 {
-    (f64::from(samples) * PROBE_TIME_DILATION as f64 / PROBE_LOOP_RATE_HZ).ceil() as u32
+    let controller = table(&shipped_table("lathe-can.toml"), "controller");
+    let rate_hz = controller
+        .get("loop_rate_hz")
+        .and_then(toml::Value::as_float)
+        .unwrap_or_else(|| panic!("configs/lathe-can.toml: no controller.loop_rate_hz"));
+    (f64::from(samples) * PROBE_TIME_DILATION as f64 / rate_hz).ceil() as u32
 }
 
 /// The production SYNC-cycle config (configs/lathe-can-sync.toml) with what the emulated machine
@@ -1269,12 +1272,6 @@ fn socketcan_backend_on_a_kernel_can_stack() {
         }
     };
     let mut problems: Vec<String> = list.iter().flat_map(|s| check(&results, s)).collect();
-    // Near the top of the output as well as in the panic: a CI log shortened in the middle
-    // keeps both ends.
-    for problem in &problems {
-        eprintln!("PROBLEM {problem}");
-    }
-    eprintln!("{}", read_text(&results.join("guest.log")));
     let ran = |name: &str| list.iter().any(|s| s.name == name);
     if ran("normal") {
         problems.extend(compare_with_simulation(&results));
@@ -1286,6 +1283,12 @@ fn socketcan_backend_on_a_kernel_can_stack() {
         problems.extend(compare_delays(&results, "probe-normal", "probe.toml"));
         problems.extend(check_sample_to_command(&results, "probe-normal"));
     }
+    // Before the guest's log as well as in the panic: a CI log shortened in the middle keeps
+    // both ends.
+    for problem in &problems {
+        eprintln!("PROBLEM {problem}");
+    }
+    eprintln!("{}", read_text(&results.join("guest.log")));
     for s in list
         .iter()
         .filter(|s| !matches!(s.kind, Kind::Conformance | Kind::Commission))
