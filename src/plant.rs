@@ -453,13 +453,17 @@ impl crate::config::backend::Truth for TruthPlants {
     }
 }
 
-/// A depth of cut growing linearly over the run, mm.
+/// A depth of cut growing linearly over the run, after a steady lead-in at its start depth.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct DepthRampMm {
     /// The depth at the start, mm.
     pub start_mm: f64,
     /// The depth at the end of the run, mm.
     pub end_mm: f64,
+    /// How long the start depth is cut before the depth grows, s (0: it grows from the
+    /// start): a shallow lead-in over which the chatter detector learns the stable cut, so
+    /// that a short ramp can be cut (how late chatter is seen depends on how fast it grows).
+    pub lead_in_s: f64,
 }
 
 impl DepthRampMm {
@@ -469,12 +473,13 @@ impl DepthRampMm {
         0.5 * (self.start_mm + self.end_mm)
     }
 
-    /// The plant's ramp over `duration_s`.
+    /// The plant's ramp, reaching its end depth at `duration_s`.
     pub fn plant_ramp(&self, duration_s: f64) -> lathe_hal::sim::DepthRamp {
         let r = self.reference_mm();
         lathe_hal::sim::DepthRamp {
             start_ratio: self.start_mm / r,
             end_ratio: self.end_mm / r,
+            hold_s: self.lead_in_s,
             duration_s,
         }
     }
@@ -499,6 +504,7 @@ impl DepthRampMm {
         Ok(Self {
             start_mm: num(a)?,
             end_mm: num(b)?,
+            lead_in_s: 0.0,
         })
     }
 }

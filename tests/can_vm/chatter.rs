@@ -75,6 +75,7 @@ fn ramp(results: &Path) -> (f64, DepthRampMm) {
     let ramp = DepthRampMm {
         start_mm: RAMP_START * limit_mm,
         end_mm: RAMP_END * limit_mm,
+        lead_in_s: 0.0,
     };
     (limit_mm, ramp)
 }

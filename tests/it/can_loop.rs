@@ -453,6 +453,7 @@ fn chatter_over_can_is_declared_past_the_limit() {
     let ramp = lathe_avc::plant::DepthRampMm {
         start_mm: 0.5 * limit_mm,
         end_mm: 1.5 * limit_mm,
+        lead_in_s: 0.0,
     };
     let duration_s = 20.0;
     let cut = lathe_avc::plant::Cut::configured(&config.config);

@@ -33,10 +33,11 @@ pub struct SimPlantSpec {
     pub depth_ramp: Option<DepthRamp>,
 }
 
-/// A depth-ramp experiment: the depth of cut grows linearly from `start_ratio` to `end_ratio`
-/// of the depth the axes' force models are scaled to, over `duration_s` from the start, and
-/// stays at the end one after. The whole cutting force (static and dynamic: it grows with the
-/// width of the chip) scales with it; the cut's feed-through stiffness in the structure's A
+/// A depth-ramp experiment: the depth of cut is held at `start_ratio` of the depth the axes'
+/// force models are scaled to for `hold_s` (a steady lead-in, over which a chatter detector
+/// learns the stable cut), then grows linearly to `end_ratio` at `duration_s` from the start,
+/// and stays at the end one after. The whole cutting force (static and dynamic: it grows with
+/// the width of the chip) scales with it; the cut's feed-through stiffness in the structure's A
 /// stays at the spec's depth within a truth step (the step's held force carries the rest), so
 /// the spec is best built at the ramp's middle.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -45,15 +46,20 @@ pub struct DepthRamp {
     pub start_ratio: f64,
     /// The depth at `duration_s` over the spec's.
     pub end_ratio: f64,
-    /// How long the depth grows, s.
+    /// How long the start depth is held before it grows, s (0: it grows from the start).
+    pub hold_s: f64,
+    /// When the depth reaches `end_ratio`, s from the start.
     pub duration_s: f64,
 }
 
 impl DepthRamp {
     /// The depth at `t_s` over the spec's.
     pub fn ratio_at(&self, t_s: f64) -> f64 {
-        let u = if self.duration_s > 0.0 {
-            (t_s / self.duration_s).clamp(0.0, 1.0)
+        let growth_s = self.duration_s - self.hold_s;
+        let u = if growth_s > 0.0 {
+            ((t_s - self.hold_s) / growth_s).clamp(0.0, 1.0)
+        } else if t_s < self.hold_s {
+            0.0
         } else {
             1.0
         };
@@ -210,4 +216,30 @@ pub struct MicrohardnessSpec {
     pub sigma_s_hv: f64,
     /// Time the tool takes to cross one sample, 60 / (rpm n_s), s.
     pub hold_s: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::DepthRamp;
+
+    #[test]
+    fn a_ramp_holds_its_start_depth_through_the_lead_in_then_grows_to_its_end() {
+        let r = DepthRamp {
+            start_ratio: 0.5,
+            end_ratio: 1.5,
+            hold_s: 6.0,
+            duration_s: 8.0,
+        };
+        assert_eq!(r.ratio_at(0.0), 0.5);
+        assert_eq!(r.ratio_at(5.999), 0.5);
+        assert!((r.ratio_at(7.0) - 1.0).abs() < 1e-12);
+        assert_eq!(r.ratio_at(8.0), 1.5);
+        assert_eq!(r.ratio_at(100.0), 1.5);
+        let no_growth = DepthRamp {
+            duration_s: 6.0,
+            ..r
+        };
+        assert_eq!(no_growth.ratio_at(5.0), 0.5);
+        assert_eq!(no_growth.ratio_at(6.0), 1.5);
+    }
 }
