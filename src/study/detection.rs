@@ -49,21 +49,26 @@ pub struct RampCheck {
     pub latency_revolutions: Option<f64>,
     /// The frequency the detector gave, Hz.
     pub frequency_hz: Option<f64>,
+    /// Whether the ramp meets the targets (`RampCheck::meets_targets`).
+    pub meets_targets: bool,
 }
 
 impl RampCheck {
     /// The targets: detected within 0.1 s and 10 revolutions of the truth's onset, not
-    /// before the lobes' limit was reached, and the truth's onset within 10 % of the lobes.
-    pub fn meets_targets(&self) -> bool {
-        let (Some(latency), Some(revs), Some(error), Some(depth)) = (
+    /// on a stable cut (before both the lobes' limit and the truth's onset), and the truth's
+    /// onset within 10 % of the lobes.
+    fn meets_targets(&self) -> bool {
+        let (Some(latency), Some(revs), Some(error), Some(depth), Some(onset_mm)) = (
             self.latency_s,
             self.latency_revolutions,
             self.onset_error_percent,
             self.detected_depth_mm,
+            self.truth_onset_depth_mm,
         ) else {
             return false;
         };
-        latency <= 0.1 && revs <= 10.0 && error.abs() <= 10.0 && depth >= self.depth_limit_mm
+        let chattering = depth >= self.depth_limit_mm.min(onset_mm);
+        latency <= 0.1 && revs <= 10.0 && error.abs() <= 10.0 && chattering
     }
 }
 
@@ -72,10 +77,10 @@ impl RampCheck {
 pub struct DetectionOptions {
     /// The detector is told the speed times `1 + speed_error` (0.05: 5 % off).
     pub speed_error: f64,
-    /// A passive ramp's length, s (the passive tool's chatter grows slowly near its limit).
-    pub passive_ramp_s: f64,
-    /// A controlled ramp's length, s.
-    pub controlled_ramp_s: f64,
+    /// How long a ramp grows, s.
+    pub ramp_s: f64,
+    /// How long a ramp cuts its start depth first, s.
+    pub lead_in_s: f64,
     /// Seed of the disturbances.
     pub seed: u64,
 }
@@ -84,8 +89,8 @@ impl Default for DetectionOptions {
     fn default() -> Self {
         Self {
             speed_error: 0.0,
-            passive_ramp_s: 20.0,
-            controlled_ramp_s: 20.0,
+            ramp_s: 20.0,
+            lead_in_s: 0.0,
             seed: 1,
         }
     }
@@ -124,14 +129,11 @@ fn ramp_check(
     opts: &DetectionOptions,
 ) -> Result<RampCheck, Box<dyn std::error::Error>> {
     let controlled = state == "controlled";
-    let duration_s = if controlled {
-        opts.controlled_ramp_s
-    } else {
-        opts.passive_ramp_s
-    };
+    let duration_s = opts.lead_in_s + opts.ramp_s;
     let ramp = DepthRampMm {
         start_mm: RAMP_FROM * limit_mm,
         end_mm: RAMP_TO * limit_mm,
+        lead_in_s: opts.lead_in_s,
     };
     let spec = RampSpec {
         spindle_speed_rpm: speed_rpm,
@@ -145,7 +147,7 @@ fn ramp_check(
     let onset = run.onset[i];
     let d = run.detection[i];
     let latency_s = onset.zip(d.time_s).map(|((t, _), s)| s - t);
-    Ok(RampCheck {
+    let mut check = RampCheck {
         axis,
         state,
         spindle_speed_rpm: speed_rpm,
@@ -161,7 +163,10 @@ fn ramp_check(
         latency_s,
         latency_revolutions: latency_s.map(|l| l * speed_rpm / 60.0),
         frequency_hz: d.frequency_hz,
-    })
+        meets_targets: false,
+    };
+    check.meets_targets = check.meets_targets();
+    Ok(check)
 }
 
 /// One stable cut of the false-alarm check: both axes, one state, one speed.
@@ -207,6 +212,7 @@ pub fn quiet_checks(
                 ramp: DepthRampMm {
                     start_mm: depth,
                     end_mm: depth,
+                    lead_in_s: 0.0,
                 },
                 controlled: j == 1,
                 duration_s,
@@ -227,4 +233,50 @@ pub fn quiet_checks(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A controlled ramp at 2200 rev/min whose truth chatters from 0.95 mm, its limit 1 mm.
+    fn check(detected_mm: f64, latency_s: f64) -> RampCheck {
+        let mut c = RampCheck {
+            axis: "radial",
+            state: "controlled",
+            spindle_speed_rpm: 2200.0,
+            detector_speed_rpm: 2200.0,
+            depth_limit_mm: 1.0,
+            ramp_mm: DepthRampMm {
+                start_mm: 0.5,
+                end_mm: 1.5,
+                lead_in_s: 0.0,
+            },
+            duration_s: 20.0,
+            truth_onset_s: Some(9.0),
+            truth_onset_depth_mm: Some(0.95),
+            onset_error_percent: Some(-5.0),
+            detected_s: Some(9.0 + latency_s),
+            detected_depth_mm: Some(detected_mm),
+            latency_s: Some(latency_s),
+            latency_revolutions: Some(latency_s * 2200.0 / 60.0),
+            frequency_hz: Some(840.0),
+            meets_targets: false,
+        };
+        c.meets_targets = c.meets_targets();
+        c
+    }
+
+    #[test]
+    fn a_detection_where_the_truth_already_chatters_counts_though_below_the_lobes_limit() {
+        assert!(check(0.955, 0.09).meets_targets);
+        assert!(!check(0.955, 0.11).meets_targets, "0.11 s is past 0.1 s");
+        assert!(
+            !check(0.94, -0.2).meets_targets,
+            "before the truth's onset and the limit"
+        );
+        let mut fast = check(0.955, 0.09);
+        fast.latency_revolutions = Some(12.0);
+        assert!(!fast.meets_targets(), "12 revolutions are past 10");
+    }
 }
