@@ -49,6 +49,21 @@ pub fn positive_seconds(text: &str) -> Result<f64, String> {
     }
 }
 
+/// A duration in seconds, finite and >= 0 (`--lead-in-s`).
+pub fn nonnegative_seconds(text: &str) -> Result<f64, String> {
+    let value: f64 = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{text}` is not a number of seconds"))?;
+    if value.is_finite() && value >= 0.0 {
+        Ok(value)
+    } else {
+        Err(format!(
+            "the duration must be finite and >= 0 s, got {value}"
+        ))
+    }
+}
+
 /// A file the command will create or overwrite: its directory must exist, and the file must be
 /// creatable there (or, when it exists, be writable and not a directory). Nothing is left behind
 /// by the check.

@@ -54,11 +54,21 @@ pub struct LobesArgs {
     )]
     pub check_speeds_rpm: Vec<f64>,
     /// With --truth: ramp each axis's depth from 0.5 to 1.5 times its limit at each of
-    /// --check-speeds-rpm, passive (20 s) and controlled (10 s), the online chatter detector
-    /// (`[chatter]`) on the probe: where the truth started to chatter against the lobes, and
-    /// how late the detector told (marked on the figure).
+    /// --check-speeds-rpm, passive and controlled (over --ramp-s, after --lead-in-s at the
+    /// start depth), the online chatter detector (`[chatter]`) on the probe: where the truth
+    /// started to chatter against the lobes, and how late the detector told (marked on the
+    /// figure).
     #[arg(long, requires = "truth")]
     pub detection: bool,
+    /// How long each ramp of --detection grows, s: the slower the ramp, the slower chatter
+    /// grows just past the limit, and the later any detector can see it.
+    #[arg(long, value_name = "SECONDS", default_value_t = 20.0, requires = "detection", value_parser = crate::cli_args::positive_seconds)]
+    pub ramp_s: f64,
+    /// How long each ramp of --detection cuts its start depth first, s: a steady lead-in over
+    /// which the detector learns the stable cut (it arms 2.5 s after the start), so that a
+    /// short ramp can be cut.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.0, requires = "detection", value_parser = crate::cli_args::nonnegative_seconds, allow_negative_numbers = true)]
+    pub lead_in_s: f64,
     /// With --truth: cut stably at 0.8 times the cut's limit (the lower axis's) for SECONDS at
     /// each of --quiet-speeds-rpm, passive and controlled, and count the detector's episodes
     /// (each a false alarm). An hour takes a few minutes per run.
@@ -245,7 +255,18 @@ fn time_domain_and_screen_lines(
                 .map_or(String::new(), |f| format!(", {f:.0} Hz"))
         );
     }
-    for d in r.detection.iter().filter(|d| d.axis == a.name) {
+    let ramps: Vec<_> = r.detection.iter().filter(|d| d.axis == a.name).collect();
+    if let Some(d) = ramps.first() {
+        let lead_in_s = d.ramp_mm.lead_in_s;
+        let _ = writeln!(
+            out,
+            "  ramps: {:.1} to {:.1} x the limit over {:.1} s, after {lead_in_s:.1} s at the start depth",
+            crate::study::detection::RAMP_FROM,
+            crate::study::detection::RAMP_TO,
+            d.duration_s - lead_in_s,
+        );
+    }
+    for d in ramps {
         let _ = writeln!(out, "  {}", render_ramp(d));
     }
     episode_lines(out, r, a);
@@ -310,7 +331,7 @@ fn render_ramp(d: &crate::study::detection::RampCheck) -> String {
         latency,
         d.frequency_hz
             .map_or("-".to_string(), |f| format!("{f:.0}")),
-        if d.meets_targets() {
+        if d.meets_targets {
             "meets the targets"
         } else {
             "misses"
@@ -411,6 +432,8 @@ fn detection_checks(
     use crate::study::detection::{DetectionOptions, quiet_checks, ramp_checks};
     let opts = DetectionOptions {
         speed_error: args.detector_speed_error,
+        ramp_s: args.ramp_s,
+        lead_in_s: args.lead_in_s,
         ..DetectionOptions::default()
     };
     let mut progress = |what: &str| eprintln!("  {what} ...");

@@ -152,3 +152,31 @@ fn a_pure_cutting_stiffness_has_the_single_mode_floor() {
     let got = lobes[0].passive.min_depth_limit_mm;
     assert!((got / want - 1.0).abs() < 0.05, "{got} mm vs {want} mm");
 }
+
+#[test]
+fn chatter_is_seen_sooner_on_a_faster_ramp_after_a_steady_lead_in() {
+    // The controlled tool at 2200 rev/min, both axes: its chatter grows in proportion to how far
+    // the cut is past the limit, so a ramp ten times faster is seen several times sooner; the
+    // lead-in holds the start depth, so the truth cannot start to chatter in it.
+    use lathe_avc::study::detection::{DetectionOptions, ramp_checks};
+    let loaded = common::default_config();
+    let run = |ramp_s: f64, lead_in_s: f64| {
+        let opts = DetectionOptions {
+            ramp_s,
+            lead_in_s,
+            ..DetectionOptions::default()
+        };
+        ramp_checks(&loaded, &[2200.0], &opts, &mut |_| {}).unwrap_or_else(|e| panic!("{e}"))
+    };
+    let (slow, fast) = (run(20.0, 0.0), run(2.0, 6.0));
+    for (s, f) in slow.iter().zip(&fast).filter(|(s, _)| s.state == "controlled") {
+        let line = format!("{} slow {:?} s, fast {:?} s", s.axis, s.latency_s, f.latency_s);
+        eprintln!("{line}");
+        assert_eq!((f.ramp_mm.lead_in_s, f.duration_s), (6.0, 8.0), "{line}");
+        assert!(f.truth_onset_s.is_some_and(|t| t > 6.0), "{line}");
+        let (Some(ls), Some(lf)) = (s.latency_s, f.latency_s) else {
+            panic!("{line}: both ramps must chatter and be seen");
+        };
+        assert!(ls > 0.3 && lf < 0.3 && lf < 0.5 * ls, "{line}");
+    }
+}
