@@ -86,13 +86,18 @@ pub fn prefault_stack(bytes: usize) {
     }
 }
 
-/// Puts the calling thread under SCHED_FIFO at `priority`.
+/// Puts the calling thread under SCHED_FIFO at `priority`, its children (a `fork`, a
+/// spawned command) back under SCHED_OTHER (`SCHED_RESET_ON_FORK`): a helper it starts must not
+/// take the CPU from the real-time threads while it runs (a `tc` that inherited priority 90 in
+/// the CAN VM test held a CPU for hundreds of cycles, starving its network softirq and
+/// delivering the daemon's frames out of order).
 pub fn set_fifo(priority: i32) -> Result<(), String> {
     let param = libc::sched_param {
         sched_priority: priority,
     };
+    let policy = libc::SCHED_FIFO | libc::SCHED_RESET_ON_FORK;
     // SAFETY: pthread_self is always valid; param is a valid struct.
-    let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+    let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), policy, &param) };
     if rc == 0 {
         Ok(())
     } else {
@@ -262,5 +267,35 @@ mod tests {
             "{e}"
         );
         assert_eq!(cpu_list(&[0, 1, 2, 5, 7, 8]), "0-2, 5, 7-8");
+    }
+
+    /// Field 41 of a `/proc/.../stat` text: the scheduling policy (0 SCHED_OTHER, 1 SCHED_FIFO).
+    fn policy_of(stat: &str) -> Option<u32> {
+        let rest = &stat[stat.rfind(')')? + 1..];
+        rest.split_whitespace().nth(41 - 3)?.parse().ok()
+    }
+
+    #[test]
+    fn a_real_time_threads_children_run_under_sched_other() {
+        let child_policy = std::thread::spawn(|| {
+            if let Err(e) = set_fifo(10) {
+                // SAFETY: getuid has no preconditions.
+                assert_ne!(unsafe { libc::getuid() }, 0, "root must be granted it: {e}");
+                eprintln!("SCHED_FIFO not granted to this user ({e}): nothing to check");
+                return None;
+            }
+            let own = std::fs::read_to_string("/proc/thread-self/stat").unwrap_or_default();
+            assert_eq!(policy_of(&own), Some(1), "{own}");
+            let out = std::process::Command::new("cat")
+                .arg("/proc/self/stat")
+                .output()
+                .unwrap_or_else(|e| panic!("cat: {e}"));
+            policy_of(&String::from_utf8_lossy(&out.stdout))
+        })
+        .join()
+        .unwrap_or_else(|_| panic!("the real-time thread panicked"));
+        if let Some(policy) = child_policy {
+            assert_eq!(policy, 0, "the child inherited SCHED_FIFO");
+        }
     }
 }

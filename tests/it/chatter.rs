@@ -169,8 +169,15 @@ fn chatter_is_seen_sooner_on_a_faster_ramp_after_a_steady_lead_in() {
         ramp_checks(&loaded, &[2200.0], &opts, &mut |_| {}).unwrap_or_else(|e| panic!("{e}"))
     };
     let (slow, fast) = (run(20.0, 0.0), run(2.0, 6.0));
-    for (s, f) in slow.iter().zip(&fast).filter(|(s, _)| s.state == "controlled") {
-        let line = format!("{} slow {:?} s, fast {:?} s", s.axis, s.latency_s, f.latency_s);
+    for (s, f) in slow
+        .iter()
+        .zip(&fast)
+        .filter(|(s, _)| s.state == "controlled")
+    {
+        let line = format!(
+            "{} slow {:?} s, fast {:?} s",
+            s.axis, s.latency_s, f.latency_s
+        );
         eprintln!("{line}");
         assert_eq!((f.ramp_mm.lead_in_s, f.duration_s), (6.0, 8.0), "{line}");
         assert!(f.truth_onset_s.is_some_and(|t| t > 6.0), "{line}");
