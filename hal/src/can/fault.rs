@@ -18,7 +18,10 @@ pub enum CanFault {
         silent_ms: u32,
     },
     /// The node reported an emergency.
-    #[error("EMCY from node {node_id:#04x}: error code {code:#06x}, register {register:#04x}")]
+    #[error(
+        "EMCY from node {node_id:#04x}: error code {code:#06x}, register {register:#04x}, manufacturer data {:02x} {:02x} {:02x} {:02x}",
+        .manufacturer[0], .manufacturer[1], .manufacturer[2], .manufacturer[3]
+    )]
     Emergency {
         /// The node.
         node_id: u8,
@@ -26,6 +29,9 @@ pub enum CanFault {
         code: u16,
         /// Error register.
         register: u8,
+        /// The first four of its five manufacturer-specific bytes: the vendor's own diagnosis
+        /// (the emulated amplifier's counter error: 0x01, the counter expected, the one received).
+        manufacturer: [u8; 4],
     },
     /// The bus reported an error (error passive, bus off, ...).
     #[error("CAN bus error: {0}")]
@@ -260,9 +266,13 @@ impl CanFault {
                 node_id,
                 code,
                 register,
+                manufacturer: [m0, m1, m2, m3],
             } => (
                 1,
-                [u32::from(node_id) | u32::from(register) << 8, code.into()],
+                [
+                    u32::from_le_bytes([node_id, register, m0, m1]),
+                    u32::from(code) | u32::from(m2) << 16 | u32::from(m3) << 24,
+                ],
             ),
             CanFault::Bus(BusFault::ErrorPassive) => (2, [0, 0]),
             CanFault::Bus(BusFault::BusOff) => (3, [0, 0]),
@@ -293,11 +303,16 @@ impl CanFault {
                 node_id: a as u8,
                 silent_ms: b,
             },
-            1 => CanFault::Emergency {
-                node_id: a as u8,
-                code: b as u16,
-                register: (a >> 8) as u8,
-            },
+            1 => {
+                let [node_id, register, m0, m1] = a.to_le_bytes();
+                let [_, _, m2, m3] = b.to_le_bytes();
+                CanFault::Emergency {
+                    node_id,
+                    code: b as u16,
+                    register,
+                    manufacturer: [m0, m1, m2, m3],
+                }
+            }
             2 => CanFault::Bus(BusFault::ErrorPassive),
             3 => CanFault::Bus(BusFault::BusOff),
             4 => CanFault::Bus(BusFault::Overflow),

@@ -393,7 +393,8 @@ fn bus_off_is_a_bus_fault_and_an_emcy_when_error_frames_are_refused() {
         RtError::from(CanFault::Emergency {
             node_id: 0x20,
             code: 0x8100,
-            register: 0x11
+            register: 0x11,
+            manufacturer: [0; 4],
         })
     );
 }
@@ -410,7 +411,8 @@ fn an_emcy_is_an_emergency() {
         RtError::from(CanFault::Emergency {
             node_id: 0x20,
             code: 0x2310,
-            register: 0x03
+            register: 0x03,
+            manufacturer: [0; 4],
         })
     );
 }

@@ -46,6 +46,12 @@ impl CanSession {
                     node_id: self.codec.node_id(node),
                     code: emcy.error_code,
                     register: emcy.error_register,
+                    manufacturer: [
+                        emcy.manufacturer[0],
+                        emcy.manufacturer[1],
+                        emcy.manufacturer[2],
+                        emcy.manufacturer[3],
+                    ],
                 }))
             }
             // The master's frames: the socket does not receive its own, so another master

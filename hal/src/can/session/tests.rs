@@ -325,16 +325,19 @@ fn emcy_errors_are_faults_and_resets_are_not() {
     let emcy = |code| Emcy {
         error_code: code,
         error_register: 0x03,
-        manufacturer: [0; 5],
+        manufacturer: [0x01, 0x2a, 0x2c, 0x04, 0x05],
     };
     let frame = Received::Frame(s.codec().encode_emcy(Node::Amplifier, &emcy(0x2310)));
-    assert_eq!(
-        s.handle(&frame, 0),
-        Err(RtError::from(CanFault::Emergency {
-            node_id: 0x20,
-            code: 0x2310,
-            register: 0x03
-        }))
+    let fault = RtError::from(CanFault::Emergency {
+        node_id: 0x20,
+        code: 0x2310,
+        register: 0x03,
+        manufacturer: [0x01, 0x2a, 0x2c, 0x04],
+    });
+    assert_eq!(s.handle(&frame, 0), Err(fault));
+    assert!(
+        fault.to_string().ends_with("manufacturer data 01 2a 2c 04"),
+        "{fault}"
     );
     let reset = Received::Frame(s.codec().encode_emcy(Node::Amplifier, &emcy(0x0000)));
     assert_eq!(s.handle(&reset, 0), Ok(None));
