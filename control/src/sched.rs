@@ -279,9 +279,9 @@ mod tests {
     fn a_real_time_threads_children_run_under_sched_other() {
         let child_policy = std::thread::spawn(|| {
             if let Err(e) = set_fifo(10) {
-                // SAFETY: getuid has no preconditions.
-                assert_ne!(unsafe { libc::getuid() }, 0, "root must be granted it: {e}");
-                eprintln!("SCHED_FIFO not granted to this user ({e}): nothing to check");
+                // Without CAP_SYS_NICE (or an RLIMIT_RTPRIO) there is no real-time thread.
+                assert!(e.contains("not permitted"), "{e}");
+                eprintln!("SCHED_FIFO not granted here ({e}): nothing to check");
                 return None;
             }
             let own = std::fs::read_to_string("/proc/thread-self/stat").unwrap_or_default();
