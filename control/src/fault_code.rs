@@ -105,6 +105,7 @@ mod tests {
                 node_id: 1,
                 code: 0x2310,
                 register: 1,
+                manufacturer: [0; 4],
             }),
             ErrorKind::LinkLost => can(CanFault::HeartbeatLost {
                 node_id: 1,
