@@ -489,6 +489,18 @@ impl DepthRampMm {
         self.plant_ramp(duration_s).ratio_at(t_s) * self.reference_mm()
     }
 
+    /// The ramp after a lead-in of `lead_in_s` in a run of `duration_s`: the lead-in must leave
+    /// the depth time to grow.
+    pub fn with_lead_in(self, lead_in_s: f64, duration_s: f64) -> Result<Self, String> {
+        if lead_in_s.is_finite() && (0.0..duration_s).contains(&lead_in_s) {
+            Ok(Self { lead_in_s, ..self })
+        } else {
+            Err(format!(
+                "--lead-in-s {lead_in_s}: expected 0 <= lead-in < the run's {duration_s} s, so that the depth grows"
+            ))
+        }
+    }
+
     /// `A:B` with 0 < A, B finite.
     pub fn parse(s: &str) -> Result<Self, String> {
         let (a, b) = s

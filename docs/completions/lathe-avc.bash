@@ -901,7 +901,7 @@ _lathe__avc() {
             return 0
             ;;
         lathe__subcmd__avc__subcmd__run)
-            opts="-c -h -V --config --duration --duration-s --summary --sim-fault --passive --depth-ramp-mm --help --version"
+            opts="-c -h -V --config --duration --duration-s --summary --sim-fault --passive --depth-ramp-mm --lead-in-s --help --version"
             if [[ ${cur} == -* || ${COMP_CWORD} -eq 2 ]] ; then
                 COMPREPLY=( $(compgen -W "${opts}" -- "${cur}") )
                 return 0
@@ -935,6 +935,10 @@ _lathe__avc() {
                     COMPREPLY=($(compgen -f "${cur}"))
                     return 0
                     ;;
+                --lead-in-s)
+                    COMPREPLY=($(compgen -f "${cur}"))
+                    return 0
+                    ;;
                 *)
                     COMPREPLY=()
                     ;;
@@ -943,7 +947,7 @@ _lathe__avc() {
             return 0
             ;;
         lathe__subcmd__avc__subcmd__simulate)
-            opts="-c -h -V --config --duration --duration-s --seed --out --truth --json --spindle-speed-rpm --depth-of-cut-mm --depth-ramp-mm --overlap --help --version"
+            opts="-c -h -V --config --duration --duration-s --seed --out --truth --json --spindle-speed-rpm --depth-of-cut-mm --depth-ramp-mm --lead-in-s --overlap --help --version"
             if [[ ${cur} == -* || ${COMP_CWORD} -eq 2 ]] ; then
                 COMPREPLY=( $(compgen -W "${opts}" -- "${cur}") )
                 return 0
@@ -986,6 +990,10 @@ _lathe__avc() {
                     return 0
                     ;;
                 --depth-ramp-mm)
+                    COMPREPLY=($(compgen -f "${cur}"))
+                    return 0
+                    ;;
+                --lead-in-s)
                     COMPREPLY=($(compgen -f "${cur}"))
                     return 0
                     ;;

@@ -42,6 +42,12 @@ pub struct RunArgs {
     #[arg(long, value_name = "A:B", value_parser = crate::plant::DepthRampMm::parse,
           requires = "duration")]
     pub depth_ramp_mm: Option<crate::plant::DepthRampMm>,
+    /// With --depth-ramp-mm: cut A mm steadily for this long first, s, then grow the depth to
+    /// B mm by the end of --duration-s (the detector arms 2.5 s after the start and learns the
+    /// stable cut meanwhile).
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.0, requires = "depth_ramp_mm",
+          value_parser = crate::cli_args::nonnegative_seconds, allow_negative_numbers = true)]
+    pub lead_in_s: f64,
 }
 
 /// Parses `KIND:AXIS@FROM[-TO]` or `read-error@FROM[-TO]`.
@@ -111,7 +117,10 @@ pub fn run(args: &RunArgs) -> Result<u8, Box<dyn std::error::Error>> {
         summary: args.summary.clone(),
         sim_faults: args.sim_faults.clone(),
         passive: args.passive,
-        depth_ramp: args.depth_ramp_mm,
+        depth_ramp: args
+            .depth_ramp_mm
+            .map(|r| r.with_lead_in(args.lead_in_s, args.duration.unwrap_or(0.0)))
+            .transpose()?,
     };
     let summary = daemon::run(&loaded, &options)?;
     let w = &summary.wake_latency_us;

@@ -45,6 +45,11 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "A:B", value_parser = crate::study::ramp::DepthRampMm::parse,
           conflicts_with = "depth_of_cut_mm")]
     pub depth_ramp_mm: Option<crate::study::ramp::DepthRampMm>,
+    /// With --depth-ramp-mm: cut A mm steadily for this long first, s, then grow the depth to
+    /// B mm by the end of --duration-s.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.0, requires = "depth_ramp_mm",
+          value_parser = crate::cli_args::nonnegative_seconds, allow_negative_numbers = true)]
+    pub lead_in_s: f64,
     /// The overlap factor mu, 0..1 (default: `cutting.overlap_factor`; 0 turns the
     /// regeneration off).
     #[arg(long, value_name = "MU")]
@@ -89,7 +94,9 @@ pub fn run(args: &SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
             seed,
             cut: Some(args.cut(&truth.as_ref().unwrap_or(&loaded).config)),
         },
-        args.depth_ramp_mm,
+        args.depth_ramp_mm
+            .map(|r| r.with_lead_in(args.lead_in_s, args.duration))
+            .transpose()?,
         &mut |done, total| {
             bar.set_length(total);
             bar.set_position(done);

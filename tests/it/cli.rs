@@ -148,6 +148,38 @@ fn a_bad_duration_is_refused_with_a_clear_message() {
 }
 
 #[test]
+fn a_lead_in_that_leaves_the_ramp_no_time_is_refused() {
+    let ramp = ["--depth-ramp-mm", "0.3:0.9", "--duration-s", "2"];
+    for (command, lead_in) in [("simulate", "3"), ("run", "2")] {
+        let mut args = vec![command, "--lead-in-s", lead_in];
+        args.extend(ramp);
+        let (out, _) = run(&args);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert!(
+            err.contains(&format!("--lead-in-s {lead_in}")) && err.contains("the run's 2 s"),
+            "{args:?}: {err}"
+        );
+    }
+    let (out, _) = run(&["simulate", "--lead-in-s", "1"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("--depth-ramp-mm"), "{}", stderr(&out));
+    let (out, _) = run(&[
+        "simulate",
+        "--depth-ramp-mm",
+        "0.3:0.9",
+        "--lead-in-s",
+        "-1",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        stderr(&out).contains("must be finite and >= 0 s"),
+        "{}",
+        stderr(&out)
+    );
+}
+
+#[test]
 fn output_paths_are_refused_before_any_work() {
     let dir = scratch("outputs");
     let file = dir.join("a-file");
