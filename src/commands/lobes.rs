@@ -82,6 +82,10 @@ pub struct LobesArgs {
         default_value = "800,1500,2500,4000,6000"
     )]
     pub quiet_speeds_rpm: Vec<f64>,
+    /// Seed of the disturbances (microhardness, machine modes, probe noise) in --detection and
+    /// --false-alarms-s: another seed is another workpiece.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub seed: u64,
     /// The detector is told the spindle speed this fraction off in --detection and
     /// --false-alarms-s (0.05: 5 % fast, as a CNC's word can be), -0.3..0.3.
     #[arg(long, value_name = "FRACTION", default_value_t = 0.0, value_parser = speed_error, allow_negative_numbers = true)]
@@ -434,7 +438,7 @@ fn detection_checks(
         speed_error: args.detector_speed_error,
         ramp_s: args.ramp_s,
         lead_in_s: args.lead_in_s,
-        ..DetectionOptions::default()
+        seed: args.seed,
     };
     let mut progress = |what: &str| eprintln!("  {what} ...");
     if args.detection {
