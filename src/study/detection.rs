@@ -33,6 +33,8 @@ pub struct RampCheck {
     pub ramp_mm: DepthRampMm,
     /// Simulated time, s.
     pub duration_s: f64,
+    /// Seed of the disturbances.
+    pub seed: u64,
     /// When the truth started to chatter (`study::chatter::onset`), s.
     pub truth_onset_s: Option<f64>,
     /// The depth then, mm.
@@ -155,6 +157,7 @@ fn ramp_check(
         depth_limit_mm: limit_mm,
         ramp_mm: ramp,
         duration_s,
+        seed: opts.seed,
         truth_onset_s: onset.map(|o| o.0),
         truth_onset_depth_mm: onset.map(|o| o.1),
         onset_error_percent: onset.map(|o| 100.0 * (o.1 / limit_mm - 1.0)),
@@ -184,6 +187,8 @@ pub struct QuietCheck {
     pub depth_of_cut_mm: f64,
     /// Simulated time, s.
     pub duration_s: f64,
+    /// Seed of the disturbances.
+    pub seed: u64,
     /// Episodes the detector declared (on a stable cut, each a false alarm).
     pub false_alarms: u32,
     /// The highest severity it saw (the entry threshold is `chatter.enter_ratio`).
@@ -227,6 +232,7 @@ pub fn quiet_checks(
                 depth_limit_mm: limit,
                 depth_of_cut_mm: depth,
                 duration_s,
+                seed: opts.seed,
                 false_alarms,
                 peak_severity,
             });
@@ -253,6 +259,7 @@ mod tests {
                 lead_in_s: 0.0,
             },
             duration_s: 20.0,
+            seed: 1,
             truth_onset_s: Some(9.0),
             truth_onset_depth_mm: Some(0.95),
             onset_error_percent: Some(-5.0),
