@@ -705,7 +705,7 @@ _lathe__avc() {
             return 0
             ;;
         lathe__subcmd__avc__subcmd__lobes)
-            opts="-c -h -V --config --truth --frf --overlap --speeds-rpm --points --screen --time-domain --check-speeds-rpm --detection --ramp-s --lead-in-s --false-alarms-s --quiet-speeds-rpm --detector-speed-error --episodes --json --out --help --version"
+            opts="-c -h -V --config --truth --frf --overlap --speeds-rpm --points --screen --time-domain --check-speeds-rpm --detection --ramp-s --lead-in-s --false-alarms-s --quiet-speeds-rpm --seed --detector-speed-error --episodes --json --out --help --version"
             if [[ ${cur} == -* || ${COMP_CWORD} -eq 2 ]] ; then
                 COMPREPLY=( $(compgen -W "${opts}" -- "${cur}") )
                 return 0
@@ -752,6 +752,10 @@ _lathe__avc() {
                     return 0
                     ;;
                 --quiet-speeds-rpm)
+                    COMPREPLY=($(compgen -f "${cur}"))
+                    return 0
+                    ;;
+                --seed)
                     COMPREPLY=($(compgen -f "${cur}"))
                     return 0
                     ;;

@@ -271,7 +271,7 @@ fn default_chatter_baseline() -> f64 {
     5.0
 }
 fn default_chatter_enter() -> f64 {
-    4.0
+    4.5
 }
 fn default_chatter_exit() -> f64 {
     2.0

@@ -147,7 +147,7 @@ pub(super) const KEYS: &[KeyDoc] = &[
     key(
         "chatter.enter_ratio",
         "-",
-        "4.0",
+        "4.5",
         "severity (the residual's RMS over the baseline's) that declares chatter, > exit_ratio",
     ),
     key(
