@@ -36,30 +36,25 @@ impl ConfigArg {
 
 /// A duration in seconds, finite and > 0 (`--duration-s`, `--timeout-s`).
 pub fn positive_seconds(text: &str) -> Result<f64, String> {
-    let value: f64 = text
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{text}` is not a number of seconds"))?;
-    if value.is_finite() && value > 0.0 {
-        Ok(value)
-    } else {
-        Err(format!(
-            "the duration must be finite and > 0 s, got {value}"
-        ))
-    }
+    seconds(text, "> 0", |v| v > 0.0)
 }
 
 /// A duration in seconds, finite and >= 0 (`--lead-in-s`).
 pub fn nonnegative_seconds(text: &str) -> Result<f64, String> {
+    seconds(text, ">= 0", |v| v >= 0.0)
+}
+
+/// A finite number of seconds that `allowed` accepts (`bound` says which, for the message).
+fn seconds(text: &str, bound: &str, allowed: fn(f64) -> bool) -> Result<f64, String> {
     let value: f64 = text
         .trim()
         .parse()
         .map_err(|_| format!("`{text}` is not a number of seconds"))?;
-    if value.is_finite() && value >= 0.0 {
+    if value.is_finite() && allowed(value) {
         Ok(value)
     } else {
         Err(format!(
-            "the duration must be finite and >= 0 s, got {value}"
+            "the duration must be finite and {bound} s, got {value}"
         ))
     }
 }

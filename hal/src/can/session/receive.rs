@@ -42,16 +42,13 @@ impl CanSession {
                     self.stats.emcy_resets += 1;
                     return Ok(None);
                 }
+                // The fault's figures hold four of the five vendor bytes.
+                let [m0, m1, m2, m3, _] = emcy.manufacturer;
                 Err(RtError::from(CanFault::Emergency {
                     node_id: self.codec.node_id(node),
                     code: emcy.error_code,
                     register: emcy.error_register,
-                    manufacturer: [
-                        emcy.manufacturer[0],
-                        emcy.manufacturer[1],
-                        emcy.manufacturer[2],
-                        emcy.manufacturer[3],
-                    ],
+                    manufacturer: [m0, m1, m2, m3],
                 }))
             }
             // The master's frames: the socket does not receive its own, so another master
