@@ -13,6 +13,8 @@ use std::path::{Path, PathBuf};
 
 /// `lathe-avc lobes`.
 #[derive(Debug, clap::Args)]
+#[command(group(clap::ArgGroup::new("cuts").args(["time_domain", "detection"]).multiple(true)))]
+#[command(group(clap::ArgGroup::new("detector_runs").args(["detection", "false_alarms_s"]).multiple(true)))]
 pub struct LobesArgs {
     /// The configuration file (`--config`; the embedded default without it).
     #[command(flatten)]
@@ -50,7 +52,8 @@ pub struct LobesArgs {
         long,
         value_name = "RPM,...",
         value_delimiter = ',',
-        default_value = "600,1500,2200,3500,5000,8000"
+        default_value = "600,1500,2200,3500,5000,8000",
+        requires = "cuts"
     )]
     pub check_speeds_rpm: Vec<f64>,
     /// With --truth: ramp each axis's depth from 0.5 to 1.5 times its limit at each of
@@ -71,7 +74,7 @@ pub struct LobesArgs {
     pub lead_in_s: f64,
     /// With --truth: cut stably at 0.8 times the cut's limit (the lower axis's) for SECONDS at
     /// each of --quiet-speeds-rpm, passive and controlled, and count the detector's episodes
-    /// (each a false alarm). An hour takes a few minutes per run.
+    /// (each a false alarm). An hour of one run takes about a minute.
     #[arg(long, value_name = "SECONDS", requires = "truth", value_parser = crate::cli_args::positive_seconds)]
     pub false_alarms_s: Option<f64>,
     /// The speeds of --false-alarms-s, rev/min, comma-separated.
@@ -79,16 +82,22 @@ pub struct LobesArgs {
         long,
         value_name = "RPM,...",
         value_delimiter = ',',
-        default_value = "800,1500,2500,4000,6000"
+        default_value = "800,1500,2500,4000,6000",
+        requires = "false_alarms_s"
     )]
     pub quiet_speeds_rpm: Vec<f64>,
     /// Seed of the disturbances (microhardness, machine modes, probe noise) in --detection and
-    /// --false-alarms-s: another seed is another workpiece.
-    #[arg(long, value_name = "N", default_value_t = 1)]
+    /// --false-alarms-s (needs one of them): another seed is another workpiece.
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 1,
+        requires = "detector_runs"
+    )]
     pub seed: u64,
     /// The detector is told the spindle speed this fraction off in --detection and
-    /// --false-alarms-s (0.05: 5 % fast, as a CNC's word can be), -0.3..0.3.
-    #[arg(long, value_name = "FRACTION", default_value_t = 0.0, value_parser = speed_error, allow_negative_numbers = true)]
+    /// --false-alarms-s (needs one of them; 0.05: 5 % fast, as a CNC's word can be), -0.3..0.3.
+    #[arg(long, value_name = "FRACTION", default_value_t = 0.0, value_parser = speed_error, allow_negative_numbers = true, requires = "detector_runs")]
     pub detector_speed_error: f64,
     /// Mark the chatter episodes of a run summary (`run --summary FILE`: each episode's speed
     /// and depth) on the lobes, so that a shop sees its measured cuts beside the prediction.

@@ -180,6 +180,33 @@ fn a_lead_in_that_leaves_the_ramp_no_time_is_refused() {
 }
 
 #[test]
+fn lobes_refuses_the_options_of_a_run_it_was_not_asked_for() {
+    // Each option names what it needs; none is silently ignored.
+    for (args, needs) in [
+        (&["--seed", "2"][..], "--detection|--false-alarms-s"),
+        (
+            &["--truth", "--detector-speed-error", "0.05"],
+            "--detection|--false-alarms-s",
+        ),
+        (
+            &["--truth", "--quiet-speeds-rpm", "800"],
+            "--false-alarms-s",
+        ),
+        (
+            &["--truth", "--check-speeds-rpm", "800"],
+            "--time-domain|--detection",
+        ),
+    ] {
+        let mut line = vec!["lobes"];
+        line.extend(args);
+        let (out, _) = run(&line);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{line:?}: {err}");
+        assert!(err.contains(needs), "{line:?}: {err}");
+    }
+}
+
+#[test]
 fn output_paths_are_refused_before_any_work() {
     let dir = scratch("outputs");
     let file = dir.join("a-file");
