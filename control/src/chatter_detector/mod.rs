@@ -16,11 +16,16 @@
 //!    `SYNC_GAIN` (b(n) - p(n - T)), T the spindle period at a fractional delay; the residual
 //!    b - p has every spindle harmonic notched out (runout, forced vibration) and passes every
 //!    other frequency at unit gain, so a chatter tone passes whatever speed the detector holds;
-//! 3. the residual's mean square over `window_s` (the chatter energy) against a baseline, its
-//!    mean square over `baseline_s` while the cut is quiet, bounded to
+//! 3. the residual's mean square over `window_s` (the chatter energy) against a baseline of
+//!    the quiet cut: the larger of its mean squares over `baseline_s` and over
+//!    `long_baseline_s`, learned while the cut is quiet, bounded to
 //!    [`floor_rms_m`, `ceiling_rms_m`] (probe noise is not chatter, and a cut that starts
-//!    chattering cannot teach the baseline its chatter). The severity is the RMS ratio;
-//!    chatter is declared at `enter_ratio` and ends below `exit_ratio`;
+//!    chattering cannot teach the baseline its chatter). The short mean follows a cut whose
+//!    response grows slowly towards its limit; the long one keeps the baseline from dipping with
+//!    a quiet stretch of a lightly damped response, whose envelope changes over seconds (over
+//!    ten minutes of one, a 5 s mean of its power dips to 0.41 of the true one, the larger of
+//!    it and a 30 s mean to 0.72: the tests). The severity is the RMS ratio; chatter is
+//!    declared at `enter_ratio` and ends below `exit_ratio`;
 //! 4. the frequency: the residual's dominant one, from the phase of its lag-one
 //!    autocorrelation (the pulse-pair estimator).
 //!
@@ -78,6 +83,9 @@ pub struct ChatterSettings {
     pub window_s: f64,
     /// Time constant of the stable cut's baseline, s.
     pub baseline_s: f64,
+    /// Time constant of the stable cut's long baseline, s (>= `baseline_s`): the severity is
+    /// taken over the larger of the two.
+    pub long_baseline_s: f64,
     /// Severity (RMS over the baseline's) at which chatter is declared.
     pub enter_ratio: f64,
     /// Severity below which an episode ends.
@@ -114,10 +122,15 @@ impl ChatterSettings {
                 s.band_low_hz, s.band_high_hz, s.sample_rate_hz
             ));
         }
-        if !(positive(s.window_s) && s.window_s < s.baseline_s && s.baseline_s.is_finite()) {
+        if !(positive(s.window_s)
+            && s.window_s < s.baseline_s
+            && s.baseline_s <= s.long_baseline_s
+            && s.long_baseline_s.is_finite())
+        {
             return fail(format!(
-                "window {} s, baseline {} s: expected 0 < window < baseline",
-                s.window_s, s.baseline_s
+                "window {} s, baseline {} s, long baseline {} s: expected 0 < window < baseline \
+                 <= long baseline",
+                s.window_s, s.baseline_s, s.long_baseline_s
             ));
         }
         if !(positive(s.exit_ratio) && s.exit_ratio < s.enter_ratio && s.enter_ratio.is_finite()) {
@@ -169,11 +182,14 @@ struct AxisDetector {
     power1_m2: f64,
     /// r(n-2).
     previous2_m: f64,
+    /// The chatter energy's mean over `baseline_s` while the cut is quiet, m^2.
     baseline_m2: f64,
+    /// The same over `long_baseline_s`, m^2.
+    long_baseline_m2: f64,
     /// Samples the synchronous average has learned since it was cleared.
     periodic_samples: f64,
-    /// Samples the baseline has learned since the last speed change (a plain mean until it
-    /// spans `baseline_s`, then the running one).
+    /// Samples the baselines have learned since the last speed change (each a plain mean until
+    /// it spans its time constant, then the running one).
     baseline_samples: f64,
     previous_m: f64,
     status: ChatterStatus,
@@ -228,6 +244,7 @@ impl ChatterDetector {
             power1_m2: 0.0,
             previous2_m: 0.0,
             baseline_m2: 0.0,
+            long_baseline_m2: 0.0,
             baseline_samples: 0.0,
             periodic_samples: 0.0,
             previous_m: 0.0,
@@ -290,6 +307,7 @@ impl ChatterDetector {
             a.periodic.clear();
             a.periodic_samples = 0.0;
             a.baseline_m2 = 0.0;
+            a.long_baseline_m2 = 0.0;
             a.baseline_samples = 0.0;
         }
         // A revolution for the comb and five windows for the band-pass and the energy, then as
@@ -408,6 +426,15 @@ impl ChatterDetector {
 }
 
 impl AxisDetector {
+    /// What the chatter energy is compared with: the quiet cut's mean square, the larger of
+    /// the short and the long baseline's, within the floor and the ceiling, m^2.
+    fn reference_m2(&self, s: &ChatterSettings) -> f64 {
+        let (floor, ceiling) = (s.floor_rms_m.powi(2), s.ceiling_rms_m.powi(2));
+        self.baseline_m2
+            .max(self.long_baseline_m2)
+            .clamp(floor, ceiling)
+    }
+
     fn step(&mut self, s: &ChatterSettings, period: f64, x_m: f64, phase: Phase, now_s: f64) {
         let armed = phase.armed;
         self.search.push(x_m);
@@ -432,14 +459,15 @@ impl AxisDetector {
         self.power1_m2 += a * (r1 * r1 - self.power1_m2);
         self.previous2_m = r1;
         self.previous_m = residual;
-        let (floor, ceiling) = (s.floor_rms_m.powi(2), s.ceiling_rms_m.powi(2));
-        let reference = self.baseline_m2.clamp(floor, ceiling);
-        let severity = (self.energy_m2 / reference).sqrt();
-        // The baseline learns the quiet cut only: frozen once the residual rises above the exit
-        // level, so that a slowly growing chatter cannot teach it its own growth.
+        let severity = (self.energy_m2 / self.reference_m2(s)).sqrt();
+        // The baselines learn the quiet cut only: frozen once the residual rises above the exit
+        // level, so that a slowly growing chatter cannot teach them its own growth.
         if phase.learning && (!armed || severity < s.exit_ratio) {
-            self.baseline_samples = (self.baseline_samples + 1.0).min(s.baseline_s * fs);
-            self.baseline_m2 += (self.energy_m2 - self.baseline_m2) / self.baseline_samples;
+            self.baseline_samples += 1.0;
+            let short = self.baseline_samples.min(s.baseline_s * fs);
+            let long = self.baseline_samples.min(s.long_baseline_s * fs);
+            self.baseline_m2 += (self.energy_m2 - self.baseline_m2) / short;
+            self.long_baseline_m2 += (self.energy_m2 - self.long_baseline_m2) / long;
         }
         let st = &mut self.status;
         st.severity = if armed { severity } else { 0.0 };

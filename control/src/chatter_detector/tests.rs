@@ -10,6 +10,7 @@ fn settings() -> ChatterSettings {
         band_high_hz: 4000.0,
         window_s: 0.01,
         baseline_s: 2.0,
+        long_baseline_s: 2.0,
         enter_ratio: 4.0,
         exit_ratio: 2.0,
         floor_rms_m: 0.5e-9,
@@ -117,6 +118,7 @@ fn a_long_baseline_arms_the_verdicts_as_early_as_the_shipped_one() {
     // the same tone is declared when it is with a 2 s baseline.
     let s = ChatterSettings {
         baseline_s: 60.0,
+        long_baseline_s: 60.0,
         ..settings()
     };
     let mut d = ChatterDetector::new(s, 1500.0).unwrap();
@@ -203,7 +205,64 @@ fn settings_that_cannot_work_are_refused() {
             floor_rms_m: 0.0,
             ..settings()
         },
+        ChatterSettings {
+            long_baseline_s: 1.0,
+            ..settings()
+        },
     ] {
         assert!(ChatterDetector::new(bad, 1500.0).is_err(), "{bad:?}");
+    }
+}
+
+/// A lightly damped mode under white force, as the passive tool's near its limit: 840 Hz,
+/// damping ratio 0.02 % (its envelope's correlation time 1 / (zeta w), about 1 s).
+fn ringing(seed: u64) -> impl FnMut() -> f64 {
+    let w = 2.0 * PI * 840.0 / FS;
+    let r = (-0.0002 * w).exp();
+    let (a1, a2) = (2.0 * r * w.cos(), -r * r);
+    let mut noise = Noise(seed);
+    let (mut y1, mut y2) = (0.0, 0.0);
+    move || {
+        let y = a1 * y1 + a2 * y2 + 1e-10 * noise.gaussian();
+        (y2, y1) = (y1, y);
+        y
+    }
+}
+
+/// The least of the detector's reference (its baselines' larger mean square) over the chatter
+/// energy's mean, over 10 minutes of `ringing` from the first minute on.
+fn least_reference(long_baseline_s: f64, seed: u64) -> f64 {
+    let s = ChatterSettings {
+        baseline_s: 5.0,
+        long_baseline_s,
+        ..settings()
+    };
+    let mut d = ChatterDetector::new(s, 1500.0).unwrap();
+    let mut signal = ringing(seed);
+    let (mut least, mut energy, mut n) = (f64::INFINITY, 0.0, 0.0);
+    for k in 0..(660.0 * FS) as usize {
+        d.update([signal(); 2]);
+        if k >= (60.0 * FS) as usize {
+            let a = &d.axes[0];
+            energy += a.energy_m2;
+            n += 1.0;
+            least = least.min(a.reference_m2(d.settings()));
+        }
+    }
+    least / (energy / n)
+}
+
+#[test]
+fn a_long_baseline_keeps_a_lightly_damped_cuts_reference_from_dipping() {
+    // A stable response this lightly damped is quiet for seconds at a time: a 5 s mean of its
+    // power dips below half of the true one, and 4.5 times the RMS it gives is then only 3.2
+    // times the true RMS (an exceedance of e^-10 per correlation time, not e^-20). With a 30 s
+    // baseline beside it, the reference stays above 0.55 of the true mean.
+    for seed in [1, 2] {
+        let (short, both) = (least_reference(5.0, seed), least_reference(30.0, seed));
+        let line =
+            format!("seed {seed}: least reference 5 s alone {short:.2}, with 30 s {both:.2}");
+        eprintln!("{line}");
+        assert!(short < 0.5 && both > 0.55, "{line}");
     }
 }

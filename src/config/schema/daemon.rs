@@ -203,6 +203,10 @@ pub struct ChatterConfig {
     /// `baseline_s`: time constant of the quiet cut's baseline, s.
     #[serde(default = "default_chatter_baseline")]
     pub baseline_s: f64,
+    /// `long_baseline_s`: time constant of the quiet cut's long baseline, s (>= `baseline_s`);
+    /// the severity is taken over the larger of the two.
+    #[serde(default = "default_chatter_long_baseline")]
+    pub long_baseline_s: f64,
     /// `enter_ratio`: the severity (RMS over the baseline's) that declares chatter.
     #[serde(default = "default_chatter_enter")]
     pub enter_ratio: f64,
@@ -232,6 +236,7 @@ impl Default for ChatterConfig {
             band_high_hz: None,
             window_s: default_chatter_window(),
             baseline_s: default_chatter_baseline(),
+            long_baseline_s: default_chatter_long_baseline(),
             enter_ratio: default_chatter_enter(),
             exit_ratio: default_chatter_exit(),
             floor_rms_m: default_chatter_floor(),
@@ -251,6 +256,7 @@ impl ChatterConfig {
             band_high_hz: self.band_high_hz.unwrap_or(0.4 * sample_rate_hz),
             window_s: self.window_s,
             baseline_s: self.baseline_s,
+            long_baseline_s: self.long_baseline_s,
             enter_ratio: self.enter_ratio,
             exit_ratio: self.exit_ratio,
             floor_rms_m: self.floor_rms_m,
@@ -269,6 +275,9 @@ fn default_chatter_window() -> f64 {
 }
 fn default_chatter_baseline() -> f64 {
     5.0
+}
+fn default_chatter_long_baseline() -> f64 {
+    30.0
 }
 fn default_chatter_enter() -> f64 {
     4.5

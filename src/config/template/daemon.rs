@@ -145,6 +145,12 @@ pub(super) const KEYS: &[KeyDoc] = &[
         "time constant of the quiet cut's baseline (learned while the severity is under exit_ratio)",
     ),
     key(
+        "chatter.long_baseline_s",
+        "s",
+        "30.0",
+        "time constant of the quiet cut's long baseline, >= baseline_s: the severity is over the larger of the two (the short one follows a slowly growing response, the long one does not dip with a quiet stretch)",
+    ),
+    key(
         "chatter.enter_ratio",
         "-",
         "4.5",
