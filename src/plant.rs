@@ -10,7 +10,7 @@ use lathe_design::microhardness::{self, Correlation, SampleGeometry};
 use lathe_design::model::{ContinuousStructure, ForceModel, ModelError, Structure, ToolActuator};
 use lathe_hal::sim::{
     AxisPlantSpec, ForceModelSpec, MAX_STRUCTURE_STATES, MicrohardnessSpec, ModeSpec, ProbeSpec,
-    RegenerationSpec, SimPlantSpec, StructureSpec,
+    RegenerationSpec, SimPlantSpec, SpindleOrderSpec, StructureSpec,
 };
 use nalgebra::DMatrix;
 
@@ -307,6 +307,7 @@ fn axis_spec(
             chip_reserve_m,
         },
         modes,
+        spindle_orders: spindle_orders(config, axis, cut),
         probe: ProbeSpec {
             relative_noise: axis.probe.relative_noise,
             noise_floor_m: axis.probe.noise_floor_m * config.sim.probe_noise_factor,
@@ -314,6 +315,19 @@ fn axis_spec(
             range_m: axis.probe.range_m,
         },
     })
+}
+
+/// The axis's spindle orders at the speed of `cut` (their amplitudes given at the configured
+/// speed).
+fn spindle_orders(config: &Config, axis: &AxisConfig, cut: &Cut) -> Vec<SpindleOrderSpec> {
+    let speed_ratio = cut.spindle_speed_rpm / config.cutting.spindle_speed_rpm;
+    axis.spindle_orders
+        .iter()
+        .map(|o| SpindleOrderSpec {
+            order: o.order,
+            force_n: o.force_n * speed_ratio.powf(o.speed_exponent),
+        })
+        .collect()
 }
 
 /// The structure's state at rest under the static force (where the dynamic force is zero),

@@ -293,15 +293,15 @@ pub fn sim_config_on_own_service(
 }
 
 /// `text` (a shipped configuration) as the paper's lathe: one tool mode (eq. 25), an ideal
-/// actuator (no bandwidth, no hysteresis), no regeneration (overlap 0), and no roll-off in the
-/// design, for the tests of that physics (the harsher truth has tests of its own).
+/// actuator (no bandwidth, no hysteresis), no regeneration (overlap 0), no spindle orders, and
+/// no roll-off in the design, for the tests of that physics (the harsher truth has tests of its own).
 pub fn classic(text: &str) -> String {
     let mut out = Vec::new();
     let mut skipping = false;
     for line in text.lines() {
         let t = line.trim_start();
         if t.starts_with("[[") || t.starts_with('[') {
-            skipping = t.contains(".tool_mode]]");
+            skipping = t.contains(".tool_mode]]") || t.contains(".spindle_order]]");
         }
         let dropped = ["bandwidth_hz", "hysteresis_fraction", "control_rolloff_"]
             .iter()

@@ -423,6 +423,33 @@ fn a_force_limit_beyond_any_actuator_is_refused_with_the_bound() {
 }
 
 #[test]
+fn a_spindle_order_the_loop_cannot_resolve_or_a_wild_exponent_is_refused_at_its_key() {
+    // sim-spindle.toml: sim.toml and the spindle's orders. Order 23 at 2200 rev/min is 843 Hz;
+    // order 140 is 5133 Hz, past the 5 kHz Nyquist.
+    const SPINDLE: &str = include_str!("../../configs/sim-spindle.toml");
+    let shipped = load(SPINDLE).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(shipped.config.axes.radial.spindle_orders.len(), 3);
+    assert_eq!(shipped.config.axes.tangential.spindle_orders.len(), 3);
+    let high = SPINDLE.replacen("order = 23.0", "order = 140.0", 1);
+    let msg = problems(&high);
+    assert!(
+        msg.contains("axes.radial.spindle_order.2.order")
+            && msg.contains("5133.3 Hz")
+            && msg.contains("5000 Hz"),
+        "{msg}"
+    );
+    let wild = SPINDLE.replacen("speed_exponent = 2.0", "speed_exponent = 4.0", 1);
+    let msg = problems(&wild);
+    assert!(
+        msg.contains("axes.radial.spindle_order.0.speed_exponent") && msg.contains("[0, 3]"),
+        "{msg}"
+    );
+    let negative = SPINDLE.replacen("force_N = 0.5", "force_N = -0.5", 1);
+    assert!(problems(&negative).contains("axes.radial.spindle_order.0.force_N"));
+    assert!(load(&SPINDLE.replacen("order = 23.0", "order = 136.0", 1)).is_ok());
+}
+
+#[test]
 fn on_can_a_force_limit_above_the_rpdo_full_scale_is_refused_with_the_bound() {
     // An i16 at 0.02 N: +/- 655.34 N, enough for the required 365 N but not for 700 N.
     let narrow = CAN
@@ -537,6 +564,15 @@ fn the_config_template_documents_exactly_the_keys_of_the_schema() {
                 rms_m: 1e-8,
             });
     }
+    config
+        .axes
+        .radial
+        .spindle_orders
+        .push(lathe_avc::config::SpindleOrderConfig {
+            order: 1.0,
+            force_n: 0.5,
+            speed_exponent: 2.0,
+        });
     config.can = Some(lathe_hal::can::CanConfig {
         tpdo_cob_id: Some(0x190),
         rpdo_cob_id: Some(0x220),
@@ -616,6 +652,18 @@ fn the_documented_defaults_are_the_code_defaults() {
                 t.remove(template::leaf_of(k.key));
             }
         }
+    }
+    // The embedded default has no spindle order: one on each axis with its required keys
+    // alone, so that the defaults of the others are checked too.
+    for axis in template::AXIS_NAMES {
+        let order: toml::Table =
+            toml::from_str("order = 1.0\nforce_N = 0.1").unwrap_or_else(|e| panic!("{e}"));
+        table_at(&mut tree, &format!("axes.{axis}"))
+            .unwrap_or_else(|| panic!("no axes.{axis}"))
+            .insert(
+                "spindle_order".into(),
+                vec![toml::Value::Table(order)].into(),
+            );
     }
     let text = toml::to_string(&tree).unwrap_or_else(|e| panic!("{e}"));
     let loaded = load(&text).unwrap_or_else(|e| panic!("without its defaults: {e}\n{text}"));

@@ -1,11 +1,11 @@
 //! The simulated lathe plant against physics it must reproduce: the static deflection under the
 //! static cutting force, the microhardness process of section 2, the probe's noise model, the
-//! machine modes' RMS, reproducibility.
+//! machine modes' RMS, the spindle's orders, reproducibility.
 
 use crate::common;
 
 use lathe_avc::config::{LoadedConfig, load_str};
-use lathe_avc::plant::sim_plant_spec;
+use lathe_avc::plant::{Cut, Spindle, sim_plant_spec, sim_plant_spec_cutting, sim_plant_spec_for};
 use lathe_avc::study::{dynamic_rms, mean};
 use lathe_hal::sim::SimPlant;
 use std::path::Path;
@@ -171,6 +171,93 @@ fn machine_modes_reach_their_configured_rms() {
     let rms = dynamic_rms(&base[20_000..]);
     // 18 s of a 48 Hz mode with 3 % damping: about 80 correlation times, so ~10 % spread.
     assert!((rms / 1.726 - 1.0).abs() < 0.2, "base force RMS {rms}");
+}
+
+/// The base force's amplitude and phase (of sin) at `hz` over `seconds` from `skip_s`, from the
+/// truth's tick means.
+fn tone(plant: &mut SimPlant, hz: f64, skip_s: f64, seconds: f64) -> (f64, f64) {
+    let tick_s = plant.spec().tick_s;
+    let (mut s, mut c, mut n) = (0.0, 0.0, 0.0);
+    while plant.time_s() < skip_s + seconds {
+        // The truth's mean over the tick, centred half a tick after the tick's start.
+        let t = plant.time_s() + 0.5 * tick_s;
+        plant.step(&[0.0, 0.0]);
+        if t > skip_s {
+            let f = plant.last_truth()[0].base_force_n;
+            let w = std::f64::consts::TAU * hz * t;
+            (s, c, n) = (s + f * w.sin(), c + f * w.cos(), n + 1.0);
+        }
+    }
+    // The truth's tick mean of a tone held at its substeps' midpoints is the tone at the tick's
+    // centre times the mean of cos(w offset) over those midpoints (0.989 at 843 Hz, 4 substeps).
+    let m = plant.spec().oversample;
+    let h = tick_s / f64::from(m);
+    let hold = (0..m)
+        .map(|j| (std::f64::consts::TAU * hz * (f64::from(j) + 0.5 - 0.5 * f64::from(m)) * h).cos())
+        .sum::<f64>()
+        / f64::from(m);
+    ((s * s + c * c).sqrt() * 2.0 / n / hold, c.atan2(s))
+}
+
+#[test]
+fn a_spindle_order_is_a_tone_at_its_order_of_the_speed_that_scales_with_its_exponent() {
+    // sim-spindle.toml's radial orders alone (no machine modes): order 1 at 0.5 N scaling with
+    // the square of the speed, order 2 at 0.2 N, order 23 at 0.03 N, at 2200 rev/min.
+    let c = quiet(&[]);
+    let text = include_str!("../../configs/sim-spindle.toml");
+    let radial = &text[text
+        .find("[[axes.radial.spindle_order]]")
+        .expect("shipped orders")..];
+    let radial = &radial[..radial.find("[[axes.tangential.").expect("tangential after")];
+    let mut config = c.config.clone();
+    let orders: toml::Table =
+        toml::from_str(&radial.replace("[[axes.radial.", "[[")).expect("toml");
+    config.axes.radial.spindle_orders = orders["spindle_order"].clone().try_into().expect("orders");
+    assert_eq!(config.axes.radial.spindle_orders.len(), 3);
+    let f1 = 2200.0 / 60.0;
+    let at = |cut: &Cut, seed: u64| {
+        SimPlant::new(sim_plant_spec_cutting(&config, seed, cut).unwrap_or_else(|e| panic!("{e}")))
+    };
+    let configured = Cut::configured(&config);
+    // 3 s: a whole number of revolutions is not needed, the other orders are far in frequency.
+    let (a1, p1) = tone(&mut at(&configured, 1), f1, 0.1, 3.0);
+    let (a2, _) = tone(&mut at(&configured, 1), 2.0 * f1, 0.1, 3.0);
+    let (a23, _) = tone(&mut at(&configured, 1), 23.0 * f1, 0.1, 3.0);
+    assert!((a1 / 0.5 - 1.0).abs() < 2e-3, "order 1: {a1} N");
+    assert!((a2 / 0.2 - 1.0).abs() < 2e-3, "order 2: {a2} N");
+    assert!((a23 / 0.03 - 1.0).abs() < 2e-3, "order 23: {a23} N");
+    // Nothing between the orders (1.5 x the speed).
+    let (between, _) = tone(&mut at(&configured, 1), 1.5 * f1, 0.1, 3.0);
+    assert!(between < 0.005, "{between} N at 1.5 orders");
+    // Another seed, another angle of the spindle; the same seed, the same.
+    let (_, p1_again) = tone(&mut at(&configured, 1), f1, 0.1, 3.0);
+    let (_, p1_other) = tone(&mut at(&configured, 2), f1, 0.1, 3.0);
+    assert_eq!(p1.to_bits(), p1_again.to_bits());
+    assert!((p1 - p1_other).abs() > 1e-3, "{p1} {p1_other}");
+    // At twice the speed: order 1 at 4 times its force (the exponent 2), order 2 as it was,
+    // each at twice its frequency.
+    let fast = Cut {
+        spindle_speed_rpm: 4400.0,
+        ..configured
+    };
+    let (a1_fast, _) = tone(&mut at(&fast, 1), 2.0 * f1, 0.1, 3.0);
+    let (a2_fast, _) = tone(&mut at(&fast, 1), 4.0 * f1, 0.1, 3.0);
+    assert!(
+        (a1_fast / 2.0 - 1.0).abs() < 2e-3,
+        "order 1 at 4400: {a1_fast} N"
+    );
+    assert!(
+        (a2_fast / 0.2 - 1.0).abs() < 2e-3,
+        "order 2 at 4400: {a2_fast} N"
+    );
+    // The spindle stopped: no order at all.
+    let mut stopped = SimPlant::new(
+        sim_plant_spec_for(&config, 1, Spindle::Stopped).unwrap_or_else(|e| panic!("{e}")),
+    );
+    for _ in 0..1000 {
+        stopped.step(&[0.0, 0.0]);
+        assert_eq!(stopped.last_truth()[0].base_force_n, 0.0);
+    }
 }
 
 #[test]

@@ -12,7 +12,7 @@ pub use exact::step as exact_step;
 pub use plant::{AxisTruth, MAX_FORCE_STATES, SimPlant};
 pub use spec::{
     AxisPlantSpec, DepthRamp, ForceModelSpec, MAX_STRUCTURE_STATES, MicrohardnessSpec, ModeSpec,
-    ProbeSpec, RegenerationSpec, STRUCTURE_INPUTS, SimPlantSpec, StructureSpec,
+    ProbeSpec, RegenerationSpec, STRUCTURE_INPUTS, SimPlantSpec, SpindleOrderSpec, StructureSpec,
 };
 
 use crate::{AXES, Axis, Command, Hal, HalCall, Lifecycle, Reading, RtError, SetupError};

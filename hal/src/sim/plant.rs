@@ -26,6 +26,7 @@ pub const MAX_OVERSAMPLE: u32 = 64;
 const STREAM_MICROHARDNESS: u64 = 1;
 const STREAM_MODES: u64 = 10; // + axis
 const STREAM_PROBE: u64 = 20; // + axis
+const STREAM_SPINDLE: u64 = 30; // + axis
 
 const INPUT_COMMAND: usize = 0;
 const INPUT_EDGE: usize = 1;
@@ -138,10 +139,19 @@ struct AxisState {
     chip_at_tick_m: f64,
     modes: Vec<[f64; 2]>,
     mode_rng: ChaCha8Rng,
+    spindle: Vec<SpindleTone>,
     probe_rng: ChaCha8Rng,
     pieces: PieceCache,
     surface: Option<SurfaceMemory>,
     hysteresis: Hysteresis,
+}
+
+/// A spindle order as stepped: F sin(w t + phase), N.
+#[derive(Debug, Clone, Copy)]
+struct SpindleTone {
+    omega_rad_s: f64,
+    force_n: f64,
+    phase_rad: f64,
 }
 
 /// The forces of one truth step besides the command, per axis, held over the step.
@@ -281,8 +291,10 @@ impl SimPlant {
             // Both axes cut the same material: one hardness per truth step, shared.
             let ratio = self.hardness.ratio_at(t_start);
             let depth = self.spec.depth_ramp.map_or(1.0, |r| r.ratio_at(t_start));
+            // The spindle's orders held at their value mid-step (a centred hold: no lag).
+            let t_mid = t_start + 0.5 * self.substep_s;
             let forces: [StepForces; AXES] =
-                std::array::from_fn(|i| self.step_forces(i, ratio * depth, sub == 0));
+                std::array::from_fn(|i| self.step_forces(i, ratio * depth, t_mid, sub == 0));
             for (i, f) in forces.iter().enumerate() {
                 let x = self.displacement_m(i);
                 let t = &mut truth[i];
@@ -384,10 +396,10 @@ impl SimPlant {
     /// The forces of one truth step besides the command, at the step's start: the cutting
     /// force on the edge (static + dynamic, scaled by `ratio`: the hardness times the depth
     /// over the spec's, zero out of the
-    /// cut, never pulling the tool in), the base force of the machine modes and the
-    /// actuator's hysteresis on the holder. `tick_start`: this step starts a tick (the force
-    /// model samples the chip thickness).
-    fn step_forces(&mut self, axis: usize, ratio: f64, tick_start: bool) -> StepForces {
+    /// cut, never pulling the tool in), the base force of the machine modes and of the
+    /// spindle's orders (at `t_s`) and the actuator's hysteresis on the holder. `tick_start`:
+    /// this step starts a tick (the force model samples the chip thickness).
+    fn step_forces(&mut self, axis: usize, ratio: f64, t_s: f64, tick_start: bool) -> StepForces {
         let spec = &self.spec.axes[axis];
         let state = &mut self.axes[axis];
         let s = &spec.structure;
@@ -419,7 +431,7 @@ impl SimPlant {
         } else {
             (spec.static_force_n * ratio).max(0.0)
         };
-        let base = state.step_modes(&spec.modes);
+        let base = state.step_modes(&spec.modes) + state.spindle_force_n(t_s);
         let drive = match s.actuator_state {
             Some(k) => state.structure[k],
             None => self.actuator.current[axis],
@@ -470,12 +482,28 @@ impl AxisState {
         let mut probe_rng = ChaCha8Rng::seed_from_u64(seed);
         probe_rng.set_stream(STREAM_PROBE + axis);
         let regenerates = spec.regeneration.overlap > 0.0 && spec.static_force_n > 0.0;
+        let mut spindle_rng = ChaCha8Rng::seed_from_u64(seed);
+        spindle_rng.set_stream(STREAM_SPINDLE + axis);
+        // A stopped spindle has no orders; a turning one starts at a random angle per order.
+        let spindle = if period_s > 0.0 {
+            spec.spindle_orders
+                .iter()
+                .map(|o| SpindleTone {
+                    omega_rad_s: std::f64::consts::TAU * o.order / period_s,
+                    force_n: o.force_n,
+                    phase_rad: std::f64::consts::TAU * spindle_rng.random::<f64>(),
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         Self {
             structure: spec.operating_state,
             force_states: [0.0; MAX_FORCE_STATES],
             chip_at_tick_m: 0.0,
             modes: vec![[0.0; 2]; spec.modes.len()],
             mode_rng,
+            spindle,
             probe_rng,
             pieces: PieceCache::new(),
             surface: if regenerates {
@@ -485,6 +513,14 @@ impl AxisState {
             },
             hysteresis: Hysteresis::new(spec.hysteresis_fraction, spec.force_limit_n),
         }
+    }
+
+    /// The spindle's orders at `t_s`, N.
+    fn spindle_force_n(&self, t_s: f64) -> f64 {
+        self.spindle
+            .iter()
+            .map(|o| o.force_n * (o.omega_rad_s * t_s + o.phase_rad).sin())
+            .sum()
     }
 
     /// One truth step of the base-force resonators; returns their summed force, N.

@@ -138,6 +138,8 @@ pub struct AxisPlantSpec {
     pub regeneration: RegenerationSpec,
     /// Machine-structure modes transmitting a base force (figure 8).
     pub modes: Vec<ModeSpec>,
+    /// The spindle's own orders: base forces periodic with its revolution (imbalance, drive).
+    pub spindle_orders: Vec<SpindleOrderSpec>,
     /// The displacement probe.
     pub probe: ProbeSpec,
 }
@@ -191,6 +193,18 @@ pub struct ModeSpec {
     pub b: [f64; 2],
     /// Output gain on the first state giving the configured RMS force, N.
     pub gain: f64,
+}
+
+/// A base force periodic with the spindle: F sin(2 pi order t / T + phase), T the spindle
+/// period ([`SimPlantSpec::spindle_period_s`]; none with the spindle stopped), the phase drawn
+/// from the seed. An integer order is a harmonic (imbalance at 1, a gear mesh at its teeth); a
+/// fractional one is not (a bearing's ball pass).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpindleOrderSpec {
+    /// Cycles per revolution.
+    pub order: f64,
+    /// Amplitude at the speed run, N.
+    pub force_n: f64,
 }
 
 /// The probe's error model (paper section 5 plus a floor and a resolution).

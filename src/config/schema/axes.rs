@@ -50,6 +50,15 @@ pub struct AxisConfig {
     /// The controller never reads them.
     #[serde(default, rename = "machine_mode")]
     pub machine_modes: Vec<MachineModeConfig>,
+    /// `[[axes.<name>.spindle_order]]`: the truth plant's base forces periodic with the spindle
+    /// (imbalance, drive orders). The controller never reads them; the chatter detector's comb
+    /// and speed refinement meet them.
+    #[serde(
+        default,
+        rename = "spindle_order",
+        skip_serializing_if = "Vec::is_empty"
+    )]
+    pub spindle_orders: Vec<SpindleOrderConfig>,
     /// `[[axes.<name>.tool_mode]]`: the truth plant's structural modes of the tool beyond the
     /// actuator (shank, insert holder). The controller never reads them; the design's screen and
     /// `lobes --truth` do.
@@ -286,6 +295,25 @@ pub struct LqgConfig {
     /// `control_rolloff_weight_per_N2`: that output's weight, 1/N^2 (0 when absent).
     #[serde(rename = "control_rolloff_weight_per_N2", default)]
     pub control_rolloff_weight_per_n2: f64,
+}
+
+/// `[[axes.<name>.spindle_order]]`: a force on the tool holder periodic with the spindle,
+/// F (rpm / rpm_c)^e sin(2 pi order rpm / 60 t + phase), the phase random (from the seed),
+/// rpm_c `cutting.spindle_speed_rpm`. An integer order is one of the spindle's harmonics
+/// (imbalance at 1, a gear mesh at its tooth count); a fractional one is not (a bearing's ball
+/// pass).
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpindleOrderConfig {
+    /// `order`: cycles per revolution, > 0.
+    pub order: f64,
+    /// `force_N`: amplitude at `cutting.spindle_speed_rpm`, N.
+    #[serde(rename = "force_N")]
+    pub force_n: f64,
+    /// `speed_exponent`: how the amplitude grows with the speed (2: an imbalance's centrifugal
+    /// force; 0 when absent: a fixed amplitude).
+    #[serde(default)]
+    pub speed_exponent: f64,
 }
 
 /// `[[axes.<name>.machine_mode]]`: one low-frequency mode of the machine-tool structure whose

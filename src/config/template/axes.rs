@@ -276,6 +276,24 @@ pub(super) const KEYS: &[KeyDoc] = &[
         "RMS of the force it transmits, >= 0",
     ),
     key(
+        "axes.<axis>.spindle_order.order",
+        "-",
+        REQUIRED,
+        "cycles per revolution, > 0, below half the loop rate at cutting.spindle_speed_rpm",
+    ),
+    key(
+        "axes.<axis>.spindle_order.force_N",
+        "N",
+        REQUIRED,
+        "amplitude at cutting.spindle_speed_rpm, >= 0",
+    ),
+    key(
+        "axes.<axis>.spindle_order.speed_exponent",
+        "-",
+        "0.0",
+        "the amplitude scales as (rpm / cutting.spindle_speed_rpm)^speed_exponent, 0..3 (2: an imbalance)",
+    ),
+    key(
         "axes.<axis>.tool_mode.frequency_hz",
         "Hz",
         REQUIRED,

@@ -150,6 +150,12 @@ pub const TABLES: &[TableDoc] = &[
         meaning: "truth plant only, repeatable (default none): a machine-structure mode transmitting a narrow-band base force (figure 8)",
     },
     TableDoc {
+        table: "axes.<axis>.spindle_order",
+        array: true,
+        complete: true,
+        meaning: "truth plant only, repeatable (default none): a base force periodic with the spindle, force_N (rpm / cutting.spindle_speed_rpm)^speed_exponent sin(2 pi order rpm/60 t + phase), the phase random from the seed (imbalance at order 1, a gear mesh at its tooth count; a fractional order is a bearing's ball pass, not a harmonic); none with the spindle stopped",
+    },
+    TableDoc {
         table: "axes.<axis>.tool_mode",
         array: true,
         complete: true,

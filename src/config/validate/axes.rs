@@ -303,3 +303,33 @@ pub(super) fn check_discrete_stable(v: &mut Checks, key: &str, rows: &[Vec<f64>]
         Err(e) => v.fail(key, format!("the force model's poles cannot be computed: {e}")),
     }
 }
+
+/// The spindle's orders: a frequency the loop resolves at the configured speed, a force, an
+/// exponent of the speed.
+pub(super) fn check_spindle_orders(v: &mut Checks, key: &str, axis: &AxisConfig, config: &Config) {
+    let rpm = config.cutting.spindle_speed_rpm;
+    let nyquist_hz = 0.5 * config.controller.loop_rate_hz;
+    for (i, o) in axis.spindle_orders.iter().enumerate() {
+        let k = format!("{key}.spindle_order.{i}");
+        v.positive(&format!("{k}.order"), o.order, "cycles per revolution");
+        let frequency_hz = o.order * rpm / 60.0;
+        if o.order.is_finite() && rpm.is_finite() && frequency_hz >= nyquist_hz {
+            v.fail(
+                &format!("{k}.order"),
+                format!(
+                    "order {} at cutting.spindle_speed_rpm {rpm} rev/min is {frequency_hz:.1} Hz: \
+                     expected below half the loop rate, {nyquist_hz} Hz",
+                    o.order
+                ),
+            );
+        }
+        v.non_negative(&format!("{k}.force_N"), o.force_n, "an amplitude in N");
+        v.within(
+            &format!("{k}.speed_exponent"),
+            o.speed_exponent,
+            0.0,
+            3.0,
+            "an exponent of the speed",
+        );
+    }
+}

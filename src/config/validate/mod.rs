@@ -9,7 +9,7 @@ mod cut;
 mod daemon;
 mod warnings;
 
-use axes::check_axis;
+use axes::{check_axis, check_spindle_orders};
 use daemon::{check_can, check_runtime, check_sim};
 pub use warnings::{
     MAX_SAMPLES_PER_TOOL_PERIOD, MAX_TOOL_MASS_KG, MIN_TIME_CONSTANT_TICKS, MIN_TOOL_MASS_KG,
@@ -50,6 +50,7 @@ pub fn validate(config: &Config) -> Vec<(String, String)> {
             axis,
             config.controller.loop_rate_hz,
         );
+        check_spindle_orders(&mut v, &format!("axes.{name}"), axis, config);
     }
     check_sim(&mut v, &config.sim);
     check_runtime(&mut v, config);

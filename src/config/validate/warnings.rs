@@ -200,6 +200,10 @@ fn force_warnings(w: &mut Warnings, name: &'static str, axis: &AxisConfig) {
         let k = format!("axes.{name}.machine_mode.{i}.force_rms_N");
         forces.push((k, m.force_rms_n, "machine-mode force RMS"));
     }
+    for (i, o) in axis.spindle_orders.iter().enumerate() {
+        let k = format!("axes.{name}.spindle_order.{i}.force_N");
+        forces.push((k, o.force_n, "spindle-order force amplitude"));
+    }
     for (key, force, what) in forces {
         if force > blocked_n * (1.0 + BLOCKED_FORCE_RTOL) {
             w.implausible(key, Some(name), format!("{what} {force} N"), reason.clone());

@@ -48,6 +48,7 @@ pub(crate) fn still_plant_spec() -> SimPlantSpec {
             chip_reserve_m: f64::INFINITY,
         },
         modes: Vec::new(),
+        spindle_orders: Vec::new(),
         probe: ProbeSpec {
             relative_noise: 0.0,
             noise_floor_m: 0.0,
