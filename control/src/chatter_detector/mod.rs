@@ -55,17 +55,28 @@ const SYNC_GAIN: f64 = 0.2;
 /// How much better than at the set period the signal must repeat at another lag for the
 /// harmonics to move the speed.
 const NOMINAL_MARGIN: f64 = 0.02;
-/// The period search's averaging, in revolutions.
+/// The period search's averaging, in revolutions, and at least this long, s: at a high speed
+/// the low band holds only the first orders, whose correlation peak is as wide as their period,
+/// and its vertex wanders with the random vibration (by 0.5 % over 20 revolutions at 6000
+/// rev/min on the simulated lathe) unless averaged over seconds.
 const SEARCH_REVOLUTIONS: f64 = 20.0;
+const SEARCH_MIN_S: f64 = 2.0;
+/// Once the harmonics set the speed, they keep it while their correlation stays this far
+/// under `harmonic_min_correlation` (a correlation near the threshold would otherwise flip the
+/// speed between the refined and the set one, each flip a relearning).
+const LOCK_HYSTERESIS: f64 = 0.1;
 /// The baseline's plain mean counts after this long (or half of `baseline_s` when shorter),
 /// s: the verdicts start then, while a longer baseline goes on learning.
 const ARM_AFTER_S: f64 = 2.5;
 /// The smoothing of the search's peak from one refinement to the next: the peak jitters by
-/// about 1e-4 of the period (up to 3e-4) on a clean spindle, and each move of the comb's period
-/// makes it learn again, its verdicts waiting meanwhile.
+/// about 1e-4 of the period (up to 3e-4) on a clean spindle rich in harmonics, by 0.3 % when
+/// the low band holds only the first orders.
 const ESTIMATE_GAIN: f64 = 0.25;
-/// A peak this far (a fraction) from the smoothed one is a new speed, taken at once.
-const ESTIMATE_JUMP: f64 = 1e-3;
+/// A peak this far (a fraction) from the smoothed one, [`JUMP_CONFIRM`] refinements running,
+/// is a new speed (one the CNC did not tell), taken at once.
+const ESTIMATE_JUMP: f64 = 0.01;
+/// Refinements running (each 256 samples apart) a far peak must persist before it is taken.
+const JUMP_CONFIRM: u32 = 4;
 /// The comb's period is held while the smoothed peak stays this close (a fraction): within it
 /// the comb is nearly as good (the 30th harmonic still notched by 8x).
 const PERIOD_HOLD: f64 = 1e-4;
@@ -212,6 +223,8 @@ pub struct ChatterDetector {
     period_samples: f64,
     /// The search's peak, smoothed over refinements, samples (0: none yet).
     estimate_samples: f64,
+    /// Refinements running whose peak lay [`ESTIMATE_JUMP`] or more from the estimate.
+    far_peaks: u32,
     refined: bool,
     samples: u64,
     /// Samples from the last speed change on before the baseline learns.
@@ -256,6 +269,7 @@ impl ChatterDetector {
             set_rpm: 0.0,
             period_samples: 0.0,
             estimate_samples: 0.0,
+            far_peaks: 0,
             refined: false,
             samples: 0,
             settle_samples: 0,
@@ -279,9 +293,10 @@ impl ChatterDetector {
         };
         self.refined = false;
         self.estimate_samples = 0.0;
-        let revolutions = SEARCH_REVOLUTIONS * self.period_samples.max(1.0);
+        self.far_peaks = 0;
+        let averaging = (SEARCH_REVOLUTIONS * self.period_samples).max(SEARCH_MIN_S * fs);
         for a in &mut self.axes {
-            a.search.restart(revolutions);
+            a.search.restart(averaging);
             a.search
                 .centre(self.period_samples, self.settings.speed_tolerance);
         }
@@ -387,34 +402,47 @@ impl ChatterDetector {
             .filter_map(|a| a.search.at(nominal))
             .fold(f64::NEG_INFINITY, f64::max);
         let min = self.settings.harmonic_min_correlation;
+        // Taken at the threshold with a margin over the set speed, kept down to the
+        // hysteresis below it.
+        let keeps = |rho: f64| {
+            if self.refined {
+                rho >= min - LOCK_HYSTERESIS
+            } else {
+                rho >= min && rho > at_nominal + NOMINAL_MARGIN
+            }
+        };
         let (lag, refined) = match best {
-            Some((lag, rho)) if rho >= min && rho > at_nominal + NOMINAL_MARGIN => (lag, true),
+            Some((lag, rho)) if keeps(rho) => (lag, true),
             _ => (nominal, false),
         };
+        // The estimate jumps when the speed's source changes (the harmonics take it or give it
+        // back) or when a far peak persists (the spindle's speed changed); otherwise it follows
+        // the peak smoothly and its small moves leave the comb's memory as it is (a move of
+        // 0.25 % shifts the 8th harmonic by 0.13 rad, forgotten within a few revolutions).
         let e = self.estimate_samples;
-        self.estimate_samples = if e > 0.0 && (lag / e - 1.0).abs() < ESTIMATE_JUMP {
-            e + ESTIMATE_GAIN * (lag - e)
-        } else {
-            lag
-        };
-        let period = if (self.estimate_samples / self.period_samples - 1.0).abs() < PERIOD_HOLD {
-            self.period_samples
-        } else {
-            self.estimate_samples
-        };
-        // The comb's memory was learned at the old period (a hundredth of a sample moves the
-        // 30th harmonic by 0.2 degrees per revolution, and the error adds up over the average):
-        // it learns again, the baseline stays.
-        let moved = period != self.period_samples;
-        self.period_samples = period;
+        let far = e <= 0.0 || (lag / e - 1.0).abs() >= ESTIMATE_JUMP;
+        self.far_peaks = if far { self.far_peaks + 1 } else { 0 };
+        let jump = e <= 0.0 || refined != self.refined || self.far_peaks >= JUMP_CONFIRM;
+        if jump {
+            self.estimate_samples = lag;
+            self.far_peaks = 0;
+        } else if !far {
+            self.estimate_samples = e + ESTIMATE_GAIN * (lag - e);
+        }
         self.refined = refined;
-        if moved {
+        if (self.estimate_samples / self.period_samples - 1.0).abs() < PERIOD_HOLD {
+            return;
+        }
+        self.period_samples = self.estimate_samples;
+        // A jump's comb memory was learned at another speed: it learns again, the baseline
+        // stays.
+        if jump {
             for a in &mut self.axes {
                 a.periodic.clear();
                 a.periodic_samples = 0.0;
             }
             let fs = self.settings.sample_rate_hz;
-            let settle = period + 5.0 * self.settings.window_s * fs;
+            let settle = self.period_samples + 5.0 * self.settings.window_s * fs;
             let learned = self.since_speed_change > self.arm_samples;
             self.settle_samples = settle as u64;
             if learned {

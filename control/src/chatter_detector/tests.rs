@@ -266,3 +266,69 @@ fn a_long_baseline_keeps_a_lightly_damped_cuts_reference_from_dipping() {
         assert!(short < 0.5 && both > 0.55, "{line}");
     }
 }
+
+/// Narrow-band random vibration: unit white noise through a resonator at `hz` with damping
+/// `zeta`, scaled to `rms_m`.
+fn random_mode(hz: f64, zeta: f64, rms_m: f64, seed: u64) -> impl FnMut() -> f64 {
+    let w = 2.0 * PI * hz / FS;
+    let r = (-zeta * w).exp();
+    let (a1, a2) = (2.0 * r * w.cos(), -r * r);
+    // The stationary variance of y = a1 y' + a2 y'' + e for unit e.
+    let var = (1.0 - a2) / ((1.0 + a2) * ((1.0 - a2).powi(2) - a1 * a1));
+    let scale = rms_m / var.sqrt();
+    let (mut y1, mut y2, mut noise) = (0.0, 0.0, Noise(seed));
+    move || {
+        let y = a1 * y1 + a2 * y2 + noise.gaussian();
+        (y2, y1) = (y1, y);
+        scale * y
+    }
+}
+
+/// A fast spindle as the simulated lathe has it at 6000 rev/min: its low band holds only the
+/// first two orders (100 and 200 Hz), beside random machine modes of their size, so its
+/// correlation one revolution back sits near the threshold and its peak wanders.
+fn fast_spindle() -> impl FnMut(f64) -> f64 {
+    let mut bed = random_mode(48.0, 0.03, 20e-9, 11);
+    let mut slide = random_mode(160.0, 0.02, 10e-9, 12);
+    let mut noise = Noise(13);
+    move |t| {
+        let w = 2.0 * PI * 100.0 * t;
+        100e-9 * (w + 0.3).sin()
+            + 30e-9 * (2.0 * w + 1.1).sin()
+            + bed()
+            + slide()
+            + 1e-9 * noise.gaussian()
+    }
+}
+
+#[test]
+fn a_wandering_refinement_neither_keeps_the_verdicts_waiting_nor_loses_a_tone() {
+    // Told 5 % off. Each refinement that moved the comb's period made the verdicts wait for it
+    // to learn again: the peak wandered by 0.5 % between refinements, flipped between the
+    // refined and the set speed, and the detector never armed.
+    let mut d = ChatterDetector::new(settings(), 6300.0).unwrap();
+    let mut base = fast_spindle();
+    let tone = growing(837.0, 8.0, 20.0);
+    let (mut armed, mut samples) = (0usize, 0usize);
+    let mut first = None;
+    for k in 0..(10.0 * FS) as usize {
+        let t = k as f64 / FS;
+        let s = d.update([base(t) + tone(t); 2]);
+        if (3.0..8.0).contains(&t) {
+            samples += 1;
+            armed += usize::from(s[0].severity > 0.0);
+        }
+        if first.is_none() && s[0].detected {
+            first = Some(t);
+        }
+    }
+    assert!(
+        armed as f64 > 0.99 * samples as f64,
+        "armed {armed} of {samples}"
+    );
+    assert!(d.speed_refined());
+    let rpm = d.spindle_speed_rpm();
+    assert!((rpm / 6000.0 - 1.0).abs() < 5e-3, "{rpm}");
+    let t = first.expect("the tone was not detected");
+    assert!((8.3..8.6).contains(&t), "detected at {t} s");
+}
