@@ -178,14 +178,21 @@ pub fn render(r: &LobesReport, elapsed_s: f64) -> String {
     for q in &r.false_alarms {
         let _ = writeln!(
             out,
-            "stable cut: {:<10} {:>5.0} rev/min (detector told {:.0}), 0.8 x {:.4} mm for {} s: {} false alarms, peak severity {:.2}",
+            "stable cut: {:<10} {:>5.0} rev/min (detector told {:.0}), 0.8 x {:.4} mm for {} s: {} false alarms, peak severity {:.2}; harmonics out at {:.1} rev/min ({})",
             q.state,
             q.spindle_speed_rpm,
             q.detector_speed_rpm,
             q.depth_limit_mm,
             q.duration_s,
             q.false_alarms,
-            q.peak_severity
+            q.peak_severity,
+            q.final_detector_speed_rpm,
+            match (q.speed_refined, q.refined_after_s) {
+                (true, Some(t)) => format!("refined, first after {t:.1} s"),
+                (false, Some(t)) =>
+                    format!("the told speed at the end, refined first after {t:.1} s"),
+                (_, None) => "never refined".to_string(),
+            }
         );
     }
     out

@@ -193,6 +193,13 @@ pub struct QuietCheck {
     pub false_alarms: u32,
     /// The highest severity it saw (the entry threshold is `chatter.enter_ratio`).
     pub peak_severity: f64,
+    /// The speed the detector took the spindle's harmonics out at by the end, rev/min (the
+    /// told one, or refined from the harmonics).
+    pub final_detector_speed_rpm: f64,
+    /// Whether that speed was refined from the harmonics.
+    pub speed_refined: bool,
+    /// When the detector first refined the speed, s from the start (`null`: never).
+    pub refined_after_s: Option<f64>,
 }
 
 /// Cuts stably at `fraction` of the cut's limit for `duration_s` at each of `speeds_rpm`,
@@ -224,7 +231,7 @@ pub fn quiet_checks(
                 seed: opts.seed,
                 detector_speed_rpm: speed * (1.0 + opts.speed_error),
             };
-            let (false_alarms, peak_severity) = steady_alarms(loaded, &spec)?;
+            let run = steady_alarms(loaded, &spec)?;
             out.push(QuietCheck {
                 state,
                 spindle_speed_rpm: speed,
@@ -233,8 +240,11 @@ pub fn quiet_checks(
                 depth_of_cut_mm: depth,
                 duration_s,
                 seed: opts.seed,
-                false_alarms,
-                peak_severity,
+                false_alarms: run.episodes,
+                peak_severity: run.peak_severity,
+                final_detector_speed_rpm: run.final_speed_rpm,
+                speed_refined: run.speed_refined,
+                refined_after_s: run.refined_after_s,
             });
         }
     }

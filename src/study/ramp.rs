@@ -302,13 +302,28 @@ pub fn truth_limits(
     Ok([r, t])
 }
 
+/// What the detector made of a steady cut.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SteadyRun {
+    /// Episodes it declared (on a stable cut, each a false alarm).
+    pub episodes: u32,
+    /// The highest severity it saw.
+    pub peak_severity: f64,
+    /// The speed its comb used at the end, rev/min.
+    pub final_speed_rpm: f64,
+    /// Whether that speed came from the signal's harmonics.
+    pub speed_refined: bool,
+    /// When the speed was first refined, s from the start (`None`: never).
+    pub refined_after_s: Option<f64>,
+}
+
 /// A steady cut at `depth_mm` for `duration_s`, streamed through the detector told
-/// `detector_speed_rpm`: the episodes it declared (each a false alarm on a stable cut), and
-/// the highest severity it saw.
+/// `detector_speed_rpm`: the episodes it declared, the highest severity it saw, and the speed
+/// it took the spindle's harmonics out at.
 pub fn steady_alarms(
     loaded: &crate::config::LoadedConfig,
     spec: &RampSpec,
-) -> Result<(u32, f64), super::StudyError> {
+) -> Result<SteadyRun, super::StudyError> {
     let RampSetup {
         config,
         design,
@@ -320,6 +335,7 @@ pub fn steady_alarms(
     let settings = config.chatter.settings(1.0 / tick_s);
     let mut d = ChatterDetector::new(settings, spec.detector_speed_rpm)?;
     let (mut episodes, mut worst, mut was) = (0u32, 0.0f64, [false; 2]);
+    let (mut samples, mut refined_after_s) = (0u64, None);
     super::run_observed(
         plant,
         design.controller()?,
@@ -334,7 +350,17 @@ pub fn steady_alarms(
                 was[i] = s.detected;
                 worst = worst.max(s.severity);
             }
+            samples += 1;
+            if refined_after_s.is_none() && d.speed_refined() {
+                refined_after_s = Some(samples as f64 * tick_s);
+            }
         },
     )?;
-    Ok((episodes, worst))
+    Ok(SteadyRun {
+        episodes,
+        peak_severity: worst,
+        final_speed_rpm: d.spindle_speed_rpm(),
+        speed_refined: d.speed_refined(),
+        refined_after_s,
+    })
 }
