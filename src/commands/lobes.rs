@@ -188,10 +188,16 @@ pub fn render(r: &LobesReport, elapsed_s: f64) -> String {
             q.peak_severity,
             q.final_detector_speed_rpm,
             match (q.speed_refined, q.refined_after_s) {
-                (true, Some(t)) => format!("refined, first after {t:.1} s"),
-                (false, Some(t)) =>
-                    format!("the told speed at the end, refined first after {t:.1} s"),
                 (_, None) => "never refined".to_string(),
+                (now, Some(t)) => format!(
+                    "{}, refined first after {t:.1} s, {} changes of source",
+                    if now {
+                        "refined"
+                    } else {
+                        "the told speed at the end"
+                    },
+                    q.speed_source_changes
+                ),
             }
         );
     }

@@ -200,6 +200,9 @@ pub struct QuietCheck {
     pub speed_refined: bool,
     /// When the detector first refined the speed, s from the start (`null`: never).
     pub refined_after_s: Option<f64>,
+    /// How often the speed's source changed between the harmonics and the told speed (each
+    /// change a relearning of the comb).
+    pub speed_source_changes: u32,
 }
 
 /// Cuts stably at `fraction` of the cut's limit for `duration_s` at each of `speeds_rpm`,
@@ -245,6 +248,7 @@ pub fn quiet_checks(
                 final_detector_speed_rpm: run.final_speed_rpm,
                 speed_refined: run.speed_refined,
                 refined_after_s: run.refined_after_s,
+                speed_source_changes: run.source_changes,
             });
         }
     }

@@ -315,6 +315,8 @@ pub struct SteadyRun {
     pub speed_refined: bool,
     /// When the speed was first refined, s from the start (`None`: never).
     pub refined_after_s: Option<f64>,
+    /// How often the speed's source changed (refined from the harmonics, or the told one).
+    pub source_changes: u32,
 }
 
 /// A steady cut at `depth_mm` for `duration_s`, streamed through the detector told
@@ -336,6 +338,7 @@ pub fn steady_alarms(
     let mut d = ChatterDetector::new(settings, spec.detector_speed_rpm)?;
     let (mut episodes, mut worst, mut was) = (0u32, 0.0f64, [false; 2]);
     let (mut samples, mut refined_after_s) = (0u64, None);
+    let (mut refined, mut source_changes) = (false, 0u32);
     super::run_observed(
         plant,
         design.controller()?,
@@ -351,8 +354,10 @@ pub fn steady_alarms(
                 worst = worst.max(s.severity);
             }
             samples += 1;
-            if refined_after_s.is_none() && d.speed_refined() {
-                refined_after_s = Some(samples as f64 * tick_s);
+            if d.speed_refined() != refined {
+                refined = d.speed_refined();
+                source_changes += 1;
+                refined_after_s = refined_after_s.or(Some(samples as f64 * tick_s));
             }
         },
     )?;
@@ -362,5 +367,6 @@ pub fn steady_alarms(
         final_speed_rpm: d.spindle_speed_rpm(),
         speed_refined: d.speed_refined(),
         refined_after_s,
+        source_changes,
     })
 }

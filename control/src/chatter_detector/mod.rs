@@ -65,6 +65,11 @@ const SEARCH_MIN_S: f64 = 2.0;
 /// under `harmonic_min_correlation` (a correlation near the threshold would otherwise flip the
 /// speed between the refined and the set one, each flip a relearning).
 const LOCK_HYSTERESIS: f64 = 0.1;
+/// Refinements (256 samples apart: 4.1 s at 10 kHz) the harmonics must stay below that before
+/// the set speed is taken back: the passive tool near its limit rings for seconds, and its
+/// bursts leak into the low band (at 6000 rev/min, released at once, the speed changed source
+/// 342 times in an hour).
+const UNLOCK_AFTER_REFINEMENTS: u32 = 160;
 /// The baseline's plain mean counts after this long (or half of `baseline_s` when shorter),
 /// s: the verdicts start then, while a longer baseline goes on learning.
 const ARM_AFTER_S: f64 = 2.5;
@@ -225,6 +230,8 @@ pub struct ChatterDetector {
     estimate_samples: f64,
     /// Refinements running whose peak lay [`ESTIMATE_JUMP`] or more from the estimate.
     far_peaks: u32,
+    /// Refinements running whose harmonics were too weak to keep a refined speed.
+    weak_refinements: u32,
     refined: bool,
     samples: u64,
     /// Samples from the last speed change on before the baseline learns.
@@ -270,6 +277,7 @@ impl ChatterDetector {
             period_samples: 0.0,
             estimate_samples: 0.0,
             far_peaks: 0,
+            weak_refinements: 0,
             refined: false,
             samples: 0,
             settle_samples: 0,
@@ -294,6 +302,7 @@ impl ChatterDetector {
         self.refined = false;
         self.estimate_samples = 0.0;
         self.far_peaks = 0;
+        self.weak_refinements = 0;
         let averaging = (SEARCH_REVOLUTIONS * self.period_samples).max(SEARCH_MIN_S * fs);
         for a in &mut self.axes {
             a.search.restart(averaging);
@@ -413,8 +422,15 @@ impl ChatterDetector {
         };
         let (lag, refined) = match best {
             Some((lag, rho)) if keeps(rho) => (lag, true),
+            // A refined speed whose harmonics fade (a burst of the tool's own vibration leaking
+            // into the low band) is held as it is until they have been gone for a while.
+            _ if self.refined && self.weak_refinements < UNLOCK_AFTER_REFINEMENTS => {
+                self.weak_refinements += 1;
+                return;
+            }
             _ => (nominal, false),
         };
+        self.weak_refinements = 0;
         // The estimate jumps when the speed's source changes (the harmonics take it or give it
         // back) or when a far peak persists (the spindle's speed changed); otherwise it follows
         // the peak smoothly and its small moves leave the comb's memory as it is (a move of

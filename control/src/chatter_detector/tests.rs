@@ -286,15 +286,16 @@ fn random_mode(hz: f64, zeta: f64, rms_m: f64, seed: u64) -> impl FnMut() -> f64
 
 /// A fast spindle as the simulated lathe has it at 6000 rev/min: its low band holds only the
 /// first two orders (100 and 200 Hz), beside random machine modes of their size, so its
-/// correlation one revolution back sits near the threshold and its peak wanders.
-fn fast_spindle() -> impl FnMut(f64) -> f64 {
+/// correlation one revolution back sits near the threshold and its peak wanders; the orders
+/// until `orders_until_s`.
+fn fast_spindle(orders_until_s: f64) -> impl FnMut(f64) -> f64 {
     let mut bed = random_mode(48.0, 0.03, 20e-9, 11);
     let mut slide = random_mode(160.0, 0.02, 10e-9, 12);
     let mut noise = Noise(13);
     move |t| {
         let w = 2.0 * PI * 100.0 * t;
-        100e-9 * (w + 0.3).sin()
-            + 30e-9 * (2.0 * w + 1.1).sin()
+        let on = f64::from(u8::from(t < orders_until_s));
+        on * (100e-9 * (w + 0.3).sin() + 30e-9 * (2.0 * w + 1.1).sin())
             + bed()
             + slide()
             + 1e-9 * noise.gaussian()
@@ -307,7 +308,7 @@ fn a_wandering_refinement_neither_keeps_the_verdicts_waiting_nor_loses_a_tone() 
     // to learn again: the peak wandered by 0.5 % between refinements, flipped between the
     // refined and the set speed, and the detector never armed.
     let mut d = ChatterDetector::new(settings(), 6300.0).unwrap();
-    let mut base = fast_spindle();
+    let mut base = fast_spindle(f64::INFINITY);
     let tone = growing(837.0, 8.0, 20.0);
     let (mut armed, mut samples) = (0usize, 0usize);
     let mut first = None;
@@ -331,4 +332,39 @@ fn a_wandering_refinement_neither_keeps_the_verdicts_waiting_nor_loses_a_tone() 
     assert!((rpm / 6000.0 - 1.0).abs() < 5e-3, "{rpm}");
     let t = first.expect("the tone was not detected");
     assert!((8.3..8.6).contains(&t), "detected at {t} s");
+}
+
+#[test]
+fn a_refined_speed_outlasts_a_fade_of_its_harmonics_and_is_given_back_when_they_stay_gone() {
+    // The fast spindle's orders vanish at 6 s (its random machine modes go on): the refined
+    // speed is held through a fade of a few seconds, then the set one is taken back.
+    let mut d = ChatterDetector::new(settings(), 6300.0).unwrap();
+    let mut spindle = fast_spindle(6.0);
+    let mut changes = 0;
+    let mut refined = false;
+    let mut at = |d: &ChatterDetector, t: f64| (t, d.speed_refined(), d.spindle_speed_rpm());
+    let mut seen = Vec::new();
+    for k in 0..(16.0 * FS) as usize {
+        let t = k as f64 / FS;
+        d.update([spindle(t); 2]);
+        if d.speed_refined() != refined {
+            refined = d.speed_refined();
+            changes += 1;
+        }
+        if [5.9, 9.0, 15.9].iter().any(|s| (t - s).abs() < 0.5 / FS) {
+            seen.push(at(&d, t));
+        }
+    }
+    assert_eq!(seen.len(), 3, "{seen:?}");
+    let near = |rpm: f64, want: f64| (rpm / want - 1.0).abs() < 5e-3;
+    assert!(
+        seen[0].1 && near(seen[0].2, 6000.0),
+        "refined before the fade: {seen:?}"
+    );
+    assert!(
+        seen[1].1 && near(seen[1].2, 6000.0),
+        "held 3 s into it: {seen:?}"
+    );
+    assert!(!seen[2].1 && seen[2].2 == 6300.0, "given back: {seen:?}");
+    assert_eq!(changes, 2, "taken once, given back once: {seen:?}");
 }
