@@ -74,7 +74,9 @@ pub struct LobesArgs {
     pub lead_in_s: f64,
     /// With --truth: cut stably at 0.8 times the cut's limit (the lower axis's) for SECONDS at
     /// each of --quiet-speeds-rpm, passive and controlled, and count the detector's episodes
-    /// (each a false alarm). An hour of one run takes about a minute.
+    /// (each a false alarm); each run also reports the speed the detector took the spindle's
+    /// harmonics out at by its end, and when and how often it refined it. An hour of one run
+    /// takes about a minute.
     #[arg(long, value_name = "SECONDS", requires = "truth", value_parser = crate::cli_args::positive_seconds)]
     pub false_alarms_s: Option<f64>,
     /// The speeds of --false-alarms-s, rev/min, comma-separated.

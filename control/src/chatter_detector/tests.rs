@@ -342,7 +342,7 @@ fn a_refined_speed_outlasts_a_fade_of_its_harmonics_and_is_given_back_when_they_
     let mut spindle = fast_spindle(6.0);
     let mut changes = 0;
     let mut refined = false;
-    let mut at = |d: &ChatterDetector, t: f64| (t, d.speed_refined(), d.spindle_speed_rpm());
+    let at = |d: &ChatterDetector, t: f64| (t, d.speed_refined(), d.spindle_speed_rpm());
     let mut seen = Vec::new();
     for k in 0..(16.0 * FS) as usize {
         let t = k as f64 / FS;
