@@ -186,10 +186,10 @@ pub fn render(r: &LobesReport, elapsed_s: f64) -> String {
             q.detector_speed_rpm,
             q.depth_limit_mm,
             q.duration_s,
-            q.false_alarms,
-            q.peak_severity,
-            q.final_detector_speed_rpm,
-            match (q.speed_refined, q.refined_after_s) {
+            q.run.false_alarms,
+            q.run.peak_severity,
+            q.run.final_detector_speed_rpm,
+            match (q.run.speed_refined, q.run.refined_after_s) {
                 (_, None) => "never refined".to_string(),
                 (now, Some(t)) => format!(
                     "{}, refined first after {t:.1} s, {} changes of source",
@@ -198,7 +198,7 @@ pub fn render(r: &LobesReport, elapsed_s: f64) -> String {
                     } else {
                         "the told speed at the end"
                     },
-                    q.speed_source_changes
+                    q.run.speed_source_changes
                 ),
             }
         );

@@ -189,20 +189,9 @@ pub struct QuietCheck {
     pub duration_s: f64,
     /// Seed of the disturbances.
     pub seed: u64,
-    /// Episodes the detector declared (on a stable cut, each a false alarm).
-    pub false_alarms: u32,
-    /// The highest severity it saw (the entry threshold is `chatter.enter_ratio`).
-    pub peak_severity: f64,
-    /// The speed the detector took the spindle's harmonics out at by the end, rev/min (the
-    /// told one, or refined from the harmonics).
-    pub final_detector_speed_rpm: f64,
-    /// Whether that speed was refined from the harmonics.
-    pub speed_refined: bool,
-    /// When the detector first refined the speed, s from the start (`null`: never).
-    pub refined_after_s: Option<f64>,
-    /// How often the speed's source changed between the harmonics and the told speed (each
-    /// change a relearning of the comb).
-    pub speed_source_changes: u32,
+    /// What the detector made of it.
+    #[serde(flatten)]
+    pub run: super::ramp::SteadyRun,
 }
 
 /// Cuts stably at `fraction` of the cut's limit for `duration_s` at each of `speeds_rpm`,
@@ -243,12 +232,7 @@ pub fn quiet_checks(
                 depth_of_cut_mm: depth,
                 duration_s,
                 seed: opts.seed,
-                false_alarms: run.episodes,
-                peak_severity: run.peak_severity,
-                final_detector_speed_rpm: run.final_speed_rpm,
-                speed_refined: run.speed_refined,
-                refined_after_s: run.refined_after_s,
-                speed_source_changes: run.source_changes,
+                run,
             });
         }
     }

@@ -303,20 +303,22 @@ pub fn truth_limits(
 }
 
 /// What the detector made of a steady cut.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct SteadyRun {
     /// Episodes it declared (on a stable cut, each a false alarm).
-    pub episodes: u32,
-    /// The highest severity it saw.
+    pub false_alarms: u32,
+    /// The highest severity it saw (the entry threshold is `chatter.enter_ratio`).
     pub peak_severity: f64,
-    /// The speed its comb used at the end, rev/min.
-    pub final_speed_rpm: f64,
+    /// The speed its comb took the spindle's harmonics out at by the end, rev/min (the told
+    /// one, or refined from the harmonics).
+    pub final_detector_speed_rpm: f64,
     /// Whether that speed came from the signal's harmonics.
     pub speed_refined: bool,
-    /// When the speed was first refined, s from the start (`None`: never).
+    /// When the speed was first refined, s from the start (`null`: never).
     pub refined_after_s: Option<f64>,
-    /// How often the speed's source changed (refined from the harmonics, or the told one).
-    pub source_changes: u32,
+    /// How often the speed's source changed between the harmonics and the told speed (each
+    /// change a relearning of the comb).
+    pub speed_source_changes: u32,
 }
 
 /// A steady cut at `depth_mm` for `duration_s`, streamed through the detector told
@@ -362,11 +364,11 @@ pub fn steady_alarms(
         },
     )?;
     Ok(SteadyRun {
-        episodes,
+        false_alarms: episodes,
         peak_severity: worst,
-        final_speed_rpm: d.spindle_speed_rpm(),
+        final_detector_speed_rpm: d.spindle_speed_rpm(),
         speed_refined: d.speed_refined(),
         refined_after_s,
-        source_changes,
+        speed_source_changes: source_changes,
     })
 }

@@ -215,18 +215,9 @@ fn settings_that_cannot_work_are_refused() {
 }
 
 /// A lightly damped mode under white force, as the passive tool's near its limit: 840 Hz,
-/// damping ratio 0.02 % (its envelope's correlation time 1 / (zeta w), about 1 s).
+/// damping ratio 0.02 % (its envelope's correlation time 1 / (zeta w), about 1 s), 9.66 nm RMS.
 fn ringing(seed: u64) -> impl FnMut() -> f64 {
-    let w = 2.0 * PI * 840.0 / FS;
-    let r = (-0.0002 * w).exp();
-    let (a1, a2) = (2.0 * r * w.cos(), -r * r);
-    let mut noise = Noise(seed);
-    let (mut y1, mut y2) = (0.0, 0.0);
-    move || {
-        let y = a1 * y1 + a2 * y2 + 1e-10 * noise.gaussian();
-        (y2, y1) = (y1, y);
-        y
-    }
+    random_mode(840.0, 0.0002, 9.664e-9, seed)
 }
 
 /// The least of the detector's reference (its baselines' larger mean square) over the chatter
