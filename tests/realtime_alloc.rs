@@ -67,7 +67,7 @@ fn loop_with_telemetry(
     let (tap, feed) = ChatterTap::new(sink, 4096);
     std::mem::forget(feed);
     let shared = Arc::new(LoopShared::default());
-    let control = ControlLoop::new(
+    let mut control = ControlLoop::new(
         p.hal,
         p.controller,
         p.supervisor,
@@ -77,6 +77,9 @@ fn loop_with_telemetry(
         p.period_ns,
         64,
     );
+    control
+        .activate()
+        .unwrap_or_else(|e| panic!("activate: {e}"));
     (control, shared)
 }
 

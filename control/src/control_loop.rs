@@ -501,6 +501,15 @@ impl<H: Hal, T: TelemetrySink> ControlLoop<H, T> {
         ((self.hal, self.telemetry), self.stats)
     }
 
+    /// The HAL's lifecycle step from inactive to active (ros2_control's `on_activate`): the
+    /// devices start and the first safe command goes out. Called on the thread that runs the
+    /// loop, after its real-time set-up and just before [`ControlLoop::run`], so that nothing
+    /// the devices send in between (the probe streams from its start) waits for a thread that
+    /// is still locking memory, and a daemon that refuses to run never starts them.
+    pub fn activate(&mut self) -> Result<(), lathe_hal::SetupError> {
+        self.hal.activate()
+    }
+
     /// Gives the HAL back without running (the daemon refused to start the loop).
     pub fn into_hal(self) -> H {
         self.hal

@@ -62,7 +62,7 @@ fn loop_over(p: lathe_avc::realtime::daemon::Prepared) -> (CanLoop, Arc<LoopShar
     let (log, _thread) = spawn_logger(1024, Arc::new(AtomicBool::new(false)))
         .unwrap_or_else(|e| panic!("logger: {e}"));
     let shared = Arc::new(LoopShared::default());
-    let control = ControlLoop::new(
+    let mut control = ControlLoop::new(
         p.hal,
         p.controller,
         p.supervisor,
@@ -72,6 +72,9 @@ fn loop_over(p: lathe_avc::realtime::daemon::Prepared) -> (CanLoop, Arc<LoopShar
         p.period_ns,
         64,
     );
+    control
+        .activate()
+        .unwrap_or_else(|e| panic!("activate: {e}"));
     (control, shared)
 }
 

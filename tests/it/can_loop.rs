@@ -487,6 +487,9 @@ fn chatter_over_can_is_declared_past_the_limit() {
         p.period_ns,
         64,
     );
+    control
+        .activate()
+        .unwrap_or_else(|e| panic!("activate: {e}"));
     let cycles = (duration_s * rate_hz) as u64;
     for k in 0..cycles {
         control.cycle(k, 0);

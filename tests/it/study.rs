@@ -366,6 +366,9 @@ fn simulate_runs_the_daemons_own_loop() {
         p.period_ns,
         64,
     );
+    control
+        .activate()
+        .unwrap_or_else(|e| panic!("activate: {e}"));
     for k in 0..s.closed.axes[0].force_lqg_n.len() {
         control.cycle(k as u64 * p.period_ns, 0);
         for axis in 0..2 {

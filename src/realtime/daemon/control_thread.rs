@@ -7,24 +7,28 @@ use lathe_control::chatter_detector::ChatterShared;
 use lathe_control::log_ring::LogProducer;
 use lathe_control::sched::{RealtimeStatus, setup_current_thread};
 use lathe_control::{ControlLoop, ControllerState, LoopShared, LoopStats, TelemetrySink};
-use lathe_hal::Hal;
+use lathe_hal::{Hal, SetupError};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::SyncSender;
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 /// The control thread, set up for real time and waiting to be told whether to run the loop.
 pub(super) struct ControlThread {
-    /// Joins to the HAL and the loop's statistics (`None`: told not to run).
+    /// Joins to the HAL and the loop's statistics (`None`: told not to run, or the backend
+    /// would not activate).
     pub(super) handle: JoinHandle<Option<(Box<dyn Hal + Send>, LoopStats)>>,
-    /// Run the loop (true) or stop the HAL safely (false).
+    /// Activate the backend and run the loop (true) or stop the HAL safely (false).
     pub(super) go: SyncSender<bool>,
+    /// After a true `go`: how the backend's activation went (the loop runs after an `Ok`).
+    pub(super) activated: Receiver<Result<(), SetupError>>,
     /// What the thread's real-time setup achieved.
     pub(super) status: RealtimeStatus,
 }
 
-/// The loop the daemon runs: over the activated backend, into the telemetry sink.
+/// The loop the daemon runs: over the configured backend (activated on the control thread),
+/// into the telemetry sink.
 pub(super) type DaemonLoop = ControlLoop<Box<dyn Hal + Send>, Box<dyn TelemetrySink + Send>>;
 
 /// The loop over the prepared backend and law, into `telemetry`; `passive`: it observes and
@@ -60,33 +64,50 @@ pub(super) fn daemon_loop(
 }
 
 /// Spawns the control thread: it sets itself up for real time as `rt` asks and reports how
-/// that went, then waits for the word (the daemon may refuse to run without real time).
+/// that went, then waits for the word (the daemon may refuse to run without real time). Told
+/// to go, it activates the backend, reports that, and runs the loop at once: the devices start
+/// only for a loop that will run, one cycle before its first read (ros2_control's
+/// `on_activate` just before the first `read`), not before the seconds a memory lock can take.
 pub(super) fn spawn_control_thread(
-    control_loop: DaemonLoop,
+    mut control_loop: DaemonLoop,
     rt: RealtimeConfig,
 ) -> Result<ControlThread, DaemonError> {
-    let (status_tx, status_rx) = std::sync::mpsc::sync_channel::<RealtimeStatus>(1);
-    let (go, go_rx) = std::sync::mpsc::sync_channel::<bool>(1);
+    let (status_tx, status_rx) = sync_channel::<RealtimeStatus>(1);
+    let (go, go_rx) = sync_channel::<bool>(1);
+    let (activated_tx, activated) = sync_channel::<Result<(), SetupError>>(1);
     let handle = std::thread::Builder::new()
         .name("lathe-avc-rt".into())
         .stack_size(8 << 20)
         .spawn(move || -> Option<(Box<dyn Hal + Send>, LoopStats)> {
             let status = setup_current_thread(rt.priority, rt.cpu, rt.lock_memory);
             let _ = status_tx.send(status);
-            if !go_rx.recv().unwrap_or(false) {
+            let run = go_rx.recv().unwrap_or(false);
+            let active = run && report(&activated_tx, control_loop.activate());
+            if !active {
                 let mut hal = control_loop.into_hal();
                 let _ = hal.safe_stop();
                 let _ = hal.deactivate();
                 return None;
             }
-            let (hal, stats) = control_loop.run(None);
-            Some((hal, stats))
+            Some(control_loop.run(None))
         })
         .map_err(|e| DaemonError::Thread(format!("starting the control thread: {e}")))?;
     let status = status_rx.recv().map_err(|_| {
         DaemonError::Thread("the control thread died during real-time setup".into())
     })?;
-    Ok(ControlThread { handle, go, status })
+    Ok(ControlThread {
+        handle,
+        go,
+        activated,
+        status,
+    })
+}
+
+/// Sends the activation's outcome to the daemon; whether the loop may run.
+fn report(to: &SyncSender<Result<(), SetupError>>, activated: Result<(), SetupError>) -> bool {
+    let ok = activated.is_ok();
+    let _ = to.send(activated);
+    ok
 }
 
 /// SIGUSR1 asks for a fault reset; the handler only stores a flag.
@@ -256,7 +277,155 @@ pub(super) fn stop_logger(stop: &AtomicBool, handle: std::thread::JoinHandle<()>
 #[cfg(test)]
 mod tests {
     use super::*;
+    use lathe_hal::{Command, ErrorKind, Reading, RtError};
     use lathe_telemetry::{RequestKind, RequestReceiver, RequestSender};
+    use std::sync::Mutex;
+
+    /// The lifecycle calls a [`Recording`] saw, each with the name of the thread that made it.
+    type Calls = Arc<Mutex<Vec<(&'static str, String)>>>;
+
+    /// The embedded default's configured sim backend, recording each lifecycle call with the
+    /// name of the thread that made it; `refuse`: its activation fails.
+    struct Recording {
+        inner: Box<dyn Hal + Send>,
+        calls: Calls,
+        refuse: bool,
+    }
+
+    impl Recording {
+        fn note(&self, call: &'static str) {
+            let thread = std::thread::current().name().unwrap_or("").to_string();
+            let mut calls = self.calls.lock().unwrap_or_else(|e| e.into_inner());
+            if calls.last().is_none_or(|(last, _)| *last != call) {
+                calls.push((call, thread));
+            }
+        }
+    }
+
+    impl Hal for Recording {
+        fn name(&self) -> &'static str {
+            "recording"
+        }
+        fn configure(&mut self) -> Result<(), SetupError> {
+            self.note("configure");
+            self.inner.configure()
+        }
+        fn activate(&mut self) -> Result<(), SetupError> {
+            self.note("activate");
+            if self.refuse {
+                return Err(SetupError::new(
+                    ErrorKind::Io,
+                    "no heartbeat from the probe",
+                ));
+            }
+            self.inner.activate()
+        }
+        fn read(&mut self, out: &mut Reading) -> Result<(), RtError> {
+            self.note("read");
+            self.inner.read(out)
+        }
+        fn write(&mut self, command: &Command) -> Result<(), RtError> {
+            self.inner.write(command)
+        }
+        fn safe_stop(&mut self) -> Result<(), RtError> {
+            self.note("safe_stop");
+            self.inner.safe_stop()
+        }
+        fn deactivate(&mut self) -> Result<(), SetupError> {
+            self.note("deactivate");
+            self.inner.deactivate()
+        }
+    }
+
+    /// The control thread over [`Recording`], set up (without real time), waiting for its word.
+    fn recorded_thread(refuse: bool) -> (ControlThread, Arc<LoopShared>, Calls) {
+        let loaded = crate::config::embedded_default().unwrap_or_else(|e| panic!("{e}"));
+        let options = super::super::RunOptions::default();
+        let calls = Arc::new(Mutex::new(Vec::new()));
+        let hal = Recording {
+            inner: super::super::build_hal(&loaded, &options).unwrap_or_else(|e| panic!("{e}")),
+            calls: Arc::clone(&calls),
+            refuse,
+        };
+        let prepared =
+            super::super::prepare_with(&loaded, Box::new(hal)).unwrap_or_else(|e| panic!("{e}"));
+        let (log, _) = lathe_control::log_ring::spawn_logger(64, Arc::new(AtomicBool::new(false)))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let shared = Arc::new(LoopShared::default());
+        let telemetry: Box<dyn TelemetrySink + Send> = Box::new(lathe_control::NoTelemetry);
+        let control_loop = daemon_loop(prepared, telemetry, log, &shared, false);
+        let rt = RealtimeConfig {
+            priority: 0,
+            cpu: None,
+            lock_memory: false,
+            require_realtime: false,
+        };
+        let thread = spawn_control_thread(control_loop, rt).unwrap_or_else(|e| panic!("{e}"));
+        (thread, shared, calls)
+    }
+
+    fn calls_of(calls: &Mutex<Vec<(&'static str, String)>>) -> Vec<(&'static str, String)> {
+        calls.lock().unwrap_or_else(|e| e.into_inner()).clone()
+    }
+
+    fn assert_ended_without_running(thread: ControlThread) {
+        let ended = thread.handle.join().unwrap_or_else(|_| panic!("joined"));
+        assert!(ended.is_none(), "the loop ran");
+    }
+
+    fn on_rt(call: &'static str) -> (&'static str, String) {
+        (call, "lathe-avc-rt".to_string())
+    }
+
+    /// The devices start on the control thread, after its real-time set-up and only when the
+    /// loop will run: a daemon that refuses (no real time) never starts them.
+    #[test]
+    fn the_backend_is_activated_on_the_control_thread_only_for_a_loop_that_runs() {
+        let (thread, _, calls) = recorded_thread(false);
+        let configured = calls_of(&calls);
+        assert_eq!(
+            configured.len(),
+            1,
+            "only configured before the word: {configured:?}"
+        );
+        assert_eq!(configured[0].0, "configure");
+        thread.go.send(false).unwrap_or_else(|e| panic!("{e}"));
+        assert_ended_without_running(thread);
+        assert_eq!(
+            calls_of(&calls)[1..],
+            [on_rt("safe_stop"), on_rt("deactivate")],
+            "refused: stopped safely, never activated"
+        );
+
+        let (thread, shared, calls) = recorded_thread(false);
+        thread.go.send(true).unwrap_or_else(|e| panic!("{e}"));
+        let activated = thread.activated.recv().unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(activated, Ok(()));
+        wait_for("the loop's first read", || calls_of(&calls).len() >= 3);
+        shared.stop.store(true, Ordering::Release);
+        let (_, stats) = thread
+            .handle
+            .join()
+            .unwrap_or_else(|_| panic!("joined"))
+            .unwrap_or_else(|| panic!("ran"));
+        assert!(stats.cycles > 0);
+        assert_eq!(calls_of(&calls)[1..3], [on_rt("activate"), on_rt("read")]);
+    }
+
+    /// A backend that will not activate is reported to the daemon, and the loop never reads it.
+    #[test]
+    fn a_failed_activation_is_reported_and_the_loop_never_runs() {
+        let (thread, _, calls) = recorded_thread(true);
+        thread.go.send(true).unwrap_or_else(|e| panic!("{e}"));
+        let activated = thread.activated.recv().unwrap_or_else(|e| panic!("{e}"));
+        let e = activated.expect_err("refused");
+        assert!(e.to_string().contains("no heartbeat from the probe"), "{e}");
+        assert_ended_without_running(thread);
+        assert_eq!(
+            calls_of(&calls)[1..],
+            [on_rt("activate"), on_rt("safe_stop"), on_rt("deactivate")]
+        );
+    }
 
     fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
         let until = Instant::now() + Duration::from_secs(5);

@@ -136,12 +136,27 @@ pub fn run(loaded: &LoadedConfig, options: &RunOptions) -> Result<RunSummary, Da
     report_realtime(&rt.status, config.controller.loop_rate_hz);
     let refuse = config.realtime.require_realtime && !rt.status.is_realtime();
     let _ = rt.go.send(!refuse);
-    if refuse {
+    let activated = if refuse {
+        Err(DaemonError::RealtimeRefused(rt.status.missing().join("; ")))
+    } else {
+        match rt.activated.recv() {
+            Ok(Ok(())) => Ok(()),
+            Ok(Err(source)) => Err(DaemonError::Hal {
+                backend,
+                stage: "activate",
+                source,
+            }),
+            Err(_) => Err(DaemonError::Thread(
+                "the control thread died activating the backend".into(),
+            )),
+        }
+    };
+    if let Err(e) = activated {
         let _ = rt.handle.join();
         stop_logger(&log_stop, log_thread);
         let _ = stop_chatter(detector);
         let _ = stop_telemetry(publisher);
-        return Err(DaemonError::RealtimeRefused(rt.status.missing().join("; ")));
+        return Err(e);
     }
     let requests = open_requests(config);
     let started = Instant::now();

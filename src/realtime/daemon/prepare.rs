@@ -1,5 +1,6 @@
 //! Everything before the loop: the design and its robustness screen, the supervisor's limits,
-//! the instance locks, the backend built and activated.
+//! the instance locks, the backend built and configured (the control thread activates it, after
+//! its real-time set-up: [`lathe_control::ControlLoop::activate`]).
 
 use super::{DaemonError, RunOptions};
 use crate::config::LoadedConfig;
@@ -8,9 +9,9 @@ use crate::config_design::design;
 use lathe_control::{AxisLimits, Controller, Supervisor, SupervisorSettings};
 use lathe_hal::Hal;
 
-/// Everything the control loop needs, built and activated.
+/// Everything the control loop needs, built and configured.
 pub struct Prepared {
-    /// The activated backend.
+    /// The configured backend, inactive: its devices are not started yet.
     pub hal: Box<dyn Hal + Send>,
     /// Both axes' laws.
     pub controller: Controller,
@@ -20,13 +21,14 @@ pub struct Prepared {
     pub period_ns: u64,
 }
 
-/// Designs the controller, builds the backend and takes it through configure and activate.
+/// Designs the controller, builds the backend and configures it (opens its devices; starts
+/// none).
 pub fn prepare(loaded: &LoadedConfig, options: &RunOptions) -> Result<Prepared, DaemonError> {
     prepare_with(loaded, build_hal(loaded, options)?)
 }
 
 /// [`prepare`] with a backend built elsewhere (tests: the SocketCAN backend over an in-memory
-/// bus); it is taken through configure and activate here.
+/// bus); it is configured here.
 pub fn prepare_with(
     loaded: &LoadedConfig,
     mut hal: Box<dyn Hal + Send>,
@@ -37,11 +39,6 @@ pub fn prepare_with(
     hal.configure().map_err(|source| DaemonError::Hal {
         backend,
         stage: "configure",
-        source,
-    })?;
-    hal.activate().map_err(|source| DaemonError::Hal {
-        backend,
-        stage: "activate",
         source,
     })?;
     Ok(Prepared {
