@@ -27,6 +27,18 @@ fn config_text(name: &str, action: &str) -> String {
     ])
 }
 
+/// [`config_text`] with the spindle's orders of configs/sim-spindle.toml (its tables after
+/// its `include`): imbalance, the jaws, a gear mesh 8 Hz from the tool's mode, a ball pass.
+fn with_spindle_orders(text: String) -> String {
+    let spindle = include_str!("../../configs/sim-spindle.toml");
+    let (_, orders) = spindle
+        .split_once("include = ")
+        .and_then(|(_, rest)| rest.split_once('\n'))
+        .unwrap_or_else(|| panic!("sim-spindle.toml includes sim.toml"));
+    assert!(orders.contains("[[axes.radial.spindle_order]]"), "{orders}");
+    format!("{text}\n{orders}")
+}
+
 /// Runs the daemon with `args` on the configuration `text` in `dir`; its exit code, stderr
 /// and summary.
 fn run_daemon(dir: &Path, text: &str, args: &[&str]) -> (Option<i32>, String, serde_json::Value) {
@@ -48,11 +60,10 @@ fn run_daemon(dir: &Path, text: &str, args: &[&str]) -> (Option<i32>, String, se
     (out.status.code(), stderr, json)
 }
 
-/// Runs the daemon on the ramp; its exit code, stderr, summary and the truth's tangential
-/// controlled limit at the cut's speed, mm.
-fn ramp_run(name: &str, action: &str) -> (Option<i32>, String, serde_json::Value, f64) {
+/// Runs the daemon on the ramp over the lathe of `text`; its exit code, stderr, summary and
+/// the truth's controlled limits at the cut's speed, radial and tangential, mm.
+fn ramp_run(name: &str, text: String) -> (Option<i32>, String, serde_json::Value, [f64; 2]) {
     let dir = scratch(name);
-    let text = config_text(name, action);
     let args = ["run", "--duration-s", DURATION_S, "--depth-ramp-mm", RAMP];
     let (code, stderr, json) = run_daemon(&dir, &text, &args);
     let loaded =
@@ -60,12 +71,47 @@ fn ramp_run(name: &str, action: &str) -> (Option<i32>, String, serde_json::Value
     let limits =
         lathe_avc::study::ramp::truth_limits(&loaded, 2200.0).unwrap_or_else(|e| panic!("{e}"));
     let _ = std::fs::remove_dir_all(&dir);
-    (code, stderr, json, limits[1][1].depth_limit_mm)
+    (
+        code,
+        stderr,
+        json,
+        [0, 1].map(|axis| limits[axis][1].depth_limit_mm),
+    )
 }
 
 #[test]
 fn a_cut_ramped_through_the_limit_is_reported_as_a_tangential_chatter_episode() {
-    let (code, stderr, s, limit_mm) = ramp_run("chatter-alarm", "alarm");
+    let name = "chatter-alarm";
+    let (code, stderr, s, limits_mm) = ramp_run(name, config_text(name, "alarm"));
+    assert_tangential_episode_past_the_limit(code, &stderr, &s, limits_mm[1]);
+}
+
+#[test]
+fn the_spindle_orders_neither_hide_the_chatter_nor_are_taken_for_it() {
+    // The comb notches the orders at the told speed; the mesh order (843 Hz), 8 Hz from the
+    // tool's mode, is periodic and must not be declared, the chatter beside it must.
+    let name = "chatter-spindle";
+    let text = with_spindle_orders(config_text(name, "alarm"));
+    let (code, stderr, s, limits_mm) = ramp_run(name, text);
+    assert_tangential_episode_past_the_limit(code, &stderr, &s, limits_mm[1]);
+    // The radial axis reaches its limit 7.6 s in: if it is declared, then past that.
+    if let Some(radial) = s["chatter"]["episodes"][0].get(0) {
+        let depth = radial["depth_of_cut_mm"].as_f64().unwrap_or(f64::NAN);
+        assert!(
+            depth >= limits_mm[0],
+            "radial declared at {depth} mm: {radial}"
+        );
+    }
+}
+
+/// The summary of a ramp run: an episode on the tangential axis, declared past the lobes'
+/// limit `limit_mm` and not far past it, at the tool's chatter frequency; logged.
+fn assert_tangential_episode_past_the_limit(
+    code: Option<i32>,
+    stderr: &str,
+    s: &serde_json::Value,
+    limit_mm: f64,
+) {
     assert_eq!(code, Some(0), "{stderr}");
     assert_eq!(s["faults"], serde_json::json!([]), "alarm: control goes on");
     let episodes = &s["chatter"]["episodes"][1];
@@ -89,7 +135,8 @@ fn a_cut_ramped_through_the_limit_is_reported_as_a_tangential_chatter_episode() 
 
 #[test]
 fn chatter_action_fault_latches_fault_221_with_zero_command() {
-    let (code, stderr, s, _) = ramp_run("chatter-fault", "fault");
+    let name = "chatter-fault";
+    let (code, stderr, s, _) = ramp_run(name, config_text(name, "fault"));
     assert_eq!(code, Some(2), "{stderr}");
     let fault = &s["faults"][0];
     assert_eq!(fault["code"], 221, "{s}");
