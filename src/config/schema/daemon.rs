@@ -220,7 +220,8 @@ pub struct ChatterConfig {
     #[serde(default = "default_chatter_ceiling")]
     pub ceiling_rms_m: f64,
     /// `speed_tolerance`: how far (a fraction) the speed refined from the harmonics may lie
-    /// from `cutting.spindle_speed_rpm` (or the speed set at run time).
+    /// from `cutting.spindle_speed_rpm` (or the speed set at run time); 0 turns the refinement
+    /// off.
     #[serde(default = "default_chatter_speed_tolerance")]
     pub speed_tolerance: f64,
     /// `harmonic_min_correlation`: the low band's correlation one revolution back at which the

@@ -178,7 +178,7 @@ pub(super) const KEYS: &[KeyDoc] = &[
         "chatter.speed_tolerance",
         "-",
         "0.06",
-        "how far (a fraction, 0..0.5) the spindle speed refined from the probe's harmonics may lie from the set one",
+        "how far (a fraction, 0..0.5) the spindle speed refined from the probe's harmonics may lie from the set one; 0: the set speed is used as it is (a CNC that reports its spindle encoder's speed)",
     ),
     key(
         "chatter.harmonic_min_correlation",
