@@ -110,7 +110,8 @@ pub struct ChatterSettings {
     pub floor_rms_m: f64,
     /// The largest baseline RMS, m.
     pub ceiling_rms_m: f64,
-    /// How far (a fraction) the refined speed may lie from the set one.
+    /// How far (a fraction) the refined speed may lie from the set one; 0: the set speed is
+    /// used as it is.
     pub speed_tolerance: f64,
     /// The correlation one revolution back at which the signal's harmonics set the speed.
     pub harmonic_min_correlation: f64,
@@ -389,7 +390,9 @@ impl ChatterDetector {
         // episode.
         let exit = self.settings.exit_ratio;
         let quiet = self.axes.iter().all(|a| a.status.severity < exit);
-        if quiet && self.period_samples > 0.0 && self.samples.is_multiple_of(256) {
+        // A tolerance of 0: the speed told is the spindle's (its encoder's), used as it is.
+        let searching = self.settings.speed_tolerance > 0.0;
+        if searching && quiet && self.period_samples > 0.0 && self.samples.is_multiple_of(256) {
             self.refine();
         }
         self.status()
