@@ -103,6 +103,35 @@ pub(super) fn spawn_control_thread(
     })
 }
 
+impl ControlThread {
+    /// Gives the word: the loop runs unless real time was required and not had; then waits for
+    /// the backend's activation. `backend` names it in the error.
+    pub(super) fn start(
+        &self,
+        require_realtime: bool,
+        backend: &'static str,
+    ) -> Result<(), DaemonError> {
+        let refuse = require_realtime && !self.status.is_realtime();
+        let _ = self.go.send(!refuse);
+        if refuse {
+            return Err(DaemonError::RealtimeRefused(
+                self.status.missing().join("; "),
+            ));
+        }
+        match self.activated.recv() {
+            Ok(Ok(())) => Ok(()),
+            Ok(Err(source)) => Err(DaemonError::Hal {
+                backend,
+                stage: "activate",
+                source,
+            }),
+            Err(_) => Err(DaemonError::Thread(
+                "the control thread died activating the backend".into(),
+            )),
+        }
+    }
+}
+
 /// Sends the activation's outcome to the daemon; whether the loop may run.
 fn report(to: &SyncSender<Result<(), SetupError>>, activated: Result<(), SetupError>) -> bool {
     let ok = activated.is_ok();
@@ -389,7 +418,12 @@ mod tests {
             "only configured before the word: {configured:?}"
         );
         assert_eq!(configured[0].0, "configure");
-        thread.go.send(false).unwrap_or_else(|e| panic!("{e}"));
+        // Real time required and not had (the thread asked for none).
+        let refused = thread.start(true, "recording");
+        assert!(
+            matches!(refused, Err(DaemonError::RealtimeRefused(_))),
+            "{refused:?}"
+        );
         assert_ended_without_running(thread);
         assert_eq!(
             calls_of(&calls)[1..],
@@ -398,9 +432,8 @@ mod tests {
         );
 
         let (thread, shared, calls) = recorded_thread(false);
-        thread.go.send(true).unwrap_or_else(|e| panic!("{e}"));
-        let activated = thread.activated.recv().unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(activated, Ok(()));
+        let started = thread.start(false, "recording");
+        assert!(started.is_ok(), "{started:?}");
         wait_for("the loop's first read", || calls_of(&calls).len() >= 3);
         shared.stop.store(true, Ordering::Release);
         let (_, stats) = thread
@@ -416,9 +449,17 @@ mod tests {
     #[test]
     fn a_failed_activation_is_reported_and_the_loop_never_runs() {
         let (thread, _, calls) = recorded_thread(true);
-        thread.go.send(true).unwrap_or_else(|e| panic!("{e}"));
-        let activated = thread.activated.recv().unwrap_or_else(|e| panic!("{e}"));
-        let e = activated.expect_err("refused");
+        let e = thread.start(false, "recording").expect_err("refused");
+        assert!(
+            matches!(
+                e,
+                DaemonError::Hal {
+                    stage: "activate",
+                    ..
+                }
+            ),
+            "{e:?}"
+        );
         assert!(e.to_string().contains("no heartbeat from the probe"), "{e}");
         assert_ended_without_running(thread);
         assert_eq!(

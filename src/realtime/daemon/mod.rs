@@ -134,23 +134,7 @@ pub fn run(loaded: &LoadedConfig, options: &RunOptions) -> Result<RunSummary, Da
 
     let rt = spawn_control_thread(control_loop, config.realtime.clone())?;
     report_realtime(&rt.status, config.controller.loop_rate_hz);
-    let refuse = config.realtime.require_realtime && !rt.status.is_realtime();
-    let _ = rt.go.send(!refuse);
-    let activated = if refuse {
-        Err(DaemonError::RealtimeRefused(rt.status.missing().join("; ")))
-    } else {
-        match rt.activated.recv() {
-            Ok(Ok(())) => Ok(()),
-            Ok(Err(source)) => Err(DaemonError::Hal {
-                backend,
-                stage: "activate",
-                source,
-            }),
-            Err(_) => Err(DaemonError::Thread(
-                "the control thread died activating the backend".into(),
-            )),
-        }
-    };
+    let activated = rt.start(config.realtime.require_realtime, backend);
     if let Err(e) = activated {
         let _ = rt.handle.join();
         stop_logger(&log_stop, log_thread);
