@@ -146,8 +146,8 @@ fn a_probe_timed_cycle_follows_the_probes_clock_without_sync() {
 #[test]
 fn a_start_up_backlog_beyond_the_receive_queue_is_no_missed_cycle() {
     let mut hal = probe_hal(DeviceFaults::default(), 0.0);
-    // The real-time set-up between activate and the loop's first read (memory locking under
-    // a loaded machine) outlasts twice the queue's worth of samples: the kernel drops the
+    // The loop's first read comes late after activate (a loaded machine holds the control
+    // thread off the CPU), by twice the queue's worth of samples: the kernel drops the
     // newest, and the oldest queued ones have a gap to the next fresh one.
     let bus = hal.io_mut().expect("open");
     let until = bus.now_ns() + 600 * TICK_NS;

@@ -33,7 +33,7 @@ pub(super) struct ProbeClock {
     /// TPDOs taken since the first (the lock's acquisition, see [`ACQUIRE_CYCLES`]).
     taken: u32,
     /// When the loop's first read began; `None` before it. A TPDO received earlier waited in
-    /// the socket through the start-up (real-time setup, memory locking) and is no sample.
+    /// the socket through the rest of activation and is no sample.
     first_read_ns: Option<u64>,
 }
 
