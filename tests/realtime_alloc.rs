@@ -51,12 +51,8 @@ fn loop_with_telemetry(
 ) {
     use lathe_avc::realtime::daemon::{RunOptions, prepare};
     use lathe_control::chatter_detector::{ChatterShared, ChatterTap};
-    use lathe_control::{ControlLoop, LoopShared, log_ring::spawn_logger};
     use std::sync::Arc;
-    use std::sync::atomic::AtomicBool;
     let p = prepare(config, &RunOptions::default()).unwrap_or_else(|e| panic!("{e}"));
-    let (log, _) =
-        spawn_logger(64, Arc::new(AtomicBool::new(false))).unwrap_or_else(|e| panic!("{e}"));
     let (producer, consumer) =
         lathe_telemetry::telemetry_channel(&config.config.telemetry.ring_config())
             .unwrap_or_else(|e| panic!("{e}"));
@@ -66,21 +62,7 @@ fn loop_with_telemetry(
         lathe_telemetry::LoopTelemetry::new(producer, [365.0, 365.0], 10_000.0).chatter(chatter);
     let (tap, feed) = ChatterTap::new(sink, 4096);
     std::mem::forget(feed);
-    let shared = Arc::new(LoopShared::default());
-    let mut control = ControlLoop::new(
-        p.hal,
-        p.controller,
-        p.supervisor,
-        tap,
-        log,
-        Arc::clone(&shared),
-        p.period_ns,
-        64,
-    );
-    control
-        .activate()
-        .unwrap_or_else(|e| panic!("activate: {e}"));
-    (control, shared)
+    common::loop_with(p, tap)
 }
 
 #[test]

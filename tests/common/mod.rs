@@ -7,7 +7,7 @@ pub mod python;
 use lathe_avc::config::{LoadedConfig, embedded_default, load_file};
 use lathe_avc::realtime::daemon::{RunOptions, prepare};
 use lathe_control::log_ring::spawn_logger;
-use lathe_control::{ControlLoop, LoopShared, NoTelemetry};
+use lathe_control::{ControlLoop, LoopShared, NoTelemetry, TelemetrySink};
 use lathe_hal::Hal;
 use lathe_hal::sim::ScheduledFault;
 use std::sync::Arc;
@@ -59,6 +59,15 @@ pub fn loop_of(p: lathe_avc::realtime::daemon::Prepared) -> CanLoop {
 /// The daemon's control loop over a prepared backend, without telemetry, with a logger thread,
 /// and the state it shares with the non-real-time threads.
 fn loop_over(p: lathe_avc::realtime::daemon::Prepared) -> (CanLoop, Arc<LoopShared>) {
+    loop_with(p, NoTelemetry)
+}
+
+/// The daemon's control loop over a prepared backend, activated, into `telemetry`, with a
+/// logger thread, and the state it shares with the non-real-time threads.
+pub fn loop_with<T: TelemetrySink>(
+    p: lathe_avc::realtime::daemon::Prepared,
+    telemetry: T,
+) -> (ControlLoop<Box<dyn Hal + Send>, T>, Arc<LoopShared>) {
     let (log, _thread) = spawn_logger(1024, Arc::new(AtomicBool::new(false)))
         .unwrap_or_else(|e| panic!("logger: {e}"));
     let shared = Arc::new(LoopShared::default());
@@ -66,7 +75,7 @@ fn loop_over(p: lathe_avc::realtime::daemon::Prepared) -> (CanLoop, Arc<LoopShar
         p.hal,
         p.controller,
         p.supervisor,
-        NoTelemetry,
+        telemetry,
         log,
         Arc::clone(&shared),
         p.period_ns,

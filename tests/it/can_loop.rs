@@ -472,24 +472,7 @@ fn chatter_over_can_is_declared_past_the_limit() {
         first: [None; AXES],
         frequency_hz: [0.0; AXES],
     };
-    let (log, _thread) = lathe_control::log_ring::spawn_logger(
-        1024,
-        std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
-    )
-    .unwrap_or_else(|e| panic!("logger: {e}"));
-    let mut control = lathe_control::ControlLoop::new(
-        p.hal,
-        p.controller,
-        p.supervisor,
-        sink,
-        log,
-        std::sync::Arc::new(lathe_control::LoopShared::default()),
-        p.period_ns,
-        64,
-    );
-    control
-        .activate()
-        .unwrap_or_else(|e| panic!("activate: {e}"));
+    let (mut control, _) = common::loop_with(p, sink);
     let cycles = (duration_s * rate_hz) as u64;
     for k in 0..cycles {
         control.cycle(k, 0);

@@ -351,26 +351,10 @@ fn simulate_runs_the_daemons_own_loop() {
         Box::new(lathe_hal::sim::SimHal::new(spec, Vec::new()));
     let p =
         lathe_avc::realtime::daemon::prepare_with(&config, hal).unwrap_or_else(|e| panic!("{e}"));
-    let (log, _thread) = lathe_control::log_ring::spawn_logger(
-        1024,
-        std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
-    let mut control = lathe_control::ControlLoop::new(
-        p.hal,
-        p.controller,
-        p.supervisor,
-        lathe_control::NoTelemetry,
-        log,
-        std::sync::Arc::new(lathe_control::LoopShared::default()),
-        p.period_ns,
-        64,
-    );
-    control
-        .activate()
-        .unwrap_or_else(|e| panic!("activate: {e}"));
+    let period_ns = p.period_ns;
+    let mut control = common::loop_of(p);
     for k in 0..s.closed.axes[0].force_lqg_n.len() {
-        control.cycle(k as u64 * p.period_ns, 0);
+        control.cycle(k as u64 * period_ns, 0);
         for axis in 0..2 {
             assert_eq!(
                 control.outputs()[axis].force_lqg_n.to_bits(),
