@@ -347,8 +347,12 @@ fn render_ramp(d: &crate::study::detection::RampCheck) -> String {
         (Some(s), Some(rev)) => format!("{:+.3} s ({rev:+.1} rev)", s),
         _ => "-".to_string(),
     };
+    let range = match d.truth_onset_range_s {
+        [Some(a), Some(b)] => format!(", {a:.2} to {b:.2} s"),
+        _ => String::new(),
+    };
     format!(
-        "ramp: {:<10} {:>5.0} rev/min, limit {:.4} mm: truth onset {} ({}), detected at {} {}, {} Hz: {}",
+        "ramp: {:<10} {:>5.0} rev/min, limit {:.4} mm: truth onset {} ({}{range}), detected at {} {}, {} Hz: {}",
         d.state,
         d.spindle_speed_rpm,
         d.depth_limit_mm,

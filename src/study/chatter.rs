@@ -24,8 +24,8 @@ use serde::Serialize;
 /// run chattered.
 const NONLINEAR_FRACTION: f64 = 1e-3;
 /// The growth of the per-revolution RMS from the second to the last fifth above which a run
-/// chattered.
-const GROWTH_RATIO: f64 = 2.0;
+/// chattered; on a ramp, a revolution's RMS over the first fifth's above which it chatters.
+pub const GROWTH_RATIO: f64 = 2.0;
 
 /// The verdict on one run of one axis.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -106,6 +106,17 @@ pub fn detect(trace: &EdgeTrace<'_>, tick_s: f64, period_s: f64) -> Chatter {
 /// edge leaves the cut or the holder hits an end stop in it. The tick of that revolution's
 /// start, or `None` when the run does not end chattering.
 pub fn onset(trace: &EdgeTrace<'_>, tick_s: f64, period_s: f64) -> Option<usize> {
+    onset_at_ratio(trace, tick_s, period_s, GROWTH_RATIO)
+}
+
+/// [`onset`] with `ratio` in place of [`GROWTH_RATIO`]: how far the onset moves with the
+/// criterion's threshold.
+pub fn onset_at_ratio(
+    trace: &EdgeTrace<'_>,
+    tick_s: f64,
+    period_s: f64,
+    ratio: f64,
+) -> Option<usize> {
     let per_rev = ((period_s / tick_s).round() as usize).max(1);
     let revs = trace.edge_m.len() / per_rev;
     if revs < 5 {
@@ -120,7 +131,7 @@ pub fn onset(trace: &EdgeTrace<'_>, tick_s: f64, period_s: f64) -> Option<usize>
     let reference = (first.iter().map(|r| r * r).sum::<f64>() / first.len() as f64).sqrt();
     let chatters = |j: usize| {
         let ticks = j * per_rev..(j + 1) * per_rev;
-        rms[j] > GROWTH_RATIO * reference
+        rms[j] > ratio * reference
             || trace.out_of_cut[ticks.clone()].iter().any(|f| *f > 0.0)
             || trace.end_stop[ticks].iter().any(|h| *h)
     };
@@ -327,5 +338,38 @@ mod tests {
         );
         assert!(!c.detected && c.frequency_hz.is_none(), "{c:?}");
         assert!((c.growth_per_rev - 1.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn the_onset_moves_with_its_ratio_as_the_growth_says() {
+        // Steady for 5 s, then growing as e^(t - 5): a revolution's RMS passes r times the
+        // first fifth's at 5 + ln r s.
+        let envelope = |t: f64| (t - 5.0).max(0.0).exp();
+        let x = trace(
+            |t| 1e-9 * envelope(t) * (2.0 * std::f64::consts::PI * 833.0 * t).sin(),
+            10.0,
+        );
+        let none = vec![0.0; x.len()];
+        let stops = vec![false; x.len()];
+        let edge = EdgeTrace {
+            edge_m: &x,
+            out_of_cut: &none,
+            end_stop: &stops,
+        };
+        let period_s = 60.0 / 2200.0;
+        for ratio in [1.8, GROWTH_RATIO, 2.2] {
+            let k = onset_at_ratio(&edge, 1e-4, period_s, ratio).unwrap_or(0);
+            let expected_s = 5.0 + f64::ln(ratio);
+            // Read per revolution: the revolution that holds the crossing, or the next.
+            let t = k as f64 * 1e-4;
+            assert!(
+                t > expected_s - period_s && t < expected_s + period_s,
+                "{ratio}: {t} s"
+            );
+        }
+        assert_eq!(
+            onset(&edge, 1e-4, period_s),
+            onset_at_ratio(&edge, 1e-4, period_s, 2.0)
+        );
     }
 }

@@ -39,6 +39,10 @@ pub struct RampCheck {
     pub truth_onset_s: Option<f64>,
     /// The depth then, mm.
     pub truth_onset_depth_mm: Option<f64>,
+    /// The truth's onset with its criterion's ratio 10 % lower and 10 % higher
+    /// (`study::ramp::ONSET_RATIO_SPREAD`), s: how sharp the onset is. A latency target
+    /// narrower than this range is narrower than the onset's own definition.
+    pub truth_onset_range_s: [Option<f64>; 2],
     /// The truth's onset depth against the lobes' limit, percent above it.
     pub onset_error_percent: Option<f64>,
     /// When the detector first declared chatter, s.
@@ -160,6 +164,7 @@ fn ramp_check(
         seed: opts.seed,
         truth_onset_s: onset.map(|o| o.0),
         truth_onset_depth_mm: onset.map(|o| o.1),
+        truth_onset_range_s: run.onset_range_s[i],
         onset_error_percent: onset.map(|o| 100.0 * (o.1 / limit_mm - 1.0)),
         detected_s: d.time_s,
         detected_depth_mm: d.depth_mm,
@@ -260,6 +265,7 @@ mod tests {
             seed: 1,
             truth_onset_s: Some(9.0),
             truth_onset_depth_mm: Some(0.95),
+            truth_onset_range_s: [Some(8.8), Some(9.2)],
             onset_error_percent: Some(-5.0),
             detected_s: Some(9.0 + latency_s),
             detected_depth_mm: Some(detected_mm),

@@ -91,13 +91,14 @@ pub fn detect_on(
     Ok(out)
 }
 
-/// The truth's onset on a ramp ([`chatter::onset`]) after the first `skip` ticks, as a time
-/// and a depth.
+/// The truth's onset on a ramp ([`chatter::onset_at_ratio`], a revolution chattering above
+/// `ratio` times the first fifth's RMS) after the first `skip` ticks, as a time and a depth.
 pub fn truth_onset(
     t: &AxisTrace,
     skip: usize,
     tick_s: f64,
     period_s: f64,
+    ratio: f64,
     depth_mm: &dyn Fn(f64) -> f64,
 ) -> Option<(f64, f64)> {
     let trace = chatter::EdgeTrace {
@@ -105,7 +106,7 @@ pub fn truth_onset(
         out_of_cut: t.out_of_cut.get(skip..).unwrap_or(&[]),
         end_stop: t.end_stop.get(skip..).unwrap_or(&[]),
     };
-    let k = chatter::onset(&trace, tick_s, period_s)?;
+    let k = chatter::onset_at_ratio(&trace, tick_s, period_s, ratio)?;
     let time_s = (k + skip) as f64 * tick_s;
     Some((time_s, depth_mm(time_s)))
 }
@@ -154,7 +155,8 @@ pub(super) fn annotate(
         }
         for (verdict, run) in [(&mut a.chatter_open, open), (&mut a.chatter_closed, closed)] {
             if let Some(v) = verdict.as_mut() {
-                let onset = truth_onset(&run.axes[i], skip, tick_s, period_s, &at);
+                let ratio = chatter::GROWTH_RATIO;
+                let onset = truth_onset(&run.axes[i], skip, tick_s, period_s, ratio, &at);
                 v.onset_s = onset.map(|o| o.0);
                 v.onset_depth_mm = onset.map(|o| o.1);
             }
@@ -163,11 +165,19 @@ pub(super) fn annotate(
     Ok(())
 }
 
+/// How far (a fraction) the truth's onset criterion's ratio is moved either way to show how
+/// sharp the onset is: on a slow ramp chatter grows slowly past the limit, and an onset read
+/// at 1.8 or 2.2 times the first fifth's RMS is as fair as one read at 2.
+pub const ONSET_RATIO_SPREAD: f64 = 0.1;
+
 /// One run of the ramp experiment (or of a steady cut: `start_mm == end_mm`), one state.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct RampRun {
     /// Per axis: the truth's onset (s, mm), if it chattered by the end.
     pub onset: [Option<(f64, f64)>; 2],
+    /// Per axis: the truth's onset with its criterion's ratio [`ONSET_RATIO_SPREAD`] lower and
+    /// higher, s: how far the onset moves with an equally fair threshold.
+    pub onset_range_s: [[Option<f64>; 2]; 2],
     /// Per axis: what the detector saw.
     pub detection: [Detection; 2],
 }
@@ -271,10 +281,25 @@ pub fn ramp_run(
         spec.detector_speed_rpm,
         &at,
     )?;
-    let onset = std::array::from_fn(|i| {
-        truth_onset(&trace.axes[i], skip, tick_s, cut.spindle_period_s(), &at)
-    });
-    Ok(RampRun { onset, detection })
+    let onset_with = |i: usize, ratio: f64| {
+        truth_onset(
+            &trace.axes[i],
+            skip,
+            tick_s,
+            cut.spindle_period_s(),
+            ratio,
+            &at,
+        )
+    };
+    let ratio = chatter::GROWTH_RATIO;
+    let spread = [1.0 - ONSET_RATIO_SPREAD, 1.0 + ONSET_RATIO_SPREAD];
+    Ok(RampRun {
+        onset: std::array::from_fn(|i| onset_with(i, ratio)),
+        onset_range_s: std::array::from_fn(|i| {
+            spread.map(|f| onset_with(i, f * ratio).map(|o| o.0))
+        }),
+        detection,
+    })
 }
 
 /// The truth's lobes at `speed_rpm`, per axis: (passive, controlled) limits, as
