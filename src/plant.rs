@@ -209,6 +209,10 @@ fn cutting_spec(config: &Config, seed: u64, cut: &Cut) -> Result<SimPlantSpec, P
         seed,
         actuation_delay_s,
         spindle_period_s: cut.spindle_period_s(),
+        spindle_wander: lathe_hal::sim::SpindleWander {
+            rms_fraction: config.sim.spindle_speed_wander,
+            correlation_s: config.sim.spindle_speed_wander_s,
+        },
         axes,
         microhardness: microhardness_spec(config, cut)?,
         depth_ramp: None,

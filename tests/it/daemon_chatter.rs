@@ -27,15 +27,28 @@ fn config_text(name: &str, action: &str) -> String {
     ])
 }
 
-/// [`config_text`] with the spindle's orders of configs/sim-spindle.toml (its tables after
-/// its `include`): imbalance, the jaws, a gear mesh 8 Hz from the tool's mode, a ball pass.
+/// [`config_text`] with the spindle of configs/sim-spindle.toml (its tables after its
+/// `include`): the orders (imbalance, the jaws, a gear mesh 8 Hz from the tool's mode, a ball
+/// pass) and its `[sim]` keys (the speed's wander).
 fn with_spindle_orders(text: String) -> String {
     let spindle = include_str!("../../configs/sim-spindle.toml");
-    let (_, orders) = spindle
+    let (_, rest) = spindle
         .split_once("include = ")
         .and_then(|(_, rest)| rest.split_once('\n'))
         .unwrap_or_else(|| panic!("sim-spindle.toml includes sim.toml"));
+    let (orders, sim) = rest
+        .split_once("\n[sim]")
+        .unwrap_or_else(|| panic!("sim-spindle.toml sets the speed's wander"));
     assert!(orders.contains("[[axes.radial.spindle_order]]"), "{orders}");
+    // sim.toml leaves the wander's keys at their defaults: sim-spindle.toml's lines go in.
+    let keys: Vec<&str> = sim.lines().filter(|l| l.contains('=')).collect();
+    assert!(
+        keys.iter().any(|l| l.starts_with("spindle_speed_wander ")),
+        "{sim}"
+    );
+    let text = keys
+        .iter()
+        .fold(text, |t, line| common::with_line(&t, "[sim]", line));
     format!("{text}\n{orders}")
 }
 

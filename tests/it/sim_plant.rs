@@ -199,21 +199,25 @@ fn tone(plant: &mut SimPlant, hz: f64, skip_s: f64, seconds: f64) -> (f64, f64) 
     ((s * s + c * c).sqrt() * 2.0 / n / hold, c.atan2(s))
 }
 
-#[test]
-fn a_spindle_order_is_a_tone_at_its_order_of_the_speed_that_scales_with_its_exponent() {
-    // sim-spindle.toml's radial orders alone (no machine modes): order 1 at 0.5 N scaling with
-    // the square of the speed, order 2 at 0.2 N, order 23 at 0.03 N, at 2200 rev/min.
-    let c = quiet(&[]);
+/// [`quiet`] with sim-spindle.toml's radial orders alone (no machine modes): order 1 at 0.5 N
+/// scaling with the square of the speed, order 2 at 0.2 N, order 23 at 0.03 N, at 2200 rev/min.
+fn with_radial_orders() -> lathe_avc::config::Config {
     let text = include_str!("../../configs/sim-spindle.toml");
     let radial = &text[text
         .find("[[axes.radial.spindle_order]]")
         .expect("shipped orders")..];
     let radial = &radial[..radial.find("[[axes.tangential.").expect("tangential after")];
-    let mut config = c.config.clone();
+    let mut config = quiet(&[]).config;
     let orders: toml::Table =
         toml::from_str(&radial.replace("[[axes.radial.", "[[")).expect("toml");
     config.axes.radial.spindle_orders = orders["spindle_order"].clone().try_into().expect("orders");
     assert_eq!(config.axes.radial.spindle_orders.len(), 3);
+    config
+}
+
+#[test]
+fn a_spindle_order_is_a_tone_at_its_order_of_the_speed_that_scales_with_its_exponent() {
+    let config = with_radial_orders();
     let f1 = 2200.0 / 60.0;
     let at = |cut: &Cut, seed: u64| {
         SimPlant::new(sim_plant_spec_cutting(&config, seed, cut).unwrap_or_else(|e| panic!("{e}")))
@@ -258,6 +262,55 @@ fn a_spindle_order_is_a_tone_at_its_order_of_the_speed_that_scales_with_its_expo
         stopped.step(&[0.0, 0.0]);
         assert_eq!(stopped.last_truth()[0].base_force_n, 0.0);
     }
+}
+
+#[test]
+fn a_wandering_spindle_keeps_its_orders_force_but_smears_their_lines() {
+    // sim-spindle.toml's wander (0.2 % RMS, 0.5 s) against the held speed, over four 5 s
+    // blocks: the orders' RMS stays sqrt((0.5^2 + 0.2^2 + 0.03^2) / 2) = 0.381 N, but order
+    // 23's line (843 Hz, moving by 1.7 Hz RMS) no longer holds its phase over a block.
+    let shipped = common::shipped("sim-spindle.toml").config.sim;
+    assert_eq!(shipped.spindle_speed_wander, 0.002);
+    let held = with_radial_orders();
+    let mut wandering = held.clone();
+    wandering.sim.spindle_speed_wander = shipped.spindle_speed_wander;
+    wandering.sim.spindle_speed_wander_s = shipped.spindle_speed_wander_s;
+    let f23 = 23.0 * 2200.0 / 60.0;
+    let blocks = |config: &lathe_avc::config::Config| {
+        let cut = Cut::configured(config);
+        let spec = sim_plant_spec_cutting(config, 1, &cut).unwrap_or_else(|e| panic!("{e}"));
+        let mut plant = SimPlant::new(spec);
+        let mut square = 0.0;
+        let mut lines = Vec::new();
+        for block in 0..4 {
+            let start = f64::from(block) * 5.0;
+            let (a, _) = tone(&mut plant, f23, start, 5.0);
+            lines.push(a);
+        }
+        // The RMS over a fresh run of the same 20 s.
+        let mut plant = SimPlant::new(
+            sim_plant_spec_cutting(config, 1, &cut).unwrap_or_else(|e| panic!("{e}")),
+        );
+        let ticks = (20.0 / plant.spec().tick_s) as usize;
+        for _ in 0..ticks {
+            plant.step(&[0.0, 0.0]);
+            square += plant.last_truth()[0].base_force_n.powi(2);
+        }
+        ((square / ticks as f64).sqrt(), lines)
+    };
+    let (rms_held, lines_held) = blocks(&held);
+    let (rms_wandering, lines_wandering) = blocks(&wandering);
+    let want = ((0.25f64 + 0.04 + 0.0009) / 2.0).sqrt();
+    assert!((rms_held / want - 1.0).abs() < 0.01, "{rms_held} N");
+    assert!(
+        (rms_wandering / want - 1.0).abs() < 0.01,
+        "{rms_wandering} N"
+    );
+    for a in &lines_held {
+        assert!((a / 0.03 - 1.0).abs() < 0.01, "held: {lines_held:?}");
+    }
+    let mean = lines_wandering.iter().sum::<f64>() / 4.0;
+    assert!(mean < 0.5 * 0.03, "wandering: {lines_wandering:?}");
 }
 
 #[test]

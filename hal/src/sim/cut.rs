@@ -55,20 +55,29 @@ impl Segment {
 }
 
 impl SurfaceMemory {
-    /// A memory of `period_s` at the truth step `step_s`, the surface at first the nominal one
-    /// (the workpiece was turned round before). `None` when the period is under two steps.
-    pub fn new(period_s: f64, step_s: f64) -> Option<Self> {
+    /// A memory of `period_s` at the truth step `step_s`, with room for revolutions up to
+    /// `longest_s` (a wandering spindle's: [`SurfaceMemory::set_period_s`]), the surface at
+    /// first the nominal one (the workpiece was turned round before). `None` when the period
+    /// is under two steps.
+    pub fn new(period_s: f64, longest_s: f64, step_s: f64) -> Option<Self> {
         let delay_steps = period_s / step_s;
-        if !(delay_steps.is_finite() && delay_steps >= 2.0) {
+        if !(delay_steps.is_finite() && delay_steps >= 2.0 && longest_s >= period_s) {
             return None;
         }
-        let len = delay_steps.ceil() as usize + 3;
+        let len = (longest_s / step_s).ceil() as usize + 3;
         Some(Self {
             line: vec![[0.0; 2]; len],
             newest: 0,
             delay_steps,
             step_s,
         })
+    }
+
+    /// The surface is read back `period_s` from now on (the last revolution's length), held
+    /// within the memory's room.
+    pub fn set_period_s(&mut self, period_s: f64) {
+        let most = (self.line.len() - 3) as f64;
+        self.delay_steps = (period_s / self.step_s).clamp(2.0, most);
     }
 
     /// The stored point `k` steps before the newest.
@@ -182,7 +191,7 @@ mod tests {
         let h = 2.5e-5;
         let period = 60.0 / 2200.0;
         let w = 2.0 * std::f64::consts::PI * 835.0;
-        let mut m = SurfaceMemory::new(period, h).unwrap();
+        let mut m = SurfaceMemory::new(period, period, h).unwrap();
         let steps = 3000;
         for n in 1..=steps {
             let t = n as f64 * h;
@@ -205,6 +214,30 @@ mod tests {
         assert!((held - want).abs() < 5e-6, "{held} vs {want}");
         // A mean or an end value would be off by (w h)^2 / 12 = 1.4e-3 or by the phase w h / 2.
         assert!((held - (w * mid).sin()).abs() > 1e-4);
+    }
+
+    #[test]
+    fn a_longer_revolution_is_read_back_at_its_own_length_within_the_room() {
+        // Room for 0.8 % longer revolutions; a revolution 0.5 % longer is read back exactly
+        // (the fractional delay as before), one past the room at the room's end.
+        let h = 2.5e-5;
+        let period = 60.0 / 2200.0;
+        let w = 2.0 * std::f64::consts::PI * 835.0;
+        let mut m = SurfaceMemory::new(period, 1.008 * period, h).unwrap();
+        let steps = 3000;
+        for n in 1..=steps {
+            let t = n as f64 * h;
+            m.push((w * t).sin(), w * (w * t).cos());
+        }
+        let now = steps as f64 * h;
+        m.set_period_s(1.005 * period);
+        let (v, _) = m.delayed(0.0);
+        assert!((v - (w * (now - 1.005 * period)).sin()).abs() < 1e-6, "{v}");
+        m.set_period_s(1.1 * period);
+        let room_s = (1.008 * period / h).ceil() * h;
+        let (v, _) = m.delayed(0.0);
+        assert!((v - (w * (now - room_s)).sin()).abs() < 1e-6, "{v}");
+        assert!(SurfaceMemory::new(period, 0.9 * period, h).is_none());
     }
 
     #[test]

@@ -7,13 +7,16 @@ mod cut;
 mod exact;
 mod plant;
 mod spec;
+mod spindle;
 
 pub use exact::step as exact_step;
 pub use plant::{AxisTruth, MAX_FORCE_STATES, SimPlant};
 pub use spec::{
     AxisPlantSpec, DepthRamp, ForceModelSpec, MAX_STRUCTURE_STATES, MicrohardnessSpec, ModeSpec,
-    ProbeSpec, RegenerationSpec, STRUCTURE_INPUTS, SimPlantSpec, SpindleOrderSpec, StructureSpec,
+    ProbeSpec, RegenerationSpec, STRUCTURE_INPUTS, SimPlantSpec, SpindleOrderSpec, SpindleWander,
+    StructureSpec,
 };
+pub use spindle::WANDER_BOUND_RMS;
 
 use crate::{AXES, Axis, Command, Hal, HalCall, Lifecycle, Reading, RtError, SetupError};
 

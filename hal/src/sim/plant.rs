@@ -10,6 +10,7 @@ use super::spec::{
     AxisPlantSpec, ForceModelSpec, MAX_STRUCTURE_STATES, MicrohardnessSpec, ModeSpec, ProbeSpec,
     STRUCTURE_INPUTS, SimPlantSpec, StructureSpec,
 };
+use super::spindle::SpindleClock;
 use crate::{AXES, AxisReading};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -27,6 +28,7 @@ const STREAM_MICROHARDNESS: u64 = 1;
 const STREAM_MODES: u64 = 10; // + axis
 const STREAM_PROBE: u64 = 20; // + axis
 const STREAM_SPINDLE: u64 = 30; // + axis
+const STREAM_SPINDLE_SPEED: u64 = 40;
 
 const INPUT_COMMAND: usize = 0;
 const INPUT_EDGE: usize = 1;
@@ -125,6 +127,9 @@ pub struct SimPlant {
     spec: SimPlantSpec,
     axes: [AxisState; AXES],
     hardness: HeldHardness,
+    /// One spindle for both axes: its angle turns their orders, its revolution is their
+    /// regenerative delay.
+    spindle: SpindleClock,
     actuator: ActuatorSchedule,
     tick: u64,
     substep_s: f64,
@@ -180,22 +185,32 @@ impl SimPlant {
         // A ramp starts at rest under its first depth's static force (the structure is linear
         // in it; the cut's static stiffness, 1 % of the holder's, is left out of this start).
         let start = spec.depth_ramp.map_or(1.0, |r| r.ratio_at(0.0));
+        let period_s = spec.spindle_period_s;
+        let longest_s = SpindleClock::longest_period(period_s, spec.spindle_wander.rms_fraction);
         let axes = std::array::from_fn(|i| {
             let mut a = AxisState::new(
                 &spec.axes[i],
                 spec.seed,
                 i as u64,
-                spec.spindle_period_s,
+                [period_s, longest_s],
                 substep_s,
             );
             a.structure.iter_mut().for_each(|v| *v *= start);
             a
         });
         let hardness = HeldHardness::new(spec.microhardness, spec.seed);
+        let spindle = SpindleClock::new(
+            period_s,
+            spec.tick_s,
+            spec.spindle_wander,
+            spec.seed,
+            STREAM_SPINDLE_SPEED,
+        );
         Self {
             spec,
             axes,
             hardness,
+            spindle,
             actuator: ActuatorSchedule::new(),
             tick: 0,
             substep_s,
@@ -286,6 +301,12 @@ impl SimPlant {
             edge_displacement_m: self.edge_displacement_m(i),
             ..AxisTruth::default()
         });
+        let revolution_s = self.spindle.last_revolution_s();
+        for state in &mut self.axes {
+            if let Some(m) = state.surface.as_mut() {
+                m.set_period_s(revolution_s);
+            }
+        }
         for sub in 0..n_sub {
             let t_start = t0 + f64::from(sub) * self.substep_s;
             // Both axes cut the same material: one hardness per truth step, shared.
@@ -293,8 +314,9 @@ impl SimPlant {
             let depth = self.spec.depth_ramp.map_or(1.0, |r| r.ratio_at(t_start));
             // The spindle's orders held at their value mid-step (a centred hold: no lag).
             let t_mid = t_start + 0.5 * self.substep_s;
+            let angle_s = self.spindle.angle_time_s(t_mid, t0);
             let forces: [StepForces; AXES] =
-                std::array::from_fn(|i| self.step_forces(i, ratio * depth, t_mid, sub == 0));
+                std::array::from_fn(|i| self.step_forces(i, ratio * depth, angle_s, sub == 0));
             for (i, f) in forces.iter().enumerate() {
                 let x = self.displacement_m(i);
                 let t = &mut truth[i];
@@ -331,6 +353,7 @@ impl SimPlant {
                 state.chip_at_tick_m,
             );
         }
+        self.spindle.end_tick();
         self.last = truth;
         self.tick += 1;
     }
@@ -397,9 +420,16 @@ impl SimPlant {
     /// force on the edge (static + dynamic, scaled by `ratio`: the hardness times the depth
     /// over the spec's, zero out of the
     /// cut, never pulling the tool in), the base force of the machine modes and of the
-    /// spindle's orders (at `t_s`) and the actuator's hysteresis on the holder. `tick_start`:
-    /// this step starts a tick (the force model samples the chip thickness).
-    fn step_forces(&mut self, axis: usize, ratio: f64, t_s: f64, tick_start: bool) -> StepForces {
+    /// spindle's orders (at the spindle's time `angle_s`: [`SpindleClock::angle_time_s`]) and
+    /// the actuator's hysteresis on the holder. `tick_start`: this step starts a tick (the
+    /// force model samples the chip thickness).
+    fn step_forces(
+        &mut self,
+        axis: usize,
+        ratio: f64,
+        angle_s: f64,
+        tick_start: bool,
+    ) -> StepForces {
         let spec = &self.spec.axes[axis];
         let state = &mut self.axes[axis];
         let s = &spec.structure;
@@ -431,7 +461,7 @@ impl SimPlant {
         } else {
             (spec.static_force_n * ratio).max(0.0)
         };
-        let base = state.step_modes(&spec.modes) + state.spindle_force_n(t_s);
+        let base = state.step_modes(&spec.modes) + state.spindle_force_n(angle_s);
         let drive = match s.actuator_state {
             Some(k) => state.structure[k],
             None => self.actuator.current[axis],
@@ -476,7 +506,9 @@ impl SimPlant {
 }
 
 impl AxisState {
-    fn new(spec: &AxisPlantSpec, seed: u64, axis: u64, period_s: f64, step_s: f64) -> Self {
+    /// `periods_s`: the spindle's set revolution and its longest.
+    fn new(spec: &AxisPlantSpec, seed: u64, axis: u64, periods_s: [f64; 2], step_s: f64) -> Self {
+        let [period_s, longest_s] = periods_s;
         let mut mode_rng = ChaCha8Rng::seed_from_u64(seed);
         mode_rng.set_stream(STREAM_MODES + axis);
         let mut probe_rng = ChaCha8Rng::seed_from_u64(seed);
@@ -507,7 +539,7 @@ impl AxisState {
             probe_rng,
             pieces: PieceCache::new(),
             surface: if regenerates {
-                SurfaceMemory::new(period_s, step_s)
+                SurfaceMemory::new(period_s, longest_s, step_s)
             } else {
                 None
             },
@@ -515,11 +547,12 @@ impl AxisState {
         }
     }
 
-    /// The spindle's orders at `t_s`, N.
-    fn spindle_force_n(&self, t_s: f64) -> f64 {
+    /// The spindle's orders at the spindle's time `angle_s` (the set speed's time to its
+    /// angle), N.
+    fn spindle_force_n(&self, angle_s: f64) -> f64 {
         self.spindle
             .iter()
-            .map(|o| o.force_n * (o.omega_rad_s * t_s + o.phase_rad).sin())
+            .map(|o| o.force_n * (o.omega_rad_s * angle_s + o.phase_rad).sin())
             .sum()
     }
 

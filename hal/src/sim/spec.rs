@@ -23,14 +23,27 @@ pub struct SimPlantSpec {
     /// Time from a command's sampling instant to the force acting, s (the truth's
     /// sample-to-actuation delay; the simulated backend schedules each command that late).
     pub actuation_delay_s: f64,
-    /// One spindle revolution, s (the regenerative delay; 0 with the spindle stopped).
+    /// One spindle revolution at the set speed, s (the regenerative delay; 0 with the spindle
+    /// stopped).
     pub spindle_period_s: f64,
+    /// How the spindle's speed wanders about the set one.
+    pub spindle_wander: SpindleWander,
     /// Per axis, indexed by [`crate::Axis::index`].
     pub axes: [AxisPlantSpec; crate::AXES],
     /// The random microhardness under the tool, shared by both axes' cutting forces.
     pub microhardness: MicrohardnessSpec,
     /// The depth of cut growing through the run (`None`: the depth the axes' forces are at).
     pub depth_ramp: Option<DepthRamp>,
+}
+
+/// The spindle's speed about the set one: a first-order Gauss-Markov deviation (a drive's
+/// speed loop against load steps and ripple), bounded to 4 times its RMS.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SpindleWander {
+    /// RMS of the relative speed deviation (0: the set speed held exactly).
+    pub rms_fraction: f64,
+    /// Its correlation time, s.
+    pub correlation_s: f64,
 }
 
 /// A depth-ramp experiment: the depth of cut is held at `start_ratio` of the depth the axes'

@@ -68,6 +68,17 @@ pub struct SimConfig {
     /// fraction of the cut's (commissioning runs with the spindle stopped).
     #[serde(default = "default_idle_vibration")]
     pub idle_vibration_factor: f64,
+    /// `spindle_speed_wander`: RMS of the spindle's speed about the set one, a fraction (0:
+    /// held exactly).
+    #[serde(default)]
+    pub spindle_speed_wander: f64,
+    /// `spindle_speed_wander_s`: the correlation time of that wander, s.
+    #[serde(default = "default_wander_s")]
+    pub spindle_speed_wander_s: f64,
+}
+
+fn default_wander_s() -> f64 {
+    0.5
 }
 
 impl Default for SimConfig {
@@ -81,6 +92,8 @@ impl Default for SimConfig {
             actuation_delay_s: None,
             probe_noise_factor: 1.0,
             idle_vibration_factor: default_idle_vibration(),
+            spindle_speed_wander: 0.0,
+            spindle_speed_wander_s: default_wander_s(),
         }
     }
 }

@@ -42,6 +42,18 @@ pub(super) const KEYS: &[KeyDoc] = &[
         "0.1",
         "the machine modes' force with the spindle stopped (commission), as a fraction of the cut's, 0..1",
     ),
+    key(
+        "sim.spindle_speed_wander",
+        "-",
+        "0.0",
+        "RMS of the spindle's speed about the set one, a fraction, 0..0.05 (a Gauss-Markov wander, bounded to 4x): its orders turn with it and the regenerative delay is the last revolution's length",
+    ),
+    key(
+        "sim.spindle_speed_wander_s",
+        "s",
+        "0.5",
+        "the correlation time of that wander, 1e-3..1e3 s",
+    ),
     absent(
         "sim.actuation_delay_s",
         "s",

@@ -52,6 +52,20 @@ pub(super) fn check_sim(v: &mut Checks, s: &SimConfig) {
         1.0,
         "a fraction of the cut's vibration",
     );
+    v.within(
+        "sim.spindle_speed_wander",
+        s.spindle_speed_wander,
+        0.0,
+        0.05,
+        "a fraction of the set speed",
+    );
+    v.within(
+        "sim.spindle_speed_wander_s",
+        s.spindle_speed_wander_s,
+        1e-3,
+        1e3,
+        "a correlation time",
+    );
 }
 
 pub(super) fn check_runtime(v: &mut Checks, c: &Config) {

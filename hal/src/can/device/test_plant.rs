@@ -62,6 +62,7 @@ pub(crate) fn still_plant_spec() -> SimPlantSpec {
         seed: 1,
         actuation_delay_s: 0.0,
         spindle_period_s: 0.0,
+        spindle_wander: Default::default(),
         axes: [axis.clone(), axis],
         microhardness: MicrohardnessSpec {
             mean_hv: 100.0,
