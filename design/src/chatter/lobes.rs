@@ -86,6 +86,9 @@ pub struct DepthLimit {
     pub chatter_frequency_hz: f64,
 }
 
+/// Speeds [`LobeCurve::least_within`] samples across a wander's band.
+pub const WANDER_SAMPLES: usize = 161;
+
 /// The lobes of one tool state over a speed grid.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Lobes {
@@ -196,6 +199,30 @@ impl LobeCurve {
             spindle_speed_rpm: speed_rpm,
             depth_limit_mm: l.depth_limit_mm[0],
             chatter_frequency_hz: l.chatter_frequency_hz[0],
+        }
+    }
+
+    /// The least limiting depth over the speeds within `fraction` of `speed_rpm` (those a
+    /// spindle whose speed wanders that far visits; at low speeds the lobes are a few rev/min
+    /// wide, so a pocket's peak is not a depth such a spindle can cut), sampled at
+    /// [`WANDER_SAMPLES`] speeds across the band; the limit at `speed_rpm` itself when
+    /// `fraction` is 0. Its `spindle_speed_rpm` is `speed_rpm`.
+    pub fn least_within(&self, speed_rpm: f64, fraction: f64) -> DepthLimit {
+        if fraction <= 0.0 {
+            return self.at(speed_rpm);
+        }
+        let last = (WANDER_SAMPLES - 1) as f64;
+        let speeds: Vec<f64> = (0..WANDER_SAMPLES)
+            .map(|i| speed_rpm * (1.0 + fraction * (2.0 * i as f64 / last - 1.0)))
+            .collect();
+        let l = self.envelope(&speeds);
+        let least = (0..speeds.len())
+            .min_by(|&a, &b| l.depth_limit_mm[a].total_cmp(&l.depth_limit_mm[b]))
+            .unwrap_or(0);
+        DepthLimit {
+            spindle_speed_rpm: speed_rpm,
+            depth_limit_mm: l.depth_limit_mm[least],
+            chatter_frequency_hz: l.chatter_frequency_hz[least],
         }
     }
 
@@ -426,6 +453,37 @@ mod tests {
         );
         let peak = lobes.depth_limit_mm.iter().copied().fold(0.0, f64::max);
         assert!(peak > 3.0 * floor, "{peak}");
+    }
+
+    #[test]
+    fn a_wandering_speed_cuts_no_deeper_than_the_shallowest_lobe_it_visits() {
+        let force = stiffness(1.346e5);
+        let cut = CutDynamics {
+            force: &force,
+            tick_s: 1e-4,
+            identified_depth_mm: 0.4,
+            overlap: 1.0,
+        };
+        let g = EdgeCompliance::passive(&Structure::rigid(tool()), 1e-4).unwrap();
+        let curve = LobeCurve::new(&g, &cut, (100.0, 5000.0));
+        // Over 792..808 rev/min on a fine grid, against the band of +/- 1 % of 800.
+        let fine: Vec<f64> = (0..=1600).map(|i| 792.0 + i as f64 * 0.01).collect();
+        let lobes = curve.envelope(&fine);
+        let least = lobes
+            .depth_limit_mm
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
+        let w = curve.least_within(800.0, 0.01);
+        assert_eq!(w.spindle_speed_rpm, 800.0);
+        // Sampled every 0.1 rev/min, the band's trough within a small part of it.
+        assert!(w.depth_limit_mm >= least * (1.0 - 1e-9), "{w:?} vs {least}");
+        assert!(w.depth_limit_mm < least * 1.02, "{w:?} vs {least}");
+        // The pockets at 800 lie well above that trough; no band, the limit at the speed.
+        let at = curve.at(800.0);
+        assert_eq!(curve.least_within(800.0, 0.0), at);
+        assert!(at.depth_limit_mm >= w.depth_limit_mm);
+        assert!(lobes.depth_limit_mm.iter().copied().fold(0.0, f64::max) > 2.0 * least);
     }
 
     #[test]
