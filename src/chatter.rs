@@ -102,6 +102,65 @@ pub struct AxisLobes {
     pub operating_point: OperatingPoint,
     /// Where the controlled compliance comes from, where the source has a choice (`--frf`).
     pub controlled_from: Option<&'static str>,
+    /// From the truth of a simulated lathe whose spindle's speed wanders: the depths it can
+    /// cut.
+    pub wander: Option<WanderLobes>,
+}
+
+/// The lobes of a spindle whose speed wanders: at each speed the least limit over the speeds
+/// it wanders through ([`LobeCurve::least_within`]). At low speeds the lobes are a few rev/min
+/// wide, so a pocket's peak is no depth such a spindle can cut.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct WanderLobes {
+    /// How far the speed wanders either way, a fraction of the set one.
+    pub band_fraction: f64,
+    /// The passive tool's least limit at each speed of the grid, mm (null: stable at any
+    /// depth).
+    pub passive_depth_limit_mm: Vec<Option<f64>>,
+    /// The controlled tool's, mm.
+    pub controlled_depth_limit_mm: Vec<Option<f64>>,
+    /// At the configured speed, mm: passive and controlled.
+    pub at_configured_speed_mm: [Option<f64>; 2],
+}
+
+/// How far (a fraction either way) the simulated spindle's speed can wander from the set one:
+/// its RMS times the bound the truth holds it to (0: the speed held).
+pub fn wander_band(config: &Config) -> f64 {
+    config.sim.spindle_speed_wander * lathe_hal::sim::WANDER_BOUND_RMS
+}
+
+/// [`WanderLobes`] of `curves` over `speeds` for a band of `fraction`; a controlled loop
+/// unstable out of the cut (not `stable`) is chatter-free at no depth.
+fn wander_lobes(
+    config: &Config,
+    [passive, controlled]: [&LobeCurve; 2],
+    speeds: &[f64],
+    fraction: f64,
+    stable: bool,
+) -> WanderLobes {
+    let least = |c: &LobeCurve, n: f64| {
+        let b = c.least_within(n, fraction).depth_limit_mm;
+        finite(b)
+    };
+    let controlled_least = |n: f64| {
+        if stable {
+            least(controlled, n)
+        } else {
+            Some(0.0)
+        }
+    };
+    let n = config.cutting.spindle_speed_rpm;
+    WanderLobes {
+        band_fraction: fraction,
+        passive_depth_limit_mm: speeds.iter().map(|&s| least(passive, s)).collect(),
+        controlled_depth_limit_mm: speeds.iter().map(|&s| controlled_least(s)).collect(),
+        at_configured_speed_mm: [least(passive, n), controlled_least(n)],
+    }
+}
+
+/// `v` when finite (JSON has no infinity: null).
+pub(crate) fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
 }
 
 /// Why the lobes could not be computed.
@@ -249,15 +308,13 @@ fn axis_lobes(
         .controlled_compliance
         .loop_spectral_radius()
         .unwrap_or(0.0);
-    Ok(lobes_of(
-        config,
-        name,
-        axis,
-        curves.overlap,
-        states,
-        radius,
-        speeds,
-    ))
+    let mut lobes = lobes_of(config, name, axis, curves.overlap, states, radius, speeds);
+    let band = wander_band(config);
+    if opts.source == LobeSource::Truth && band > 0.0 {
+        let stable = loop_is_stable(radius);
+        lobes.wander = Some(wander_lobes(config, states, speeds, band, stable));
+    }
+    Ok(lobes)
 }
 
 /// One axis's lobes on `speeds` from its passive and controlled curves (at mu = `overlap`),
@@ -293,6 +350,7 @@ pub fn lobes_of(
         loop_spectral_radius,
         operating_point: operating_point(c.depth_of_cut_mm, &passive_at, &controlled_at),
         controlled_from: None,
+        wander: None,
     }
 }
 

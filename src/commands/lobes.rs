@@ -20,7 +20,10 @@ pub struct LobesArgs {
     #[command(flatten)]
     pub config: ConfigArg,
     /// Take the tool from the simulated lathe's truth (the `[sim]` mismatch factors, the tool
-    /// modes, the actuator's hysteresis and the truth's delay) instead of the design model.
+    /// modes, the actuator's hysteresis and the truth's delay) instead of the design model;
+    /// where its spindle's speed wanders (`sim.spindle_speed_wander`), also the depths it can
+    /// cut: at each speed the least limit over the speeds it wanders through (`wander`, and two
+    /// more curves on the figure).
     #[arg(long, conflicts_with = "frf")]
     pub truth: bool,
     /// Take the compliances from a commissioned machine: `commission`'s report.json (the
@@ -56,7 +59,8 @@ pub struct LobesArgs {
         requires = "cuts"
     )]
     pub check_speeds_rpm: Vec<f64>,
-    /// With --truth: ramp each axis's depth from 0.5 to 1.5 times its limit at each of
+    /// With --truth: ramp each axis's depth from 0.5 to 1.5 times its limit (with a wandering
+    /// spindle, the least over the speeds it wanders through) at each of
     /// --check-speeds-rpm, passive and controlled (over --ramp-s, after --lead-in-s at the
     /// start depth), the online chatter detector (`[chatter]`) on the probe: where the truth
     /// started to chatter against the lobes, and how late the detector told (marked on the
@@ -72,7 +76,8 @@ pub struct LobesArgs {
     /// short ramp can be cut.
     #[arg(long, value_name = "SECONDS", default_value_t = 0.0, requires = "detection", value_parser = crate::cli_args::nonnegative_seconds, allow_negative_numbers = true)]
     pub lead_in_s: f64,
-    /// With --truth: cut stably at 0.8 times the cut's limit (the lower axis's) for SECONDS at
+    /// With --truth: cut stably at 0.8 times the cut's limit (the lower axis's; with a wandering
+    /// spindle, the least over the speeds it wanders through) for SECONDS at
     /// each of --quiet-speeds-rpm, passive and controlled, and count the detector's episodes
     /// (each a false alarm); each run also reports the speed the detector took the spindle's
     /// harmonics out at by its end, and when and how often it refined it. An hour of one run
@@ -256,6 +261,17 @@ fn axis_lines(out: &mut String, a: &crate::pipelines::lobes::AxisReport) {
         },
         o.margin_controlled
     );
+    if let Some(w) = &a.wander {
+        let mm = |v: Option<f64>| v.map_or("any depth".to_string(), |v| format!("{v:.4} mm"));
+        let _ = writeln!(
+            out,
+            "  the spindle wandering +/- {:.2} %: at {:.0} rev/min it can cut passive {}, controlled {} (the least limit over the speeds it wanders through)",
+            100.0 * w.band_fraction,
+            o.spindle_speed_rpm,
+            mm(w.at_configured_speed_mm[0]),
+            mm(w.at_configured_speed_mm[1])
+        );
+    }
 }
 
 /// One axis's time-domain runs, detector ramps and screen points, for [`render`].

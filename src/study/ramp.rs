@@ -304,7 +304,7 @@ pub fn ramp_run(
 
 /// The truth's lobes at `speed_rpm`, per axis: (passive, controlled) limits, as
 /// `lobes --truth` has them; where the simulated spindle's speed wanders, the least over the
-/// speeds it can wander through ([`wander_band`]), the depth it can cut without chatter.
+/// speeds it can wander through ([`crate::chatter::wander_band`]), the depth it can cut without chatter.
 pub fn truth_limits(
     loaded: &crate::config::LoadedConfig,
     speed_rpm: f64,
@@ -315,7 +315,7 @@ pub fn truth_limits(
         source: crate::chatter::LobeSource::Truth,
         ..crate::chatter::LobeOptions::DEFAULT
     };
-    let band = wander_band(config);
+    let band = crate::chatter::wander_band(config);
     let mut out = Vec::with_capacity(2);
     for ((_, axis), d) in config.axes.iter().into_iter().zip(&design.axes) {
         let curves = crate::chatter::axis_curves(config, &design, axis, d, &opts)?;
@@ -327,12 +327,6 @@ pub fn truth_limits(
     let [r, t]: [[lathe_design::chatter::DepthLimit; 2]; 2] =
         out.try_into().map_err(|_| "a configuration has two axes")?;
     Ok([r, t])
-}
-
-/// How far (a fraction) the simulated spindle's speed can wander from the set one: its RMS
-/// times the bound the truth holds it to.
-pub fn wander_band(config: &Config) -> f64 {
-    config.sim.spindle_speed_wander * lathe_hal::sim::WANDER_BOUND_RMS
 }
 
 /// What the detector made of a steady cut.

@@ -187,3 +187,70 @@ fn chatter_is_seen_sooner_on_a_faster_ramp_after_a_steady_lead_in() {
         assert!(ls > 0.3 && lf < 0.5 * ls, "{line}");
     }
 }
+
+#[test]
+fn a_wandering_spindle_chatters_under_the_pocket_but_not_under_its_least_limit() {
+    // configs/sim-spindle.toml's spindle wanders by 0.2 % RMS (bounded to 0.8 %). At 800
+    // rev/min the passive tangential pocket (0.044 mm) is a few rev/min wide: 0.8 times it
+    // leaves the cut on the simulated lathe, 0.8 times the least limit over the band does not
+    // chatter (that limit is the safe side: the cut meets a slower speed's lobe only while the
+    // speed dwells there).
+    let loaded = common::shipped("sim-spindle.toml");
+    let config = &loaded.config;
+    let design = lathe_avc::config_design::design(config).unwrap_or_else(|e| panic!("{e}"));
+    let opts = LobeOptions {
+        source: LobeSource::Truth,
+        speeds_rpm: (790.0, 810.0, 201),
+        ..LobeOptions::DEFAULT
+    };
+    let lobes = lathe_avc::chatter::lobes(config, &design, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let tangential = &lobes[1];
+    let wander = tangential
+        .wander
+        .as_ref()
+        .unwrap_or_else(|| panic!("the truth wanders: its lobes say so"));
+    assert!((wander.band_fraction - 0.008).abs() < 1e-12);
+    // Nowhere deeper than the limit at the speed itself, and under half of it at the pocket.
+    for (b, w) in tangential
+        .passive
+        .depth_limit_mm
+        .iter()
+        .zip(&wander.passive_depth_limit_mm)
+    {
+        assert!(w.is_some_and(|w| w <= *b * (1.0 + 1e-9)), "{w:?} over {b}");
+    }
+    let curves = axis_curves(
+        config,
+        &design,
+        &config.axes.tangential,
+        &design.axes[1],
+        &opts,
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let pocket_mm = curves.passive.at(800.0).depth_limit_mm;
+    let least_mm = curves
+        .passive
+        .least_within(800.0, wander.band_fraction)
+        .depth_limit_mm;
+    assert!(least_mm < 0.5 * pocket_mm, "{least_mm} vs {pocket_mm}");
+    // 60 s of the passive tool: the speed dwells below the pocket for a few tenths of a
+    // second at a time, and the lightly damped tool's chatter needs about as long to grow.
+    let at = |depth_of_cut_mm: f64, seed: u64| {
+        let cut = lathe_avc::plant::Cut {
+            depth_of_cut_mm,
+            spindle_speed_rpm: 800.0,
+            overlap_factor: config.cutting.overlap_factor,
+        };
+        lathe_avc::study::chatter_of_cut(&loaded, &cut, false, 60.0, seed)
+            .unwrap_or_else(|e| panic!("{e}"))[1]
+    };
+    let under_pocket = at(0.8 * pocket_mm, 1);
+    assert!(
+        under_pocket.detected && under_pocket.out_of_cut_fraction > 0.01,
+        "{under_pocket:?}"
+    );
+    for seed in [1, 2] {
+        let under_least = at(0.8 * least_mm, seed);
+        assert!(!under_least.detected, "seed {seed}: {under_least:?}");
+    }
+}

@@ -419,8 +419,8 @@ mod tests {
         }
     }
 
-    #[test]
-    fn the_floor_of_one_mode_is_2_k_zeta_over_k_c() {
+    /// The lobes of the rigid tool on a pure cutting stiffness at mu = 1, over 100..5000 Hz.
+    fn one_mode_curve() -> LobeCurve {
         let force = stiffness(1.346e5);
         let cut = CutDynamics {
             force: &force,
@@ -429,7 +429,12 @@ mod tests {
             overlap: 1.0,
         };
         let g = EdgeCompliance::passive(&Structure::rigid(tool()), 1e-4).unwrap();
-        let curve = LobeCurve::new(&g, &cut, (100.0, 5000.0));
+        LobeCurve::new(&g, &cut, (100.0, 5000.0))
+    }
+
+    #[test]
+    fn the_floor_of_one_mode_is_2_k_zeta_over_k_c() {
+        let curve = one_mode_curve();
         let (floor, f) = curve.floor();
         let t = tool();
         let zeta = t.damping_ratio();
@@ -457,15 +462,7 @@ mod tests {
 
     #[test]
     fn a_wandering_speed_cuts_no_deeper_than_the_shallowest_lobe_it_visits() {
-        let force = stiffness(1.346e5);
-        let cut = CutDynamics {
-            force: &force,
-            tick_s: 1e-4,
-            identified_depth_mm: 0.4,
-            overlap: 1.0,
-        };
-        let g = EdgeCompliance::passive(&Structure::rigid(tool()), 1e-4).unwrap();
-        let curve = LobeCurve::new(&g, &cut, (100.0, 5000.0));
+        let curve = one_mode_curve();
         // Over 792..808 rev/min on a fine grid, against the band of +/- 1 % of 800.
         let fine: Vec<f64> = (0..=1600).map(|i| 792.0 + i as f64 * 0.01).collect();
         let lobes = curve.envelope(&fine);

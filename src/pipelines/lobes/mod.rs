@@ -3,7 +3,7 @@
 //! tab-separated FRF (frequency Hz, real m/N, imaginary m/N: the columns CutPro and the MAL
 //! tools read).
 
-use crate::chatter::{AxisCurves, AxisLobes, LobeOptions, OperatingPoint, axis_curves};
+use crate::chatter::{AxisCurves, AxisLobes, LobeOptions, OperatingPoint, axis_curves, finite};
 use crate::config::Config;
 use crate::config_design::Design;
 use lathe_design::chatter::Lobes;
@@ -84,6 +84,10 @@ pub struct AxisReport {
     /// With `--screen`: the least depths at every point of the mismatch screen.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub screen: Vec<crate::chatter::ScreenFloor>,
+    /// From the truth of a simulated lathe whose spindle's speed wanders: the depths it can
+    /// cut at each speed (the least limit over the band it wanders through).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wander: Option<crate::chatter::WanderLobes>,
 }
 
 /// One tool state's lobes.
@@ -105,10 +109,6 @@ pub struct StateReport {
 
 /// The method, as `--json` reports it.
 pub const METHOD: &str = "the characteristic equation 1 + b K(jw) G(jw) (1 - mu e^(-jwT)) = 0 swept over the chatter frequency, for each lobe; G the edge's compliance, passive or with the sampled-data P-LQG loop closed (the law K(z), the delayed hold, the exact pulse transfer of the plant; the fundamental of the response), K the force model's stiffness per mm (its feed-through and its sampled states)";
-
-fn finite(v: f64) -> Option<f64> {
-    v.is_finite().then_some(v)
-}
 
 fn state_report(l: &Lobes) -> StateReport {
     StateReport {
@@ -150,6 +150,7 @@ pub fn report(
                 loop_spectral_radius: a.loop_spectral_radius,
                 operating_point: a.operating_point,
                 screen: Vec::new(),
+                wander: a.wander.clone(),
             })
             .collect(),
     }
@@ -228,6 +229,25 @@ pub fn write_outputs(
 /// One axis's panel: both states' limits on a log depth axis, the configured cut marked.
 fn panel(a: &AxisLobes) -> PanelSpec {
     let o = &a.operating_point;
+    let mut series = vec![
+        ("passive tool".into(), a.passive.depth_limit_mm.clone()),
+        (
+            "with the P-LQG loop".into(),
+            a.controlled.depth_limit_mm.clone(),
+        ),
+    ];
+    if let Some(w) = &a.wander {
+        let curve = |v: &[Option<f64>]| v.iter().map(|b| b.unwrap_or(f64::INFINITY)).collect();
+        let band = 100.0 * w.band_fraction;
+        series.push((
+            format!("passive, the speed wandering +/- {band:.1} %"),
+            curve(&w.passive_depth_limit_mm),
+        ));
+        series.push((
+            format!("with the loop, wandering +/- {band:.1} %"),
+            curve(&w.controlled_depth_limit_mm),
+        ));
+    }
     PanelSpec {
         title: format!(
             "{}: mu = {:.2}; passive floor {:.3} mm, controlled {:.3} mm",
@@ -236,13 +256,7 @@ fn panel(a: &AxisLobes) -> PanelSpec {
         x_label: "spindle speed [rev/min]".into(),
         y_label: "limiting depth of cut b_lim [mm]".into(),
         x: a.passive.spindle_speed_rpm.clone(),
-        series: vec![
-            ("passive tool".into(), a.passive.depth_limit_mm.clone()),
-            (
-                "with the P-LQG loop".into(),
-                a.controlled.depth_limit_mm.clone(),
-            ),
-        ],
+        series,
         limits: vec![(
             o.depth_of_cut_mm,
             format!("configured depth {} mm", o.depth_of_cut_mm),
