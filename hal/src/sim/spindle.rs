@@ -28,7 +28,8 @@ pub struct SpindleClock {
     /// How far the spindle's angle is ahead at the current tick's start, as time at the set
     /// speed, s.
     lead_s: f64,
-    /// `lead_s` at the start of each of the last ticks, a ring over more than one revolution.
+    /// `lead_s` at the start of each of the last ticks, a ring over one set revolution and a
+    /// tick.
     history: Vec<f64>,
     newest: usize,
 }
@@ -51,8 +52,9 @@ impl SpindleClock {
         } else {
             0.0
         };
+        // One set revolution back and the tick before it: what `last_revolution_s` reads.
         let ticks = if on {
-            (Self::longest_period(period_s, rms) / tick_s).ceil() as usize + 2
+            (period_s / tick_s).ceil() as usize + 2
         } else {
             1
         };
@@ -91,7 +93,7 @@ impl SpindleClock {
         let u = back - back.floor();
         let at = |j: usize| {
             let len = self.history.len();
-            self.history[(self.newest + len - j.min(len - 1)) % len]
+            self.history[(self.newest + len - j) % len]
         };
         let then = at(k) * (1.0 - u) + at(k + 1) * u;
         self.period_s - (self.lead_s - then)
